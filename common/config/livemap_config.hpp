@@ -1,0 +1,144 @@
+// The typed configuration of a site, an edge camera and the hub. Each struct is filled
+// only by its schema (schemas.cpp); the reference in config/REFERENCE.md is generated
+// from the same schemas.
+#pragma once
+
+#include <array>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "common/config/schema.hpp"
+#include "common/core/result.hpp"
+
+namespace livemap::config {
+
+// Characters allowed in ids that travel on the wire (camera, segment, hub ids).
+inline constexpr const char* kIdChars = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.";
+inline constexpr std::size_t kMaxIdLength = 31;  // wire ids are string<32>
+
+// The deployment's projected CRS and the origin of the site frame in it. Site coordinates
+// (x east, y north, z up, metres) are CRS coordinates minus the origin.
+struct SiteConfig {
+  std::string name;
+  int crs_epsg = 0;
+  std::vector<double> origin_in_crs;  // [east, north, up] metres
+  std::string notes;
+};
+
+struct DdsConfig {
+  int domain_id = 0;
+  std::filesystem::path config;  // Cyclone DDS XML; empty: CYCLONEDDS_URI or Cyclone's default
+};
+
+enum class SourceKind { kFile, kUrl, kV4l2, kLibcamera };
+enum class CameraRole { kStreet, kSky };
+
+struct SourceConfig {
+  SourceKind kind = SourceKind::kFile;
+  std::string uri;            // file path, rtsp:// URL, /dev/videoN, or libcamera camera id
+  double fps_override = 0;    // 0: trust the source's own frame rate
+  bool loop = false;          // files only: start again at the end
+  bool real_time = true;      // files only: pace decoding at the frame rate
+};
+
+struct ImageSize {
+  int width = 0;
+  int height = 0;
+};
+
+struct Intrinsics {
+  double fx = 0, fy = 0, cx = 0, cy = 0, skew = 0;
+};
+
+// Brown–Conrady (OpenCV) coefficients on normalised coordinates, seed 002 eq. 2–5.
+struct Distortion {
+  double k1 = 0, k2 = 0, k3 = 0, p1 = 0, p2 = 0;
+};
+
+// x_cam = R · x_site + t.
+struct Pose {
+  std::vector<double> rotation;       // row-major 3x3, proper rotation
+  std::vector<double> translation_m;  // 3
+};
+
+struct SegmentConfig {
+  std::string id;  // hub road-graph segment id
+  std::vector<std::array<double, 2>> polygon_in_site;
+};
+
+struct CountLineConfig {
+  std::string id;
+  std::string segment;  // optional: the segment whose counts it feeds
+  std::vector<std::array<double, 2>> line_in_site;  // two points; positive direction: left to right
+};
+
+struct HealthConfig {
+  double period_s = 1.0;
+};
+
+struct CameraConfig {
+  std::string id;
+  std::string board;
+  CameraRole role = CameraRole::kStreet;
+  std::string calibration_source;
+  SiteConfig site;
+  SourceConfig source;
+  ImageSize image;
+  Intrinsics intrinsics;
+  Distortion distortion;
+  Pose cam_from_site;
+  std::filesystem::path dsm;
+  std::vector<SegmentConfig> segments;
+  std::vector<CountLineConfig> count_lines;
+  HealthConfig health;
+  DdsConfig dds;
+  std::string log_level;
+};
+
+struct HttpConfig {
+  std::string bind_address;
+  int port = 8080;
+  int threads = 2;
+};
+
+struct DatabaseConfig {
+  std::filesystem::path path;
+};
+
+struct RegisteredCamera {
+  std::string id;
+  std::string name;
+  CameraRole role = CameraRole::kStreet;
+};
+
+struct IngestConfig {
+  double offline_after_s = 3.0;
+  double max_clock_skew_s = 300.0;
+};
+
+struct HubConfig {
+  std::string id;
+  SiteConfig site;
+  HttpConfig http;
+  DatabaseConfig database;
+  std::vector<RegisteredCamera> cameras;
+  std::filesystem::path road_graph;
+  IngestConfig ingest;
+  DdsConfig dds;
+  std::string log_level;
+};
+
+const Schema<SiteConfig>& site_schema();
+const Schema<CameraConfig>& camera_schema();
+const Schema<HubConfig>& hub_schema();
+
+Result<CameraConfig> load_camera(const std::filesystem::path& file,
+                                 const std::vector<std::string>& overrides = {});
+Result<HubConfig> load_hub(const std::filesystem::path& file,
+                           const std::vector<std::string>& overrides = {});
+
+// The generated reference of every config file livemap reads.
+std::string reference();
+
+}  // namespace livemap::config

@@ -1,0 +1,314 @@
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "common/config/livemap_config.hpp"
+
+namespace livemap::config {
+namespace {
+
+const Schema<DdsConfig>& dds_schema() {
+  static const Schema<DdsConfig> schema = [] {
+    Schema<DdsConfig> s("dds", "DDS domain and Cyclone DDS configuration.");
+    s.number(&DdsConfig::domain_id, {.key = "domain_id", .min = 0, .max = 232, .def = 0,
+                                     .description = "DDS domain id; edges and their hub share it."});
+    s.path(&DdsConfig::config, {.key = "config", .def = "", .must_exist = true,
+                                .description = "Cyclone DDS XML file. Empty: CYCLONEDDS_URI or Cyclone's built-in default."});
+    return s;
+  }();
+  return schema;
+}
+
+void check_rotation(const Pose& p, const std::string&,
+                    const std::function<void(const std::string&, const std::string&)>& fail) {
+  const auto& r = p.rotation;
+  // R Rᵀ = I and det R = +1; a mirrored frame (det −1) is a different error.
+  double worst = 0;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      double dot = 0;
+      for (int k = 0; k < 3; ++k) dot += r[3 * i + k] * r[3 * j + k];
+      worst = std::max(worst, std::fabs(dot - (i == j ? 1.0 : 0.0)));
+    }
+  }
+  const double det = r[0] * (r[4] * r[8] - r[5] * r[7]) - r[1] * (r[3] * r[8] - r[5] * r[6]) +
+                     r[2] * (r[3] * r[7] - r[4] * r[6]);
+  if (worst > 1e-6) {
+    fail("rotation", fmt::format("is not orthonormal (largest error of R·Rᵀ against I is {:.3g})", worst));
+  } else if (det < 0) {
+    fail("rotation", "has determinant −1: the frame is mirrored (axes in north-east order?)");
+  }
+}
+
+const Schema<SourceConfig>& source_schema() {
+  static const Schema<SourceConfig> schema = [] {
+    Schema<SourceConfig> s("source", "Where frames come from.");
+    s.choice(&SourceConfig::kind,
+             ChoiceOpts<SourceKind>{.key = "kind",
+                                    .choices = {{"file", SourceKind::kFile}, {"url", SourceKind::kUrl},
+                                                {"v4l2", SourceKind::kV4l2}, {"libcamera", SourceKind::kLibcamera}},
+                                    .def = SourceKind::kFile,
+                                    .description = "Capture backend: a video file, a stream URL (RTSP/HTTP), a V4L2 device or a libcamera camera."});
+    s.text(&SourceConfig::uri, {.key = "uri", .required = true, .max_length = 1024,
+                                .description = "File path, stream URL, /dev/videoN, or libcamera camera id. Relative file paths are taken from the config file's directory."});
+    s.number(&SourceConfig::fps_override, {.key = "fps_override", .unit = "Hz", .min = 0, .max = 1000, .def = 0,
+                                           .description = "Frame rate to assume instead of the source's header (0: trust the source)."});
+    s.flag(&SourceConfig::loop, {.key = "loop", .def = false, .description = "Files: start again at the end (replay demos)."});
+    s.flag(&SourceConfig::real_time, {.key = "real_time", .def = true,
+                                      .description = "Files: decode at the frame rate rather than as fast as possible."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<ImageSize>& image_schema() {
+  static const Schema<ImageSize> schema = [] {
+    Schema<ImageSize> s("image", "Size of the images the calibration refers to.");
+    s.number(&ImageSize::width, {.key = "width", .unit = "px", .min = 16, .max = 16384, .required = true,
+                                 .description = "Image width."});
+    s.number(&ImageSize::height, {.key = "height", .unit = "px", .min = 16, .max = 16384, .required = true,
+                                  .description = "Image height."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<Intrinsics>& intrinsics_schema() {
+  static const Schema<Intrinsics> schema = [] {
+    Schema<Intrinsics> s("intrinsics", "Pinhole intrinsics: u = fx·x + skew·y + cx, v = fy·y + cy on distorted normalised coordinates.");
+    s.number(&Intrinsics::fx, {.key = "fx", .unit = "px", .min = 1, .max = 1e6, .required = true, .description = "Focal length along x."});
+    s.number(&Intrinsics::fy, {.key = "fy", .unit = "px", .min = 1, .max = 1e6, .required = true, .description = "Focal length along y."});
+    s.number(&Intrinsics::cx, {.key = "cx", .unit = "px", .min = -1e5, .max = 1e5, .required = true, .description = "Principal point x."});
+    s.number(&Intrinsics::cy, {.key = "cy", .unit = "px", .min = -1e5, .max = 1e5, .required = true, .description = "Principal point y."});
+    s.number(&Intrinsics::skew, {.key = "skew", .unit = "px", .min = -1e4, .max = 1e4, .def = 0, .description = "Axis skew."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<Distortion>& distortion_schema() {
+  static const Schema<Distortion> schema = [] {
+    Schema<Distortion> s("distortion", "Brown–Conrady lens distortion (OpenCV order k1, k2, p1, p2, k3), seed 002 eq. 2–5.");
+    for (auto [key, member, what] : {std::tuple{"k1", &Distortion::k1, "First radial coefficient."},
+                                     std::tuple{"k2", &Distortion::k2, "Second radial coefficient."},
+                                     std::tuple{"k3", &Distortion::k3, "Third radial coefficient."},
+                                     std::tuple{"p1", &Distortion::p1, "First tangential coefficient."},
+                                     std::tuple{"p2", &Distortion::p2, "Second tangential coefficient."}}) {
+      s.number(member, {.key = key, .min = -100, .max = 100, .def = 0, .description = what});
+    }
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<Pose>& pose_schema() {
+  static const Schema<Pose> schema = [] {
+    Schema<Pose> s("cam_from_site", "Camera pose: x_cam = R · x_site + t (camera: x right, y down, z forward).");
+    s.vector(&Pose::rotation, {.key = "rotation", .size = 9, .min = -1.000001, .max = 1.000001, .required = true,
+                               .description = "R, row-major; must be a proper rotation."});
+    s.vector(&Pose::translation_m, {.key = "translation_m", .unit = "m", .size = 3, .min = -1e6, .max = 1e6,
+                                    .required = true, .description = "t, in metres."});
+    s.check(check_rotation);
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<SegmentConfig>& segment_schema() {
+  static const Schema<SegmentConfig> schema = [] {
+    Schema<SegmentConfig> s("segment", "A road segment as this camera sees it.");
+    s.text(&SegmentConfig::id, {.key = "id", .required = true, .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                .description = "The hub road-graph segment this polygon measures."});
+    s.points(&SegmentConfig::polygon_in_site, {.key = "polygon", .unit = "m", .min_items = 3, .max_items = 64,
+                                               .description = "Polygon in the site frame."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<CountLineConfig>& count_line_schema() {
+  static const Schema<CountLineConfig> schema = [] {
+    Schema<CountLineConfig> s("count_line", "A directed line; objects crossing it are counted.");
+    s.text(&CountLineConfig::id, {.key = "id", .required = true, .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                  .description = "Count line id."});
+    s.text(&CountLineConfig::segment, {.key = "segment", .def = "", .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                       .description = "Segment whose counts it feeds (optional)."});
+    s.points(&CountLineConfig::line_in_site, {.key = "line", .unit = "m", .min_items = 2, .max_items = 2,
+                                              .description = "From and to points in the site frame; crossings from its left to its right count as positive."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<HealthConfig>& health_schema() {
+  static const Schema<HealthConfig> schema = [] {
+    Schema<HealthConfig> s("health", "EdgeHealth heartbeat.");
+    s.number(&HealthConfig::period_s, {.key = "period_s", .unit = "s", .min = 0.1, .max = 60, .def = 1.0,
+                                       .description = "Time between heartbeats."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<HttpConfig>& http_schema() {
+  static const Schema<HttpConfig> schema = [] {
+    Schema<HttpConfig> s("http", "The HTTP API and map page.");
+    s.text(&HttpConfig::bind_address, {.key = "bind_address", .def = "127.0.0.1", .max_length = 64,
+                                       .description = "Address to listen on (IPv4 or IPv6 literal)."});
+    s.number(&HttpConfig::port, {.key = "port", .min = 0, .max = 65535, .def = 8080,
+                                 .description = "TCP port (0: any free port, logged at start)."});
+    s.number(&HttpConfig::threads, {.key = "threads", .min = 1, .max = 64, .def = 2,
+                                    .description = "Threads serving requests."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<DatabaseConfig>& database_schema() {
+  static const Schema<DatabaseConfig> schema = [] {
+    Schema<DatabaseConfig> s("database", "The hub's SQLite database.");
+    s.path(&DatabaseConfig::path, {.key = "path", .def = "/var/lib/livemap/hub.sqlite3",
+                                   .description = "Database file (created with its directory if missing; WAL beside it)."});
+    return s;
+  }();
+  return schema;
+}
+
+const std::vector<std::pair<std::string, CameraRole>> kRoles = {{"street", CameraRole::kStreet},
+                                                                {"sky", CameraRole::kSky}};
+
+const Schema<RegisteredCamera>& registered_camera_schema() {
+  static const Schema<RegisteredCamera> schema = [] {
+    Schema<RegisteredCamera> s("registered_camera", "A camera the hub accepts records from.");
+    s.text(&RegisteredCamera::id, {.key = "id", .required = true, .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                   .description = "Camera id, as in the camera's config."});
+    s.text(&RegisteredCamera::name, {.key = "name", .def = "", .max_length = 128, .description = "Human-readable name."});
+    s.choice(&RegisteredCamera::role, ChoiceOpts<CameraRole>{.key = "role", .choices = kRoles, .def = CameraRole::kStreet,
+                                                             .description = "Street camera or sky camera."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<IngestConfig>& ingest_schema() {
+  static const Schema<IngestConfig> schema = [] {
+    Schema<IngestConfig> s("ingest", "Validation of incoming records.");
+    s.number(&IngestConfig::offline_after_s, {.key = "offline_after_s", .unit = "s", .min = 0.5, .max = 3600, .def = 3.0,
+                                              .description = "A camera with no heartbeat for this long is shown offline."});
+    s.number(&IngestConfig::max_clock_skew_s, {.key = "max_clock_skew_s", .unit = "s", .min = 1, .max = 86400 * 7, .def = 300,
+                                               .description = "Records stamped further than this from the hub's clock (in the future) are rejected."});
+    return s;
+  }();
+  return schema;
+}
+
+const std::string kLogLevels = "trace debug info warn error critical off";
+
+void check_log_level(const std::string& level, const std::function<void(const std::string&, const std::string&)>& fail) {
+  if (kLogLevels.find(level) == std::string::npos || level.empty() || level.find(' ') != std::string::npos) {
+    fail("log_level", "value \"" + level + "\" is not one of: " + kLogLevels);
+  }
+}
+
+}  // namespace
+
+const Schema<SiteConfig>& site_schema() {
+  static const Schema<SiteConfig> schema = [] {
+    Schema<SiteConfig> s("site", "The deployment's projected CRS and the origin of the site frame (x east, y north, z up, metres).");
+    s.text(&SiteConfig::name, {.key = "name", .required = true, .max_length = 128, .description = "Site name."});
+    s.number(&SiteConfig::crs_epsg, {.key = "crs_epsg", .min = 1024, .max = 999999, .required = true,
+                                     .description = "EPSG code of the projected CRS (a UTM zone, a national grid)."});
+    s.vector(&SiteConfig::origin_in_crs, {.key = "origin", .unit = "m", .size = 3, .min = -1e8, .max = 1e8,
+                                          .required = true, .description = "Site-frame origin in the CRS: [east, north, up]."});
+    s.text(&SiteConfig::notes, {.key = "notes", .def = "", .max_length = 2048, .description = "Where the numbers come from."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<CameraConfig>& camera_schema() {
+  static const Schema<CameraConfig> schema = [] {
+    Schema<CameraConfig> s("camera", "One edge camera: `livemap-edge --config FILE`.");
+    s.text(&CameraConfig::id, {.key = "id", .required = true, .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                               .description = "Camera id, unique in the hub's registry; carried in every record."});
+    s.text(&CameraConfig::board, {.key = "board", .def = "x86-generic", .max_length = 64, .allowed_chars = kIdChars,
+                                  .description = "Board profile name under boards/."});
+    s.choice(&CameraConfig::role, ChoiceOpts<CameraRole>{.key = "role", .choices = kRoles, .def = CameraRole::kStreet,
+                                                         .description = "Street camera (objects, segments) or sky camera (clouds)."});
+    s.text(&CameraConfig::calibration_source, {.key = "calibration_source", .def = "", .max_length = 1024,
+                                               .description = "Where the calibration numbers come from."});
+    s.object(&CameraConfig::site, site_schema(), {.key = "site", .required = true, .description = "The site."});
+    s.object(&CameraConfig::source, source_schema(), {.key = "source", .required = true, .description = "Frame source."});
+    s.object(&CameraConfig::image, image_schema(), {.key = "image", .required = true, .description = "Calibrated image size."});
+    s.object(&CameraConfig::intrinsics, intrinsics_schema(), {.key = "intrinsics", .required = true, .description = "Intrinsics."});
+    s.object(&CameraConfig::distortion, distortion_schema(), {.key = "distortion", .description = "Lens distortion (default none)."});
+    s.object(&CameraConfig::cam_from_site, pose_schema(), {.key = "cam_from_site", .required = true, .description = "Pose."});
+    s.path(&CameraConfig::dsm, {.key = "dsm", .def = "", .must_exist = true,
+                                .description = "GeoTIFF DSM tile; empty: the ground plane z = 0 of the site frame."});
+    s.list(&CameraConfig::segments, segment_schema(), {.key = "segments", .max_items = 256, .description = "Road segments measured."});
+    s.list(&CameraConfig::count_lines, count_line_schema(), {.key = "count_lines", .max_items = 256, .description = "Count lines."});
+    s.object(&CameraConfig::health, health_schema(), {.key = "health", .description = "Heartbeat."});
+    s.object(&CameraConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
+    s.text(&CameraConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
+    s.check([](const CameraConfig& c, const std::string&, const auto& fail) {
+      check_log_level(c.log_level, fail);
+      if (c.intrinsics.cx > c.image.width || c.intrinsics.cy > c.image.height) {
+        fail("intrinsics", fmt::format("principal point ({}, {}) lies outside the {}x{} image",
+                                       c.intrinsics.cx, c.intrinsics.cy, c.image.width, c.image.height));
+      }
+      for (std::size_t i = 0; i < c.segments.size(); ++i) {
+        for (std::size_t j = 0; j < i; ++j) {
+          if (c.segments[i].id == c.segments[j].id) {
+            fail(fmt::format("segments[{}].id", i), "duplicates segments[" + std::to_string(j) + "].id \"" + c.segments[i].id + "\"");
+          }
+        }
+      }
+    });
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<HubConfig>& hub_schema() {
+  static const Schema<HubConfig> schema = [] {
+    Schema<HubConfig> s("hub", "The hub: `livemap-hub --config FILE`.");
+    s.text(&HubConfig::id, {.key = "id", .def = "hub", .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                            .description = "Hub id, carried in its acknowledgements."});
+    s.object(&HubConfig::site, site_schema(), {.key = "site", .required = true, .description = "The site."});
+    s.object(&HubConfig::http, http_schema(), {.key = "http", .description = "HTTP server."});
+    s.object(&HubConfig::database, database_schema(), {.key = "database", .description = "Database."});
+    s.list(&HubConfig::cameras, registered_camera_schema(), {.key = "cameras", .max_items = 10'000,
+                                                             .description = "Camera registry: records from other cameras are rejected."});
+    s.path(&HubConfig::road_graph, {.key = "road_graph", .def = "", .must_exist = true,
+                                    .description = "Road graph (GeoJSON); empty: none yet."});
+    s.object(&HubConfig::ingest, ingest_schema(), {.key = "ingest", .description = "Ingest validation."});
+    s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
+    s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
+    s.check([](const HubConfig& h, const std::string&, const auto& fail) {
+      check_log_level(h.log_level, fail);
+      for (std::size_t i = 0; i < h.cameras.size(); ++i) {
+        for (std::size_t j = 0; j < i; ++j) {
+          if (h.cameras[i].id == h.cameras[j].id) {
+            fail(fmt::format("cameras[{}].id", i), "duplicates cameras[" + std::to_string(j) + "].id \"" + h.cameras[i].id + "\"");
+          }
+        }
+      }
+    });
+    return s;
+  }();
+  return schema;
+}
+
+Result<CameraConfig> load_camera(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
+  return load_file(camera_schema(), file, overrides);
+}
+
+Result<HubConfig> load_hub(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
+  return load_file(hub_schema(), file, overrides);
+}
+
+std::string reference() {
+  return reference_markdown({&camera_schema(), &hub_schema()}, "livemap configuration reference");
+}
+
+}  // namespace livemap::config

@@ -1,0 +1,15 @@
+execute_process(COMMAND git rev-parse --short=12 HEAD
+                WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                OUTPUT_VARIABLE LIVEMAP_GIT_REVISION OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET)
+if(NOT LIVEMAP_GIT_REVISION)
+  set(LIVEMAP_GIT_REVISION "unknown")
+endif()
+set(LIVEMAP_GENERATED_DIR ${PROJECT_BINARY_DIR}/generated)
+configure_file(version.hpp.in ${LIVEMAP_GENERATED_DIR}/common/core/version.hpp @ONLY)
+configure_file(features.hpp.in ${LIVEMAP_GENERATED_DIR}/common/core/features.hpp @ONLY)
+
+livemap_library(NAME livemap_core
+  SOURCES result.cpp time.cpp log.cpp signals.cpp
+  PUBLIC_DEPS spdlog::spdlog Threads::Threads)
+target_include_directories(livemap_core PUBLIC $<BUILD_INTERFACE:${LIVEMAP_GENERATED_DIR}>)

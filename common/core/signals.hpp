@@ -1,0 +1,16 @@
+// Clean stop on SIGTERM/SIGINT without async-signal-unsafe handlers: the binary blocks the
+// signals before it starts any thread (so every thread inherits the mask), starts its
+// runner, then waits here synchronously and stops the runner when a signal arrives.
+#pragma once
+
+namespace livemap {
+
+class TerminationSignals {
+ public:
+  // Blocks SIGTERM, SIGINT and SIGHUP in the calling thread; call before creating threads.
+  TerminationSignals();
+  // Waits until one of them is delivered; returns its number.
+  int wait() const;
+};
+
+}  // namespace livemap

@@ -1,0 +1,243 @@
+#include "common/dds/link.hpp"
+
+#include <array>
+
+#include "common/dds/adapters.hpp"
+#include "common/dds/cyclone.hpp"
+
+namespace livemap::dds {
+namespace {
+
+template <class W>
+struct TopicTraits;
+
+#define LIVEMAP_TOPIC(WIRE, NAME, QOS)                                          \
+  template <>                                                                   \
+  struct TopicTraits<WIRE> {                                                    \
+    static const dds_topic_descriptor_t* descriptor() { return &WIRE##_desc; }  \
+    static constexpr const char* name = NAME;                                   \
+    static constexpr TopicQos qos = QOS;                                        \
+  };
+LIVEMAP_TOPIC(livemap_wire_ObjectState, kTopicObjectState, TopicQos::kLive)
+LIVEMAP_TOPIC(livemap_wire_SegmentObservation, kTopicSegmentObservation, TopicQos::kEvent)
+LIVEMAP_TOPIC(livemap_wire_SkyObservation, kTopicSkyObservation, TopicQos::kEvent)
+LIVEMAP_TOPIC(livemap_wire_MovableObjectEvent, kTopicMovableObjectEvent, TopicQos::kEvent)
+LIVEMAP_TOPIC(livemap_wire_EdgeHealth, kTopicEdgeHealth, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_wire_HubAck, kTopicHubAck, TopicQos::kState)
+#undef LIVEMAP_TOPIC
+
+template <class W>
+Result<dds_entity_t> make_topic(dds_entity_t participant) {
+  using T = TopicTraits<W>;
+  auto qos = make_qos(T::qos);
+  return check_entity(dds_create_topic(participant, T::descriptor(), T::name, qos.get(), nullptr),
+                      std::string("creating topic ") + T::name);
+}
+
+template <class W>
+Result<Entity> make_writer(dds_entity_t participant) {
+  auto topic = make_topic<W>(participant);
+  if (!topic) return std::move(topic).error();
+  auto qos = make_qos(TopicTraits<W>::qos);
+  auto w = check_entity(dds_create_writer(participant, *topic, qos.get(), nullptr),
+                        std::string("creating writer for ") + TopicTraits<W>::name);
+  if (!w) return std::move(w).error();
+  return Entity(*w);
+}
+
+template <class W>
+Result<Entity> make_reader(dds_entity_t participant) {
+  auto topic = make_topic<W>(participant);
+  if (!topic) return std::move(topic).error();
+  auto qos = make_qos(TopicTraits<W>::qos);
+  if (TopicTraits<W>::qos == TopicQos::kEvent) {
+    // The hub's reader holds what its store has not drained yet.
+    dds_qset_resource_limits(qos.get(), 200'000, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+  }
+  auto r = check_entity(dds_create_reader(participant, *topic, qos.get(), nullptr),
+                        std::string("creating reader for ") + TopicTraits<W>::name);
+  if (!r) return std::move(r).error();
+  return Entity(*r);
+}
+
+// Takes every available sample with loans and hands each valid one to f.
+template <class W, class F>
+void take_all(dds_entity_t reader, F&& f) {
+  constexpr int kBatch = 256;
+  std::array<void*, kBatch> samples{};
+  std::array<dds_sample_info_t, kBatch> infos{};
+  for (;;) {
+    samples[0] = nullptr;
+    const dds_return_t n = dds_take(reader, samples.data(), infos.data(), kBatch, kBatch);
+    if (n <= 0) return;
+    for (dds_return_t i = 0; i < n; ++i) {
+      if (infos[static_cast<std::size_t>(i)].valid_data) f(*static_cast<const W*>(samples[static_cast<std::size_t>(i)]));
+    }
+    dds_return_loan(reader, samples.data(), n);
+    if (n < kBatch) return;
+  }
+}
+
+template <class W>
+Status write(dds_entity_t writer, const W& sample, const char* topic) {
+  return check(dds_write(writer, &sample), std::string("writing ") + topic);
+}
+
+}  // namespace
+
+struct EdgeLink::Impl {
+  std::string camera_id;
+  std::function<void(const HubAck&)> on_ack;
+  std::unique_ptr<Participant> participant;
+  Entity objects, segments, sky, movable, health, acks;
+  std::unique_ptr<ReaderLoop> loop;
+};
+
+EdgeLink::EdgeLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+EdgeLink::~EdgeLink() { stop(); }
+
+Result<std::unique_ptr<EdgeLink>> EdgeLink::open(const LinkOptions& options, std::string camera_id,
+                                                 std::function<void(const HubAck&)> on_ack) {
+  auto impl = std::make_unique<Impl>();
+  impl->camera_id = std::move(camera_id);
+  impl->on_ack = std::move(on_ack);
+  auto p = Participant::create(options.domain_id, options.config_xml);
+  if (!p) return std::move(p).error();
+  impl->participant = std::move(*p);
+  const dds_entity_t pp = impl->participant->get();
+  auto assign = [](Entity& slot, Result<Entity> r) -> Status {
+    if (!r) return std::move(r).error();
+    slot = std::move(*r);
+    return ok();
+  };
+  for (auto st : {assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp)),
+                  assign(impl->segments, make_writer<livemap_wire_SegmentObservation>(pp)),
+                  assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp)),
+                  assign(impl->movable, make_writer<livemap_wire_MovableObjectEvent>(pp)),
+                  assign(impl->health, make_writer<livemap_wire_EdgeHealth>(pp)),
+                  assign(impl->acks, make_reader<livemap_wire_HubAck>(pp))}) {
+    if (!st) return std::move(st).error();
+  }
+  impl->loop = std::make_unique<ReaderLoop>(pp);
+  Impl* raw = impl.get();
+  auto st = impl->loop->attach(impl->acks.get(), [raw] {
+    take_all<livemap_wire_HubAck>(raw->acks.get(), [raw](const livemap_wire_HubAck& w) {
+      auto ack = from_wire(w);
+      if (ack && ack->camera_id == raw->camera_id && raw->on_ack) raw->on_ack(*ack);
+    });
+  });
+  if (!st) return std::move(st).error();
+  return std::unique_ptr<EdgeLink>(new EdgeLink(std::move(impl)));
+}
+
+Status EdgeLink::start() { return impl_->loop->start(); }
+void EdgeLink::stop() {
+  if (impl_ && impl_->loop) impl_->loop->stop();
+}
+
+Status EdgeLink::publish(const EdgeHealth& r) {
+  livemap_wire_EdgeHealth w;
+  if (auto st = to_wire(r, w); !st) return st;
+  return write(impl_->health.get(), w, kTopicEdgeHealth);
+}
+Status EdgeLink::publish(const ObjectState& r) {
+  livemap_wire_ObjectState w;
+  if (auto st = to_wire(r, w); !st) return st;
+  return write(impl_->objects.get(), w, kTopicObjectState);
+}
+Status EdgeLink::publish(const SegmentObservation& r) {
+  livemap_wire_SegmentObservation w;
+  if (auto st = to_wire(r, w); !st) return st;
+  return write(impl_->segments.get(), w, kTopicSegmentObservation);
+}
+Status EdgeLink::publish(const SkyObservation& r) {
+  livemap_wire_SkyObservation w;
+  WireStorage storage;
+  if (auto st = to_wire(r, w, storage); !st) return st;
+  return write(impl_->sky.get(), w, kTopicSkyObservation);
+}
+Status EdgeLink::publish(const MovableObjectEvent& r) {
+  livemap_wire_MovableObjectEvent w;
+  WireStorage storage;
+  if (auto st = to_wire(r, w, storage); !st) return st;
+  return write(impl_->movable.get(), w, kTopicMovableObjectEvent);
+}
+
+bool EdgeLink::hub_connected() const {
+  dds_publication_matched_status_t st{};
+  if (dds_get_publication_matched_status(impl_->segments.get(), &st) < 0) return false;
+  return st.current_count > 0;
+}
+
+struct HubLink::Impl {
+  RecordSink* sink = nullptr;
+  std::unique_ptr<Participant> participant;
+  Entity objects, segments, sky, movable, health, acks;
+  std::unique_ptr<ReaderLoop> loop;
+};
+
+HubLink::HubLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+HubLink::~HubLink() { stop(); }
+
+namespace {
+
+template <class W>
+Status attach_reader(ReaderLoop& loop, dds_entity_t reader, RecordSink& sink) {
+  return loop.attach(reader, [reader, &sink] {
+    take_all<W>(reader, [&sink](const W& w) {
+      auto r = from_wire(w);
+      if (r) {
+        sink.on_record(*r);
+      } else {
+        sink.on_malformed(TopicTraits<W>::name, r.error());
+      }
+    });
+  });
+}
+
+}  // namespace
+
+Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, RecordSink& sink) {
+  auto impl = std::make_unique<Impl>();
+  impl->sink = &sink;
+  auto p = Participant::create(options.domain_id, options.config_xml);
+  if (!p) return std::move(p).error();
+  impl->participant = std::move(*p);
+  const dds_entity_t pp = impl->participant->get();
+  auto assign = [](Entity& slot, Result<Entity> r) -> Status {
+    if (!r) return std::move(r).error();
+    slot = std::move(*r);
+    return ok();
+  };
+  for (auto st : {assign(impl->objects, make_reader<livemap_wire_ObjectState>(pp)),
+                  assign(impl->segments, make_reader<livemap_wire_SegmentObservation>(pp)),
+                  assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp)),
+                  assign(impl->movable, make_reader<livemap_wire_MovableObjectEvent>(pp)),
+                  assign(impl->health, make_reader<livemap_wire_EdgeHealth>(pp)),
+                  assign(impl->acks, make_writer<livemap_wire_HubAck>(pp))}) {
+    if (!st) return std::move(st).error();
+  }
+  impl->loop = std::make_unique<ReaderLoop>(pp);
+  ReaderLoop& loop = *impl->loop;
+  for (auto st : {attach_reader<livemap_wire_ObjectState>(loop, impl->objects.get(), sink),
+                  attach_reader<livemap_wire_SegmentObservation>(loop, impl->segments.get(), sink),
+                  attach_reader<livemap_wire_SkyObservation>(loop, impl->sky.get(), sink),
+                  attach_reader<livemap_wire_MovableObjectEvent>(loop, impl->movable.get(), sink),
+                  attach_reader<livemap_wire_EdgeHealth>(loop, impl->health.get(), sink)}) {
+    if (!st) return std::move(st).error();
+  }
+  return std::unique_ptr<HubLink>(new HubLink(std::move(impl)));
+}
+
+Status HubLink::start() { return impl_->loop->start(); }
+void HubLink::stop() {
+  if (impl_ && impl_->loop) impl_->loop->stop();
+}
+
+Status HubLink::publish_ack(const HubAck& ack) {
+  livemap_wire_HubAck w;
+  if (auto st = to_wire(ack, w); !st) return st;
+  return write(impl_->acks.get(), w, kTopicHubAck);
+}
+
+}  // namespace livemap::dds

@@ -1,0 +1,68 @@
+// DDS links between edge and hub, behind the ports in common/records/ports.hpp. Nothing
+// outside common/dds includes a DDS header: callers see domain types only.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "common/core/result.hpp"
+#include "common/records/ports.hpp"
+
+namespace livemap::dds {
+
+struct LinkOptions {
+  int domain_id = 0;
+  std::filesystem::path config_xml;  // empty: CYCLONEDDS_URI / Cyclone default
+};
+
+// Topic names on the wire.
+inline constexpr const char* kTopicObjectState = "livemap_ObjectState";
+inline constexpr const char* kTopicSegmentObservation = "livemap_SegmentObservation";
+inline constexpr const char* kTopicSkyObservation = "livemap_SkyObservation";
+inline constexpr const char* kTopicMovableObjectEvent = "livemap_MovableObjectEvent";
+inline constexpr const char* kTopicEdgeHealth = "livemap_EdgeHealth";
+inline constexpr const char* kTopicHubAck = "livemap_HubAck";
+
+// The edge's side: writers for every edge topic and a reader of the hub's acks for this
+// camera. Acks are delivered on the link's own thread after start().
+class EdgeLink final : public RecordPublisher {
+ public:
+  static Result<std::unique_ptr<EdgeLink>> open(const LinkOptions& options, std::string camera_id,
+                                                std::function<void(const HubAck&)> on_ack);
+  ~EdgeLink() override;
+  Status start();
+  void stop();
+
+  Status publish(const EdgeHealth& r) override;
+  Status publish(const ObjectState& r) override;
+  Status publish(const SegmentObservation& r) override;
+  Status publish(const SkyObservation& r) override;
+  Status publish(const MovableObjectEvent& r) override;
+  bool hub_connected() const override;
+
+  struct Impl;
+
+ private:
+  explicit EdgeLink(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// The hub's side: readers for every edge topic feeding a RecordSink, and the ack writer.
+class HubLink {
+ public:
+  static Result<std::unique_ptr<HubLink>> open(const LinkOptions& options, RecordSink& sink);
+  ~HubLink();
+  Status start();
+  void stop();
+  Status publish_ack(const HubAck& ack);
+
+  struct Impl;
+
+ private:
+  explicit HubLink(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace livemap::dds

@@ -1,0 +1,3 @@
+livemap_library(NAME livemap_records
+  SOURCES records.cpp
+  PUBLIC_DEPS livemap_core)

@@ -1,0 +1,37 @@
+// The interfaces through which edge and hub code send and receive records. The DDS
+// implementations live in common/dds (link.hpp); tests use in-memory fakes.
+#pragma once
+
+#include <string_view>
+
+#include "common/core/result.hpp"
+#include "common/records/records.hpp"
+
+namespace livemap {
+
+class RecordPublisher {
+ public:
+  virtual ~RecordPublisher() = default;
+  virtual Status publish(const EdgeHealth& r) = 0;
+  virtual Status publish(const ObjectState& r) = 0;
+  virtual Status publish(const SegmentObservation& r) = 0;
+  virtual Status publish(const SkyObservation& r) = 0;
+  virtual Status publish(const MovableObjectEvent& r) = 0;
+  // True while at least one hub subscribes to the reliable topics.
+  virtual bool hub_connected() const = 0;
+};
+
+// The hub's side: called on the link's thread for every sample that arrives.
+class RecordSink {
+ public:
+  virtual ~RecordSink() = default;
+  virtual void on_record(const EdgeHealth& r) = 0;
+  virtual void on_record(const ObjectState& r) = 0;
+  virtual void on_record(const SegmentObservation& r) = 0;
+  virtual void on_record(const SkyObservation& r) = 0;
+  virtual void on_record(const MovableObjectEvent& r) = 0;
+  // A sample that arrived but cannot be converted (unknown enum value, unterminated id).
+  virtual void on_malformed(std::string_view topic, const Error& why) = 0;
+};
+
+}  // namespace livemap

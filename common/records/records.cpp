@@ -1,0 +1,43 @@
+#include "common/records/records.hpp"
+
+namespace livemap {
+
+const char* to_string(ObjectClass c) {
+  switch (c) {
+    case ObjectClass::kUnknown: return "unknown";
+    case ObjectClass::kPerson: return "person";
+    case ObjectClass::kBicycle: return "bicycle";
+    case ObjectClass::kCar: return "car";
+    case ObjectClass::kMotorcycle: return "motorcycle";
+    case ObjectClass::kBus: return "bus";
+    case ObjectClass::kTruck: return "truck";
+  }
+  return "unknown";
+}
+
+namespace {
+constexpr std::array<std::pair<EdgeState, const char*>, 6> kEdgeStates = {{
+    {EdgeState::kBooting, "booting"},
+    {EdgeState::kRunning, "running"},
+    {EdgeState::kDegraded, "degraded"},
+    {EdgeState::kNoSource, "no_source"},
+    {EdgeState::kFault, "fault"},
+    {EdgeState::kStopping, "stopping"},
+}};
+}  // namespace
+
+const char* to_string(EdgeState s) {
+  for (const auto& [state, name] : kEdgeStates) {
+    if (state == s) return name;
+  }
+  return "unknown";
+}
+
+std::optional<EdgeState> edge_state_from_string(std::string_view s) {
+  for (const auto& [state, name] : kEdgeStates) {
+    if (name == s) return state;
+  }
+  return std::nullopt;
+}
+
+}  // namespace livemap

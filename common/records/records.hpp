@@ -1,0 +1,114 @@
+// Domain value types of the records that travel between edge and hub. Perception, tracking,
+// storage and inference use these; only common/dds knows the wire types.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "common/core/time.hpp"
+
+namespace livemap {
+
+inline constexpr uint16_t kRecordSchemaVersion = 1;
+
+enum class ObjectClass : uint8_t { kUnknown, kPerson, kBicycle, kCar, kMotorcycle, kBus, kTruck };
+inline constexpr std::size_t kObjectClassCount = 7;
+const char* to_string(ObjectClass c);
+
+enum class EdgeState : uint8_t { kBooting, kRunning, kDegraded, kNoSource, kFault, kStopping };
+const char* to_string(EdgeState s);
+std::optional<EdgeState> edge_state_from_string(std::string_view s);
+
+struct Vec2 {
+  double x = 0, y = 0;
+};
+struct Vec3 {
+  double x = 0, y = 0, z = 0;
+};
+
+struct ObjectState {
+  std::string camera_id;
+  uint64_t track_id = 0;
+  UtcTime t_capture;
+  ObjectClass object_class = ObjectClass::kUnknown;
+  Vec3 position_in_site_m;
+  Vec2 velocity_in_site_mps;
+  double heading_deg = 0;  // clockwise from north
+  double length_m = 0, width_m = 0, height_m = 0;
+  double confidence = 0;   // 0..1
+  std::string segment_id;
+};
+
+struct SegmentObservation {
+  std::string camera_id;
+  std::string segment_id;
+  UtcTime window_start;
+  uint64_t seq = 0;
+  Duration window{};
+  uint32_t count = 0;
+  std::array<uint32_t, kObjectClassCount> counts_by_class{};
+  double flow_vph = 0;
+  double speed_mean_mps = 0;
+  double speed_sd_mps = 0;
+  double density_vpkm = 0;
+  double occupancy = 0;  // 0..1
+  uint16_t samples = 0;
+};
+
+struct CloudSample {
+  Vec2 position_in_site_m;
+  double density = 0;  // 0..1
+};
+
+struct SkyObservation {
+  std::string camera_id;
+  UtcTime window_start;
+  uint64_t seq = 0;
+  Duration window{};
+  double cloud_fraction = 0;
+  double cloud_base_m = 0;
+  Vec2 cloud_velocity_mps;
+  std::vector<CloudSample> samples;
+};
+
+enum class MovableEventKind : uint8_t { kAppeared, kRemoved };
+
+struct MovableObjectEvent {
+  std::string camera_id;
+  uint64_t object_id = 0;
+  uint64_t seq = 0;
+  MovableEventKind kind = MovableEventKind::kAppeared;
+  ObjectClass object_class = ObjectClass::kUnknown;
+  UtcTime t_event, t_first_seen, t_last_seen;
+  std::vector<Vec2> footprint_in_site_m;
+};
+
+struct EdgeHealth {
+  std::string camera_id;
+  UtcTime t_sent;
+  EdgeState state = EdgeState::kBooting;
+  double fps = 0;
+  uint64_t frames_total = 0;
+  uint64_t drops_total = 0;
+  uint64_t uptime_s = 0;
+  std::optional<double> temperature_c;
+  bool tamper = false;
+  uint32_t outbox_depth = 0;
+  uint32_t source_reconnects = 0;
+  uint64_t last_seq = 0;
+  std::string software_version;
+  std::string board;
+};
+
+struct HubAck {
+  std::string camera_id;
+  uint64_t acked_seq = 0;
+  UtcTime t_ack;
+  std::string hub_id;
+};
+
+}  // namespace livemap

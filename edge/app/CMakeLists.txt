@@ -1,0 +1,8 @@
+livemap_library(NAME livemap_edge_app
+  SOURCES edge_runner.cpp
+  PUBLIC_DEPS livemap_core livemap_config livemap_records livemap_edge_capture
+  PRIVATE_DEPS fmt::fmt)
+
+livemap_executable(NAME livemap-edge
+  SOURCES main.cpp
+  DEPS livemap_edge_app livemap_dds CLI11::CLI11)

@@ -1,0 +1,147 @@
+#include "edge/app/edge_runner.hpp"
+
+#include <fmt/format.h>
+
+#include "common/core/version.hpp"
+
+namespace livemap::edge {
+
+void FrameStats::on_frame(MonoTime t, uint32_t dropped_before) {
+  ++frames_total_;
+  drops_total_ += dropped_before;
+  last_frame_ = t;
+  if (!window_start_) {
+    window_start_ = t;
+    frames_at_window_start_ = frames_total_ - 1;
+  }
+}
+
+double FrameStats::take_fps(MonoTime now) {
+  if (!window_start_) return 0;
+  const double dt = std::chrono::duration<double>(now - *window_start_).count();
+  const double fps = dt > 0 ? static_cast<double>(frames_total_ - frames_at_window_start_) / dt : 0;
+  window_start_ = now;
+  frames_at_window_start_ = frames_total_;
+  return fps;
+}
+
+EdgeRunner::EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,
+                       const Clock& clock, Backoff backoff)
+    : config_(std::move(config)),
+      source_(std::move(source)),
+      publisher_(publisher),
+      clock_(clock),
+      backoff_(backoff),
+      log_(log::component("edge.runner")) {}
+
+EdgeRunner::~EdgeRunner() { stop(); }
+
+Status EdgeRunner::start() {
+  std::lock_guard lock(mu_);
+  if (started_) return make_error(ErrorCode::kInternal, "EdgeRunner started twice");
+  started_ = true;
+  stopping_ = false;
+  t_started_ = clock_.mono_now();
+  capture_thread_ = std::thread([this] { capture_loop(); });
+  health_thread_ = std::thread([this] { health_loop(); });
+  return ok();
+}
+
+void EdgeRunner::stop() {
+  {
+    std::lock_guard lock(mu_);
+    if (!started_ || stopping_) return;
+    stopping_ = true;
+    state_ = EdgeState::kStopping;
+  }
+  wake_.notify_all();
+  if (capture_thread_.joinable()) capture_thread_.join();
+  if (health_thread_.joinable()) health_thread_.join();
+  if (auto st = publisher_.publish(health()); !st) log_->warn("final heartbeat not sent: {}", st.error().message);
+  source_->close();
+  log_->info("stopped");
+}
+
+bool EdgeRunner::wait_or_stop(Duration d) {
+  std::unique_lock lock(mu_);
+  return !wake_.wait_for(lock, d, [this] { return stopping_; });
+}
+
+void EdgeRunner::capture_loop() {
+  Duration delay{0};
+  bool opened = false;
+  for (;;) {
+    {
+      std::lock_guard lock(mu_);
+      if (stopping_) return;
+    }
+    if (!opened) {
+      auto st = source_->open();
+      if (!st) {
+        delay = backoff_.next(delay);
+        {
+          std::lock_guard lock(mu_);
+          state_ = EdgeState::kNoSource;
+          ++reconnects_;
+        }
+        log_->warn("{}; retrying in {} ms", st.error().message,
+                   std::chrono::duration_cast<std::chrono::milliseconds>(delay).count());
+        if (!wait_or_stop(delay)) return;
+        continue;
+      }
+      opened = true;
+      log_->info("capturing from {} at {:.2f} fps", source_->describe(), source_->fps());
+    }
+    auto frame = source_->read();
+    if (!frame) {
+      source_->close();
+      opened = false;
+      delay = backoff_.next(delay);
+      {
+        std::lock_guard lock(mu_);
+        state_ = EdgeState::kNoSource;
+        ++reconnects_;
+      }
+      log_->warn("{}; reopening in {} ms", frame.error().message,
+                 std::chrono::duration_cast<std::chrono::milliseconds>(delay).count());
+      if (!wait_or_stop(delay)) return;
+      continue;
+    }
+    delay = Duration{0};
+    std::lock_guard lock(mu_);
+    stats_.on_frame(frame->t_capture_mono, frame->dropped_before);
+    if (state_ != EdgeState::kStopping) state_ = EdgeState::kRunning;
+  }
+}
+
+void EdgeRunner::health_loop() {
+  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.health.period_s));
+  for (;;) {
+    if (!wait_or_stop(period)) return;
+    {
+      std::lock_guard lock(mu_);
+      fps_ = stats_.take_fps(clock_.mono_now());
+    }
+    if (auto st = publisher_.publish(health()); !st) log_->warn("heartbeat not sent: {}", st.error().message);
+  }
+}
+
+EdgeHealth EdgeRunner::health() const {
+  std::lock_guard lock(mu_);
+  EdgeHealth h;
+  h.camera_id = config_.id;
+  h.t_sent = clock_.utc_now();
+  h.state = state_;
+  h.fps = fps_;
+  h.frames_total = stats_.frames_total();
+  h.drops_total = stats_.drops_total();
+  h.uptime_s = static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::seconds>(clock_.mono_now() - t_started_).count());
+  h.tamper = false;
+  h.outbox_depth = 0;
+  h.source_reconnects = reconnects_;
+  h.software_version = kVersion;
+  h.board = config_.board;
+  return h;
+}
+
+}  // namespace livemap::edge

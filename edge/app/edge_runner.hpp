@@ -1,0 +1,86 @@
+// The edge unit's lifecycle: configure (constructor, no threads), start (capture and health
+// threads), stop (final STOPPING heartbeat, threads joined). Perception stages plug into the
+// capture loop; for now each frame updates the frame statistics.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "common/config/livemap_config.hpp"
+#include "common/core/log.hpp"
+#include "common/core/time.hpp"
+#include "common/records/ports.hpp"
+#include "edge/capture/frame_source.hpp"
+
+namespace livemap::edge {
+
+// Reconnect delays: doubling from `initial` up to `max`, reset after a good frame.
+struct Backoff {
+  Duration initial = std::chrono::milliseconds(500);
+  Duration max = std::chrono::seconds(30);
+  Duration next(Duration previous) const {
+    if (previous.count() == 0) return initial;
+    return std::min(max, previous * 2);
+  }
+};
+
+// Frame-rate bookkeeping, separate from the threads so it can be tested with a FakeClock.
+class FrameStats {
+ public:
+  void on_frame(MonoTime t, uint32_t dropped_before);
+  // Frames per second since the previous call; resets the window.
+  double take_fps(MonoTime now);
+  uint64_t frames_total() const { return frames_total_; }
+  uint64_t drops_total() const { return drops_total_; }
+  std::optional<MonoTime> last_frame() const { return last_frame_; }
+
+ private:
+  uint64_t frames_total_ = 0;
+  uint64_t drops_total_ = 0;
+  uint64_t frames_at_window_start_ = 0;
+  std::optional<MonoTime> window_start_;
+  std::optional<MonoTime> last_frame_;
+};
+
+class EdgeRunner {
+ public:
+  EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,
+             const Clock& clock, Backoff backoff = {});
+  ~EdgeRunner();
+  Status start();
+  void stop();
+
+  // The heartbeat as it would be sent now.
+  EdgeHealth health() const;
+
+ private:
+  void capture_loop();
+  void health_loop();
+  bool wait_or_stop(Duration d);  // false when stopping
+
+  config::CameraConfig config_;
+  std::unique_ptr<FrameSource> source_;
+  RecordPublisher& publisher_;
+  const Clock& clock_;
+  Backoff backoff_;
+  log::Logger log_;
+
+  mutable std::mutex mu_;
+  std::condition_variable wake_;
+  bool stopping_ = false;
+  bool started_ = false;
+  FrameStats stats_;
+  EdgeState state_ = EdgeState::kBooting;
+  double fps_ = 0;
+  uint32_t reconnects_ = 0;
+  MonoTime t_started_{};
+
+  std::thread capture_thread_;
+  std::thread health_thread_;
+};
+
+}  // namespace livemap::edge

@@ -1,0 +1,88 @@
+#include "edge/capture/video_file_source.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <thread>
+
+#include <fmt/format.h>
+
+namespace livemap::edge {
+
+VideoFileSource::VideoFileSource(config::SourceConfig source, const Clock& clock)
+    : source_(std::move(source)), clock_(clock) {}
+
+std::string VideoFileSource::describe() const {
+  return fmt::format("{} {}", is_file() ? "file" : "url", source_.uri);
+}
+
+Status VideoFileSource::open() {
+  close();
+  if (is_file() && !std::filesystem::exists(source_.uri)) {
+    return make_error(ErrorCode::kNotFound, "video file " + source_.uri + " does not exist");
+  }
+  if (!capture_.open(source_.uri, cv::CAP_FFMPEG) || !capture_.isOpened()) {
+    return make_error(ErrorCode::kUnavailable, "cannot open " + describe());
+  }
+  const double header_fps = capture_.get(cv::CAP_PROP_FPS);
+  fps_ = source_.fps_override > 0 ? source_.fps_override
+                                  : (std::isfinite(header_fps) && header_fps > 0 ? header_fps : 25.0);
+  next_index_ = 0;
+  t_start_ = clock_.mono_now();
+  index_at_start_ = 0;
+  return ok();
+}
+
+void VideoFileSource::close() {
+  if (capture_.isOpened()) capture_.release();
+}
+
+Result<Frame> VideoFileSource::read() {
+  if (!capture_.isOpened()) return make_error(ErrorCode::kUnavailable, describe() + " is not open");
+  Frame frame;
+  if (is_file() && source_.real_time) {
+    const auto period = std::chrono::duration<double>(1.0 / fps_);
+    auto due = [&](uint64_t index) {
+      return t_start_ + std::chrono::duration_cast<Duration>(period * static_cast<double>(index - index_at_start_));
+    };
+    // Behind by more than one period: skip frames without decoding them.
+    while (clock_.mono_now() > due(next_index_ + 1)) {
+      if (!capture_.grab()) return make_error(ErrorCode::kUnavailable, describe() + " ended");
+      ++next_index_;
+      ++frame.dropped_before;
+    }
+    std::this_thread::sleep_until(due(next_index_));
+  }
+  if (!capture_.read(frame.image) || frame.image.empty()) {
+    if (is_file() && source_.loop && next_index_ > 0) {
+      // Start again without reporting a failure.
+      capture_.set(cv::CAP_PROP_POS_FRAMES, 0);
+      index_at_start_ = 0;
+      next_index_ = 0;
+      t_start_ = clock_.mono_now();
+      if (!capture_.read(frame.image) || frame.image.empty()) {
+        return make_error(ErrorCode::kUnavailable, describe() + " cannot be rewound");
+      }
+    } else {
+      return make_error(ErrorCode::kUnavailable, describe() + (is_file() ? " ended" : " stopped delivering frames"));
+    }
+  }
+  frame.t_capture = clock_.utc_now();
+  frame.t_capture_mono = clock_.mono_now();
+  frame.index = next_index_++;
+  return frame;
+}
+
+Result<std::unique_ptr<FrameSource>> make_frame_source(const config::SourceConfig& source, const Clock& clock) {
+  switch (source.kind) {
+    case config::SourceKind::kFile:
+    case config::SourceKind::kUrl:
+      return std::unique_ptr<FrameSource>(std::make_unique<VideoFileSource>(source, clock));
+    case config::SourceKind::kV4l2:
+      return make_error(ErrorCode::kUnavailable, "source kind v4l2: this livemap-edge has no V4L2 backend yet; use kind file or url");
+    case config::SourceKind::kLibcamera:
+      return make_error(ErrorCode::kUnavailable, "source kind libcamera: this livemap-edge has no libcamera backend yet; use kind file or url");
+  }
+  return make_error(ErrorCode::kInvalidArgument, "unknown source kind");
+}
+
+}  // namespace livemap::edge

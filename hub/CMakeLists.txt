@@ -1,0 +1,6 @@
+add_subdirectory(store)
+add_subdirectory(live)
+add_subdirectory(ingest)
+add_subdirectory(http)
+add_subdirectory(api)
+add_subdirectory(app)

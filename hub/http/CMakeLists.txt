@@ -1,0 +1,4 @@
+livemap_library(NAME livemap_hub_http
+  SOURCES http.cpp
+  PUBLIC_DEPS livemap_core
+  PRIVATE_DEPS Boost::boost nlohmann_json::nlohmann_json fmt::fmt)

@@ -1,0 +1,3 @@
+livemap_library(NAME livemap_hub_live
+  SOURCES camera_registry.cpp
+  PUBLIC_DEPS livemap_core livemap_config livemap_records)
