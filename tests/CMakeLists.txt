@@ -1,1 +1,46 @@
+# Tests mirror the source tree; CTest names read like common/config/schema_test.
+# Labels: every test gets 'unit' or 'integration'; 'slow' and 'device' tests are opt-in
+# (ctest -L slow). The default run (tests/run-tests.sh) excludes 'slow' and 'device'.
+find_package(GTest REQUIRED)
 
+livemap_library(NAME livemap_test_support
+  SOURCES support/support.cpp
+  PUBLIC_DEPS Boost::boost Threads::Threads)
+
+set(LIVEMAP_TEST_ENV
+  "CYCLONEDDS_URI=file://${PROJECT_SOURCE_DIR}/config/dds/loopback.xml"
+  "LIVEMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+  "LIVEMAP_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared"
+  "LIVEMAP_BIN_DIR=${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+
+# livemap_test(NAME common/config/schema_test SOURCES ... DEPS ... [LABELS ...] [TIMEOUT s])
+function(livemap_test)
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SOURCES;DEPS;LABELS" ${ARGN})
+  string(REPLACE "/" "_" target "test_${ARG_NAME}")
+  add_executable(${target} ${ARG_SOURCES})
+  target_link_libraries(${target} PRIVATE livemap_build_flags livemap_test_support GTest::gtest GTest::gtest_main ${ARG_DEPS})
+  set_target_properties(${target} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  add_test(NAME ${ARG_NAME} COMMAND ${target} --gtest_color=no)
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 120)
+  endif()
+  if(NOT ARG_LABELS)
+    set(ARG_LABELS unit)
+  endif()
+  set_tests_properties(${ARG_NAME} PROPERTIES ENVIRONMENT "${LIVEMAP_TEST_ENV}" LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT})
+endfunction()
+
+livemap_test(NAME common/core/core_test SOURCES common/core/core_test.cpp DEPS livemap_core)
+livemap_test(NAME common/config/schema_test SOURCES common/config/schema_test.cpp DEPS livemap_config Eigen3::Eigen)
+livemap_test(NAME common/dds/records_test SOURCES common/dds/records_test.cpp
+  DEPS livemap_dds livemap_wire CycloneDDS::ddsc)
+target_include_directories(test_common_dds_records_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})
+livemap_test(NAME common/dds/link_test SOURCES common/dds/link_test.cpp DEPS livemap_dds LABELS unit dds)
+livemap_test(NAME edge/capture/capture_test SOURCES edge/capture/capture_test.cpp DEPS livemap_edge_capture)
+livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
+livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
+livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
+livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api)
+livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp
+  DEPS livemap_hub_store LABELS integration dds TIMEOUT 300)
+add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)

@@ -37,3 +37,6 @@ function(livemap_executable)
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE livemap_build_flags ${ARG_DEPS})
 endfunction()
+
+# Where the idlc-generated wire header is exposed as common/dds/livemap_records.h.
+set(LIVEMAP_WIRE_INCLUDE ${PROJECT_BINARY_DIR}/generated-wire)

@@ -3,7 +3,7 @@ idlc_generate(TARGET livemap_wire FILES livemap_records.idl WARNINGS no-implicit
 set_target_properties(livemap_wire PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # idlc writes the header flat into the binary dir; expose it as common/dds/livemap_records.h.
-set(LIVEMAP_WIRE_INCLUDE ${PROJECT_BINARY_DIR}/generated-wire)
+# LIVEMAP_WIRE_INCLUDE is set in common/cmake/LivemapTargets.cmake (tests need it too).
 add_custom_command(
   OUTPUT ${LIVEMAP_WIRE_INCLUDE}/common/dds/livemap_records.h
   COMMAND ${CMAKE_COMMAND} -E make_directory ${LIVEMAP_WIRE_INCLUDE}/common/dds
@@ -19,4 +19,3 @@ livemap_library(NAME livemap_dds
 add_dependencies(livemap_dds livemap_wire_header)
 # Only common/dds and its tests see the wire header and Cyclone's.
 target_include_directories(livemap_dds PRIVATE ${LIVEMAP_WIRE_INCLUDE})
-set(LIVEMAP_WIRE_INCLUDE ${LIVEMAP_WIRE_INCLUDE} PARENT_SCOPE)

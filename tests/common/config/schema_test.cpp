@@ -1,0 +1,219 @@
+#include <cmath>
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+#include "common/config/livemap_config.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap::config {
+namespace {
+
+using test::TempDir;
+using test::write_file;
+
+const char* kMinimalCamera = R"(
+id: cam-1
+site: {name: test, crs_epsg: 32633, origin: [500000, 4000000, 0]}
+source: {uri: /dev/null}
+image: {width: 640, height: 480}
+intrinsics: {fx: 500, fy: 500, cx: 320, cy: 240}
+cam_from_site: {rotation: [1,0,0, 0,1,0, 0,0,1], translation_m: [0, 0, 10]}
+)";
+
+TEST(CameraConfig, MinimalFileTakesDefaults) {
+  TempDir dir;
+  write_file(dir / "cam.yaml", kMinimalCamera);
+  auto c = load_camera(dir / "cam.yaml");
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->id, "cam-1");
+  EXPECT_EQ(c->board, "x86-generic");
+  EXPECT_EQ(c->source.kind, SourceKind::kFile);
+  EXPECT_TRUE(c->source.real_time);
+  EXPECT_DOUBLE_EQ(c->health.period_s, 1.0);
+  EXPECT_EQ(c->dds.domain_id, 0);
+  EXPECT_EQ(c->log_level, "info");
+  EXPECT_DOUBLE_EQ(c->distortion.k1, 0.0);
+  EXPECT_EQ(c->site.crs_epsg, 32633);
+}
+
+// Each bad input, what makes it bad, and the words the error must contain.
+struct BadCase {
+  const char* why;
+  const char* edit;  // an override applied to the minimal file
+  const char* expect;
+};
+
+class BadCamera : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(BadCamera, IsRefusedWithFieldAndReason) {
+  TempDir dir;
+  write_file(dir / "cam.yaml", kMinimalCamera);
+  auto c = load_camera(dir / "cam.yaml", {GetParam().edit});
+  ASSERT_FALSE(c) << GetParam().why;
+  EXPECT_NE(c.error().message.find(GetParam().expect), std::string::npos)
+      << GetParam().why << "\nmessage was: " << c.error().message;
+  EXPECT_NE(c.error().message.find("cam.yaml"), std::string::npos) << "the error names the file";
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Table, BadCamera,
+    ::testing::Values(
+        BadCase{"unknown key", "colour=blue", "colour: unknown key"},
+        BadCase{"id with a space", "id=a b", "id: value \"a b\" has the character ' '"},
+        BadCase{"id too long for the wire", "id=abcdefghijklmnopqrstuvwxyz0123456789", "id: is 36 characters long; the limit is 31"},
+        BadCase{"focal length negative", "intrinsics.fx=-5", "intrinsics.fx: value -5 is below the minimum 1 px"},
+        BadCase{"focal length not a number", "intrinsics.fx=wide", "intrinsics.fx: value \"wide\" is not a number"},
+        BadCase{"focal length NaN", "intrinsics.fx=.nan", "intrinsics.fx: value \".nan\" is not a number"},
+        BadCase{"width not an integer", "image.width=640.5", "image.width: value \"640.5\" is not an integer"},
+        BadCase{"unknown source kind", "source.kind=floppy", "source.kind: value \"floppy\" is not one of: file | url | v4l2 | libcamera"},
+        BadCase{"origin with two numbers", "site.origin=[1, 2]", "site.origin: must be a list of 3 numbers"},
+        BadCase{"EPSG code out of range", "site.crs_epsg=7", "site.crs_epsg: value 7 is below the minimum 1024"},
+        BadCase{"mirrored rotation", "cam_from_site.rotation=[1,0,0, 0,1,0, 0,0,-1]", "determinant −1: the frame is mirrored"},
+        BadCase{"rotation not orthonormal", "cam_from_site.rotation=[1,0.1,0, 0,1,0, 0,0,1]", "is not orthonormal"},
+        BadCase{"missing required intrinsics", "intrinsics=", "intrinsics: is required"},
+        BadCase{"missing required field", "intrinsics.cy=", "intrinsics.cy: is required"},
+        BadCase{"principal point outside the image", "intrinsics.cx=5000", "principal point (5000, 240) lies outside the 640x480 image"},
+        BadCase{"bool that is not", "source.loop=sometimes", "source.loop: must be true or false"},
+        BadCase{"segment polygon too short", "segments=[{id: s1, polygon: [[0,0],[1,1]]}]", "segments[0].polygon: must be a list of 3 to 64"},
+        BadCase{"duplicate segment ids", "segments=[{id: s1, polygon: [[0,0],[1,0],[1,1]]}, {id: s1, polygon: [[0,0],[1,0],[1,1]]}]", "segments[1].id: duplicates segments[0].id"},
+        BadCase{"DSM path that does not exist", "dsm=/nonexistent/dsm.tif", "dsm: file \"/nonexistent/dsm.tif\" does not exist"},
+        BadCase{"bad log level", "log_level=chatty", "log_level: value \"chatty\" is not one of"},
+        BadCase{"heartbeat too fast", "health.period_s=0.01", "health.period_s: value 0.01 is below the minimum 0.1 s"},
+        BadCase{"domain id above DDS's range", "dds.domain_id=300", "dds.domain_id: value 300 is above the maximum 232"}));
+
+TEST(CameraConfig, AllErrorsAreReportedAtOnceWithLineNumbers) {
+  TempDir dir;
+  write_file(dir / "cam.yaml", "id: ok-id\nsite: {name: x, crs_epsg: 2100, origin: [0, 0, 0]}\nsource: {uri: x}\n"
+                               "image: {width: 10, height: 480}\nintrinsics: {fx: 0, fy: 500, cx: 1, cy: 1}\n"
+                               "cam_from_site: {rotation: [1,0,0,0,1,0,0,0,1], translation_m: [0,0,1]}\nextra: 1\n");
+  auto c = load_camera(dir / "cam.yaml");
+  ASSERT_FALSE(c);
+  const std::string& m = c.error().message;
+  EXPECT_NE(m.find("cam.yaml:7:1: extra: unknown key"), std::string::npos) << m;
+  EXPECT_NE(m.find("cam.yaml:4:16: image.width: value 10 is below the minimum 16 px"), std::string::npos) << m;
+  EXPECT_NE(m.find("cam.yaml:5:18: intrinsics.fx: value 0 is below the minimum 1 px"), std::string::npos) << m;
+}
+
+TEST(CameraConfig, SyntaxErrorNamesTheLine) {
+  TempDir dir;
+  write_file(dir / "cam.yaml", "id: x\nsite: [unclosed\n");
+  auto c = load_camera(dir / "cam.yaml");
+  ASSERT_FALSE(c);
+  EXPECT_NE(c.error().message.find("YAML syntax error"), std::string::npos) << c.error().message;
+}
+
+TEST(CameraConfig, MissingFileIsAClearError) {
+  auto c = load_camera("/nonexistent/camera.yaml");
+  ASSERT_FALSE(c);
+  EXPECT_NE(c.error().message.find("cannot open \"/nonexistent/camera.yaml\""), std::string::npos) << c.error().message;
+}
+
+TEST(CameraConfig, SiteMayComeFromAnotherFileRelativeToThisOne) {
+  TempDir dir;
+  std::filesystem::create_directories(dir / "sites");
+  std::filesystem::create_directories(dir / "cameras");
+  write_file(dir / "sites/s.yaml", "name: shared site\ncrs_epsg: 3007\norigin: [1, 2, 3]\n");
+  std::string cam = kMinimalCamera;
+  cam.replace(cam.find("site: {"), cam.find('\n', cam.find("site: {")) - cam.find("site: {"), "site: ../sites/s.yaml");
+  write_file(dir / "cameras/c.yaml", cam);
+  auto c = load_camera(dir / "cameras/c.yaml");
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->site.name, "shared site");
+  EXPECT_EQ(c->site.origin_in_crs, (std::vector<double>{1, 2, 3}));
+
+  write_file(dir / "sites/s.yaml", "name: shared site\ncrs_epsg: 3007\norigin: [1, 2, 3]\nzone: 33\n");
+  auto bad = load_camera(dir / "cameras/c.yaml");
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("s.yaml:4:1: zone: unknown key"), std::string::npos) << bad.error().message;
+}
+
+TEST(Overrides, AreValidatedLikeTheFile) {
+  TempDir dir;
+  write_file(dir / "cam.yaml", kMinimalCamera);
+  auto c = load_camera(dir / "cam.yaml", {"dds.domain_id=17", "source.fps_override=7.5"});
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->dds.domain_id, 17);
+  EXPECT_DOUBLE_EQ(c->source.fps_override, 7.5);
+  auto bad = load_camera(dir / "cam.yaml", {"no-equals-sign"});
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("must look like key.path=value"), std::string::npos);
+}
+
+TEST(HubConfig, ExampleLoadsAndDuplicateCamerasAreRefused) {
+  auto h = load_hub(test::source_dir() / "config/hub.yaml");
+  ASSERT_TRUE(h) << h.error().message;
+  ASSERT_EQ(h->cameras.size(), 1u);
+  EXPECT_EQ(h->cameras[0].id, "pets-view001");
+  EXPECT_EQ(h->http.port, 8080);
+  EXPECT_EQ(h->http.bind_address, "127.0.0.1");
+  EXPECT_TRUE(h->dds.config.is_absolute());
+  auto dup = load_hub(test::source_dir() / "config/hub.yaml", {"cameras=[{id: a}, {id: a}]"});
+  ASSERT_FALSE(dup);
+  EXPECT_NE(dup.error().message.find("cameras[1].id: duplicates cameras[0].id \"a\""), std::string::npos);
+}
+
+TEST(Reference, CommittedCopyMatchesTheSchema) {
+  const std::string committed = test::read_file(test::source_dir() / "config/REFERENCE.md");
+  EXPECT_EQ(committed, reference()) << "config/REFERENCE.md is stale: regenerate with "
+                                       "build/bin/livemap-config reference > config/REFERENCE.md";
+  EXPECT_NE(committed.find("| `fx` | number | px | **required** | [1, 1000000] |"), std::string::npos);
+}
+
+// Projects a site point (metres) with the Tsai model exactly as Tsai's own code does,
+// from the raw numbers of View_001.xml, to check the transcription in the example config.
+Eigen::Vector2d tsai_project(const Eigen::Vector3d& p_site_m) {
+  const double f = 5.5549183034, kappa1 = 5.1113043639e-03, Cx = 3.2422149053e+02, Cy = 2.8256650051e+02;
+  const double sx = 1.0937855397, dpx = 5.1273271277e-03, dpy = 4.65e-03;
+  const Eigen::Vector3d T(8.2873214225e+02, -3.1754796051e+03, 3.5469298547e+04);
+  const double rx = 2.0405458695, ry = -8.9337703748e-01, rz = -4.3056124791e-01;
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ry, Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(rx, Eigen::Vector3d::UnitX()))
+                                .toRotationMatrix();
+  const Eigen::Vector3d pc = R * (p_site_m * 1000.0) + T;
+  const double xu = f * pc.x() / pc.z(), yu = f * pc.y() / pc.z();
+  // Tsai: undistorted = distorted (1 + kappa1 r_d^2); solve for the distorted point.
+  double xd = xu, yd = yu;
+  for (int i = 0; i < 50; ++i) {
+    const double s = 1 + kappa1 * (xd * xd + yd * yd);
+    xd = xu / s;
+    yd = yu / s;
+  }
+  return {sx * xd / dpx + Cx, yd / dpy + Cy};
+}
+
+Eigen::Vector2d config_project(const CameraConfig& c, const Eigen::Vector3d& p_site_m) {
+  Eigen::Matrix3d R;
+  for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = c.cam_from_site.rotation[static_cast<std::size_t>(i)];
+  const Eigen::Vector3d t(c.cam_from_site.translation_m[0], c.cam_from_site.translation_m[1], c.cam_from_site.translation_m[2]);
+  const Eigen::Vector3d pc = R * p_site_m + t;
+  const double x = pc.x() / pc.z(), y = pc.y() / pc.z(), r2 = x * x + y * y;
+  const auto& d = c.distortion;
+  const double radial = 1 + d.k1 * r2 + d.k2 * r2 * r2 + d.k3 * r2 * r2 * r2;
+  const double xd = x * radial + 2 * d.p1 * x * y + d.p2 * (r2 + 2 * x * x);
+  const double yd = y * radial + d.p1 * (r2 + 2 * y * y) + 2 * d.p2 * x * y;
+  return {c.intrinsics.fx * xd + c.intrinsics.skew * yd + c.intrinsics.cx, c.intrinsics.fy * yd + c.intrinsics.cy};
+}
+
+TEST(PetsExample, TranscriptionReproducesTheTsaiCalibration) {
+  auto c = load_camera(test::source_dir() / "config/cameras/pets-view001.yaml");
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->image.width, 768);
+  int checked = 0;
+  double worst = 0;
+  // A grid of ground points; keep those that land inside the image.
+  for (double x = -20; x <= 30; x += 2.5) {
+    for (double y = -20; y <= 30; y += 2.5) {
+      const Eigen::Vector3d p(x, y, 0);
+      const Eigen::Vector2d ref = tsai_project(p);
+      if (ref.x() < 0 || ref.x() >= 768 || ref.y() < 0 || ref.y() >= 576) continue;
+      worst = std::max(worst, (config_project(*c, p) - ref).norm());
+      ++checked;
+    }
+  }
+  ASSERT_GT(checked, 30) << "too few ground points inside the image to judge";
+  EXPECT_LT(worst, 0.1) << "pixels between the Tsai model and the config's pinhole + Brown-Conrady form";
+}
+
+}  // namespace
+}  // namespace livemap::config

@@ -1,0 +1,335 @@
+// The wire records: that no type can carry imagery or appearance data, how large each one is
+// on the wire, and that the adapters convert faithfully and refuse what does not fit.
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include <dds/dds.h>
+#include <dds/ddsi/ddsi_serdata.h>
+#include <gtest/gtest.h>
+
+#include "common/dds/adapters.hpp"
+#include "common/dds/cyclone.hpp"
+#include "common/dds/livemap_records.h"
+#include "tests/support/support.hpp"
+
+namespace livemap::dds {
+namespace {
+
+// Upper bound of a type's XCDR2 serialized size, from its compiled instructions
+// (dds_opcodes.h documents the layout). Unbounded strings and sequences make it unbounded;
+// byte sequences and byte arrays are refused outright, whatever their bound: they are how an
+// image, a thumbnail or an appearance embedding would travel.
+struct SizeBound {
+  bool ok = true;
+  uint64_t bytes = 0;
+  std::string why;
+};
+
+// XCDR2 aligns to at most 4 bytes: padding before a member is below min(size, 4).
+constexpr uint64_t pad_before(uint64_t size) { return (size < 4 ? size : 4) - 1; }
+constexpr uint64_t kPad = 3;  // before 4-byte length words and headers
+
+uint64_t primitive_size(uint32_t type) {
+  switch (type) {
+    case DDS_OP_VAL_1BY: return 1;
+    case DDS_OP_VAL_BLN: return 1;
+    case DDS_OP_VAL_2BY: return 2;
+    case DDS_OP_VAL_4BY: return 4;
+    case DDS_OP_VAL_ENU: return 4;
+    case DDS_OP_VAL_8BY: return 8;
+    case DDS_OP_VAL_BMK: return 8;
+    default: return 0;
+  }
+}
+
+bool is_primitive(uint32_t type) { return primitive_size(type) != 0; }
+
+// Words an element-of-primitive instruction takes after [op][offset][count].
+uint32_t extra_words(uint32_t subtype) {
+  if (subtype == DDS_OP_VAL_ENU) return 1;
+  if (subtype == DDS_OP_VAL_BMK) return 2;
+  return 0;
+}
+
+void walk(const uint32_t* ops, SizeBound& b, int depth = 0) {
+  if (depth > 8) {
+    b.ok = false;
+    b.why = "nesting deeper than 8";
+    return;
+  }
+  for (uint32_t i = 0; b.ok;) {
+    const uint32_t op = ops[i];
+    switch (DDS_OP(op)) {
+      case DDS_OP_RTS:
+        return;
+      case DDS_OP_DLC:
+        b.bytes += 4;  // DHEADER
+        i += 1;
+        continue;
+      case DDS_OP_ADR:
+        break;
+      default:
+        b.ok = false;
+        b.why = "unexpected instruction (mutable or union types are not used by livemap)";
+        return;
+    }
+    const uint32_t type = DDS_OP_TYPE(op);
+    const uint32_t sub = DDS_OP_SUBTYPE(op);
+    if (is_primitive(type)) {
+      b.bytes += primitive_size(type) + pad_before(primitive_size(type));
+      i += 2 + extra_words(type);
+    } else if (type == DDS_OP_VAL_STR) {
+      b.ok = false;
+      b.why = "unbounded string";
+    } else if (type == DDS_OP_VAL_BST) {
+      b.bytes += 4 + ops[i + 2] + kPad;  // length word + bound + 1
+      i += 3;
+    } else if (type == DDS_OP_VAL_SEQ) {
+      b.ok = false;
+      b.why = "unbounded sequence";
+    } else if (type == DDS_OP_VAL_BSQ || type == DDS_OP_VAL_ARR) {
+      const bool seq = type == DDS_OP_VAL_BSQ;
+      const uint64_t n = ops[i + 2];
+      if (sub == DDS_OP_VAL_1BY) {
+        b.ok = false;
+        b.why = std::string(seq ? "byte sequence" : "byte array") + " of " + std::to_string(n);
+        return;
+      }
+      b.bytes += (seq ? 4 : 0) + kPad;
+      if (is_primitive(sub)) {
+        b.bytes += n * primitive_size(sub);
+        i += 3 + extra_words(sub);
+      } else if (sub == DDS_OP_VAL_BST) {
+        const uint32_t max_size = seq ? ops[i + 3] : ops[i + 4];
+        b.bytes += n * (4 + max_size + 3);
+        i += seq ? 4 : 5;
+      } else if (sub == DDS_OP_VAL_STR || sub == DDS_OP_VAL_SEQ) {
+        b.ok = false;
+        b.why = "elements without a bound";
+      } else {
+        // [offset][n]...[next-insn, elem-insn]: the jump word is at +4 for BSQ, +3 for ARR.
+        const uint32_t jump = seq ? ops[i + 4] : ops[i + 3];
+        SizeBound elem;
+        walk(ops + i + DDS_OP_JUMP(jump), elem, depth + 1);
+        if (!elem.ok) {
+          b = elem;
+          return;
+        }
+        b.bytes += 4 + n * elem.bytes;  // DHEADER of the collection + elements
+        i += DDS_OP_ADR_JMP(jump);
+      }
+    } else if (type == DDS_OP_VAL_EXT || type == DDS_OP_VAL_STU) {
+      const uint32_t jump = ops[i + 2];
+      SizeBound elem;
+      walk(ops + i + DDS_OP_JUMP(jump), elem, depth + 1);
+      if (!elem.ok) {
+        b = elem;
+        return;
+      }
+      b.bytes += elem.bytes + kPad;  // a nested struct starts 4-aligned at most
+      i += DDS_OP_ADR_JMP(jump);
+    } else {
+      b.ok = false;
+      b.why = "unsupported member type " + std::to_string(type);
+    }
+  }
+}
+
+SizeBound bound_of(const dds_topic_descriptor_t& d) {
+  SizeBound b;
+  walk(d.m_ops, b);
+  return b;
+}
+
+// Real serialized size of one sample: written and taken back as CDR through Cyclone.
+template <class W>
+uint32_t serialized_size(const dds_topic_descriptor_t& desc, const W& sample) {
+  auto p = Participant::create(test::unique_domain_id(), {});
+  EXPECT_TRUE(p);
+  std::string name = std::string("size_") + desc.m_typename;
+  for (char& ch : name) ch = ch == ':' ? '_' : ch;
+  const dds_entity_t topic = dds_create_topic((*p)->get(), &desc, name.c_str(), nullptr, nullptr);
+  EXPECT_GT(topic, 0);
+  auto qos = make_qos(TopicQos::kEvent);
+  const dds_entity_t reader = dds_create_reader((*p)->get(), topic, qos.get(), nullptr);
+  const dds_entity_t writer = dds_create_writer((*p)->get(), topic, qos.get(), nullptr);
+  EXPECT_GE(dds_write(writer, &sample), 0);
+  struct ddsi_serdata* sd = nullptr;
+  dds_sample_info_t info;
+  uint32_t size = 0;
+  for (int tries = 0; tries < 200 && size == 0; ++tries) {
+    if (dds_takecdr(reader, &sd, 1, &info, DDS_ANY_STATE) == 1) {
+      size = ddsi_serdata_size(sd);
+      ddsi_serdata_unref(sd);
+    } else {
+      dds_sleepfor(DDS_MSECS(5));
+    }
+  }
+  return size;
+}
+
+struct TypeCase {
+  const char* name;
+  const dds_topic_descriptor_t* desc;
+};
+
+TEST(WireTypes, NoTypeCanCarryImageryOrAppearanceData) {
+  const TypeCase types[] = {{"ObjectState", &livemap_wire_ObjectState_desc},
+                            {"SegmentObservation", &livemap_wire_SegmentObservation_desc},
+                            {"SkyObservation", &livemap_wire_SkyObservation_desc},
+                            {"MovableObjectEvent", &livemap_wire_MovableObjectEvent_desc},
+                            {"EdgeHealth", &livemap_wire_EdgeHealth_desc},
+                            {"HubAck", &livemap_wire_HubAck_desc}};
+  for (const auto& t : types) {
+    const SizeBound b = bound_of(*t.desc);
+    EXPECT_TRUE(b.ok) << t.name << ": " << b.why;
+    // A 32x32 grey thumbnail alone is 1 KiB; the largest record (64 cloud samples) stays
+    // below 1.5 KiB in the worst case and carries no bytes a picture could hide in.
+    EXPECT_LE(b.bytes, 1536u) << t.name;
+    std::printf("%-20s max serialized size (upper bound) %5llu bytes\n", t.name,
+                static_cast<unsigned long long>(b.bytes));
+  }
+}
+
+template <class E>
+constexpr uint32_t u32(E e) { return static_cast<uint32_t>(e); }
+
+TEST(WireTypes, TheCheckCatchesAnImageField) {
+  // Instructions as idlc emits them for  @appendable struct Bad { sequence<octet> pixels; };
+  const uint32_t unbounded_bytes[] = {u32(DDS_OP_DLC), u32(DDS_OP_ADR) | u32(DDS_OP_TYPE_SEQ) | u32(DDS_OP_SUBTYPE_1BY), 0u, u32(DDS_OP_RTS)};
+  SizeBound b;
+  walk(unbounded_bytes, b);
+  EXPECT_FALSE(b.ok);
+  // ... and for  sequence<octet, 4096> thumbnail;
+  const uint32_t bounded_bytes[] = {u32(DDS_OP_DLC), u32(DDS_OP_ADR) | u32(DDS_OP_TYPE_BSQ) | u32(DDS_OP_SUBTYPE_1BY), 0u, 4096u, u32(DDS_OP_RTS)};
+  SizeBound c;
+  walk(bounded_bytes, c);
+  EXPECT_FALSE(c.ok);
+  EXPECT_EQ(c.why, "byte sequence of 4096");
+  // ... and for  string description;
+  const uint32_t text[] = {u32(DDS_OP_DLC), u32(DDS_OP_ADR) | u32(DDS_OP_TYPE_STR), 0u, u32(DDS_OP_RTS)};
+  SizeBound d;
+  walk(text, d);
+  EXPECT_FALSE(d.ok);
+  EXPECT_EQ(d.why, "unbounded string");
+}
+
+TEST(WireTypes, TypicalSerializedSizes) {
+  livemap_wire_EdgeHealth h{};
+  ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "pets-view001", .t_sent = UtcTime::from_ms(1'700'000'000'000),
+                                 .state = EdgeState::kRunning, .fps = 7, .frames_total = 1000,
+                                 .software_version = "0.1.0", .board = "x86-generic"},
+                      h));
+  livemap_wire_ObjectState o{};
+  ASSERT_TRUE(to_wire(ObjectState{.camera_id = "pets-view001", .track_id = 0x1234'5678'9abc'def0ULL,
+                                  .t_capture = UtcTime::from_ms(1'700'000'000'000), .object_class = ObjectClass::kPerson,
+                                  .position_in_site_m = {1.5, -2.25, 0}, .segment_id = "walkway-1"},
+                      o));
+  livemap_wire_SegmentObservation s{};
+  ASSERT_TRUE(to_wire(SegmentObservation{.camera_id = "pets-view001", .segment_id = "walkway-1",
+                                         .window_start = UtcTime::from_ms(1'700'000'000'000), .seq = 42,
+                                         .window = std::chrono::seconds(60), .count = 12},
+                      s));
+  const uint32_t hs = serialized_size(livemap_wire_EdgeHealth_desc, h);
+  const uint32_t os = serialized_size(livemap_wire_ObjectState_desc, o);
+  const uint32_t ss = serialized_size(livemap_wire_SegmentObservation_desc, s);
+  std::printf("serialized: EdgeHealth %u B, ObjectState %u B, SegmentObservation %u B\n", hs, os, ss);
+  EXPECT_GT(hs, 0u);
+  EXPECT_LT(hs, bound_of(livemap_wire_EdgeHealth_desc).bytes);
+  EXPECT_GT(os, 0u);
+  EXPECT_LE(os, 96u) << "a live object state should stay under 96 bytes";
+  EXPECT_GT(ss, 0u);
+  EXPECT_LT(ss, bound_of(livemap_wire_SegmentObservation_desc).bytes);
+}
+
+TEST(Adapters, RoundTripEveryRecord) {
+  SkyObservation sky{.camera_id = "sky-1", .window_start = UtcTime::from_ms(1'700'000'000'000), .seq = 9,
+                     .window = std::chrono::seconds(30), .cloud_fraction = 0.625, .cloud_base_m = 1500,
+                     .cloud_velocity_mps = {3.25, -1.5}, .samples = {{{10.1, -20.2}, 0.5}, {{-5.0, 7.5}, 1.0}}};
+  livemap_wire_SkyObservation ws;
+  WireStorage storage;
+  ASSERT_TRUE(to_wire(sky, ws, storage));
+  auto back = from_wire(ws);
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->camera_id, "sky-1");
+  EXPECT_EQ(back->seq, 9u);
+  EXPECT_EQ(back->window, std::chrono::seconds(30));
+  EXPECT_DOUBLE_EQ(back->cloud_fraction, 0.625);
+  ASSERT_EQ(back->samples.size(), 2u);
+  EXPECT_NEAR(back->samples[0].position_in_site_m.x, 10.1, 0.05);
+  EXPECT_NEAR(back->samples[0].position_in_site_m.y, -20.2, 0.05);
+  EXPECT_DOUBLE_EQ(back->samples[1].density, 1.0);
+
+  MovableObjectEvent ev{.camera_id = "c", .object_id = 77, .seq = 3, .kind = MovableEventKind::kRemoved,
+                        .object_class = ObjectClass::kCar, .t_event = UtcTime::from_ms(5), .t_first_seen = UtcTime::from_ms(1),
+                        .t_last_seen = UtcTime::from_ms(4), .footprint_in_site_m = {{0, 0}, {4.5, 0}, {4.5, 1.8}}};
+  livemap_wire_MovableObjectEvent we;
+  ASSERT_TRUE(to_wire(ev, we, storage));
+  auto evb = from_wire(we);
+  ASSERT_TRUE(evb);
+  EXPECT_EQ(evb->kind, MovableEventKind::kRemoved);
+  EXPECT_EQ(evb->object_class, ObjectClass::kCar);
+  ASSERT_EQ(evb->footprint_in_site_m.size(), 3u);
+  EXPECT_DOUBLE_EQ(evb->footprint_in_site_m[2].y, 1.8);
+
+  ObjectState os{.camera_id = "c", .track_id = 5, .t_capture = UtcTime::from_ms(10), .object_class = ObjectClass::kBicycle,
+                 .position_in_site_m = {-1234.567, 89.012, 1.5}, .velocity_in_site_mps = {1.23, -4.56}, .heading_deg = 359.999,
+                 .length_m = 1.8, .width_m = 0.6, .height_m = 1.7, .confidence = 0.87, .segment_id = "s"};
+  livemap_wire_ObjectState wo;
+  ASSERT_TRUE(to_wire(os, wo));
+  auto ob = from_wire(wo);
+  ASSERT_TRUE(ob);
+  EXPECT_NEAR(ob->position_in_site_m.x, -1234.567, 1e-3);
+  EXPECT_NEAR(ob->velocity_in_site_mps.y, -4.56, 0.005);
+  EXPECT_DOUBLE_EQ(ob->heading_deg, 0.0) << "359.999° rounds to 0 cdeg, not 36000";
+  EXPECT_DOUBLE_EQ(ob->confidence, 0.87);
+
+  EdgeHealth h{.camera_id = "c", .t_sent = UtcTime::from_ms(99), .state = EdgeState::kNoSource, .fps = 6.998,
+               .temperature_c = -12.3, .tamper = true, .outbox_depth = 17, .last_seq = 1234};
+  livemap_wire_EdgeHealth wh;
+  ASSERT_TRUE(to_wire(h, wh));
+  auto hb = from_wire(wh);
+  ASSERT_TRUE(hb);
+  EXPECT_EQ(hb->state, EdgeState::kNoSource);
+  EXPECT_DOUBLE_EQ(hb->fps, 6.998);
+  ASSERT_TRUE(hb->temperature_c);
+  EXPECT_DOUBLE_EQ(*hb->temperature_c, -12.3);
+  EXPECT_TRUE(hb->tamper);
+  EdgeHealth unknown_temp{.camera_id = "c"};
+  ASSERT_TRUE(to_wire(unknown_temp, wh));
+  EXPECT_FALSE(from_wire(wh)->temperature_c.has_value());
+}
+
+TEST(Adapters, ToWireRefusesWhatDoesNotFit) {
+  livemap_wire_ObjectState w;
+  ObjectState far{.camera_id = "c", .position_in_site_m = {3'000'000.0, 0, 0}};
+  auto st = to_wire(far, w);
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("position.x = 3000000 does not fit the wire range"), std::string::npos) << st.error().message;
+  ObjectState nan{.camera_id = "c", .velocity_in_site_mps = {std::nan(""), 0}};
+  EXPECT_FALSE(to_wire(nan, w));
+  ObjectState long_id{.camera_id = std::string(40, 'x')};
+  auto st2 = to_wire(long_id, w);
+  ASSERT_FALSE(st2);
+  EXPECT_NE(st2.error().message.find("longer than 31 characters"), std::string::npos);
+}
+
+TEST(Adapters, FromWireRefusesWhatAWellBehavedEdgeNeverSends) {
+  livemap_wire_EdgeHealth w{};
+  ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "c"}, w));
+  w.state = static_cast<livemap_wire_EdgeState>(42);
+  auto r = from_wire(w);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("state has the unknown value 42"), std::string::npos);
+  ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "c"}, w));
+  std::memset(w.camera_id, 'x', sizeof w.camera_id);  // no terminator
+  EXPECT_FALSE(from_wire(w));
+  ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "c"}, w));
+  w.schema_version = 0;
+  EXPECT_FALSE(from_wire(w));
+}
+
+}  // namespace
+}  // namespace livemap::dds

@@ -1,0 +1,169 @@
+// The first slice end to end, as separate processes: livemap-edge decodes the PETS video at
+// its real rate and publishes EdgeHealth over loopback DDS; livemap-hub stores it in SQLite
+// and serves it over HTTP. The camera must appear online with fps > 0, go offline after the
+// edge is killed with SIGKILL, and the hub must stop cleanly on SIGTERM.
+#include <csignal>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "hub/store/sqlite.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+std::optional<json> camera(uint16_t port, const std::string& id) {
+  auto r = test::http_get(port, "/api/v1/cameras");
+  if (r.status != 200) return std::nullopt;
+  const json body = json::parse(r.body);  // kept alive for the loop
+  for (const auto& c : body["cameras"]) {
+    if (c["id"] == id) return c;
+  }
+  return std::nullopt;
+}
+
+class EdgeHubTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    domain = test::unique_domain_id();
+    port = test::free_port();
+    db = dir / "hub.sqlite3";
+  }
+  std::vector<std::string> hub_args() const {
+    return {"--config", (test::source_dir() / "config/hub.yaml").string(), "--set", "database.path=" + db.string(),
+            "--set", "http.port=" + std::to_string(port), "--set", "dds.domain_id=" + std::to_string(domain),
+            "--set", "ingest.offline_after_s=2"};
+  }
+  std::vector<std::string> edge_args() const {
+    return {"--config", (test::source_dir() / "config/cameras/pets-view001.yaml").string(),
+            "--set", "source.uri=" + test::shared_data("video/pets2009-s2l1/vtest.avi").string(),
+            "--set", "dds.domain_id=" + std::to_string(domain)};
+  }
+  std::string logs() const { return "hub log:\n" + test::read_file(dir / "hub.log") + "\nedge log:\n" + test::read_file(dir / "edge.log"); }
+
+  test::TempDir dir;
+  int domain = 0;
+  uint16_t port = 0;
+  std::filesystem::path db;
+};
+
+TEST_F(EdgeHubTest, CameraAppearsWithFpsThenGoesOfflineWhenTheEdgeIsKilled) {
+  test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 15s)) << logs();
+
+  auto before = camera(port, "pets-view001");
+  ASSERT_TRUE(before) << "the registered camera is listed before it ever speaks";
+  EXPECT_FALSE((*before)["online"].get<bool>());
+  EXPECT_TRUE((*before)["fps"].is_null());
+
+  test::Process edge(test::bin_dir() / "livemap-edge", edge_args(), dir / "edge.log");
+  json seen;
+  ASSERT_TRUE(test::eventually([&] {
+    auto c = camera(port, "pets-view001");
+    if (!c || !(*c)["online"].get<bool>() || (*c)["fps"].is_null() || (*c)["fps"].get<double>() <= 0) return false;
+    seen = *c;
+    return true;
+  }, 20s)) << logs();
+  // Decoded at the configured real rate of ~7 fps, not as fast as possible.
+  ASSERT_TRUE(test::eventually([&] {
+    auto c = camera(port, "pets-view001");
+    return c && (*c)["frames_total"].get<uint64_t>() >= 14;
+  }, 10s));
+  seen = *camera(port, "pets-view001");
+  EXPECT_NEAR(seen["fps"].get<double>(), 7.0, 1.5) << seen.dump();
+  EXPECT_EQ(seen["state"], "running");
+  EXPECT_EQ(seen["board"], "x86-generic");
+  EXPECT_FALSE(seen["last_heartbeat"].is_null());
+
+  edge.signal(SIGKILL);
+  ASSERT_TRUE(edge.wait(5s));
+  ASSERT_TRUE(test::eventually([&] {
+    auto c = camera(port, "pets-view001");
+    return c && !(*c)["online"].get<bool>();
+  }, 10s)) << "the camera must go offline once its heartbeats stop\n" << logs();
+
+  hub.signal(SIGTERM);
+  auto rc = hub.wait(10s);
+  ASSERT_TRUE(rc) << "hub did not stop on SIGTERM\n" << logs();
+  EXPECT_EQ(*rc, 0) << logs();
+
+  // What the hub accepted is on disk.
+  auto database = hub::sql::Database::open(db, true);
+  ASSERT_TRUE(database) << database.error().message;
+  const int64_t rows = *database->query_int("SELECT COUNT(*) FROM edge_health WHERE camera_id = 'pets-view001'");
+  EXPECT_GE(rows, 2);
+  EXPECT_GT(*database->query_int("SELECT MAX(frames_total) FROM edge_health"), 10);
+  EXPECT_EQ(*database->query_text("SELECT state FROM camera_status WHERE camera_id = 'pets-view001'"), "running");
+  EXPECT_EQ(*database->query_text("PRAGMA integrity_check"), "ok");
+}
+
+TEST_F(EdgeHubTest, EdgeStoppedWithSigtermSaysSoAndExitsZero) {
+  test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 15s)) << logs();
+  test::Process edge(test::bin_dir() / "livemap-edge", edge_args(), dir / "edge.log");
+  ASSERT_TRUE(test::eventually([&] {
+    auto c = camera(port, "pets-view001");
+    return c && (*c)["online"].get<bool>();
+  }, 20s)) << logs();
+  edge.signal(SIGTERM);
+  auto rc = edge.wait(10s);
+  ASSERT_TRUE(rc) << logs();
+  EXPECT_EQ(*rc, 0) << logs();
+  // Its last heartbeat says "stopping", so it is offline at once rather than after the timeout.
+  ASSERT_TRUE(test::eventually([&] {
+    auto c = camera(port, "pets-view001");
+    return c && (*c)["state"] == "stopping" && !(*c)["online"].get<bool>();
+  }, 5s)) << logs();
+}
+
+TEST_F(EdgeHubTest, HubRestartRestoresTheLastKnownStatus) {
+  {
+    test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
+    ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 15s)) << logs();
+    test::Process edge(test::bin_dir() / "livemap-edge", edge_args(), dir / "edge.log");
+    ASSERT_TRUE(test::eventually([&] {
+      auto c = camera(port, "pets-view001");
+      return c && (*c)["online"].get<bool>();
+    }, 20s)) << logs();
+    edge.signal(SIGKILL);
+    edge.wait(5s);
+    hub.signal(SIGTERM);
+    ASSERT_TRUE(hub.wait(10s));
+  }
+  test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub2.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 15s)) << logs();
+  auto c = camera(port, "pets-view001");
+  ASSERT_TRUE(c);
+  EXPECT_FALSE((*c)["online"].get<bool>());
+  EXPECT_EQ((*c)["state"], "running") << "last known state, restored from camera_status";
+  EXPECT_FALSE((*c)["last_heartbeat"].is_null());
+}
+
+TEST_F(EdgeHubTest, BadConfigsAreRefusedWithTheReason) {
+  test::Process bad_hub(test::bin_dir() / "livemap-hub",
+                        {"--config", (test::source_dir() / "config/hub.yaml").string(), "--set", "http.port=99999"},
+                        dir / "bad-hub.log");
+  auto rc = bad_hub.wait(10s);
+  ASSERT_TRUE(rc);
+  EXPECT_EQ(*rc, 2);
+  EXPECT_NE(test::read_file(dir / "bad-hub.log").find("http.port: value 99999 is above the maximum 65535"), std::string::npos)
+      << test::read_file(dir / "bad-hub.log");
+
+  test::write_file(dir / "not-a-db.sqlite3", "definitely not sqlite");
+  std::vector<std::string> args = hub_args();
+  args.push_back("--set");
+  args.push_back("database.path=" + (dir / "not-a-db.sqlite3").string());
+  test::Process corrupt(test::bin_dir() / "livemap-hub", args, dir / "corrupt.log");
+  auto rc2 = corrupt.wait(10s);
+  ASSERT_TRUE(rc2);
+  EXPECT_EQ(*rc2, 1);
+  EXPECT_NE(test::read_file(dir / "corrupt.log").find("not-a-db.sqlite3"), std::string::npos) << test::read_file(dir / "corrupt.log");
+  EXPECT_EQ(test::read_file(dir / "not-a-db.sqlite3"), "definitely not sqlite") << "the hub must not overwrite it";
+}
+
+}  // namespace
+}  // namespace livemap
