@@ -85,6 +85,16 @@ class Unpack {
 
 constexpr std::size_t kEdgeStateCount = 6;
 
+// An enum field as the integer that arrived: loading an out-of-range value through the enum
+// type itself would be undefined behaviour.
+template <class E>
+int64_t raw(const E& field) {
+  static_assert(sizeof(E) == sizeof(int32_t));
+  int32_t v = 0;
+  std::memcpy(&v, &field, sizeof v);
+  return v;
+}
+
 }  // namespace
 
 Status to_wire(const ObjectState& in, livemap_wire_ObjectState& out) {
@@ -117,7 +127,7 @@ Result<ObjectState> from_wire(const livemap_wire_ObjectState& in) {
   u.version(in.schema_version);
   out.track_id = in.track_id;
   out.t_capture = UtcTime::from_ms(in.t_capture_ms);
-  out.object_class = u.enumeration<ObjectClass>(in.object_class, kObjectClassCount, "object_class");
+  out.object_class = u.enumeration<ObjectClass>(raw(in.object_class), kObjectClassCount, "object_class");
   out.position_in_site_m = {in.x_mm / 1000.0, in.y_mm / 1000.0, in.z_mm / 1000.0};
   out.velocity_in_site_mps = {in.vx_cmps / 100.0, in.vy_cmps / 100.0};
   if (in.heading_cdeg >= 36000) u.fail(fmt::format("heading {} cdeg is out of range", in.heading_cdeg));
@@ -248,8 +258,8 @@ Result<MovableObjectEvent> from_wire(const livemap_wire_MovableObjectEvent& in) 
   u.version(in.schema_version);
   out.object_id = in.object_id;
   out.seq = in.seq;
-  out.kind = u.enumeration<MovableEventKind>(in.kind, 2, "kind");
-  out.object_class = u.enumeration<ObjectClass>(in.object_class, kObjectClassCount, "object_class");
+  out.kind = u.enumeration<MovableEventKind>(raw(in.kind), 2, "kind");
+  out.object_class = u.enumeration<ObjectClass>(raw(in.object_class), kObjectClassCount, "object_class");
   out.t_event = UtcTime::from_ms(in.t_event_ms);
   out.t_first_seen = UtcTime::from_ms(in.t_first_seen_ms);
   out.t_last_seen = UtcTime::from_ms(in.t_last_seen_ms);
@@ -287,7 +297,7 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   out.camera_id = u.id(in.camera_id, "camera_id");
   u.version(in.schema_version);
   out.t_sent = UtcTime::from_ms(in.t_sent_ms);
-  out.state = u.enumeration<EdgeState>(in.state, kEdgeStateCount, "state");
+  out.state = u.enumeration<EdgeState>(raw(in.state), kEdgeStateCount, "state");
   out.fps = in.fps_milli / 1000.0;
   out.frames_total = in.frames_total;
   out.drops_total = in.drops_total;

@@ -1,6 +1,7 @@
 #include "hub/http/http.hpp"
 
 #include <algorithm>
+#include <array>
 #include <sstream>
 #include <thread>
 
@@ -162,6 +163,7 @@ class Session : public std::enable_shared_from_this<Session> {
       if (ec == bhttp::error::header_limit) status = 431;
       if (ec == bhttp::error::body_limit) status = 413;
       Response r = error_response(status, "bad request: " + ec.message());
+      linger_ = true;
       return write(std::move(r), false, 11);
     }
     auto& req = parser_->get();
@@ -206,8 +208,26 @@ class Session : public std::enable_shared_from_this<Session> {
 
   void on_write(bool keep_alive, beast::error_code ec, std::size_t) {
     response_.reset();
+    if (!ec && linger_) return drain();
     if (ec || !keep_alive) return close();
     read();
+  }
+
+  // After refusing a request the client may still be sending it: closing at once would reset
+  // the connection and could destroy the error reply before the client reads it. Stop
+  // sending, then read and discard for up to 2 s until the client closes.
+  void drain() {
+    beast::error_code ignored;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    stream_.expires_after(std::chrono::seconds(2));
+    stream_.async_read_some(asio::buffer(scratch_), [self = shared_from_this()](beast::error_code e, std::size_t) {
+      if (!e) self->drain_more();
+    });
+  }
+  void drain_more() {
+    stream_.async_read_some(asio::buffer(scratch_), [self = shared_from_this()](beast::error_code e, std::size_t) {
+      if (!e) self->drain_more();
+    });
   }
 
   void close() {
@@ -221,6 +241,8 @@ class Session : public std::enable_shared_from_this<Session> {
   const ServerOptions& options_;
   std::optional<bhttp::request_parser<bhttp::string_body>> parser_;
   std::shared_ptr<void> response_;
+  bool linger_ = false;
+  std::array<char, 4096> scratch_{};
 };
 
 }  // namespace

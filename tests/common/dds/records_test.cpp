@@ -319,7 +319,8 @@ TEST(Adapters, ToWireRefusesWhatDoesNotFit) {
 TEST(Adapters, FromWireRefusesWhatAWellBehavedEdgeNeverSends) {
   livemap_wire_EdgeHealth w{};
   ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "c"}, w));
-  w.state = static_cast<livemap_wire_EdgeState>(42);
+  const int32_t bad_state = 42;  // what a foreign writer could put on the wire
+  std::memcpy(&w.state, &bad_state, sizeof bad_state);
   auto r = from_wire(w);
   ASSERT_FALSE(r);
   EXPECT_NE(r.error().message.find("state has the unknown value 42"), std::string::npos);

@@ -1,0 +1,163 @@
+#include "common/geometry/lut.hpp"
+
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <thread>
+
+#include <fmt/format.h>
+
+namespace livemap::geo {
+namespace {
+
+constexpr char kMagic[8] = {'L', 'M', 'G', 'E', 'O', 'L', 'U', 'T'};
+constexpr uint32_t kFormatVersion = 1;
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+struct Header {
+  char magic[8];
+  uint32_t version;
+  int32_t width;
+  int32_t height;
+  uint32_t reserved;
+  uint64_t key;
+};
+
+}  // namespace
+
+GeoLut GeoLut::build(const CameraModel& camera, const SurfaceCast& cast, int threads) {
+  GeoLut lut;
+  lut.width_ = camera.width();
+  lut.height_ = camera.height();
+  lut.data_.assign(static_cast<std::size_t>(lut.width_) * static_cast<std::size_t>(lut.height_), LutEntry{kNaN, kNaN, kNaN, kNaN});
+  const int n = threads > 0 ? threads : std::max(1u, std::thread::hardware_concurrency());
+  std::atomic<int> next_row{0};
+  auto work = [&] {
+    for (int v; (v = next_row.fetch_add(1)) < lut.height_;) {
+      for (int u = 0; u < lut.width_; ++u) {
+        const CastResult r = cast(camera.ray_through({static_cast<double>(u), static_cast<double>(v)}));
+        if (!r.hit()) continue;
+        lut.data_[static_cast<std::size_t>(v) * static_cast<std::size_t>(lut.width_) + static_cast<std::size_t>(u)] = {
+            static_cast<float>(r.point.x()), static_cast<float>(r.point.y()), static_cast<float>(r.point.z()),
+            static_cast<float>(r.range)};
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int i = 1; i < n; ++i) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  return lut;
+}
+
+uint64_t GeoLut::cache_key(const CameraModel& camera, uint64_t surface_hash, double max_range_m) {
+  uint64_t h = 1469598103934665603ULL;
+  auto mix = [&h](const void* p, std::size_t n) {
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (std::size_t i = 0; i < n; ++i) {
+      h ^= b[i];
+      h *= 1099511628211ULL;
+    }
+  };
+  const auto& k = camera.intrinsics();
+  const auto& d = camera.distortion();
+  const auto& pose = camera.cam_from_site();
+  const int dims[2] = {camera.width(), camera.height()};
+  mix(dims, sizeof dims);
+  for (double v : {k.fx, k.fy, k.cx, k.cy, k.skew, d.k1, d.k2, d.k3, d.p1, d.p2, max_range_m}) mix(&v, sizeof v);
+  mix(pose.rotation.data(), 9 * sizeof(double));
+  mix(pose.translation.data(), 3 * sizeof(double));
+  mix(&surface_hash, sizeof surface_hash);
+  mix(&kFormatVersion, sizeof kFormatVersion);
+  return h;
+}
+
+Status GeoLut::save(const std::filesystem::path& file, uint64_t key) const {
+  std::error_code ec;
+  if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path(), ec);
+  const auto tmp = file.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return make_error(ErrorCode::kIo, "cannot write " + tmp);
+    Header h{};
+    std::memcpy(h.magic, kMagic, sizeof kMagic);
+    h.version = kFormatVersion;
+    h.width = width_;
+    h.height = height_;
+    h.key = key;
+    out.write(reinterpret_cast<const char*>(&h), sizeof h);
+    out.write(reinterpret_cast<const char*>(data_.data()), static_cast<std::streamsize>(data_.size() * sizeof(LutEntry)));
+    if (!out) return make_error(ErrorCode::kIo, "writing " + tmp + " failed");
+  }
+  std::filesystem::rename(tmp, file, ec);  // atomic: a reader never sees half a table
+  if (ec) return make_error(ErrorCode::kIo, "renaming " + tmp + ": " + ec.message());
+  return ok();
+}
+
+Result<GeoLut> GeoLut::load(const std::filesystem::path& file, uint64_t expected_key) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return make_error(ErrorCode::kNotFound, "no lookup table at " + file.string());
+  Header h{};
+  in.read(reinterpret_cast<char*>(&h), sizeof h);
+  if (!in || std::memcmp(h.magic, kMagic, sizeof kMagic) != 0 || h.version != kFormatVersion) {
+    return make_error(ErrorCode::kCorrupt, file.string() + " is not a livemap lookup table of this version");
+  }
+  if (h.key != expected_key) return make_error(ErrorCode::kNotFound, file.string() + " was built for another camera or DSM");
+  if (h.width <= 0 || h.height <= 0 || h.width > 16384 || h.height > 16384) {
+    return make_error(ErrorCode::kCorrupt, file.string() + " has an impossible size");
+  }
+  GeoLut lut;
+  lut.width_ = h.width;
+  lut.height_ = h.height;
+  lut.data_.resize(static_cast<std::size_t>(h.width) * static_cast<std::size_t>(h.height));
+  in.read(reinterpret_cast<char*>(lut.data_.data()), static_cast<std::streamsize>(lut.data_.size() * sizeof(LutEntry)));
+  if (!in || in.gcount() != static_cast<std::streamsize>(lut.data_.size() * sizeof(LutEntry))) {
+    return make_error(ErrorCode::kCorrupt, file.string() + " is truncated");
+  }
+  return lut;
+}
+
+Result<GeoLut> GeoLut::load_or_build(const std::filesystem::path& cache_file, uint64_t key, const CameraModel& camera,
+                                     const SurfaceCast& cast, int threads, bool* loaded_from_cache) {
+  auto cached = load(cache_file, key);
+  if (cached && cached->width() == camera.width() && cached->height() == camera.height()) {
+    if (loaded_from_cache) *loaded_from_cache = true;
+    return cached;
+  }
+  if (loaded_from_cache) *loaded_from_cache = false;
+  GeoLut lut = build(camera, cast, threads);
+  (void)lut.save(cache_file, key);  // a read-only cache only costs a rebuild next time
+  return lut;
+}
+
+std::size_t GeoLut::valid_count() const {
+  std::size_t n = 0;
+  for (const auto& e : data_) n += std::isnan(e.x) ? 0 : 1;
+  return n;
+}
+
+std::optional<Eigen::Vector3d> GeoLut::lookup(double u, double v) const {
+  if (!(u >= 0 && v >= 0 && u <= width_ - 1 && v <= height_ - 1)) return std::nullopt;
+  const int i = std::min(static_cast<int>(u), width_ - 2 < 0 ? 0 : width_ - 2);
+  const int j = std::min(static_cast<int>(v), height_ - 2 < 0 ? 0 : height_ - 2);
+  const float fu = static_cast<float>(u - i), fv = static_cast<float>(v - j);
+  const LutEntry& e00 = entry(i, j);
+  const LutEntry& e10 = entry(i + 1, j);
+  const LutEntry& e01 = entry(i, j + 1);
+  const LutEntry& e11 = entry(i + 1, j + 1);
+  const float rmin = std::min(std::min(e00.range, e10.range), std::min(e01.range, e11.range));
+  const float rmax = std::max(std::max(e00.range, e10.range), std::max(e01.range, e11.range));
+  // NaN in any corner makes rmin/rmax comparisons false: fall through to the nearest.
+  if (rmax - rmin <= 0.05f * rmin + 0.05f) {
+    const float w00 = (1 - fu) * (1 - fv), w10 = fu * (1 - fv), w01 = (1 - fu) * fv, w11 = fu * fv;
+    return Eigen::Vector3d(w00 * e00.x + w10 * e10.x + w01 * e01.x + w11 * e11.x,
+                           w00 * e00.y + w10 * e10.y + w01 * e01.y + w11 * e11.y,
+                           w00 * e00.z + w10 * e10.z + w01 * e01.z + w11 * e11.z);
+  }
+  const LutEntry& nearest = entry(i + (fu >= 0.5f ? 1 : 0), j + (fv >= 0.5f ? 1 : 0));
+  if (std::isnan(nearest.x)) return std::nullopt;
+  return Eigen::Vector3d(nearest.x, nearest.y, nearest.z);
+}
+
+}  // namespace livemap::geo
