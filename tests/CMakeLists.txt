@@ -44,3 +44,7 @@ livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap
 livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp
   DEPS livemap_hub_store LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
+
+livemap_test(NAME common/geometry/camera_test SOURCES common/geometry/camera_test.cpp DEPS livemap_geometry)
+livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_test.cpp DEPS livemap_geometry)
+livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp DEPS livemap_geometry)

@@ -20,7 +20,8 @@ if(LIVEMAP_ASAN)
   target_link_options(livemap_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 if(LIVEMAP_TSAN)
-  target_compile_options(livemap_build_flags INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  # -Wno-tsan: GCC warns on atomic_thread_fence inside Asio, which TSan cannot model.
+  target_compile_options(livemap_build_flags INTERFACE -fsanitize=thread -fno-omit-frame-pointer -Wno-tsan)
   target_link_options(livemap_build_flags INTERFACE -fsanitize=thread)
 endif()
 

@@ -4,6 +4,20 @@
 
 namespace livemap::geo {
 
+Result<Rigid3> look_at(const Eigen::Vector3d& centre, const Eigen::Vector3d& target) {
+  const Eigen::Vector3d z = (target - centre).normalized();
+  const Eigen::Vector3d x_raw = z.cross(Eigen::Vector3d::UnitZ());
+  if (x_raw.norm() < 1e-9) return make_error(ErrorCode::kInvalidArgument, "look_at: looking straight up or down");
+  const Eigen::Vector3d x = x_raw.normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Rigid3 pose;
+  pose.rotation.row(0) = x;
+  pose.rotation.row(1) = y;
+  pose.rotation.row(2) = z;
+  pose.translation = -(pose.rotation * centre);
+  return pose;
+}
+
 Result<CameraModel> CameraModel::from_config(const config::CameraConfig& c) {
   if (c.cam_from_site.rotation.size() != 9 || c.cam_from_site.translation_m.size() != 3) {
     return make_error(ErrorCode::kInvalidArgument, "camera " + c.id + ": pose is incomplete");

@@ -36,6 +36,10 @@ struct BrownDistortion {
   bool is_zero() const { return k1 == 0 && k2 == 0 && k3 == 0 && p1 == 0 && p2 == 0; }
 };
 
+// The pose of a camera at `centre` looking at `target` (camera x right, y down, z forward),
+// with no roll: image rows stay horizontal. Fails when looking straight up or down.
+Result<Rigid3> look_at(const Eigen::Vector3d& centre_in_site, const Eigen::Vector3d& target_in_site);
+
 class CameraModel {
  public:
   CameraModel() = default;

@@ -155,9 +155,46 @@ std::optional<Eigen::Vector3d> GeoLut::lookup(double u, double v) const {
                            w00 * e00.y + w10 * e10.y + w01 * e01.y + w11 * e11.y,
                            w00 * e00.z + w10 * e10.z + w01 * e01.z + w11 * e11.z);
   }
-  const LutEntry& nearest = entry(i + (fu >= 0.5f ? 1 : 0), j + (fv >= 0.5f ? 1 : 0));
-  if (std::isnan(nearest.x)) return std::nullopt;
-  return Eigen::Vector3d(nearest.x, nearest.y, nearest.z);
+  // Across a depth edge: the nearest valid neighbour.
+  const LutEntry* best = nullptr;
+  float best_d = std::numeric_limits<float>::infinity();
+  const std::pair<const LutEntry*, float> corners[4] = {{&e00, fu * fu + fv * fv},
+                                                        {&e10, (1 - fu) * (1 - fu) + fv * fv},
+                                                        {&e01, fu * fu + (1 - fv) * (1 - fv)},
+                                                        {&e11, (1 - fu) * (1 - fu) + (1 - fv) * (1 - fv)}};
+  for (const auto& [e, d2] : corners) {
+    if (!std::isnan(e->x) && d2 < best_d) {
+      best = e;
+      best_d = d2;
+    }
+  }
+  if (!best) return std::nullopt;
+  return Eigen::Vector3d(best->x, best->y, best->z);
+}
+
+std::optional<double> GeoLut::range_near(double u, double v) const {
+  if (!(u >= 0 && v >= 0 && u <= width_ - 1 && v <= height_ - 1)) return std::nullopt;
+  const int i = std::min(static_cast<int>(u), std::max(0, width_ - 2));
+  const int j = std::min(static_cast<int>(v), std::max(0, height_ - 2));
+  float rmin = std::numeric_limits<float>::infinity();
+  for (const LutEntry* e : {&entry(i, j), &entry(i + 1, j), &entry(i, j + 1), &entry(i + 1, j + 1)}) {
+    if (!std::isnan(e->x)) rmin = std::min(rmin, e->range);
+  }
+  if (!std::isfinite(rmin)) return std::nullopt;
+  return rmin;
+}
+
+std::optional<Eigen::Vector3d> Georeferencer::locate(double u, double v) const {
+  const Ray ray = camera_.ray_through({u, v});
+  // The nearest neighbour's range, less a margin, brackets the first hit from below.
+  if (const auto r = lut_.range_near(u, v)) {
+    const double margin = 2.0 * caster_.dsm().spacing() + 0.05 * *r;
+    const CastResult hit = caster_.cast_between(ray, std::max(0.0, *r - margin), max_range_m_);
+    if (hit.hit()) return hit.point;
+  }
+  const CastResult full = caster_.cast(ray, max_range_m_);
+  if (!full.hit()) return std::nullopt;
+  return full.point;
 }
 
 }  // namespace livemap::geo

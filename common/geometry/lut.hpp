@@ -47,10 +47,29 @@ class GeoLut {
   // the four neighbours; across a depth edge or next to an invalid pixel, the nearest valid
   // neighbour. nullopt outside the image or where nothing valid is near.
   std::optional<Eigen::Vector3d> lookup(double u, double v) const;
+  // Range of the surface at (u, v), from the same neighbours; nullopt as for lookup.
+  std::optional<double> range_near(double u, double v) const;
 
  private:
   int width_ = 0, height_ = 0;
   std::vector<LutEntry> data_;
+};
+
+// Georeferencing of image points for one camera: the fast table read, and an exact position
+// for any sub-pixel point, found by casting its own ray in a short bracket around the range
+// the table gives (a few DSM cells instead of the whole ray).
+class Georeferencer {
+ public:
+  Georeferencer(const CameraModel& camera, const RayCaster& caster, const GeoLut& lut, double max_range_m)
+      : camera_(camera), caster_(caster), lut_(lut), max_range_m_(max_range_m) {}
+  std::optional<Eigen::Vector3d> lookup(double u, double v) const { return lut_.lookup(u, v); }
+  std::optional<Eigen::Vector3d> locate(double u, double v) const;
+
+ private:
+  const CameraModel& camera_;
+  const RayCaster& caster_;
+  const GeoLut& lut_;
+  double max_range_m_;
 };
 
 }  // namespace livemap::geo

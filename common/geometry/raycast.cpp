@@ -11,9 +11,9 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // The part [t_in, t_out] of a ray inside the grid's box [0, w-1] x [0, h-1] (grid coordinates)
 // and below the surface's top; false when it never is.
-bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double max_range,
-                  double& t_in, double& t_out) {
-  t_in = 0;
+bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double min_range,
+                  double max_range, double& t_in, double& t_out) {
+  t_in = min_range;
   t_out = max_range;
   const double lo[2] = {0, 0};
   const double hi[2] = {static_cast<double>(dsm.width() - 1), static_cast<double>(dsm.height() - 1)};
@@ -156,12 +156,12 @@ bool RayCaster::intersect_cell(int i, int j, const Eigen::Vector3d& og, const Ei
   return true;
 }
 
-CastResult RayCaster::cast(const Ray& ray, double max_range_m) const {
+CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double max_range_m) const {
   const Dsm& d = dsm_;
   const Eigen::Vector3d og((ray.origin.x() - d.x0()) / d.sx(), (ray.origin.y() - d.y0()) / d.sy(), ray.origin.z());
   const Eigen::Vector3d dg(ray.direction.x() / d.sx(), ray.direction.y() / d.sy(), ray.direction.z());
   double t_in = 0, t_out = 0;
-  if (!clip_to_grid(d, og, dg, max_range_m, t_in, t_out)) return {};
+  if (!clip_to_grid(d, og, dg, min_range_m, max_range_m, t_in, t_out)) return {};
 
   // Where the ray starts inside the grid, it must start above the surface.
   const double z_surface = d.elevation_grid(og.x() + t_in * dg.x(), og.y() + t_in * dg.y());

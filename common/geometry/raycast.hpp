@@ -36,7 +36,10 @@ struct CastResult {
 class RayCaster {
  public:
   explicit RayCaster(const Dsm& dsm, int block = 8);
-  CastResult cast(const Ray& ray, double max_range_m) const;
+  CastResult cast(const Ray& ray, double max_range_m) const { return cast_between(ray, 0, max_range_m); }
+  // Only ray parameters in [min_range_m, max_range_m]; a ray already below the surface at
+  // min_range_m gives kNoData (the bracket started too late).
+  CastResult cast_between(const Ray& ray, double min_range_m, double max_range_m) const;
   const Dsm& dsm() const { return dsm_; }
 
  private:
