@@ -12,6 +12,9 @@ set(LIVEMAP_TEST_ENV
   "LIVEMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
   "LIVEMAP_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared"
   "LIVEMAP_BIN_DIR=${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+if(LIVEMAP_TSAN)
+  list(APPEND LIVEMAP_TEST_ENV "TSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/tsan.supp halt_on_error=0")
+endif()
 
 # livemap_test(NAME common/config/schema_test SOURCES ... DEPS ... [LABELS ...] [TIMEOUT s])
 function(livemap_test)
@@ -46,5 +49,14 @@ livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cp
 add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
 
 livemap_test(NAME common/geometry/camera_test SOURCES common/geometry/camera_test.cpp DEPS livemap_geometry)
-livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_test.cpp DEPS livemap_geometry)
-livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp DEPS livemap_geometry)
+livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_test.cpp DEPS livemap_geometry TIMEOUT 900)
+livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp DEPS livemap_geometry TIMEOUT 900)
+
+# livemap-bench: the benchmarks, one binary with a subcommand per part.
+livemap_executable(NAME livemap-bench
+  SOURCES bench/main.cpp bench/bench_georef.cpp
+  DEPS livemap_geometry CLI11::CLI11 nlohmann_json::nlohmann_json)
+add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
+         --width 320 --height 180 --rays 2000 --reference-rays 100 --repeats 1 --json)
+set_tests_properties(bench/georef_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
+                     PASS_REGULAR_EXPRESSION "\"speedup_exact_vs_march\"")

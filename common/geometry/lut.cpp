@@ -146,14 +146,17 @@ std::optional<Eigen::Vector3d> GeoLut::lookup(double u, double v) const {
   const LutEntry& e10 = entry(i + 1, j);
   const LutEntry& e01 = entry(i, j + 1);
   const LutEntry& e11 = entry(i + 1, j + 1);
-  const float rmin = std::min(std::min(e00.range, e10.range), std::min(e01.range, e11.range));
-  const float rmax = std::max(std::max(e00.range, e10.range), std::max(e01.range, e11.range));
-  // NaN in any corner makes rmin/rmax comparisons false: fall through to the nearest.
-  if (rmax - rmin <= 0.05f * rmin + 0.05f) {
-    const float w00 = (1 - fu) * (1 - fv), w10 = fu * (1 - fv), w01 = (1 - fu) * fv, w11 = fu * fv;
-    return Eigen::Vector3d(w00 * e00.x + w10 * e10.x + w01 * e01.x + w11 * e11.x,
-                           w00 * e00.y + w10 * e10.y + w01 * e01.y + w11 * e11.y,
-                           w00 * e00.z + w10 * e10.z + w01 * e01.z + w11 * e11.z);
+  // Blend only when all four rays met the surface at about the same range (no depth edge).
+  const bool all_valid = !std::isnan(e00.range) && !std::isnan(e10.range) && !std::isnan(e01.range) && !std::isnan(e11.range);
+  if (all_valid) {
+    const float rmin = std::min(std::min(e00.range, e10.range), std::min(e01.range, e11.range));
+    const float rmax = std::max(std::max(e00.range, e10.range), std::max(e01.range, e11.range));
+    if (rmax - rmin <= 0.05f * rmin + 0.05f) {
+      const float w00 = (1 - fu) * (1 - fv), w10 = fu * (1 - fv), w01 = (1 - fu) * fv, w11 = fu * fv;
+      return Eigen::Vector3d(w00 * e00.x + w10 * e10.x + w01 * e01.x + w11 * e11.x,
+                             w00 * e00.y + w10 * e10.y + w01 * e01.y + w11 * e11.y,
+                             w00 * e00.z + w10 * e10.z + w01 * e01.z + w11 * e11.z);
+    }
   }
   // Across a depth edge: the nearest valid neighbour.
   const LutEntry* best = nullptr;

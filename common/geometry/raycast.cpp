@@ -9,6 +9,13 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
+// floor() for the grid's index range without a libm call (baseline x86-64 has no SSE4.1
+// roundsd, and the traversal takes two floors per step).
+inline int fast_floor(double x) {
+  const int i = static_cast<int>(x);
+  return i - (x < static_cast<double>(i) ? 1 : 0);
+}
+
 // The part [t_in, t_out] of a ray inside the grid's box [0, w-1] x [0, h-1] (grid coordinates)
 // and below the surface's top; false when it never is.
 bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double min_range,
@@ -42,45 +49,6 @@ bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector
   return t_in <= t_out;
 }
 
-// Amanatides–Woo traversal state over square cells of size `cell` (grid units).
-struct Dda {
-  int ix, iy, step_x, step_y;
-  double t_next_x, t_next_y, dt_x, dt_y;
-
-  Dda(const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t, double cell, int nx, int ny) {
-    const double px = og.x() + t * dg.x(), py = og.y() + t * dg.y();
-    ix = std::clamp(static_cast<int>(std::floor(px / cell)), 0, nx - 1);
-    iy = std::clamp(static_cast<int>(std::floor(py / cell)), 0, ny - 1);
-    init_axis(dg.x(), px, t, cell, ix, step_x, t_next_x, dt_x);
-    init_axis(dg.y(), py, t, cell, iy, step_y, t_next_y, dt_y);
-  }
-  static void init_axis(double d, double p, double t, double cell, int i, int& step, double& t_next, double& dt) {
-    if (d > 0) {
-      step = 1;
-      t_next = t + ((i + 1) * cell - p) / d;
-      dt = cell / d;
-    } else if (d < 0) {
-      step = -1;
-      t_next = t + (i * cell - p) / d;
-      dt = -cell / d;
-    } else {
-      step = 0;
-      t_next = kInf;
-      dt = kInf;
-    }
-  }
-  double t_exit() const { return std::min(t_next_x, t_next_y); }
-  void advance() {
-    if (t_next_x < t_next_y) {
-      ix += step_x;
-      t_next_x += dt_x;
-    } else {
-      iy += step_y;
-      t_next_y += dt_y;
-    }
-  }
-};
-
 // Smallest root of a s² + b s + c in [0, smax], if any.
 bool first_root(double a, double b, double c, double smax, double& s) {
   constexpr double kTol = 1e-12;
@@ -113,23 +81,34 @@ CastResult hit_at(const Ray& ray, double t) {
 
 }  // namespace
 
-RayCaster::RayCaster(const Dsm& dsm, int block) : dsm_(dsm), block_(std::max(1, block)) {
-  const int cells_x = dsm.width() - 1, cells_y = dsm.height() - 1;
-  blocks_x_ = (cells_x + block_ - 1) / block_;
-  blocks_y_ = (cells_y + block_ - 1) / block_;
-  block_max_.assign(static_cast<std::size_t>(blocks_x_) * static_cast<std::size_t>(blocks_y_),
-                    -std::numeric_limits<float>::infinity());
-  for (int j = 0; j < dsm.height(); ++j) {
-    for (int i = 0; i < dsm.width(); ++i) {
-      const float z = dsm.node(i, j);
-      // A node belongs to the blocks of every cell it is a corner of.
-      for (int bj = std::max(0, (j - 1) / block_); bj <= std::min(blocks_y_ - 1, j / block_); ++bj) {
-        for (int bi = std::max(0, (i - 1) / block_); bi <= std::min(blocks_x_ - 1, i / block_); ++bi) {
-          float& m = block_max_[static_cast<std::size_t>(bj) * static_cast<std::size_t>(blocks_x_) + static_cast<std::size_t>(bi)];
-          m = std::isnan(z) ? std::numeric_limits<float>::infinity() : std::max(m, z);
-        }
+RayCaster::RayCaster(const Dsm& dsm) : dsm_(dsm) {
+  constexpr float kHole = std::numeric_limits<float>::infinity();
+  Level base;
+  base.nx = dsm.width() - 1;
+  base.ny = dsm.height() - 1;
+  base.max.resize(static_cast<std::size_t>(base.nx) * static_cast<std::size_t>(base.ny));
+  for (int j = 0; j < base.ny; ++j) {
+    for (int i = 0; i < base.nx; ++i) {
+      const float a = dsm.node(i, j), b = dsm.node(i + 1, j), c = dsm.node(i, j + 1), d = dsm.node(i + 1, j + 1);
+      const bool hole = std::isnan(a) || std::isnan(b) || std::isnan(c) || std::isnan(d);
+      base.max[static_cast<std::size_t>(j) * static_cast<std::size_t>(base.nx) + static_cast<std::size_t>(i)] =
+          hole ? kHole : std::max(std::max(a, b), std::max(c, d));
+    }
+  }
+  levels_.push_back(std::move(base));
+  while (levels_.back().nx > 1 || levels_.back().ny > 1) {
+    const Level& fine = levels_.back();
+    Level coarse;
+    coarse.nx = (fine.nx + 1) / 2;
+    coarse.ny = (fine.ny + 1) / 2;
+    coarse.max.assign(static_cast<std::size_t>(coarse.nx) * static_cast<std::size_t>(coarse.ny), -kHole);
+    for (int j = 0; j < fine.ny; ++j) {
+      for (int i = 0; i < fine.nx; ++i) {
+        float& m = coarse.max[static_cast<std::size_t>(j / 2) * static_cast<std::size_t>(coarse.nx) + static_cast<std::size_t>(i / 2)];
+        m = std::max(m, fine.at(i, j));
       }
     }
+    levels_.push_back(std::move(coarse));
   }
 }
 
@@ -156,7 +135,7 @@ bool RayCaster::intersect_cell(int i, int j, const Eigen::Vector3d& og, const Ei
   return true;
 }
 
-CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double max_range_m) const {
+CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double max_range_m, CastStats* stats) const {
   const Dsm& d = dsm_;
   const Eigen::Vector3d og((ray.origin.x() - d.x0()) / d.sx(), (ray.origin.y() - d.y0()) / d.sy(), ray.origin.z());
   const Eigen::Vector3d dg(ray.direction.x() / d.sx(), ray.direction.y() / d.sy(), ray.direction.z());
@@ -170,35 +149,65 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
     return {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
   }
 
+  // Maximum-mipmap traversal. At the current ray parameter t, take the block of `level` that
+  // holds the ray's ground point; if the ray stays above the block's highest node until it
+  // leaves the block, jump to the exit and try a coarser level; otherwise descend. At level 0
+  // the block is one cell: intersect its patch.
   const int cells_x = d.width() - 1, cells_y = d.height() - 1;
-  Dda coarse(og, dg, t_in, block_, blocks_x_, blocks_y_);
-  double t_block = t_in;
-  while (t_block <= t_out) {
-    const double t_block_end = std::min(coarse.t_exit(), t_out);
-    const float bmax = block_max_[static_cast<std::size_t>(coarse.iy) * static_cast<std::size_t>(blocks_x_) + static_cast<std::size_t>(coarse.ix)];
-    const double zr_min = std::min(og.z() + t_block * dg.z(), og.z() + t_block_end * dg.z());
-    if (zr_min <= bmax) {
-      // Walk the cells of this block between t_block and t_block_end.
-      Dda fine(og, dg, t_block, 1.0, cells_x, cells_y);
-      double t_cell = t_block;
-      while (t_cell <= t_block_end) {
-        const double t_cell_end = std::min(fine.t_exit(), t_block_end);
-        const int i = fine.ix, j = fine.iy;
-        if (d.is_hole(i, j) || d.is_hole(i + 1, j) || d.is_hole(i, j + 1) || d.is_hole(i + 1, j + 1)) {
-          return {CastStatus::kNoData, ray.at(t_cell), t_cell};
-        }
-        double t_hit = 0;
-        if (intersect_cell(i, j, og, dg, t_cell, t_cell_end, t_hit)) return hit_at(ray, t_hit);
-        if (fine.t_exit() >= t_block_end) break;
-        t_cell = fine.t_exit();
-        fine.advance();
-        if (fine.ix < 0 || fine.iy < 0 || fine.ix >= cells_x || fine.iy >= cells_y) break;
+  const int top = static_cast<int>(levels_.size()) - 1;
+  const double inv_x = dg.x() != 0 ? 1.0 / dg.x() : kInf;
+  const double inv_y = dg.y() != 0 ? 1.0 / dg.y() : kInf;
+  // A nudge along the ray (1e-9 cells) decides which block a point on a boundary belongs to.
+  const double nudge = 1e-9 / std::max({std::fabs(dg.x()), std::fabs(dg.y()), 1e-12});
+  int level = std::min(top, 3);
+  double t = t_in;
+  int prev_ci = -1, prev_cj = -1;  // the cell before the last exit, to decide how far to ascend
+  bool exited = false;
+  for (int guard = 0; t < t_out && guard < 1'000'000; ++guard) {
+    if (stats) ++stats->iterations;
+    const double px = og.x() + (t + nudge) * dg.x(), py = og.y() + (t + nudge) * dg.y();
+    if (px < 0 || py < 0 || px > cells_x || py > cells_y) break;  // left the grid
+    const int ci = std::min(fast_floor(px), cells_x - 1);
+    const int cj = std::min(fast_floor(py), cells_y - 1);
+    if (exited) {
+      // A coarser block is worth testing only if the ray crossed its boundary too: a
+      // sibling's parent already failed the test.
+      while (level < top && ((ci >> (level + 1)) != (prev_ci >> (level + 1)) || (cj >> (level + 1)) != (prev_cj >> (level + 1)))) {
+        ++level;
       }
+      exited = false;
     }
-    if (coarse.t_exit() >= t_out) break;
-    t_block = coarse.t_exit();
-    coarse.advance();
-    if (coarse.ix < 0 || coarse.iy < 0 || coarse.ix >= blocks_x_ || coarse.iy >= blocks_y_) break;
+    const int bi = ci >> level, bj = cj >> level;
+    // Where the ray leaves this block (in cells: [bi·2^l, (bi+1)·2^l]).
+    const double size = static_cast<double>(1 << level);
+    const double x_edge = dg.x() > 0 ? (bi + 1) * size : bi * size;
+    const double y_edge = dg.y() > 0 ? (bj + 1) * size : bj * size;
+    const double tx = dg.x() != 0 ? (x_edge - og.x()) * inv_x : kInf;
+    const double ty = dg.y() != 0 ? (y_edge - og.y()) * inv_y : kInf;
+    double t_exit = std::min(std::min(tx, ty), t_out);
+    if (t_exit <= t) t_exit = std::min(t_out, t + 2 * nudge);  // on a corner: step past it
+    const double z_low = std::min(og.z() + t * dg.z(), og.z() + t_exit * dg.z());
+    if (z_low > levels_[static_cast<std::size_t>(level)].at(bi, bj)) {
+      t = t_exit;
+      prev_ci = ci;
+      prev_cj = cj;
+      exited = true;
+      continue;
+    }
+    if (level > 0) {
+      --level;
+      continue;
+    }
+    if (d.is_hole(ci, cj) || d.is_hole(ci + 1, cj) || d.is_hole(ci, cj + 1) || d.is_hole(ci + 1, cj + 1)) {
+      return {CastStatus::kNoData, ray.at(t), t};
+    }
+    double t_hit = 0;
+    if (stats) ++stats->cells;
+    if (intersect_cell(ci, cj, og, dg, t, t_exit, t_hit)) return hit_at(ray, t_hit);
+    t = t_exit;
+    prev_ci = ci;
+    prev_cj = cj;
+    exited = true;
   }
   return {CastStatus::kMiss, ray.at(t_out), t_out};
 }

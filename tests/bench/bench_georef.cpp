@@ -1,0 +1,163 @@
+// livemap-bench georef: the lookup table, the exact ray cast and the seed's fixed-step march
+// on a real DSM, timed in the same run, and both casts' errors against a dense reference.
+#include <chrono>
+#include <cstdio>
+#include <random>
+
+#include <nlohmann/json.hpp>
+
+#include "common/geometry/lut.hpp"
+#include "common/geometry/raycast.hpp"
+#include "tests/bench/bench.hpp"
+
+namespace livemap::bench {
+
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// Median of `repeats` timings of f (seconds).
+template <class F>
+double median_time(int repeats, F&& f) {
+  std::vector<double> t;
+  for (int i = 0; i < repeats; ++i) {
+    const auto t0 = Clock::now();
+    f();
+    t.push_back(seconds_since(t0));
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+}  // namespace
+
+int run_georef(const GeorefOptions& o) {
+  // The site origin goes to the raster's centre so that float tables keep millimetres.
+  config::SiteConfig probe{"bench", 0, {0, 0, 0}, ""};
+  auto raw = geo::Dsm::load(o.dsm, probe);
+  if (!raw) {
+    std::fprintf(stderr, "livemap-bench georef: %s\n", raw.error().message.c_str());
+    return 1;
+  }
+  const Eigen::Vector2d centre = raw->site_from_grid((raw->width() - 1) / 2.0, (raw->height() - 1) / 2.0);
+  auto dsm = geo::Dsm::load(o.dsm, {"bench", 0, {centre.x(), centre.y(), 0}, ""});
+  if (!dsm) return 1;
+
+  // A street camera 25 m above the surface at the centre, looking 70 m ahead, 1920x1080.
+  const double ground = dsm->elevation(0, 0);
+  const Eigen::Vector3d cam_centre(0, 0, (std::isnan(ground) ? dsm->max_z() : ground) + 25.0);
+  const Eigen::Vector3d target(70 * std::sin(0.35), 70 * std::cos(0.35),
+                               dsm->elevation(70 * std::sin(0.35), 70 * std::cos(0.35)));
+  auto pose = geo::look_at(cam_centre, std::isnan(target.z()) ? Eigen::Vector3d(0, 70, ground) : target);
+  if (!pose) return 1;
+  const geo::CameraModel cam(o.width, o.height, {0.75 * o.width, 0.75 * o.width, o.width / 2.0 - 0.5, o.height / 2.0 - 0.5, 0},
+                             {-0.08, 0.01, 0, 0.0005, -0.0003}, *pose);
+  const geo::RayCaster caster(*dsm);
+  const double max_range = o.max_range_m;
+  const geo::SurfaceCast cast = [&](const geo::Ray& r) { return caster.cast(r, max_range); };
+
+  // Lookup-table build: one core (the figure the edge budget is set by) and all cores.
+  geo::GeoLut lut;
+  const double build_1 = median_time(o.repeats, [&] { lut = geo::GeoLut::build(cam, cast, 1); });
+  const double build_n = median_time(o.repeats, [&] { lut = geo::GeoLut::build(cam, cast, 0); });
+
+  // Lookups at random sub-pixel positions.
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<double> ru(0, o.width - 1), rv(0, o.height - 1);
+  std::vector<Eigen::Vector2d> queries(1'000'000);
+  for (auto& q : queries) q = {ru(rng), rv(rng)};
+  double sink = 0;
+  const double lookup_s = median_time(o.repeats, [&] {
+    for (const auto& q : queries) {
+      if (const auto p = lut.lookup(q.x(), q.y())) sink += p->x();
+    }
+  });
+
+  // The same number of lookups inside a 64x64 window: a tracked object's neighbourhood,
+  // where the table's lines stay in cache (the random case above measures cache misses).
+  std::uniform_real_distribution<double> local(0, 63);
+  std::vector<Eigen::Vector2d> near_queries(1'000'000);
+  for (auto& q : near_queries) q = {o.width / 2.0 + local(rng), o.height / 2.0 + local(rng)};
+  const double lookup_warm_s = median_time(o.repeats, [&] {
+    for (const auto& q : near_queries) {
+      if (const auto p = lut.lookup(q.x(), q.y())) sink += p->x();
+    }
+  });
+
+  // The same rays through both casts.
+  std::vector<geo::Ray> rays;
+  for (int i = 0; i < o.rays; ++i) rays.push_back(cam.ray_through({ru(rng), rv(rng)}));
+  int exact_hits = 0, march_hits = 0;
+  const double exact_s = median_time(o.repeats, [&] {
+    exact_hits = 0;
+    for (const auto& r : rays) exact_hits += caster.cast(r, max_range).hit() ? 1 : 0;
+  });
+  const double march_s = median_time(o.repeats, [&] {
+    march_hits = 0;
+    for (const auto& r : rays) march_hits += geo::march_seed(*dsm, r, max_range).hit() ? 1 : 0;
+  });
+
+  geo::CastStats work;
+  for (const auto& r : rays) caster.cast_between(r, 0, max_range, &work);
+  uint64_t march_steps = 0;
+  for (const auto& r : rays) march_steps += static_cast<uint64_t>(geo::march_seed(*dsm, r, max_range).range / dsm->spacing());
+
+  // Errors against the dense reference (0.2 % of a cell per step, then bisection).
+  double max_exact = 0, max_march = 0, sum_exact = 0, sum_march = 0;
+  int compared = 0, march_compared = 0, status_disagreements = 0;
+  for (int i = 0; i < std::min<int>(o.reference_rays, static_cast<int>(rays.size())); ++i) {
+    const auto ref = geo::cast_dense(*dsm, rays[static_cast<std::size_t>(i)], max_range, 0.002);
+    const auto ex = caster.cast(rays[static_cast<std::size_t>(i)], max_range);
+    if (ref.hit() != ex.hit()) ++status_disagreements;
+    if (!ref.hit() || !ex.hit()) continue;
+    const double e = (ex.point - ref.point).norm();
+    max_exact = std::max(max_exact, e);
+    sum_exact += e;
+    ++compared;
+    const auto m = geo::march_seed(*dsm, rays[static_cast<std::size_t>(i)], max_range);
+    if (m.hit()) {
+      const double em = (m.point - ref.point).norm();
+      max_march = std::max(max_march, em);
+      sum_march += em;
+      ++march_compared;
+    }
+  }
+
+  const double exact_ns = exact_s / static_cast<double>(rays.size()) * 1e9;
+  const double march_ns = march_s / static_cast<double>(rays.size()) * 1e9;
+  nlohmann::json j{{"bench", "georef"},
+                   {"dsm", o.dsm.string()},
+                   {"dsm_size", {dsm->width(), dsm->height()}},
+                   {"image", {o.width, o.height}},
+                   {"lut_build_ms", build_1 * 1e3},
+                   {"lut_build_all_cores_ms", build_n * 1e3},
+                   {"lut_valid_fraction", static_cast<double>(lut.valid_count()) / (static_cast<double>(o.width) * o.height)},
+                   {"lut_lookup_ns", lookup_warm_s / static_cast<double>(near_queries.size()) * 1e9},
+                   {"lut_lookup_random_ns", lookup_s / static_cast<double>(queries.size()) * 1e9},
+                   {"exact_ray_ns", exact_ns},
+                   {"march_ray_ns", march_ns},
+                   {"speedup_exact_vs_march", march_ns / exact_ns},
+                   {"rays", rays.size()},
+                   {"exact_iterations_per_ray", static_cast<double>(work.iterations) / static_cast<double>(rays.size())},
+                   {"exact_cells_per_ray", static_cast<double>(work.cells) / static_cast<double>(rays.size())},
+                   {"march_steps_per_ray", static_cast<double>(march_steps) / static_cast<double>(rays.size())},
+                   {"exact_hits", exact_hits},
+                   {"march_hits", march_hits},
+                   {"reference_rays_compared", compared},
+                   {"hit_status_disagreements", status_disagreements},
+                   {"max_err_exact_m", max_exact},
+                   {"mean_err_exact_m", compared ? sum_exact / compared : 0},
+                   {"max_err_march_m", max_march},
+                   {"mean_err_march_m", march_compared ? sum_march / march_compared : 0},
+                   {"checksum", sink}};
+  if (o.json) {
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("%s\n", j.dump(2).c_str());
+  }
+  return 0;
+}
+
+}  // namespace livemap::bench
