@@ -1,2 +1,3 @@
 add_subdirectory(capture)
+add_subdirectory(calib)
 add_subdirectory(app)

@@ -60,3 +60,7 @@ add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SO
          --width 320 --height 180 --rays 2000 --reference-rays 100 --repeats 1 --json)
 set_tests_properties(bench/georef_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"speedup_exact_vs_march\"")
+find_package(GDAL REQUIRED)
+find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # libgeographiclib-dev
+livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp
+  DEPS livemap_edge_calib opencv_calib3d GDAL::GDAL ${GEOGRAPHICLIB_LIBRARY} TIMEOUT 300)

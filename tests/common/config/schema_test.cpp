@@ -5,6 +5,7 @@
 
 #include "common/config/livemap_config.hpp"
 #include "tests/support/support.hpp"
+#include "tests/support/tsai_reference.hpp"
 
 namespace livemap::config {
 namespace {
@@ -160,28 +161,6 @@ TEST(Reference, CommittedCopyMatchesTheSchema) {
   EXPECT_NE(committed.find("| `fx` | number | px | **required** | [1, 1000000] |"), std::string::npos);
 }
 
-// Projects a site point (metres) with the Tsai model exactly as Tsai's own code does,
-// from the raw numbers of View_001.xml, to check the transcription in the example config.
-Eigen::Vector2d tsai_project(const Eigen::Vector3d& p_site_m) {
-  const double f = 5.5549183034, kappa1 = 5.1113043639e-03, Cx = 3.2422149053e+02, Cy = 2.8256650051e+02;
-  const double sx = 1.0937855397, dpx = 5.1273271277e-03, dpy = 4.65e-03;
-  const Eigen::Vector3d T(8.2873214225e+02, -3.1754796051e+03, 3.5469298547e+04);
-  const double rx = 2.0405458695, ry = -8.9337703748e-01, rz = -4.3056124791e-01;
-  const Eigen::Matrix3d R = (Eigen::AngleAxisd(rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ry, Eigen::Vector3d::UnitY()) *
-                             Eigen::AngleAxisd(rx, Eigen::Vector3d::UnitX()))
-                                .toRotationMatrix();
-  const Eigen::Vector3d pc = R * (p_site_m * 1000.0) + T;
-  const double xu = f * pc.x() / pc.z(), yu = f * pc.y() / pc.z();
-  // Tsai: undistorted = distorted (1 + kappa1 r_d^2); solve for the distorted point.
-  double xd = xu, yd = yu;
-  for (int i = 0; i < 50; ++i) {
-    const double s = 1 + kappa1 * (xd * xd + yd * yd);
-    xd = xu / s;
-    yd = yu / s;
-  }
-  return {sx * xd / dpx + Cx, yd / dpy + Cy};
-}
-
 Eigen::Vector2d config_project(const CameraConfig& c, const Eigen::Vector3d& p_site_m) {
   Eigen::Matrix3d R;
   for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = c.cam_from_site.rotation[static_cast<std::size_t>(i)];
@@ -205,7 +184,7 @@ TEST(PetsExample, TranscriptionReproducesTheTsaiCalibration) {
   for (double x = -20; x <= 30; x += 2.5) {
     for (double y = -20; y <= 30; y += 2.5) {
       const Eigen::Vector3d p(x, y, 0);
-      const Eigen::Vector2d ref = tsai_project(p);
+      const Eigen::Vector2d ref = test::tsai_project(test::kPetsView001, p);
       if (ref.x() < 0 || ref.x() >= 768 || ref.y() < 0 || ref.y() >= 576) continue;
       worst = std::max(worst, (config_project(*c, p) - ref).norm());
       ++checked;
