@@ -15,7 +15,8 @@ export CYCLONEDDS_URI="file://$root/config/dds/loopback.xml"
 "$build/bin/livemap-hub" --config "$root/config/hub.yaml" \
   --set "database.path=$state/hub.sqlite3" --set "http.port=$port" >"$state/hub.log" 2>&1 &
 hub=$!
-"$build/bin/livemap-edge" --config "$root/config/cameras/pets-view001.yaml" >"$state/edge.log" 2>&1 &
+"$build/bin/livemap-edge" --config "$root/config/cameras/pets-view001.yaml" \
+  --set "georef.cache_dir=$state/cache" >"$state/edge.log" 2>&1 &
 edge=$!
 stop() {
   kill -TERM "$edge" "$hub" 2>/dev/null || true

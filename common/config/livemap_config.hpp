@@ -73,6 +73,12 @@ struct CountLineConfig {
   std::vector<std::array<double, 2>> line_in_site;  // two points; positive direction: left to right
 };
 
+struct GeorefConfig {
+  double max_range_m = 500;
+  std::filesystem::path cache_dir;  // lookup-table cache; empty: no cache
+  int threads = 0;                  // table build threads; 0: all cores
+};
+
 struct HealthConfig {
   double period_s = 1.0;
 };
@@ -89,6 +95,7 @@ struct CameraConfig {
   Distortion distortion;
   Pose cam_from_site;
   std::filesystem::path dsm;
+  GeorefConfig georef;
   std::vector<SegmentConfig> segments;
   std::vector<CountLineConfig> count_lines;
   HealthConfig health;

@@ -140,6 +140,20 @@ const Schema<CountLineConfig>& count_line_schema() {
   return schema;
 }
 
+const Schema<GeorefConfig>& georef_schema() {
+  static const Schema<GeorefConfig> schema = [] {
+    Schema<GeorefConfig> s("georef", "The per-pixel georeferencing table built at start.");
+    s.number(&GeorefConfig::max_range_m, {.key = "max_range_m", .unit = "m", .min = 1, .max = 20000, .def = 500,
+                                          .description = "Rays meeting no surface within this range have no site position."});
+    s.path(&GeorefConfig::cache_dir, {.key = "cache_dir", .def = "/var/lib/livemap/cache",
+                                      .description = "Where the table is cached, keyed by camera and DSM content; empty: no cache."});
+    s.number(&GeorefConfig::threads, {.key = "threads", .min = 0, .max = 64, .def = 0,
+                                      .description = "Threads building the table (0: all cores)."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HealthConfig>& health_schema() {
   static const Schema<HealthConfig> schema = [] {
     Schema<HealthConfig> s("health", "EdgeHealth heartbeat.");
@@ -245,6 +259,7 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::cam_from_site, pose_schema(), {.key = "cam_from_site", .required = true, .description = "Pose."});
     s.path(&CameraConfig::dsm, {.key = "dsm", .def = "", .must_exist = true,
                                 .description = "GeoTIFF DSM tile; empty: the ground plane z = 0 of the site frame."});
+    s.object(&CameraConfig::georef, georef_schema(), {.key = "georef", .description = "Georeferencing table."});
     s.list(&CameraConfig::segments, segment_schema(), {.key = "segments", .max_items = 256, .description = "Road segments measured."});
     s.list(&CameraConfig::count_lines, count_line_schema(), {.key = "count_lines", .max_items = 256, .description = "Count lines."});
     s.object(&CameraConfig::health, health_schema(), {.key = "health", .description = "Heartbeat."});

@@ -45,6 +45,9 @@ cam_from_site:
               0.779192860483,  0.558892031593, -0.283722017462]
   translation_m: [0.82873214225, -3.1754796051, 35.469298547]
 dsm: ""                    # no DSM for this site: the ground plane z = 0
+georef:
+  max_range_m: 500
+  cache_dir: /var/lib/livemap/cache
 health:
   period_s: 1.0
 dds:

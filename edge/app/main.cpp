@@ -9,6 +9,7 @@
 #include "common/core/version.hpp"
 #include "common/dds/link.hpp"
 #include "edge/app/edge_runner.hpp"
+#include "edge/app/georeferencing.hpp"
 #include "edge/capture/frame_source.hpp"
 
 int main(int argc, char** argv) {
@@ -45,6 +46,11 @@ int main(int argc, char** argv) {
 
   TerminationSignals signals;  // before any thread starts
   SystemClock clock;
+  auto georef = edge::prepare_georeferencing(*cfg, logger);
+  if (!georef) {
+    logger->critical("georeferencing: {}", georef.error().message);
+    return 1;
+  }
   auto source = edge::make_frame_source(cfg->source, clock);
   if (!source) {
     logger->critical("{}", source.error().message);

@@ -41,7 +41,7 @@ class EdgeHubTest : public ::testing::Test {
   std::vector<std::string> edge_args() const {
     return {"--config", (test::source_dir() / "config/cameras/pets-view001.yaml").string(),
             "--set", "source.uri=" + test::shared_data("video/pets2009-s2l1/vtest.avi").string(),
-            "--set", "dds.domain_id=" + std::to_string(domain)};
+            "--set", "dds.domain_id=" + std::to_string(domain), "--set", "georef.cache_dir=" + (dir / "cache").string()};
   }
   std::string logs() const { return "hub log:\n" + test::read_file(dir / "hub.log") + "\nedge log:\n" + test::read_file(dir / "edge.log"); }
 
@@ -78,6 +78,9 @@ TEST_F(EdgeHubTest, CameraAppearsWithFpsThenGoesOfflineWhenTheEdgeIsKilled) {
   EXPECT_EQ(seen["state"], "running");
   EXPECT_EQ(seen["board"], "x86-generic");
   EXPECT_FALSE(seen["last_heartbeat"].is_null());
+  // The edge built its georeferencing table at start and cached it.
+  EXPECT_NE(test::read_file(dir / "edge.log").find("georeferencing table 768x576 built"), std::string::npos) << logs();
+  EXPECT_FALSE(std::filesystem::is_empty(dir / "cache"));
 
   edge.signal(SIGKILL);
   ASSERT_TRUE(edge.wait(5s));

@@ -1,0 +1,45 @@
+#include "edge/app/georeferencing.hpp"
+
+#include <chrono>
+
+#include <fmt/format.h>
+
+namespace livemap::edge {
+
+Result<std::unique_ptr<Georeferencing>> prepare_georeferencing(const config::CameraConfig& c, const log::Logger& log) {
+  auto g = std::make_unique<Georeferencing>();
+  auto cam = geo::CameraModel::from_config(c);
+  if (!cam) return std::move(cam).error();
+  g->camera = *cam;
+  uint64_t surface_hash = 0x67726f756e64ULL;  // "ground": the plane z = 0
+  if (!c.dsm.empty()) {
+    auto dsm = geo::Dsm::load(c.dsm, c.site);
+    if (!dsm) return std::move(dsm).error().with_context("camera " + c.id);
+    g->dsm = std::make_unique<geo::Dsm>(std::move(*dsm));
+    g->caster = std::make_unique<geo::RayCaster>(*g->dsm);
+    surface_hash = g->dsm->content_hash();
+  }
+  const double range = c.georef.max_range_m;
+  const geo::RayCaster* caster = g->caster.get();
+  const geo::SurfaceCast cast = [caster, range](const geo::Ray& r) {
+    return caster ? caster->cast(r, range) : geo::cast_plane(r, 0.0, range);
+  };
+  const uint64_t key = geo::GeoLut::cache_key(g->camera, surface_hash, range);
+  const auto t0 = std::chrono::steady_clock::now();
+  if (c.georef.cache_dir.empty()) {
+    g->lut = geo::GeoLut::build(g->camera, cast, c.georef.threads);
+  } else {
+    const auto file = c.georef.cache_dir / fmt::format("lut-{}-{:016x}.bin", c.id, key);
+    auto lut = geo::GeoLut::load_or_build(file, key, g->camera, cast, c.georef.threads, &g->from_cache);
+    if (!lut) return std::move(lut).error();
+    g->lut = std::move(*lut);
+  }
+  g->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  log->info("georeferencing table {}x{} {} in {:.0f} ms: {:.1f}% of pixels meet the {} within {:.0f} m", g->lut.width(),
+            g->lut.height(), g->from_cache ? "loaded from cache" : "built", g->build_ms,
+            100.0 * static_cast<double>(g->lut.valid_count()) / (static_cast<double>(g->lut.width()) * g->lut.height()),
+            g->dsm ? "DSM" : "ground plane", range);
+  return g;
+}
+
+}  // namespace livemap::edge
