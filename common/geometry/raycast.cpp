@@ -1,6 +1,8 @@
 #include "common/geometry/raycast.hpp"
 
 #include <algorithm>
+#include <array>
+#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -159,7 +161,16 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
   const double inv_y = dg.y() != 0 ? 1.0 / dg.y() : kInf;
   // A nudge along the ray (1e-9 cells) decides which block a point on a boundary belongs to.
   const double nudge = 1e-9 / std::max({std::fabs(dg.x()), std::fabs(dg.y()), 1e-12});
-  int level = std::min(top, 3);
+  // Per ray: which block edge the ray leaves through on each axis, and raw level arrays.
+  const int step_x = dg.x() > 0 ? 1 : 0, step_y = dg.y() > 0 ? 1 : 0;
+  const bool moves_x = dg.x() != 0, moves_y = dg.y() != 0;
+  std::array<const float*, 32> lvl{};
+  std::array<int, 32> lvl_nx{};
+  for (int l = 0; l <= top && l < 32; ++l) {
+    lvl[static_cast<std::size_t>(l)] = levels_[static_cast<std::size_t>(l)].max.data();
+    lvl_nx[static_cast<std::size_t>(l)] = levels_[static_cast<std::size_t>(l)].nx;
+  }
+  int level = top;
   double t = t_in;
   int prev_ci = -1, prev_cj = -1;  // the cell before the last exit, to decide how far to ascend
   bool exited = false;
@@ -170,24 +181,21 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
     const int ci = std::min(fast_floor(px), cells_x - 1);
     const int cj = std::min(fast_floor(py), cells_y - 1);
     if (exited) {
-      // A coarser block is worth testing only if the ray crossed its boundary too: a
-      // sibling's parent already failed the test.
-      while (level < top && ((ci >> (level + 1)) != (prev_ci >> (level + 1)) || (cj >> (level + 1)) != (prev_cj >> (level + 1)))) {
-        ++level;
-      }
+      // A coarser block is worth testing only if the ray crossed its boundary too (a
+      // sibling's parent already failed): go up to the coarsest level whose block changed.
+      const auto changed = static_cast<unsigned>((ci ^ prev_ci) | (cj ^ prev_cj));
+      level = std::min(top, std::max(level, static_cast<int>(std::bit_width(changed)) - 1));
       exited = false;
     }
     const int bi = ci >> level, bj = cj >> level;
-    // Where the ray leaves this block (in cells: [bi·2^l, (bi+1)·2^l]).
-    const double size = static_cast<double>(1 << level);
-    const double x_edge = dg.x() > 0 ? (bi + 1) * size : bi * size;
-    const double y_edge = dg.y() > 0 ? (bj + 1) * size : bj * size;
-    const double tx = dg.x() != 0 ? (x_edge - og.x()) * inv_x : kInf;
-    const double ty = dg.y() != 0 ? (y_edge - og.y()) * inv_y : kInf;
+    // Where the ray leaves this block: cells [bi·2^l, (bi+1)·2^l] on x, likewise on y.
+    const double tx = moves_x ? (static_cast<double>((bi + step_x) << level) - og.x()) * inv_x : kInf;
+    const double ty = moves_y ? (static_cast<double>((bj + step_y) << level) - og.y()) * inv_y : kInf;
     double t_exit = std::min(std::min(tx, ty), t_out);
     if (t_exit <= t) t_exit = std::min(t_out, t + 2 * nudge);  // on a corner: step past it
-    const double z_low = std::min(og.z() + t * dg.z(), og.z() + t_exit * dg.z());
-    if (z_low > levels_[static_cast<std::size_t>(level)].at(bi, bj)) {
+    const double z_low = og.z() + (dg.z() < 0 ? t_exit : t) * dg.z();
+    const float block_max = lvl[static_cast<std::size_t>(level)][static_cast<std::size_t>(bj) * static_cast<std::size_t>(lvl_nx[static_cast<std::size_t>(level)]) + static_cast<std::size_t>(bi)];
+    if (z_low > block_max) {
       t = t_exit;
       prev_ci = ci;
       prev_cj = cj;
