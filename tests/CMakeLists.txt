@@ -64,3 +64,4 @@ find_package(GDAL REQUIRED)
 find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # libgeographiclib-dev
 livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp
   DEPS livemap_edge_calib opencv_calib3d GDAL::GDAL ${GEOGRAPHICLIB_LIBRARY} TIMEOUT 300)
+livemap_test(NAME edge/app/georeferencing_test SOURCES edge/app/georeferencing_test.cpp DEPS livemap_edge_app)

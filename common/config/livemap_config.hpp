@@ -93,7 +93,8 @@ struct CameraConfig {
   ImageSize image;
   Intrinsics intrinsics;
   Distortion distortion;
-  Pose cam_from_site;
+  Pose cam_from_site;                   // empty rotation: not given (ground_from_image instead)
+  std::vector<double> ground_from_image;  // 9 numbers or empty: pixel → site ground (x, y) homography
   std::filesystem::path dsm;
   GeorefConfig georef;
   std::vector<SegmentConfig> segments;

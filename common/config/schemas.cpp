@@ -256,7 +256,9 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::image, image_schema(), {.key = "image", .required = true, .description = "Calibrated image size."});
     s.object(&CameraConfig::intrinsics, intrinsics_schema(), {.key = "intrinsics", .required = true, .description = "Intrinsics."});
     s.object(&CameraConfig::distortion, distortion_schema(), {.key = "distortion", .description = "Lens distortion (default none)."});
-    s.object(&CameraConfig::cam_from_site, pose_schema(), {.key = "cam_from_site", .required = true, .description = "Pose."});
+    s.object(&CameraConfig::cam_from_site, pose_schema(), {.key = "cam_from_site", .description = "Pose (required unless ground_from_image is given)."});
+    s.vector(&CameraConfig::ground_from_image, {.key = "ground_from_image", .size = 9, .min = -1e12, .max = 1e12, .def = std::vector<double>{},
+                                                .description = "Row-major homography from raw pixels to site-frame ground (x, y), for cameras calibrated by `livemap-calib homography` without a pose; used when no DSM is given."});
     s.path(&CameraConfig::dsm, {.key = "dsm", .def = "", .must_exist = true,
                                 .description = "GeoTIFF DSM tile; empty: the ground plane z = 0 of the site frame."});
     s.object(&CameraConfig::georef, georef_schema(), {.key = "georef", .description = "Georeferencing table."});
@@ -267,6 +269,16 @@ const Schema<CameraConfig>& camera_schema() {
     s.text(&CameraConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const CameraConfig& c, const std::string&, const auto& fail) {
       check_log_level(c.log_level, fail);
+      const bool has_pose = c.cam_from_site.rotation.size() == 9;
+      if (!has_pose && c.ground_from_image.empty()) {
+        fail("cam_from_site", "is required (or give ground_from_image for a camera calibrated by a homography only)");
+      }
+      if (!has_pose && !c.dsm.empty()) fail("dsm", "needs cam_from_site: rays cannot be cast without a pose");
+      if (c.ground_from_image.size() == 9) {
+        const auto& h = c.ground_from_image;
+        const double det = h[0] * (h[4] * h[8] - h[5] * h[7]) - h[1] * (h[3] * h[8] - h[5] * h[6]) + h[2] * (h[3] * h[7] - h[4] * h[6]);
+        if (!(std::fabs(det) > 1e-15)) fail("ground_from_image", "is singular");
+      }
       if (c.intrinsics.cx > c.image.width || c.intrinsics.cy > c.image.height) {
         fail("intrinsics", fmt::format("principal point ({}, {}) lies outside the {}x{} image",
                                        c.intrinsics.cx, c.intrinsics.cy, c.image.width, c.image.height));

@@ -51,6 +51,23 @@ GeoLut GeoLut::build(const CameraModel& camera, const SurfaceCast& cast, int thr
   return lut;
 }
 
+GeoLut GeoLut::from_homography(int width, int height, const Eigen::Matrix3d& h) {
+  GeoLut lut;
+  lut.width_ = width;
+  lut.height_ = height;
+  lut.data_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height), LutEntry{kNaN, kNaN, kNaN, kNaN});
+  for (int v = 0; v < height; ++v) {
+    for (int u = 0; u < width; ++u) {
+      const Eigen::Vector3d g = h * Eigen::Vector3d(u, v, 1);
+      // Pixels above the horizon map behind it (w ≤ 0): no ground there.
+      if (!(g.z() > 1e-12)) continue;
+      lut.data_[static_cast<std::size_t>(v) * static_cast<std::size_t>(width) + static_cast<std::size_t>(u)] = {
+          static_cast<float>(g.x() / g.z()), static_cast<float>(g.y() / g.z()), 0.f, 1.f};
+    }
+  }
+  return lut;
+}
+
 uint64_t GeoLut::cache_key(const CameraModel& camera, uint64_t surface_hash, double max_range_m) {
   uint64_t h = 1469598103934665603ULL;
   auto mix = [&h](const void* p, std::size_t n) {

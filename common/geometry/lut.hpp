@@ -29,6 +29,9 @@ class GeoLut {
   GeoLut() = default;
   // Casts every pixel centre of the camera's image; threads ≤ 0 uses all cores.
   static GeoLut build(const CameraModel& camera, const SurfaceCast& cast, int threads = 0);
+  // The table of a camera calibrated by a ground homography only: every pixel maps to the
+  // plane z = 0 through `ground_from_image` (raw pixels); ranges are unknown and set to 1.
+  static GeoLut from_homography(int width, int height, const Eigen::Matrix3d& ground_from_image);
   // A key for caching: changes with any camera parameter, the surface's hash and the format.
   static uint64_t cache_key(const CameraModel& camera, uint64_t surface_hash, double max_range_m);
   // Loads the cached table if its key matches, else builds and writes it (best effort).

@@ -8,6 +8,17 @@ namespace livemap::edge {
 
 Result<std::unique_ptr<Georeferencing>> prepare_georeferencing(const config::CameraConfig& c, const log::Logger& log) {
   auto g = std::make_unique<Georeferencing>();
+  if (c.cam_from_site.rotation.size() != 9) {
+    // Calibrated by a ground homography only: no rays, the table maps pixels to the plane.
+    Eigen::Matrix3d h;
+    for (int i = 0; i < 9; ++i) h(i / 3, i % 3) = c.ground_from_image[static_cast<std::size_t>(i)];
+    g->has_pose = false;
+    g->lut = geo::GeoLut::from_homography(c.image.width, c.image.height, h);
+    log->info("georeferencing table {}x{} from the ground homography: {:.1f}% of pixels on the ground (no pose: no "
+              "object heights)", g->lut.width(), g->lut.height(),
+              100.0 * static_cast<double>(g->lut.valid_count()) / (static_cast<double>(g->lut.width()) * g->lut.height()));
+    return g;
+  }
   auto cam = geo::CameraModel::from_config(c);
   if (!cam) return std::move(cam).error();
   g->camera = *cam;

@@ -13,7 +13,8 @@
 namespace livemap::edge {
 
 struct Georeferencing {
-  geo::CameraModel camera;
+  geo::CameraModel camera;        // meaningful only with a pose
+  bool has_pose = true;
   std::unique_ptr<geo::Dsm> dsm;  // null: ground plane
   std::unique_ptr<geo::RayCaster> caster;
   geo::GeoLut lut;
