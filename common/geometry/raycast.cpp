@@ -170,7 +170,7 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
     lvl[static_cast<std::size_t>(l)] = levels_[static_cast<std::size_t>(l)].max.data();
     lvl_nx[static_cast<std::size_t>(l)] = levels_[static_cast<std::size_t>(l)].nx;
   }
-  int level = top;
+  int level = std::min(top, 3);
   double t = t_in;
   int prev_ci = -1, prev_cj = -1;  // the cell before the last exit, to decide how far to ascend
   bool exited = false;
@@ -195,27 +195,23 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
     if (t_exit <= t) t_exit = std::min(t_out, t + 2 * nudge);  // on a corner: step past it
     const double z_low = og.z() + (dg.z() < 0 ? t_exit : t) * dg.z();
     const float block_max = lvl[static_cast<std::size_t>(level)][static_cast<std::size_t>(bj) * static_cast<std::size_t>(lvl_nx[static_cast<std::size_t>(level)]) + static_cast<std::size_t>(bi)];
-    if (z_low > block_max) {
-      t = t_exit;
-      prev_ci = ci;
-      prev_cj = cj;
-      exited = true;
-      continue;
+    bool pass = z_low > block_max;
+    if (!pass && level == 0) {
+      // The ray may meet this cell's patch.
+      if (d.is_hole(ci, cj) || d.is_hole(ci + 1, cj) || d.is_hole(ci, cj + 1) || d.is_hole(ci + 1, cj + 1)) {
+        return {CastStatus::kNoData, ray.at(t), t};
+      }
+      double t_hit = 0;
+      if (stats) ++stats->cells;
+      if (intersect_cell(ci, cj, og, dg, t, t_exit, t_hit)) return hit_at(ray, t_hit);
+      pass = true;  // it does not: move on as if above it
     }
-    if (level > 0) {
-      --level;
-      continue;
-    }
-    if (d.is_hole(ci, cj) || d.is_hole(ci + 1, cj) || d.is_hole(ci, cj + 1) || d.is_hole(ci + 1, cj + 1)) {
-      return {CastStatus::kNoData, ray.at(t), t};
-    }
-    double t_hit = 0;
-    if (stats) ++stats->cells;
-    if (intersect_cell(ci, cj, og, dg, t, t_exit, t_hit)) return hit_at(ray, t_hit);
-    t = t_exit;
+    // Ascending or descending is data-dependent and mispredicts as a branch: select instead.
+    t = pass ? t_exit : t;
+    level = pass ? level : level - 1;
+    exited = pass;
     prev_ci = ci;
     prev_cj = cj;
-    exited = true;
   }
   return {CastStatus::kMiss, ray.at(t_out), t_out};
 }

@@ -13,6 +13,8 @@ struct GeorefOptions {
   int reference_rays = 2'000;
   int repeats = 3;
   double max_range_m = 500;
+  double camera_height_m = 25;  // above the surface at the DSM's centre
+  double look_ahead_m = 70;     // the image centre looks at the surface this far ahead
   bool json = false;
 };
 int run_georef(const GeorefOptions& o);

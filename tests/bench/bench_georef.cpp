@@ -45,11 +45,12 @@ int run_georef(const GeorefOptions& o) {
   auto dsm = geo::Dsm::load(o.dsm, {"bench", 0, {centre.x(), centre.y(), 0}, ""});
   if (!dsm) return 1;
 
-  // A street camera 25 m above the surface at the centre, looking 70 m ahead, 1920x1080.
+  // A camera above the surface at the centre, looking at the surface ahead, 1920x1080.
   const double ground = dsm->elevation(0, 0);
-  const Eigen::Vector3d cam_centre(0, 0, (std::isnan(ground) ? dsm->max_z() : ground) + 25.0);
-  const Eigen::Vector3d target(70 * std::sin(0.35), 70 * std::cos(0.35),
-                               dsm->elevation(70 * std::sin(0.35), 70 * std::cos(0.35)));
+  const Eigen::Vector3d cam_centre(0, 0, (std::isnan(ground) ? dsm->max_z() : ground) + o.camera_height_m);
+  const double ahead = o.look_ahead_m;
+  const Eigen::Vector3d target(ahead * std::sin(0.35), ahead * std::cos(0.35),
+                               dsm->elevation(ahead * std::sin(0.35), ahead * std::cos(0.35)));
   auto pose = geo::look_at(cam_centre, std::isnan(target.z()) ? Eigen::Vector3d(0, 70, ground) : target);
   if (!pose) return 1;
   const geo::CameraModel cam(o.width, o.height, {0.75 * o.width, 0.75 * o.width, o.width / 2.0 - 0.5, o.height / 2.0 - 0.5, 0},
@@ -131,6 +132,8 @@ int run_georef(const GeorefOptions& o) {
                    {"dsm", o.dsm.string()},
                    {"dsm_size", {dsm->width(), dsm->height()}},
                    {"image", {o.width, o.height}},
+                   {"camera_height_m", o.camera_height_m},
+                   {"look_ahead_m", o.look_ahead_m},
                    {"lut_build_ms", build_1 * 1e3},
                    {"lut_build_all_cores_ms", build_n * 1e3},
                    {"lut_valid_fraction", static_cast<double>(lut.valid_count()) / (static_cast<double>(o.width) * o.height)},
