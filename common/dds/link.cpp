@@ -83,6 +83,20 @@ Status write(dds_entity_t writer, const W& sample, const char* topic) {
   return check(dds_write(writer, &sample), std::string("writing ") + topic);
 }
 
+Status assign(Entity& slot, Result<Entity> r) {
+  if (!r) return std::move(r).error();
+  slot = std::move(*r);
+  return ok();
+}
+
+// The first failure of a list of set-up steps.
+Status first_failure(std::initializer_list<Status> steps) {
+  for (const Status& st : steps) {
+    if (!st) return st;
+  }
+  return ok();
+}
+
 }  // namespace
 
 struct EdgeLink::Impl {
@@ -105,18 +119,14 @@ Result<std::unique_ptr<EdgeLink>> EdgeLink::open(const LinkOptions& options, std
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
   const dds_entity_t pp = impl->participant->get();
-  auto assign = [](Entity& slot, Result<Entity> r) -> Status {
-    if (!r) return std::move(r).error();
-    slot = std::move(*r);
-    return ok();
-  };
-  for (auto st : {assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp)),
-                  assign(impl->segments, make_writer<livemap_wire_SegmentObservation>(pp)),
-                  assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp)),
-                  assign(impl->movable, make_writer<livemap_wire_MovableObjectEvent>(pp)),
-                  assign(impl->health, make_writer<livemap_wire_EdgeHealth>(pp)),
-                  assign(impl->acks, make_reader<livemap_wire_HubAck>(pp))}) {
-    if (!st) return std::move(st).error();
+  if (auto st = first_failure({assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp)),
+                               assign(impl->segments, make_writer<livemap_wire_SegmentObservation>(pp)),
+                               assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp)),
+                               assign(impl->movable, make_writer<livemap_wire_MovableObjectEvent>(pp)),
+                               assign(impl->health, make_writer<livemap_wire_EdgeHealth>(pp)),
+                               assign(impl->acks, make_reader<livemap_wire_HubAck>(pp))});
+      !st) {
+    return std::move(st).error();
   }
   impl->loop = std::make_unique<ReaderLoop>(pp);
   Impl* raw = impl.get();
@@ -204,27 +214,24 @@ Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, Recor
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
   const dds_entity_t pp = impl->participant->get();
-  auto assign = [](Entity& slot, Result<Entity> r) -> Status {
-    if (!r) return std::move(r).error();
-    slot = std::move(*r);
-    return ok();
-  };
-  for (auto st : {assign(impl->objects, make_reader<livemap_wire_ObjectState>(pp)),
-                  assign(impl->segments, make_reader<livemap_wire_SegmentObservation>(pp)),
-                  assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp)),
-                  assign(impl->movable, make_reader<livemap_wire_MovableObjectEvent>(pp)),
-                  assign(impl->health, make_reader<livemap_wire_EdgeHealth>(pp)),
-                  assign(impl->acks, make_writer<livemap_wire_HubAck>(pp))}) {
-    if (!st) return std::move(st).error();
+  if (auto st = first_failure({assign(impl->objects, make_reader<livemap_wire_ObjectState>(pp)),
+                               assign(impl->segments, make_reader<livemap_wire_SegmentObservation>(pp)),
+                               assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp)),
+                               assign(impl->movable, make_reader<livemap_wire_MovableObjectEvent>(pp)),
+                               assign(impl->health, make_reader<livemap_wire_EdgeHealth>(pp)),
+                               assign(impl->acks, make_writer<livemap_wire_HubAck>(pp))});
+      !st) {
+    return std::move(st).error();
   }
   impl->loop = std::make_unique<ReaderLoop>(pp);
   ReaderLoop& loop = *impl->loop;
-  for (auto st : {attach_reader<livemap_wire_ObjectState>(loop, impl->objects.get(), sink),
-                  attach_reader<livemap_wire_SegmentObservation>(loop, impl->segments.get(), sink),
-                  attach_reader<livemap_wire_SkyObservation>(loop, impl->sky.get(), sink),
-                  attach_reader<livemap_wire_MovableObjectEvent>(loop, impl->movable.get(), sink),
-                  attach_reader<livemap_wire_EdgeHealth>(loop, impl->health.get(), sink)}) {
-    if (!st) return std::move(st).error();
+  if (auto st = first_failure({attach_reader<livemap_wire_ObjectState>(loop, impl->objects.get(), sink),
+                               attach_reader<livemap_wire_SegmentObservation>(loop, impl->segments.get(), sink),
+                               attach_reader<livemap_wire_SkyObservation>(loop, impl->sky.get(), sink),
+                               attach_reader<livemap_wire_MovableObjectEvent>(loop, impl->movable.get(), sink),
+                               attach_reader<livemap_wire_EdgeHealth>(loop, impl->health.get(), sink)});
+      !st) {
+    return std::move(st).error();
   }
   return std::unique_ptr<HubLink>(new HubLink(std::move(impl)));
 }

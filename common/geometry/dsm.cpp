@@ -1,5 +1,7 @@
 #include "common/geometry/dsm.hpp"
 
+#include "common/core/hash.hpp"
+
 #include <algorithm>
 #include <mutex>
 
@@ -130,20 +132,10 @@ double Dsm::elevation(double x, double y) const {
 }
 
 uint64_t Dsm::content_hash() const {
-  // FNV-1a over the header and the raw values.
-  uint64_t h = 1469598103934665603ULL;
-  auto mix = [&h](const void* p, std::size_t n) {
-    const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < n; ++i) {
-      h ^= b[i];
-      h *= 1099511628211ULL;
-    }
-  };
-  mix(&width_, sizeof width_);
-  mix(&height_, sizeof height_);
-  for (double v : {x0_, y0_, sx_, sy_}) mix(&v, sizeof v);
-  mix(z_.data(), z_.size() * sizeof(float));
-  return h;
+  Fnv1a h;
+  h.add(width_).add(height_).add(x0_).add(y0_).add(sx_).add(sy_);
+  h.add(z_.data(), z_.size() * sizeof(float));
+  return h.value();
 }
 
 }  // namespace livemap::geo

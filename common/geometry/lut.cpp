@@ -1,5 +1,7 @@
 #include "common/geometry/lut.hpp"
 
+#include "common/core/hash.hpp"
+
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -69,25 +71,15 @@ GeoLut GeoLut::from_homography(int width, int height, const Eigen::Matrix3d& h) 
 }
 
 uint64_t GeoLut::cache_key(const CameraModel& camera, uint64_t surface_hash, double max_range_m) {
-  uint64_t h = 1469598103934665603ULL;
-  auto mix = [&h](const void* p, std::size_t n) {
-    const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < n; ++i) {
-      h ^= b[i];
-      h *= 1099511628211ULL;
-    }
-  };
+  Fnv1a h;
   const auto& k = camera.intrinsics();
   const auto& d = camera.distortion();
   const auto& pose = camera.cam_from_site();
-  const int dims[2] = {camera.width(), camera.height()};
-  mix(dims, sizeof dims);
-  for (double v : {k.fx, k.fy, k.cx, k.cy, k.skew, d.k1, d.k2, d.k3, d.p1, d.p2, max_range_m}) mix(&v, sizeof v);
-  mix(pose.rotation.data(), 9 * sizeof(double));
-  mix(pose.translation.data(), 3 * sizeof(double));
-  mix(&surface_hash, sizeof surface_hash);
-  mix(&kFormatVersion, sizeof kFormatVersion);
-  return h;
+  h.add(camera.width()).add(camera.height());
+  for (double v : {k.fx, k.fy, k.cx, k.cy, k.skew, d.k1, d.k2, d.k3, d.p1, d.p2, max_range_m}) h.add(v);
+  h.add(pose.rotation.data(), 9 * sizeof(double)).add(pose.translation.data(), 3 * sizeof(double));
+  h.add(surface_hash).add(kFormatVersion);
+  return h.value();
 }
 
 Status GeoLut::save(const std::filesystem::path& file, uint64_t key) const {

@@ -75,18 +75,20 @@ void EdgeRunner::capture_loop() {
       std::lock_guard lock(mu_);
       if (stopping_) return;
     }
+    // A source that cannot open, fails or ends: report, wait (doubling), open again.
+    auto back_off = [&](const std::string& why) {
+      delay = backoff_.next(delay);
+      {
+        std::lock_guard lock(mu_);
+        state_ = EdgeState::kNoSource;
+        ++reconnects_;
+      }
+      log_->warn("{}; reopening in {} ms", why, std::chrono::duration_cast<std::chrono::milliseconds>(delay).count());
+      return wait_or_stop(delay);
+    };
     if (!opened) {
-      auto st = source_->open();
-      if (!st) {
-        delay = backoff_.next(delay);
-        {
-          std::lock_guard lock(mu_);
-          state_ = EdgeState::kNoSource;
-          ++reconnects_;
-        }
-        log_->warn("{}; retrying in {} ms", st.error().message,
-                   std::chrono::duration_cast<std::chrono::milliseconds>(delay).count());
-        if (!wait_or_stop(delay)) return;
+      if (auto st = source_->open(); !st) {
+        if (!back_off(st.error().message)) return;
         continue;
       }
       opened = true;
@@ -96,15 +98,7 @@ void EdgeRunner::capture_loop() {
     if (!frame) {
       source_->close();
       opened = false;
-      delay = backoff_.next(delay);
-      {
-        std::lock_guard lock(mu_);
-        state_ = EdgeState::kNoSource;
-        ++reconnects_;
-      }
-      log_->warn("{}; reopening in {} ms", frame.error().message,
-                 std::chrono::duration_cast<std::chrono::milliseconds>(delay).count());
-      if (!wait_or_stop(delay)) return;
+      if (!back_off(frame.error().message)) return;
       continue;
     }
     delay = Duration{0};
