@@ -65,3 +65,6 @@ find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # 
 livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp
   DEPS livemap_edge_calib opencv_calib3d GDAL::GDAL ${GEOGRAPHICLIB_LIBRARY} TIMEOUT 300)
 livemap_test(NAME edge/app/georeferencing_test SOURCES edge/app/georeferencing_test.cpp DEPS livemap_edge_app)
+livemap_test(NAME edge/calib/calib_cli_test SOURCES edge/calib/calib_cli_test.cpp
+  DEPS livemap_edge_calib nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
+add_dependencies(test_edge_calib_calib_cli_test livemap-calib)
