@@ -43,6 +43,12 @@ class EdgeHubTest : public ::testing::Test {
             "--set", "source.uri=" + test::shared_data("video/pets2009-s2l1/vtest.avi").string(),
             "--set", "dds.domain_id=" + std::to_string(domain), "--set", "georef.cache_dir=" + (dir / "cache").string()};
   }
+  bool wait_online(std::chrono::seconds timeout) const {
+    return test::eventually([&] {
+      auto c = camera(port, "pets-view001");
+      return c && (*c)["online"].get<bool>();
+    }, timeout);
+  }
   std::string logs() const { return "hub log:\n" + test::read_file(dir / "hub.log") + "\nedge log:\n" + test::read_file(dir / "edge.log"); }
 
   test::TempDir dir;
@@ -108,10 +114,7 @@ TEST_F(EdgeHubTest, EdgeStoppedWithSigtermSaysSoAndExitsZero) {
   test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
   ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 15s)) << logs();
   test::Process edge(test::bin_dir() / "livemap-edge", edge_args(), dir / "edge.log");
-  ASSERT_TRUE(test::eventually([&] {
-    auto c = camera(port, "pets-view001");
-    return c && (*c)["online"].get<bool>();
-  }, 20s)) << logs();
+  ASSERT_TRUE(wait_online(20s)) << logs();
   edge.signal(SIGTERM);
   auto rc = edge.wait(10s);
   ASSERT_TRUE(rc) << logs();
@@ -128,10 +131,7 @@ TEST_F(EdgeHubTest, HubRestartRestoresTheLastKnownStatus) {
     test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
     ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 15s)) << logs();
     test::Process edge(test::bin_dir() / "livemap-edge", edge_args(), dir / "edge.log");
-    ASSERT_TRUE(test::eventually([&] {
-      auto c = camera(port, "pets-view001");
-      return c && (*c)["online"].get<bool>();
-    }, 20s)) << logs();
+    ASSERT_TRUE(wait_online(20s)) << logs();
     edge.signal(SIGKILL);
     edge.wait(5s);
     hub.signal(SIGTERM);

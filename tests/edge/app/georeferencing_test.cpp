@@ -2,23 +2,14 @@
 
 #include "common/config/livemap_config.hpp"
 #include "edge/app/georeferencing.hpp"
+#include "tests/support/athens_camera.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::edge {
 namespace {
 
-// A camera config over the real Athens DSM, 40 m above the ground at the raster's centre.
 std::string athens_camera(const std::string& dsm, const std::string& cache) {
-  return R"(
-id: athens-1
-site: {name: athens, crs_epsg: 2100, origin: [477000, 4206050, 0]}
-source: {uri: /dev/null}
-image: {width: 640, height: 360}
-intrinsics: {fx: 500, fy: 500, cx: 319.5, cy: 179.5}
-cam_from_site:
-  rotation: [1, 0, 0,  0, -0.5, -0.8660254037844386,  0, 0.8660254037844386, -0.5]
-  translation_m: [0, 148.86, 73.6]
-dsm: )" + dsm + "\ngeoref: {cache_dir: " + cache + "}\n";
+  return test::athens_camera_yaml("dsm: " + dsm + "\ngeoref: {cache_dir: " + cache + "}\n");
 }
 
 TEST(Georeferencing, TheEdgeBuildsItsTableFromTheDsmAndCachesIt) {

@@ -7,6 +7,7 @@
 #include "common/config/livemap_config.hpp"
 #include "common/geometry/dsm.hpp"
 #include "edge/calib/calib.hpp"
+#include "tests/support/athens_camera.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::calib {
@@ -126,16 +127,7 @@ TEST(CalibCli, SeattleLatLonToHomography) {
 
 TEST(CalibCli, DsmTileForACameraConfig) {
   test::TempDir dir;
-  test::write_file(dir / "cam.yaml", R"(
-id: athens-1
-site: {name: athens, crs_epsg: 2100, origin: [477000, 4206050, 0]}
-source: {uri: /dev/null}
-image: {width: 640, height: 360}
-intrinsics: {fx: 500, fy: 500, cx: 319.5, cy: 179.5}
-cam_from_site:
-  rotation: [1, 0, 0,  0, -0.5, -0.8660254037844386,  0, 0.8660254037844386, -0.5]
-  translation_m: [0, 148.86, 73.6]
-)");
+  test::write_file(dir / "cam.yaml", test::athens_camera_yaml());
   const CliRun r = calib({"dsm-tile", "--dsm", test::shared_data("dsm/athens/DSM.tif").string(), "--camera", (dir / "cam.yaml").string(),
                        "-o", (dir / "tile.tif").string(), "--max-range", "150"}, dir);
   ASSERT_EQ(r.rc, 0) << r.out;
