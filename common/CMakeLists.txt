@@ -1,5 +1,6 @@
 add_subdirectory(core)
 add_subdirectory(records)
 add_subdirectory(config)
+add_subdirectory(cli)
 add_subdirectory(dds)
 add_subdirectory(geometry)

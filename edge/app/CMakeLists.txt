@@ -5,4 +5,4 @@ livemap_library(NAME livemap_edge_app
 
 livemap_executable(NAME livemap-edge
   SOURCES main.cpp
-  DEPS livemap_edge_app livemap_dds CLI11::CLI11)
+  DEPS livemap_edge_app livemap_dds livemap_cli)

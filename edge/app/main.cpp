@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/cli/start.hpp"
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
 #include "common/core/signals.hpp"
@@ -15,32 +16,14 @@
 int main(int argc, char** argv) {
   using namespace livemap;
   CLI::App app{"livemap-edge: turns one camera into anonymous records for the hub"};
-  std::string config_path;
-  std::vector<std::string> overrides;
-  bool check_only = false;
-  bool version = false;
-  app.add_option("-c,--config", config_path, "Camera config (YAML)");
-  app.add_option("--set", overrides, "Override a config field before validation: key.path=value")->take_all();
-  app.add_flag("--check-config", check_only, "Validate the config and exit");
-  app.add_flag("--version", version, "Print the version and exit");
+  cli::StartOptions start;
+  cli::add_start_options(app, start, "Camera config");
   CLI11_PARSE(app, argc, argv);
-  if (version) {
-    std::printf("livemap-edge %s (%s)\n", kVersion, kGitRevision);
-    return 0;
-  }
-  if (config_path.empty()) {
-    std::fprintf(stderr, "livemap-edge: --config is required\n");
-    return 2;
-  }
-  auto cfg = config::load_camera(config_path, overrides);
-  if (!cfg) {
-    std::fprintf(stderr, "livemap-edge: %s\n", cfg.error().message.c_str());
-    return 2;
-  }
-  if (check_only) {
-    std::printf("%s: ok (camera %s)\n", config_path.c_str(), cfg->id.c_str());
-    return 0;
-  }
+  int exit_code = 0;
+  auto cfg = cli::load_config<config::CameraConfig>(
+      start, "livemap-edge", [](const std::string& p, const std::vector<std::string>& o) { return config::load_camera(p, o); },
+      [](const config::CameraConfig& c) { return "camera " + c.id; }, exit_code);
+  if (!cfg) return exit_code;
   log::set_level(cfg->log_level);
   auto logger = log::component("edge.main");
 

@@ -5,4 +5,4 @@ livemap_library(NAME livemap_hub_app
 
 livemap_executable(NAME livemap-hub
   SOURCES main.cpp
-  DEPS livemap_hub_app CLI11::CLI11)
+  DEPS livemap_hub_app livemap_cli)

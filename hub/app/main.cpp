@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/cli/start.hpp"
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
 #include "common/core/signals.hpp"
@@ -12,32 +13,14 @@
 int main(int argc, char** argv) {
   using namespace livemap;
   CLI::App app{"livemap-hub: collects edge records, stores them and serves the live map"};
-  std::string config_path;
-  std::vector<std::string> overrides;
-  bool check_only = false;
-  bool version = false;
-  app.add_option("-c,--config", config_path, "Hub config (YAML)");
-  app.add_option("--set", overrides, "Override a config field before validation: key.path=value")->take_all();
-  app.add_flag("--check-config", check_only, "Validate the config and exit");
-  app.add_flag("--version", version, "Print the version and exit");
+  cli::StartOptions start;
+  cli::add_start_options(app, start, "Hub config");
   CLI11_PARSE(app, argc, argv);
-  if (version) {
-    std::printf("livemap-hub %s (%s)\n", kVersion, kGitRevision);
-    return 0;
-  }
-  if (config_path.empty()) {
-    std::fprintf(stderr, "livemap-hub: --config is required\n");
-    return 2;
-  }
-  auto cfg = config::load_hub(config_path, overrides);
-  if (!cfg) {
-    std::fprintf(stderr, "livemap-hub: %s\n", cfg.error().message.c_str());
-    return 2;
-  }
-  if (check_only) {
-    std::printf("%s: ok (hub %s, %zu cameras)\n", config_path.c_str(), cfg->id.c_str(), cfg->cameras.size());
-    return 0;
-  }
+  int exit_code = 0;
+  auto cfg = cli::load_config<config::HubConfig>(
+      start, "livemap-hub", [](const std::string& p, const std::vector<std::string>& o) { return config::load_hub(p, o); },
+      [](const config::HubConfig& c) { return "hub " + c.id + ", " + std::to_string(c.cameras.size()) + " cameras"; }, exit_code);
+  if (!cfg) return exit_code;
   log::set_level(cfg->log_level);
   auto logger = log::component("hub.main");
 

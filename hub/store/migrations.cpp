@@ -10,6 +10,8 @@ const std::vector<Migration>& migrations() {
        R"sql(
 CREATE TABLE camera_status (
   camera_id         TEXT PRIMARY KEY,
+  t_sent_ms         INTEGER NOT NULL,
+  t_received_ms     INTEGER NOT NULL,
   state             TEXT    NOT NULL,
   fps               REAL    NOT NULL,
   frames_total      INTEGER NOT NULL,
@@ -21,9 +23,7 @@ CREATE TABLE camera_status (
   source_reconnects INTEGER NOT NULL,
   last_seq          INTEGER NOT NULL,
   software_version  TEXT    NOT NULL,
-  board             TEXT    NOT NULL,
-  t_sent_ms         INTEGER NOT NULL,
-  t_received_ms     INTEGER NOT NULL
+  board             TEXT    NOT NULL
 ) STRICT;
 
 CREATE TABLE edge_health (

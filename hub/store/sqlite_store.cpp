@@ -34,8 +34,8 @@ class SqliteStore final : public Store {
     if (!ins) return std::move(ins).error();
     insert_health_ = std::move(*ins);
     auto up = writer_.prepare(
-        "INSERT INTO camera_status (camera_id, state, fps, frames_total, drops_total, uptime_s, temperature_c,"
-        " tamper, outbox_depth, source_reconnects, last_seq, software_version, board, t_sent_ms, t_received_ms)"
+        "INSERT INTO camera_status (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
+        " uptime_s, temperature_c, tamper, outbox_depth, source_reconnects, last_seq, software_version, board)"
         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
         " ON CONFLICT (camera_id) DO UPDATE SET state=excluded.state, fps=excluded.fps,"
         " frames_total=excluded.frames_total, drops_total=excluded.drops_total, uptime_s=excluded.uptime_s,"
@@ -80,12 +80,16 @@ class SqliteStore final : public Store {
     return ok();
   }
 
+  // What read_rows() reads, in its order: the shared heartbeat columns, then the status-only
+  // ones (edge_health has no such columns and selects constants in their place).
+  static constexpr const char* kShared =
+      "camera_id, state, fps, frames_total, drops_total, uptime_s, temperature_c, tamper, outbox_depth, ";
+
   Result<std::vector<CameraStatusRow>> camera_status() override {
     std::lock_guard lock(read_mu_);
-    auto s = reader_.prepare(
-        "SELECT camera_id, state, fps, frames_total, drops_total, uptime_s, temperature_c, tamper, outbox_depth,"
-        " source_reconnects, last_seq, software_version, board, t_sent_ms, t_received_ms"
-        " FROM camera_status ORDER BY camera_id");
+    auto s = reader_.prepare(std::string("SELECT ") + kShared +
+                             "source_reconnects, last_seq, software_version, board, t_sent_ms, t_received_ms"
+                             " FROM camera_status ORDER BY camera_id");
     if (!s) return std::move(s).error();
     return read_rows(*s);
   }
@@ -93,10 +97,9 @@ class SqliteStore final : public Store {
   Result<std::vector<CameraStatusRow>> health_history(const std::string& camera_id, UtcTime from, UtcTime to,
                                                       std::size_t limit) override {
     std::lock_guard lock(read_mu_);
-    auto s = reader_.prepare(
-        "SELECT camera_id, state, fps, frames_total, drops_total, uptime_s, temperature_c, tamper, outbox_depth,"
-        " 0, 0, '', '', t_sent_ms, t_received_ms FROM edge_health"
-        " WHERE camera_id = ? AND t_sent_ms >= ? AND t_sent_ms < ? ORDER BY t_sent_ms LIMIT ?");
+    auto s = reader_.prepare(std::string("SELECT ") + kShared +
+                             "0, 0, '', '', t_sent_ms, t_received_ms FROM edge_health"
+                             " WHERE camera_id = ? AND t_sent_ms >= ? AND t_sent_ms < ? ORDER BY t_sent_ms LIMIT ?");
     if (!s) return std::move(s).error();
     s->bind(1, camera_id).bind(2, from.ms()).bind(3, to.ms()).bind(4, static_cast<int64_t>(limit));
     return read_rows(*s);
@@ -160,36 +163,30 @@ class SqliteStore final : public Store {
     return rows;
   }
 
-  Status apply(const HealthWrite& w) {
+  // The eleven columns edge_health and camera_status share, in the same order, as ?1..?11.
+  static sql::Statement& bind_heartbeat(sql::Statement& st, const HealthWrite& w) {
     const EdgeHealth& h = w.health;
-    auto st = insert_health_.bind(1, h.camera_id)
-                  .bind(2, h.t_sent.ms())
-                  .bind(3, w.t_received.ms())
-                  .bind(4, std::string_view(to_string(h.state)))
-                  .bind(5, h.fps)
-                  .bind(6, static_cast<int64_t>(h.frames_total))
-                  .bind(7, static_cast<int64_t>(h.drops_total))
-                  .bind(8, static_cast<int64_t>(h.uptime_s))
-                  .bind(9, h.temperature_c)
-                  .bind(10, int64_t{h.tamper})
-                  .bind(11, int64_t{h.outbox_depth})
-                  .run();
-    if (!st) return st;
-    return upsert_status_.bind(1, h.camera_id)
-        .bind(2, std::string_view(to_string(h.state)))
-        .bind(3, h.fps)
-        .bind(4, static_cast<int64_t>(h.frames_total))
-        .bind(5, static_cast<int64_t>(h.drops_total))
-        .bind(6, static_cast<int64_t>(h.uptime_s))
-        .bind(7, h.temperature_c)
-        .bind(8, int64_t{h.tamper})
-        .bind(9, int64_t{h.outbox_depth})
-        .bind(10, int64_t{h.source_reconnects})
-        .bind(11, static_cast<int64_t>(h.last_seq))
-        .bind(12, h.software_version)
-        .bind(13, h.board)
-        .bind(14, h.t_sent.ms())
-        .bind(15, w.t_received.ms())
+    return st.bind(1, h.camera_id)
+        .bind(2, h.t_sent.ms())
+        .bind(3, w.t_received.ms())
+        .bind(4, std::string_view(to_string(h.state)))
+        .bind(5, h.fps)
+        .bind(6, static_cast<int64_t>(h.frames_total))
+        .bind(7, static_cast<int64_t>(h.drops_total))
+        .bind(8, static_cast<int64_t>(h.uptime_s))
+        .bind(9, h.temperature_c)
+        .bind(10, int64_t{h.tamper})
+        .bind(11, int64_t{h.outbox_depth});
+  }
+
+  Status apply(const HealthWrite& w) {
+    if (auto st = bind_heartbeat(insert_health_, w).run(); !st) return st;
+    const EdgeHealth& h = w.health;
+    return bind_heartbeat(upsert_status_, w)
+        .bind(12, int64_t{h.source_reconnects})
+        .bind(13, static_cast<int64_t>(h.last_seq))
+        .bind(14, h.software_version)
+        .bind(15, h.board)
         .run();
   }
 
