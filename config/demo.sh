@@ -16,7 +16,7 @@ export CYCLONEDDS_URI="file://$root/config/dds/loopback.xml"
   --set "database.path=$state/hub.sqlite3" --set "http.port=$port" >"$state/hub.log" 2>&1 &
 hub=$!
 "$build/bin/livemap-edge" --config "$root/config/cameras/pets-view001.yaml" \
-  --set "georef.cache_dir=$state/cache" >"$state/edge.log" 2>&1 &
+  --set "georef.cache_dir=$state/cache" --set "outbox.dir=$state/outbox" >"$state/edge.log" 2>&1 &
 edge=$!
 stop() {
   kill -TERM "$edge" "$hub" 2>/dev/null || true

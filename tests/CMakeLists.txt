@@ -40,6 +40,7 @@ livemap_test(NAME common/dds/records_test SOURCES common/dds/records_test.cpp
 target_include_directories(test_common_dds_records_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})
 livemap_test(NAME common/dds/link_test SOURCES common/dds/link_test.cpp DEPS livemap_dds LABELS unit dds)
 livemap_test(NAME edge/capture/capture_test SOURCES edge/capture/capture_test.cpp DEPS livemap_edge_capture)
+livemap_test(NAME edge/outbox/outbox_test SOURCES edge/outbox/outbox_test.cpp DEPS livemap_edge_outbox)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)

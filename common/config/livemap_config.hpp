@@ -83,6 +83,13 @@ struct HealthConfig {
   double period_s = 1.0;
 };
 
+struct OutboxConfig {
+  std::filesystem::path dir;  // the outbox file is <dir>/<camera id>.sqlite3
+  int max_records = 500'000;
+  double max_age_s = 7 * 86400.0;
+  double resend_after_s = 5.0;
+};
+
 struct CameraConfig {
   std::string id;
   std::string board;
@@ -100,6 +107,7 @@ struct CameraConfig {
   std::vector<SegmentConfig> segments;
   std::vector<CountLineConfig> count_lines;
   HealthConfig health;
+  OutboxConfig outbox;
   DdsConfig dds;
   std::string log_level;
 };

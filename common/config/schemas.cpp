@@ -164,6 +164,22 @@ const Schema<HealthConfig>& health_schema() {
   return schema;
 }
 
+const Schema<OutboxConfig>& outbox_schema() {
+  static const Schema<OutboxConfig> schema = [] {
+    Schema<OutboxConfig> s("outbox", "Store-and-forward of reliable records until the hub acknowledges them.");
+    s.path(&OutboxConfig::dir, {.key = "dir", .def = "/var/lib/livemap/outbox",
+                                .description = "Directory of the outbox file `<camera id>.sqlite3` (created if missing)."});
+    s.number(&OutboxConfig::max_records, {.key = "max_records", .min = 100, .max = 100'000'000, .def = 500'000,
+                                          .description = "Most records held; beyond it the oldest are dropped (and counted)."});
+    s.number(&OutboxConfig::max_age_s, {.key = "max_age_s", .unit = "s", .min = 60, .max = 86400 * 365, .def = 7 * 86400.0,
+                                        .description = "Records older than this are dropped unacknowledged (and counted)."});
+    s.number(&OutboxConfig::resend_after_s, {.key = "resend_after_s", .unit = "s", .min = 0.5, .max = 3600, .def = 5.0,
+                                             .description = "With records outstanding and no ack progress for this long, send again from the last ack."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HttpConfig>& http_schema() {
   static const Schema<HttpConfig> schema = [] {
     Schema<HttpConfig> s("http", "The HTTP API and map page.");
@@ -265,6 +281,7 @@ const Schema<CameraConfig>& camera_schema() {
     s.list(&CameraConfig::segments, segment_schema(), {.key = "segments", .max_items = 256, .description = "Road segments measured."});
     s.list(&CameraConfig::count_lines, count_line_schema(), {.key = "count_lines", .max_items = 256, .description = "Count lines."});
     s.object(&CameraConfig::health, health_schema(), {.key = "health", .description = "Heartbeat."});
+    s.object(&CameraConfig::outbox, outbox_schema(), {.key = "outbox", .description = "Outbox of reliable records."});
     s.object(&CameraConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.text(&CameraConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const CameraConfig& c, const std::string&, const auto& fail) {

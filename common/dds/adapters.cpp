@@ -288,6 +288,7 @@ Status to_wire(const EdgeHealth& in, livemap_wire_EdgeHealth& out) {
   out.last_seq = in.last_seq;
   p.id(in.software_version, out.software_version, "software_version");
   p.id(in.board, out.board, "board");
+  out.outbox_floor_seq = in.outbox_floor_seq;
   return p.status();
 }
 
@@ -309,6 +310,7 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   out.last_seq = in.last_seq;
   out.software_version = u.id(in.software_version, "software_version");
   out.board = u.id(in.board, "board");
+  out.outbox_floor_seq = in.outbox_floor_seq;
   return u.done(std::move(out));
 }
 

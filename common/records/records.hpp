@@ -102,6 +102,9 @@ struct EdgeHealth {
   uint64_t last_seq = 0;
   std::string software_version;
   std::string board;
+  // Lowest seq the edge's outbox can still send (everything lower is acknowledged or was
+  // dropped by the outbox's bounds); 0: the edge keeps no outbox.
+  uint64_t outbox_floor_seq = 0;
 };
 
 struct HubAck {

@@ -26,12 +26,13 @@ double FrameStats::take_fps(MonoTime now) {
 }
 
 EdgeRunner::EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,
-                       const Clock& clock, Backoff backoff)
+                       const Clock& clock, Backoff backoff, const Outbox* outbox)
     : config_(std::move(config)),
       source_(std::move(source)),
       publisher_(publisher),
       clock_(clock),
       backoff_(backoff),
+      outbox_(outbox),
       log_(log::component("edge.runner")) {}
 
 EdgeRunner::~EdgeRunner() { stop(); }
@@ -131,7 +132,12 @@ EdgeHealth EdgeRunner::health() const {
   h.drops_total = stats_.drops_total();
   h.uptime_s = static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::seconds>(clock_.mono_now() - t_started_).count());
   h.tamper = false;
-  h.outbox_depth = 0;
+  if (outbox_) {
+    const OutboxStats o = outbox_->stats();
+    h.outbox_depth = static_cast<uint32_t>(std::min<uint64_t>(o.depth, UINT32_MAX));
+    h.last_seq = o.last_seq;
+    h.outbox_floor_seq = o.floor_seq;
+  }
   h.source_reconnects = reconnects_;
   h.software_version = kVersion;
   h.board = config_.board;

@@ -15,6 +15,7 @@
 #include "common/core/time.hpp"
 #include "common/records/ports.hpp"
 #include "edge/capture/frame_source.hpp"
+#include "edge/outbox/outbox.hpp"
 
 namespace livemap::edge {
 
@@ -48,8 +49,9 @@ class FrameStats {
 
 class EdgeRunner {
  public:
+  // `outbox` (may be null) is only read, for the heartbeat's depth and sequence numbers.
   EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,
-             const Clock& clock, Backoff backoff = {});
+             const Clock& clock, Backoff backoff = {}, const Outbox* outbox = nullptr);
   ~EdgeRunner();
   Status start();
   void stop();
@@ -67,6 +69,7 @@ class EdgeRunner {
   RecordPublisher& publisher_;
   const Clock& clock_;
   Backoff backoff_;
+  const Outbox* outbox_;
   log::Logger log_;
 
   mutable std::mutex mu_;

@@ -12,6 +12,7 @@
 #include "edge/app/edge_runner.hpp"
 #include "edge/app/georeferencing.hpp"
 #include "edge/capture/frame_source.hpp"
+#include "edge/outbox/sender.hpp"
 
 int main(int argc, char** argv) {
   using namespace livemap;
@@ -39,16 +40,34 @@ int main(int argc, char** argv) {
     logger->critical("{}", source.error().message);
     return 1;
   }
-  auto link = dds::EdgeLink::open({cfg->dds.domain_id, cfg->dds.config}, cfg->id, [](const HubAck&) {});
+  const auto outbox_path = cfg->outbox.dir / (cfg->id + ".sqlite3");
+  auto outbox = edge::Outbox::open(outbox_path,  cfg->id,
+                                   {.max_records = static_cast<std::size_t>(cfg->outbox.max_records),
+                                    .max_age = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(cfg->outbox.max_age_s))},
+                                   clock);
+  if (!outbox) {
+    logger->critical("{}", outbox.error().message);
+    return 1;
+  }
+  const edge::OutboxStats held = (*outbox)->stats();
+  logger->info("outbox {}: {} records unacknowledged, last seq {}", outbox_path.string(), held.depth, held.last_seq);
+  std::unique_ptr<edge::OutboxSender> sender;
+  auto link = dds::EdgeLink::open({cfg->dds.domain_id, cfg->dds.config}, cfg->id, [&sender](const HubAck& ack) {
+    if (sender) sender->on_ack(ack);
+  });
   if (!link) {
     logger->critical("DDS: {}", link.error().message);
     return 1;
   }
-  edge::EdgeRunner runner(*cfg, std::move(*source), **link, clock);
+  sender = std::make_unique<edge::OutboxSender>(
+      **outbox, **link, clock,
+      edge::SenderOptions{.resend_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(cfg->outbox.resend_after_s))});
+  edge::EdgeRunner runner(*cfg, std::move(*source), **link, clock, {}, outbox->get());
   if (auto st = (*link)->start(); !st) {
     logger->critical("DDS: {}", st.error().message);
     return 1;
   }
+  sender->start();
   if (auto st = runner.start(); !st) {
     logger->critical("{}", st.error().message);
     return 1;
@@ -57,6 +76,7 @@ int main(int argc, char** argv) {
   const int signo = signals.wait();
   logger->info("signal {}: stopping", signo);
   runner.stop();
+  sender->stop();
   (*link)->stop();
   return 0;
 }

@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "hub/store/sqlite.hpp"
+#include "common/sqlite/sqlite.hpp"
 
 namespace livemap::hub {
 

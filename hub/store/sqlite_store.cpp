@@ -8,7 +8,7 @@
 
 #include "common/core/log.hpp"
 #include "hub/store/migrations.hpp"
-#include "hub/store/sqlite.hpp"
+#include "common/sqlite/sqlite.hpp"
 #include "hub/store/store.hpp"
 
 namespace livemap::hub {

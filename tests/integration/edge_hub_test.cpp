@@ -7,7 +7,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "hub/store/sqlite.hpp"
+#include "common/sqlite/sqlite.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap {
@@ -41,7 +41,7 @@ class EdgeHubTest : public ::testing::Test {
   std::vector<std::string> edge_args() const {
     return {"--config", (test::source_dir() / "config/cameras/pets-view001.yaml").string(),
             "--set", "source.uri=" + test::shared_data("video/pets2009-s2l1/vtest.avi").string(),
-            "--set", "dds.domain_id=" + std::to_string(domain), "--set", "georef.cache_dir=" + (dir / "cache").string()};
+            "--set", "dds.domain_id=" + std::to_string(domain), "--set", "georef.cache_dir=" + (dir / "cache").string(), "--set", "outbox.dir=" + (dir / "outbox").string()};
   }
   bool wait_online(std::chrono::seconds timeout) const {
     return test::eventually([&] {
@@ -101,7 +101,7 @@ TEST_F(EdgeHubTest, CameraAppearsWithFpsThenGoesOfflineWhenTheEdgeIsKilled) {
   EXPECT_EQ(*rc, 0) << logs();
 
   // What the hub accepted is on disk.
-  auto database = hub::sql::Database::open(db, true);
+  auto database = sql::Database::open(db, true);
   ASSERT_TRUE(database) << database.error().message;
   const int64_t rows = *database->query_int("SELECT COUNT(*) FROM edge_health WHERE camera_id = 'pets-view001'");
   EXPECT_GE(rows, 2);

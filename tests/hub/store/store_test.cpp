@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "hub/store/migrations.hpp"
-#include "hub/store/sqlite.hpp"
+#include "common/sqlite/sqlite.hpp"
 #include "hub/store/store.hpp"
 #include "tests/support/support.hpp"
 

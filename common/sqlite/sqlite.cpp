@@ -1,8 +1,8 @@
-#include "hub/store/sqlite.hpp"
+#include "common/sqlite/sqlite.hpp"
 
 #include <fmt/format.h>
 
-namespace livemap::hub::sql {
+namespace livemap::sql {
 
 Status check(int rc, sqlite3* db, std::string_view what) {
   if (rc == SQLITE_OK || rc == SQLITE_DONE || rc == SQLITE_ROW) return ok();
@@ -104,4 +104,4 @@ Result<std::string> Database::query_text(std::string_view sql) {
   return s->column_text(0);
 }
 
-}  // namespace livemap::hub::sql
+}  // namespace livemap::sql

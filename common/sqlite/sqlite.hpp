@@ -11,7 +11,7 @@
 
 #include "common/core/result.hpp"
 
-namespace livemap::hub::sql {
+namespace livemap::sql {
 
 // The one translation of sqlite3 result codes.
 Status check(int rc, sqlite3* db, std::string_view what);
@@ -96,4 +96,4 @@ class Database {
   std::filesystem::path path_;
 };
 
-}  // namespace livemap::hub::sql
+}  // namespace livemap::sql
