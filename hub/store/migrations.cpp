@@ -42,6 +42,111 @@ CREATE TABLE edge_health (
 ) STRICT;
 CREATE INDEX edge_health_camera_time ON edge_health (camera_id, t_sent_ms);
 )sql"},
+      {2, "reliable records, acknowledgements and rollups",
+       R"sql(
+CREATE TABLE segment_observation (
+  id              INTEGER PRIMARY KEY,
+  camera_id       TEXT    NOT NULL,
+  seq             INTEGER NOT NULL,
+  segment_id      TEXT    NOT NULL,
+  window_start_ms INTEGER NOT NULL,
+  window_ms       INTEGER NOT NULL,
+  count           INTEGER NOT NULL,
+  n_unknown       INTEGER NOT NULL,
+  n_person        INTEGER NOT NULL,
+  n_bicycle       INTEGER NOT NULL,
+  n_car           INTEGER NOT NULL,
+  n_motorcycle    INTEGER NOT NULL,
+  n_bus           INTEGER NOT NULL,
+  n_truck         INTEGER NOT NULL,
+  flow_vph        REAL    NOT NULL,
+  speed_mean_mps  REAL    NOT NULL,
+  speed_sd_mps    REAL    NOT NULL,
+  density_vpkm    REAL    NOT NULL,
+  occupancy       REAL    NOT NULL,
+  samples         INTEGER NOT NULL,
+  t_received_ms   INTEGER NOT NULL,
+  UNIQUE (camera_id, seq)
+) STRICT;
+CREATE INDEX segment_observation_segment_time ON segment_observation (segment_id, window_start_ms);
+CREATE INDEX segment_observation_received ON segment_observation (t_received_ms);
+
+CREATE TABLE sky_observation (
+  id              INTEGER PRIMARY KEY,
+  camera_id       TEXT    NOT NULL,
+  seq             INTEGER NOT NULL,
+  window_start_ms INTEGER NOT NULL,
+  window_ms       INTEGER NOT NULL,
+  cloud_fraction  REAL    NOT NULL,
+  cloud_base_m    REAL    NOT NULL,
+  cloud_vx_mps    REAL    NOT NULL,
+  cloud_vy_mps    REAL    NOT NULL,
+  samples         TEXT    NOT NULL,  -- JSON [[x_m, y_m, density], ...] in the site frame
+  t_received_ms   INTEGER NOT NULL,
+  UNIQUE (camera_id, seq)
+) STRICT;
+CREATE INDEX sky_observation_camera_time ON sky_observation (camera_id, window_start_ms);
+CREATE INDEX sky_observation_received ON sky_observation (t_received_ms);
+
+CREATE TABLE movable_event (
+  id              INTEGER PRIMARY KEY,
+  camera_id       TEXT    NOT NULL,
+  seq             INTEGER NOT NULL,
+  object_id       INTEGER NOT NULL,  -- the edge's random 64-bit id, stored as its signed bit pattern
+  kind            TEXT    NOT NULL,  -- appeared | removed
+  object_class    TEXT    NOT NULL,
+  t_event_ms      INTEGER NOT NULL,
+  t_first_seen_ms INTEGER NOT NULL,
+  t_last_seen_ms  INTEGER NOT NULL,
+  footprint       TEXT    NOT NULL,  -- JSON [[x_m, y_m], ...] in the site frame
+  t_received_ms   INTEGER NOT NULL,
+  UNIQUE (camera_id, seq)
+) STRICT;
+CREATE INDEX movable_event_time ON movable_event (t_event_ms);
+
+-- Per camera: every reliable seq up to acked_seq is committed (or was dropped by the edge's
+-- outbox bounds, counted in lost_at_edge).
+CREATE TABLE camera_ack (
+  camera_id    TEXT PRIMARY KEY,
+  acked_seq    INTEGER NOT NULL,
+  lost_at_edge INTEGER NOT NULL,
+  t_ms         INTEGER NOT NULL
+) STRICT;
+
+-- Rollups of segment_observation over all cameras: sums, so that buckets merge exactly.
+-- flow_vph = flow_w / window_ms, speed = speed_n / samples, sd from speed2_n, etc.
+CREATE TABLE segment_1m (
+  segment_id   TEXT    NOT NULL,
+  bucket_ms    INTEGER NOT NULL,
+  observations INTEGER NOT NULL,
+  count        INTEGER NOT NULL,
+  window_ms    INTEGER NOT NULL,
+  flow_w       REAL    NOT NULL,
+  density_w    REAL    NOT NULL,
+  occupancy_w  REAL    NOT NULL,
+  samples      INTEGER NOT NULL,
+  speed_n      REAL    NOT NULL,
+  speed2_n     REAL    NOT NULL,
+  PRIMARY KEY (segment_id, bucket_ms)
+) STRICT, WITHOUT ROWID;
+CREATE TABLE segment_15m (
+  segment_id   TEXT    NOT NULL,
+  bucket_ms    INTEGER NOT NULL,
+  observations INTEGER NOT NULL,
+  count        INTEGER NOT NULL,
+  window_ms    INTEGER NOT NULL,
+  flow_w       REAL    NOT NULL,
+  density_w    REAL    NOT NULL,
+  occupancy_w  REAL    NOT NULL,
+  samples      INTEGER NOT NULL,
+  speed_n      REAL    NOT NULL,
+  speed2_n     REAL    NOT NULL,
+  PRIMARY KEY (segment_id, bucket_ms)
+) STRICT, WITHOUT ROWID;
+CREATE INDEX segment_1m_bucket ON segment_1m (bucket_ms);
+CREATE INDEX segment_15m_bucket ON segment_15m (bucket_ms);
+CREATE INDEX edge_health_received ON edge_health (t_received_ms);
+)sql"},
   };
   return all;
 }

@@ -1,53 +1,191 @@
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <mutex>
+#include <set>
 #include <thread>
 #include <variant>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "common/core/log.hpp"
-#include "hub/store/migrations.hpp"
 #include "common/sqlite/sqlite.hpp"
+#include "hub/store/migrations.hpp"
 #include "hub/store/store.hpp"
 
 namespace livemap::hub {
+
+const char* to_string(SeriesSource s) {
+  switch (s) {
+    case SeriesSource::kRaw: return "raw";
+    case SeriesSource::kRollup1m: return "1m";
+    case SeriesSource::kRollup15m: return "15m";
+  }
+  return "raw";
+}
+
 namespace {
+
+using nlohmann::json;
 
 struct HealthWrite {
   EdgeHealth health;
   UtcTime t_received;
 };
-using Write = std::variant<HealthWrite>;
+struct SegmentWrite {
+  SegmentObservation r;
+  UtcTime t_received;
+};
+struct SkyWrite {
+  SkyObservation r;
+  UtcTime t_received;
+};
+struct MovableWrite {
+  MovableObjectEvent r;
+  UtcTime t_received;
+};
+using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite>;
+struct Write {
+  WriteBody body;
+  MonoTime queued;
+};
+
+// Per camera: everything up to `acked` is committed; `above` holds committed seqs past a gap.
+struct SeqTracker {
+  uint64_t acked = 0;
+  uint64_t lost_at_edge = 0;
+  std::set<uint64_t> above;
+
+  void advance() {
+    while (!above.empty() && *above.begin() <= acked + 1) {
+      acked = std::max(acked, *above.begin());
+      above.erase(above.begin());
+    }
+  }
+  void note(uint64_t seq) {
+    if (seq <= acked) return;
+    above.insert(seq);
+    advance();
+  }
+  // The edge can no longer send anything below `floor_seq`: stop waiting for it.
+  void floor(uint64_t floor_seq) {
+    if (floor_seq == 0 || floor_seq - 1 <= acked) return;
+    const uint64_t target = floor_seq - 1;
+    uint64_t present = 0;
+    while (!above.empty() && *above.begin() <= target) {
+      ++present;
+      above.erase(above.begin());
+    }
+    lost_at_edge += (target - acked) - present;
+    acked = target;
+    advance();
+  }
+};
+
+struct RollupSums {
+  int64_t observations = 0, count = 0, window_ms = 0, samples = 0;
+  double flow_w = 0, density_w = 0, occupancy_w = 0, speed_n = 0, speed2_n = 0;
+  void add(const SegmentObservation& o) {
+    const auto w = static_cast<double>(std::chrono::duration_cast<std::chrono::milliseconds>(o.window).count());
+    observations += 1;
+    count += o.count;
+    window_ms += static_cast<int64_t>(w);
+    flow_w += o.flow_vph * w;
+    density_w += o.density_vpkm * w;
+    occupancy_w += o.occupancy * w;
+    samples += o.samples;
+    speed_n += o.speed_mean_mps * o.samples;
+    speed2_n += (o.speed_sd_mps * o.speed_sd_mps + o.speed_mean_mps * o.speed_mean_mps) * o.samples;
+  }
+};
+
+int64_t floor_to(int64_t t, int64_t step) { return t >= 0 ? t - t % step : t - ((t % step) + step) % step; }
+
+const char* class_name(ObjectClass c) { return to_string(c); }
+
+std::string footprint_json(const std::vector<Vec2>& pts) {
+  json a = json::array();
+  for (const auto& p : pts) a.push_back({p.x, p.y});
+  return a.dump();
+}
 
 class SqliteStore final : public Store {
  public:
-  SqliteStore(SqliteStoreOptions options, sql::Database writer, sql::Database reader)
-      : options_(std::move(options)), writer_(std::move(writer)), reader_(std::move(reader)),
+  SqliteStore(SqliteStoreOptions options, sql::Database writer, sql::Database reader, const Clock& clock)
+      : options_(std::move(options)), writer_(std::move(writer)), reader_(std::move(reader)), clock_(clock),
         log_(log::component("hub.store")) {}
   ~SqliteStore() override { stop(); }
 
   Status prepare() {
-    auto ins = writer_.prepare(
-        "INSERT INTO edge_health (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
-        " uptime_s, temperature_c, tamper, outbox_depth) VALUES (?,?,?,?,?,?,?,?,?,?,?)");
-    if (!ins) return std::move(ins).error();
-    insert_health_ = std::move(*ins);
-    auto up = writer_.prepare(
-        "INSERT INTO camera_status (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
-        " uptime_s, temperature_c, tamper, outbox_depth, source_reconnects, last_seq, software_version, board)"
-        " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
-        " ON CONFLICT (camera_id) DO UPDATE SET state=excluded.state, fps=excluded.fps,"
-        " frames_total=excluded.frames_total, drops_total=excluded.drops_total, uptime_s=excluded.uptime_s,"
-        " temperature_c=excluded.temperature_c, tamper=excluded.tamper, outbox_depth=excluded.outbox_depth,"
-        " source_reconnects=excluded.source_reconnects, last_seq=excluded.last_seq,"
-        " software_version=excluded.software_version, board=excluded.board, t_sent_ms=excluded.t_sent_ms,"
-        " t_received_ms=excluded.t_received_ms"
-        " WHERE excluded.t_sent_ms >= camera_status.t_sent_ms");
-    if (!up) return std::move(up).error();
-    upsert_status_ = std::move(*up);
+    struct Spec {
+      sql::Statement* target;
+      const char* sql;
+    };
+    const Spec specs[] = {
+        {&insert_health_,
+         "INSERT INTO edge_health (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
+         " uptime_s, temperature_c, tamper, outbox_depth) VALUES (?,?,?,?,?,?,?,?,?,?,?)"},
+        {&upsert_status_,
+         "INSERT INTO camera_status (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
+         " uptime_s, temperature_c, tamper, outbox_depth, source_reconnects, last_seq, software_version, board)"
+         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
+         " ON CONFLICT (camera_id) DO UPDATE SET state=excluded.state, fps=excluded.fps,"
+         " frames_total=excluded.frames_total, drops_total=excluded.drops_total, uptime_s=excluded.uptime_s,"
+         " temperature_c=excluded.temperature_c, tamper=excluded.tamper, outbox_depth=excluded.outbox_depth,"
+         " source_reconnects=excluded.source_reconnects, last_seq=excluded.last_seq,"
+         " software_version=excluded.software_version, board=excluded.board, t_sent_ms=excluded.t_sent_ms,"
+         " t_received_ms=excluded.t_received_ms"
+         " WHERE excluded.t_sent_ms >= camera_status.t_sent_ms"},
+        {&insert_segment_,
+         "INSERT OR IGNORE INTO segment_observation (camera_id, seq, segment_id, window_start_ms, window_ms, count,"
+         " n_unknown, n_person, n_bicycle, n_car, n_motorcycle, n_bus, n_truck, flow_vph, speed_mean_mps,"
+         " speed_sd_mps, density_vpkm, occupancy, samples, t_received_ms)"
+         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"},
+        {&insert_sky_,
+         "INSERT OR IGNORE INTO sky_observation (camera_id, seq, window_start_ms, window_ms, cloud_fraction,"
+         " cloud_base_m, cloud_vx_mps, cloud_vy_mps, samples, t_received_ms) VALUES (?,?,?,?,?,?,?,?,?,?)"},
+        {&insert_movable_,
+         "INSERT OR IGNORE INTO movable_event (camera_id, seq, object_id, kind, object_class, t_event_ms,"
+         " t_first_seen_ms, t_last_seen_ms, footprint, t_received_ms) VALUES (?,?,?,?,?,?,?,?,?,?)"},
+        {&upsert_ack_,
+         "INSERT INTO camera_ack (camera_id, acked_seq, lost_at_edge, t_ms) VALUES (?,?,?,?)"
+         " ON CONFLICT (camera_id) DO UPDATE SET acked_seq=excluded.acked_seq, lost_at_edge=excluded.lost_at_edge,"
+         " t_ms=excluded.t_ms"},
+    };
+    for (const auto& s : specs) {
+      auto st = writer_.prepare(s.sql);
+      if (!st) return std::move(st).error();
+      *s.target = std::move(*st);
+    }
+    for (int i = 0; i < 2; ++i) {
+      auto st = writer_.prepare(fmt::format(
+          "INSERT INTO {} (segment_id, bucket_ms, observations, count, window_ms, flow_w, density_w, occupancy_w,"
+          " samples, speed_n, speed2_n) VALUES (?,?,?,?,?,?,?,?,?,?,?)"
+          " ON CONFLICT (segment_id, bucket_ms) DO UPDATE SET observations=observations+excluded.observations,"
+          " count=count+excluded.count, window_ms=window_ms+excluded.window_ms, flow_w=flow_w+excluded.flow_w,"
+          " density_w=density_w+excluded.density_w, occupancy_w=occupancy_w+excluded.occupancy_w,"
+          " samples=samples+excluded.samples, speed_n=speed_n+excluded.speed_n, speed2_n=speed2_n+excluded.speed2_n",
+          i == 0 ? "segment_1m" : "segment_15m"));
+      if (!st) return std::move(st).error();
+      upsert_rollup_[i] = std::move(*st);
+    }
+    // The committed acks: where each camera's contiguous prefix stands.
+    auto acks = writer_.prepare("SELECT camera_id, acked_seq, lost_at_edge FROM camera_ack");
+    if (!acks) return std::move(acks).error();
+    for (;;) {
+      auto more = acks->step();
+      if (!more) return std::move(more).error();
+      if (!*more) break;
+      SeqTracker& t = trackers_[acks->column_text(0)];
+      t.acked = static_cast<uint64_t>(acks->column_int(1));
+      t.lost_at_edge = static_cast<uint64_t>(acks->column_int(2));
+      committed_acks_[acks->column_text(0)] = t.acked;
+    }
     return ok();
   }
+
+  void set_ack_listener(AckListener listener) override { ack_listener_ = std::move(listener); }
 
   Status start() override {
     std::lock_guard lock(mu_);
@@ -71,6 +209,9 @@ class SqliteStore final : public Store {
   }
 
   Status put(const EdgeHealth& health, UtcTime t_received) override { return enqueue(HealthWrite{health, t_received}); }
+  Status put(const SegmentObservation& r, UtcTime t_received) override { return enqueue(SegmentWrite{r, t_received}); }
+  Status put(const SkyObservation& r, UtcTime t_received) override { return enqueue(SkyWrite{r, t_received}); }
+  Status put(const MovableObjectEvent& r, UtcTime t_received) override { return enqueue(MovableWrite{r, t_received}); }
 
   Status flush() override {
     std::unique_lock lock(mu_);
@@ -105,6 +246,166 @@ class SqliteStore final : public Store {
     return read_rows(*s);
   }
 
+  Result<std::vector<SegmentPoint>> segment_series(const std::string& segment_id, UtcTime from, UtcTime to,
+                                                   SeriesSource source, Duration step, std::size_t limit) override {
+    std::lock_guard lock(read_mu_);
+    std::vector<SegmentPoint> out;
+    if (source == SeriesSource::kRaw) {
+      auto s = reader_.prepare(
+          "SELECT window_start_ms, window_ms, count, flow_vph, speed_mean_mps, speed_sd_mps, density_vpkm, occupancy,"
+          " samples FROM segment_observation WHERE segment_id = ? AND window_start_ms >= ? AND window_start_ms < ?"
+          " ORDER BY window_start_ms, camera_id LIMIT ?");
+      if (!s) return std::move(s).error();
+      s->bind(1, segment_id).bind(2, from.ms()).bind(3, to.ms()).bind(4, static_cast<int64_t>(limit));
+      for (;;) {
+        auto more = s->step();
+        if (!more) return std::move(more).error();
+        if (!*more) break;
+        SegmentPoint p;
+        p.t = UtcTime::from_ms(s->column_int(0));
+        p.span = std::chrono::milliseconds(s->column_int(1));
+        p.observations = 1;
+        p.count = static_cast<uint64_t>(s->column_int(2));
+        p.flow_vph = s->column_double(3);
+        p.speed_mean_mps = s->column_double(4);
+        p.speed_sd_mps = s->column_double(5);
+        p.density_vpkm = s->column_double(6);
+        p.occupancy = s->column_double(7);
+        p.samples = static_cast<uint64_t>(s->column_int(8));
+        out.push_back(p);
+      }
+      return out;
+    }
+    const int64_t step_ms = std::chrono::duration_cast<std::chrono::milliseconds>(step).count();
+    auto s = reader_.prepare(fmt::format(
+        "SELECT (bucket_ms / ?1) * ?1 AS b, SUM(observations), SUM(count), SUM(window_ms), SUM(flow_w),"
+        " SUM(density_w), SUM(occupancy_w), SUM(samples), SUM(speed_n), SUM(speed2_n) FROM {}"
+        " WHERE segment_id = ?2 AND bucket_ms >= ?3 AND bucket_ms < ?4 GROUP BY b ORDER BY b LIMIT ?5",
+        source == SeriesSource::kRollup1m ? "segment_1m" : "segment_15m"));
+    if (!s) return std::move(s).error();
+    s->bind(1, step_ms).bind(2, segment_id).bind(3, from.ms()).bind(4, to.ms()).bind(5, static_cast<int64_t>(limit));
+    for (;;) {
+      auto more = s->step();
+      if (!more) return std::move(more).error();
+      if (!*more) break;
+      SegmentPoint p;
+      p.t = UtcTime::from_ms(s->column_int(0));
+      p.span = step;
+      p.observations = static_cast<uint32_t>(s->column_int(1));
+      p.count = static_cast<uint64_t>(s->column_int(2));
+      const double w = static_cast<double>(s->column_int(3));
+      if (w > 0) {
+        p.flow_vph = s->column_double(4) / w;
+        p.density_vpkm = s->column_double(5) / w;
+        p.occupancy = s->column_double(6) / w;
+      }
+      p.samples = static_cast<uint64_t>(s->column_int(7));
+      if (p.samples > 0) {
+        const double n = static_cast<double>(p.samples);
+        p.speed_mean_mps = s->column_double(8) / n;
+        p.speed_sd_mps = std::sqrt(std::max(0.0, s->column_double(9) / n - p.speed_mean_mps * p.speed_mean_mps));
+      }
+      out.push_back(p);
+    }
+    return out;
+  }
+
+  Result<std::vector<SegmentObservation>> latest_segment_observations() override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(
+        "SELECT o.camera_id, o.seq, o.segment_id, o.window_start_ms, o.window_ms, o.count, o.flow_vph,"
+        " o.speed_mean_mps, o.speed_sd_mps, o.density_vpkm, o.occupancy, o.samples,"
+        " o.n_unknown, o.n_person, o.n_bicycle, o.n_car, o.n_motorcycle, o.n_bus, o.n_truck"
+        " FROM segment_observation o JOIN (SELECT segment_id, MAX(window_start_ms) AS m FROM segment_observation"
+        " GROUP BY segment_id) l ON o.segment_id = l.segment_id AND o.window_start_ms = l.m ORDER BY o.segment_id");
+    if (!s) return std::move(s).error();
+    std::vector<SegmentObservation> out;
+    for (;;) {
+      auto more = s->step();
+      if (!more) return std::move(more).error();
+      if (!*more) break;
+      SegmentObservation o;
+      o.camera_id = s->column_text(0);
+      o.seq = static_cast<uint64_t>(s->column_int(1));
+      o.segment_id = s->column_text(2);
+      o.window_start = UtcTime::from_ms(s->column_int(3));
+      o.window = std::chrono::milliseconds(s->column_int(4));
+      o.count = static_cast<uint32_t>(s->column_int(5));
+      o.flow_vph = s->column_double(6);
+      o.speed_mean_mps = s->column_double(7);
+      o.speed_sd_mps = s->column_double(8);
+      o.density_vpkm = s->column_double(9);
+      o.occupancy = s->column_double(10);
+      o.samples = static_cast<uint16_t>(s->column_int(11));
+      for (std::size_t c = 0; c < kObjectClassCount; ++c) o.counts_by_class[c] = static_cast<uint32_t>(s->column_int(12 + static_cast<int>(c)));
+      out.push_back(std::move(o));
+    }
+    return out;
+  }
+
+  Result<std::vector<MovableObjectEvent>> movable_events(UtcTime from, UtcTime to, std::size_t limit) override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(
+        "SELECT camera_id, seq, object_id, kind, object_class, t_event_ms, t_first_seen_ms, t_last_seen_ms, footprint"
+        " FROM movable_event WHERE t_event_ms >= ? AND t_event_ms < ? ORDER BY t_event_ms LIMIT ?");
+    if (!s) return std::move(s).error();
+    s->bind(1, from.ms()).bind(2, to.ms()).bind(3, static_cast<int64_t>(limit));
+    std::vector<MovableObjectEvent> out;
+    for (;;) {
+      auto more = s->step();
+      if (!more) return std::move(more).error();
+      if (!*more) break;
+      MovableObjectEvent e;
+      e.camera_id = s->column_text(0);
+      e.seq = static_cast<uint64_t>(s->column_int(1));
+      e.object_id = static_cast<uint64_t>(s->column_int(2));
+      e.kind = s->column_text(3) == "removed" ? MovableEventKind::kRemoved : MovableEventKind::kAppeared;
+      const std::string cls = s->column_text(4);
+      for (std::size_t c = 0; c < kObjectClassCount; ++c) {
+        if (cls == to_string(static_cast<ObjectClass>(c))) e.object_class = static_cast<ObjectClass>(c);
+      }
+      e.t_event = UtcTime::from_ms(s->column_int(5));
+      e.t_first_seen = UtcTime::from_ms(s->column_int(6));
+      e.t_last_seen = UtcTime::from_ms(s->column_int(7));
+      for (const auto& p : json::parse(s->column_text(8))) e.footprint_in_site_m.push_back({p.at(0).get<double>(), p.at(1).get<double>()});
+      out.push_back(std::move(e));
+    }
+    return out;
+  }
+
+  Result<std::vector<SkyObservation>> latest_sky_observations() override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(
+        "SELECT o.camera_id, o.seq, o.window_start_ms, o.window_ms, o.cloud_fraction, o.cloud_base_m, o.cloud_vx_mps,"
+        " o.cloud_vy_mps, o.samples FROM sky_observation o JOIN (SELECT camera_id, MAX(window_start_ms) AS m"
+        " FROM sky_observation GROUP BY camera_id) l ON o.camera_id = l.camera_id AND o.window_start_ms = l.m");
+    if (!s) return std::move(s).error();
+    std::vector<SkyObservation> out;
+    for (;;) {
+      auto more = s->step();
+      if (!more) return std::move(more).error();
+      if (!*more) break;
+      SkyObservation o;
+      o.camera_id = s->column_text(0);
+      o.seq = static_cast<uint64_t>(s->column_int(1));
+      o.window_start = UtcTime::from_ms(s->column_int(2));
+      o.window = std::chrono::milliseconds(s->column_int(3));
+      o.cloud_fraction = s->column_double(4);
+      o.cloud_base_m = s->column_double(5);
+      o.cloud_velocity_mps = {s->column_double(6), s->column_double(7)};
+      for (const auto& p : json::parse(s->column_text(8))) {
+        o.samples.push_back({{p.at(0).get<double>(), p.at(1).get<double>()}, p.at(2).get<double>()});
+      }
+      out.push_back(std::move(o));
+    }
+    return out;
+  }
+
+  std::map<std::string, uint64_t> acked_seqs() const override {
+    std::lock_guard lock(mu_);
+    return committed_acks_;
+  }
+
   StoreStats stats() const override {
     StoreStats out;
     {
@@ -121,14 +422,14 @@ class SqliteStore final : public Store {
   }
 
  private:
-  Status enqueue(Write w) {
+  Status enqueue(WriteBody w) {
     {
       std::lock_guard lock(mu_);
       if (!running_ || stopping_) return make_error(ErrorCode::kUnavailable, "store is not running");
       if (queue_.size() >= options_.max_queue) {
         return make_error(ErrorCode::kUnavailable, fmt::format("store queue is full ({} writes)", queue_.size()));
       }
-      queue_.push_back(std::move(w));
+      queue_.push_back(Write{std::move(w), clock_.mono_now()});
       ++stats_.queued;
     }
     wake_.notify_one();
@@ -179,15 +480,132 @@ class SqliteStore final : public Store {
         .bind(11, int64_t{h.outbox_depth});
   }
 
-  Status apply(const HealthWrite& w) {
+  // The state one transaction changes, kept so a rollback can restore it.
+  struct BatchState {
+    std::map<std::string, SeqTracker> saved;       // trackers as they were before the batch
+    std::set<std::string> re_ack;                  // cameras that sent duplicates: tell them again
+    std::map<std::pair<std::string, int64_t>, RollupSums> rollup[2];
+    uint64_t duplicates = 0;
+  };
+
+  SeqTracker& tracker(BatchState& b, const std::string& camera) {
+    SeqTracker& t = trackers_[camera];
+    b.saved.try_emplace(camera, t);
+    return t;
+  }
+
+  void note_reliable(BatchState& b, const std::string& camera, uint64_t seq) {
+    const bool inserted = sqlite3_changes(writer_.handle()) > 0;
+    if (!inserted) {
+      ++b.duplicates;
+      b.re_ack.insert(camera);
+    }
+    tracker(b, camera).note(seq);
+  }
+
+  Status apply(BatchState& b, const HealthWrite& w) {
     if (auto st = bind_heartbeat(insert_health_, w).run(); !st) return st;
     const EdgeHealth& h = w.health;
+    if (h.outbox_floor_seq > 0) tracker(b, h.camera_id).floor(h.outbox_floor_seq);
     return bind_heartbeat(upsert_status_, w)
         .bind(12, int64_t{h.source_reconnects})
         .bind(13, static_cast<int64_t>(h.last_seq))
         .bind(14, h.software_version)
         .bind(15, h.board)
         .run();
+  }
+
+  Status apply(BatchState& b, const SegmentWrite& w) {
+    const SegmentObservation& o = w.r;
+    const int64_t window_ms = std::chrono::duration_cast<std::chrono::milliseconds>(o.window).count();
+    insert_segment_.bind(1, o.camera_id)
+        .bind(2, static_cast<int64_t>(o.seq))
+        .bind(3, o.segment_id)
+        .bind(4, o.window_start.ms())
+        .bind(5, window_ms)
+        .bind(6, int64_t{o.count});
+    for (std::size_t c = 0; c < kObjectClassCount; ++c) insert_segment_.bind(7 + static_cast<int>(c), int64_t{o.counts_by_class[c]});
+    insert_segment_.bind(14, o.flow_vph)
+        .bind(15, o.speed_mean_mps)
+        .bind(16, o.speed_sd_mps)
+        .bind(17, o.density_vpkm)
+        .bind(18, o.occupancy)
+        .bind(19, int64_t{o.samples})
+        .bind(20, w.t_received.ms());
+    if (auto st = insert_segment_.run(); !st) return st;
+    const bool inserted = sqlite3_changes(writer_.handle()) > 0;
+    note_reliable(b, o.camera_id, o.seq);
+    if (inserted) {
+      b.rollup[0][{o.segment_id, floor_to(o.window_start.ms(), 60'000)}].add(o);
+      b.rollup[1][{o.segment_id, floor_to(o.window_start.ms(), 900'000)}].add(o);
+    }
+    return ok();
+  }
+
+  Status apply(BatchState& b, const SkyWrite& w) {
+    const SkyObservation& o = w.r;
+    json samples = json::array();
+    for (const auto& s : o.samples) samples.push_back({s.position_in_site_m.x, s.position_in_site_m.y, s.density});
+    if (auto st = insert_sky_.bind(1, o.camera_id)
+                      .bind(2, static_cast<int64_t>(o.seq))
+                      .bind(3, o.window_start.ms())
+                      .bind(4, static_cast<int64_t>(std::chrono::duration_cast<std::chrono::milliseconds>(o.window).count()))
+                      .bind(5, o.cloud_fraction)
+                      .bind(6, o.cloud_base_m)
+                      .bind(7, o.cloud_velocity_mps.x)
+                      .bind(8, o.cloud_velocity_mps.y)
+                      .bind(9, samples.dump())
+                      .bind(10, w.t_received.ms())
+                      .run();
+        !st) {
+      return st;
+    }
+    note_reliable(b, o.camera_id, o.seq);
+    return ok();
+  }
+
+  Status apply(BatchState& b, const MovableWrite& w) {
+    const MovableObjectEvent& e = w.r;
+    if (auto st = insert_movable_.bind(1, e.camera_id)
+                      .bind(2, static_cast<int64_t>(e.seq))
+                      .bind(3, static_cast<int64_t>(e.object_id))
+                      .bind(4, std::string_view(e.kind == MovableEventKind::kRemoved ? "removed" : "appeared"))
+                      .bind(5, std::string_view(class_name(e.object_class)))
+                      .bind(6, e.t_event.ms())
+                      .bind(7, e.t_first_seen.ms())
+                      .bind(8, e.t_last_seen.ms())
+                      .bind(9, footprint_json(e.footprint_in_site_m))
+                      .bind(10, w.t_received.ms())
+                      .run();
+        !st) {
+      return st;
+    }
+    note_reliable(b, e.camera_id, e.seq);
+    return ok();
+  }
+
+  Status write_rollups(BatchState& b) {
+    for (int i = 0; i < 2; ++i) {
+      for (const auto& [key, v] : b.rollup[i]) {
+        if (auto st = upsert_rollup_[i]
+                          .bind(1, key.first)
+                          .bind(2, key.second)
+                          .bind(3, v.observations)
+                          .bind(4, v.count)
+                          .bind(5, v.window_ms)
+                          .bind(6, v.flow_w)
+                          .bind(7, v.density_w)
+                          .bind(8, v.occupancy_w)
+                          .bind(9, v.samples)
+                          .bind(10, v.speed_n)
+                          .bind(11, v.speed2_n)
+                          .run();
+            !st) {
+          return st;
+        }
+      }
+    }
+    return ok();
   }
 
   // Commits a batch in one transaction; on failure, retries busy databases and isolates a
@@ -213,44 +631,121 @@ class SqliteStore final : public Store {
         }
       }
     }
-    {
-      std::lock_guard lock(mu_);
-      stats_.committed += committed;
-      stats_.failed += failed;
-      ++stats_.batches;
+    const MonoTime now = clock_.mono_now();
+    std::lock_guard lock(mu_);
+    stats_.committed += committed;
+    stats_.failed += failed;
+    ++stats_.batches;
+    for (const Write& w : batch) {
+      const double ms = std::chrono::duration<double, std::milli>(now - w.queued).count();
+      std::size_t i = 0;
+      while (i < kLatencyBoundsMs.size() && ms > kLatencyBoundsMs[i]) ++i;
+      for (std::size_t j = i; j < stats_.latency_buckets.size(); ++j) ++stats_.latency_buckets[j];
+      stats_.latency_sum_ms += ms;
     }
     done_.notify_all();
   }
 
   Status commit_all(std::vector<Write>& batch) {
+    BatchState b;
+    auto rollback = [&](Status st) {
+      (void)writer_.exec("ROLLBACK");
+      for (auto& [camera, t] : b.saved) trackers_[camera] = std::move(t);
+      return st;
+    };
     if (auto st = writer_.exec("BEGIN IMMEDIATE"); !st) return st;
     for (auto& w : batch) {
-      Status st = std::visit([this](const auto& x) { return apply(x); }, w);
-      if (!st) {
-        (void)writer_.exec("ROLLBACK");
-        return st;
-      }
+      Status st = std::visit([&](const auto& x) { return apply(b, x); }, w.body);
+      if (!st) return rollback(st);
     }
-    if (auto st = writer_.exec("COMMIT"); !st) {
-      (void)writer_.exec("ROLLBACK");
-      return st;
+    if (auto st = write_rollups(b); !st) return rollback(st);
+    const int64_t now_ms = clock_.utc_now().ms();
+    std::vector<std::pair<std::string, uint64_t>> acks;
+    for (const auto& [camera, before] : b.saved) {
+      const SeqTracker& t = trackers_[camera];
+      if (t.acked != before.acked || t.lost_at_edge != before.lost_at_edge) {
+        if (auto st = upsert_ack_.bind(1, camera)
+                          .bind(2, static_cast<int64_t>(t.acked))
+                          .bind(3, static_cast<int64_t>(t.lost_at_edge))
+                          .bind(4, now_ms)
+                          .run();
+            !st) {
+          return rollback(st);
+        }
+      }
+      if (t.acked != before.acked || b.re_ack.count(camera)) acks.emplace_back(camera, t.acked);
+    }
+    if (auto st = writer_.exec("COMMIT"); !st) return rollback(st);
+    uint64_t lost_delta = 0;
+    for (const auto& [camera, before] : b.saved) lost_delta += trackers_[camera].lost_at_edge - before.lost_at_edge;
+    {
+      std::lock_guard lock(mu_);
+      stats_.duplicates += b.duplicates;
+      stats_.lost_at_edge += lost_delta;
+      for (const auto& [camera, seq] : acks) committed_acks_[camera] = seq;
+    }
+    if (ack_listener_) {
+      for (const auto& [camera, seq] : acks) ack_listener_(camera, seq);
     }
     return ok();
   }
 
+  // Deletes rows older than the policy, a chunk per transaction so ingest never waits long.
+  void apply_retention() {
+    const int64_t now_ms = clock_.utc_now().ms();
+    auto ms = [](Duration d) { return std::chrono::duration_cast<std::chrono::milliseconds>(d).count(); };
+    const RetentionPolicy& r = options_.retention;
+    const struct {
+      const char* sql;
+      int64_t cutoff;
+    } rules[] = {
+        {"DELETE FROM segment_observation WHERE id IN (SELECT id FROM segment_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
+        {"DELETE FROM sky_observation WHERE id IN (SELECT id FROM sky_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
+        {"DELETE FROM movable_event WHERE id IN (SELECT id FROM movable_event WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
+        {"DELETE FROM edge_health WHERE id IN (SELECT id FROM edge_health WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.health)},
+        {"DELETE FROM segment_1m WHERE (segment_id, bucket_ms) IN (SELECT segment_id, bucket_ms FROM segment_1m WHERE bucket_ms < ? LIMIT 5000)", now_ms - ms(r.rollup_1m)},
+        {"DELETE FROM segment_15m WHERE (segment_id, bucket_ms) IN (SELECT segment_id, bucket_ms FROM segment_15m WHERE bucket_ms < ? LIMIT 5000)", now_ms - ms(r.rollup_15m)},
+    };
+    uint64_t deleted = 0;
+    for (const auto& rule : rules) {
+      auto st = writer_.prepare(rule.sql);
+      if (!st) {
+        log_->error("retention: {}", st.error().message);
+        continue;
+      }
+      for (int chunk = 0; chunk < 20; ++chunk) {
+        if (auto s = st->bind(1, rule.cutoff).run(); !s) {
+          log_->warn("retention: {}", s.error().message);
+          break;
+        }
+        const int n = sqlite3_changes(writer_.handle());
+        deleted += static_cast<uint64_t>(n);
+        if (n < 5000) break;
+      }
+    }
+    if (deleted > 0) log_->info("retention deleted {} rows", deleted);
+    std::lock_guard lock(mu_);
+    stats_.retention_deleted += deleted;
+  }
+
   void writer_loop() {
     std::vector<Write> batch;
+    MonoTime next_retention = clock_.mono_now() + options_.retention.every;
     for (;;) {
       {
         std::unique_lock lock(mu_);
-        wake_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+        wake_.wait_for(lock, options_.retention.every, [this] { return stopping_ || !queue_.empty(); });
         if (queue_.empty() && stopping_) break;
         const std::size_t n = std::min(queue_.size(), options_.max_batch);
         batch.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.begin() + static_cast<std::ptrdiff_t>(n)));
         queue_.erase(queue_.begin(), queue_.begin() + static_cast<std::ptrdiff_t>(n));
       }
-      commit(batch);
+      if (!batch.empty()) commit(batch);
       batch.clear();
+      if (clock_.mono_now() >= next_retention) {
+        apply_retention();
+        next_retention = clock_.mono_now() + options_.retention.every;
+      }
     }
     done_.notify_all();
   }
@@ -258,16 +753,20 @@ class SqliteStore final : public Store {
   SqliteStoreOptions options_;
   sql::Database writer_;
   sql::Database reader_;
+  const Clock& clock_;
   std::mutex read_mu_;
-  sql::Statement insert_health_;
-  sql::Statement upsert_status_;
+  sql::Statement insert_health_, upsert_status_, insert_segment_, insert_sky_, insert_movable_, upsert_ack_;
+  sql::Statement upsert_rollup_[2];
   log::Logger log_;
+  AckListener ack_listener_;
+  std::map<std::string, SeqTracker> trackers_;  // writer thread only
 
   mutable std::mutex mu_;
   std::condition_variable wake_;
   std::condition_variable done_;
   std::deque<Write> queue_;
   StoreStats stats_;
+  std::map<std::string, uint64_t> committed_acks_;
   bool running_ = false;
   bool stopping_ = false;
   std::thread thread_;
@@ -281,7 +780,7 @@ Result<std::unique_ptr<Store>> open_sqlite_store(const SqliteStoreOptions& optio
   if (auto st = migrate(*writer, clock.utc_now().ms()); !st) return std::move(st).error();
   auto reader = sql::Database::open(options.path);
   if (!reader) return std::move(reader).error();
-  auto store = std::make_unique<SqliteStore>(options, std::move(*writer), std::move(*reader));
+  auto store = std::make_unique<SqliteStore>(options, std::move(*writer), std::move(*reader), clock);
   if (auto st = store->prepare(); !st) return std::move(st).error();
   return std::unique_ptr<Store>(std::move(store));
 }

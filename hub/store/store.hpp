@@ -1,9 +1,17 @@
 // The hub's storage behind one interface (ARCHITECTURE.md, Store). Writes are queued and
 // committed in batches by one writer thread; reads run on their own connection.
+//
+// Reliable records (segment, sky, movable) are idempotent by (camera, seq). After each commit
+// the store works out, per camera, the highest seq below which everything is committed, keeps
+// it in camera_ack in the same transaction, and then calls the ack listener: an ack is never
+// sent for something not on disk.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -20,35 +28,89 @@ struct CameraStatusRow {
   UtcTime t_received;
 };
 
+// Commit latency (queued to committed) histogram bounds, milliseconds.
+inline constexpr std::array<double, 12> kLatencyBoundsMs = {1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000};
+
 struct StoreStats {
   uint64_t queued = 0;       // writes accepted into the queue, ever
   uint64_t committed = 0;    // writes committed, ever
   uint64_t failed = 0;       // writes that could not be stored (logged with the reason)
+  uint64_t duplicates = 0;   // reliable records already stored (same camera and seq)
+  uint64_t lost_at_edge = 0; // seqs an edge's outbox dropped by its bounds (never sent)
   uint64_t batches = 0;
+  uint64_t retention_deleted = 0;
   std::size_t queue_depth = 0;
   int64_t db_bytes = 0;
+  // Cumulative counts per kLatencyBoundsMs bucket, plus the +Inf bucket; sum in ms.
+  std::array<uint64_t, kLatencyBoundsMs.size() + 1> latency_buckets{};
+  double latency_sum_ms = 0;
 };
+
+// One point of a segment's time series: raw observations or a rollup bucket (all cameras).
+struct SegmentPoint {
+  UtcTime t;                  // window or bucket start
+  Duration span{};            // window or bucket length
+  uint32_t observations = 0;  // observations merged into the point
+  uint64_t count = 0;
+  double flow_vph = 0;
+  double speed_mean_mps = 0;
+  double speed_sd_mps = 0;
+  double density_vpkm = 0;
+  double occupancy = 0;
+  uint64_t samples = 0;
+};
+
+enum class SeriesSource { kRaw, kRollup1m, kRollup15m };
+const char* to_string(SeriesSource s);
+
+struct RetentionPolicy {
+  Duration raw = std::chrono::hours(24 * 7);          // segment/sky observations, movable events
+  Duration rollup_1m = std::chrono::hours(24 * 90);
+  Duration rollup_15m = std::chrono::hours(24 * 730);
+  Duration health = std::chrono::hours(24 * 30);
+  Duration every = std::chrono::minutes(1);           // how often the writer applies it
+};
+
+using AckListener = std::function<void(const std::string& camera_id, uint64_t acked_seq)>;
 
 class Store {
  public:
   virtual ~Store() = default;
+  // The listener is set before start() and called on the writer thread after commits.
+  virtual void set_ack_listener(AckListener listener) = 0;
   virtual Status start() = 0;
   // Commits what is queued and stops the writer.
   virtual void stop() = 0;
-  // Queues a heartbeat: the history row and the camera's latest status.
+  // Queues a heartbeat: the history row and the camera's latest status; its outbox floor
+  // lets the camera's ack move past seqs the edge dropped.
   virtual Status put(const EdgeHealth& health, UtcTime t_received) = 0;
+  virtual Status put(const SegmentObservation& r, UtcTime t_received) = 0;
+  virtual Status put(const SkyObservation& r, UtcTime t_received) = 0;
+  virtual Status put(const MovableObjectEvent& r, UtcTime t_received) = 0;
   // Waits until everything queued before the call is committed (or failed).
   virtual Status flush() = 0;
+
   virtual Result<std::vector<CameraStatusRow>> camera_status() = 0;
   virtual Result<std::vector<CameraStatusRow>> health_history(const std::string& camera_id, UtcTime from,
                                                               UtcTime to, std::size_t limit) = 0;
+  // Points with t in [from, to). Raw rows, or rollup buckets merged into `step` buckets
+  // (step a multiple of the rollup's bucket).
+  virtual Result<std::vector<SegmentPoint>> segment_series(const std::string& segment_id, UtcTime from, UtcTime to,
+                                                           SeriesSource source, Duration step, std::size_t limit) = 0;
+  // The latest observation of each segment (any camera), to restore live state on start.
+  virtual Result<std::vector<SegmentObservation>> latest_segment_observations() = 0;
+  virtual Result<std::vector<MovableObjectEvent>> movable_events(UtcTime from, UtcTime to, std::size_t limit) = 0;
+  virtual Result<std::vector<SkyObservation>> latest_sky_observations() = 0;
+  // Per camera, the committed ack (from camera_ack).
+  virtual std::map<std::string, uint64_t> acked_seqs() const = 0;
   virtual StoreStats stats() const = 0;
 };
 
 struct SqliteStoreOptions {
   std::filesystem::path path;
   std::size_t max_queue = 1'000'000;  // put() refuses beyond this (back-pressure, not loss)
-  std::size_t max_batch = 10'000;     // writes per transaction
+  std::size_t max_batch = 20'000;     // writes per transaction
+  RetentionPolicy retention;
 };
 
 // Opens the database, runs migrations. Threads start in start().

@@ -1,3 +1,6 @@
+#include <cmath>
+#include <mutex>
+
 #include <gtest/gtest.h>
 
 #include "hub/store/migrations.hpp"
@@ -94,7 +97,8 @@ TEST(SqliteStore, DataSurvivesReopeningAndTheFileChecksOut) {
     auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
     ASSERT_TRUE(store);
     ASSERT_TRUE((*store)->start());
-    for (int i = 0; i < 1000; ++i) ASSERT_TRUE((*store)->put(heartbeat("cam-" + std::to_string(i % 7), i, 1), UtcTime::from_ms(i)));
+    const int64_t t0 = clock.utc_now().ms();
+    for (int i = 0; i < 1000; ++i) ASSERT_TRUE((*store)->put(heartbeat("cam-" + std::to_string(i % 7), t0 + i, 1), UtcTime::from_ms(t0 + i)));
     (*store)->stop();  // commits what is queued
   }
   auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
@@ -144,6 +148,196 @@ TEST(SqliteStore, AFullQueuePushesBackInsteadOfGrowingWithoutBound) {
   EXPECT_EQ(s.committed + s.failed, s.queued);
   EXPECT_EQ(s.failed, 0u) << "a busy database is retried, not dropped";
   EXPECT_EQ(s.queued, 200u - static_cast<uint64_t>(refused));
+  (*store)->stop();
+}
+
+
+SegmentObservation segment(const std::string& cam, uint64_t seq, const std::string& seg, int64_t t_ms, double flow,
+                           double speed, double sd, uint16_t samples) {
+  SegmentObservation o;
+  o.camera_id = cam;
+  o.seq = seq;
+  o.segment_id = seg;
+  o.window_start = UtcTime::from_ms(t_ms);
+  o.window = std::chrono::seconds(20);
+  o.count = 5;
+  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 5;
+  o.flow_vph = flow;
+  o.speed_mean_mps = speed;
+  o.speed_sd_mps = sd;
+  o.density_vpkm = flow / (speed * 3.6);
+  o.occupancy = 0.1;
+  o.samples = samples;
+  return o;
+}
+
+struct AckLog {
+  std::mutex mu;
+  std::vector<std::pair<std::string, uint64_t>> acks;
+  uint64_t last(const std::string& cam) {
+    std::lock_guard l(mu);
+    uint64_t v = 0;
+    for (auto& [c, s] : acks) if (c == cam) v = s;
+    return v;
+  }
+};
+
+TEST(SqliteStore, ReliableRecordsAreIdempotentAndAckedOnlyAfterCommitUpToTheFirstGap) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  AckLog log;
+  (*store)->set_ack_listener([&](const std::string& c, uint64_t s) {
+    // Called after commit: what it acknowledges is already readable from another connection.
+    auto db = sql::Database::open(dir / "hub.sqlite3", true);
+    auto n = db->query_int("SELECT COUNT(*) FROM segment_observation WHERE camera_id = '" + c + "' AND seq <= " + std::to_string(s));
+    EXPECT_TRUE(n);
+    EXPECT_EQ(*n, static_cast<int64_t>(s)) << "ack " << s << " sent before its rows were committed";
+    std::lock_guard l(log.mu);
+    log.acks.emplace_back(c, s);
+  });
+  ASSERT_TRUE((*store)->start());
+  for (uint64_t seq : {1, 2, 3, 5, 6}) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 60'000 * seq, 600, 10, 1, 4), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 3u) << "4 is missing: the ack stops before the gap";
+  // Duplicates (a replay after reconnect) change nothing but are acknowledged again.
+  for (uint64_t seq : {2, 3}) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 0, 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 4, "s1", 240'000, 600, 10, 1, 4), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 6u);
+  EXPECT_EQ((*store)->stats().duplicates, 2u);
+  EXPECT_EQ((*store)->acked_seqs().at("cam-a"), 6u);
+  auto db = sql::Database::open(dir / "hub.sqlite3", true);
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation"), 6);
+  EXPECT_EQ(*db->query_int("SELECT COUNT(DISTINCT seq) FROM segment_observation"), 6);
+  EXPECT_DOUBLE_EQ(*db->query_int("SELECT CAST(SUM(flow_vph) AS INTEGER) FROM segment_observation"), 3600)
+      << "the duplicate with flow 1 did not overwrite the original";
+  (*store)->stop();
+}
+
+TEST(SqliteStore, TheEdgesOutboxFloorLetsTheAckPassDroppedRecords) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  AckLog log;
+  (*store)->set_ack_listener([&](const std::string& c, uint64_t s) { std::lock_guard l(log.mu); log.acks.emplace_back(c, s); });
+  ASSERT_TRUE((*store)->start());
+  for (uint64_t seq : {1, 2, 10, 11}) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 1000, 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 2u);
+  EdgeHealth h = heartbeat("cam-a", clock.utc_now().ms(), 7);
+  h.outbox_floor_seq = 10;  // the edge dropped 3..9 when its outbox was full
+  ASSERT_TRUE((*store)->put(h, clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 11u);
+  EXPECT_EQ((*store)->stats().lost_at_edge, 7u);
+  (*store)->stop();
+}
+
+TEST(SqliteStore, AcksSurviveARestart) {
+  test::TempDir dir;
+  FakeClock clock;
+  {
+    auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+    ASSERT_TRUE(store);
+    ASSERT_TRUE((*store)->start());
+    for (uint64_t seq = 1; seq <= 100; ++seq) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 1000, 1, 1, 1, 1), clock.utc_now()));
+    (*store)->stop();
+  }
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  EXPECT_EQ((*store)->acked_seqs().at("cam-a"), 100u);
+  AckLog log;
+  (*store)->set_ack_listener([&](const std::string& c, uint64_t s) { std::lock_guard l(log.mu); log.acks.emplace_back(c, s); });
+  ASSERT_TRUE((*store)->start());
+  // The edge never heard the last ack and replays 90..100: re-acknowledged at 100, not stored twice.
+  for (uint64_t seq = 90; seq <= 101; ++seq) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 1000, 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 101u);
+  EXPECT_EQ((*store)->stats().duplicates, 11u);
+  (*store)->stop();
+}
+
+TEST(SqliteStore, RollupsMergeCamerasAndWindowsExactly) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  ASSERT_TRUE((*store)->start());
+  const int64_t t0 = 1'700'000'100'000 - 1'700'000'100'000 % 900'000;  // a 15-min boundary
+  // Three 20 s windows in the first minute, from two cameras; one window in the next minute.
+  ASSERT_TRUE((*store)->put(segment("cam-a", 1, "s1", t0, 600, 10, 1, 4), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 2, "s1", t0 + 20'000, 900, 12, 2, 6), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-b", 1, "s1", t0 + 40'000, 300, 8, 0, 2), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 3, "s1", t0 + 60'000, 1200, 14, 1, 8), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 4, "other", t0, 50, 5, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+
+  auto raw = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRaw, {}, 100);
+  ASSERT_TRUE(raw) << raw.error().message;
+  ASSERT_EQ(raw->size(), 4u);
+  EXPECT_DOUBLE_EQ((*raw)[1].flow_vph, 900);
+
+  auto m1 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
+                                     std::chrono::minutes(1), 100);
+  ASSERT_TRUE(m1) << m1.error().message;
+  ASSERT_EQ(m1->size(), 2u);
+  const SegmentPoint& p = (*m1)[0];
+  EXPECT_EQ(p.t.ms(), t0);
+  EXPECT_EQ(p.observations, 3u);
+  EXPECT_EQ(p.count, 15u);
+  EXPECT_NEAR(p.flow_vph, (600 + 900 + 300) / 3.0, 1e-9);  // equal windows: the mean
+  EXPECT_EQ(p.samples, 12u);
+  const double mean = (10 * 4 + 12 * 6 + 8 * 2) / 12.0;
+  EXPECT_NEAR(p.speed_mean_mps, mean, 1e-9);
+  const double m2 = (4 * (1 + 100) + 6 * (4 + 144) + 2 * (0 + 64)) / 12.0;
+  EXPECT_NEAR(p.speed_sd_mps, std::sqrt(m2 - mean * mean), 1e-9) << "pooled sd of the three windows";
+
+  // The 15-min table merged all four windows; a 15-min step over the 1-min table agrees.
+  auto m15 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup15m,
+                                      std::chrono::minutes(15), 100);
+  auto m1as15 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
+                                         std::chrono::minutes(15), 100);
+  ASSERT_TRUE(m15);
+  ASSERT_TRUE(m1as15);
+  ASSERT_EQ(m15->size(), 1u);
+  ASSERT_EQ(m1as15->size(), 1u);
+  EXPECT_EQ((*m15)[0].observations, 4u);
+  EXPECT_NEAR((*m15)[0].flow_vph, 750, 1e-9);
+  EXPECT_NEAR((*m15)[0].speed_mean_mps, (*m1as15)[0].speed_mean_mps, 1e-12);
+
+  auto latest = (*store)->latest_segment_observations();
+  ASSERT_TRUE(latest);
+  ASSERT_EQ(latest->size(), 2u);
+  EXPECT_EQ((*latest)[1].segment_id, "s1");
+  EXPECT_DOUBLE_EQ((*latest)[1].flow_vph, 1200);
+  (*store)->stop();
+}
+
+TEST(SqliteStore, RetentionDeletesOnlyWhatIsOlderThanThePolicy) {
+  test::TempDir dir;
+  FakeClock clock;
+  RetentionPolicy policy;
+  policy.raw = std::chrono::hours(1);
+  policy.every = std::chrono::milliseconds(50);
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3", .retention = policy}, clock);
+  ASSERT_TRUE(store);
+  ASSERT_TRUE((*store)->start());
+  for (uint64_t seq = 1; seq <= 10; ++seq) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", clock.utc_now().ms(), 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  clock.advance(std::chrono::minutes(90));
+  for (uint64_t seq = 11; seq <= 13; ++seq) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", clock.utc_now().ms(), 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  auto db = sql::Database::open(dir / "hub.sqlite3", true);
+  // The writer applies the policy every 50 ms of the (fake) clock: keep it moving.
+  ASSERT_TRUE(test::eventually([&] {
+    clock.advance(std::chrono::milliseconds(100));
+    return *db->query_int("SELECT COUNT(*) FROM segment_observation") == 3;
+  }, std::chrono::seconds(5), std::chrono::milliseconds(20)));
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_1m"), 2) << "rollups follow their own, longer retention";
+  EXPECT_EQ((*store)->stats().retention_deleted, 10u);
   (*store)->stop();
 }
 
