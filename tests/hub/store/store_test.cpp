@@ -337,7 +337,7 @@ TEST(SqliteStore, RetentionDeletesOnlyWhatIsOlderThanThePolicy) {
     return *db->query_int("SELECT COUNT(*) FROM segment_observation") == 3;
   }, std::chrono::seconds(5), std::chrono::milliseconds(20)));
   EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_1m"), 2) << "rollups follow their own, longer retention";
-  EXPECT_EQ((*store)->stats().retention_deleted, 10u);
+  EXPECT_TRUE(test::eventually([&] { return (*store)->stats().retention_deleted == 10u; }, std::chrono::seconds(2)));
   (*store)->stop();
 }
 
