@@ -9,10 +9,13 @@
 #include <gdal_utils.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
+
+#include "common/geometry/crs.hpp"
 #include <opencv2/core/persistence.hpp>
 #include <proj.h>
 
 #include "edge/calib/calib.hpp"
+#include "common/geometry/crs.hpp"
 
 namespace livemap::calib {
 namespace {
@@ -124,27 +127,14 @@ Result<Eigen::Matrix3d> import_homography_txt(const std::filesystem::path& txt) 
 }
 
 Result<std::vector<Eigen::Vector2d>> transform_xy(const std::vector<Eigen::Vector2d>& xy, int from_epsg, int to_epsg) {
-  PJ_CONTEXT* ctx = proj_context_create();
-  PJ* raw = proj_create_crs_to_crs(ctx, ("EPSG:" + std::to_string(from_epsg)).c_str(), ("EPSG:" + std::to_string(to_epsg)).c_str(), nullptr);
-  if (!raw) {
-    proj_context_destroy(ctx);
-    return invalid(fmt::format("PROJ knows no transformation from EPSG:{} to EPSG:{}", from_epsg, to_epsg));
-  }
-  // East/north (lon/lat) in and out, whatever the CRS definitions' axis orders are.
-  PJ* pj = proj_normalize_for_visualization(ctx, raw);
-  proj_destroy(raw);
+  auto t = geometry::CrsTransform::create(from_epsg, to_epsg);
+  if (!t) return invalid(t.error().message);
   std::vector<Eigen::Vector2d> out;
   for (const auto& p : xy) {
-    const PJ_COORD c = proj_trans(pj, PJ_FWD, proj_coord(p.x(), p.y(), 0, 0));
-    if (!std::isfinite(c.xy.x) || !std::isfinite(c.xy.y)) {
-      proj_destroy(pj);
-      proj_context_destroy(ctx);
-      return invalid(fmt::format("({}, {}) cannot be transformed from EPSG:{} to EPSG:{}", p.x(), p.y(), from_epsg, to_epsg));
-    }
-    out.emplace_back(c.xy.x, c.xy.y);
+    auto q = t->forward(p);
+    if (!q) return invalid(q.error().message);
+    out.push_back(*q);
   }
-  proj_destroy(pj);
-  proj_context_destroy(ctx);
   return out;
 }
 
