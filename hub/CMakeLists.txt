@@ -1,4 +1,5 @@
 add_subdirectory(store)
+add_subdirectory(graph)
 add_subdirectory(live)
 add_subdirectory(ingest)
 add_subdirectory(http)

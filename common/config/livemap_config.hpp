@@ -116,21 +116,37 @@ struct HttpConfig {
   std::string bind_address;
   int port = 8080;
   int threads = 2;
+  std::filesystem::path web_root;         // the built map page; empty: the one this build installed
+  std::filesystem::path admin_token_file; // bearer token for admin endpoints; empty: they are off
+  double stream_period_s = 0.1;           // live stream batching period
+  int max_stream_clients = 5000;
+};
+
+struct RetentionConfig {
+  double raw_days = 7;
+  double rollup_1m_days = 90;
+  double rollup_15m_days = 730;
+  double health_days = 30;
 };
 
 struct DatabaseConfig {
   std::filesystem::path path;
+  RetentionConfig retention;
 };
 
 struct RegisteredCamera {
   std::string id;
   std::string name;
   CameraRole role = CameraRole::kStreet;
+  std::vector<double> position_in_site;  // [x, y] metres, for the map marker; empty: unknown
 };
 
 struct IngestConfig {
   double offline_after_s = 3.0;
   double max_clock_skew_s = 300.0;
+  double max_record_age_s = 30 * 86400.0;
+  double object_ttl_s = 3.0;
+  double max_distance_m = 50'000;  // from the site origin
 };
 
 struct HubConfig {

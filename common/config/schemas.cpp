@@ -189,6 +189,30 @@ const Schema<HttpConfig>& http_schema() {
                                  .description = "TCP port (0: any free port, logged at start)."});
     s.number(&HttpConfig::threads, {.key = "threads", .min = 1, .max = 64, .def = 2,
                                     .description = "Threads serving requests."});
+    s.path(&HttpConfig::web_root, {.key = "web_root", .def = "", .must_exist = true,
+                                   .description = "Directory of the built map page; empty: the one built or installed with this hub."});
+    s.path(&HttpConfig::admin_token_file, {.key = "admin_token_file", .def = "", .must_exist = true,
+                                           .description = "File holding the bearer token of the admin endpoints; empty: admin endpoints answer 403."});
+    s.number(&HttpConfig::stream_period_s, {.key = "stream_period_s", .unit = "s", .min = 0.02, .max = 10, .def = 0.1,
+                                            .description = "The live stream sends the changes of each period as one message."});
+    s.number(&HttpConfig::max_stream_clients, {.key = "max_stream_clients", .min = 1, .max = 100'000, .def = 5000,
+                                               .description = "Most concurrent live-stream clients (SSE and WebSocket)."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<RetentionConfig>& retention_schema() {
+  static const Schema<RetentionConfig> schema = [] {
+    Schema<RetentionConfig> s("retention", "How long rows are kept, counted from when they reached the hub (rollups: from their bucket).");
+    s.number(&RetentionConfig::raw_days, {.key = "raw_days", .unit = "d", .min = 0.01, .max = 3650, .def = 7,
+                                          .description = "Segment and sky observations, movable-object events."});
+    s.number(&RetentionConfig::rollup_1m_days, {.key = "rollup_1m_days", .unit = "d", .min = 0.01, .max = 3650, .def = 90,
+                                                .description = "1-minute segment rollups."});
+    s.number(&RetentionConfig::rollup_15m_days, {.key = "rollup_15m_days", .unit = "d", .min = 0.01, .max = 36500, .def = 730,
+                                                 .description = "15-minute segment rollups."});
+    s.number(&RetentionConfig::health_days, {.key = "health_days", .unit = "d", .min = 0.01, .max = 3650, .def = 30,
+                                             .description = "Heartbeat history."});
     return s;
   }();
   return schema;
@@ -199,6 +223,7 @@ const Schema<DatabaseConfig>& database_schema() {
     Schema<DatabaseConfig> s("database", "The hub's SQLite database.");
     s.path(&DatabaseConfig::path, {.key = "path", .def = "/var/lib/livemap/hub.sqlite3",
                                    .description = "Database file (created with its directory if missing; WAL beside it)."});
+    s.object(&DatabaseConfig::retention, retention_schema(), {.key = "retention", .description = "Retention per table."});
     return s;
   }();
   return schema;
@@ -215,6 +240,8 @@ const Schema<RegisteredCamera>& registered_camera_schema() {
     s.text(&RegisteredCamera::name, {.key = "name", .def = "", .max_length = 128, .description = "Human-readable name."});
     s.choice(&RegisteredCamera::role, ChoiceOpts<CameraRole>{.key = "role", .choices = kRoles, .def = CameraRole::kStreet,
                                                              .description = "Street camera or sky camera."});
+    s.vector(&RegisteredCamera::position_in_site, {.key = "position", .unit = "m", .size = 2, .min = -1e6, .max = 1e6,
+                                                   .def = std::vector<double>{}, .description = "Where the camera stands, [x, y] in the site frame, for its map marker."});
     return s;
   }();
   return schema;
@@ -227,6 +254,12 @@ const Schema<IngestConfig>& ingest_schema() {
                                               .description = "A camera with no heartbeat for this long is shown offline."});
     s.number(&IngestConfig::max_clock_skew_s, {.key = "max_clock_skew_s", .unit = "s", .min = 1, .max = 86400 * 7, .def = 300,
                                                .description = "Records stamped further than this from the hub's clock (in the future) are rejected."});
+    s.number(&IngestConfig::max_record_age_s, {.key = "max_record_age_s", .unit = "s", .min = 60, .max = 86400 * 3650, .def = 30 * 86400.0,
+                                               .description = "Reliable records whose window started longer ago than this are rejected (too_old)."});
+    s.number(&IngestConfig::object_ttl_s, {.key = "object_ttl_s", .unit = "s", .min = 0.2, .max = 60, .def = 3.0,
+                                           .description = "A live object not updated for this long leaves the map."});
+    s.number(&IngestConfig::max_distance_m, {.key = "max_distance_m", .unit = "m", .min = 100, .max = 1e6, .def = 50'000,
+                                             .description = "Positions further than this from the site origin are rejected (out_of_range)."});
     return s;
   }();
   return schema;

@@ -1,16 +1,125 @@
 #include "hub/api/api.hpp"
 
+#include <cmath>
+#include <ctime>
+#include <fstream>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <zlib.h>
+
+#include "common/core/log.hpp"
 #include "common/core/version.hpp"
 
 namespace livemap::hub {
 
 using nlohmann::json;
 
-nlohmann::json camera_json(const CameraView& v) {
+namespace {
+
+json lonlat_json(const Eigen::Vector2d& ll) {
+  // 7 decimals: about a centimetre, and no more digits than the data has.
+  return json::array({std::round(ll.x() * 1e7) / 1e7, std::round(ll.y() * 1e7) / 1e7});
+}
+
+double round_to(double v, double step) { return std::round(v / step) * step; }
+
+std::string hex64(uint64_t v) { return fmt::format("{:016x}", v); }
+
+http::Response json_response(const json& j, int status = 200) {
+  http::Response r;
+  r.status = status;
+  r.body = j.dump();
+  return r;
+}
+
+bool accepts_gzip(const http::Request& req) {
+  const auto enc = req.header("accept-encoding");
+  return enc && enc->find("gzip") != std::string::npos;
+}
+
+// Rejects query parameters a route does not know: a typo must not silently mean "default".
+std::optional<http::Response> unknown_params(const http::Request& req, std::initializer_list<const char*> known) {
+  for (const auto& [k, v] : req.query) {
+    bool ok = false;
+    for (const char* name : known) ok |= k == name;
+    if (!ok) return http::error_response(400, fmt::format("unknown query parameter \"{}\" for {}", k, req.path));
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+Result<UtcTime> parse_time(const std::string& text) {
+  auto bad = [&] {
+    return make_error(ErrorCode::kInvalidArgument,
+                      fmt::format("\"{}\" is neither an RFC 3339 UTC time (2026-12-13T20:00:00Z) nor epoch milliseconds", text));
+  };
+  if (text.empty() || text.size() > 40) return bad();
+  if (text.find_first_not_of("0123456789") == std::string::npos) {
+    if (text.size() > 15) return bad();
+    return UtcTime::from_ms(std::stoll(text));
+  }
+  std::tm tm{};
+  int consumed = 0;
+  if (std::sscanf(text.c_str(), "%4d-%2d-%2dT%2d:%2d:%2d%n", &tm.tm_year, &tm.tm_mon, &tm.tm_mday, &tm.tm_hour, &tm.tm_min,
+                  &tm.tm_sec, &consumed) != 6 || consumed != 19) {
+    return bad();
+  }
+  if (tm.tm_mon < 1 || tm.tm_mon > 12 || tm.tm_mday < 1 || tm.tm_mday > 31 || tm.tm_hour > 23 || tm.tm_min > 59 || tm.tm_sec > 60) {
+    return bad();
+  }
+  tm.tm_year -= 1900;
+  tm.tm_mon -= 1;
+  int64_t ms = static_cast<int64_t>(timegm(&tm)) * 1000;
+  std::string rest = text.substr(19);
+  if (!rest.empty() && rest[0] == '.') {
+    std::size_t i = 1;
+    int64_t frac = 0, scale = 1000;
+    while (i < rest.size() && std::isdigit(static_cast<unsigned char>(rest[i]))) {
+      if (scale > 1) {
+        scale /= 10;
+        frac += (rest[i] - '0') * scale;
+      }
+      ++i;
+    }
+    if (i == 1) return bad();
+    ms += frac;
+    rest = rest.substr(i);
+  }
+  if (rest == "Z" || rest == "z" || rest == "+00:00") return UtcTime::from_ms(ms);
+  int oh = 0, om = 0;
+  char sign = 0;
+  if (rest.size() == 6 && std::sscanf(rest.c_str(), "%c%2d:%2d", &sign, &oh, &om) == 3 && (sign == '+' || sign == '-') && oh < 24 && om < 60) {
+    const int64_t offset = (oh * 60 + om) * 60'000;
+    return UtcTime::from_ms(sign == '+' ? ms - offset : ms + offset);
+  }
+  return bad();
+}
+
+std::string gzip(const std::string& data) {
+  z_stream z{};
+  deflateInit2(&z, Z_BEST_SPEED, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY);
+  std::string out(deflateBound(&z, data.size()) + 32, '\0');
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data.data()));
+  z.avail_in = static_cast<uInt>(data.size());
+  z.next_out = reinterpret_cast<Bytef*>(out.data());
+  z.avail_out = static_cast<uInt>(out.size());
+  deflate(&z, Z_FINISH);
+  out.resize(z.total_out);
+  deflateEnd(&z);
+  return out;
+}
+
+json camera_json(const CameraView& v, const geometry::SiteProjection* projection) {
   json j{{"id", v.camera.id},
          {"name", v.camera.name},
          {"role", v.camera.role == config::CameraRole::kSky ? "sky" : "street"},
          {"online", v.online}};
+  j["position"] = nullptr;
+  if (projection && v.camera.position_in_site.size() == 2) {
+    if (auto ll = projection->to_lonlat({v.camera.position_in_site[0], v.camera.position_in_site[1]})) j["position"] = lonlat_json(*ll);
+  }
   if (v.health) {
     const EdgeHealth& h = *v.health;
     j["state"] = to_string(h.state);
@@ -21,6 +130,7 @@ nlohmann::json camera_json(const CameraView& v) {
     j["temperature_c"] = h.temperature_c ? json(*h.temperature_c) : json(nullptr);
     j["tamper"] = h.tamper;
     j["outbox_depth"] = h.outbox_depth;
+    j["last_seq"] = h.last_seq;
     j["source_reconnects"] = h.source_reconnects;
     j["software_version"] = h.software_version;
     j["board"] = h.board;
@@ -28,45 +138,475 @@ nlohmann::json camera_json(const CameraView& v) {
   } else {
     j["state"] = nullptr;
     j["fps"] = nullptr;
+    j["outbox_depth"] = nullptr;
   }
   j["last_heartbeat"] = v.t_last_heartbeat ? json(v.t_last_heartbeat->iso8601()) : json(nullptr);
   j["last_heartbeat_ms"] = v.t_last_heartbeat ? json(v.t_last_heartbeat->ms()) : json(nullptr);
   return j;
 }
 
-void add_api_routes(http::Router& router, const ApiContext& ctx) {
+json segment_state_json(const SegmentState& s, UtcTime now) {
+  return json{{"status", "observed"},
+              {"flow_vph", round_to(s.flow_vph, 0.1)},
+              {"flow_sd_vph", round_to(s.flow_sd_vph, 0.1)},
+              {"speed_mps", round_to(s.speed_mps, 0.01)},
+              {"speed_kmh", round_to(s.speed_mps * 3.6, 0.1)},
+              {"speed_sd_mps", round_to(s.speed_sd_mps, 0.01)},
+              {"density_vpkm", round_to(s.density_vpkm, 0.01)},
+              {"occupancy", round_to(s.occupancy, 0.001)},
+              {"count", s.count},
+              {"samples", s.samples},
+              {"cameras", s.cameras},
+              {"window_start", s.window_start.iso8601()},
+              {"window_s", std::chrono::duration<double>(s.window).count()},
+              {"updated", s.t_updated.iso8601()},
+              {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
+}
+
+json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now) {
+  json coords = json::array();
+  for (const auto& p : seg.geometry) coords.push_back(json::array({p.lon, p.lat}));
+  json props{{"id", seg.id}, {"name", seg.name}, {"from", seg.from_node}, {"to", seg.to_node},
+             {"length_m", round_to(seg.length_m, 0.1)}, {"lanes", seg.lanes}, {"oneway", seg.oneway}};
+  if (state) {
+    props.update(segment_state_json(*state, now));
+  } else {
+    props["status"] = "unobserved";
+  }
+  return json{{"type", "Feature"}, {"id", seg.id}, {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}, {"properties", props}};
+}
+
+json object_feature(const LiveObject& o) {
+  const ObjectState& s = o.state;
+  return json{{"type", "Feature"},
+              {"id", s.camera_id + ":" + hex64(s.track_id)},
+              {"geometry", {{"type", "Point"}, {"coordinates", lonlat_json({o.lon, o.lat})}}},
+              {"properties",
+               {{"camera", s.camera_id},
+                {"track", hex64(s.track_id)},
+                {"class", to_string(s.object_class)},
+                {"speed_mps", round_to(std::hypot(s.velocity_in_site_mps.x, s.velocity_in_site_mps.y), 0.01)},
+                {"heading_deg", round_to(s.heading_deg, 0.1)},
+                {"length_m", round_to(s.length_m, 0.01)},
+                {"width_m", round_to(s.width_m, 0.01)},
+                {"height_m", round_to(s.height_m, 0.01)},
+                {"confidence", round_to(s.confidence, 0.01)},
+                {"segment", s.segment_id},
+                {"t_capture", s.t_capture.iso8601()}}}};
+}
+
+json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s) {
+  auto prop = [](json v) { return json{{"type", "Property"}, {"value", std::move(v)}}; };
+  json e{{"id", "urn:ngsi-ld:TrafficFlowObserved:" + s.segment_id},
+         {"type", "TrafficFlowObserved"},
+         {"dateObserved", prop(s.window_start.iso8601())},
+         {"dateObservedFrom", prop(s.window_start.iso8601())},
+         {"dateObservedTo", prop((s.window_start + s.window).iso8601())},
+         {"intensity", prop(s.count)},
+         {"averageVehicleSpeed", prop(round_to(s.speed_mps * 3.6, 0.1))},  // km/h, as the data model says
+         {"occupancy", prop(round_to(s.occupancy, 0.001))},
+         {"averageHeadwayTime", prop(s.flow_vph > 0 ? round_to(3600.0 / s.flow_vph, 0.01) : 0.0)},
+         {"refRoadSegment", {{"type", "Relationship"}, {"object", "urn:ngsi-ld:RoadSegment:" + s.segment_id}}},
+         {"dataProvider", prop("livemap")}};
+  if (seg) {
+    json coords = json::array();
+    for (const auto& p : seg->geometry) coords.push_back(json::array({p.lon, p.lat}));
+    e["location"] = {{"type", "GeoProperty"}, {"value", {{"type", "LineString"}, {"coordinates", coords}}}};
+    e["laneDirection"] = prop(seg->oneway ? "forward" : "bidirectional");
+    if (!seg->name.empty()) e["name"] = prop(seg->name);
+  }
+  return e;
+}
+
+std::string stream_message(const LiveChanges& changes, UtcTime now) {
+  json segs = json::array();
+  for (const auto& s : changes.segments) {
+    json j = segment_state_json(s, now);
+    j["id"] = s.segment_id;
+    segs.push_back(std::move(j));
+  }
+  json objs = json::array();
+  for (const auto& o : changes.objects) objs.push_back(object_feature(o));
+  json gone = json::array();
+  for (const auto& [camera, track] : changes.objects_gone) gone.push_back(camera + ":" + hex64(track));
+  return json{{"type", "update"}, {"t", now.iso8601()}, {"t_ms", now.ms()}, {"segments", segs}, {"objects", objs}, {"objects_gone", gone}}.dump();
+}
+
+namespace {
+
+// The segments FeatureCollection, rebuilt when the live map changed and at most every 100 ms,
+// kept plain and gzipped so requests only point at shared buffers.
+class SegmentsCache {
+ public:
+  explicit SegmentsCache(const ApiContext& ctx) : ctx_(ctx) {}
+
+  std::pair<std::shared_ptr<const std::string>, std::shared_ptr<const std::string>> get() {
+    std::lock_guard lock(mu_);
+    const uint64_t version = ctx_.live.version();
+    const MonoTime now = ctx_.clock.mono_now();
+    if (!plain_ || (version != version_ && now - built_ > std::chrono::milliseconds(100)) || now - built_ > std::chrono::seconds(5)) {
+      rebuild();
+      version_ = version;
+      built_ = now;
+    }
+    return {plain_, gz_};
+  }
+
+ private:
+  void rebuild() {
+    const UtcTime now = ctx_.clock.utc_now();
+    std::map<std::string, SegmentState> states;
+    for (auto& s : ctx_.live.segments()) states.emplace(s.segment_id, std::move(s));
+    json features = json::array();
+    for (const RoadSegment& seg : ctx_.graph.segments()) {
+      auto it = states.find(seg.id);
+      features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now));
+      if (it != states.end()) states.erase(it);
+    }
+    // Observed segments the graph does not know (no graph configured): no geometry.
+    for (const auto& [id, s] : states) {
+      json props = segment_state_json(s, now);
+      props["id"] = id;
+      features.push_back(json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr}, {"properties", props}});
+    }
+    auto text = std::make_shared<std::string>(
+        json{{"type", "FeatureCollection"}, {"features", features}, {"generated", now.iso8601()}}.dump());
+    gz_ = std::make_shared<const std::string>(gzip(*text));
+    plain_ = std::move(text);
+  }
+
+  const ApiContext& ctx_;
+  std::mutex mu_;
+  uint64_t version_ = 0;
+  MonoTime built_{};
+  std::shared_ptr<const std::string> plain_, gz_;
+};
+
+const char* content_type_for(const std::filesystem::path& p) {
+  const std::string ext = p.extension().string();
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".json" || ext == ".map") return "application/json";
+  if (ext == ".png") return "image/png";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".woff2") return "font/woff2";
+  return "application/octet-stream";
+}
+
+http::Response static_file(const std::filesystem::path& root, const std::string& rel) {
+  if (root.empty()) return http::error_response(404, "this hub has no map page (http.web_root is not built)");
+  for (const auto& part : std::filesystem::path(rel)) {
+    const std::string s = part.string();
+    if (s == ".." || (!s.empty() && s[0] == '.')) return http::error_response(404, "no such file: " + rel);
+  }
+  std::error_code ec;
+  const auto base = std::filesystem::weakly_canonical(root, ec);
+  const auto file = std::filesystem::weakly_canonical(root / rel, ec);
+  if (ec || file.string().rfind(base.string(), 0) != 0 || !std::filesystem::is_regular_file(file)) {
+    return http::error_response(404, "no such file: " + rel);
+  }
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  http::Response r;
+  r.content_type = content_type_for(file);
+  r.body = ss.str();
+  r.headers.emplace_back("Cache-Control", rel == "index.html" ? "no-cache" : "public, max-age=3600");
+  r.headers.emplace_back("X-Content-Type-Options", "nosniff");
+  return r;
+}
+
+Result<std::array<double, 4>> parse_bbox(const std::string& text) {
+  std::array<double, 4> b{};
+  std::stringstream ss(text);
+  std::string part;
+  std::size_t n = 0;
+  while (std::getline(ss, part, ',')) {
+    if (n == 4) return make_error(ErrorCode::kInvalidArgument, "bbox has more than 4 numbers");
+    char* end = nullptr;
+    b[n] = std::strtod(part.c_str(), &end);
+    if (part.empty() || *end != '\0' || !std::isfinite(b[n])) {
+      return make_error(ErrorCode::kInvalidArgument, fmt::format("bbox value \"{}\" is not a number", part));
+    }
+    ++n;
+  }
+  if (n != 4) return make_error(ErrorCode::kInvalidArgument, "bbox needs min_lon,min_lat,max_lon,max_lat");
+  if (b[0] >= b[2] || b[1] >= b[3]) return make_error(ErrorCode::kInvalidArgument, "bbox minimum must be below its maximum");
+  if (b[0] < -180 || b[2] > 180 || b[1] < -90 || b[3] > 90) return make_error(ErrorCode::kInvalidArgument, "bbox is not WGS84 lon/lat");
+  return b;
+}
+
+double bbox_km2(const std::array<double, 4>& b) {
+  const double mid = (b[1] + b[3]) / 2 * M_PI / 180;
+  return (b[2] - b[0]) * 111.32 * std::cos(mid) * (b[3] - b[1]) * 110.57;
+}
+
+Result<std::size_t> parse_count(const http::Request& req, const char* key, std::size_t def, std::size_t max) {
+  auto it = req.query.find(key);
+  if (it == req.query.end()) return def;
+  const std::string& v = it->second;
+  if (v.empty() || v.size() > 9 || v.find_first_not_of("0123456789") != std::string::npos) {
+    return make_error(ErrorCode::kInvalidArgument, fmt::format("{}={} is not a non-negative integer", key, v));
+  }
+  const std::size_t n = std::stoul(v);
+  if (n > max) return make_error(ErrorCode::kInvalidArgument, fmt::format("{}={} exceeds the limit of {}", key, v, max));
+  return n;
+}
+
+}  // namespace
+
+void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_ptr<http::Broadcaster> stream) {
+  auto ctx = std::make_shared<ApiContext>(ctx_in);
+  auto segments_cache = std::make_shared<SegmentsCache>(*ctx);
+
   router.add("GET", "/healthz", [ctx](const http::Request&) {
-    const StoreStats s = ctx.store.stats();
+    const StoreStats s = ctx->store.stats();
+    return json_response(json{{"status", "ok"},
+                              {"hub", ctx->hub_id},
+                              {"version", kVersion},
+                              {"revision", kGitRevision},
+                              {"store", {{"queue_depth", s.queue_depth}, {"committed", s.committed}, {"failed", s.failed}}},
+                              {"time", ctx->clock.utc_now().iso8601()}});
+  });
+
+  router.add("GET", "/metrics", [ctx, stream](const http::Request&) {
+    const auto cams = ctx->cameras.snapshot(ctx->clock.mono_now());
+    std::size_t online = 0;
+    for (const auto& c : cams) online += c.online ? 1 : 0;
     http::Response r;
-    r.body = json{{"status", "ok"},
-                  {"version", kVersion},
-                  {"revision", kGitRevision},
-                  {"store", {{"queue_depth", s.queue_depth}, {"committed", s.committed}, {"failed", s.failed}}},
-                  {"time", ctx.clock.utc_now().iso8601()}}
-                 .dump();
+    r.content_type = "text/plain; version=0.0.4; charset=utf-8";
+    r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), online, cams.size(),
+                                 ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size());
     return r;
   });
 
   router.add("GET", "/api/v1/cameras", [ctx](const http::Request& req) {
     if (!req.query.empty()) return http::error_response(400, "/api/v1/cameras takes no query parameters");
     json cams = json::array();
-    for (const CameraView& v : ctx.cameras.snapshot(ctx.clock.mono_now())) cams.push_back(camera_json(v));
-    http::Response r;
-    r.body = json{{"cameras", cams}, {"time", ctx.clock.utc_now().iso8601()}}.dump();
-    return r;
+    for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) cams.push_back(camera_json(v, &ctx->projection));
+    return json_response(json{{"cameras", cams}, {"time", ctx->clock.utc_now().iso8601()}});
   });
 
   router.add("GET", "/api/v1/cameras/{id}", [ctx](const http::Request& req) {
     const std::string& id = req.params.at("id");
-    for (const CameraView& v : ctx.cameras.snapshot(ctx.clock.mono_now())) {
-      if (v.camera.id == id) {
-        http::Response r;
-        r.body = camera_json(v).dump();
-        return r;
-      }
+    for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) {
+      if (v.camera.id == id) return json_response(camera_json(v, &ctx->projection));
     }
     return http::error_response(404, "no camera \"" + id + "\" in the registry");
   });
+
+  router.add("GET", "/api/v1/segments", [ctx, segments_cache](const http::Request& req) {
+    if (!req.query.empty()) return http::error_response(400, "/api/v1/segments takes no query parameters");
+    auto [plain, gz] = segments_cache->get();
+    http::Response r;
+    r.content_type = "application/geo+json";
+    r.headers.emplace_back("Vary", "Accept-Encoding");
+    if (accepts_gzip(req)) {
+      r.shared_body = gz;
+      r.headers.emplace_back("Content-Encoding", "gzip");
+    } else {
+      r.shared_body = plain;
+    }
+    return r;
+  });
+
+  router.add("GET", "/api/v1/segments/{id}", [ctx](const http::Request& req) {
+    if (!req.query.empty()) return http::error_response(400, "this resource takes no query parameters");
+    const std::string& id = req.params.at("id");
+    const RoadSegment* seg = ctx->graph.find(id);
+    auto state = ctx->live.segment(id);
+    if (!seg && !state) return http::error_response(404, "no segment \"" + id + "\"");
+    http::Response r = json_response(seg ? segment_feature(*seg, state ? &*state : nullptr, ctx->clock.utc_now())
+                                          : json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr},
+                                                 {"properties", segment_state_json(*state, ctx->clock.utc_now())}});
+    r.content_type = "application/geo+json";
+    return r;
+  });
+
+  router.add("GET", "/api/v1/segments/{id}/history", [ctx](const http::Request& req) {
+    if (auto bad = unknown_params(req, {"from", "to", "step"})) return *bad;
+    const std::string& id = req.params.at("id");
+    const UtcTime now = ctx->clock.utc_now();
+    UtcTime to = now, from = now - std::chrono::hours(1);
+    if (auto it = req.query.find("to"); it != req.query.end()) {
+      auto t = parse_time(it->second);
+      if (!t) return http::error_response(400, "to: " + t.error().message);
+      to = *t;
+    }
+    if (auto it = req.query.find("from"); it != req.query.end()) {
+      auto t = parse_time(it->second);
+      if (!t) return http::error_response(400, "from: " + t.error().message);
+      from = *t;
+    } else {
+      from = to - std::chrono::hours(1);
+    }
+    if (from >= to) return http::error_response(400, "from must be before to");
+    if (to - from > ctx->limits.max_range) return http::error_response(400, "the time range is longer than 366 days");
+    const double range_s = std::chrono::duration<double>(to - from).count();
+    // step: "raw", or seconds (a multiple of 60); default by range.
+    SeriesSource source;
+    Duration step{};
+    std::string step_text = req.query.count("step") ? req.query.at("step") : "";
+    if (step_text.empty()) step_text = range_s <= 6 * 3600 ? "60" : range_s <= 7 * 86400 ? "900" : "3600";
+    if (step_text == "raw") {
+      source = SeriesSource::kRaw;
+      if (to - from > ctx->limits.max_raw_range) return http::error_response(400, "step=raw covers at most 24 hours; use a step of 60 s or more");
+    } else {
+      if (step_text.size() > 9 || step_text.find_first_not_of("0123456789") != std::string::npos) {
+        return http::error_response(400, "step must be \"raw\" or a whole number of seconds");
+      }
+      const long long secs = std::stoll(step_text);
+      if (secs < 60 || secs % 60 != 0) return http::error_response(400, "step must be a multiple of 60 seconds");
+      step = std::chrono::seconds(secs);
+      source = secs % 900 == 0 ? SeriesSource::kRollup15m : SeriesSource::kRollup1m;
+      if (range_s / static_cast<double>(secs) > static_cast<double>(ctx->limits.max_points)) {
+        return http::error_response(400, fmt::format("{} points of {} s exceed the limit of {}; use a larger step",
+                                                     static_cast<long long>(range_s / static_cast<double>(secs)), secs, ctx->limits.max_points));
+      }
+    }
+    if (!ctx->graph.find(id) && !ctx->live.segment(id) && !ctx->graph.empty()) return http::error_response(404, "no segment \"" + id + "\"");
+    auto points = ctx->store.segment_series(id, from, to, source, step, ctx->limits.max_points + 1);
+    if (!points) return http::error_response(503, "database: " + points.error().message);
+    const bool truncated = points->size() > ctx->limits.max_points;
+    if (truncated) points->resize(ctx->limits.max_points);
+    json rows = json::array();
+    for (const auto& p : *points) {
+      rows.push_back({{"t", p.t.iso8601()}, {"t_ms", p.t.ms()}, {"span_s", std::chrono::duration<double>(p.span).count()},
+                      {"observations", p.observations}, {"count", p.count}, {"flow_vph", round_to(p.flow_vph, 0.1)},
+                      {"speed_mps", round_to(p.speed_mean_mps, 0.01)}, {"speed_sd_mps", round_to(p.speed_sd_mps, 0.01)},
+                      {"density_vpkm", round_to(p.density_vpkm, 0.01)}, {"occupancy", round_to(p.occupancy, 0.001)},
+                      {"samples", p.samples}});
+    }
+    return json_response(json{{"segment", id}, {"from", from.iso8601()}, {"to", to.iso8601()}, {"source", to_string(source)},
+                              {"step_s", source == SeriesSource::kRaw ? json("raw") : json(std::chrono::duration_cast<std::chrono::seconds>(step).count())},
+                              {"truncated", truncated}, {"points", rows}});
+  });
+
+  router.add("GET", "/api/v1/objects", [ctx](const http::Request& req) {
+    if (auto bad = unknown_params(req, {"bbox", "limit"})) return *bad;
+    std::optional<std::array<double, 4>> bbox;
+    if (auto it = req.query.find("bbox"); it != req.query.end()) {
+      auto b = parse_bbox(it->second);
+      if (!b) return http::error_response(400, "bbox: " + b.error().message);
+      if (bbox_km2(*b) > ctx->limits.max_bbox_km2) {
+        return http::error_response(400, fmt::format("bbox covers {:.0f} km², more than the limit of {:.0f} km²", bbox_km2(*b), ctx->limits.max_bbox_km2));
+      }
+      bbox = *b;
+    }
+    auto limit = parse_count(req, "limit", ctx->limits.max_objects, ctx->limits.max_objects);
+    if (!limit) return http::error_response(400, limit.error().message);
+    json features = json::array();
+    for (const LiveObject& o : ctx->live.objects(ctx->clock.mono_now())) {
+      if (bbox && (o.lon < (*bbox)[0] || o.lon > (*bbox)[2] || o.lat < (*bbox)[1] || o.lat > (*bbox)[3])) continue;
+      if (features.size() >= *limit) break;
+      features.push_back(object_feature(o));
+    }
+    http::Response r = json_response(json{{"type", "FeatureCollection"}, {"features", features}, {"generated", ctx->clock.utc_now().iso8601()}});
+    r.content_type = "application/geo+json";
+    return r;
+  });
+
+  router.add("GET", "/api/v1/movable-events", [ctx](const http::Request& req) {
+    if (auto bad = unknown_params(req, {"from", "to", "limit"})) return *bad;
+    const UtcTime now = ctx->clock.utc_now();
+    UtcTime to = now, from = now - std::chrono::hours(24);
+    for (auto [key, target] : {std::pair{"from", &from}, std::pair{"to", &to}}) {
+      if (auto it = req.query.find(key); it != req.query.end()) {
+        auto t = parse_time(it->second);
+        if (!t) return http::error_response(400, std::string(key) + ": " + t.error().message);
+        *target = *t;
+      }
+    }
+    if (from >= to) return http::error_response(400, "from must be before to");
+    auto limit = parse_count(req, "limit", 1000, 10'000);
+    if (!limit) return http::error_response(400, limit.error().message);
+    auto events = ctx->store.movable_events(from, to, *limit);
+    if (!events) return http::error_response(503, "database: " + events.error().message);
+    json features = json::array();
+    for (const auto& e : *events) {
+      json ring = json::array();
+      for (const auto& p : e.footprint_in_site_m) {
+        if (auto ll = ctx->projection.to_lonlat({p.x, p.y})) ring.push_back(lonlat_json(*ll));
+      }
+      json geometry = nullptr;
+      if (ring.size() >= 3) {
+        ring.push_back(ring.front());
+        geometry = {{"type", "Polygon"}, {"coordinates", json::array({ring})}};
+      } else if (ring.size() >= 1) {
+        geometry = {{"type", "Point"}, {"coordinates", ring.front()}};
+      }
+      features.push_back({{"type", "Feature"}, {"id", e.camera_id + ":" + std::to_string(e.seq)}, {"geometry", geometry},
+                          {"properties", {{"camera", e.camera_id}, {"object", hex64(e.object_id)},
+                                          {"kind", e.kind == MovableEventKind::kRemoved ? "removed" : "appeared"},
+                                          {"class", to_string(e.object_class)}, {"t_event", e.t_event.iso8601()},
+                                          {"t_first_seen", e.t_first_seen.iso8601()}, {"t_last_seen", e.t_last_seen.iso8601()}}}});
+    }
+    http::Response r = json_response(json{{"type", "FeatureCollection"}, {"features", features}});
+    r.content_type = "application/geo+json";
+    return r;
+  });
+
+  router.add("GET", "/ngsi-ld/v1/entities", [ctx](const http::Request& req) {
+    if (auto bad = unknown_params(req, {"type", "limit", "offset"})) return *bad;
+    auto it = req.query.find("type");
+    if (it == req.query.end()) return http::error_response(400, "type is required (this hub serves type=TrafficFlowObserved)");
+    if (it->second != "TrafficFlowObserved") return http::error_response(400, "type \"" + it->second + "\" is not served; use TrafficFlowObserved");
+    auto limit = parse_count(req, "limit", 20, ctx->limits.max_ngsi_limit);
+    if (!limit) return http::error_response(400, limit.error().message);
+    auto offset = parse_count(req, "offset", 0, 100'000'000);
+    if (!offset) return http::error_response(400, offset.error().message);
+    json out = json::array();
+    std::size_t i = 0;
+    for (const auto& s : ctx->live.segments()) {
+      if (i++ < *offset) continue;
+      if (out.size() >= *limit) break;
+      out.push_back(traffic_flow_observed(ctx->graph.find(s.segment_id), s));
+    }
+    http::Response r;
+    const auto accept = req.header("accept");
+    static const char* kContexts[] = {"https://raw.githubusercontent.com/smart-data-models/dataModel.Transportation/master/context.jsonld",
+                                      "https://uri.etsi.org/ngsi-ld/v1/ngsi-ld-core-context-v1.6.jsonld"};
+    if (accept && accept->find("application/ld+json") != std::string::npos) {
+      for (auto& e : out) e["@context"] = json::array({kContexts[0], kContexts[1]});
+      r.content_type = "application/ld+json";
+    } else {
+      r.headers.emplace_back("Link", fmt::format("<{}>; rel=\"http://www.w3.org/ns/json-ld#context\"; type=\"application/ld+json\"", kContexts[0]));
+    }
+    r.body = out.dump();
+    return r;
+  });
+
+  router.add("POST", "/api/v1/admin/log-level", [](const http::Request& req) {
+    json body;
+    try {
+      body = json::parse(req.body);
+    } catch (const json::exception&) {
+      return http::error_response(400, "the body must be JSON like {\"level\": \"debug\"}");
+    }
+    if (!body.is_object() || !body.contains("level") || !body["level"].is_string()) {
+      return http::error_response(400, "the body must be JSON like {\"level\": \"debug\"}");
+    }
+    const std::string level = body["level"].get<std::string>();
+    if (!log::set_level(level)) return http::error_response(400, "unknown log level \"" + level + "\"");
+    log::component("hub.api")->warn("log level set to {} through the admin API", level);
+    return json_response(json{{"level", level}});
+  }, {.admin = true});
+
+  router.add("GET", "/api/v1/admin/database", [ctx](const http::Request&) {
+    const StoreStats s = ctx->store.stats();
+    json acks = json::object();
+    for (const auto& [camera, seq] : ctx->store.acked_seqs()) acks[camera] = seq;
+    return json_response(json{{"db_bytes", s.db_bytes}, {"queued", s.queued}, {"committed", s.committed}, {"failed", s.failed},
+                              {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"batches", s.batches},
+                              {"queue_depth", s.queue_depth}, {"retention_deleted", s.retention_deleted}, {"acked_seq", acks}});
+  }, {.admin = true});
+
+  if (stream) router.add_stream("/api/v1/stream", stream);
+
+  const std::filesystem::path web = ctx->web_root;
+  router.add("GET", "/", [web](const http::Request&) { return static_file(web, "index.html"); });
+  router.add("GET", "/static/{*path}", [web](const http::Request& req) { return static_file(web, req.params.at("path")); });
 }
 
 }  // namespace livemap::hub

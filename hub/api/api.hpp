@@ -1,26 +1,65 @@
-// The hub's HTTP API routes (documented in the README, HTTP API). Handlers read live state
-// and the store; they take `now` from the clock they are given.
+// The hub's HTTP API routes (documented in the README, HTTP API). Handlers read live state,
+// the road graph and the store; they take `now` from the clock they are given.
 #pragma once
+
+#include <filesystem>
+#include <memory>
+#include <mutex>
 
 #include <nlohmann/json.hpp>
 
 #include "common/core/time.hpp"
+#include "common/geometry/crs.hpp"
+#include "hub/api/metrics.hpp"
+#include "hub/graph/road_graph.hpp"
 #include "hub/http/http.hpp"
 #include "hub/ingest/ingest.hpp"
 #include "hub/live/camera_registry.hpp"
+#include "hub/live/live_map.hpp"
 #include "hub/store/store.hpp"
 
 namespace livemap::hub {
 
+struct ApiLimits {
+  std::size_t max_objects = 10'000;       // per /api/v1/objects response
+  double max_bbox_km2 = 2'500;            // /api/v1/objects?bbox=
+  std::size_t max_points = 10'000;        // per history response
+  Duration max_raw_range = std::chrono::hours(24);
+  Duration max_range = std::chrono::hours(24 * 366);
+  std::size_t max_ngsi_limit = 1000;
+};
+
 struct ApiContext {
+  std::string hub_id;
   CameraRegistry& cameras;
   Store& store;
   const Ingest& ingest;
+  LiveMap& live;
+  const RoadGraph& graph;
+  const geometry::SiteProjection& projection;
   const Clock& clock;
+  HubMetrics& metrics;
+  std::filesystem::path web_root;  // empty: no map page
+  ApiLimits limits = {};
 };
 
-nlohmann::json camera_json(const CameraView& v);
+nlohmann::json camera_json(const CameraView& v, const geometry::SiteProjection* projection = nullptr);
+// A GeoJSON Feature of a road segment with its live state (null properties when unobserved).
+nlohmann::json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now);
+nlohmann::json segment_state_json(const SegmentState& s, UtcTime now);
+nlohmann::json object_feature(const LiveObject& o);
+// FIWARE TrafficFlowObserved (NGSI-LD, normalised representation).
+nlohmann::json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s);
 
-void add_api_routes(http::Router& router, const ApiContext& ctx);
+// Parses an RFC 3339 UTC time ("2026-12-13T20:00:00Z", fractions allowed) or epoch ms.
+Result<UtcTime> parse_time(const std::string& text);
+// gzip of `data` (zlib), for cached representations.
+std::string gzip(const std::string& data);
+
+// Adds every route; `stream` is the live channel served at /api/v1/stream.
+void add_api_routes(http::Router& router, const ApiContext& ctx, std::shared_ptr<http::Broadcaster> stream);
+
+// Renders a stream message of the live changes since the last call.
+std::string stream_message(const LiveChanges& changes, UtcTime now);
 
 }  // namespace livemap::hub

@@ -1,7 +1,11 @@
 livemap_library(NAME livemap_hub_app
   SOURCES hub_runner.cpp
-  PUBLIC_DEPS livemap_core livemap_config livemap_dds livemap_hub_http livemap_hub_ingest livemap_hub_live livemap_hub_store
-  PRIVATE_DEPS livemap_hub_api)
+  PUBLIC_DEPS livemap_core livemap_config livemap_dds livemap_geometry livemap_hub_http livemap_hub_ingest livemap_hub_live
+              livemap_hub_store livemap_hub_graph livemap_hub_api
+  PRIVATE_DEPS)
+target_compile_definitions(livemap_hub_app PRIVATE
+  LIVEMAP_BUILD_WEB_DIR="${CMAKE_BINARY_DIR}/web"
+  LIVEMAP_INSTALL_WEB_DIR="${CMAKE_INSTALL_PREFIX}/share/livemap/web")
 
 livemap_executable(NAME livemap-hub
   SOURCES main.cpp

@@ -1,19 +1,59 @@
 #include "hub/app/hub_runner.hpp"
 
+#include <fstream>
+
 #include "hub/api/api.hpp"
 
 namespace livemap::hub {
+
+std::filesystem::path default_web_root() {
+  for (const char* dir : {LIVEMAP_BUILD_WEB_DIR, LIVEMAP_INSTALL_WEB_DIR}) {
+    if (std::filesystem::exists(std::filesystem::path(dir) / "index.html")) return dir;
+  }
+  return {};
+}
 
 HubRunner::HubRunner(const config::HubConfig& config, const Clock& clock)
     : config_(config), clock_(clock), log_(log::component("hub.runner")) {}
 
 HubRunner::~HubRunner() { stop(); }
 
+namespace {
+
+Duration days(double d) { return std::chrono::duration_cast<Duration>(std::chrono::duration<double>(d * 86400)); }
+
+Result<std::string> read_token(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  if (!in) return make_error(ErrorCode::kNotFound, "http.admin_token_file " + file.string() + " cannot be read");
+  std::string token;
+  std::getline(in, token);
+  while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back()))) token.pop_back();
+  if (token.size() < 16) {
+    return make_error(ErrorCode::kInvalidArgument, "http.admin_token_file " + file.string() + " holds a token shorter than 16 characters");
+  }
+  return token;
+}
+
+}  // namespace
+
 Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& config, const Clock& clock) {
   std::unique_ptr<HubRunner> h(new HubRunner(config, clock));
-  auto store = open_sqlite_store({.path = config.database.path}, clock);
+  const auto& r = config.database.retention;
+  auto store = open_sqlite_store({.path = config.database.path,
+                                  .retention = {.raw = days(r.raw_days), .rollup_1m = days(r.rollup_1m_days),
+                                                .rollup_15m = days(r.rollup_15m_days), .health = days(r.health_days)}},
+                                 clock);
   if (!store) return std::move(store).error().with_context("database");
   h->store_ = std::move(*store);
+
+  if (!config.road_graph.empty()) {
+    auto graph = RoadGraph::load_geojson(config.road_graph);
+    if (!graph) return std::move(graph).error().with_context("road_graph");
+    h->graph_ = std::move(*graph);
+  }
+  auto projection = geometry::SiteProjection::create(config.site);
+  if (!projection) return std::move(projection).error().with_context("site");
+  h->projection_.emplace(std::move(*projection));
 
   const auto offline_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config.ingest.offline_after_s));
   h->registry_ = std::make_unique<CameraRegistry>(config.cameras, offline_after);
@@ -21,36 +61,95 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (!rows) return std::move(rows).error().with_context("reading camera_status");
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
-  h->ingest_ = std::make_unique<Ingest>(config.ingest, *h->registry_, *h->store_, clock);
+  h->live_ = std::make_unique<LiveMap>(std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config.ingest.object_ttl_s)));
+  auto latest = h->store_->latest_segment_observations();
+  if (!latest) return std::move(latest).error().with_context("reading segment_observation");
+  for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);
+  (void)h->live_->take_changes(clock.mono_now());
+
+  h->ingest_ = std::make_unique<Ingest>(config.ingest, *h->registry_, *h->store_, *h->live_, h->graph_, *h->projection_, clock);
 
   auto link = dds::HubLink::open({config.dds.domain_id, config.dds.config}, *h->ingest_);
   if (!link) return std::move(link).error().with_context("DDS");
   h->link_ = std::move(*link);
+  HubRunner* raw = h.get();
+  h->store_->set_ack_listener([raw](const std::string& camera, uint64_t seq) {
+    if (auto st = raw->link_->publish_ack(HubAck{.camera_id = camera, .acked_seq = seq, .t_ack = raw->clock_.utc_now(), .hub_id = raw->config_.id});
+        !st) {
+      raw->log_->warn("ack {} for camera {} not sent: {}", seq, camera, st.error().message);
+    }
+  });
 
+  h->metrics_ = std::make_unique<HubMetrics>();
+  h->stream_ = std::make_shared<http::Broadcaster>(static_cast<std::size_t>(config.http.max_stream_clients));
   http::Router router;
-  add_api_routes(router, ApiContext{*h->registry_, *h->store_, *h->ingest_, clock});
+  if (!config.http.admin_token_file.empty()) {
+    auto token = read_token(config.http.admin_token_file);
+    if (!token) return std::move(token).error();
+    router.set_admin_token(*token);
+  }
+  const auto web_root = config.http.web_root.empty() ? default_web_root() : config.http.web_root;
+  if (web_root.empty()) h->log_->warn("no map page found (build hub/web or set http.web_root): / answers 404");
+  add_api_routes(router,
+                 ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
+                            .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
+                            .metrics = *h->metrics_, .web_root = web_root},
+                 h->stream_);
+  HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
                                       .port = static_cast<uint16_t>(config.http.port),
-                                      .threads = config.http.threads},
+                                      .threads = config.http.threads,
+                                      .observer = [metrics](const std::string& m, const std::string& route, int status, double s) {
+                                        metrics->observe_request(m, route, status, s);
+                                      }},
                                      std::move(router));
   if (!server) return std::move(server).error();
   h->server_ = std::move(*server);
   return h;
 }
 
+void HubRunner::stream_loop() {
+  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.http.stream_period_s));
+  MonoTime last_keepalive = clock_.mono_now();
+  for (;;) {
+    {
+      std::unique_lock lock(mu_);
+      if (wake_.wait_for(lock, period, [this] { return stopping_; })) return;
+    }
+    const MonoTime now = clock_.mono_now();
+    LiveChanges changes = live_->take_changes(now);
+    const bool empty = changes.segments.empty() && changes.objects.empty() && changes.objects_gone.empty();
+    if (empty && now - last_keepalive < std::chrono::seconds(15)) continue;
+    last_keepalive = now;
+    if (stream_->subscribers() == 0) continue;
+    stream_->publish("update", stream_message(changes, clock_.utc_now()));
+  }
+}
+
 Status HubRunner::start() {
   if (auto st = store_->start(); !st) return st;
   if (auto st = link_->start(); !st) return st;
   if (auto st = server_->start(); !st) return st;
+  {
+    std::lock_guard lock(mu_);
+    stopping_ = false;
+  }
+  stream_thread_ = std::thread([this] { stream_loop(); });
   running_ = true;
-  log_->info("hub {} running: {} cameras registered, database {}", config_.id, config_.cameras.size(),
-             config_.database.path.string());
+  log_->info("hub {} running: {} cameras registered, {} road segments, database {}", config_.id, config_.cameras.size(),
+             graph_.segments().size(), config_.database.path.string());
   return ok();
 }
 
 void HubRunner::stop() {
   if (!running_) return;
   running_ = false;
+  {
+    std::lock_guard lock(mu_);
+    stopping_ = true;
+  }
+  wake_.notify_all();
+  if (stream_thread_.joinable()) stream_thread_.join();
   server_->stop();
   link_->stop();
   store_->stop();

@@ -1,23 +1,34 @@
-// The hub's lifecycle: open the store (migrations), restore live state, open the DDS link,
-// bind HTTP; start them in dependency order; stop in reverse.
+// The hub's lifecycle: open the store (migrations), load the road graph, restore live state,
+// open the DDS link, bind HTTP; start them in dependency order; stop in reverse.
 #pragma once
 
+#include <condition_variable>
 #include <memory>
+#include <optional>
+#include <thread>
 
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
 #include "common/core/time.hpp"
 #include "common/dds/link.hpp"
+#include "common/geometry/crs.hpp"
+#include "hub/api/metrics.hpp"
+#include "hub/graph/road_graph.hpp"
 #include "hub/http/http.hpp"
 #include "hub/ingest/ingest.hpp"
 #include "hub/live/camera_registry.hpp"
+#include "hub/live/live_map.hpp"
 #include "hub/store/store.hpp"
 
 namespace livemap::hub {
 
+// The map page this hub serves when http.web_root is empty: the build's, else the installed one.
+std::filesystem::path default_web_root();
+
 class HubRunner {
  public:
-  // Opens everything; fails with the first reason it cannot run (bad database, port taken).
+  // Opens everything; fails with the first reason it cannot run (bad database, port taken,
+  // broken road graph, unreadable token file).
   static Result<std::unique_ptr<HubRunner>> create(const config::HubConfig& config, const Clock& clock);
   ~HubRunner();
   Status start();
@@ -26,14 +37,25 @@ class HubRunner {
 
  private:
   HubRunner(const config::HubConfig& config, const Clock& clock);
+  void stream_loop();
+
   config::HubConfig config_;
   const Clock& clock_;
   log::Logger log_;
   std::unique_ptr<Store> store_;
+  RoadGraph graph_;
+  std::optional<geometry::SiteProjection> projection_;
   std::unique_ptr<CameraRegistry> registry_;
+  std::unique_ptr<LiveMap> live_;
   std::unique_ptr<Ingest> ingest_;
+  std::unique_ptr<HubMetrics> metrics_;
+  std::shared_ptr<http::Broadcaster> stream_;
   std::unique_ptr<dds::HubLink> link_;
   std::unique_ptr<http::Server> server_;
+  std::thread stream_thread_;
+  std::mutex mu_;
+  std::condition_variable wake_;
+  bool stopping_ = false;
   bool running_ = false;
 };
 

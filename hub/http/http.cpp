@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <deque>
 #include <sstream>
 #include <thread>
 
@@ -9,7 +10,9 @@
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/http/span_body.hpp>
 #include <boost/beast/version.hpp>
+#include <boost/beast/websocket.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -21,6 +24,7 @@ namespace livemap::hub::http {
 namespace beast = boost::beast;
 namespace bhttp = boost::beast::http;
 namespace asio = boost::asio;
+namespace websocket = boost::beast::websocket;
 using tcp = asio::ip::tcp;
 
 std::optional<std::string> Request::header(const std::string& lower_name) const {
@@ -104,34 +108,286 @@ Status parse_target(const std::string& target, std::string& path, std::map<std::
   return ok();
 }
 
-void Router::add(std::string method, std::string pattern, Handler handler) {
-  routes_.push_back(Route{std::move(method), split_path(pattern), std::move(handler)});
+void Router::add(std::string method, std::string pattern, Handler handler, RouteOptions options) {
+  auto segments = split_path(pattern);
+  routes_.push_back(Route{std::move(method), std::move(pattern), std::move(segments), std::move(handler), options});
 }
+
+void Router::add_stream(std::string pattern, std::shared_ptr<Broadcaster> channel) {
+  streams_.emplace_back(std::move(pattern), std::move(channel));
+}
+
+std::shared_ptr<Broadcaster> Router::stream_for(const std::string& path) const {
+  for (const auto& [pattern, channel] : streams_) {
+    if (pattern == path) return channel;
+  }
+  return nullptr;
+}
+
+bool Router::match(const Route& r, const std::vector<std::string>& segments, std::map<std::string, std::string>* params) {
+  const bool rest = !r.segments.empty() && r.segments.back().rfind("{*", 0) == 0;
+  if (rest ? segments.size() < r.segments.size() : r.segments.size() != segments.size()) return false;
+  for (std::size_t i = 0; i < r.segments.size(); ++i) {
+    const std::string& want = r.segments[i];
+    if (rest && i + 1 == r.segments.size()) {
+      std::string tail;
+      for (std::size_t k = i; k < segments.size(); ++k) tail += (k > i ? "/" : "") + segments[k];
+      if (params) (*params)[want.substr(2, want.size() - 3)] = tail;
+      return true;
+    }
+    if (want.size() > 2 && want.front() == '{' && want.back() == '}') {
+      if (params) (*params)[want.substr(1, want.size() - 2)] = segments[i];
+    } else if (want != segments[i]) {
+      return false;
+    }
+  }
+  return true;
+}
+
+std::string Router::pattern_for(const std::string& path) const {
+  const auto segments = split_path(path);
+  for (const Route& r : routes_) {
+    if (match(r, segments, nullptr)) return r.pattern;
+  }
+  for (const auto& [pattern, channel] : streams_) {
+    if (pattern == path) return pattern;
+  }
+  return "";
+}
+
+namespace {
+
+// Compares without an early exit, so response times say nothing about the token.
+bool same_token(const std::string& a, const std::string& b) {
+  unsigned diff = a.size() == b.size() ? 0u : 1u;
+  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned>(a[i] ^ b[i % std::max<std::size_t>(b.size(), 1)]);
+  return diff == 0;
+}
+
+}  // namespace
 
 Response Router::dispatch(Request& request) const {
   const auto segments = split_path(request.path);
   bool path_matched = false;
   for (const Route& r : routes_) {
-    if (r.segments.size() != segments.size()) continue;
     std::map<std::string, std::string> params;
-    bool match = true;
-    for (std::size_t i = 0; i < segments.size() && match; ++i) {
-      const std::string& want = r.segments[i];
-      if (want.size() > 2 && want.front() == '{' && want.back() == '}') {
-        params[want.substr(1, want.size() - 2)] = segments[i];
-      } else {
-        match = want == segments[i];
-      }
-    }
-    if (!match) continue;
+    if (!match(r, segments, &params)) continue;
     path_matched = true;
     if (r.method != request.method && !(r.method == "GET" && request.method == "HEAD")) continue;
+    if (r.options.admin) {
+      if (admin_token_.empty()) return error_response(403, "admin endpoints are disabled: set http.admin_token_file in the hub config");
+      const auto auth = request.header("authorization");
+      if (!auth || auth->rfind("Bearer ", 0) != 0) {
+        Response denied = error_response(401, "this endpoint needs \"Authorization: Bearer <token>\"");
+        denied.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"livemap-hub\"");
+        return denied;
+      }
+      if (!same_token(auth->substr(7), admin_token_)) return error_response(403, "the bearer token is not the hub's admin token");
+    }
     request.params = std::move(params);
     return r.handler(request);
   }
   if (path_matched) return error_response(405, "method " + request.method + " is not allowed on " + request.path);
+  if (stream_for(request.path)) return error_response(405, "method " + request.method + " is not allowed on " + request.path);
   return error_response(404, "no such resource: " + request.path);
 }
+
+void Broadcaster::publish(const std::string& event_type, std::string json_text) {
+  auto m = std::make_shared<Message>();
+  m->sse_frame = "event: " + event_type + "\ndata: " + json_text + "\n\n";
+  m->text = std::move(json_text);
+  std::vector<std::shared_ptr<Subscriber>> live;
+  {
+    std::lock_guard lock(mu_);
+    ++published_;
+    live.reserve(subs_.size());
+    for (auto it = subs_.begin(); it != subs_.end();) {
+      if (auto sp = it->lock()) {
+        live.push_back(std::move(sp));
+        ++it;
+      } else {
+        it = subs_.erase(it);
+      }
+    }
+  }
+  for (auto& sub : live) sub->deliver(m);
+}
+
+bool Broadcaster::subscribe(const std::shared_ptr<Subscriber>& s) {
+  std::lock_guard lock(mu_);
+  std::erase_if(subs_, [](const auto& w) { return w.expired(); });
+  if (subs_.size() >= max_subscribers_) return false;
+  subs_.push_back(s);
+  return true;
+}
+
+void Broadcaster::unsubscribe(const Subscriber* s) {
+  std::lock_guard lock(mu_);
+  std::erase_if(subs_, [s](const auto& w) {
+    auto sp = w.lock();
+    return !sp || sp.get() == s;
+  });
+}
+
+void Broadcaster::count_dropped() {
+  std::lock_guard lock(mu_);
+  ++dropped_;
+}
+
+std::size_t Broadcaster::subscribers() const {
+  std::lock_guard lock(mu_);
+  std::size_t n = 0;
+  for (const auto& w : subs_) n += w.expired() ? 0 : 1;
+  return n;
+}
+
+uint64_t Broadcaster::published() const {
+  std::lock_guard lock(mu_);
+  return published_;
+}
+
+uint64_t Broadcaster::dropped_clients() const {
+  std::lock_guard lock(mu_);
+  return dropped_;
+}
+
+namespace {
+
+// A subscriber on a socket: messages queue on the connection's strand and are written one at
+// a time; a client that falls too far behind is closed. SSE writes frames on the raw socket
+// after the response header; WebSocket writes text messages.
+template <class Derived>
+class StreamSession : public Broadcaster::Subscriber, public std::enable_shared_from_this<Derived> {
+ public:
+  explicit StreamSession(std::shared_ptr<Broadcaster> channel) : channel_(std::move(channel)) {}
+
+  void deliver(std::shared_ptr<const Broadcaster::Message> m) override {
+    asio::post(self().executor(), [me = this->shared_from_this(), m = std::move(m)]() mutable {
+      if (me->closed_) return;
+      if (me->queue_.size() >= me->channel_->max_queued()) {
+        me->channel_->count_dropped();
+        return me->finish();
+      }
+      me->queue_.push_back(std::move(m));
+      if (!me->writing_) me->write_next();
+    });
+  }
+
+ protected:
+  Derived& self() { return static_cast<Derived&>(*this); }
+  void begin() {
+    if (!channel_->subscribe(this->shared_from_this())) {
+      log::component("hub.http")->warn("stream refused a client: subscriber limit reached");
+      return finish();
+    }
+  }
+  void write_next() {
+    if (queue_.empty() || closed_) {
+      writing_ = false;
+      return;
+    }
+    writing_ = true;
+    self().write_message(*queue_.front(), [me = this->shared_from_this()](beast::error_code ec, std::size_t) {
+      me->queue_.pop_front();
+      if (ec) return me->finish();
+      me->write_next();
+    });
+  }
+  void finish() {
+    if (closed_) return;
+    closed_ = true;
+    queue_.clear();
+    channel_->unsubscribe(this);
+    self().close_transport();
+  }
+
+  std::shared_ptr<Broadcaster> channel_;
+  std::deque<std::shared_ptr<const Broadcaster::Message>> queue_;
+  bool writing_ = false;
+  bool closed_ = false;
+};
+
+class SseSession final : public StreamSession<SseSession> {
+ public:
+  SseSession(tcp::socket socket, std::shared_ptr<Broadcaster> channel)
+      : StreamSession(std::move(channel)), socket_(std::move(socket)) {}
+  auto executor() { return socket_.get_executor(); }
+
+  void run() {
+    header_ = std::string("HTTP/1.1 200 OK\r\nServer: livemap-hub/") + kVersion +
+              "\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\nConnection: close\r\n"
+              "X-Accel-Buffering: no\r\n\r\n: livemap stream\n\n";
+    asio::async_write(socket_, asio::buffer(header_), [me = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return me->finish();
+      me->begin();
+      me->watch();
+    });
+  }
+  template <class F>
+  void write_message(const Broadcaster::Message& m, F&& done) {
+    asio::async_write(socket_, asio::buffer(m.sse_frame), std::forward<F>(done));
+  }
+  void close_transport() {
+    beast::error_code ec;
+    socket_.shutdown(tcp::socket::shutdown_both, ec);
+    socket_.close(ec);
+  }
+
+ private:
+  // The client sends nothing more; a read ending means it went away.
+  void watch() {
+    socket_.async_read_some(asio::buffer(scratch_), [me = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return me->finish();
+      me->watch();
+    });
+  }
+  tcp::socket socket_;
+  std::string header_;
+  std::array<char, 512> scratch_{};
+};
+
+class WsSession final : public StreamSession<WsSession> {
+ public:
+  WsSession(tcp::socket socket, std::shared_ptr<Broadcaster> channel)
+      : StreamSession(std::move(channel)), ws_(std::move(socket)) {}
+  auto executor() { return ws_.get_executor(); }
+
+  void run(bhttp::request<bhttp::string_body> req) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.set_option(websocket::stream_base::decorator([](websocket::response_type& res) {
+      res.set(bhttp::field::server, std::string("livemap-hub/") + kVersion);
+    }));
+    ws_.text(true);
+    ws_.async_accept(req, [me = shared_from_this()](beast::error_code ec) {
+      if (ec) return me->finish();
+      me->begin();
+      me->read();
+    });
+  }
+  template <class F>
+  void write_message(const Broadcaster::Message& m, F&& done) {
+    ws_.async_write(asio::buffer(m.text), std::forward<F>(done));
+  }
+  void close_transport() {
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ec);
+    beast::get_lowest_layer(ws_).socket().close(ec);
+  }
+
+ private:
+  // Reads (and drops) what the client sends; this also answers pings and sees the close.
+  void read() {
+    ws_.async_read(buffer_, [me = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return me->finish();
+      me->buffer_.consume(me->buffer_.size());
+      me->read();
+    });
+  }
+  websocket::stream<beast::tcp_stream> ws_;
+  beast::flat_buffer buffer_;
+};
+
+}  // namespace
 
 namespace {
 
@@ -167,6 +423,23 @@ class Session : public std::enable_shared_from_this<Session> {
       return write(std::move(r), false, 11);
     }
     auto& req = parser_->get();
+    const auto t_start = std::chrono::steady_clock::now();
+    if (req.method() == bhttp::verb::get) {
+      std::string path;
+      std::map<std::string, std::string> query;
+      if (parse_target(std::string(req.target()), path, query)) {
+        if (auto channel = router_.stream_for(path)) {
+          stream_.expires_never();
+          if (options_.observer) options_.observer("GET", path, websocket::is_upgrade(req) ? 101 : 200, 0.0);
+          if (websocket::is_upgrade(req)) {
+            std::make_shared<WsSession>(stream_.release_socket(), channel)->run(parser_->release());
+          } else {
+            std::make_shared<SseSession>(stream_.release_socket(), channel)->run();
+          }
+          return;
+        }
+      }
+    }
     Request request;
     request.method = std::string(req.method_string());
     request.target = std::string(req.target());
@@ -189,25 +462,50 @@ class Session : public std::enable_shared_from_this<Session> {
         response = error_response(500, "internal error");
       }
     }
-    if (request.method == "HEAD") response.body.clear();
+    if (request.method == "HEAD") {
+      response.body.clear();
+      response.shared_body.reset();
+    }
+    if (options_.observer) {
+      options_.observer(request.method, router_.pattern_for(request.path), response.status,
+                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
+    }
     write(std::move(response), keep_alive, version);
   }
 
-  void write(Response r, bool keep_alive, unsigned version) {
-    auto res = std::make_shared<bhttp::response<bhttp::string_body>>(static_cast<bhttp::status>(r.status), version);
+  template <class Body>
+  void send(std::shared_ptr<bhttp::response<Body>> res, const Response& r, bool keep_alive) {
     res->set(bhttp::field::server, std::string("livemap-hub/") + kVersion);
     res->set(bhttp::field::content_type, r.content_type);
-    res->set(bhttp::field::cache_control, "no-store");
-    for (const auto& [k, v] : r.headers) res->set(k, v);
+    bool cache_set = false;
+    for (const auto& [k, v] : r.headers) {
+      res->set(k, v);
+      cache_set |= beast::iequals(k, "cache-control");
+    }
+    if (!cache_set) res->set(bhttp::field::cache_control, "no-store");
     res->keep_alive(keep_alive);
-    res->body() = std::move(r.body);
     res->prepare_payload();
     response_ = res;
     bhttp::async_write(stream_, *res, beast::bind_front_handler(&Session::on_write, shared_from_this(), keep_alive));
   }
 
+  void write(Response r, bool keep_alive, unsigned version) {
+    const auto status = static_cast<bhttp::status>(r.status);
+    if (r.shared_body) {
+      // A cached representation: sent from the shared buffer, which the session keeps alive.
+      auto res = std::make_shared<bhttp::response<bhttp::span_body<const char>>>(status, version);
+      res->body() = beast::span<const char>(r.shared_body->data(), r.shared_body->size());
+      shared_body_ = r.shared_body;
+      return send(std::move(res), r, keep_alive);
+    }
+    auto res = std::make_shared<bhttp::response<bhttp::string_body>>(status, version);
+    res->body() = std::move(r.body);
+    send(std::move(res), r, keep_alive);
+  }
+
   void on_write(bool keep_alive, beast::error_code ec, std::size_t) {
     response_.reset();
+    shared_body_.reset();
     if (!ec && linger_) return drain();
     if (ec || !keep_alive) return close();
     read();
@@ -241,6 +539,7 @@ class Session : public std::enable_shared_from_this<Session> {
   const ServerOptions& options_;
   std::optional<bhttp::request_parser<bhttp::string_body>> parser_;
   std::shared_ptr<void> response_;
+  std::shared_ptr<const std::string> shared_body_;
   bool linger_ = false;
   std::array<char, 4096> scratch_{};
 };

@@ -9,37 +9,146 @@ namespace livemap::hub {
 const char* to_string(RejectReason r) {
   switch (r) {
     case RejectReason::kUnknownCamera: return "unknown_camera";
+    case RejectReason::kUnknownSegment: return "unknown_segment";
     case RejectReason::kMalformed: return "malformed";
     case RejectReason::kClockSkew: return "clock_skew";
+    case RejectReason::kTooOld: return "too_old";
     case RejectReason::kOutOfRange: return "out_of_range";
+    case RejectReason::kBadSequence: return "bad_sequence";
     case RejectReason::kStoreUnavailable: return "store_unavailable";
     case RejectReason::kCount_: break;
   }
   return "unknown";
 }
 
-std::optional<std::pair<RejectReason, std::string>> validate(const EdgeHealth& h, UtcTime now,
-                                                             const config::IngestConfig& cfg) {
-  const double ahead_s = std::chrono::duration<double>(h.t_sent - now).count();
+const char* to_string(RecordKind k) {
+  switch (k) {
+    case RecordKind::kHealth: return "EdgeHealth";
+    case RecordKind::kObject: return "ObjectState";
+    case RecordKind::kSegment: return "SegmentObservation";
+    case RecordKind::kSky: return "SkyObservation";
+    case RecordKind::kMovable: return "MovableObjectEvent";
+    case RecordKind::kCount_: break;
+  }
+  return "unknown";
+}
+
+uint64_t IngestCounters::accepted_total() const {
+  uint64_t n = 0;
+  for (auto a : accepted) n += a;
+  return n;
+}
+
+namespace {
+
+Rejection out_of_range(std::string message) { return std::pair{RejectReason::kOutOfRange, std::move(message)}; }
+
+// Not too far in the future (clock skew) and, for reliable records, not absurdly old.
+Rejection check_time(UtcTime t, const char* what, UtcTime now, const config::IngestConfig& cfg, bool check_age) {
+  if (t.ms() <= 0) return out_of_range(fmt::format("{} is not set", what));
+  const double ahead_s = std::chrono::duration<double>(t - now).count();
   if (ahead_s > cfg.max_clock_skew_s) {
-    return std::pair{RejectReason::kClockSkew,
-                     fmt::format("heartbeat stamped {:.0f} s in the future ({})", ahead_s, h.t_sent.iso8601())};
+    return std::pair{RejectReason::kClockSkew, fmt::format("{} is {:.0f} s in the future ({})", what, ahead_s, t.iso8601())};
   }
-  if (h.t_sent.ms() <= 0) return std::pair{RejectReason::kOutOfRange, std::string("heartbeat has no timestamp")};
-  if (!std::isfinite(h.fps) || h.fps < 0 || h.fps > 1000) {
-    return std::pair{RejectReason::kOutOfRange, fmt::format("fps {} is outside [0, 1000]", h.fps)};
-  }
-  if (h.temperature_c && (*h.temperature_c < -80 || *h.temperature_c > 200)) {
-    return std::pair{RejectReason::kOutOfRange, fmt::format("temperature {} °C is implausible", *h.temperature_c)};
-  }
-  if (h.drops_total > h.frames_total + h.drops_total / 2 + 1'000'000'000ULL) {
-    return std::pair{RejectReason::kOutOfRange, std::string("drop counter is implausible")};
+  if (check_age && -ahead_s > cfg.max_record_age_s) {
+    return std::pair{RejectReason::kTooOld, fmt::format("{} is {:.0f} s old ({}), more than ingest.max_record_age_s", what, -ahead_s, t.iso8601())};
   }
   return std::nullopt;
 }
 
-Ingest::Ingest(config::IngestConfig cfg, CameraRegistry& registry, Store& store, const Clock& clock)
-    : cfg_(cfg), registry_(registry), store_(store), clock_(clock), log_(log::component("hub.ingest")) {}
+bool finite_in(double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; }
+
+Rejection check_position(double x, double y, const config::IngestConfig& cfg, const char* what) {
+  if (!std::isfinite(x) || !std::isfinite(y) || std::hypot(x, y) > cfg.max_distance_m) {
+    return out_of_range(fmt::format("{} ({}, {}) is not within {} m of the site origin", what, x, y, cfg.max_distance_m));
+  }
+  return std::nullopt;
+}
+
+Rejection check_window(Duration window) {
+  const double s = std::chrono::duration<double>(window).count();
+  if (!(s >= 1 && s <= 3600)) return out_of_range(fmt::format("window of {} s is outside [1 s, 1 h]", s));
+  return std::nullopt;
+}
+
+}  // namespace
+
+Rejection validate(const EdgeHealth& h, UtcTime now, const config::IngestConfig& cfg) {
+  if (h.t_sent.ms() <= 0) return out_of_range("heartbeat has no timestamp");
+  if (auto bad = check_time(h.t_sent, "heartbeat", now, cfg, false)) return bad;
+  if (!finite_in(h.fps, 0, 1000)) return out_of_range(fmt::format("fps {} is outside [0, 1000]", h.fps));
+  if (h.temperature_c && !finite_in(*h.temperature_c, -80, 200)) {
+    return out_of_range(fmt::format("temperature {} °C is implausible", *h.temperature_c));
+  }
+  if (h.drops_total > h.frames_total + h.drops_total / 2 + 1'000'000'000ULL) return out_of_range("drop counter is implausible");
+  if (h.outbox_floor_seq > h.last_seq + 1) {
+    return std::pair{RejectReason::kBadSequence,
+                     fmt::format("outbox floor {} is beyond the last seq {} + 1", h.outbox_floor_seq, h.last_seq)};
+  }
+  return std::nullopt;
+}
+
+Rejection validate(const ObjectState& s, UtcTime now, const config::IngestConfig& cfg) {
+  if (auto bad = check_time(s.t_capture, "capture time", now, cfg, false)) return bad;
+  if (auto bad = check_position(s.position_in_site_m.x, s.position_in_site_m.y, cfg, "position")) return bad;
+  if (!finite_in(s.position_in_site_m.z, -1000, 10000)) return out_of_range(fmt::format("height {} m is implausible", s.position_in_site_m.z));
+  if (!finite_in(std::hypot(s.velocity_in_site_mps.x, s.velocity_in_site_mps.y), 0, 100)) return out_of_range("speed above 100 m/s");
+  if (!finite_in(s.heading_deg, 0, 360)) return out_of_range(fmt::format("heading {} is outside [0, 360]", s.heading_deg));
+  for (double d : {s.length_m, s.width_m, s.height_m}) {
+    if (!finite_in(d, 0, 50)) return out_of_range(fmt::format("dimension {} m is outside [0, 50]", d));
+  }
+  if (!finite_in(s.confidence, 0, 1)) return out_of_range(fmt::format("confidence {} is outside [0, 1]", s.confidence));
+  return std::nullopt;
+}
+
+Rejection validate(const SegmentObservation& o, UtcTime now, const config::IngestConfig& cfg) {
+  if (o.seq == 0) return std::pair{RejectReason::kBadSequence, std::string("seq 0 (sequence numbers start at 1)")};
+  if (o.segment_id.empty()) return out_of_range("no segment id");
+  if (auto bad = check_time(o.window_start, "window start", now, cfg, true)) return bad;
+  if (auto bad = check_window(o.window)) return bad;
+  if (!finite_in(o.flow_vph, 0, 20'000)) return out_of_range(fmt::format("flow {} veh/h is outside [0, 20000]", o.flow_vph));
+  if (!finite_in(o.speed_mean_mps, 0, 100)) return out_of_range(fmt::format("speed {} m/s is outside [0, 100]", o.speed_mean_mps));
+  if (!finite_in(o.speed_sd_mps, 0, 100)) return out_of_range(fmt::format("speed sd {} m/s is outside [0, 100]", o.speed_sd_mps));
+  if (!finite_in(o.density_vpkm, 0, 1000)) return out_of_range(fmt::format("density {} veh/km is outside [0, 1000]", o.density_vpkm));
+  if (!finite_in(o.occupancy, 0, 1)) return out_of_range(fmt::format("occupancy {} is outside [0, 1]", o.occupancy));
+  for (std::size_t c = 0; c < kObjectClassCount; ++c) {
+    if (o.counts_by_class[c] > o.count) {
+      return out_of_range(fmt::format("{} count {} exceeds the total {}", to_string(static_cast<ObjectClass>(c)), o.counts_by_class[c], o.count));
+    }
+  }
+  return std::nullopt;
+}
+
+Rejection validate(const SkyObservation& o, UtcTime now, const config::IngestConfig& cfg) {
+  if (o.seq == 0) return std::pair{RejectReason::kBadSequence, std::string("seq 0 (sequence numbers start at 1)")};
+  if (auto bad = check_time(o.window_start, "window start", now, cfg, true)) return bad;
+  if (auto bad = check_window(o.window)) return bad;
+  if (!finite_in(o.cloud_fraction, 0, 1)) return out_of_range(fmt::format("cloud fraction {} is outside [0, 1]", o.cloud_fraction));
+  if (!finite_in(o.cloud_base_m, 0, 20'000)) return out_of_range(fmt::format("cloud base {} m is outside [0, 20000]", o.cloud_base_m));
+  if (!finite_in(std::hypot(o.cloud_velocity_mps.x, o.cloud_velocity_mps.y), 0, 150)) return out_of_range("cloud speed above 150 m/s");
+  for (const auto& s : o.samples) {
+    if (auto bad = check_position(s.position_in_site_m.x, s.position_in_site_m.y, cfg, "cloud sample")) return bad;
+    if (!finite_in(s.density, 0, 1)) return out_of_range(fmt::format("cloud density {} is outside [0, 1]", s.density));
+  }
+  return std::nullopt;
+}
+
+Rejection validate(const MovableObjectEvent& e, UtcTime now, const config::IngestConfig& cfg) {
+  if (e.seq == 0) return std::pair{RejectReason::kBadSequence, std::string("seq 0 (sequence numbers start at 1)")};
+  if (auto bad = check_time(e.t_event, "event time", now, cfg, true)) return bad;
+  if (e.t_first_seen > e.t_last_seen) return out_of_range("first seen after last seen");
+  if (e.t_last_seen > e.t_event + std::chrono::seconds(1)) return out_of_range("last seen after the event");
+  if (e.footprint_in_site_m.empty()) return out_of_range("empty footprint");
+  for (const auto& p : e.footprint_in_site_m) {
+    if (auto bad = check_position(p.x, p.y, cfg, "footprint point")) return bad;
+  }
+  return std::nullopt;
+}
+
+Ingest::Ingest(config::IngestConfig cfg, CameraRegistry& registry, Store& store, LiveMap& live, const RoadGraph& graph,
+               const geometry::SiteProjection& projection, const Clock& clock)
+    : cfg_(cfg), registry_(registry), store_(store), live_(live), graph_(graph), projection_(projection), clock_(clock),
+      log_(log::component("hub.ingest")) {}
 
 void Ingest::reject(const std::string& camera, RejectReason reason, const std::string& message) {
   bool first = false;
@@ -54,49 +163,79 @@ void Ingest::reject(const std::string& camera, RejectReason reason, const std::s
   }
 }
 
-bool Ingest::known(const std::string& camera_id, const char* topic) {
-  if (registry_.is_registered(camera_id)) return true;
-  reject(camera_id, RejectReason::kUnknownCamera, fmt::format("{} from a camera not in the hub's registry", topic));
-  return false;
+bool Ingest::admit(const std::string& camera_id, const char* topic, const Rejection& bad) {
+  if (!registry_.is_registered(camera_id)) {
+    reject(camera_id, RejectReason::kUnknownCamera, fmt::format("{} from a camera not in the hub's registry", topic));
+    return false;
+  }
+  if (bad) {
+    reject(camera_id, bad->first, fmt::format("{}: {}", topic, bad->second));
+    return false;
+  }
+  return true;
+}
+
+void Ingest::count(RecordKind k) {
+  std::lock_guard lock(mu_);
+  ++counters_.accepted[static_cast<std::size_t>(k)];
 }
 
 void Ingest::on_record(const EdgeHealth& r) {
-  if (!known(r.camera_id, "EdgeHealth")) return;
   const UtcTime now = clock_.utc_now();
-  if (auto bad = validate(r, now, cfg_)) {
-    reject(r.camera_id, bad->first, bad->second);
-    return;
-  }
+  if (!admit(r.camera_id, "EdgeHealth", validate(r, now, cfg_))) return;
   if (auto st = store_.put(r, now); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
   }
   registry_.on_heartbeat(r, now, clock_.mono_now());
-  std::lock_guard lock(mu_);
-  ++counters_.accepted;
+  count(RecordKind::kHealth);
 }
 
-// The link, storage and API for these records arrive with the hub issue; until then they are
-// checked against the registry and counted.
 void Ingest::on_record(const ObjectState& r) {
-  if (!known(r.camera_id, "ObjectState")) return;
-  std::lock_guard lock(mu_);
-  ++counters_.received_other;
+  const UtcTime now = clock_.utc_now();
+  if (!admit(r.camera_id, "ObjectState", validate(r, now, cfg_))) return;
+  auto ll = projection_.to_lonlat({r.position_in_site_m.x, r.position_in_site_m.y});
+  if (!ll) {
+    reject(r.camera_id, RejectReason::kOutOfRange, "ObjectState: " + ll.error().message);
+    return;
+  }
+  live_.on_object(r, ll->x(), ll->y(), now, clock_.mono_now());
+  count(RecordKind::kObject);
 }
+
 void Ingest::on_record(const SegmentObservation& r) {
-  if (!known(r.camera_id, "SegmentObservation")) return;
-  std::lock_guard lock(mu_);
-  ++counters_.received_other;
+  const UtcTime now = clock_.utc_now();
+  Rejection bad = validate(r, now, cfg_);
+  if (!bad && !graph_.empty() && !graph_.find(r.segment_id)) {
+    bad = std::pair{RejectReason::kUnknownSegment, fmt::format("segment \"{}\" is not in the road graph", r.segment_id)};
+  }
+  if (!admit(r.camera_id, "SegmentObservation", bad)) return;
+  if (auto st = store_.put(r, now); !st) {
+    reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
+    return;
+  }
+  live_.on_segment(r, now);
+  count(RecordKind::kSegment);
 }
+
 void Ingest::on_record(const SkyObservation& r) {
-  if (!known(r.camera_id, "SkyObservation")) return;
-  std::lock_guard lock(mu_);
-  ++counters_.received_other;
+  const UtcTime now = clock_.utc_now();
+  if (!admit(r.camera_id, "SkyObservation", validate(r, now, cfg_))) return;
+  if (auto st = store_.put(r, now); !st) {
+    reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
+    return;
+  }
+  count(RecordKind::kSky);
 }
+
 void Ingest::on_record(const MovableObjectEvent& r) {
-  if (!known(r.camera_id, "MovableObjectEvent")) return;
-  std::lock_guard lock(mu_);
-  ++counters_.received_other;
+  const UtcTime now = clock_.utc_now();
+  if (!admit(r.camera_id, "MovableObjectEvent", validate(r, now, cfg_))) return;
+  if (auto st = store_.put(r, now); !st) {
+    reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
+    return;
+  }
+  count(RecordKind::kMovable);
 }
 
 void Ingest::on_malformed(std::string_view topic, const Error& why) {

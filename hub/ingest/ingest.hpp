@@ -4,8 +4,8 @@
 #pragma once
 
 #include <array>
-#include <atomic>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -13,35 +13,51 @@
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
 #include "common/core/time.hpp"
+#include "common/geometry/crs.hpp"
 #include "common/records/ports.hpp"
+#include "hub/graph/road_graph.hpp"
 #include "hub/live/camera_registry.hpp"
+#include "hub/live/live_map.hpp"
 #include "hub/store/store.hpp"
 
 namespace livemap::hub {
 
 enum class RejectReason : uint8_t {
   kUnknownCamera,
+  kUnknownSegment,
   kMalformed,
   kClockSkew,
+  kTooOld,
   kOutOfRange,
+  kBadSequence,
   kStoreUnavailable,
   kCount_
 };
 const char* to_string(RejectReason r);
 
+enum class RecordKind : uint8_t { kHealth, kObject, kSegment, kSky, kMovable, kCount_ };
+const char* to_string(RecordKind k);
+
 struct IngestCounters {
-  uint64_t accepted = 0;
-  uint64_t received_other = 0;  // record kinds this hub version receives but does not store yet
+  std::array<uint64_t, static_cast<std::size_t>(RecordKind::kCount_)> accepted{};
   std::array<uint64_t, static_cast<std::size_t>(RejectReason::kCount_)> rejected{};
+  uint64_t accepted_total() const;
 };
 
-// Pure validation of a heartbeat against the hub's clock; returns the reason and a message.
-std::optional<std::pair<RejectReason, std::string>> validate(const EdgeHealth& h, UtcTime now,
-                                                             const config::IngestConfig& cfg);
+using Rejection = std::optional<std::pair<RejectReason, std::string>>;
+
+// Pure validation against the hub's clock and limits; returns the reason and a message.
+Rejection validate(const EdgeHealth& h, UtcTime now, const config::IngestConfig& cfg);
+Rejection validate(const ObjectState& s, UtcTime now, const config::IngestConfig& cfg);
+Rejection validate(const SegmentObservation& o, UtcTime now, const config::IngestConfig& cfg);
+Rejection validate(const SkyObservation& o, UtcTime now, const config::IngestConfig& cfg);
+Rejection validate(const MovableObjectEvent& e, UtcTime now, const config::IngestConfig& cfg);
 
 class Ingest final : public RecordSink {
  public:
-  Ingest(config::IngestConfig cfg, CameraRegistry& registry, Store& store, const Clock& clock);
+  // `graph` may be empty: segment ids are then not checked. `projection` places live objects.
+  Ingest(config::IngestConfig cfg, CameraRegistry& registry, Store& store, LiveMap& live, const RoadGraph& graph,
+         const geometry::SiteProjection& projection, const Clock& clock);
 
   void on_record(const EdgeHealth& r) override;
   void on_record(const ObjectState& r) override;
@@ -54,11 +70,15 @@ class Ingest final : public RecordSink {
 
  private:
   void reject(const std::string& camera, RejectReason reason, const std::string& message);
-  bool known(const std::string& camera_id, const char* topic);
+  bool admit(const std::string& camera_id, const char* topic, const Rejection& bad);
+  void count(RecordKind k);
 
   config::IngestConfig cfg_;
   CameraRegistry& registry_;
   Store& store_;
+  LiveMap& live_;
+  const RoadGraph& graph_;
+  const geometry::SiteProjection& projection_;
   const Clock& clock_;
   log::Logger log_;
   mutable std::mutex mu_;

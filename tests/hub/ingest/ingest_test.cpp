@@ -1,3 +1,7 @@
+#include <cmath>
+#include <limits>
+#include <optional>
+
 #include <gtest/gtest.h>
 
 #include "hub/ingest/ingest.hpp"
@@ -38,33 +42,147 @@ TEST(Validate, TableOfBadHeartbeats) {
   EXPECT_FALSE(validate(hb("c", now + std::chrono::seconds(10)), now, kCfg)) << "small skew is fine";
 }
 
-TEST(Ingest, AcceptsRegisteredCamerasAndCountsRejectsByReason) {
+SegmentObservation seg(const std::string& cam, uint64_t seq, UtcTime t, const std::string& segment = "s1") {
+  SegmentObservation o;
+  o.camera_id = cam;
+  o.seq = seq;
+  o.segment_id = segment;
+  o.window_start = t;
+  o.window = std::chrono::seconds(30);
+  o.count = 4;
+  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 4;
+  o.flow_vph = 480;
+  o.speed_mean_mps = 12;
+  o.speed_sd_mps = 2;
+  o.density_vpkm = 11;
+  o.occupancy = 0.1;
+  o.samples = 4;
+  return o;
+}
+
+TEST(Validate, TableOfBadReliableRecordsAndObjects) {
+  const UtcTime now = UtcTime::from_ms(1'700'000'000'000);
+  auto reason_of = [&](const auto& r) -> std::optional<RejectReason> {
+    auto v = validate(r, now, kCfg);
+    if (!v) return std::nullopt;
+    return v->first;
+  };
+  EXPECT_FALSE(reason_of(seg("c", 1, now)));
+  auto s = seg("c", 0, now);
+  EXPECT_EQ(reason_of(s), RejectReason::kBadSequence);
+  s = seg("c", 1, now + std::chrono::hours(1));
+  EXPECT_EQ(reason_of(s), RejectReason::kClockSkew);
+  s = seg("c", 1, now - std::chrono::hours(24 * 31));
+  EXPECT_EQ(reason_of(s), RejectReason::kTooOld);
+  s = seg("c", 1, now);
+  s.flow_vph = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange);
+  s = seg("c", 1, now);
+  s.occupancy = 1.5;
+  EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange);
+  s = seg("c", 1, now);
+  s.counts_by_class[0] = 99;
+  EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange);
+  s = seg("c", 1, now);
+  s.window = std::chrono::milliseconds(10);
+  EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange);
+
+  SkyObservation sky{.camera_id = "c", .window_start = now, .seq = 3, .window = std::chrono::seconds(30), .cloud_fraction = 0.4};
+  EXPECT_FALSE(reason_of(sky));
+  sky.samples = {{{1e9, 0}, 0.5}};
+  EXPECT_EQ(reason_of(sky), RejectReason::kOutOfRange);
+
+  MovableObjectEvent ev{.camera_id = "c", .object_id = 1, .seq = 2, .t_event = now, .t_first_seen = now - std::chrono::seconds(60),
+                        .t_last_seen = now, .footprint_in_site_m = {{1, 1}, {2, 1}, {2, 2}}};
+  EXPECT_FALSE(reason_of(ev));
+  ev.t_first_seen = now + std::chrono::seconds(5);
+  EXPECT_EQ(reason_of(ev), RejectReason::kOutOfRange);
+
+  ObjectState o{.camera_id = "c", .track_id = 7, .t_capture = now, .position_in_site_m = {3, 4, 0}, .confidence = 0.9};
+  EXPECT_FALSE(reason_of(o));
+  o.position_in_site_m.x = std::nan("");
+  EXPECT_EQ(reason_of(o), RejectReason::kOutOfRange);
+  o.position_in_site_m.x = 3;
+  o.velocity_in_site_mps = {400, 0};
+  EXPECT_EQ(reason_of(o), RejectReason::kOutOfRange);
+}
+
+const char* kGraph = R"({"type": "FeatureCollection", "features": [
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.94, 51.44], [-0.939, 51.441]]},
+   "properties": {"id": "s1", "from": "a", "to": "b", "lanes": 2}}]})";
+
+struct IngestFixture {
+  IngestFixture() : registry({{.id = "cam-a", .name = "A"}}, std::chrono::seconds(3)) {
+    auto opened = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+    EXPECT_TRUE(opened);
+    store = std::move(opened).value();
+    EXPECT_TRUE(store->start());
+    auto parsed = RoadGraph::parse_geojson(kGraph, "test graph");
+    EXPECT_TRUE(parsed);
+    graph = std::move(parsed).value();
+    auto p = geometry::SiteProjection::create({.name = "t", .crs_epsg = 27700, .origin_in_crs = {473600, 171600, 0}});
+    EXPECT_TRUE(p);
+    projection.emplace(std::move(p).value());
+    ingest.emplace(kCfg, registry, *store, live, graph, *projection, clock);
+  }
+  ~IngestFixture() { store->stop(); }
   test::TempDir dir;
   FakeClock clock;
-  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
-  ASSERT_TRUE(store);
-  ASSERT_TRUE((*store)->start());
-  CameraRegistry registry({{.id = "cam-a", .name = "A"}}, std::chrono::seconds(3));
-  Ingest ingest(kCfg, registry, **store, clock);
+  CameraRegistry registry;
+  std::unique_ptr<Store> store;
+  LiveMap live;
+  RoadGraph graph;
+  std::optional<geometry::SiteProjection> projection;
+  std::optional<Ingest> ingest;
+};
 
-  ingest.on_record(hb("cam-a", clock.utc_now()));
-  ingest.on_record(hb("intruder", clock.utc_now()));
-  ingest.on_record(hb("intruder", clock.utc_now()));
-  ingest.on_record(hb("cam-a", clock.utc_now() + std::chrono::hours(2)));
+TEST(Ingest, AcceptsRegisteredCamerasAndCountsRejectsByReason) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  ingest.on_record(hb("cam-a", f.clock.utc_now()));
+  ingest.on_record(hb("intruder", f.clock.utc_now()));
+  ingest.on_record(hb("intruder", f.clock.utc_now()));
+  ingest.on_record(hb("cam-a", f.clock.utc_now() + std::chrono::hours(2)));
   ingest.on_record(SegmentObservation{.camera_id = "intruder"});
+  ingest.on_record(seg("cam-a", 1, f.clock.utc_now(), "not-in-graph"));
   ingest.on_malformed("livemap_EdgeHealth", make_error(ErrorCode::kInvalidArgument, "state has the unknown value 9"));
-  ASSERT_TRUE((*store)->flush());
+  ASSERT_TRUE(f.store->flush());
 
   const IngestCounters c = ingest.counters();
-  EXPECT_EQ(c.accepted, 1u);
+  EXPECT_EQ(c.accepted_total(), 1u);
   EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kUnknownCamera)], 3u);
   EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kClockSkew)], 1u);
   EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kMalformed)], 1u);
-  auto rows = (*store)->camera_status();
+  EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kUnknownSegment)], 1u);
+  auto rows = f.store->camera_status();
   ASSERT_TRUE(rows);
   ASSERT_EQ(rows->size(), 1u);
   EXPECT_EQ((*rows)[0].health.camera_id, "cam-a");
-  (*store)->stop();
+}
+
+TEST(Ingest, AcceptedRecordsReachTheStoreAndTheLiveMap) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  const UtcTime t = f.clock.utc_now();
+  ingest.on_record(seg("cam-a", 1, t - std::chrono::seconds(30)));
+  ingest.on_record(seg("cam-a", 2, t));
+  ingest.on_record(SkyObservation{.camera_id = "cam-a", .window_start = t, .seq = 3, .window = std::chrono::seconds(30), .cloud_fraction = 0.4});
+  ingest.on_record(MovableObjectEvent{.camera_id = "cam-a", .object_id = 9, .seq = 4, .t_event = t, .t_first_seen = t,
+                                      .t_last_seen = t, .footprint_in_site_m = {{1, 1}}});
+  ingest.on_record(ObjectState{.camera_id = "cam-a", .track_id = 77, .t_capture = t, .position_in_site_m = {10, 20, 0}, .confidence = 0.5});
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().at("cam-a"), 4u);
+  auto state = f.live.segment("s1");
+  ASSERT_TRUE(state);
+  EXPECT_EQ(state->window_start, t);
+  const auto objects = f.live.objects(f.clock.mono_now());
+  ASSERT_EQ(objects.size(), 1u);
+  // gdaltransform -s_srs EPSG:27700 -t_srs EPSG:4326 of (473610, 171620): -0.942357172, 51.438802862
+  EXPECT_NEAR(objects[0].lon, -0.942357172, 1e-7) << "site (10, 20) plus the origin, British National Grid";
+  EXPECT_NEAR(objects[0].lat, 51.438802862, 1e-7);
+  f.clock.advance(std::chrono::seconds(4));
+  EXPECT_TRUE(f.live.objects(f.clock.mono_now()).empty()) << "objects expire after object_ttl";
+  EXPECT_EQ(ingest.counters().accepted_total(), 5u);
 }
 
 TEST(CameraRegistry, OnlineFollowsTheMonotonicAgeOfTheLastHeartbeat) {

@@ -1,0 +1,105 @@
+#include "hub/api/metrics.hpp"
+
+#include <sstream>
+
+#include <prometheus/text_serializer.h>
+
+namespace livemap::hub {
+
+namespace pm = prometheus;
+
+HubMetrics::HubMetrics() : registry_(std::make_shared<pm::Registry>()) {
+  requests_ = &pm::BuildHistogram()
+                   .Name("livemap_http_request_duration_seconds")
+                   .Help("HTTP request handling time by method, route pattern and status")
+                   .Register(*registry_);
+}
+
+void HubMetrics::observe_request(const std::string& method, const std::string& route, int status, double seconds) {
+  static const pm::Histogram::BucketBoundaries kBounds = {0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1};
+  pm::Histogram* h;
+  {
+    std::lock_guard lock(mu_);  // Family::Add is thread-safe; the lock keeps label sets in one place
+    h = &requests_->Add({{"method", method}, {"route", route.empty() ? "unmatched" : route}, {"status", std::to_string(status)}}, kBounds);
+  }
+  h->Observe(seconds);
+}
+
+namespace {
+
+pm::MetricFamily family(std::string name, std::string help, pm::MetricType type) {
+  return pm::MetricFamily{std::move(name), std::move(help), type, {}};
+}
+
+void add_value(pm::MetricFamily& f, double v, std::vector<pm::ClientMetric::Label> labels = {}) {
+  pm::ClientMetric m;
+  m.label = std::move(labels);
+  if (f.type == pm::MetricType::Counter) m.counter.value = v;
+  else m.gauge.value = v;
+  f.metric.push_back(std::move(m));
+}
+
+}  // namespace
+
+std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
+                               std::size_t cameras_online, std::size_t cameras_total, std::size_t live_objects,
+                               std::size_t live_segments) const {
+  std::vector<pm::MetricFamily> out = registry_->Collect();
+
+  auto accepted = family("livemap_ingest_records_total", "Records accepted by ingest, by record type", pm::MetricType::Counter);
+  for (std::size_t k = 0; k < ingest.accepted.size(); ++k) {
+    add_value(accepted, static_cast<double>(ingest.accepted[k]), {{"record", to_string(static_cast<RecordKind>(k))}});
+  }
+  out.push_back(std::move(accepted));
+  auto rejected = family("livemap_ingest_rejected_total", "Records rejected by ingest, by reason", pm::MetricType::Counter);
+  for (std::size_t r = 0; r < ingest.rejected.size(); ++r) {
+    add_value(rejected, static_cast<double>(ingest.rejected[r]), {{"reason", to_string(static_cast<RejectReason>(r))}});
+  }
+  out.push_back(std::move(rejected));
+
+  const struct {
+    const char* name;
+    const char* help;
+    pm::MetricType type;
+    double value;
+  } simple[] = {
+      {"livemap_store_queued_total", "Writes queued for the database", pm::MetricType::Counter, static_cast<double>(store.queued)},
+      {"livemap_store_committed_total", "Writes committed", pm::MetricType::Counter, static_cast<double>(store.committed)},
+      {"livemap_store_failed_total", "Writes that could not be stored", pm::MetricType::Counter, static_cast<double>(store.failed)},
+      {"livemap_store_duplicates_total", "Reliable records received again (same camera and seq)", pm::MetricType::Counter, static_cast<double>(store.duplicates)},
+      {"livemap_store_lost_at_edge_total", "Sequence numbers below an edge's outbox floor never received", pm::MetricType::Counter, static_cast<double>(store.lost_at_edge)},
+      {"livemap_store_batches_total", "Write transactions", pm::MetricType::Counter, static_cast<double>(store.batches)},
+      {"livemap_store_retention_deleted_total", "Rows deleted by retention", pm::MetricType::Counter, static_cast<double>(store.retention_deleted)},
+      {"livemap_store_queue_depth", "Writes waiting for the writer thread", pm::MetricType::Gauge, static_cast<double>(store.queue_depth)},
+      {"livemap_store_database_bytes", "Database file plus WAL, bytes", pm::MetricType::Gauge, static_cast<double>(store.db_bytes)},
+      {"livemap_cameras_online", "Registered cameras currently online", pm::MetricType::Gauge, static_cast<double>(cameras_online)},
+      {"livemap_cameras_registered", "Cameras in the registry", pm::MetricType::Gauge, static_cast<double>(cameras_total)},
+      {"livemap_live_objects", "Live objects on the map", pm::MetricType::Gauge, static_cast<double>(live_objects)},
+      {"livemap_live_segments", "Segments with a live observation", pm::MetricType::Gauge, static_cast<double>(live_segments)},
+      {"livemap_stream_clients", "Connected live-stream clients", pm::MetricType::Gauge, stream ? static_cast<double>(stream->subscribers()) : 0},
+      {"livemap_stream_messages_total", "Live-stream messages published", pm::MetricType::Counter, stream ? static_cast<double>(stream->published()) : 0},
+      {"livemap_stream_dropped_clients_total", "Live-stream clients disconnected for falling behind", pm::MetricType::Counter, stream ? static_cast<double>(stream->dropped_clients()) : 0},
+  };
+  for (const auto& m : simple) {
+    auto f = family(m.name, m.help, m.type);
+    add_value(f, m.value);
+    out.push_back(std::move(f));
+  }
+
+  auto latency = family("livemap_store_commit_latency_seconds", "Time from queueing a write to its commit", pm::MetricType::Histogram);
+  pm::ClientMetric h;
+  for (std::size_t i = 0; i < kLatencyBoundsMs.size(); ++i) {
+    h.histogram.bucket.push_back({store.latency_buckets[i], kLatencyBoundsMs[i] / 1000.0});
+  }
+  h.histogram.bucket.push_back({store.latency_buckets.back(), std::numeric_limits<double>::infinity()});
+  h.histogram.sample_count = store.latency_buckets.back();
+  h.histogram.sample_sum = store.latency_sum_ms / 1000.0;
+  latency.metric.push_back(std::move(h));
+  out.push_back(std::move(latency));
+
+  std::ostringstream os;
+  pm::TextSerializer().Serialize(os, out);
+  return os.str();
+}
+
+}  // namespace livemap::hub

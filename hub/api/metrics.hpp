@@ -1,0 +1,34 @@
+// Prometheus metrics of the hub: request latencies are observed as they happen (prometheus-cpp
+// histograms); counters and gauges kept by ingest, store and stream are read when /metrics is
+// scraped and rendered with prometheus-cpp's text serializer.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include <prometheus/family.h>
+#include <prometheus/histogram.h>
+#include <prometheus/registry.h>
+
+#include "hub/http/http.hpp"
+#include "hub/ingest/ingest.hpp"
+#include "hub/store/store.hpp"
+
+namespace livemap::hub {
+
+class HubMetrics {
+ public:
+  HubMetrics();
+  // For ServerOptions::observer.
+  void observe_request(const std::string& method, const std::string& route, int status, double seconds);
+  std::string render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
+                     std::size_t cameras_online, std::size_t cameras_total, std::size_t live_objects,
+                     std::size_t live_segments) const;
+
+ private:
+  std::shared_ptr<prometheus::Registry> registry_;
+  prometheus::Family<prometheus::Histogram>* requests_;
+  std::mutex mu_;
+};
+
+}  // namespace livemap::hub

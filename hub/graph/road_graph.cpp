@@ -1,0 +1,136 @@
+#include "hub/graph/road_graph.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <GeographicLib/Geodesic.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+namespace livemap::hub {
+
+using nlohmann::json;
+
+double geodesic_length_m(const std::vector<LonLat>& line) {
+  const auto& g = GeographicLib::Geodesic::WGS84();
+  double total = 0;
+  for (std::size_t i = 1; i < line.size(); ++i) {
+    double s = 0;
+    g.Inverse(line[i - 1].lat, line[i - 1].lon, line[i].lat, line[i].lon, s);
+    total += s;
+  }
+  return total;
+}
+
+Result<RoadGraph> RoadGraph::load_geojson(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  if (!in) return make_error(ErrorCode::kNotFound, "road graph " + file.string() + " cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return parse_geojson(ss.str(), file.string());
+}
+
+Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::string& origin) {
+  auto bad = [&](const std::string& what) { return make_error(ErrorCode::kInvalidArgument, origin + ": " + what); };
+  json doc;
+  try {
+    doc = json::parse(text);
+  } catch (const json::parse_error& e) {
+    return bad(std::string("not JSON: ") + e.what());
+  }
+  if (!doc.is_object() || doc.value("type", "") != "FeatureCollection" || !doc.contains("features") || !doc["features"].is_array()) {
+    return bad("not a GeoJSON FeatureCollection");
+  }
+  RoadGraph g;
+  const auto& features = doc["features"];
+  for (std::size_t i = 0; i < features.size(); ++i) {
+    const json& f = features[i];
+    const std::string where = fmt::format("features[{}]", i);
+    if (!f.is_object() || !f.contains("geometry") || !f["geometry"].is_object()) return bad(where + ": no geometry");
+    const json& geom = f["geometry"];
+    if (geom.value("type", "") != "LineString") return bad(where + ".geometry: type must be LineString");
+    const json props = f.value("properties", json::object());
+    if (!props.is_object()) return bad(where + ".properties: not an object");
+    RoadSegment s;
+    auto text_prop = [&](const char* key, bool required, std::string& out) -> Status {
+      if (!props.contains(key) || props[key].is_null()) {
+        if (required) return bad(fmt::format("{}.properties.{}: required", where, key));
+        return ok();
+      }
+      if (props[key].is_string()) {
+        out = props[key].get<std::string>();
+      } else if (props[key].is_number_integer()) {
+        out = std::to_string(props[key].get<int64_t>());
+      } else {
+        return bad(fmt::format("{}.properties.{}: must be a string", where, key));
+      }
+      if (required && out.empty()) return bad(fmt::format("{}.properties.{}: empty", where, key));
+      return ok();
+    };
+    for (auto [key, required, out] : {std::tuple{"id", true, &s.id}, std::tuple{"from", true, &s.from_node},
+                                      std::tuple{"to", true, &s.to_node}, std::tuple{"name", false, &s.name}}) {
+      if (auto st = text_prop(key, required, *out); !st) return std::move(st).error();
+    }
+    if (s.id.size() > 31) return bad(fmt::format("{}.properties.id: \"{}\" is longer than 31 characters (the wire's limit)", where, s.id));
+    if (g.by_id_.count(s.id)) return bad(fmt::format("{}.properties.id: \"{}\" appears twice", where, s.id));
+    if (s.from_node == s.to_node) return bad(fmt::format("{}: segment \"{}\" starts and ends at node \"{}\"", where, s.id, s.from_node));
+    const json coords = geom.value("coordinates", json::array());
+    if (!coords.is_array() || coords.size() < 2) return bad(fmt::format("{}.geometry: a LineString needs at least two positions", where));
+    for (std::size_t k = 0; k < coords.size(); ++k) {
+      const json& c = coords[k];
+      if (!c.is_array() || c.size() < 2 || !c[0].is_number() || !c[1].is_number()) {
+        return bad(fmt::format("{}.geometry.coordinates[{}]: not a [lon, lat] position", where, k));
+      }
+      const LonLat p{c[0].get<double>(), c[1].get<double>()};
+      if (!(std::fabs(p.lon) <= 180) || !(std::fabs(p.lat) <= 90)) {
+        return bad(fmt::format("{}.geometry.coordinates[{}]: ({}, {}) is not WGS84 longitude/latitude", where, k, p.lon, p.lat));
+      }
+      s.geometry.push_back(p);
+    }
+    const double measured = geodesic_length_m(s.geometry);
+    if (props.contains("length_m") && !props["length_m"].is_null()) {
+      if (!props["length_m"].is_number()) return bad(where + ".properties.length_m: must be a number");
+      s.length_m = props["length_m"].get<double>();
+    } else {
+      s.length_m = measured;
+    }
+    if (!(s.length_m > 0) || !std::isfinite(s.length_m)) {
+      return bad(fmt::format("{}: segment \"{}\" has length {} m; lengths must be positive", where, s.id, s.length_m));
+    }
+    if (props.contains("lanes") && !props["lanes"].is_null()) {
+      if (!props["lanes"].is_number_integer() || props["lanes"].get<int>() < 1 || props["lanes"].get<int>() > 16) {
+        return bad(where + ".properties.lanes: must be an integer from 1 to 16");
+      }
+      s.lanes = props["lanes"].get<int>();
+    }
+    if (props.contains("oneway") && !props["oneway"].is_null()) {
+      if (!props["oneway"].is_boolean()) return bad(where + ".properties.oneway: must be true or false");
+      s.oneway = props["oneway"].get<bool>();
+    }
+    g.by_id_[s.id] = g.segments_.size();
+    g.by_from_.emplace(s.from_node, g.segments_.size());
+    g.by_to_.emplace(s.to_node, g.segments_.size());
+    g.segments_.push_back(std::move(s));
+  }
+  return g;
+}
+
+const RoadSegment* RoadGraph::find(const std::string& id) const {
+  auto it = by_id_.find(id);
+  return it == by_id_.end() ? nullptr : &segments_[it->second];
+}
+
+std::vector<const RoadSegment*> RoadGraph::into(const std::string& node) const {
+  std::vector<const RoadSegment*> out;
+  for (auto [it, end] = by_to_.equal_range(node); it != end; ++it) out.push_back(&segments_[it->second]);
+  return out;
+}
+
+std::vector<const RoadSegment*> RoadGraph::out_of(const std::string& node) const {
+  std::vector<const RoadSegment*> out;
+  for (auto [it, end] = by_from_.equal_range(node); it != end; ++it) out.push_back(&segments_[it->second]);
+  return out;
+}
+
+}  // namespace livemap::hub

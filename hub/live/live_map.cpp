@@ -1,0 +1,134 @@
+#include "hub/live/live_map.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace livemap::hub {
+
+SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs) {
+  SegmentState s;
+  s.segment_id = segment_id;
+  if (obs.empty()) return s;
+  // Only windows that overlap the newest one are fused: an old window of a camera that stopped
+  // reporting must not drag the state back.
+  UtcTime newest_end;
+  for (const auto& [o, t] : obs) newest_end = std::max(newest_end, o.window_start + o.window);
+  double w_sum = 0, flow_w = 0, density_w = 0, occupancy_w = 0, speed_n = 0, speed2_n = 0, count_rate_var = 0;
+  for (const auto& [o, t] : obs) {
+    const UtcTime end = o.window_start + o.window;
+    if (end + o.window < newest_end) continue;  // more than one window behind the newest
+    const double w = std::chrono::duration<double>(o.window).count();
+    s.cameras.push_back(o.camera_id);
+    if (o.window_start >= s.window_start) {
+      s.window_start = o.window_start;
+      s.window = o.window;
+    }
+    s.t_updated = std::max(s.t_updated, t);
+    s.count += o.count;
+    w_sum += w;
+    flow_w += o.flow_vph * w;
+    density_w += o.density_vpkm * w;
+    occupancy_w += o.occupancy * w;
+    s.samples += o.samples;
+    speed_n += o.speed_mean_mps * o.samples;
+    speed2_n += (o.speed_sd_mps * o.speed_sd_mps + o.speed_mean_mps * o.speed_mean_mps) * o.samples;
+    // Poisson: a count n over w seconds gives a flow sd of sqrt(n) * 3600 / w.
+    const double sd = std::sqrt(std::max<double>(o.count, 1.0)) * 3600.0 / w;
+    count_rate_var += sd * sd * w * w;
+  }
+  if (w_sum > 0) {
+    s.flow_vph = flow_w / w_sum;
+    s.density_vpkm = density_w / w_sum;
+    s.occupancy = occupancy_w / w_sum;
+    s.flow_sd_vph = std::sqrt(count_rate_var) / w_sum;
+  }
+  if (s.samples > 0) {
+    const double n = static_cast<double>(s.samples);
+    s.speed_mps = speed_n / n;
+    s.speed_spread_mps = std::sqrt(std::max(0.0, speed2_n / n - s.speed_mps * s.speed_mps));
+    s.speed_sd_mps = s.speed_spread_mps / std::sqrt(n);
+  }
+  std::sort(s.cameras.begin(), s.cameras.end());
+  return s;
+}
+
+LiveMap::LiveMap(Duration object_ttl) : object_ttl_(object_ttl) {}
+
+bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
+  std::lock_guard lock(mu_);
+  auto& per_camera = segments_[o.segment_id];
+  auto it = per_camera.find(o.camera_id);
+  if (it != per_camera.end() && it->second.first.window_start > o.window_start) return false;
+  per_camera[o.camera_id] = {o, received};
+  dirty_segments_.insert(o.segment_id);
+  ++version_;
+  return true;
+}
+
+void LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono) {
+  std::lock_guard lock(mu_);
+  const ObjectKey key{s.camera_id, s.track_id};
+  auto it = objects_.find(key);
+  if (it != objects_.end() && it->second.state.t_capture > s.t_capture) return;  // out of order
+  objects_[key] = LiveObject{s, lon, lat, received, received_mono};
+  dirty_objects_.insert(key);
+  ++version_;
+}
+
+SegmentState LiveMap::fused_locked(const std::string& id) const {
+  std::vector<std::pair<SegmentObservation, UtcTime>> obs;
+  for (const auto& [camera, entry] : segments_.at(id)) obs.push_back(entry);
+  return fuse(id, obs);
+}
+
+std::vector<SegmentState> LiveMap::segments() const {
+  std::lock_guard lock(mu_);
+  std::vector<SegmentState> out;
+  out.reserve(segments_.size());
+  for (const auto& [id, per_camera] : segments_) out.push_back(fused_locked(id));
+  return out;
+}
+
+std::optional<SegmentState> LiveMap::segment(const std::string& id) const {
+  std::lock_guard lock(mu_);
+  if (!segments_.count(id)) return std::nullopt;
+  return fused_locked(id);
+}
+
+std::vector<LiveObject> LiveMap::objects(MonoTime now) const {
+  std::lock_guard lock(mu_);
+  std::vector<LiveObject> out;
+  for (const auto& [key, o] : objects_) {
+    if (now - o.received_mono <= object_ttl_) out.push_back(o);
+  }
+  return out;
+}
+
+LiveChanges LiveMap::take_changes(MonoTime now) {
+  std::lock_guard lock(mu_);
+  LiveChanges c;
+  for (const auto& id : dirty_segments_) c.segments.push_back(fused_locked(id));
+  dirty_segments_.clear();
+  for (const auto& key : dirty_objects_) {
+    auto it = objects_.find(key);
+    if (it != objects_.end()) c.objects.push_back(it->second);
+  }
+  dirty_objects_.clear();
+  for (auto it = objects_.begin(); it != objects_.end();) {
+    if (now - it->second.received_mono > object_ttl_) {
+      c.objects_gone.push_back(it->first);
+      it = objects_.erase(it);
+      ++version_;
+    } else {
+      ++it;
+    }
+  }
+  return c;
+}
+
+uint64_t LiveMap::version() const {
+  std::lock_guard lock(mu_);
+  return version_;
+}
+
+}  // namespace livemap::hub

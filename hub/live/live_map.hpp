@@ -1,0 +1,84 @@
+// The live state the map and the stream show: per road segment the latest observation of
+// each camera (fused across cameras when they overlap in time), and the live anonymous
+// objects, which expire when their tracks stop reporting. Written by ingest, read by the API
+// and drained by the stream.
+#pragma once
+
+#include <map>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "common/core/time.hpp"
+#include "common/records/records.hpp"
+
+namespace livemap::hub {
+
+// A segment's current state, fused over the cameras that see it.
+struct SegmentState {
+  std::string segment_id;
+  std::vector<std::string> cameras;  // that contributed
+  UtcTime window_start;              // of the newest contributing window
+  Duration window{};
+  UtcTime t_updated;                 // when the newest contribution arrived
+  uint64_t count = 0;
+  double flow_vph = 0;
+  double flow_sd_vph = 0;      // standard error (Poisson count over the window)
+  double speed_mps = 0;
+  double speed_sd_mps = 0;     // standard error of the mean speed
+  double speed_spread_mps = 0; // sd of individual speeds
+  double density_vpkm = 0;
+  double occupancy = 0;
+  uint64_t samples = 0;
+};
+
+// Fuses observations of one segment: time-weighted means of flow, density and occupancy;
+// sample-weighted mean speed with a pooled spread. Pure, for tests.
+SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs);
+
+struct LiveObject {
+  ObjectState state;
+  double lon = 0, lat = 0;
+  UtcTime t_received;
+  MonoTime received_mono{};
+};
+
+struct LiveChanges {
+  std::vector<SegmentState> segments;   // changed since the last take
+  std::vector<LiveObject> objects;      // updated since the last take
+  std::vector<std::pair<std::string, uint64_t>> objects_gone;  // (camera, track) expired
+};
+
+class LiveMap {
+ public:
+  explicit LiveMap(Duration object_ttl = std::chrono::seconds(3));
+
+  // An observation newer than the camera's current one for that segment replaces it; an
+  // older one (a replay) is ignored. Returns whether it changed the live state.
+  bool on_segment(const SegmentObservation& o, UtcTime received);
+  void on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono);
+
+  std::vector<SegmentState> segments() const;
+  std::optional<SegmentState> segment(const std::string& id) const;
+  std::vector<LiveObject> objects(MonoTime now) const;  // live ones only
+  // Changes since the previous call (for the stream); expires objects.
+  LiveChanges take_changes(MonoTime now);
+  // Increments on every change; lets readers cache what they render.
+  uint64_t version() const;
+
+ private:
+  SegmentState fused_locked(const std::string& id) const;
+  using ObjectKey = std::pair<std::string, uint64_t>;
+
+  Duration object_ttl_;
+  mutable std::mutex mu_;
+  std::map<std::string, std::map<std::string, std::pair<SegmentObservation, UtcTime>>> segments_;  // segment → camera →
+  std::map<ObjectKey, LiveObject> objects_;
+  std::set<std::string> dirty_segments_;
+  std::set<ObjectKey> dirty_objects_;
+  uint64_t version_ = 0;
+};
+
+}  // namespace livemap::hub
