@@ -6,6 +6,13 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 list="$here/debian-packages.txt"
 
 mapfile -t wanted < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "$list" | grep -v '^$')
+# npm builds the map page; Debian ships it apart from nodejs, while other nodejs builds
+# (NodeSource's) include it: ask for Debian's only when no npm is there.
+command -v npm >/dev/null 2>&1 || wanted+=(npm)
+# The opt-in browser test (ctest -L browser) needs Chromium.
+if [[ "${LIVEMAP_WITH_BROWSER:-0}" == 1 ]]; then
+  mapfile -t -O "${#wanted[@]}" wanted < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "$here/debian-packages-browser.txt" | grep -v '^$')
+fi
 missing=()
 for pkg in "${wanted[@]}"; do
   status=$(dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null || true)

@@ -1,0 +1,150 @@
+// The livemap page: road segments coloured by speed (observed solid, inferred dashed, no data
+// grey), live anonymous objects, and camera markers with their state. Data: GET /api/v1/segments,
+// /api/v1/cameras, /api/v1/objects, then the live stream (/api/v1/stream, Server-Sent Events).
+// No tile server is needed: the map works offline on the hub's own data. The page reports what
+// it draws in <body data-*> so tests and operators can read it.
+'use strict';
+
+const map = L.map('map', { preferCanvas: true, zoomControl: true });
+map.setView([0, 0], 2);
+L.control.scale({ metric: true, imperial: false }).addTo(map);
+
+const segmentLayers = new Map();   // segment id -> polyline
+const segmentProps = new Map();    // segment id -> properties
+const objectMarkers = new Map();   // "camera:track" -> circle marker
+const cameraMarkers = new Map();
+let fitted = false;
+
+function speedColour(kmh) {
+  if (kmh === undefined || kmh === null) return '#bbbbbb';
+  if (kmh >= 50) return '#1a9850';
+  if (kmh >= 30) return '#fee08b';
+  if (kmh >= 15) return '#fc8d59';
+  return '#d73027';
+}
+
+function segmentStyle(p) {
+  if (!p || !p.status || p.status === 'unobserved') return { color: '#bbbbbb', weight: 3, opacity: 0.8, dashArray: null };
+  return { color: speedColour(p.speed_kmh), weight: 6, opacity: 0.95, dashArray: p.status === 'inferred' ? '8 6' : null };
+}
+
+function segmentTooltip(id, p) {
+  if (!p || p.status === 'unobserved') return `${id}: no data`;
+  const sd = p.status === 'inferred' ? ` ± ${p.speed_sd_mps ? (p.speed_sd_mps * 3.6).toFixed(1) : '?'} km/h` : '';
+  return `${p.name || id} (${p.status})<br>${p.speed_kmh} km/h${sd}, ${Math.round(p.flow_vph)} veh/h, ` +
+         `${p.density_vpkm} veh/km<br>updated ${p.updated || ''}`;
+}
+
+const classColour = { person: '#6a3d9a', bicycle: '#1f78b4', car: '#e31a1c', motorcycle: '#ff7f00',
+                      bus: '#33a02c', truck: '#b15928', unknown: '#666666' };
+
+function report() {
+  document.body.dataset.segments = String(segmentLayers.size);
+  document.body.dataset.observed = String([...segmentProps.values()].filter(p => p && p.status === 'observed').length);
+  document.body.dataset.objects = String(objectMarkers.size);
+  document.body.dataset.cameras = String(cameraMarkers.size);
+}
+
+function fitOnce() {
+  if (fitted) return;
+  const layers = [...segmentLayers.values(), ...cameraMarkers.values(), ...objectMarkers.values()];
+  if (layers.length === 0) return;
+  const bounds = L.featureGroup(layers).getBounds();
+  if (bounds.isValid()) {
+    map.fitBounds(bounds.pad(0.2), { maxZoom: 19 });
+    fitted = true;
+  }
+}
+
+function upsertSegment(id, geometry, props) {
+  segmentProps.set(id, props);
+  let layer = segmentLayers.get(id);
+  if (!layer && geometry && geometry.type === 'LineString') {
+    layer = L.polyline(geometry.coordinates.map(c => [c[1], c[0]]), segmentStyle(props)).addTo(map);
+    segmentLayers.set(id, layer);
+  }
+  if (layer) {
+    layer.setStyle(segmentStyle(props));
+    layer.bindTooltip(segmentTooltip(id, props));
+  }
+}
+
+function upsertObject(f) {
+  const [lon, lat] = f.geometry.coordinates;
+  let m = objectMarkers.get(f.id);
+  const colour = classColour[f.properties.class] || '#666';
+  if (!m) {
+    m = L.circleMarker([lat, lon], { radius: 4, color: colour, fillColor: colour, fillOpacity: 0.9, weight: 1 }).addTo(map);
+    objectMarkers.set(f.id, m);
+  } else {
+    m.setLatLng([lat, lon]);
+  }
+  m.bindTooltip(`${f.properties.class}, ${(f.properties.speed_mps * 3.6).toFixed(0)} km/h`);
+}
+
+function removeObject(id) {
+  const m = objectMarkers.get(id);
+  if (m) { map.removeLayer(m); objectMarkers.delete(id); }
+}
+
+async function loadSegments() {
+  const r = await fetch('/api/v1/segments');
+  const fc = await r.json();
+  for (const f of fc.features) upsertSegment(f.id, f.geometry, f.properties);
+}
+
+async function loadObjects() {
+  const r = await fetch('/api/v1/objects');
+  const fc = await r.json();
+  for (const f of fc.features) upsertObject(f);
+}
+
+async function loadCameras() {
+  const r = await fetch('/api/v1/cameras');
+  const body = await r.json();
+  const list = document.getElementById('cameras');
+  list.textContent = '';
+  for (const c of body.cameras) {
+    const li = document.createElement('li');
+    li.className = c.online ? 'cam-online' : 'cam-offline';
+    li.textContent = `${c.online ? '●' : '○'} ${c.name || c.id} — ${c.state || 'never seen'}` +
+                     (c.fps ? `, ${c.fps.toFixed(1)} fps` : '') + (c.outbox_depth ? `, outbox ${c.outbox_depth}` : '');
+    list.appendChild(li);
+    if (c.position) {
+      let m = cameraMarkers.get(c.id);
+      const style = { radius: 7, color: '#000', weight: 2, fillColor: c.online ? '#2ca25f' : '#999', fillOpacity: 1 };
+      if (!m) { m = L.circleMarker([c.position[1], c.position[0]], style).addTo(map); cameraMarkers.set(c.id, m); }
+      m.setStyle(style);
+      m.bindTooltip(`camera ${c.name || c.id}: ${c.online ? 'online' : 'offline'}${c.state ? ' (' + c.state + ')' : ''}`);
+    }
+  }
+}
+
+function connectStream() {
+  const es = new EventSource('/api/v1/stream');
+  es.addEventListener('update', ev => {
+    const u = JSON.parse(ev.data);
+    for (const s of u.segments) upsertSegment(s.id, null, Object.assign({}, segmentProps.get(s.id) || {}, s));
+    for (const f of u.objects) upsertObject(f);
+    for (const id of u.objects_gone) removeObject(id);
+    document.getElementById('status').textContent = `live · ${u.t}`;
+    document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
+    report();
+    fitOnce();
+  });
+  es.onerror = () => { document.getElementById('status').textContent = 'stream interrupted; reconnecting…'; };
+}
+
+(async () => {
+  try {
+    await Promise.all([loadSegments(), loadCameras(), loadObjects()]);
+    report();
+    fitOnce();
+    document.getElementById('status').textContent = 'loaded';
+    document.body.dataset.loaded = 'true';
+  } catch (e) {
+    document.getElementById('status').textContent = 'cannot reach the hub: ' + e;
+  }
+  connectStream();
+  setInterval(() => loadCameras().then(report).catch(() => {}), 5000);
+})();
