@@ -55,8 +55,10 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
-  SOURCES bench/main.cpp bench/bench_georef.cpp
-  DEPS livemap_geometry CLI11::CLI11 nlohmann_json::nlohmann_json)
+  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp
+  DEPS livemap_geometry livemap_dds livemap_edge_outbox livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
          --width 320 --height 180 --rays 2000 --reference-rays 100 --repeats 1 --json)
 set_tests_properties(bench/georef_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120

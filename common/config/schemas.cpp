@@ -204,7 +204,7 @@ const Schema<HttpConfig>& http_schema() {
 
 const Schema<RetentionConfig>& retention_schema() {
   static const Schema<RetentionConfig> schema = [] {
-    Schema<RetentionConfig> s("retention", "How long rows are kept, counted from when they reached the hub (rollups: from their bucket).");
+    Schema<RetentionConfig> s("retention", "How long rows are kept: segment observations by window start, rollups by bucket, the rest from when they reached the hub.");
     s.number(&RetentionConfig::raw_days, {.key = "raw_days", .unit = "d", .min = 0.01, .max = 3650, .def = 7,
                                           .description = "Segment and sky observations, movable-object events."});
     s.number(&RetentionConfig::rollup_1m_days, {.key = "rollup_1m_days", .unit = "d", .min = 0.01, .max = 3650, .def = 90,

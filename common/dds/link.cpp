@@ -102,6 +102,7 @@ Status first_failure(std::initializer_list<Status> steps) {
 struct EdgeLink::Impl {
   std::string camera_id;
   std::function<void(const HubAck&)> on_ack;
+  bool batch = false;
   std::unique_ptr<Participant> participant;
   Entity objects, segments, sky, movable, health, acks;
   std::unique_ptr<ReaderLoop> loop;
@@ -115,6 +116,8 @@ Result<std::unique_ptr<EdgeLink>> EdgeLink::open(const LinkOptions& options, std
   auto impl = std::make_unique<Impl>();
   impl->camera_id = std::move(camera_id);
   impl->on_ack = std::move(on_ack);
+  impl->batch = options.write_batch;
+  if (options.write_batch) dds_write_set_batch(true);
   auto p = Participant::create(options.domain_id, options.config_xml);
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
@@ -148,12 +151,16 @@ void EdgeLink::stop() {
 Status EdgeLink::publish(const EdgeHealth& r) {
   livemap_wire_EdgeHealth w;
   if (auto st = to_wire(r, w); !st) return st;
-  return write(impl_->health.get(), w, kTopicEdgeHealth);
+  Status st = write(impl_->health.get(), w, kTopicEdgeHealth);
+  if (impl_->batch) dds_write_flush(impl_->health.get());
+  return st;
 }
 Status EdgeLink::publish(const ObjectState& r) {
   livemap_wire_ObjectState w;
   if (auto st = to_wire(r, w); !st) return st;
-  return write(impl_->objects.get(), w, kTopicObjectState);
+  Status st = write(impl_->objects.get(), w, kTopicObjectState);
+  if (impl_->batch) dds_write_flush(impl_->objects.get());
+  return st;
 }
 Status EdgeLink::publish(const SegmentObservation& r) {
   livemap_wire_SegmentObservation w;
@@ -171,6 +178,11 @@ Status EdgeLink::publish(const MovableObjectEvent& r) {
   WireStorage storage;
   if (auto st = to_wire(r, w, storage); !st) return st;
   return write(impl_->movable.get(), w, kTopicMovableObjectEvent);
+}
+
+void EdgeLink::flush() {
+  if (!impl_->batch) return;
+  for (const Entity* e : {&impl_->segments, &impl_->sky, &impl_->movable}) dds_write_flush(e->get());
 }
 
 bool EdgeLink::hub_connected() const {

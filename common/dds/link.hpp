@@ -15,6 +15,9 @@ namespace livemap::dds {
 struct LinkOptions {
   int domain_id = 0;
   std::filesystem::path config_xml;  // empty: CYCLONEDDS_URI / Cyclone default
+  // Edge only: pack reliable records into fewer packets until flush() (Cyclone's write
+  // batching, which is process-wide). Heartbeats and live objects are always sent at once.
+  bool write_batch = false;
 };
 
 // Topic names on the wire.
@@ -41,6 +44,7 @@ class EdgeLink final : public RecordPublisher {
   Status publish(const SkyObservation& r) override;
   Status publish(const MovableObjectEvent& r) override;
   bool hub_connected() const override;
+  void flush() override;
 
   struct Impl;
 

@@ -19,6 +19,8 @@ class RecordPublisher {
   virtual Status publish(const MovableObjectEvent& r) = 0;
   // True while at least one hub subscribes to the reliable topics.
   virtual bool hub_connected() const = 0;
+  // Sends what batching publishers hold back; a no-op for the others.
+  virtual void flush() {}
 };
 
 // The hub's side: called on the link's thread for every sample that arrives.

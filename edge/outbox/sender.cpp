@@ -119,6 +119,7 @@ void OutboxSender::loop() {
       cursor = seq_of(r);
       ++n;
     }
+    publisher_.flush();
     {
       std::lock_guard lock(mu_);
       sent_ += n;

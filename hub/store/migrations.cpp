@@ -44,8 +44,8 @@ CREATE INDEX edge_health_camera_time ON edge_health (camera_id, t_sent_ms);
 )sql"},
       {2, "reliable records, acknowledgements and rollups",
        R"sql(
+-- Keyed by (camera_id, seq): the key is the idempotence check and the table is its own index.
 CREATE TABLE segment_observation (
-  id              INTEGER PRIMARY KEY,
   camera_id       TEXT    NOT NULL,
   seq             INTEGER NOT NULL,
   segment_id      TEXT    NOT NULL,
@@ -66,10 +66,9 @@ CREATE TABLE segment_observation (
   occupancy       REAL    NOT NULL,
   samples         INTEGER NOT NULL,
   t_received_ms   INTEGER NOT NULL,
-  UNIQUE (camera_id, seq)
-) STRICT;
+  PRIMARY KEY (camera_id, seq)
+) STRICT, WITHOUT ROWID;
 CREATE INDEX segment_observation_segment_time ON segment_observation (segment_id, window_start_ms);
-CREATE INDEX segment_observation_received ON segment_observation (t_received_ms);
 
 CREATE TABLE sky_observation (
   id              INTEGER PRIMARY KEY,

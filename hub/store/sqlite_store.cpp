@@ -3,6 +3,7 @@
 #include <deque>
 #include <mutex>
 #include <set>
+#include <unordered_map>
 #include <thread>
 #include <variant>
 
@@ -97,6 +98,13 @@ struct RollupSums {
     samples += o.samples;
     speed_n += o.speed_mean_mps * o.samples;
     speed2_n += (o.speed_sd_mps * o.speed_sd_mps + o.speed_mean_mps * o.speed_mean_mps) * o.samples;
+  }
+};
+
+using RollupKey = std::pair<std::string, int64_t>;
+struct RollupKeyHash {
+  std::size_t operator()(const RollupKey& k) const noexcept {
+    return std::hash<std::string>()(k.first) ^ (std::hash<int64_t>()(k.second) * 0x9e3779b97f4a7c15ULL);
   }
 };
 
@@ -484,13 +492,19 @@ class SqliteStore final : public Store {
   struct BatchState {
     std::map<std::string, SeqTracker> saved;       // trackers as they were before the batch
     std::set<std::string> re_ack;                  // cameras that sent duplicates: tell them again
-    std::map<std::pair<std::string, int64_t>, RollupSums> rollup[2];
+    std::unordered_map<RollupKey, RollupSums, RollupKeyHash> rollup[2];
     uint64_t duplicates = 0;
+    std::string last_camera;
+    SeqTracker* last_tracker = nullptr;
   };
 
   SeqTracker& tracker(BatchState& b, const std::string& camera) {
+    // Batches hold long runs from one camera: skip the map lookups for a repeat.
+    if (b.last_tracker && b.last_camera == camera) return *b.last_tracker;
     SeqTracker& t = trackers_[camera];
     b.saved.try_emplace(camera, t);
+    b.last_camera = camera;
+    b.last_tracker = &t;
     return t;
   }
 
@@ -699,7 +713,6 @@ class SqliteStore final : public Store {
       const char* sql;
       int64_t cutoff;
     } rules[] = {
-        {"DELETE FROM segment_observation WHERE id IN (SELECT id FROM segment_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM sky_observation WHERE id IN (SELECT id FROM sky_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM movable_event WHERE id IN (SELECT id FROM movable_event WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM edge_health WHERE id IN (SELECT id FROM edge_health WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.health)},
@@ -707,6 +720,24 @@ class SqliteStore final : public Store {
         {"DELETE FROM segment_15m WHERE (segment_id, bucket_ms) IN (SELECT segment_id, bucket_ms FROM segment_15m WHERE bucket_ms < ? LIMIT 5000)", now_ms - ms(r.rollup_15m)},
     };
     uint64_t deleted = 0;
+    // Segment observations go by window time, segment by segment, along the (segment, time)
+    // index; the segments are listed from the small 15-minute rollup.
+    if (auto segs = writer_.prepare("SELECT DISTINCT segment_id FROM segment_15m"); segs) {
+      std::vector<std::string> ids;
+      while (true) {
+        auto more = segs->step();
+        if (!more || !*more) break;
+        ids.push_back(segs->column_text(0));
+      }
+      auto del = writer_.prepare("DELETE FROM segment_observation WHERE segment_id = ? AND window_start_ms < ?");
+      if (del) {
+        for (const auto& id : ids) {
+          if (auto st = del->bind(1, id).bind(2, now_ms - ms(r.raw)).run(); st) {
+            deleted += static_cast<uint64_t>(sqlite3_changes(writer_.handle()));
+          }
+        }
+      }
+    }
     for (const auto& rule : rules) {
       auto st = writer_.prepare(rule.sql);
       if (!st) {
@@ -778,6 +809,13 @@ Result<std::unique_ptr<Store>> open_sqlite_store(const SqliteStoreOptions& optio
   auto writer = sql::Database::open(options.path);
   if (!writer) return std::move(writer).error();
   if (auto st = migrate(*writer, clock.utc_now().ms()); !st) return std::move(st).error();
+  // The writer keeps the hot B-tree pages in memory (64 MiB cache, reads through mmap) and
+  // checkpoints the WAL every 8192 pages rather than 1000, so bursts are not slowed by it.
+  if (auto st = writer->exec("PRAGMA cache_size=-65536; PRAGMA mmap_size=268435456; PRAGMA wal_autocheckpoint=8192;"
+                             " PRAGMA temp_store=MEMORY");
+      !st) {
+    return std::move(st).error();
+  }
   auto reader = sql::Database::open(options.path);
   if (!reader) return std::move(reader).error();
   auto store = std::make_unique<SqliteStore>(options, std::move(*writer), std::move(*reader), clock);

@@ -20,3 +20,36 @@ struct GeorefOptions {
 int run_georef(const GeorefOptions& o);
 
 }  // namespace livemap::bench
+
+namespace livemap::bench {
+
+struct IngestOptions {
+  double seconds = 10;
+  double rate = 100'000;  // records per second, all cameras together
+  int cameras = 8;
+  int segments = 1000;
+  int domain = -1;        // -1: chosen from the process id
+  bool write_batch = true;  // the edges' DDS write batching, flushed every 2 ms tick
+  bool json = false;
+};
+// Starts livemap-hub on a temporary database, publishes SegmentObservations from N simulated
+// edges over DDS, waits for the acks and checks the database.
+int run_ingest(const IngestOptions& o);
+
+struct EdgeSimOptions {
+  std::string camera = "sim-0";
+  int domain = 0;
+  std::filesystem::path outbox_dir;
+  double rate = 10;        // SegmentObservations per second
+  int segments = 4;        // segment ids seg-0 .. seg-{n-1}
+  int objects = 0;         // live objects moving around the site origin
+  double seconds = 0;      // 0: until SIGTERM
+  double health_period_s = 0.5;
+  double resend_after_s = 2;
+  std::size_t max_records = 500'000;
+};
+// A simulated edge unit: the real outbox, sender and DDS link with synthetic measurements.
+// On exit prints {"camera", "last_seq", "acked_seq", "depth", "dropped"} as one JSON line.
+int run_edge_sim(const EdgeSimOptions& o);
+
+}  // namespace livemap::bench

@@ -17,7 +17,31 @@ int main(int argc, char** argv) {
   georef->add_option("--camera-height", g.camera_height_m, "Camera height above the surface at the DSM's centre (m)")->check(CLI::Range(1.0, 2000.0));
   georef->add_option("--look-ahead", g.look_ahead_m, "Distance to the surface point at the image centre (m)")->check(CLI::Range(5.0, 5000.0));
   georef->add_flag("--json", g.json, "One JSON line");
+
+  livemap::bench::IngestOptions in;
+  auto* ingest = app.add_subcommand("ingest", "Records from simulated edges over DDS into the hub's SQLite, with acks");
+  ingest->add_option("--seconds", in.seconds, "How long to publish")->check(CLI::Range(0.5, 3600.0));
+  ingest->add_option("--rate", in.rate, "Records per second, all cameras")->check(CLI::Range(1.0, 10'000'000.0));
+  ingest->add_option("--cameras", in.cameras, "Simulated edges")->check(CLI::Range(1, 1000));
+  ingest->add_option("--segments", in.segments, "Distinct segment ids")->check(CLI::Range(1, 1'000'000));
+  ingest->add_option("--domain", in.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
+  ingest->add_flag("--json", in.json, "One JSON line");
+  ingest->add_flag("--no-write-batch{false}", in.write_batch, "Send every record in its own packet");
+
+  livemap::bench::EdgeSimOptions es;
+  auto* sim = app.add_subcommand("edge-sim", "A simulated edge: real outbox and DDS link, synthetic measurements");
+  sim->add_option("--camera", es.camera, "Camera id")->required();
+  sim->add_option("--domain", es.domain, "DDS domain")->check(CLI::Range(0, 230));
+  sim->add_option("--outbox-dir", es.outbox_dir, "Outbox directory")->required();
+  sim->add_option("--rate", es.rate, "SegmentObservations per second")->check(CLI::Range(0.0, 1'000'000.0));
+  sim->add_option("--segments", es.segments, "Segment ids seg-0 .. seg-(n-1)")->check(CLI::Range(1, 100'000));
+  sim->add_option("--objects", es.objects, "Live objects circling the site origin")->check(CLI::Range(0, 100'000));
+  sim->add_option("--seconds", es.seconds, "Stop after this long (0: at SIGTERM)")->check(CLI::Range(0.0, 1e6));
+  sim->add_option("--resend-after", es.resend_after_s, "Replay from the last ack after this long without progress (s)");
+  sim->add_option("--max-records", es.max_records, "Outbox bound");
   CLI11_PARSE(app, argc, argv);
   if (georef->parsed()) return livemap::bench::run_georef(g);
+  if (ingest->parsed()) return livemap::bench::run_ingest(in);
+  if (sim->parsed()) return livemap::bench::run_edge_sim(es);
   return 2;
 }
