@@ -71,3 +71,12 @@ livemap_test(NAME edge/app/georeferencing_test SOURCES edge/app/georeferencing_t
 livemap_test(NAME edge/calib/calib_cli_test SOURCES edge/calib/calib_cli_test.cpp
   DEPS livemap_edge_calib nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
 add_dependencies(test_edge_calib_calib_cli_test livemap-calib)
+
+# Fault tests of the edge-hub link: label 'fault' (ctest -L fault). The default run keeps the
+# hub-outage test to LIVEMAP_FAULT_OUTAGE_S=15 s; the 'slow' variant holds the hub down 3 minutes.
+livemap_test(NAME integration/fault_test SOURCES integration/fault_test.cpp
+  DEPS livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 600)
+add_dependencies(test_integration_fault_test livemap-hub livemap-bench)
+add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_test --gtest_filter=Fault.HubDownForAWhile*)
+set_tests_properties(integration/fault_long_outage_test PROPERTIES
+  ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)

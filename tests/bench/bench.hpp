@@ -47,6 +47,7 @@ struct EdgeSimOptions {
   double health_period_s = 0.5;
   double resend_after_s = 2;
   std::size_t max_records = 500'000;
+  double drain_s = 0;      // after measuring stops, keep sending until acknowledged, at most this long
 };
 // A simulated edge unit: the real outbox, sender and DDS link with synthetic measurements.
 // On exit prints {"camera", "last_seq", "acked_seq", "depth", "dropped"} as one JSON line.

@@ -308,6 +308,16 @@ int run_edge_sim(const EdgeSimOptions& o) {
     stop = true;
     producer.join();
   }
+  // Measuring has stopped; keep sending (and heartbeating the outbox floor) until the hub has
+  // acknowledged everything, or give up after drain_s.
+  const auto drain_until = std::chrono::steady_clock::now() + std::chrono::duration<double>(o.drain_s);
+  while ((*outbox)->stats().depth > 0 && std::chrono::steady_clock::now() < drain_until) {
+    const edge::OutboxStats st = (*outbox)->stats();
+    EdgeHealth h{.camera_id = o.camera, .t_sent = clock.utc_now(), .state = EdgeState::kRunning, .outbox_depth = static_cast<uint32_t>(st.depth),
+                 .last_seq = st.last_seq, .software_version = kVersion, .board = "x86-generic", .outbox_floor_seq = st.floor_seq};
+    (void)(*link)->publish(h);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
   sender->stop();
   (*link)->stop();
   const edge::OutboxStats s = (*outbox)->stats();

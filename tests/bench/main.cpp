@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   sim->add_option("--seconds", es.seconds, "Stop after this long (0: at SIGTERM)")->check(CLI::Range(0.0, 1e6));
   sim->add_option("--resend-after", es.resend_after_s, "Replay from the last ack after this long without progress (s)");
   sim->add_option("--max-records", es.max_records, "Outbox bound");
+  sim->add_option("--drain", es.drain_s, "After measuring stops, keep sending until acknowledged, at most this long (s)");
   CLI11_PARSE(app, argc, argv);
   if (georef->parsed()) return livemap::bench::run_georef(g);
   if (ingest->parsed()) return livemap::bench::run_ingest(in);
