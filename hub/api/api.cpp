@@ -22,7 +22,11 @@ json lonlat_json(const Eigen::Vector2d& ll) {
   return json::array({std::round(ll.x() * 1e7) / 1e7, std::round(ll.y() * 1e7) / 1e7});
 }
 
-double round_to(double v, double step) { return std::round(v / step) * step; }
+// Rounds to a decimal step (0.1, 0.01, ...) so that the JSON shows the digits meant.
+double round_to(double v, double step) {
+  const double inv = std::round(1.0 / step);
+  return std::round(v * inv) / inv;
+}
 
 std::string hex64(uint64_t v) { return fmt::format("{:016x}", v); }
 
@@ -158,6 +162,7 @@ json segment_state_json(const SegmentState& s, UtcTime now) {
               {"samples", s.samples},
               {"cameras", s.cameras},
               {"window_start", s.window_start.iso8601()},
+              {"window_start_ms", s.window_start.ms()},
               {"window_s", std::chrono::duration<double>(s.window).count()},
               {"updated", s.t_updated.iso8601()},
               {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};

@@ -54,3 +54,19 @@ struct EdgeSimOptions {
 int run_edge_sim(const EdgeSimOptions& o);
 
 }  // namespace livemap::bench
+
+namespace livemap::bench {
+
+struct ApiOptions {
+  int segments = 1000;
+  int connections = 64;
+  double seconds = 10;
+  int stream_clients = 1000;
+  int stream_updates = 100;  // probe updates published, 10 per second
+  bool json = false;
+};
+// GET /api/v1/segments under wrk (with /healthz as the same-run baseline) on a hub whose road
+// graph has N observed segments, then N live-stream clients receiving every update.
+int run_api(const ApiOptions& o);
+
+}  // namespace livemap::bench

@@ -40,7 +40,17 @@ int main(int argc, char** argv) {
   sim->add_option("--resend-after", es.resend_after_s, "Replay from the last ack after this long without progress (s)");
   sim->add_option("--max-records", es.max_records, "Outbox bound");
   sim->add_option("--drain", es.drain_s, "After measuring stops, keep sending until acknowledged, at most this long (s)");
+
+  livemap::bench::ApiOptions ap;
+  auto* api = app.add_subcommand("api", "GET /api/v1/segments under wrk, and the live stream's fan-out");
+  api->add_option("--segments", ap.segments, "Observed road segments")->check(CLI::Range(1, 100'000));
+  api->add_option("--connections", ap.connections, "wrk connections")->check(CLI::Range(1, 10'000));
+  api->add_option("--seconds", ap.seconds, "wrk duration per endpoint")->check(CLI::Range(1.0, 600.0));
+  api->add_option("--stream-clients", ap.stream_clients, "Live-stream clients")->check(CLI::Range(1, 20'000));
+  api->add_option("--stream-updates", ap.stream_updates, "Probe updates, one per 150 ms")->check(CLI::Range(1, 100'000));
+  api->add_flag("--json", ap.json, "One JSON line");
   CLI11_PARSE(app, argc, argv);
+  if (api->parsed()) return livemap::bench::run_api(ap);
   if (georef->parsed()) return livemap::bench::run_georef(g);
   if (ingest->parsed()) return livemap::bench::run_ingest(in);
   if (sim->parsed()) return livemap::bench::run_edge_sim(es);

@@ -1,0 +1,294 @@
+// livemap-bench api: the HTTP API and the live stream under load.
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <fstream>
+#include <mutex>
+#include <regex>
+#include <thread>
+
+#include <utility>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/write.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "common/core/log.hpp"
+#include "common/dds/link.hpp"
+#include "tests/bench/bench.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap::bench {
+
+namespace fs = std::filesystem;
+namespace asio = boost::asio;
+using nlohmann::json;
+
+namespace {
+
+fs::path self_dir() {
+  std::error_code ec;
+  return fs::read_symlink("/proc/self/exe", ec).parent_path();
+}
+
+// A city-like grid of two-way streets near the site origin, one feature per direction.
+void write_grid(const fs::path& file, int segments) {
+  const int side = std::max(2, static_cast<int>(std::ceil(std::sqrt(segments / 4.0))) + 1);
+  json features = json::array();
+  const double lon0 = -0.9425, lat0 = 51.4388, d = 0.0012;
+  int n = 0;
+  for (int i = 0; i < side && n < segments; ++i) {
+    for (int j = 0; j < side && n < segments; ++j) {
+      for (int dir = 0; dir < 4 && n < segments; ++dir) {
+        const int di = dir == 0 ? 1 : dir == 1 ? -1 : 0, dj = dir == 2 ? 1 : dir == 3 ? -1 : 0;
+        const int i2 = i + di, j2 = j + dj;
+        if (i2 < 0 || j2 < 0 || i2 >= side || j2 >= side) continue;
+        features.push_back({{"type", "Feature"},
+                            {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 + i * d, lat0 + j * d}, {lon0 + i2 * d, lat0 + j2 * d}}}}},
+                            {"properties", {{"id", "seg-" + std::to_string(n)}, {"from", fmt::format("n{}_{}", i, j)},
+                                            {"to", fmt::format("n{}_{}", i2, j2)}, {"lanes", 1 + n % 2}, {"name", fmt::format("Street {}", n % 97)}}}});
+        ++n;
+      }
+    }
+  }
+  features.push_back({{"type", "Feature"},
+                      {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 - d, lat0}, {lon0 - 2 * d, lat0}}}}},
+                      {"properties", {{"id", "probe"}, {"from", "p0"}, {"to", "p1"}}}});
+  std::ofstream(file) << json{{"type", "FeatureCollection"}, {"features", features}}.dump();
+}
+
+struct WrkResult {
+  double rps = 0, p50_ms = 0, p99_ms = 0;
+  std::string raw;
+};
+
+double to_ms(double v, const std::string& unit) {
+  if (unit == "us") return v / 1000;
+  if (unit == "s") return v * 1000;
+  return v;
+}
+
+WrkResult run_wrk(uint16_t port, const std::string& path, int connections, double seconds, const fs::path& dir, bool gzip = true) {
+  const fs::path out = dir / "wrk.txt";
+  const std::string cmd = fmt::format("wrk -t2 -c{} -d{}s --latency {} http://127.0.0.1:{}{} > {} 2>&1", connections,
+                                      static_cast<int>(seconds), gzip ? "-H 'Accept-Encoding: gzip'" : "", port, path, out.string());
+  WrkResult r;
+  if (std::system(cmd.c_str()) != 0) return r;
+  r.raw = test::read_file(out);
+  std::smatch m;
+  if (std::regex_search(r.raw, m, std::regex(R"(Requests/sec:\s+([0-9.]+))"))) r.rps = std::stod(m[1]);
+  if (std::regex_search(r.raw, m, std::regex(R"(50%\s+([0-9.]+)(us|ms|s))"))) r.p50_ms = to_ms(std::stod(m[1]), m[2]);
+  if (std::regex_search(r.raw, m, std::regex(R"(99%\s+([0-9.]+)(us|ms|s))"))) r.p99_ms = to_ms(std::stod(m[1]), m[2]);
+  return r;
+}
+
+SegmentObservation observation(const std::string& camera, uint64_t seq, const std::string& segment, UtcTime t) {
+  SegmentObservation o;
+  o.camera_id = camera;
+  o.seq = seq;
+  o.segment_id = segment;
+  o.window_start = t;
+  o.window = std::chrono::seconds(10);
+  o.count = 3;
+  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 3;
+  o.flow_vph = 1080;
+  o.speed_mean_mps = 4 + static_cast<double>(seq % 15);
+  o.speed_sd_mps = 1.5;
+  o.density_vpkm = o.flow_vph / (o.speed_mean_mps * 3.6);
+  o.occupancy = 0.1;
+  o.samples = 3;
+  return o;
+}
+
+// Live-stream clients on raw sockets: each records when it saw each probe update.
+class StreamClients {
+ public:
+  StreamClients(uint16_t port, int n) : port_(port) {
+    for (int i = 0; i < n; ++i) clients_.push_back(std::make_unique<Client>(ioc_));
+  }
+  void start() {
+    for (auto& c : clients_) connect(*c);
+    thread_ = std::thread([this] { ioc_.run(); });
+  }
+  void stop() {
+    ioc_.stop();
+    if (thread_.joinable()) thread_.join();
+  }
+  std::size_t connected() const { return connected_; }
+  // delays_ms per client, by probe window_start_ms.
+  std::vector<std::map<int64_t, double>> seen() {
+    std::lock_guard l(mu_);
+    std::vector<std::map<int64_t, double>> out;
+    for (auto& c : clients_) out.push_back(c->seen);
+    return out;
+  }
+
+ private:
+  struct Client {
+    explicit Client(asio::io_context& ioc) : socket(ioc) {}
+    asio::ip::tcp::socket socket;
+    std::array<char, 16384> buf{};
+    std::string pending;
+    std::map<int64_t, double> seen;
+  };
+  void connect(Client& c) {
+    c.socket.async_connect({asio::ip::make_address("127.0.0.1"), port_}, [this, &c](boost::system::error_code ec) {
+      if (ec) return;
+      auto req = std::make_shared<std::string>("GET /api/v1/stream HTTP/1.1\r\nHost: 127.0.0.1\r\nAccept: text/event-stream\r\n\r\n");
+      asio::async_write(c.socket, asio::buffer(*req), [this, &c, req](boost::system::error_code e, std::size_t) {
+        if (e) return;
+        ++connected_;
+        read(c);
+      });
+    });
+  }
+  void read(Client& c) {
+    c.socket.async_read_some(asio::buffer(c.buf), [this, &c](boost::system::error_code ec, std::size_t n) {
+      if (ec) return;
+      const int64_t now = SystemClock().utc_now().ms();
+      c.pending.append(c.buf.data(), n);
+      for (std::size_t end; (end = c.pending.find("\n\n")) != std::string::npos;) {
+        const std::string event = c.pending.substr(0, end);
+        c.pending.erase(0, end + 2);
+        const auto data = event.find("data: ");
+        if (data == std::string::npos) continue;
+        try {
+          const json j = json::parse(event.substr(data + 6));
+          for (const auto& s : j.at("segments")) {
+            if (s.at("id") == "probe") {
+              const int64_t t = s.at("window_start_ms").get<int64_t>();
+              std::lock_guard l(mu_);
+              c.seen.emplace(t, static_cast<double>(now - t));
+            }
+          }
+        } catch (const json::exception&) {
+        }
+      }
+      read(c);
+    });
+  }
+  asio::io_context ioc_;
+  uint16_t port_;
+  std::vector<std::unique_ptr<Client>> clients_;
+  std::thread thread_;
+  std::atomic<std::size_t> connected_{0};
+  std::mutex mu_;
+};
+
+double pct(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(p * static_cast<double>(v.size() - 1) + 0.5))];
+}
+
+}  // namespace
+
+int run_api(const ApiOptions& o) {
+  if (!std::getenv("CYCLONEDDS_URI")) {
+    setenv("CYCLONEDDS_URI", (std::string("file://") + LIVEMAP_SOURCE_DIR + "/config/dds/loopback.xml").c_str(), 1);
+  }
+  log::set_level("warn");
+  test::TempDir dir;
+  const uint16_t port = test::free_port();
+  const int domain = 100 + static_cast<int>(getpid() % 100);
+  write_grid(dir / "roads.geojson", o.segments);
+  {
+    std::ofstream cfg(dir / "hub.yaml");
+    cfg << "id: hub-bench\nsite: {name: bench, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+        << "http: {bind_address: 127.0.0.1, port: " << port << ", threads: 2}\n"
+        << "database: {path: " << (dir / "hub.sqlite3").string() << "}\ncameras: [{id: bench-cam}]\n"
+        << "road_graph: " << (dir / "roads.geojson").string() << "\ndds: {domain_id: " << domain << "}\nlog_level: warn\n";
+  }
+  test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
+  if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
+    std::fprintf(stderr, "livemap-bench api: the hub did not start: %s\n", test::read_file(dir / "hub.log").c_str());
+    return 1;
+  }
+  auto link = dds::EdgeLink::open({domain, {}}, "bench-cam", [](const HubAck&) {});
+  if (!link || !(*link)->start()) return 1;
+  test::eventually([&] { return (*link)->hub_connected(); }, std::chrono::seconds(20));
+  uint64_t seq = 0;
+  const UtcTime t0 = SystemClock().utc_now();
+  for (int i = 0; i < o.segments; ++i) (void)(*link)->publish(observation("bench-cam", ++seq, "seg-" + std::to_string(i), t0));
+  int observed_count = 0;
+  const bool observed = test::eventually([&] {
+    const auto r = test::http_get(port, "/api/v1/segments");
+    if (r.status != 200) return false;
+    int n = 0;
+    const json fc = json::parse(r.body);
+    for (const auto& f : fc["features"]) n += f["properties"]["status"] == "observed";
+    observed_count = n;
+    return n == o.segments;
+  }, std::chrono::seconds(30), std::chrono::milliseconds(200));
+  const std::size_t body_bytes = test::http_get(port, "/api/v1/segments").body.size();
+
+
+  const WrkResult base = run_wrk(port, "/healthz", o.connections, o.seconds, dir.path());
+  const WrkResult seg = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path());
+  const WrkResult identity = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), false);
+
+  StreamClients clients(port, o.stream_clients);
+  clients.start();
+  test::eventually([&] { return clients.connected() == static_cast<std::size_t>(o.stream_clients); }, std::chrono::seconds(30));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  std::vector<int64_t> probes;
+  for (int k = 0; k < o.stream_updates; ++k) {
+    const UtcTime t = SystemClock().utc_now();
+    probes.push_back(t.ms());
+    (void)(*link)->publish(observation("bench-cam", ++seq, "probe", t));
+    // Longer than the stream period, so that no two probes share a stream message (the stream
+    // sends each segment's latest state per period).
+    std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  }
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  clients.stop();
+  std::vector<double> delays;
+  std::size_t complete_clients = 0, missing = 0;
+  for (const auto& seen : clients.seen()) {
+    std::size_t got = 0;
+    for (int64_t p : probes) {
+      auto it = seen.find(p);
+      if (it != seen.end()) {
+        delays.push_back(it->second);
+        ++got;
+      }
+    }
+    missing += probes.size() - got;
+    complete_clients += got == probes.size();
+  }
+  const std::string metrics = test::http_get(port, "/metrics").body;
+  hub.signal(SIGTERM);
+  hub.wait(std::chrono::seconds(20));
+  (*link)->stop();
+
+  json out{{"bench", "api"},
+           {"segments", o.segments},
+           {"all_observed", observed},
+           {"observed", observed_count},
+           {"segments_body_bytes", body_bytes},
+           {"connections", o.connections},
+           {"healthz_rps", base.rps},
+           {"healthz_p99_ms", base.p99_ms},
+           {"segments_rps", seg.rps},
+           {"segments_p50_ms", seg.p50_ms},
+           {"segments_p99_ms", seg.p99_ms},
+           {"segments_vs_healthz_rps", base.rps > 0 ? seg.rps / base.rps : 0},
+           {"segments_uncompressed_rps", identity.rps},
+           {"segments_uncompressed_p99_ms", identity.p99_ms},
+           {"stream_clients", o.stream_clients},
+           {"stream_connected", clients.connected()},
+           {"stream_updates", probes.size()},
+           {"stream_clients_with_every_update", complete_clients},
+           {"stream_updates_missing", missing},
+           {"stream_p50_delay_ms", pct(delays, 0.5)},
+           {"stream_p99_delay_ms", pct(delays, 0.99)},
+           {"stream_max_delay_ms", pct(delays, 1.0)}};
+  std::printf("%s\n", o.json ? out.dump().c_str() : out.dump(2).c_str());
+  if (seg.rps == 0) std::fprintf(stderr, "wrk failed:\n%s\n", seg.raw.c_str());
+  return observed && seg.rps > 0 && complete_clients == static_cast<std::size_t>(o.stream_clients) ? 0 : 1;
+}
+
+}  // namespace livemap::bench

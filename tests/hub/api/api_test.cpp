@@ -1,0 +1,248 @@
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "hub/api/api.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap::hub {
+namespace {
+
+using nlohmann::json;
+
+const char* kGraph = R"({"type": "FeatureCollection", "features": [
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9425, 51.4388], [-0.9413, 51.4388]]},
+   "properties": {"id": "s1", "from": "a", "to": "b", "lanes": 2, "name": "High Street"}},
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9413, 51.4388], [-0.9401, 51.4388]]},
+   "properties": {"id": "s2", "from": "b", "to": "c"}}]})";
+
+SegmentObservation seg(uint64_t seq, const std::string& segment, UtcTime t, double speed) {
+  SegmentObservation o;
+  o.camera_id = "cam-a";
+  o.seq = seq;
+  o.segment_id = segment;
+  o.window_start = t;
+  o.window = std::chrono::seconds(60);
+  o.count = 10;
+  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 10;
+  o.flow_vph = 600;
+  o.speed_mean_mps = speed;
+  o.speed_sd_mps = 2;
+  o.density_vpkm = 600 / (speed * 3.6);
+  o.occupancy = 0.12;
+  o.samples = 10;
+  return o;
+}
+
+struct Api {
+  Api() : registry({{.id = "cam-a", .name = "A", .position_in_site = {10, 20}}}, std::chrono::seconds(3)) {
+    auto s = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+    EXPECT_TRUE(s);
+    store = std::move(s).value();
+    EXPECT_TRUE(store->start());
+    auto g = RoadGraph::parse_geojson(kGraph, "test");
+    EXPECT_TRUE(g) << g.error().message;
+    graph = std::move(g).value();
+    auto p = geometry::SiteProjection::create({.name = "t", .crs_epsg = 27700, .origin_in_crs = {473600, 171600, 0}});
+    projection.emplace(std::move(p).value());
+    ingest.emplace(config::IngestConfig{}, registry, *store, live, graph, *projection, clock);
+    std::filesystem::create_directories(dir / "web");
+    test::write_file(dir / "web/index.html", "<html>map</html>");
+    test::write_file(dir / "secret.txt", "do not serve");
+    router.set_admin_token("0123456789abcdef-token");
+    add_api_routes(router,
+                   ApiContext{.hub_id = "hub-t", .cameras = registry, .store = *store, .ingest = *ingest, .live = live, .graph = graph,
+                              .projection = *projection, .clock = clock, .metrics = metrics, .web_root = dir / "web"},
+                   stream);
+  }
+  ~Api() { store->stop(); }
+  http::Response get(const std::string& target, std::map<std::string, std::string> headers = {}) {
+    http::Request r{.method = "GET", .target = target, .headers = std::move(headers)};
+    EXPECT_TRUE(http::parse_target(target, r.path, r.query));
+    return router.dispatch(r);
+  }
+  http::Response post(const std::string& target, const std::string& body, std::map<std::string, std::string> headers = {}) {
+    http::Request r{.method = "POST", .target = target, .headers = std::move(headers), .body = body};
+    EXPECT_TRUE(http::parse_target(target, r.path, r.query));
+    return router.dispatch(r);
+  }
+  static json body(const http::Response& r) { return json::parse(r.shared_body ? *r.shared_body : r.body); }
+
+  test::TempDir dir;
+  FakeClock clock{UtcTime::from_ms(1'800'000'000'000)};
+  CameraRegistry registry;
+  std::unique_ptr<Store> store;
+  LiveMap live;
+  RoadGraph graph;
+  std::optional<geometry::SiteProjection> projection;
+  std::optional<Ingest> ingest;
+  HubMetrics metrics;
+  std::shared_ptr<http::Broadcaster> stream = std::make_shared<http::Broadcaster>();
+  http::Router router;
+};
+
+TEST(Api, SegmentsAreGeoJsonWithTheirLiveStateAndFollowUpdates) {
+  Api api;
+  auto r = api.get("/api/v1/segments");
+  ASSERT_EQ(r.status, 200);
+  EXPECT_EQ(r.content_type, "application/geo+json");
+  json fc = Api::body(r);
+  EXPECT_EQ(fc["type"], "FeatureCollection");
+  ASSERT_EQ(fc["features"].size(), 2u);
+  EXPECT_EQ(fc["features"][0]["properties"]["status"], "unobserved");
+  EXPECT_EQ(fc["features"][0]["geometry"]["coordinates"][0][0], -0.9425) << "RFC 7946: [lon, lat]";
+
+  api.ingest->on_record(seg(1, "s1", api.clock.utc_now(), 12.5));
+  api.clock.advance(std::chrono::milliseconds(150));  // the cached collection is rebuilt at most every 100 ms
+  fc = Api::body(api.get("/api/v1/segments"));
+  const json& p = fc["features"][0]["properties"];
+  EXPECT_EQ(p["status"], "observed");
+  EXPECT_DOUBLE_EQ(p["speed_kmh"].get<double>(), 45.0);
+  EXPECT_DOUBLE_EQ(p["flow_vph"].get<double>(), 600.0);
+  EXPECT_EQ(p["cameras"], json::array({"cam-a"}));
+  EXPECT_EQ(p["length_m"], 83.4) << "measured on the ellipsoid and rounded to 0.1 m";
+  EXPECT_EQ(fc["features"][1]["properties"]["status"], "unobserved");
+
+  // The same document gzipped for clients that accept it.
+  auto gz = api.get("/api/v1/segments", {{"accept-encoding", "gzip, deflate"}});
+  ASSERT_TRUE(gz.shared_body);
+  EXPECT_EQ(static_cast<unsigned char>((*gz.shared_body)[0]), 0x1f);
+  EXPECT_EQ(static_cast<unsigned char>((*gz.shared_body)[1]), 0x8b);
+  EXPECT_LT(gz.shared_body->size(), r.shared_body->size() + 1000);
+
+  EXPECT_EQ(api.get("/api/v1/segments?bbox=1").status, 400);
+  EXPECT_EQ(api.get("/api/v1/segments/s1").status, 200);
+  EXPECT_EQ(api.get("/api/v1/segments/nope").status, 404);
+}
+
+TEST(Api, HistoryComesFromRawRowsOrRollupsAndBadParametersAre400) {
+  Api api;
+  const UtcTime t0 = UtcTime::from_ms(api.clock.utc_now().ms() - api.clock.utc_now().ms() % 900'000 - 3'600'000);
+  for (int i = 0; i < 30; ++i) api.ingest->on_record(seg(static_cast<uint64_t>(i + 1), "s1", t0 + std::chrono::minutes(i), 10 + i % 3));
+  ASSERT_TRUE(api.store->flush());
+  const std::string range = "from=" + std::to_string(t0.ms()) + "&to=" + std::to_string((t0 + std::chrono::minutes(30)).ms());
+  json raw = Api::body(api.get("/api/v1/segments/s1/history?" + range + "&step=raw"));
+  EXPECT_EQ(raw["source"], "raw");
+  EXPECT_EQ(raw["points"].size(), 30u);
+  json m15 = Api::body(api.get("/api/v1/segments/s1/history?" + range + "&step=900"));
+  EXPECT_EQ(m15["source"], "15m");
+  ASSERT_EQ(m15["points"].size(), 2u);
+  EXPECT_EQ(m15["points"][0]["observations"], 15);
+  json m5 = Api::body(api.get("/api/v1/segments/s1/history?" + range + "&step=300"));
+  EXPECT_EQ(m5["source"], "1m");
+  EXPECT_EQ(m5["points"].size(), 6u);
+  EXPECT_EQ(m5["points"][0]["t"], t0.iso8601());
+  // RFC 3339 works as well as epoch ms.
+  json iso = Api::body(api.get("/api/v1/segments/s1/history?from=" + t0.iso8601() + "&to=" + (t0 + std::chrono::minutes(30)).iso8601() + "&step=raw"));
+  EXPECT_EQ(iso["points"].size(), 30u);
+
+  for (const char* bad : {"from=yesterday", "step=59", "step=61", "step=-60", "from=2030-01-01T00:00:00Z&to=2029-01-01T00:00:00Z",
+                          "from=0&to=1799999999999&step=60", "frm=0", "step=raw&from=0&to=1799999999999"}) {
+    auto r = api.get(std::string("/api/v1/segments/s1/history?") + bad);
+    EXPECT_EQ(r.status, 400) << bad << ": " << r.body;
+    EXPECT_TRUE(json::parse(r.body).contains("error")) << bad;
+  }
+  EXPECT_EQ(api.get("/api/v1/segments/unknown/history").status, 404);
+}
+
+TEST(Api, ObjectsByBboxWithLimits) {
+  Api api;
+  api.ingest->on_record(ObjectState{.camera_id = "cam-a", .track_id = 0xabcdef0123456789ULL, .t_capture = api.clock.utc_now(),
+                                    .object_class = ObjectClass::kCar, .position_in_site_m = {10, 20, 0}, .confidence = 0.8});
+  json all = Api::body(api.get("/api/v1/objects"));
+  ASSERT_EQ(all["features"].size(), 1u);
+  EXPECT_EQ(all["features"][0]["properties"]["track"], "abcdef0123456789") << "64-bit ids as hex strings (JSON numbers lose bits)";
+  EXPECT_EQ(all["features"][0]["properties"]["class"], "car");
+  EXPECT_EQ(Api::body(api.get("/api/v1/objects?bbox=-0.95,51.43,-0.93,51.45"))["features"].size(), 1u);
+  EXPECT_EQ(Api::body(api.get("/api/v1/objects?bbox=0,0,0.1,0.1"))["features"].size(), 0u);
+  EXPECT_EQ(api.get("/api/v1/objects?bbox=-10,40,10,60").status, 400) << "too large an area";
+  EXPECT_EQ(api.get("/api/v1/objects?bbox=1,2,3").status, 400);
+  EXPECT_EQ(api.get("/api/v1/objects?bbox=3,2,1,4").status, 400);
+  EXPECT_EQ(api.get("/api/v1/objects?bbox=a,b,c,d").status, 400);
+  EXPECT_EQ(api.get("/api/v1/objects?limit=99999999").status, 400);
+}
+
+TEST(Api, NgsiLdTrafficFlowObserved) {
+  Api api;
+  api.ingest->on_record(seg(1, "s1", api.clock.utc_now(), 12.5));
+  auto r = api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved", {{"accept", "application/ld+json"}});
+  ASSERT_EQ(r.status, 200);
+  EXPECT_EQ(r.content_type, "application/ld+json");
+  json e = json::parse(r.body).at(0);
+  EXPECT_EQ(e["id"], "urn:ngsi-ld:TrafficFlowObserved:s1");
+  EXPECT_EQ(e["type"], "TrafficFlowObserved");
+  EXPECT_DOUBLE_EQ(e["averageVehicleSpeed"]["value"].get<double>(), 45.0);
+  EXPECT_EQ(e["intensity"]["value"], 10);
+  EXPECT_EQ(e["location"]["type"], "GeoProperty");
+  EXPECT_EQ(e["refRoadSegment"]["object"], "urn:ngsi-ld:RoadSegment:s1");
+  EXPECT_TRUE(e.contains("@context"));
+  EXPECT_EQ(api.get("/ngsi-ld/v1/entities").status, 400);
+  EXPECT_EQ(api.get("/ngsi-ld/v1/entities?type=Vehicle").status, 400);
+  EXPECT_EQ(api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved&limit=5000").status, 400);
+}
+
+TEST(Api, AdminRoutesNeedTheBearerToken) {
+  Api api;
+  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"debug"})").status, 401);
+  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"debug"})", {{"authorization", "Bearer wrong"}}).status, 403);
+  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"loud"})", {{"authorization", "Bearer 0123456789abcdef-token"}}).status, 400);
+  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"info"})", {{"authorization", "Bearer 0123456789abcdef-token"}}).status, 200);
+  EXPECT_EQ(api.get("/api/v1/admin/database").status, 401);
+  EXPECT_EQ(api.get("/api/v1/admin/database", {{"authorization", "Bearer 0123456789abcdef-token"}}).status, 200);
+}
+
+TEST(Api, MetricsAndStaticFiles) {
+  Api api;
+  api.ingest->on_record(seg(1, "s1", api.clock.utc_now(), 12.5));
+  api.ingest->on_record(seg(2, "nowhere", api.clock.utc_now(), 12.5));
+  api.metrics.observe_request("GET", "/api/v1/segments", 200, 0.002);
+  auto m = api.get("/metrics");
+  EXPECT_NE(m.content_type.find("text/plain"), std::string::npos);
+  EXPECT_NE(m.body.find("livemap_ingest_records_total{record=\"SegmentObservation\"} 1"), std::string::npos) << m.body;
+  EXPECT_NE(m.body.find("livemap_ingest_rejected_total{reason=\"unknown_segment\"} 1"), std::string::npos);
+  EXPECT_NE(m.body.find("livemap_http_request_duration_seconds_bucket"), std::string::npos);
+  EXPECT_NE(m.body.find("livemap_store_commit_latency_seconds_bucket"), std::string::npos);
+
+  auto index = api.get("/");
+  EXPECT_EQ(index.status, 200);
+  EXPECT_EQ(index.body, "<html>map</html>");
+  EXPECT_EQ(index.content_type, "text/html; charset=utf-8");
+  EXPECT_EQ(api.get("/static/../secret.txt").status, 404);
+  EXPECT_EQ(api.get("/static/%2e%2e/secret.txt").status, 404);
+  EXPECT_EQ(api.get("/static/missing.js").status, 404);
+}
+
+TEST(Api, CamerasCarryPositionAndState) {
+  Api api;
+  json cams = Api::body(api.get("/api/v1/cameras"))["cameras"];
+  ASSERT_EQ(cams.size(), 1u);
+  EXPECT_EQ(cams[0]["online"], false);
+  EXPECT_NEAR(cams[0]["position"][0].get<double>(), -0.942357172, 1e-6);
+  EXPECT_EQ(api.get("/api/v1/cameras?x=1").status, 400);
+}
+
+TEST(ParseTime, Rfc3339AndEpochMs) {
+  EXPECT_EQ(parse_time("2026-12-13T20:00:00Z")->ms(), 1797192000000);
+  EXPECT_EQ(parse_time("2026-12-13T20:00:00.250Z")->ms(), 1797192000250);
+  EXPECT_EQ(parse_time("2026-12-13T21:00:00+01:00")->ms(), 1797192000000);
+  EXPECT_EQ(parse_time("1797192000000")->ms(), 1797192000000);
+  for (const char* bad : {"", "2026-13-01T00:00:00Z", "2026-12-13 20:00:00", "2026-12-13T20:00:00", "tomorrow", "99999999999999999999"}) {
+    EXPECT_FALSE(parse_time(bad)) << bad;
+  }
+}
+
+TEST(StreamMessage, CarriesSegmentsObjectsAndExpiries) {
+  LiveChanges c;
+  SegmentState s;
+  s.segment_id = "s1";
+  s.speed_mps = 10;
+  c.segments.push_back(s);
+  c.objects_gone.emplace_back("cam-a", 255);
+  json m = json::parse(stream_message(c, UtcTime::from_ms(1'800'000'000'000)));
+  EXPECT_EQ(m["type"], "update");
+  EXPECT_EQ(m["segments"][0]["id"], "s1");
+  EXPECT_DOUBLE_EQ(m["segments"][0]["speed_kmh"].get<double>(), 36.0);
+  EXPECT_EQ(m["objects_gone"][0], "cam-a:00000000000000ff");
+}
+
+}  // namespace
+}  // namespace livemap::hub
