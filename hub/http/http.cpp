@@ -288,15 +288,23 @@ class StreamSession : public Broadcaster::Subscriber, public std::enable_shared_
     }
     writing_ = true;
     self().write_message(*queue_.front(), [me = this->shared_from_this()](beast::error_code ec, std::size_t) {
-      me->queue_.pop_front();
-      if (ec) return me->finish();
+      me->queue_.pop_front();  // the message just written; finish() keeps it while in flight
+      if (ec || me->closed_) {
+        me->writing_ = false;
+        return me->finish();
+      }
       me->write_next();
     });
   }
   void finish() {
     if (closed_) return;
     closed_ = true;
-    queue_.clear();
+    // A message being written must outlive the write: drop only the ones waiting behind it.
+    if (writing_) {
+      queue_.erase(queue_.begin() + 1, queue_.end());
+    } else {
+      queue_.clear();
+    }
     channel_->unsubscribe(this);
     self().close_transport();
   }

@@ -1,3 +1,8 @@
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/write.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -94,6 +99,72 @@ TEST(Server, APortInUseIsAClearError) {
   auto bad = Server::create({.bind_address = "not-an-ip"}, Router{});
   ASSERT_FALSE(bad);
   EXPECT_NE(bad.error().message.find("not an IP address"), std::string::npos);
+}
+
+TEST(Stream, SseAndWebSocketClientsReceiveEveryMessageAndSlowOnesAreDropped) {
+  auto channel = std::make_shared<Broadcaster>(100, 4);
+  Router router;
+  router.add_stream("/stream", channel);
+  auto server = Server::create({.port = 0, .threads = 2}, std::move(router));
+  ASSERT_TRUE(server);
+  ASSERT_TRUE((*server)->start());
+  const uint16_t port = (*server)->port();
+
+  boost::asio::io_context ioc;
+  // SSE: a raw socket reading the event stream.
+  boost::asio::ip::tcp::socket sse(ioc);
+  sse.connect({boost::asio::ip::make_address("127.0.0.1"), port});
+  boost::asio::write(sse, boost::asio::buffer(std::string("GET /stream HTTP/1.1\r\nHost: x\r\n\r\n")));
+  // WebSocket through Beast's client.
+  boost::beast::websocket::stream<boost::asio::ip::tcp::socket> ws(ioc);
+  ws.next_layer().connect({boost::asio::ip::make_address("127.0.0.1"), port});
+  ws.handshake("127.0.0.1", "/stream");
+  ASSERT_TRUE(test::eventually([&] { return channel->subscribers() == 2; }, std::chrono::seconds(5)));
+
+  for (int i = 0; i < 3; ++i) channel->publish("update", nlohmann::json{{"n", i}}.dump());
+  for (int i = 0; i < 3; ++i) {
+    boost::beast::flat_buffer b;
+    ws.read(b);
+    EXPECT_EQ(nlohmann::json::parse(boost::beast::buffers_to_string(b.data()))["n"], i);
+  }
+  std::string got;
+  std::array<char, 4096> buf{};
+  while (got.find("data: {\"n\":2}") == std::string::npos) {
+    const std::size_t n = sse.read_some(boost::asio::buffer(buf));
+    got.append(buf.data(), n);
+  }
+  EXPECT_NE(got.find("Content-Type: text/event-stream"), std::string::npos) << got;
+  EXPECT_NE(got.find("event: update\ndata: {\"n\":0}\n\n"), std::string::npos) << got;
+  EXPECT_LT(got.find("{\"n\":0}"), got.find("{\"n\":1}"));
+
+  // A client that stops reading falls behind and is disconnected; the other one stays.
+  ws.next_layer().close();  // the WebSocket client goes away abruptly
+  const std::string big(256 * 1024, 'x');
+  for (int i = 0; i < 200; ++i) channel->publish("update", "\"" + big + "\"");
+  EXPECT_TRUE(test::eventually([&] { return channel->subscribers() <= 1; }, std::chrono::seconds(10)));
+  EXPECT_TRUE(test::eventually([&] { return channel->subscribers() == 0; }, std::chrono::seconds(10)))
+      << "the SSE client that never reads is dropped once its queue is full";
+  EXPECT_GE(channel->dropped_clients(), 1u);
+  const std::string again = test::raw_exchange(port, "GET /stream HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(again.rfind("HTTP/1.1 200 OK", 0), 0u) << "the stream still takes clients: " << again;
+  EXPECT_NE(test::raw_exchange(port, "POST /stream HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n\r\n").find("405"), std::string::npos);
+  (*server)->stop();
+}
+
+TEST(Router, AdminRoutesAndTheStreamPath) {
+  Router r;
+  r.add("POST", "/admin", [](const Request&) { return Response{.body = "{}"}; }, {.admin = true});
+  Request a{.method = "POST", .path = "/admin"};
+  EXPECT_EQ(r.dispatch(a).status, 403) << "no token configured: admin routes are off";
+  r.set_admin_token("a-long-enough-token");
+  Request b{.method = "POST", .path = "/admin", .headers = {{"authorization", "Bearer a-long-enough-token"}}};
+  EXPECT_EQ(r.dispatch(b).status, 200);
+  Request c{.method = "POST", .path = "/admin", .headers = {{"authorization", "Bearer a-long-enough-tokeN"}}};
+  EXPECT_EQ(r.dispatch(c).status, 403);
+  Request d{.method = "POST", .path = "/admin", .headers = {{"authorization", "Basic abc"}}};
+  EXPECT_EQ(r.dispatch(d).status, 401);
+  EXPECT_EQ(r.pattern_for("/admin"), "/admin");
+  EXPECT_EQ(r.pattern_for("/elsewhere"), "");
 }
 
 }  // namespace
