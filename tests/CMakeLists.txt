@@ -81,3 +81,11 @@ add_dependencies(test_integration_fault_test livemap-hub livemap-bench)
 add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_test --gtest_filter=Fault.HubDownForAWhile*)
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)
+
+# Opt-in: the map page in headless Chromium (ctest -L browser; needs LIVEMAP_WITH_BROWSER=1
+# boards/common/install-deps.sh for Debian's chromium, and the npm registry for playwright-core).
+add_test(NAME integration/map_page_browser_test
+  COMMAND ${PROJECT_SOURCE_DIR}/tests/browser/run_map_page_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR}
+          ${CMAKE_BINARY_DIR}/tests/browser)
+set_tests_properties(integration/map_page_browser_test PROPERTIES ENVIRONMENT "${LIVEMAP_TEST_ENV}"
+  LABELS "integration;browser;slow" TIMEOUT 300)

@@ -148,3 +148,9 @@ function connectStream() {
   connectStream();
   setInterval(() => loadCameras().then(report).catch(() => {}), 5000);
 })();
+
+// Read-only views for tests and for operators poking at the page from the console.
+window.livemapDebug = {
+  objectPositions: () => Object.fromEntries([...objectMarkers].map(([id, m]) => [id, [m.getLatLng().lat, m.getLatLng().lng]])),
+  segmentColours: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.color])),
+};

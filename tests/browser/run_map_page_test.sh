@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Opt-in browser test of the map page (ctest -L browser): a hub with a small road graph, a
+# simulated edge publishing segments and moving objects over loopback DDS, and headless
+# Chromium loading http://127.0.0.1:PORT/. Needs Debian's chromium (LIVEMAP_WITH_BROWSER=1
+# boards/common/install-deps.sh) and playwright-core from the npm registry (installed here).
+set -euo pipefail
+bin="$1"; src="$2"; work="$3"
+[[ -x /usr/bin/chromium ]] || { echo "chromium is not installed (LIVEMAP_WITH_BROWSER=1 boards/common/install-deps.sh)"; exit 1; }
+mkdir -p "$work"
+if [[ ! -d "$work/node_modules/playwright-core" ]]; then
+  (cd "$work" && cp "$src/tests/browser/package.json" "$src/tests/browser/package-lock.json" . && npm ci --no-audit --no-fund)
+fi
+cp "$src/tests/browser/map_page.mjs" "$work/"
+tmp=$(mktemp -d)
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+domain=$(( 150 + RANDOM % 50 ))
+python3 - "$tmp" "$port" "$domain" <<'PY'
+import json, sys
+tmp, port, domain = sys.argv[1], sys.argv[2], sys.argv[3]
+lon0, lat0, d = -0.9425, 51.4388, 0.0006
+pts = [(0, 0), (1, 0), (2, 0), (2, 1), (1, 1)]
+feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[lon0 + a[0] * d, lat0 + a[1] * d], [lon0 + b[0] * d, lat0 + b[1] * d]]},
+          "properties": {"id": f"seg-{i}", "from": f"n{i}", "to": f"n{i + 1}", "name": f"Road {i}"}} for i, (a, b) in enumerate(zip(pts, pts[1:]))]
+feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[lon0, lat0 + d], [lon0, lat0 + 2 * d]]},
+              "properties": {"id": "quiet", "from": "q0", "to": "q1"}})
+json.dump({"type": "FeatureCollection", "features": feats}, open(f"{tmp}/roads.geojson", "w"))
+open(f"{tmp}/hub.yaml", "w").write(f"""id: hub-browser
+site: {{name: browser test, crs_epsg: 27700, origin: [473600, 171600, 0]}}
+http: {{bind_address: 127.0.0.1, port: {port}}}
+database: {{path: {tmp}/hub.sqlite3}}
+cameras: [{{id: sim-0, name: Simulated camera, position: [5, 5]}}]
+road_graph: {tmp}/roads.geojson
+dds: {{domain_id: {domain}}}
+""")
+PY
+"$bin/livemap-hub" --config "$tmp/hub.yaml" > "$tmp/hub.log" 2>&1 & hub=$!
+"$bin/livemap-bench" edge-sim --camera sim-0 --domain "$domain" --outbox-dir "$tmp/outbox" --rate 4 --segments 4 --objects 12 > "$tmp/sim.log" 2>&1 & sim=$!
+trap 'kill $sim $hub 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
+for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
+# Wait until the simulated edge's segments reached the hub.
+for _ in $(seq 150); do
+  [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"observed"' | wc -l) -ge 4 ]] && break; sleep 0.2
+done
+node "$work/map_page.mjs" "http://127.0.0.1:$port/" "$work/map_page.png"
