@@ -31,7 +31,10 @@ for _ in $(seq 1 50); do
 done
 cat <<MSG
 livemap demo running (logs and database in $state):
+  http://127.0.0.1:$port/                 the live map
   http://127.0.0.1:$port/api/v1/cameras   cameras and their health
+  http://127.0.0.1:$port/api/v1/segments  road segments (GeoJSON)
+  http://127.0.0.1:$port/metrics          Prometheus metrics
   http://127.0.0.1:$port/healthz          hub status
 Press Ctrl-C to stop.
 MSG

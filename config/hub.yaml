@@ -11,6 +11,7 @@ cameras:
   - id: pets-view001
     name: PETS 2009 S2 View 001 (campus)
     role: street
+    position: [-28.94, -19.53]   # the calibrated camera centre in the site frame
 road_graph: ""
 ingest:
   offline_after_s: 3.0
