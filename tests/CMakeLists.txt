@@ -44,6 +44,8 @@ livemap_test(NAME edge/outbox/outbox_test SOURCES edge/outbox/outbox_test.cpp DE
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
+livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)
+livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
 livemap_test(NAME hub/api/api_test SOURCES hub/api/api_test.cpp DEPS livemap_hub_api)
 livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api Boost::boost)
 livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp

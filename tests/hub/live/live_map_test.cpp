@@ -1,0 +1,64 @@
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "hub/live/live_map.hpp"
+
+namespace livemap::hub {
+namespace {
+
+SegmentObservation obs(const std::string& cam, int64_t t_s, double flow, double speed, double sd, uint16_t n, int window_s = 60) {
+  SegmentObservation o;
+  o.camera_id = cam;
+  o.segment_id = "s1";
+  o.window_start = UtcTime::from_ms(t_s * 1000);
+  o.window = std::chrono::seconds(window_s);
+  o.count = n;
+  o.flow_vph = flow;
+  o.speed_mean_mps = speed;
+  o.speed_sd_mps = sd;
+  o.density_vpkm = flow / (speed * 3.6);
+  o.samples = n;
+  return o;
+}
+
+TEST(Fuse, OverlappingCamerasAreCombinedAndStaleOnesLeftOut) {
+  const UtcTime t = UtcTime::from_ms(1'000'000);
+  // Two cameras over the same minute: flow averaged, speed weighted by samples, spread pooled.
+  SegmentState s = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1000, 900, 14, 2, 30), t}});
+  EXPECT_EQ(s.cameras, (std::vector<std::string>{"a", "b"}));
+  EXPECT_DOUBLE_EQ(s.flow_vph, 750);
+  EXPECT_DOUBLE_EQ(s.speed_mps, (10 * 10 + 14 * 30) / 40.0);
+  const double m2 = (10 * (1 + 100) + 30 * (4 + 196)) / 40.0;
+  EXPECT_NEAR(s.speed_spread_mps, std::sqrt(m2 - s.speed_mps * s.speed_mps), 1e-12);
+  EXPECT_NEAR(s.speed_sd_mps, s.speed_spread_mps / std::sqrt(40.0), 1e-12);
+  EXPECT_EQ(s.count, 40u);
+  EXPECT_GT(s.flow_sd_vph, 0);
+  // A camera whose last window is two windows old no longer counts.
+  SegmentState t2 = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1180, 900, 14, 2, 30), t}});
+  EXPECT_EQ(t2.cameras, (std::vector<std::string>{"b"}));
+  EXPECT_DOUBLE_EQ(t2.flow_vph, 900);
+}
+
+TEST(LiveMap, NewerWindowsReplaceOlderOnesAndChangesAreDrainedOnce) {
+  LiveMap live(std::chrono::seconds(2));
+  EXPECT_TRUE(live.on_segment(obs("a", 1000, 600, 10, 1, 10), UtcTime::from_ms(1)));
+  EXPECT_FALSE(live.on_segment(obs("a", 940, 100, 3, 1, 10), UtcTime::from_ms(2))) << "a replayed older window is ignored";
+  EXPECT_DOUBLE_EQ(live.segment("s1")->flow_vph, 600);
+  const MonoTime t0{};
+  ObjectState o{.camera_id = "a", .track_id = 5, .t_capture = UtcTime::from_ms(10)};
+  live.on_object(o, -1, 51, UtcTime::from_ms(10), t0);
+  LiveChanges c = live.take_changes(t0);
+  EXPECT_EQ(c.segments.size(), 1u);
+  EXPECT_EQ(c.objects.size(), 1u);
+  EXPECT_TRUE(live.take_changes(t0).segments.empty()) << "drained";
+  const uint64_t v = live.version();
+  LiveChanges later = live.take_changes(t0 + std::chrono::seconds(3));
+  ASSERT_EQ(later.objects_gone.size(), 1u);
+  EXPECT_EQ(later.objects_gone[0].second, 5u);
+  EXPECT_GT(live.version(), v);
+  EXPECT_TRUE(live.objects(t0 + std::chrono::seconds(3)).empty());
+}
+
+}  // namespace
+}  // namespace livemap::hub
