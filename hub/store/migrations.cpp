@@ -4,6 +4,30 @@
 
 namespace livemap::hub {
 
+namespace {
+
+// The 1-minute and 15-minute rollups share one layout: sums, so that buckets merge exactly.
+// flow_vph = flow_w / window_ms, speed = speed_n / samples, sd from speed2_n, etc.
+std::string rollup_table(const char* name) {
+  return fmt::format(R"sql(CREATE TABLE {} (
+  segment_id   TEXT    NOT NULL,
+  bucket_ms    INTEGER NOT NULL,
+  observations INTEGER NOT NULL,
+  count        INTEGER NOT NULL,
+  window_ms    INTEGER NOT NULL,
+  flow_w       REAL    NOT NULL,
+  density_w    REAL    NOT NULL,
+  occupancy_w  REAL    NOT NULL,
+  samples      INTEGER NOT NULL,
+  speed_n      REAL    NOT NULL,
+  speed2_n     REAL    NOT NULL,
+  PRIMARY KEY (segment_id, bucket_ms)
+) STRICT, WITHOUT ROWID;
+)sql", name);
+}
+
+}  // namespace
+
 const std::vector<Migration>& migrations() {
   static const std::vector<Migration> all = {
       {1, "edge health",
@@ -112,36 +136,7 @@ CREATE TABLE camera_ack (
   t_ms         INTEGER NOT NULL
 ) STRICT;
 
--- Rollups of segment_observation over all cameras: sums, so that buckets merge exactly.
--- flow_vph = flow_w / window_ms, speed = speed_n / samples, sd from speed2_n, etc.
-CREATE TABLE segment_1m (
-  segment_id   TEXT    NOT NULL,
-  bucket_ms    INTEGER NOT NULL,
-  observations INTEGER NOT NULL,
-  count        INTEGER NOT NULL,
-  window_ms    INTEGER NOT NULL,
-  flow_w       REAL    NOT NULL,
-  density_w    REAL    NOT NULL,
-  occupancy_w  REAL    NOT NULL,
-  samples      INTEGER NOT NULL,
-  speed_n      REAL    NOT NULL,
-  speed2_n     REAL    NOT NULL,
-  PRIMARY KEY (segment_id, bucket_ms)
-) STRICT, WITHOUT ROWID;
-CREATE TABLE segment_15m (
-  segment_id   TEXT    NOT NULL,
-  bucket_ms    INTEGER NOT NULL,
-  observations INTEGER NOT NULL,
-  count        INTEGER NOT NULL,
-  window_ms    INTEGER NOT NULL,
-  flow_w       REAL    NOT NULL,
-  density_w    REAL    NOT NULL,
-  occupancy_w  REAL    NOT NULL,
-  samples      INTEGER NOT NULL,
-  speed_n      REAL    NOT NULL,
-  speed2_n     REAL    NOT NULL,
-  PRIMARY KEY (segment_id, bucket_ms)
-) STRICT, WITHOUT ROWID;
+)sql" + rollup_table("segment_1m") + rollup_table("segment_15m") + R"sql(
 CREATE INDEX segment_1m_bucket ON segment_1m (bucket_ms);
 CREATE INDEX segment_15m_bucket ON segment_15m (bucket_ms);
 CREATE INDEX edge_health_received ON edge_health (t_received_ms);

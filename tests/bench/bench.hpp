@@ -6,6 +6,11 @@
 
 namespace livemap::bench {
 
+// The directory of this binary (livemap-hub is built beside it).
+std::filesystem::path self_dir();
+// Points Cyclone DDS at the source tree's loopback config unless CYCLONEDDS_URI is set.
+void ensure_loopback_dds();
+
 struct GeorefOptions {
   std::filesystem::path dsm;
   int width = 1920, height = 1080;

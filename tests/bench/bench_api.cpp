@@ -19,6 +19,7 @@
 #include "common/core/log.hpp"
 #include "common/dds/link.hpp"
 #include "tests/bench/bench.hpp"
+#include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::bench {
@@ -29,10 +30,6 @@ using nlohmann::json;
 
 namespace {
 
-fs::path self_dir() {
-  std::error_code ec;
-  return fs::read_symlink("/proc/self/exe", ec).parent_path();
-}
 
 // A city-like grid of two-way streets near the site origin, one feature per direction.
 void write_grid(const fs::path& file, int segments) {
@@ -86,21 +83,9 @@ WrkResult run_wrk(uint16_t port, const std::string& path, int connections, doubl
 }
 
 SegmentObservation observation(const std::string& camera, uint64_t seq, const std::string& segment, UtcTime t) {
-  SegmentObservation o;
-  o.camera_id = camera;
-  o.seq = seq;
-  o.segment_id = segment;
-  o.window_start = t;
-  o.window = std::chrono::seconds(10);
-  o.count = 3;
-  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 3;
-  o.flow_vph = 1080;
-  o.speed_mean_mps = 4 + static_cast<double>(seq % 15);
-  o.speed_sd_mps = 1.5;
-  o.density_vpkm = o.flow_vph / (o.speed_mean_mps * 3.6);
-  o.occupancy = 0.1;
-  o.samples = 3;
-  return o;
+  return test::segment_observation(camera, seq, segment, t,
+                                   {.flow_vph = 1080, .speed_mps = 4 + static_cast<double>(seq % 15), .speed_sd_mps = 1.5, .count = 3,
+                                    .window = std::chrono::seconds(10)});
 }
 
 // Live-stream clients on raw sockets: each records when it saw each probe update.
@@ -187,9 +172,7 @@ double pct(std::vector<double> v, double p) {
 }  // namespace
 
 int run_api(const ApiOptions& o) {
-  if (!std::getenv("CYCLONEDDS_URI")) {
-    setenv("CYCLONEDDS_URI", (std::string("file://") + LIVEMAP_SOURCE_DIR + "/config/dds/loopback.xml").c_str(), 1);
-  }
+  ensure_loopback_dds();
   log::set_level("warn");
   test::TempDir dir;
   const uint16_t port = test::free_port();

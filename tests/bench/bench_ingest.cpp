@@ -31,18 +31,6 @@ using nlohmann::json;
 
 namespace {
 
-fs::path self_dir() {
-  std::error_code ec;
-  return fs::read_symlink("/proc/self/exe", ec).parent_path();
-}
-
-// Tests set CYCLONEDDS_URI to the loopback config; run by hand, the bench does the same.
-void ensure_loopback_dds() {
-  if (!std::getenv("CYCLONEDDS_URI")) {
-    setenv("CYCLONEDDS_URI", (std::string("file://") + LIVEMAP_SOURCE_DIR + "/config/dds/loopback.xml").c_str(), 1);
-  }
-}
-
 SegmentObservation synthetic(const std::string& segment, UtcTime now, std::mt19937& rng) {
   std::uniform_real_distribution<double> u(0, 1);
   SegmentObservation o;
@@ -68,6 +56,18 @@ double percentile(std::vector<double> v, double p) {
 }
 
 }  // namespace
+
+fs::path self_dir() {
+  std::error_code ec;
+  return fs::read_symlink("/proc/self/exe", ec).parent_path();
+}
+
+// Tests set CYCLONEDDS_URI to the loopback config; run by hand, the bench does the same.
+void ensure_loopback_dds() {
+  if (!std::getenv("CYCLONEDDS_URI")) {
+    setenv("CYCLONEDDS_URI", (std::string("file://") + LIVEMAP_SOURCE_DIR + "/config/dds/loopback.xml").c_str(), 1);
+  }
+}
 
 int run_ingest(const IngestOptions& o) {
   ensure_loopback_dds();

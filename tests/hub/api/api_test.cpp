@@ -2,6 +2,7 @@
 #include <nlohmann/json.hpp>
 
 #include "hub/api/api.hpp"
+#include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::hub {
@@ -16,21 +17,7 @@ const char* kGraph = R"({"type": "FeatureCollection", "features": [
    "properties": {"id": "s2", "from": "b", "to": "c"}}]})";
 
 SegmentObservation seg(uint64_t seq, const std::string& segment, UtcTime t, double speed) {
-  SegmentObservation o;
-  o.camera_id = "cam-a";
-  o.seq = seq;
-  o.segment_id = segment;
-  o.window_start = t;
-  o.window = std::chrono::seconds(60);
-  o.count = 10;
-  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 10;
-  o.flow_vph = 600;
-  o.speed_mean_mps = speed;
-  o.speed_sd_mps = 2;
-  o.density_vpkm = 600 / (speed * 3.6);
-  o.occupancy = 0.12;
-  o.samples = 10;
-  return o;
+  return test::segment_observation("cam-a", seq, segment, t, {.speed_mps = speed, .occupancy = 0.12});
 }
 
 struct Api {

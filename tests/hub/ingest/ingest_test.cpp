@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "hub/ingest/ingest.hpp"
+#include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::hub {
@@ -43,21 +44,7 @@ TEST(Validate, TableOfBadHeartbeats) {
 }
 
 SegmentObservation seg(const std::string& cam, uint64_t seq, UtcTime t, const std::string& segment = "s1") {
-  SegmentObservation o;
-  o.camera_id = cam;
-  o.seq = seq;
-  o.segment_id = segment;
-  o.window_start = t;
-  o.window = std::chrono::seconds(30);
-  o.count = 4;
-  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 4;
-  o.flow_vph = 480;
-  o.speed_mean_mps = 12;
-  o.speed_sd_mps = 2;
-  o.density_vpkm = 11;
-  o.occupancy = 0.1;
-  o.samples = 4;
-  return o;
+  return test::segment_observation(cam, seq, segment, t, {.flow_vph = 480, .speed_mps = 12, .count = 4, .window = std::chrono::seconds(30)});
 }
 
 TEST(Validate, TableOfBadReliableRecordsAndObjects) {
