@@ -456,7 +456,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     if (step_text.empty()) step_text = range_s <= 6 * 3600 ? "60" : range_s <= 7 * 86400 ? "900" : "3600";
     if (step_text == "raw") {
       source = SeriesSource::kRaw;
-      if (to - from > ctx->limits.max_raw_range) return http::error_response(400, "step=raw covers at most 24 hours; use a step of 60 s or more");
+      if (to - from > ctx->limits.max_raw_range) return http::error_response(400, "step=raw covers at most 6 hours; use a step of 60 s or more");
     } else {
       if (step_text.size() > 9 || step_text.find_first_not_of("0123456789") != std::string::npos) {
         return http::error_response(400, "step must be \"raw\" or a whole number of seconds");

@@ -24,7 +24,7 @@ struct ApiLimits {
   std::size_t max_objects = 10'000;       // per /api/v1/objects response
   double max_bbox_km2 = 2'500;            // /api/v1/objects?bbox=
   std::size_t max_points = 10'000;        // per history response
-  Duration max_raw_range = std::chrono::hours(24);
+  Duration max_raw_range = std::chrono::hours(6);
   Duration max_range = std::chrono::hours(24 * 366);
   std::size_t max_ngsi_limit = 1000;
 };

@@ -62,7 +62,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
   h->live_ = std::make_unique<LiveMap>(std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config.ingest.object_ttl_s)));
-  auto latest = h->store_->latest_segment_observations();
+  auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);
   (void)h->live_->take_changes(clock.mono_now());

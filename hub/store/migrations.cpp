@@ -92,7 +92,10 @@ CREATE TABLE segment_observation (
   t_received_ms   INTEGER NOT NULL,
   PRIMARY KEY (camera_id, seq)
 ) STRICT, WITHOUT ROWID;
-CREATE INDEX segment_observation_segment_time ON segment_observation (segment_id, window_start_ms);
+-- By time, not by segment: inserts then touch the newest index pages only (a per-segment index
+-- spreads every commit over one page per segment and halves the ingest rate). A segment's raw
+-- history scans its time range in this covering index; longer ranges read the rollups.
+CREATE INDEX segment_observation_time ON segment_observation (window_start_ms, segment_id);
 
 CREATE TABLE sky_observation (
   id              INTEGER PRIMARY KEY,

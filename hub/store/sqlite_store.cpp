@@ -261,8 +261,8 @@ class SqliteStore final : public Store {
     if (source == SeriesSource::kRaw) {
       auto s = reader_.prepare(
           "SELECT window_start_ms, window_ms, count, flow_vph, speed_mean_mps, speed_sd_mps, density_vpkm, occupancy,"
-          " samples FROM segment_observation WHERE segment_id = ? AND window_start_ms >= ? AND window_start_ms < ?"
-          " ORDER BY window_start_ms, camera_id LIMIT ?");
+          " samples FROM segment_observation WHERE window_start_ms >= ?2 AND window_start_ms < ?3 AND segment_id = ?1"
+          " ORDER BY window_start_ms, camera_id LIMIT ?4");
       if (!s) return std::move(s).error();
       s->bind(1, segment_id).bind(2, from.ms()).bind(3, to.ms()).bind(4, static_cast<int64_t>(limit));
       for (;;) {
@@ -318,16 +318,17 @@ class SqliteStore final : public Store {
     return out;
   }
 
-  Result<std::vector<SegmentObservation>> latest_segment_observations() override {
+  Result<std::vector<SegmentObservation>> latest_segment_observations(UtcTime since) override {
     std::lock_guard lock(read_mu_);
     auto s = reader_.prepare(
         "SELECT o.camera_id, o.seq, o.segment_id, o.window_start_ms, o.window_ms, o.count, o.flow_vph,"
         " o.speed_mean_mps, o.speed_sd_mps, o.density_vpkm, o.occupancy, o.samples,"
         " o.n_unknown, o.n_person, o.n_bicycle, o.n_car, o.n_motorcycle, o.n_bus, o.n_truck"
-        " FROM segment_observation o JOIN (SELECT segment_id, MAX(window_start_ms) AS m FROM segment_observation"
-        " GROUP BY segment_id) l ON o.segment_id = l.segment_id AND o.window_start_ms = l.m ORDER BY o.segment_id");
+        " FROM segment_observation o WHERE o.window_start_ms >= ? ORDER BY o.window_start_ms");
     if (!s) return std::move(s).error();
+    s->bind(1, since.ms());
     std::vector<SegmentObservation> out;
+    std::map<std::pair<std::string, std::string>, SegmentObservation> latest;  // (segment, camera)
     for (;;) {
       auto more = s->step();
       if (!more) return std::move(more).error();
@@ -346,8 +347,9 @@ class SqliteStore final : public Store {
       o.occupancy = s->column_double(10);
       o.samples = static_cast<uint16_t>(s->column_int(11));
       for (std::size_t c = 0; c < kObjectClassCount; ++c) o.counts_by_class[c] = static_cast<uint32_t>(s->column_int(12 + static_cast<int>(c)));
-      out.push_back(std::move(o));
+      latest[{o.segment_id, o.camera_id}] = std::move(o);  // rows come in window order: the last one wins
     }
+    for (auto& [key, o] : latest) out.push_back(std::move(o));
     return out;
   }
 
@@ -713,6 +715,8 @@ class SqliteStore final : public Store {
       const char* sql;
       int64_t cutoff;
     } rules[] = {
+        {"DELETE FROM segment_observation WHERE (camera_id, seq) IN (SELECT camera_id, seq FROM segment_observation"
+         " WHERE window_start_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM sky_observation WHERE id IN (SELECT id FROM sky_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM movable_event WHERE id IN (SELECT id FROM movable_event WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM edge_health WHERE id IN (SELECT id FROM edge_health WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.health)},
@@ -720,24 +724,6 @@ class SqliteStore final : public Store {
         {"DELETE FROM segment_15m WHERE (segment_id, bucket_ms) IN (SELECT segment_id, bucket_ms FROM segment_15m WHERE bucket_ms < ? LIMIT 5000)", now_ms - ms(r.rollup_15m)},
     };
     uint64_t deleted = 0;
-    // Segment observations go by window time, segment by segment, along the (segment, time)
-    // index; the segments are listed from the small 15-minute rollup.
-    if (auto segs = writer_.prepare("SELECT DISTINCT segment_id FROM segment_15m"); segs) {
-      std::vector<std::string> ids;
-      while (true) {
-        auto more = segs->step();
-        if (!more || !*more) break;
-        ids.push_back(segs->column_text(0));
-      }
-      auto del = writer_.prepare("DELETE FROM segment_observation WHERE segment_id = ? AND window_start_ms < ?");
-      if (del) {
-        for (const auto& id : ids) {
-          if (auto st = del->bind(1, id).bind(2, now_ms - ms(r.raw)).run(); st) {
-            deleted += static_cast<uint64_t>(sqlite3_changes(writer_.handle()));
-          }
-        }
-      }
-    }
     for (const auto& rule : rules) {
       auto st = writer_.prepare(rule.sql);
       if (!st) {

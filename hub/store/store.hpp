@@ -97,8 +97,9 @@ class Store {
   // (step a multiple of the rollup's bucket).
   virtual Result<std::vector<SegmentPoint>> segment_series(const std::string& segment_id, UtcTime from, UtcTime to,
                                                            SeriesSource source, Duration step, std::size_t limit) = 0;
-  // The latest observation of each segment (any camera), to restore live state on start.
-  virtual Result<std::vector<SegmentObservation>> latest_segment_observations() = 0;
+  // The latest observation of each (segment, camera) with a window starting at or after
+  // `since`, to restore live state on start.
+  virtual Result<std::vector<SegmentObservation>> latest_segment_observations(UtcTime since) = 0;
   virtual Result<std::vector<MovableObjectEvent>> movable_events(UtcTime from, UtcTime to, std::size_t limit) = 0;
   virtual Result<std::vector<SkyObservation>> latest_sky_observations() = 0;
   // Per camera, the committed ack (from camera_ack).

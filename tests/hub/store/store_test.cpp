@@ -308,11 +308,13 @@ TEST(SqliteStore, RollupsMergeCamerasAndWindowsExactly) {
   EXPECT_NEAR((*m15)[0].flow_vph, 750, 1e-9);
   EXPECT_NEAR((*m15)[0].speed_mean_mps, (*m1as15)[0].speed_mean_mps, 1e-12);
 
-  auto latest = (*store)->latest_segment_observations();
+  auto latest = (*store)->latest_segment_observations(UtcTime::from_ms(t0));
   ASSERT_TRUE(latest);
-  ASSERT_EQ(latest->size(), 2u);
+  ASSERT_EQ(latest->size(), 3u) << "one per (segment, camera)";
   EXPECT_EQ((*latest)[1].segment_id, "s1");
-  EXPECT_DOUBLE_EQ((*latest)[1].flow_vph, 1200);
+  EXPECT_EQ((*latest)[1].camera_id, "cam-a");
+  EXPECT_DOUBLE_EQ((*latest)[1].flow_vph, 1200) << "cam-a's newest window";
+  EXPECT_EQ((*latest)[2].camera_id, "cam-b");
   (*store)->stop();
 }
 
