@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <type_traits>
 
 #include <sqlite3.h>
 
@@ -48,6 +49,27 @@ class Statement {
   Result<bool> step();
   // Steps to completion and resets, for INSERT/UPDATE.
   Status run();
+  // Steps through every row, calling f() with the statement positioned on it (f may return a
+  // Status to stop with an error), then resets. The one row loop of every query.
+  template <class F>
+  Status each_row(F&& f) {
+    for (;;) {
+      auto more = step();
+      if (!more) {
+        reset();
+        return std::move(more).error();
+      }
+      if (!*more) break;
+      if constexpr (std::is_void_v<decltype(f())>) {
+        f();
+      } else if (Status st = f(); !st) {
+        reset();
+        return st;
+      }
+    }
+    reset();
+    return ok();
+  }
   void reset() { sqlite3_reset(s_); sqlite3_clear_bindings(s_); }
 
   int64_t column_int(int i) const { return sqlite3_column_int64(s_, i); }

@@ -254,22 +254,14 @@ Result<std::vector<ReliableRecord>> Outbox::read_after(uint64_t after, std::size
   std::lock_guard lock(mu_);
   std::vector<ReliableRecord> out;
   select_after_.bind(1, static_cast<int64_t>(after)).bind(2, static_cast<int64_t>(limit));
-  for (;;) {
-    auto more = select_after_.step();
-    if (!more) {
-      select_after_.reset();
-      return std::move(more).error();
-    }
-    if (!*more) break;
+  Status st = select_after_.each_row([&]() -> Status {
     auto r = decode(camera_id_, static_cast<uint64_t>(select_after_.column_int(0)), select_after_.column_text(1),
                     select_after_.column_text(2));
-    if (!r) {
-      select_after_.reset();
-      return std::move(r).error();
-    }
+    if (!r) return std::move(r).error();
     out.push_back(std::move(*r));
-  }
-  select_after_.reset();
+    return ok();
+  });
+  if (!st) return std::move(st).error();
   return out;
 }
 

@@ -17,12 +17,9 @@ HubMetrics::HubMetrics() : registry_(std::make_shared<pm::Registry>()) {
 
 void HubMetrics::observe_request(const std::string& method, const std::string& route, int status, double seconds) {
   static const pm::Histogram::BucketBoundaries kBounds = {0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1};
-  pm::Histogram* h;
-  {
-    std::lock_guard lock(mu_);  // Family::Add is thread-safe; the lock keeps label sets in one place
-    h = &requests_->Add({{"method", method}, {"route", route.empty() ? "unmatched" : route}, {"status", std::to_string(status)}}, kBounds);
-  }
-  h->Observe(seconds);
+  // Family::Add is thread-safe and returns the existing histogram for known labels.
+  requests_->Add({{"method", method}, {"route", route.empty() ? "unmatched" : route}, {"status", std::to_string(status)}}, kBounds)
+      .Observe(seconds);
 }
 
 namespace {

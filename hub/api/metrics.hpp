@@ -28,7 +28,6 @@ class HubMetrics {
  private:
   std::shared_ptr<prometheus::Registry> registry_;
   prometheus::Family<prometheus::Histogram>* requests_;
-  std::mutex mu_;
 };
 
 }  // namespace livemap::hub

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 #include <condition_variable>
 #include <deque>
@@ -181,14 +182,14 @@ class SqliteStore final : public Store {
     // The committed acks: where each camera's contiguous prefix stands.
     auto acks = writer_.prepare("SELECT camera_id, acked_seq, lost_at_edge FROM camera_ack");
     if (!acks) return std::move(acks).error();
-    for (;;) {
-      auto more = acks->step();
-      if (!more) return std::move(more).error();
-      if (!*more) break;
+    if (auto st = acks->each_row([&] {
       SeqTracker& t = trackers_[acks->column_text(0)];
       t.acked = static_cast<uint64_t>(acks->column_int(1));
       t.lost_at_edge = static_cast<uint64_t>(acks->column_int(2));
       committed_acks_[acks->column_text(0)] = t.acked;
+    });
+        !st) {
+      return std::move(st).error();
     }
     return ok();
   }
@@ -265,10 +266,7 @@ class SqliteStore final : public Store {
           " ORDER BY window_start_ms, camera_id LIMIT ?4");
       if (!s) return std::move(s).error();
       s->bind(1, segment_id).bind(2, from.ms()).bind(3, to.ms()).bind(4, static_cast<int64_t>(limit));
-      for (;;) {
-        auto more = s->step();
-        if (!more) return std::move(more).error();
-        if (!*more) break;
+      if (auto st = s->each_row([&] {
         SegmentPoint p;
         p.t = UtcTime::from_ms(s->column_int(0));
         p.span = std::chrono::milliseconds(s->column_int(1));
@@ -281,6 +279,9 @@ class SqliteStore final : public Store {
         p.occupancy = s->column_double(7);
         p.samples = static_cast<uint64_t>(s->column_int(8));
         out.push_back(p);
+      });
+          !st) {
+        return std::move(st).error();
       }
       return out;
     }
@@ -292,10 +293,7 @@ class SqliteStore final : public Store {
         source == SeriesSource::kRollup1m ? "segment_1m" : "segment_15m"));
     if (!s) return std::move(s).error();
     s->bind(1, step_ms).bind(2, segment_id).bind(3, from.ms()).bind(4, to.ms()).bind(5, static_cast<int64_t>(limit));
-    for (;;) {
-      auto more = s->step();
-      if (!more) return std::move(more).error();
-      if (!*more) break;
+    if (auto st = s->each_row([&] {
       SegmentPoint p;
       p.t = UtcTime::from_ms(s->column_int(0));
       p.span = step;
@@ -314,6 +312,9 @@ class SqliteStore final : public Store {
         p.speed_sd_mps = std::sqrt(std::max(0.0, s->column_double(9) / n - p.speed_mean_mps * p.speed_mean_mps));
       }
       out.push_back(p);
+    });
+        !st) {
+      return std::move(st).error();
     }
     return out;
   }
@@ -329,10 +330,7 @@ class SqliteStore final : public Store {
     s->bind(1, since.ms());
     std::vector<SegmentObservation> out;
     std::map<std::pair<std::string, std::string>, SegmentObservation> latest;  // (segment, camera)
-    for (;;) {
-      auto more = s->step();
-      if (!more) return std::move(more).error();
-      if (!*more) break;
+    if (auto st = s->each_row([&] {
       SegmentObservation o;
       o.camera_id = s->column_text(0);
       o.seq = static_cast<uint64_t>(s->column_int(1));
@@ -348,6 +346,9 @@ class SqliteStore final : public Store {
       o.samples = static_cast<uint16_t>(s->column_int(11));
       for (std::size_t c = 0; c < kObjectClassCount; ++c) o.counts_by_class[c] = static_cast<uint32_t>(s->column_int(12 + static_cast<int>(c)));
       latest[{o.segment_id, o.camera_id}] = std::move(o);  // rows come in window order: the last one wins
+    });
+        !st) {
+      return std::move(st).error();
     }
     for (auto& [key, o] : latest) out.push_back(std::move(o));
     return out;
@@ -361,10 +362,7 @@ class SqliteStore final : public Store {
     if (!s) return std::move(s).error();
     s->bind(1, from.ms()).bind(2, to.ms()).bind(3, static_cast<int64_t>(limit));
     std::vector<MovableObjectEvent> out;
-    for (;;) {
-      auto more = s->step();
-      if (!more) return std::move(more).error();
-      if (!*more) break;
+    if (auto st = s->each_row([&] {
       MovableObjectEvent e;
       e.camera_id = s->column_text(0);
       e.seq = static_cast<uint64_t>(s->column_int(1));
@@ -379,6 +377,9 @@ class SqliteStore final : public Store {
       e.t_last_seen = UtcTime::from_ms(s->column_int(7));
       for (const auto& p : json::parse(s->column_text(8))) e.footprint_in_site_m.push_back({p.at(0).get<double>(), p.at(1).get<double>()});
       out.push_back(std::move(e));
+    });
+        !st) {
+      return std::move(st).error();
     }
     return out;
   }
@@ -391,10 +392,7 @@ class SqliteStore final : public Store {
         " FROM sky_observation GROUP BY camera_id) l ON o.camera_id = l.camera_id AND o.window_start_ms = l.m");
     if (!s) return std::move(s).error();
     std::vector<SkyObservation> out;
-    for (;;) {
-      auto more = s->step();
-      if (!more) return std::move(more).error();
-      if (!*more) break;
+    if (auto st = s->each_row([&] {
       SkyObservation o;
       o.camera_id = s->column_text(0);
       o.seq = static_cast<uint64_t>(s->column_int(1));
@@ -407,6 +405,9 @@ class SqliteStore final : public Store {
         o.samples.push_back({{p.at(0).get<double>(), p.at(1).get<double>()}, p.at(2).get<double>()});
       }
       out.push_back(std::move(o));
+    });
+        !st) {
+      return std::move(st).error();
     }
     return out;
   }
@@ -448,10 +449,7 @@ class SqliteStore final : public Store {
 
   static Result<std::vector<CameraStatusRow>> read_rows(sql::Statement& s) {
     std::vector<CameraStatusRow> rows;
-    for (;;) {
-      auto more = s.step();
-      if (!more) return std::move(more).error();
-      if (!*more) break;
+    if (auto st = s.each_row([&] {
       CameraStatusRow r;
       EdgeHealth& h = r.health;
       h.camera_id = s.column_text(0);
@@ -470,6 +468,9 @@ class SqliteStore final : public Store {
       h.t_sent = UtcTime::from_ms(s.column_int(13));
       r.t_received = UtcTime::from_ms(s.column_int(14));
       rows.push_back(std::move(r));
+    });
+        !st) {
+      return std::move(st).error();
     }
     return rows;
   }
@@ -510,13 +511,16 @@ class SqliteStore final : public Store {
     return t;
   }
 
-  void note_reliable(BatchState& b, const std::string& camera, uint64_t seq) {
+  // After an INSERT OR IGNORE of (camera, seq): whether it inserted. Either way the seq is
+  // committed with this batch.
+  bool note_reliable(BatchState& b, const std::string& camera, uint64_t seq) {
     const bool inserted = sqlite3_changes(writer_.handle()) > 0;
     if (!inserted) {
       ++b.duplicates;
       b.re_ack.insert(camera);
     }
     tracker(b, camera).note(seq);
+    return inserted;
   }
 
   Status apply(BatchState& b, const HealthWrite& w) {
@@ -549,9 +553,7 @@ class SqliteStore final : public Store {
         .bind(19, int64_t{o.samples})
         .bind(20, w.t_received.ms());
     if (auto st = insert_segment_.run(); !st) return st;
-    const bool inserted = sqlite3_changes(writer_.handle()) > 0;
-    note_reliable(b, o.camera_id, o.seq);
-    if (inserted) {
+    if (note_reliable(b, o.camera_id, o.seq)) {
       b.rollup[0][{o.segment_id, floor_to(o.window_start.ms(), 60'000)}].add(o);
       b.rollup[1][{o.segment_id, floor_to(o.window_start.ms(), 900'000)}].add(o);
     }
@@ -647,18 +649,26 @@ class SqliteStore final : public Store {
         }
       }
     }
+    // The latency histogram is filled outside the lock that put() takes, and merged in once.
     const MonoTime now = clock_.mono_now();
+    std::array<uint64_t, kLatencyBoundsMs.size() + 1> per_bucket{};
+    double sum_ms = 0;
+    for (const Write& w : batch) {
+      const double ms = std::chrono::duration<double, std::milli>(now - w.queued).count();
+      const auto i = static_cast<std::size_t>(std::lower_bound(kLatencyBoundsMs.begin(), kLatencyBoundsMs.end(), ms) - kLatencyBoundsMs.begin());
+      ++per_bucket[i];
+      sum_ms += ms;
+    }
     std::lock_guard lock(mu_);
     stats_.committed += committed;
     stats_.failed += failed;
     ++stats_.batches;
-    for (const Write& w : batch) {
-      const double ms = std::chrono::duration<double, std::milli>(now - w.queued).count();
-      std::size_t i = 0;
-      while (i < kLatencyBoundsMs.size() && ms > kLatencyBoundsMs[i]) ++i;
-      for (std::size_t j = i; j < stats_.latency_buckets.size(); ++j) ++stats_.latency_buckets[j];
-      stats_.latency_sum_ms += ms;
+    uint64_t cumulative = 0;
+    for (std::size_t i = 0; i < per_bucket.size(); ++i) {
+      cumulative += per_bucket[i];
+      stats_.latency_buckets[i] += cumulative;
     }
+    stats_.latency_sum_ms += sum_ms;
     done_.notify_all();
   }
 

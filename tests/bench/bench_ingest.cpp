@@ -22,6 +22,7 @@
 #include "common/dds/link.hpp"
 #include "edge/outbox/sender.hpp"
 #include "tests/bench/bench.hpp"
+#include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::bench {
@@ -31,21 +32,15 @@ using nlohmann::json;
 
 namespace {
 
+// A plausible 10 s window that just ended: 1..8 cars at 5..20 m/s.
 SegmentObservation synthetic(const std::string& segment, UtcTime now, std::mt19937& rng) {
   std::uniform_real_distribution<double> u(0, 1);
-  SegmentObservation o;
-  o.segment_id = segment;
-  o.window = std::chrono::seconds(10);
-  o.window_start = now - o.window;
-  o.count = static_cast<uint32_t>(1 + u(rng) * 8);
-  o.counts_by_class[static_cast<int>(ObjectClass::kCar)] = o.count;
-  o.flow_vph = o.count * 360.0;
-  o.speed_mean_mps = 5 + u(rng) * 15;
-  o.speed_sd_mps = 1 + u(rng) * 2;
-  o.density_vpkm = o.flow_vph / (o.speed_mean_mps * 3.6);
-  o.occupancy = std::min(1.0, o.density_vpkm / 150);
-  o.samples = static_cast<uint16_t>(o.count);
-  return o;
+  const auto count = static_cast<uint32_t>(1 + u(rng) * 8);
+  const auto window = std::chrono::seconds(10);
+  const double flow = count * 360.0, speed = 5 + u(rng) * 15;
+  return test::segment_observation("", 0, segment, now - window,
+                                   {.flow_vph = flow, .speed_mps = speed, .speed_sd_mps = 1 + u(rng) * 2, .count = count,
+                                    .window = window, .occupancy = std::min(1.0, flow / (speed * 3.6) / 150)});
 }
 
 double percentile(std::vector<double> v, double p) {
