@@ -1,4 +1,4 @@
-# The demo hub: one camera (PETS View_001), loopback DDS, HTTP on 127.0.0.1:8080.
+# The demo hub: a street camera (PETS View_001) and a sky camera, loopback DDS, HTTP on 127.0.0.1:8080.
 id: hub-demo
 site: sites/pets2009.yaml
 http:
@@ -12,7 +12,16 @@ cameras:
     name: PETS 2009 S2 View 001 (campus)
     role: street
     position: [-28.94, -19.53]   # the calibrated camera centre in the site frame
+  - id: sky-campus
+    name: All-sky camera on the campus roof
+    role: sky
+    position: [40, 60]
 road_graph: ""
+clouds:
+  cell_m: 250
+  margin_m: 3000
+  update_period_s: 10
+  districts: sites/pets2009-districts.geojson
 ingest:
   offline_after_s: 3.0
   max_clock_skew_s: 300

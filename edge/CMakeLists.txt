@@ -1,4 +1,5 @@
 add_subdirectory(capture)
 add_subdirectory(outbox)
+add_subdirectory(sky)
 add_subdirectory(calib)
 add_subdirectory(app)

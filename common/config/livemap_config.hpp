@@ -31,12 +31,12 @@ struct DdsConfig {
   std::filesystem::path config;  // Cyclone DDS XML; empty: CYCLONEDDS_URI or Cyclone's default
 };
 
-enum class SourceKind { kFile, kUrl, kV4l2, kLibcamera };
+enum class SourceKind { kFile, kUrl, kImages, kV4l2, kLibcamera };
 enum class CameraRole { kStreet, kSky };
 
 struct SourceConfig {
   SourceKind kind = SourceKind::kFile;
-  std::string uri;            // file path, rtsp:// URL, /dev/videoN, or libcamera camera id
+  std::string uri;            // file path, rtsp:// URL, image directory, /dev/videoN, or libcamera camera id
   double fps_override = 0;    // 0: trust the source's own frame rate
   bool loop = false;          // files only: start again at the end
   bool real_time = true;      // files only: pace decoding at the frame rate
@@ -90,6 +90,30 @@ struct OutboxConfig {
   double resend_after_s = 5.0;
 };
 
+enum class SkyProjection { kFisheye, kCalibrated };
+
+// A sky camera (role: sky): how its pixels map to directions, how clouds are told from
+// sky, and where its samples land on the cloud-base plane.
+struct SkyConfig {
+  SkyProjection projection = SkyProjection::kFisheye;
+  std::vector<double> centre_px;       // fisheye circle centre; empty: fitted to valid_mask
+  std::vector<double> radius_px;       // [rx, ry] at max_zenith_deg; empty: fitted to valid_mask
+  double max_zenith_deg = 90;
+  double azimuth_of_up_deg = 0;
+  bool east_is_left = true;
+  std::filesystem::path valid_mask;    // PNG, non-zero where the sky is seen
+  std::filesystem::path model;         // cloud forest from `livemap-edge sky-train`; empty: fixed threshold
+  double nbrr_threshold = 0.145;
+  std::vector<double> position_in_site;  // [x, y]; empty: the pose's camera centre
+  double cloud_base_m = 1500;
+  double analysis_period_s = 10;
+  double window_s = 60;
+  int rings = 3;
+  int sectors = 8;
+  double sample_max_zenith_deg = 70;
+  double motion_max_zenith_deg = 60;
+};
+
 struct CameraConfig {
   std::string id;
   std::string board;
@@ -106,6 +130,7 @@ struct CameraConfig {
   GeorefConfig georef;
   std::vector<SegmentConfig> segments;
   std::vector<CountLineConfig> count_lines;
+  SkyConfig sky;
   HealthConfig health;
   OutboxConfig outbox;
   DdsConfig dds;
@@ -127,6 +152,22 @@ struct RetentionConfig {
   double rollup_1m_days = 90;
   double rollup_15m_days = 730;
   double health_days = 30;
+};
+
+// The hub's cloud field (hub/clouds).
+struct CloudsConfig {
+  std::vector<double> grid_origin_m;   // [x0, y0] south-west corner in the site frame; empty: around the samples
+  std::vector<double> grid_size_m;     // [width, height]; with grid_origin_m
+  double cell_m = 250;
+  double margin_m = 3000;
+  double update_period_s = 10;
+  double store_period_s = 60;
+  double max_observation_age_s = 1800;
+  double smoothing = 0.05;
+  double sample_sd = 0.1;
+  double prior_sd = 0.4;
+  double correlation_length_m = 4000;
+  std::filesystem::path districts;     // GeoJSON polygons in WGS84; empty: none
 };
 
 struct DatabaseConfig {
@@ -156,6 +197,7 @@ struct HubConfig {
   DatabaseConfig database;
   std::vector<RegisteredCamera> cameras;
   std::filesystem::path road_graph;
+  CloudsConfig clouds;
   IngestConfig ingest;
   DdsConfig dds;
   std::string log_level;

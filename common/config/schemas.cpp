@@ -45,10 +45,10 @@ const Schema<SourceConfig>& source_schema() {
     Schema<SourceConfig> s("source", "Where frames come from.");
     s.choice(&SourceConfig::kind,
              ChoiceOpts<SourceKind>{.key = "kind",
-                                    .choices = {{"file", SourceKind::kFile}, {"url", SourceKind::kUrl},
+                                    .choices = {{"file", SourceKind::kFile}, {"url", SourceKind::kUrl}, {"images", SourceKind::kImages},
                                                 {"v4l2", SourceKind::kV4l2}, {"libcamera", SourceKind::kLibcamera}},
                                     .def = SourceKind::kFile,
-                                    .description = "Capture backend: a video file, a stream URL (RTSP/HTTP), a V4L2 device or a libcamera camera."});
+                                    .description = "Capture backend: a video file, a stream URL (RTSP/HTTP), a directory of still images (sky cameras; fps_override or 1 Hz), a V4L2 device or a libcamera camera."});
     s.text(&SourceConfig::uri, {.key = "uri", .required = true, .max_length = 1024,
                                 .description = "File path, stream URL, /dev/videoN, or libcamera camera id. Relative file paths are taken from the config file's directory."});
     s.number(&SourceConfig::fps_override, {.key = "fps_override", .unit = "Hz", .min = 0, .max = 1000, .def = 0,
@@ -180,6 +180,86 @@ const Schema<OutboxConfig>& outbox_schema() {
   return schema;
 }
 
+const Schema<SkyConfig>& sky_schema() {
+  static const Schema<SkyConfig> schema = [] {
+    Schema<SkyConfig> s("sky", "Sky analysis of a camera with role: sky (cloud mask, cover per sector, cloud motion).");
+    s.choice(&SkyConfig::projection,
+             ChoiceOpts<SkyProjection>{.key = "projection",
+                                       .choices = {{"fisheye", SkyProjection::kFisheye}, {"calibrated", SkyProjection::kCalibrated}},
+                                       .def = SkyProjection::kFisheye,
+                                       .description = "All-sky fisheye (equidistant, described by its image circle) or a tilted camera through its intrinsics, distortion and cam_from_site."});
+    s.vector(&SkyConfig::centre_px, {.key = "centre_px", .unit = "px", .size = 2, .min = -1e5, .max = 1e5, .def = std::vector<double>{},
+                                     .description = "Fisheye: centre of the image circle; empty: fitted to valid_mask."});
+    s.vector(&SkyConfig::radius_px, {.key = "radius_px", .unit = "px", .size = 2, .min = 1, .max = 1e5, .def = std::vector<double>{},
+                                     .description = "Fisheye: semi-axes [rx, ry] of the circle at max_zenith_deg; empty: fitted to valid_mask."});
+    s.number(&SkyConfig::max_zenith_deg, {.key = "max_zenith_deg", .unit = "deg", .min = 10, .max = 110, .def = 90,
+                                          .description = "Fisheye: zenith angle at the circle's edge."});
+    s.number(&SkyConfig::azimuth_of_up_deg, {.key = "azimuth_of_up_deg", .unit = "deg", .min = -360, .max = 360, .def = 0,
+                                             .description = "Fisheye: azimuth (clockwise from north) the image's up direction points to."});
+    s.flag(&SkyConfig::east_is_left, {.key = "east_is_left", .def = true,
+                                      .description = "Fisheye: east appears left of north (a camera looking up); false for a mirrored image."});
+    s.path(&SkyConfig::valid_mask, {.key = "valid_mask", .def = "", .must_exist = true,
+                                    .description = "PNG at the image size, non-zero where sky is seen (lens circle minus obstructions)."});
+    s.path(&SkyConfig::model, {.key = "model", .def = "", .must_exist = true,
+                               .description = "Cloud classifier from `livemap-edge sky-train`; empty: the fixed NBRR threshold."});
+    s.number(&SkyConfig::nbrr_threshold, {.key = "nbrr_threshold", .min = -1, .max = 1, .def = 0.145,
+                                          .description = "Without a model: cloud where (B − R)/(B + R) is below this."});
+    s.vector(&SkyConfig::position_in_site, {.key = "position_in_site", .unit = "m", .size = 2, .min = -1e7, .max = 1e7,
+                                            .def = std::vector<double>{},
+                                            .description = "Camera [x, y] in the site frame; empty: the centre of cam_from_site."});
+    s.number(&SkyConfig::cloud_base_m, {.key = "cloud_base_m", .unit = "m", .min = 50, .max = 15000, .def = 1500,
+                                        .description = "Height of the cloud-base plane above the camera (samples and motion are placed on it)."});
+    s.number(&SkyConfig::analysis_period_s, {.key = "analysis_period_s", .unit = "s", .min = 0.1, .max = 3600, .def = 10,
+                                             .description = "Analyse one frame this often."});
+    s.number(&SkyConfig::window_s, {.key = "window_s", .unit = "s", .min = 10, .max = 3600, .def = 60,
+                                    .description = "SkyObservation window."});
+    s.number(&SkyConfig::rings, {.key = "rings", .min = 1, .max = 6, .def = 3, .description = "Zenith rings of sky sectors (the innermost is one disc)."});
+    s.number(&SkyConfig::sectors, {.key = "sectors", .min = 1, .max = 12, .def = 8, .description = "Azimuth sectors per outer ring."});
+    s.number(&SkyConfig::sample_max_zenith_deg, {.key = "sample_max_zenith_deg", .unit = "deg", .min = 10, .max = 85, .def = 70,
+                                                 .description = "Sectors reach this far from the zenith."});
+    s.number(&SkyConfig::motion_max_zenith_deg, {.key = "motion_max_zenith_deg", .unit = "deg", .min = 10, .max = 85, .def = 60,
+                                                 .description = "Cloud motion uses flow this close to the zenith."});
+    s.check([](const SkyConfig& k, const std::string&, const auto& fail) {
+      if (1 + (k.rings - 1) * k.sectors > 64) fail("sectors", "rings and sectors make more than the 64 samples a SkyObservation carries");
+      if (k.centre_px.empty() != k.radius_px.empty()) fail("radius_px", "give centre_px and radius_px together (or neither, to fit them to valid_mask)");
+    });
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<CloudsConfig>& clouds_schema() {
+  static const Schema<CloudsConfig> schema = [] {
+    Schema<CloudsConfig> s("clouds", "The cloud field interpolated between sky cameras and served at /api/v1/clouds.");
+    s.vector(&CloudsConfig::grid_origin_m, {.key = "grid_origin_m", .unit = "m", .size = 2, .min = -1e7, .max = 1e7, .def = std::vector<double>{},
+                                            .description = "South-west corner [x, y] of the grid in the site frame; empty: around the samples, with margin_m."});
+    s.vector(&CloudsConfig::grid_size_m, {.key = "grid_size_m", .unit = "m", .size = 2, .min = 100, .max = 1e6, .def = std::vector<double>{},
+                                          .description = "Grid extent [width, height], with grid_origin_m."});
+    s.number(&CloudsConfig::cell_m, {.key = "cell_m", .unit = "m", .min = 10, .max = 10'000, .def = 250, .description = "Grid cell size (grown if the grid would exceed 250 000 cells)."});
+    s.number(&CloudsConfig::margin_m, {.key = "margin_m", .unit = "m", .min = 0, .max = 100'000, .def = 3000,
+                                       .description = "Automatic grid: margin around the samples."});
+    s.number(&CloudsConfig::update_period_s, {.key = "update_period_s", .unit = "s", .min = 0.5, .max = 3600, .def = 10,
+                                              .description = "How often the field is recomputed (and advected)."});
+    s.number(&CloudsConfig::store_period_s, {.key = "store_period_s", .unit = "s", .min = 1, .max = 86400, .def = 60,
+                                             .description = "How often a field is written to the cloud_field table."});
+    s.number(&CloudsConfig::max_observation_age_s, {.key = "max_observation_age_s", .unit = "s", .min = 60, .max = 86400, .def = 1800,
+                                                    .description = "Sky observations older than this are left out of the field."});
+    s.number(&CloudsConfig::smoothing, {.key = "smoothing", .min = 0, .max = 10, .def = 0.05,
+                                        .description = "Thin-plate regularisation λ (0: interpolate samples exactly)."});
+    s.number(&CloudsConfig::sample_sd, {.key = "sample_sd", .min = 0, .max = 1, .def = 0.1, .description = "Standard deviation of a sample's density."});
+    s.number(&CloudsConfig::prior_sd, {.key = "prior_sd", .min = 0, .max = 1, .def = 0.4, .description = "Standard deviation far from every sky camera."});
+    s.number(&CloudsConfig::correlation_length_m, {.key = "correlation_length_m", .unit = "m", .min = 100, .max = 1e6, .def = 4000,
+                                                   .description = "Distance over which cloud cover decorrelates (uncertainty growth)."});
+    s.path(&CloudsConfig::districts, {.key = "districts", .def = "", .must_exist = true,
+                                      .description = "GeoJSON (WGS84) of district polygons (properties id, name) for cloud cover per district."});
+    s.check([](const CloudsConfig& c, const std::string&, const auto& fail) {
+      if (c.grid_origin_m.empty() != c.grid_size_m.empty()) fail("grid_size_m", "give grid_origin_m and grid_size_m together");
+    });
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HttpConfig>& http_schema() {
   static const Schema<HttpConfig> schema = [] {
     Schema<HttpConfig> s("http", "The HTTP API and map page.");
@@ -303,7 +383,7 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::site, site_schema(), {.key = "site", .required = true, .description = "The site."});
     s.object(&CameraConfig::source, source_schema(), {.key = "source", .required = true, .description = "Frame source."});
     s.object(&CameraConfig::image, image_schema(), {.key = "image", .required = true, .description = "Calibrated image size."});
-    s.object(&CameraConfig::intrinsics, intrinsics_schema(), {.key = "intrinsics", .required = true, .description = "Intrinsics."});
+    s.object(&CameraConfig::intrinsics, intrinsics_schema(), {.key = "intrinsics", .description = "Intrinsics (required except for a fisheye sky camera)."});
     s.object(&CameraConfig::distortion, distortion_schema(), {.key = "distortion", .description = "Lens distortion (default none)."});
     s.object(&CameraConfig::cam_from_site, pose_schema(), {.key = "cam_from_site", .description = "Pose (required unless ground_from_image is given)."});
     s.vector(&CameraConfig::ground_from_image, {.key = "ground_from_image", .size = 9, .min = -1e12, .max = 1e12, .def = std::vector<double>{},
@@ -313,6 +393,7 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::georef, georef_schema(), {.key = "georef", .description = "Georeferencing table."});
     s.list(&CameraConfig::segments, segment_schema(), {.key = "segments", .max_items = 256, .description = "Road segments measured."});
     s.list(&CameraConfig::count_lines, count_line_schema(), {.key = "count_lines", .max_items = 256, .description = "Count lines."});
+    s.object(&CameraConfig::sky, sky_schema(), {.key = "sky", .description = "Sky analysis (role: sky)."});
     s.object(&CameraConfig::health, health_schema(), {.key = "health", .description = "Heartbeat."});
     s.object(&CameraConfig::outbox, outbox_schema(), {.key = "outbox", .description = "Outbox of reliable records."});
     s.object(&CameraConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
@@ -320,6 +401,16 @@ const Schema<CameraConfig>& camera_schema() {
     s.check([](const CameraConfig& c, const std::string&, const auto& fail) {
       check_log_level(c.log_level, fail);
       const bool has_pose = c.cam_from_site.rotation.size() == 9;
+      const bool fisheye_sky = c.role == CameraRole::kSky && c.sky.projection == SkyProjection::kFisheye;
+      if (fisheye_sky) {
+        if (c.sky.centre_px.empty() && c.sky.valid_mask.empty()) {
+          fail("sky.valid_mask", "is required for a fisheye sky camera without sky.centre_px and sky.radius_px");
+        }
+        if (c.sky.position_in_site.empty() && !has_pose) fail("sky.position_in_site", "is required for a fisheye sky camera without cam_from_site");
+        return;
+      }
+      if (c.intrinsics.fx == 0) fail("intrinsics", "is required");
+      if (c.role == CameraRole::kSky && !has_pose) fail("cam_from_site", "is required for a calibrated sky camera");
       if (!has_pose && c.ground_from_image.empty()) {
         fail("cam_from_site", "is required (or give ground_from_image for a camera calibrated by a homography only)");
       }
@@ -358,6 +449,7 @@ const Schema<HubConfig>& hub_schema() {
                                                              .description = "Camera registry: records from other cameras are rejected."});
     s.path(&HubConfig::road_graph, {.key = "road_graph", .def = "", .must_exist = true,
                                     .description = "Road graph (GeoJSON); empty: none yet."});
+    s.object(&HubConfig::clouds, clouds_schema(), {.key = "clouds", .description = "Cloud field."});
     s.object(&HubConfig::ingest, ingest_schema(), {.key = "ingest", .description = "Ingest validation."});
     s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});

@@ -5,7 +5,9 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <span>
 #include <string_view>
+#include <vector>
 #include <type_traits>
 
 #include <sqlite3.h>
@@ -42,6 +44,10 @@ class Statement {
     sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
     return *this;
   }
+  Statement& bind(int i, std::span<const uint8_t> v) {
+    sqlite3_bind_blob64(s_, i, v.data(), v.size(), SQLITE_TRANSIENT);
+    return *this;
+  }
   Statement& bind_null(int i) { sqlite3_bind_null(s_, i); return *this; }
   Statement& bind(int i, const std::optional<double>& v) { return v ? bind(i, *v) : bind_null(i); }
 
@@ -74,6 +80,10 @@ class Statement {
 
   int64_t column_int(int i) const { return sqlite3_column_int64(s_, i); }
   double column_double(int i) const { return sqlite3_column_double(s_, i); }
+  std::vector<uint8_t> column_blob(int i) const {
+    const auto* p = static_cast<const uint8_t*>(sqlite3_column_blob(s_, i));
+    return p ? std::vector<uint8_t>(p, p + sqlite3_column_bytes(s_, i)) : std::vector<uint8_t>();
+  }
   bool column_is_null(int i) const { return sqlite3_column_type(s_, i) == SQLITE_NULL; }
   std::string column_text(int i) const {
     const auto* p = sqlite3_column_text(s_, i);

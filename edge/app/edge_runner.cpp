@@ -26,14 +26,37 @@ double FrameStats::take_fps(MonoTime now) {
 }
 
 EdgeRunner::EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,
-                       const Clock& clock, Backoff backoff, const Outbox* outbox)
+                       const Clock& clock, Backoff backoff, const Outbox* outbox, ReliableSink reliable)
     : config_(std::move(config)),
       source_(std::move(source)),
       publisher_(publisher),
       clock_(clock),
       backoff_(backoff),
       outbox_(outbox),
+      reliable_(std::move(reliable)),
       log_(log::component("edge.runner")) {}
+
+Status EdgeRunner::configure_sky() {
+  if (config_.role != config::CameraRole::kSky) return ok();
+  auto stage = SkyStage::create(config_);
+  if (!stage) return std::move(stage).error().with_context("sky camera " + config_.id);
+  sky_ = std::move(*stage);
+  log_->info("sky analysis: {}, every {} s, windows of {} s", sky_->analyzer().classifier().describe(), config_.sky.analysis_period_s,
+             config_.sky.window_s);
+  return ok();
+}
+
+void EdgeRunner::on_frame(const Frame& frame) {
+  if (!sky_) return;
+  auto obs = sky_->on_frame(frame);
+  if (!obs) {
+    log_->warn("sky analysis of frame {}: {}", frame.index, obs.error().message);
+    return;
+  }
+  if (!*obs || !reliable_) return;
+  ReliableRecord r = std::move(**obs);
+  if (auto st = reliable_(r); !st) log_->error("SkyObservation not stored: {}", st.error().message);
+}
 
 EdgeRunner::~EdgeRunner() { stop(); }
 
@@ -103,9 +126,12 @@ void EdgeRunner::capture_loop() {
       continue;
     }
     delay = Duration{0};
-    std::lock_guard lock(mu_);
-    stats_.on_frame(frame->t_capture_mono, frame->dropped_before);
-    if (state_ != EdgeState::kStopping) state_ = EdgeState::kRunning;
+    {
+      std::lock_guard lock(mu_);
+      stats_.on_frame(frame->t_capture_mono, frame->dropped_before);
+      if (state_ != EdgeState::kStopping) state_ = EdgeState::kRunning;
+    }
+    on_frame(*frame);
   }
 }
 

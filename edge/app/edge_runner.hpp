@@ -15,6 +15,7 @@
 #include "common/core/time.hpp"
 #include "common/records/ports.hpp"
 #include "edge/capture/frame_source.hpp"
+#include "edge/app/sky_stage.hpp"
 #include "edge/outbox/outbox.hpp"
 
 namespace livemap::edge {
@@ -49,9 +50,15 @@ class FrameStats {
 
 class EdgeRunner {
  public:
+  // Where reliable records (sky and segment observations, movable events) go: the outbox
+  // sender in the edge process, a vector in tests.
+  using ReliableSink = std::function<Status(ReliableRecord&)>;
+
   // `outbox` (may be null) is only read, for the heartbeat's depth and sequence numbers.
   EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,
-             const Clock& clock, Backoff backoff = {}, const Outbox* outbox = nullptr);
+             const Clock& clock, Backoff backoff = {}, const Outbox* outbox = nullptr, ReliableSink reliable = {});
+  // The sky stage of a role: sky camera; fails on a broken sky config (mask, model).
+  Status configure_sky();
   ~EdgeRunner();
   Status start();
   void stop();
@@ -61,6 +68,7 @@ class EdgeRunner {
 
  private:
   void capture_loop();
+  void on_frame(const Frame& frame);
   void health_loop();
   bool wait_or_stop(Duration d);  // false when stopping
 
@@ -70,6 +78,8 @@ class EdgeRunner {
   const Clock& clock_;
   Backoff backoff_;
   const Outbox* outbox_;
+  ReliableSink reliable_;
+  std::unique_ptr<SkyStage> sky_;
   log::Logger log_;
 
   mutable std::mutex mu_;

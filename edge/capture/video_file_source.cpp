@@ -1,4 +1,5 @@
 #include "edge/capture/video_file_source.hpp"
+#include "edge/capture/image_directory_source.hpp"
 
 #include <cmath>
 #include <filesystem>
@@ -77,6 +78,8 @@ Result<std::unique_ptr<FrameSource>> make_frame_source(const config::SourceConfi
     case config::SourceKind::kFile:
     case config::SourceKind::kUrl:
       return std::unique_ptr<FrameSource>(std::make_unique<VideoFileSource>(source, clock));
+    case config::SourceKind::kImages:
+      return std::unique_ptr<FrameSource>(std::make_unique<ImageDirectorySource>(source, clock));
     case config::SourceKind::kV4l2:
       return make_error(ErrorCode::kUnavailable, "source kind v4l2: this livemap-edge has no V4L2 backend yet; use kind file or url");
     case config::SourceKind::kLibcamera:

@@ -1,5 +1,7 @@
 #include "hub/api/api.hpp"
 
+#include <opencv2/imgcodecs.hpp>
+
 #include <cmath>
 #include <ctime>
 #include <fstream>
@@ -361,6 +363,58 @@ Result<std::size_t> parse_count(const http::Request& req, const char* key, std::
 
 }  // namespace
 
+json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& projection, const config::SiteConfig& site) {
+  const auto& g = f.grid;
+  json corners = json::array();
+  double west = 180, east = -180, south = 90, north = -90;
+  for (auto [x, y] : {std::pair{g.x0_m, g.y0_m + g.height * g.cell_m}, std::pair{g.x0_m + g.width * g.cell_m, g.y0_m + g.height * g.cell_m},
+                      std::pair{g.x0_m + g.width * g.cell_m, g.y0_m}, std::pair{g.x0_m, g.y0_m}}) {
+    if (auto ll = projection.to_lonlat({x, y})) {
+      corners.push_back(lonlat_json(*ll));
+      west = std::min(west, ll->x());
+      east = std::max(east, ll->x());
+      south = std::min(south, ll->y());
+      north = std::max(north, ll->y());
+    }
+  }
+  auto rounded = [](const std::vector<float>& v) {
+    json a = json::array();
+    for (float x : v) a.push_back(std::round(static_cast<double>(x) * 1000.0) / 1000.0);
+    return a;
+  };
+  return {{"t", f.t.iso8601()},
+          {"grid", {{"frame", "site"}, {"x0_m", g.x0_m}, {"y0_m", g.y0_m}, {"cell_m", g.cell_m}, {"width", g.width}, {"height", g.height},
+                    {"rows", "north to south"}, {"crs_epsg", site.crs_epsg}, {"site_origin_in_crs", site.origin_in_crs},
+                    {"corners_wgs84", corners}, {"bbox_wgs84", {west, south, east, north}}}},
+          {"cameras", f.cameras},
+          {"samples", f.samples},
+          {"velocity_mps", {f.velocity_mps.x(), f.velocity_mps.y()}},
+          {"cloud_cover", [&] {
+             double sum = 0;
+             for (float v : f.density) sum += v;
+             return f.density.empty() ? 0.0 : std::round(sum / static_cast<double>(f.density.size()) * 1000.0) / 1000.0;
+           }()},
+          {"density", rounded(f.density)},
+          {"sd", rounded(f.sd)}};
+}
+
+std::string cloud_field_png(const clouds::Field& f, bool uncertainty) {
+  // White clouds whose opacity is the density (or, for the uncertainty layer, magenta whose
+  // opacity is the standard deviation), for an image overlay on the map.
+  cv::Mat rgba(f.grid.height, f.grid.width, CV_8UC4);
+  for (int r = 0; r < f.grid.height; ++r) {
+    for (int c = 0; c < f.grid.width; ++c) {
+      const std::size_t i = static_cast<std::size_t>(r) * f.grid.width + c;
+      const float v = uncertainty ? f.sd[i] : f.density[i];
+      const auto a = static_cast<uint8_t>(std::lround(std::clamp(v, 0.0f, 1.0f) * 220.0f));
+      rgba.at<cv::Vec4b>(r, c) = uncertainty ? cv::Vec4b(200, 40, 200, a) : cv::Vec4b(255, 255, 255, a);  // BGRA
+    }
+  }
+  std::vector<uint8_t> png;
+  cv::imencode(".png", rgba, png);
+  return std::string(png.begin(), png.end());
+}
+
 void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_ptr<http::Broadcaster> stream) {
   auto ctx = std::make_shared<ApiContext>(ctx_in);
   auto segments_cache = std::make_shared<SegmentsCache>(*ctx);
@@ -606,6 +660,56 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
                               {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"batches", s.batches},
                               {"queue_depth", s.queue_depth}, {"retention_deleted", s.retention_deleted}, {"acked_seq", acks}});
   }, {.admin = true});
+
+  router.add("GET", "/api/v1/clouds", [ctx](const http::Request& req) {
+    if (auto bad = unknown_params(req, {"at", "format", "layer"})) return *bad;
+    if (!ctx->clouds) return http::error_response(404, "this hub has no cloud field");
+    const std::string format = req.query.count("format") ? req.query.at("format") : "json";
+    const std::string layer = req.query.count("layer") ? req.query.at("layer") : "density";
+    if (format != "json" && format != "png") return http::error_response(400, "format must be json or png");
+    if (layer != "density" && layer != "sd") return http::error_response(400, "layer must be density or sd");
+    std::shared_ptr<const clouds::Field> field;
+    if (auto it = req.query.find("at"); it != req.query.end()) {
+      auto t = parse_time(it->second);
+      if (!t) return http::error_response(400, "at: " + t.error().message);
+      auto stored = ctx->store.cloud_field_at(*t);
+      if (!stored) return http::error_response(503, "database: " + stored.error().message);
+      if (!*stored) return http::error_response(404, "no cloud field stored at or before " + t->iso8601());
+      field = std::make_shared<const clouds::Field>(clouds::from_stored(**stored));
+    } else {
+      field = ctx->clouds->latest();
+      if (!field) return http::error_response(404, "no cloud field yet: no sky camera has reported");
+    }
+    if (format == "png") {
+      http::Response r;
+      r.content_type = "image/png";
+      r.body = cloud_field_png(*field, layer == "sd");
+      r.headers.emplace_back("Cache-Control", "no-cache");
+      return r;
+    }
+    return json_response(cloud_field_json(*field, ctx->projection, ctx->site));
+  });
+
+  router.add("GET", "/api/v1/clouds/districts", [ctx](const http::Request& req) {
+    if (!req.query.empty()) return http::error_response(400, "/api/v1/clouds/districts takes no query parameters");
+    if (!ctx->clouds) return http::error_response(404, "this hub has no cloud field");
+    const auto field = ctx->clouds->latest();
+    if (!field) return http::error_response(404, "no cloud field yet: no sky camera has reported");
+    json features = json::array();
+    for (const auto& d : ctx->clouds->districts()) {
+      const clouds::DistrictCover c = clouds::district_cover(*field, d);
+      json ring = json::array();
+      for (const auto& p : d.ring) {
+        if (auto ll = ctx->projection.to_lonlat(p)) ring.push_back(lonlat_json(*ll));
+      }
+      features.push_back({{"type", "Feature"}, {"id", d.id}, {"geometry", {{"type", "Polygon"}, {"coordinates", json::array({ring})}}},
+                          {"properties", {{"name", d.name}, {"cloud_cover", std::round(c.cover * 1000) / 1000},
+                                          {"okta", std::clamp(static_cast<int>(std::lround(c.cover * 8)), 0, 8)},
+                                          {"sd", std::round(c.sd * 1000) / 1000}, {"cells", c.cells},
+                                          {"t", field->t.iso8601()}}}});
+    }
+    return json_response({{"type", "FeatureCollection"}, {"features", features}});
+  });
 
   if (stream) router.add_stream("/api/v1/stream", stream);
 

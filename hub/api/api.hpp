@@ -11,6 +11,7 @@
 #include "common/core/time.hpp"
 #include "common/geometry/crs.hpp"
 #include "hub/api/metrics.hpp"
+#include "hub/clouds/cloud_service.hpp"
 #include "hub/graph/road_graph.hpp"
 #include "hub/http/http.hpp"
 #include "hub/ingest/ingest.hpp"
@@ -40,6 +41,8 @@ struct ApiContext {
   const Clock& clock;
   HubMetrics& metrics;
   std::filesystem::path web_root;  // empty: no map page
+  const clouds::CloudService* clouds = nullptr;  // null: no cloud field
+  config::SiteConfig site = {};                   // for the cloud grid's georeference
   ApiLimits limits = {};
 };
 
@@ -50,6 +53,10 @@ nlohmann::json segment_state_json(const SegmentState& s, UtcTime now);
 nlohmann::json object_feature(const LiveObject& o);
 // FIWARE TrafficFlowObserved (NGSI-LD, normalised representation).
 nlohmann::json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s);
+
+// The cloud field as JSON (grid, georeference, density and sd), and as a PNG overlay.
+nlohmann::json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& projection, const config::SiteConfig& site);
+std::string cloud_field_png(const clouds::Field& f, bool uncertainty);
 
 // Parses an RFC 3339 UTC time ("2026-12-13T20:00:00Z", fractions allowed) or epoch ms.
 Result<UtcTime> parse_time(const std::string& text);

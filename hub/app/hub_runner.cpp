@@ -69,6 +69,16 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
 
   h->ingest_ = std::make_unique<Ingest>(config.ingest, *h->registry_, *h->store_, *h->live_, h->graph_, *h->projection_, clock);
 
+  std::vector<clouds::District> districts;
+  if (!config.clouds.districts.empty()) {
+    auto d = clouds::load_districts(config.clouds.districts, *h->projection_);
+    if (!d) return std::move(d).error().with_context("clouds.districts");
+    districts = std::move(*d);
+  }
+  h->clouds_ = std::make_unique<clouds::CloudService>(config.clouds, *h->store_, std::move(districts), clock);
+  if (auto st = h->clouds_->restore(); !st) return std::move(st).error().with_context("cloud field");
+  h->ingest_->set_sky_listener([c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); });
+
   auto link = dds::HubLink::open({config.dds.domain_id, config.dds.config}, *h->ingest_);
   if (!link) return std::move(link).error().with_context("DDS");
   h->link_ = std::move(*link);
@@ -93,7 +103,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   add_api_routes(router,
                  ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
                             .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
-                            .metrics = *h->metrics_, .web_root = web_root},
+                            .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site},
                  h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
@@ -135,6 +145,7 @@ Status HubRunner::start() {
     stopping_ = false;
   }
   stream_thread_ = std::thread([this] { stream_loop(); });
+  clouds_->start();
   running_ = true;
   log_->info("hub {} running: {} cameras registered, {} road segments, database {}", config_.id, config_.cameras.size(),
              graph_.segments().size(), config_.database.path.string());
@@ -150,6 +161,7 @@ void HubRunner::stop() {
   }
   wake_.notify_all();
   if (stream_thread_.joinable()) stream_thread_.join();
+  clouds_->stop();
   server_->stop();
   link_->stop();
   store_->stop();

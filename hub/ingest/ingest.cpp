@@ -175,6 +175,19 @@ bool Ingest::admit(const std::string& camera_id, const char* topic, const Reject
   return true;
 }
 
+bool Ingest::admit_reliable(const std::string& camera_id, uint64_t seq, const char* topic, const Rejection& bad, UtcTime now) {
+  if (!admit(camera_id, topic, bad)) {
+    // Unknown cameras are not acknowledged (the hub does not talk to them); a bad seq cannot be.
+    if (bad && registry_.is_registered(camera_id) && seq > 0 && bad->first != RejectReason::kBadSequence) {
+      if (auto st = store_.put(RejectedRecord{camera_id, seq, topic, to_string(bad->first), bad->second, now}); !st) {
+        log_->warn("rejected {} seq {} of camera \"{}\" not settled: {}", topic, seq, camera_id, st.error().message);
+      }
+    }
+    return false;
+  }
+  return true;
+}
+
 void Ingest::count(RecordKind k) {
   std::lock_guard lock(mu_);
   ++counters_.accepted[static_cast<std::size_t>(k)];
@@ -209,7 +222,7 @@ void Ingest::on_record(const SegmentObservation& r) {
   if (!bad && !graph_.empty() && !graph_.find(r.segment_id)) {
     bad = std::pair{RejectReason::kUnknownSegment, fmt::format("segment \"{}\" is not in the road graph", r.segment_id)};
   }
-  if (!admit(r.camera_id, "SegmentObservation", bad)) return;
+  if (!admit_reliable(r.camera_id, r.seq, "SegmentObservation", bad, now)) return;
   if (auto st = store_.put(r, now); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
@@ -220,17 +233,18 @@ void Ingest::on_record(const SegmentObservation& r) {
 
 void Ingest::on_record(const SkyObservation& r) {
   const UtcTime now = clock_.utc_now();
-  if (!admit(r.camera_id, "SkyObservation", validate(r, now, cfg_))) return;
+  if (!admit_reliable(r.camera_id, r.seq, "SkyObservation", validate(r, now, cfg_), now)) return;
   if (auto st = store_.put(r, now); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
   }
+  if (sky_listener_) sky_listener_(r);
   count(RecordKind::kSky);
 }
 
 void Ingest::on_record(const MovableObjectEvent& r) {
   const UtcTime now = clock_.utc_now();
-  if (!admit(r.camera_id, "MovableObjectEvent", validate(r, now, cfg_))) return;
+  if (!admit_reliable(r.camera_id, r.seq, "MovableObjectEvent", validate(r, now, cfg_), now)) return;
   if (auto st = store_.put(r, now); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;

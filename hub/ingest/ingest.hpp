@@ -4,6 +4,7 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <mutex>
 #include <optional>
 #include <set>
@@ -67,10 +68,15 @@ class Ingest final : public RecordSink {
   void on_malformed(std::string_view topic, const Error& why) override;
 
   IngestCounters counters() const;
+  // Called with every stored SkyObservation (the cloud field); set before records flow.
+  void set_sky_listener(std::function<void(const SkyObservation&)> listener) { sky_listener_ = std::move(listener); }
 
  private:
   void reject(const std::string& camera, RejectReason reason, const std::string& message);
   bool admit(const std::string& camera_id, const char* topic, const Rejection& bad);
+  // admit() for reliable records: a content rejection is also settled in the store (its seq
+  // acknowledged, the refusal kept in rejected_record), since resending cannot fix it.
+  bool admit_reliable(const std::string& camera_id, uint64_t seq, const char* topic, const Rejection& bad, UtcTime now);
   void count(RecordKind k);
 
   config::IngestConfig cfg_;
@@ -81,6 +87,7 @@ class Ingest final : public RecordSink {
   const geometry::SiteProjection& projection_;
   const Clock& clock_;
   log::Logger log_;
+  std::function<void(const SkyObservation&)> sky_listener_;
   mutable std::mutex mu_;
   IngestCounters counters_;
   std::set<std::pair<std::string, RejectReason>> logged_;

@@ -144,6 +144,36 @@ CREATE INDEX segment_1m_bucket ON segment_1m (bucket_ms);
 CREATE INDEX segment_15m_bucket ON segment_15m (bucket_ms);
 CREATE INDEX edge_health_received ON edge_health (t_received_ms);
 )sql"},
+      {3, "cloud field, rejected records",
+       R"sql(
+-- The interpolated cloud field (hub/clouds), one row per stored update.
+CREATE TABLE cloud_field (
+  t_ms      INTEGER PRIMARY KEY,
+  x0_m      REAL    NOT NULL,  -- site frame, south-west corner of the grid
+  y0_m      REAL    NOT NULL,
+  cell_m    REAL    NOT NULL,
+  width     INTEGER NOT NULL,
+  height    INTEGER NOT NULL,
+  density   BLOB    NOT NULL,  -- width*height bytes, row 0 north, 0..255 for 0..1
+  sd        BLOB    NOT NULL,  -- the same for the standard deviation
+  cameras   INTEGER NOT NULL,
+  samples   INTEGER NOT NULL,
+  vx_mps    REAL    NOT NULL,
+  vy_mps    REAL    NOT NULL
+) STRICT;
+
+-- Reliable records refused for their content; their seqs count as settled for the ack.
+CREATE TABLE rejected_record (
+  camera_id     TEXT    NOT NULL,
+  seq           INTEGER NOT NULL,
+  topic         TEXT    NOT NULL,
+  reason        TEXT    NOT NULL,
+  message       TEXT    NOT NULL,
+  t_received_ms INTEGER NOT NULL,
+  PRIMARY KEY (camera_id, seq)
+) STRICT, WITHOUT ROWID;
+CREATE INDEX rejected_record_received ON rejected_record (t_received_ms);
+)sql"},
   };
   return all;
 }

@@ -47,7 +47,7 @@ struct MovableWrite {
   MovableObjectEvent r;
   UtcTime t_received;
 };
-using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite>;
+using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite, StoredCloudField, RejectedRecord>;
 struct Write {
   WriteBody body;
   MonoTime queued;
@@ -157,6 +157,11 @@ class SqliteStore final : public Store {
         {&insert_movable_,
          "INSERT OR IGNORE INTO movable_event (camera_id, seq, object_id, kind, object_class, t_event_ms,"
          " t_first_seen_ms, t_last_seen_ms, footprint, t_received_ms) VALUES (?,?,?,?,?,?,?,?,?,?)"},
+        {&insert_cloud_,
+         "INSERT OR REPLACE INTO cloud_field (t_ms, x0_m, y0_m, cell_m, width, height, density, sd, cameras, samples,"
+         " vx_mps, vy_mps) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)"},
+        {&insert_rejected_,
+         "INSERT OR IGNORE INTO rejected_record (camera_id, seq, topic, reason, message, t_received_ms) VALUES (?,?,?,?,?,?)"},
         {&upsert_ack_,
          "INSERT INTO camera_ack (camera_id, acked_seq, lost_at_edge, t_ms) VALUES (?,?,?,?)"
          " ON CONFLICT (camera_id) DO UPDATE SET acked_seq=excluded.acked_seq, lost_at_edge=excluded.lost_at_edge,"
@@ -220,6 +225,13 @@ class SqliteStore final : public Store {
   Status put(const EdgeHealth& health, UtcTime t_received) override { return enqueue(HealthWrite{health, t_received}); }
   Status put(const SegmentObservation& r, UtcTime t_received) override { return enqueue(SegmentWrite{r, t_received}); }
   Status put(const SkyObservation& r, UtcTime t_received) override { return enqueue(SkyWrite{r, t_received}); }
+  Status put(const StoredCloudField& f) override {
+    if (f.width <= 0 || f.height <= 0 || f.density.size() != static_cast<std::size_t>(f.width) * static_cast<std::size_t>(f.height) ||
+        f.sd.size() != f.density.size()) {
+      return make_error(ErrorCode::kInvalidArgument, "cloud field arrays do not match its grid");
+    }
+    return enqueue(f);
+  }
   Status put(const MovableObjectEvent& r, UtcTime t_received) override { return enqueue(MovableWrite{r, t_received}); }
 
   Status flush() override {
@@ -412,6 +424,44 @@ class SqliteStore final : public Store {
     return out;
   }
 
+  Status put(const RejectedRecord& r) override {
+    if (r.seq == 0) return make_error(ErrorCode::kInvalidArgument, "a rejected record without a seq cannot be settled");
+    return enqueue(r);
+  }
+
+  Result<std::optional<StoredCloudField>> cloud_field_at(UtcTime t) override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(
+        "SELECT t_ms, x0_m, y0_m, cell_m, width, height, density, sd, cameras, samples, vx_mps, vy_mps FROM cloud_field"
+        " WHERE t_ms <= ? ORDER BY t_ms DESC LIMIT 1");
+    if (!s) return std::move(s).error();
+    s->bind(1, t.ms());
+    std::optional<StoredCloudField> out;
+    if (auto st = s->each_row([&] {
+          StoredCloudField f;
+          f.t = UtcTime::from_ms(s->column_int(0));
+          f.x0_m = s->column_double(1);
+          f.y0_m = s->column_double(2);
+          f.cell_m = s->column_double(3);
+          f.width = static_cast<int>(s->column_int(4));
+          f.height = static_cast<int>(s->column_int(5));
+          f.density = s->column_blob(6);
+          f.sd = s->column_blob(7);
+          f.cameras = static_cast<int>(s->column_int(8));
+          f.samples = static_cast<int>(s->column_int(9));
+          f.velocity_mps = {s->column_double(10), s->column_double(11)};
+          out = std::move(f);
+        });
+        !st) {
+      return std::move(st).error();
+    }
+    if (out && (out->density.size() != static_cast<std::size_t>(out->width) * static_cast<std::size_t>(out->height) ||
+                out->sd.size() != out->density.size())) {
+      return make_error(ErrorCode::kCorrupt, fmt::format("cloud_field row {}: blobs do not match its {}x{} grid", out->t.ms(), out->width, out->height));
+    }
+    return out;
+  }
+
   std::map<std::string, uint64_t> acked_seqs() const override {
     std::lock_guard lock(mu_);
     return committed_acks_;
@@ -582,6 +632,38 @@ class SqliteStore final : public Store {
     return ok();
   }
 
+  Status apply(BatchState&, const StoredCloudField& f) {
+    return insert_cloud_.bind(1, f.t.ms())
+        .bind(2, f.x0_m)
+        .bind(3, f.y0_m)
+        .bind(4, f.cell_m)
+        .bind(5, int64_t{f.width})
+        .bind(6, int64_t{f.height})
+        .bind(7, std::span<const uint8_t>(f.density))
+        .bind(8, std::span<const uint8_t>(f.sd))
+        .bind(9, int64_t{f.cameras})
+        .bind(10, int64_t{f.samples})
+        .bind(11, f.velocity_mps.x)
+        .bind(12, f.velocity_mps.y)
+        .run();
+  }
+
+  Status apply(BatchState& b, const RejectedRecord& r) {
+    if (auto st = insert_rejected_.bind(1, r.camera_id)
+                      .bind(2, static_cast<int64_t>(r.seq))
+                      .bind(3, r.topic)
+                      .bind(4, r.reason)
+                      .bind(5, r.message)
+                      .bind(6, r.t_received.ms())
+                      .run();
+        !st) {
+      return st;
+    }
+    // Settled like a stored record (a repeat of a seq already stored or refused is a duplicate).
+    note_reliable(b, r.camera_id, r.seq);
+    return ok();
+  }
+
   Status apply(BatchState& b, const MovableWrite& w) {
     const MovableObjectEvent& e = w.r;
     if (auto st = insert_movable_.bind(1, e.camera_id)
@@ -728,6 +810,8 @@ class SqliteStore final : public Store {
         {"DELETE FROM segment_observation WHERE (camera_id, seq) IN (SELECT camera_id, seq FROM segment_observation"
          " WHERE window_start_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM sky_observation WHERE id IN (SELECT id FROM sky_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
+        {"DELETE FROM rejected_record WHERE (camera_id, seq) IN (SELECT camera_id, seq FROM rejected_record WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
+        {"DELETE FROM cloud_field WHERE t_ms IN (SELECT t_ms FROM cloud_field WHERE t_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM movable_event WHERE id IN (SELECT id FROM movable_event WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM edge_health WHERE id IN (SELECT id FROM edge_health WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.health)},
         {"DELETE FROM segment_1m WHERE (segment_id, bucket_ms) IN (SELECT segment_id, bucket_ms FROM segment_1m WHERE bucket_ms < ? LIMIT 5000)", now_ms - ms(r.rollup_1m)},
@@ -782,7 +866,7 @@ class SqliteStore final : public Store {
   sql::Database reader_;
   const Clock& clock_;
   std::mutex read_mu_;
-  sql::Statement insert_health_, upsert_status_, insert_segment_, insert_sky_, insert_movable_, upsert_ack_;
+  sql::Statement insert_health_, upsert_status_, insert_segment_, insert_sky_, insert_movable_, insert_cloud_, insert_rejected_, upsert_ack_;
   sql::Statement upsert_rollup_[2];
   log::Logger log_;
   AckListener ack_listener_;

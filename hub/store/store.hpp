@@ -64,11 +64,36 @@ enum class SeriesSource { kRaw, kRollup1m, kRollup15m };
 const char* to_string(SeriesSource s);
 
 struct RetentionPolicy {
-  Duration raw = std::chrono::hours(24 * 7);          // segment/sky observations, movable events
+  Duration raw = std::chrono::hours(24 * 7);          // segment/sky observations, movable events, cloud fields
   Duration rollup_1m = std::chrono::hours(24 * 90);
   Duration rollup_15m = std::chrono::hours(24 * 730);
   Duration health = std::chrono::hours(24 * 30);
   Duration every = std::chrono::minutes(1);           // how often the writer applies it
+};
+
+// The hub's cloud field at one instant (hub/clouds): a north-up grid over the site frame,
+// density and its standard deviation quantised to 0..255 for 0..1.
+struct StoredCloudField {
+  UtcTime t;
+  double x0_m = 0, y0_m = 0;   // site-frame corner of the grid's south-west cell
+  double cell_m = 0;
+  int width = 0, height = 0;
+  std::vector<uint8_t> density;  // row-major, row 0 the northernmost
+  std::vector<uint8_t> sd;
+  int cameras = 0, samples = 0;
+  Vec2 velocity_mps;
+};
+
+// A reliable record the hub refused for its content (out of range, malformed, too old...):
+// resending it cannot help, so its seq is settled (acknowledged) and the refusal kept for
+// the operator in rejected_record.
+struct RejectedRecord {
+  std::string camera_id;
+  uint64_t seq = 0;
+  std::string topic;
+  std::string reason;
+  std::string message;
+  UtcTime t_received;
 };
 
 using AckListener = std::function<void(const std::string& camera_id, uint64_t acked_seq)>;
@@ -87,6 +112,8 @@ class Store {
   virtual Status put(const SegmentObservation& r, UtcTime t_received) = 0;
   virtual Status put(const SkyObservation& r, UtcTime t_received) = 0;
   virtual Status put(const MovableObjectEvent& r, UtcTime t_received) = 0;
+  virtual Status put(const StoredCloudField& field) = 0;
+  virtual Status put(const RejectedRecord& rejected) = 0;
   // Waits until everything queued before the call is committed (or failed).
   virtual Status flush() = 0;
 
@@ -102,6 +129,8 @@ class Store {
   virtual Result<std::vector<SegmentObservation>> latest_segment_observations(UtcTime since) = 0;
   virtual Result<std::vector<MovableObjectEvent>> movable_events(UtcTime from, UtcTime to, std::size_t limit) = 0;
   virtual Result<std::vector<SkyObservation>> latest_sky_observations() = 0;
+  // The stored cloud field at or before `t` (nullopt: none).
+  virtual Result<std::optional<StoredCloudField>> cloud_field_at(UtcTime t) = 0;
   // Per camera, the committed ack (from camera_ack).
   virtual std::map<std::string, uint64_t> acked_seqs() const = 0;
   virtual StoreStats stats() const = 0;
