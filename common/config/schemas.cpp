@@ -214,13 +214,13 @@ const Schema<SkyConfig>& sky_schema() {
     s.number(&SkyConfig::window_s, {.key = "window_s", .unit = "s", .min = 10, .max = 3600, .def = 60,
                                     .description = "SkyObservation window."});
     s.number(&SkyConfig::rings, {.key = "rings", .min = 1, .max = 6, .def = 3, .description = "Zenith rings of sky sectors (the innermost is one disc)."});
+    // With at most 6 rings of 12, a window has at most 61 samples: within the 64 of the wire.
     s.number(&SkyConfig::sectors, {.key = "sectors", .min = 1, .max = 12, .def = 8, .description = "Azimuth sectors per outer ring."});
     s.number(&SkyConfig::sample_max_zenith_deg, {.key = "sample_max_zenith_deg", .unit = "deg", .min = 10, .max = 85, .def = 70,
                                                  .description = "Sectors reach this far from the zenith."});
     s.number(&SkyConfig::motion_max_zenith_deg, {.key = "motion_max_zenith_deg", .unit = "deg", .min = 10, .max = 85, .def = 60,
                                                  .description = "Cloud motion uses flow this close to the zenith."});
     s.check([](const SkyConfig& k, const std::string&, const auto& fail) {
-      if (1 + (k.rings - 1) * k.sectors > 64) fail("sectors", "rings and sectors make more than the 64 samples a SkyObservation carries");
       if (k.centre_px.empty() != k.radius_px.empty()) fail("radius_px", "give centre_px and radius_px together (or neither, to fit them to valid_mask)");
     });
     return s;

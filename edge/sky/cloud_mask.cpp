@@ -263,6 +263,8 @@ Status ForestClassifier::save(const std::filesystem::path& file) const {
 Result<std::unique_ptr<ForestClassifier>> ForestClassifier::load(const std::filesystem::path& file) {
   auto out = std::unique_ptr<ForestClassifier>(new ForestClassifier());
   const std::string where = "cloud model " + file.string();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec)) return make_error(ErrorCode::kNotFound, where + ": no such file");
   try {
     cv::FileStorage fs(file.string(), cv::FileStorage::READ);
     if (!fs.isOpened()) return make_error(ErrorCode::kNotFound, where + ": cannot open");

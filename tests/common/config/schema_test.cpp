@@ -1,3 +1,4 @@
+#include <sstream>
 #include <cmath>
 
 #include <Eigen/Dense>
@@ -67,7 +68,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"focal length not a number", "intrinsics.fx=wide", "intrinsics.fx: value \"wide\" is not a number"},
         BadCase{"focal length NaN", "intrinsics.fx=.nan", "intrinsics.fx: value \".nan\" is not a number"},
         BadCase{"width not an integer", "image.width=640.5", "image.width: value \"640.5\" is not an integer"},
-        BadCase{"unknown source kind", "source.kind=floppy", "source.kind: value \"floppy\" is not one of: file | url | v4l2 | libcamera"},
+        BadCase{"unknown source kind", "source.kind=floppy", "source.kind: value \"floppy\" is not one of: file | url | images | v4l2 | libcamera"},
         BadCase{"origin with two numbers", "site.origin=[1, 2]", "site.origin: must be a list of 3 numbers"},
         BadCase{"EPSG code out of range", "site.crs_epsg=7", "site.crs_epsg: value 7 is below the minimum 1024"},
         BadCase{"mirrored rotation", "cam_from_site.rotation=[1,0,0, 0,1,0, 0,0,-1]", "determinant −1: the frame is mirrored"},
@@ -144,14 +145,67 @@ TEST(Overrides, AreValidatedLikeTheFile) {
 TEST(HubConfig, ExampleLoadsAndDuplicateCamerasAreRefused) {
   auto h = load_hub(test::source_dir() / "config/hub.yaml");
   ASSERT_TRUE(h) << h.error().message;
-  ASSERT_EQ(h->cameras.size(), 1u);
+  ASSERT_EQ(h->cameras.size(), 2u);
   EXPECT_EQ(h->cameras[0].id, "pets-view001");
+  EXPECT_EQ(h->cameras[1].role, CameraRole::kSky);
+  EXPECT_TRUE(h->clouds.districts.is_absolute()) << "resolved against the config file's directory";
+  EXPECT_DOUBLE_EQ(h->clouds.cell_m, 250);
   EXPECT_EQ(h->http.port, 8080);
   EXPECT_EQ(h->http.bind_address, "127.0.0.1");
   EXPECT_TRUE(h->dds.config.is_absolute());
   auto dup = load_hub(test::source_dir() / "config/hub.yaml", {"cameras=[{id: a}, {id: a}]"});
   ASSERT_FALSE(dup);
   EXPECT_NE(dup.error().message.find("cameras[1].id: duplicates cameras[0].id \"a\""), std::string::npos);
+}
+
+TEST(CameraConfig, SkyCameraNeedsItsCircleOrMaskAndAPosition) {
+  const auto file = test::source_dir() / "config/cameras/wsiseg-sky.yaml";
+  auto c = load_camera(file);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->role, CameraRole::kSky);
+  EXPECT_EQ(c->source.kind, SourceKind::kImages);
+  EXPECT_EQ(c->sky.centre_px.size(), 2u);
+  EXPECT_DOUBLE_EQ(c->sky.cloud_base_m, 1500);
+  EXPECT_EQ(c->intrinsics.fx, 0) << "a fisheye sky camera needs no pinhole intrinsics";
+  const std::pair<std::vector<std::string>, std::string> bad[] = {
+      {{"sky.projection=calibrated"}, "intrinsics: is required"},
+      {{"sky.model=/no/such/model.yml"}, "sky.model"},
+      {{"sky.cloud_base_m=10"}, "sky.cloud_base_m"},
+  };
+  for (const auto& [overrides, expect] : bad) {
+    auto r = load_camera(file, overrides);
+    ASSERT_FALSE(r) << overrides.front();
+    EXPECT_NE(r.error().message.find(expect), std::string::npos) << r.error().message;
+  }
+  // The same camera with keys left out.
+  test::TempDir dir;
+  auto without = [&](std::initializer_list<const char*> keys) {
+    std::istringstream in(test::read_file(file));
+    std::string out, line;
+    while (std::getline(in, line)) {
+      bool drop = false;
+      for (const char* k : keys) drop |= line.find(std::string(k) + ":") != std::string::npos;
+      if (line.rfind("site:", 0) == 0) line = "site: " + (test::source_dir() / "config/sites/pets2009.yaml").string();
+      if (line.find("config: ../dds") != std::string::npos) line = "  config: " + (test::source_dir() / "config/dds/loopback.xml").string();
+      if (!drop) out += line + "\n";
+    }
+    test::write_file(dir.path() / "sky.yaml", out);
+    return load_camera(dir.path() / "sky.yaml");
+  };
+  ASSERT_TRUE(without({})) << "the rewritten copy itself loads";
+  const std::pair<std::initializer_list<const char*>, std::string> missing[] = {
+      {{"centre_px", "radius_px"}, "sky.valid_mask: is required for a fisheye sky camera"},
+      {{"radius_px"}, "give centre_px and radius_px together"},
+      {{"position_in_site"}, "sky.position_in_site: is required"},
+  };
+  for (const auto& [keys, expect] : missing) {
+    auto r = without(keys);
+    ASSERT_FALSE(r) << expect;
+    EXPECT_NE(r.error().message.find(expect), std::string::npos) << r.error().message;
+  }
+  // A street camera still needs its intrinsics.
+  auto street = load_camera(test::source_dir() / "config/cameras/pets-view001.yaml", {"intrinsics.fx=0"});
+  EXPECT_FALSE(street);
 }
 
 TEST(Reference, CommittedCopyMatchesTheSchema) {

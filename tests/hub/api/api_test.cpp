@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "hub/api/api.hpp"
 #include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
@@ -36,9 +38,15 @@ struct Api {
     test::write_file(dir / "web/index.html", "<html>map</html>");
     test::write_file(dir / "secret.txt", "do not serve");
     router.set_admin_token("0123456789abcdef-token");
+    // Two districts: the 1 km squares west and east of the site origin.
+    std::vector<clouds::District> districts = {
+        {"west", "West", {{-1000, 0}, {0, 0}, {0, 1000}, {-1000, 1000}, {-1000, 0}}},
+        {"east", "East", {{0, 0}, {1000, 0}, {1000, 1000}, {0, 1000}, {0, 0}}}};
+    clouds = std::make_unique<clouds::CloudService>(config::CloudsConfig{.cell_m = 100, .margin_m = 1000}, *store, districts, clock);
     add_api_routes(router,
                    ApiContext{.hub_id = "hub-t", .cameras = registry, .store = *store, .ingest = *ingest, .live = live, .graph = graph,
-                              .projection = *projection, .clock = clock, .metrics = metrics, .web_root = dir / "web"},
+                              .projection = *projection, .clock = clock, .metrics = metrics, .web_root = dir / "web",
+                              .clouds = clouds.get(), .site = {.name = "t", .crs_epsg = 27700, .origin_in_crs = {473600, 171600, 0}}},
                    stream);
   }
   ~Api() { store->stop(); }
@@ -65,7 +73,76 @@ struct Api {
   HubMetrics metrics;
   std::shared_ptr<http::Broadcaster> stream = std::make_shared<http::Broadcaster>();
   http::Router router;
+  std::unique_ptr<clouds::CloudService> clouds;
 };
+
+// A sky camera whose west half is overcast and east half clear.
+SkyObservation half_overcast(UtcTime t) {
+  SkyObservation o;
+  o.camera_id = "sky-a";
+  o.seq = 1;
+  o.window_start = t - std::chrono::seconds(60);
+  o.window = std::chrono::seconds(60);
+  o.cloud_base_m = 1500;
+  for (int x = -1500; x <= 1500; x += 500) {
+    for (int y = -500; y <= 1500; y += 500) o.samples.push_back({{double(x), double(y)}, x < 0 ? 0.9 : 0.1});
+  }
+  return o;
+}
+
+TEST(Api, CloudsServeTheFieldAsJsonAndPngAndCoverPerDistrict) {
+  Api api;
+  EXPECT_EQ(api.get("/api/v1/clouds").status, 404) << "no sky camera has reported";
+  EXPECT_EQ(api.get("/api/v1/clouds/districts").status, 404);
+  api.clouds->on_sky(half_overcast(api.clock.utc_now()));
+  ASSERT_TRUE(api.clouds->update(api.clock.utc_now()));
+  auto r = api.get("/api/v1/clouds");
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json j = Api::body(r);
+  const json& g = j["grid"];
+  const int w = g["width"], h = g["height"];
+  EXPECT_EQ(j["density"].size(), static_cast<std::size_t>(w * h));
+  EXPECT_EQ(j["sd"].size(), static_cast<std::size_t>(w * h));
+  EXPECT_EQ(g["crs_epsg"], 27700);
+  EXPECT_EQ(j["cameras"], 1);
+  ASSERT_EQ(g["bbox_wgs84"].size(), 4u);
+  EXPECT_LT(g["bbox_wgs84"][0].get<double>(), -0.9425);  // around the site origin (-0.9425, 51.4386)
+  EXPECT_GT(g["bbox_wgs84"][2].get<double>(), -0.9425);
+  // Row 0 is north: on the middle row the west end is cloudier than the east end.
+  const int mid = h / 2;
+  EXPECT_GT(j["density"][mid * w + 2].get<double>(), 0.7);
+  EXPECT_LT(j["density"][mid * w + w - 3].get<double>(), 0.3);
+
+  auto png = api.get("/api/v1/clouds?format=png");
+  ASSERT_EQ(png.status, 200);
+  EXPECT_EQ(png.content_type, "image/png");
+  const std::vector<uint8_t> bytes(png.body.begin(), png.body.end());
+  const cv::Mat img = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(img.type(), CV_8UC4);
+  EXPECT_EQ(img.cols, w);
+  EXPECT_EQ(img.rows, h);
+  EXPECT_GT(img.at<cv::Vec4b>(mid, 2)[3], img.at<cv::Vec4b>(mid, w - 3)[3]) << "opacity follows density";
+  EXPECT_EQ(api.get("/api/v1/clouds?format=png&layer=sd").status, 200);
+  EXPECT_EQ(api.get("/api/v1/clouds?format=gif").status, 400);
+  EXPECT_EQ(api.get("/api/v1/clouds?layer=rain").status, 400);
+  EXPECT_EQ(api.get("/api/v1/clouds?colour=1").status, 400);
+  EXPECT_EQ(api.get("/api/v1/clouds?at=yesterday").status, 400);
+
+  auto d = api.get("/api/v1/clouds/districts");
+  ASSERT_EQ(d.status, 200);
+  const json fc = Api::body(d);
+  ASSERT_EQ(fc["features"].size(), 2u);
+  EXPECT_EQ(fc["features"][0]["id"], "west");
+  // Both districts touch the step at x = 0, which the smoothing spreads a little.
+  EXPECT_GT(fc["features"][0]["properties"]["cloud_cover"].get<double>(), 0.6);
+  EXPECT_LT(fc["features"][1]["properties"]["cloud_cover"].get<double>(), 0.4);
+  EXPECT_EQ(fc["features"][0]["properties"]["cells"], 100);
+
+  // The first update was stored: it is served for a time after it, not before.
+  ASSERT_TRUE(api.store->flush());
+  EXPECT_EQ(api.get("/api/v1/clouds?at=" + std::to_string(api.clock.utc_now().ms() + 1000)).status, 200);
+  EXPECT_EQ(api.get("/api/v1/clouds?at=" + std::to_string(api.clock.utc_now().ms() - 1000)).status, 404);
+}
 
 TEST(Api, SegmentsAreGeoJsonWithTheirLiveStateAndFollowUpdates) {
   Api api;

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "common/sqlite/sqlite.hpp"
 #include "hub/ingest/ingest.hpp"
 #include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
@@ -170,6 +171,34 @@ TEST(Ingest, AcceptedRecordsReachTheStoreAndTheLiveMap) {
   f.clock.advance(std::chrono::seconds(4));
   EXPECT_TRUE(f.live.objects(f.clock.mono_now()).empty()) << "objects expire after object_ttl";
   EXPECT_EQ(ingest.counters().accepted_total(), 5u);
+}
+
+TEST(Ingest, RefusedReliableRecordsAreSettledSoTheAckMovesOn) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  const UtcTime t = f.clock.utc_now();
+  ingest.on_record(seg("cam-a", 1, t));
+  // Seq 2 can never become valid (the edge's motion estimate is absurd): resending would
+  // block every later seq behind it.
+  SkyObservation wild{.camera_id = "cam-a", .window_start = t, .seq = 2, .window = std::chrono::seconds(60), .cloud_fraction = 0.4};
+  wild.cloud_velocity_mps = {400, 0};
+  ingest.on_record(wild);
+  ingest.on_record(seg("cam-a", 3, t));
+  // Unknown cameras are never acknowledged, even for bad content.
+  SkyObservation stranger = wild;
+  stranger.camera_id = "intruder";
+  ingest.on_record(stranger);
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().at("cam-a"), 3u);
+  EXPECT_EQ(f.store->acked_seqs().count("intruder"), 0u);
+  EXPECT_EQ(ingest.counters().rejected[static_cast<std::size_t>(RejectReason::kOutOfRange)], 1u);
+  // The refusal is kept for the operator.
+  auto db = sql::Database::open(f.dir.path() / "hub.sqlite3", true);
+  ASSERT_TRUE(db) << db.error().message;
+  auto n = db->query_int("SELECT COUNT(*) FROM rejected_record WHERE camera_id = 'cam-a' AND seq = 2 AND reason = 'out_of_range'");
+  ASSERT_TRUE(n);
+  EXPECT_EQ(*n, 1);
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM sky_observation"), 0);
 }
 
 TEST(CameraRegistry, OnlineFollowsTheMonotonicAgeOfTheLastHeartbeat) {
