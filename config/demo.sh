@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds, starts livemap-hub and one livemap-edge
-# replaying the PETS 2009 video (Debian's opencv-doc) against its calibration, and serves
-# the hub on http://127.0.0.1:8080/ until Ctrl-C.
+# The main job: installs what is missing, builds, starts livemap-hub, one livemap-edge
+# replaying the PETS 2009 video (Debian's opencv-doc) against its calibration, and one sky
+# camera replaying the WSISEG all-sky stills (../shared/data/sky/wsiseg, when present) with
+# a cloud classifier trained on them, and serves the hub on http://127.0.0.1:8080/ until Ctrl-C.
 #   LIVEMAP_DEMO_PORT=8081 bash config/demo.sh    another port
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -18,9 +19,20 @@ hub=$!
 "$build/bin/livemap-edge" --config "$root/config/cameras/pets-view001.yaml" \
   --set "georef.cache_dir=$state/cache" --set "outbox.dir=$state/outbox" >"$state/edge.log" 2>&1 &
 edge=$!
+sky_dir="$root/../shared/data/sky/wsiseg"
+sky=""
+if [ -d "$sky_dir/images" ]; then
+  # The sky camera's cloud classifier, trained once on the annotated stills (about 10 s).
+  [ -f "$state/sky-model.yml" ] || "$build/bin/livemap-edge" sky-train --images "$sky_dir/images" \
+    --annotations "$sky_dir/annotation" --valid-mask "$sky_dir/mask_cam.png" -o "$state/sky-model.yml" >"$state/sky-train.log" 2>&1
+  "$build/bin/livemap-edge" --config "$root/config/cameras/wsiseg-sky.yaml" \
+    --set "source.uri=$sky_dir/images" --set "sky.valid_mask=$sky_dir/mask_cam.png" \
+    --set "sky.model=$state/sky-model.yml" --set "outbox.dir=$state/outbox" >"$state/sky.log" 2>&1 &
+  sky=$!
+fi
 stop() {
-  kill -TERM "$edge" "$hub" 2>/dev/null || true
-  wait "$edge" "$hub" 2>/dev/null || true
+  kill -TERM "$edge" "$hub" $sky 2>/dev/null || true
+  wait "$edge" "$hub" $sky 2>/dev/null || true
 }
 trap stop EXIT INT TERM
 
@@ -34,6 +46,7 @@ livemap demo running (logs and database in $state):
   http://127.0.0.1:$port/                 the live map
   http://127.0.0.1:$port/api/v1/cameras   cameras and their health
   http://127.0.0.1:$port/api/v1/segments  road segments (GeoJSON)
+  http://127.0.0.1:$port/api/v1/clouds    cloud field (first one after the sky camera's first minute)
   http://127.0.0.1:$port/metrics          Prometheus metrics
   http://127.0.0.1:$port/healthz          hub status
 Press Ctrl-C to stop.

@@ -53,6 +53,12 @@ livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap
 livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp
   DEPS livemap_hub_store LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
+livemap_test(NAME edge/app/sky_cli_test SOURCES edge/app/sky_cli_test.cpp
+  DEPS opencv_imgcodecs opencv_core nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
+add_dependencies(test_edge_app_sky_cli_test livemap-edge)
+livemap_test(NAME integration/clouds_test SOURCES integration/clouds_test.cpp
+  DEPS livemap_hub_store opencv_imgcodecs nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
+add_dependencies(test_integration_clouds_test livemap-edge livemap-hub)
 
 livemap_test(NAME common/geometry/camera_test SOURCES common/geometry/camera_test.cpp DEPS livemap_geometry)
 livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_test.cpp DEPS livemap_geometry TIMEOUT 900)
@@ -60,14 +66,17 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
-  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp
-  DEPS livemap_geometry livemap_dds livemap_edge_outbox livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp
+  DEPS livemap_edge_sky livemap_hub_clouds opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
          --width 320 --height 180 --rays 2000 --reference-rays 100 --repeats 1 --json)
 set_tests_properties(bench/georef_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"speedup_exact_vs_march\"")
+add_test(NAME bench/sky_smoke COMMAND livemap-bench sky --images ${PROJECT_SOURCE_DIR}/../shared/data/sky/wsiseg/images
+         --valid-mask ${PROJECT_SOURCE_DIR}/../shared/data/sky/wsiseg/mask_cam.png --repeats 1 --json)
+set_tests_properties(bench/sky_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"threshold_images_per_s\"")
 find_package(GDAL REQUIRED)
 find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # libgeographiclib-dev
 livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp

@@ -32,10 +32,28 @@ std::optional<Sun> find_sun(const cv::Mat& bgr, const cv::Mat& valid, int level,
 }
 
 FeatureImage compute_features(const cv::Mat& bgr, const cv::Mat& valid, const SkyGeometry& geometry,
-                              const std::optional<Sun>& sun) {
+                              const std::optional<Sun>& sun, bool nbrr_only) {
   CV_Assert(bgr.type() == CV_8UC3 && bgr.size() == geometry.size());
   CV_Assert(valid.empty() || (valid.type() == CV_8UC1 && valid.size() == bgr.size()));
   const cv::Size size = bgr.size();
+  if (nbrr_only) {
+    FeatureImage out;
+    out.size = size;
+    for (int y = 0; y < size.height; ++y) {
+      const uint8_t* m = valid.empty() ? nullptr : valid.ptr<uint8_t>(y);
+      for (int x = 0; x < size.width; ++x) {
+        if (!m || m[x]) out.pixel_index.push_back(y * size.width + x);
+      }
+    }
+    out.rows = cv::Mat::zeros(static_cast<int>(out.pixel_index.size()), kFeatureCount, CV_32F);
+    for (std::size_t i = 0; i < out.pixel_index.size(); ++i) {
+      const int idx = out.pixel_index[i];
+      const cv::Vec3b p = bgr.at<cv::Vec3b>(idx / size.width, idx % size.width);
+      const float b = p[0] / 255.0f, r = p[2] / 255.0f;
+      out.rows.at<float>(static_cast<int>(i), 0) = (b - r) / (b + r + 1e-3f);
+    }
+    return out;
+  }
   cv::Mat f;
   bgr.convertTo(f, CV_32F, 1.0 / 255.0);
   std::vector<cv::Mat> ch;

@@ -47,8 +47,9 @@ struct FeatureImage {
   std::vector<int> pixel_index;    // y * width + x of each row
   cv::Size size;
 };
+// With `nbrr_only`, only column 0 (NBRR) is filled: all a threshold needs.
 FeatureImage compute_features(const cv::Mat& bgr, const cv::Mat& valid, const SkyGeometry& geometry,
-                              const std::optional<Sun>& sun);
+                              const std::optional<Sun>& sun, bool nbrr_only = false);
 
 class CloudClassifier {
  public:
@@ -59,6 +60,8 @@ class CloudClassifier {
   // Image scale the classifier was made for (features are computed on the image resized by
   // it, and the probabilities brought back to full size).
   virtual double working_scale() const { return 1.0; }
+  // Whether probability() reads only the NBRR column.
+  virtual bool nbrr_only() const { return false; }
 };
 
 class ThresholdClassifier final : public CloudClassifier {
@@ -66,6 +69,7 @@ class ThresholdClassifier final : public CloudClassifier {
   explicit ThresholdClassifier(float nbrr_threshold = kClassicNbrrThreshold) : t_(nbrr_threshold) {}
   cv::Mat probability(const FeatureImage& features) const override;
   std::string describe() const override;
+  bool nbrr_only() const override { return true; }
 
  private:
   float t_;

@@ -88,7 +88,7 @@ Result<SkyAnalysis> SkyAnalyzer::analyze(const cv::Mat& bgr) const {
     work_sun->radius_px *= ws;
   }
   const cv::Mat work_sky = resize_labels(out.sky, work);
-  const FeatureImage features = compute_features(resize_image(bgr, ws), work_sky, work_geometry_, work_sun);
+  const FeatureImage features = compute_features(resize_image(bgr, ws), work_sky, work_geometry_, work_sun, classifier_->nbrr_only());
   const cv::Mat p = classifier_->probability(features);
   cv::Mat work_prob = cv::Mat::zeros(work, CV_32F);
   for (std::size_t i = 0; i < features.pixel_index.size(); ++i) work_prob.ptr<float>()[features.pixel_index[i]] = p.at<float>(static_cast<int>(i));

@@ -399,15 +399,16 @@ json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& pr
 }
 
 std::string cloud_field_png(const clouds::Field& f, bool uncertainty) {
-  // White clouds whose opacity is the density (or, for the uncertainty layer, magenta whose
-  // opacity is the standard deviation), for an image overlay on the map.
+  // Slate-grey clouds whose opacity is the density (the map page has no satellite base to
+  // show white clouds on), or, for the uncertainty layer, magenta whose opacity is the
+  // standard deviation: an image overlay for the map.
   cv::Mat rgba(f.grid.height, f.grid.width, CV_8UC4);
   for (int r = 0; r < f.grid.height; ++r) {
     for (int c = 0; c < f.grid.width; ++c) {
       const std::size_t i = static_cast<std::size_t>(r) * f.grid.width + c;
       const float v = uncertainty ? f.sd[i] : f.density[i];
       const auto a = static_cast<uint8_t>(std::lround(std::clamp(v, 0.0f, 1.0f) * 220.0f));
-      rgba.at<cv::Vec4b>(r, c) = uncertainty ? cv::Vec4b(200, 40, 200, a) : cv::Vec4b(255, 255, 255, a);  // BGRA
+      rgba.at<cv::Vec4b>(r, c) = uncertainty ? cv::Vec4b(200, 40, 200, a) : cv::Vec4b(140, 120, 110, a);  // BGRA
     }
   }
   std::vector<uint8_t> png;

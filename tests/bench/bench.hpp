@@ -75,3 +75,28 @@ struct ApiOptions {
 int run_api(const ApiOptions& o);
 
 }  // namespace livemap::bench
+
+namespace livemap::bench {
+
+struct SkyOptions {
+  std::filesystem::path images;       // directory of sky images
+  std::filesystem::path annotations;  // same-named annotations: trains a forest for the run
+  std::filesystem::path valid_mask;
+  std::filesystem::path model;        // or a trained model
+  int repeats = 3;                    // passes over the images (the median pass is reported)
+  bool json = false;
+};
+// Sky analysis throughput (images/s, single process) of the forest and of the fixed
+// threshold on the same images, with the forest's pixel F1 and fraction error when
+// annotations are given (in-sample if the forest was trained on them).
+int run_sky(const SkyOptions& o);
+
+// The cloud field: fit and grid fill for N cameras of 17 samples.
+struct CloudFieldOptions {
+  int cameras = 20;
+  int grid = 200;  // cells per side
+  bool json = false;
+};
+int run_cloud_field(const CloudFieldOptions& o);
+
+}  // namespace livemap::bench

@@ -1,6 +1,7 @@
 // The livemap page: road segments coloured by speed (observed solid, inferred dashed, no data
 // grey), live anonymous objects, and camera markers with their state. Data: GET /api/v1/segments,
-// /api/v1/cameras, /api/v1/objects, then the live stream (/api/v1/stream, Server-Sent Events).
+// /api/v1/cameras, /api/v1/objects, then the live stream (/api/v1/stream, Server-Sent Events);
+// the cloud layer (GET /api/v1/clouds as a PNG overlay, cover per district) refreshes every 30 s.
 // No tile server is needed: the map works offline on the hub's own data. The page reports what
 // it draws in <body data-*> so tests and operators can read it.
 'use strict';
@@ -14,6 +15,15 @@ const segmentProps = new Map();    // segment id -> properties
 const objectMarkers = new Map();   // "camera:track" -> circle marker
 const cameraMarkers = new Map();
 let fitted = false;
+
+// Cloud layer: the interpolated field as an image overlay, its uncertainty as a second one,
+// and the districts with their cover. Toggled in the layer control.
+const cloudLayer = L.layerGroup().addTo(map);
+const cloudSdLayer = L.layerGroup();
+const districtLayer = L.layerGroup().addTo(map);
+L.control.layers(null, { 'Clouds': cloudLayer, 'Cloud uncertainty': cloudSdLayer, 'Districts (cloud cover)': districtLayer },
+                 { collapsed: false }).addTo(map);
+let cloudOverlay = null, cloudSdOverlay = null;
 
 function speedColour(kmh) {
   if (kmh === undefined || kmh === null) return '#bbbbbb';
@@ -120,6 +130,38 @@ async function loadCameras() {
   }
 }
 
+async function loadClouds() {
+  const r = await fetch('/api/v1/clouds');
+  if (r.status === 404) { document.getElementById('clouds').textContent = 'no sky camera has reported'; return; }
+  const f = await r.json();
+  const [w, s, e, n] = f.grid.bbox_wgs84;
+  const bounds = [[s, w], [n, e]];
+  const stamp = encodeURIComponent(f.t);
+  if (!cloudOverlay) {
+    cloudOverlay = L.imageOverlay(`/api/v1/clouds?format=png&at=${stamp}`, bounds, { opacity: 0.9, interactive: false }).addTo(cloudLayer);
+    cloudSdOverlay = L.imageOverlay(`/api/v1/clouds?format=png&layer=sd&at=${stamp}`, bounds, { opacity: 0.7 }).addTo(cloudSdLayer);
+  } else {
+    cloudOverlay.setUrl(`/api/v1/clouds?format=png&at=${stamp}`).setBounds(L.latLngBounds(bounds));
+    cloudSdOverlay.setUrl(`/api/v1/clouds?format=png&layer=sd&at=${stamp}`).setBounds(L.latLngBounds(bounds));
+  }
+  const speed = Math.hypot(f.velocity_mps[0], f.velocity_mps[1]);
+  document.getElementById('clouds').textContent =
+    `cloud cover ${Math.round(f.cloud_cover * 100)}% from ${f.cameras} sky camera${f.cameras === 1 ? '' : 's'}` +
+    (speed > 0 ? `, moving ${speed.toFixed(1)} m/s` : '') + ` · ${f.t}`;
+  document.body.dataset.clouds = String(f.cloud_cover);
+  const d = await fetch('/api/v1/clouds/districts');
+  if (d.ok) {
+    districtLayer.clearLayers();
+    const fc = await d.json();
+    L.geoJSON(fc, {
+      style: () => ({ color: '#4a5a78', weight: 1, fill: false, dashArray: '4 4' }),
+      onEachFeature: (feat, layer) => layer.bindTooltip(
+        `${feat.properties.name}: ${Math.round(feat.properties.cloud_cover * 100)}% cloud (${feat.properties.okta} okta, ± ${Math.round(feat.properties.sd * 100)}%)`),
+    }).addTo(districtLayer);
+    document.body.dataset.districts = String(fc.features.length);
+  }
+}
+
 function connectStream() {
   const es = new EventSource('/api/v1/stream');
   es.addEventListener('update', ev => {
@@ -137,7 +179,7 @@ function connectStream() {
 
 (async () => {
   try {
-    await Promise.all([loadSegments(), loadCameras(), loadObjects()]);
+    await Promise.all([loadSegments(), loadCameras(), loadObjects(), loadClouds()]);
     report();
     fitOnce();
     document.getElementById('status').textContent = 'loaded';
@@ -147,6 +189,7 @@ function connectStream() {
   }
   connectStream();
   setInterval(() => loadCameras().then(report).catch(() => {}), 5000);
+  setInterval(() => loadClouds().catch(() => {}), 30000);
 })();
 
 // Read-only views for tests and for operators poking at the page from the console.
