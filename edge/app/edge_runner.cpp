@@ -19,10 +19,14 @@ void FrameStats::on_frame(MonoTime t, uint32_t dropped_before) {
 double FrameStats::take_fps(MonoTime now) {
   if (!window_start_) return 0;
   const double dt = std::chrono::duration<double>(now - *window_start_).count();
-  const double fps = dt > 0 ? static_cast<double>(frames_total_ - frames_at_window_start_) / dt : 0;
+  const uint64_t frames = frames_total_ - frames_at_window_start_;
+  // A slow source (a sky camera's stills every few seconds) has fewer frames than heartbeats:
+  // keep counting until the window holds a few frames, or 60 s have passed.
+  if (frames < 3 && dt < 60 && last_fps_ >= 0) return last_fps_;
+  last_fps_ = dt > 0 ? static_cast<double>(frames) / dt : 0;
   window_start_ = now;
   frames_at_window_start_ = frames_total_;
-  return fps;
+  return last_fps_;
 }
 
 EdgeRunner::EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource> source, RecordPublisher& publisher,

@@ -34,7 +34,8 @@ struct Backoff {
 class FrameStats {
  public:
   void on_frame(MonoTime t, uint32_t dropped_before);
-  // Frames per second since the previous call; resets the window.
+  // Frames per second since the window started; the window is reset once it holds at least
+  // three frames or 60 s (until then the previous figure is returned).
   double take_fps(MonoTime now);
   uint64_t frames_total() const { return frames_total_; }
   uint64_t drops_total() const { return drops_total_; }
@@ -44,6 +45,7 @@ class FrameStats {
   uint64_t frames_total_ = 0;
   uint64_t drops_total_ = 0;
   uint64_t frames_at_window_start_ = 0;
+  double last_fps_ = -1;  // none yet
   std::optional<MonoTime> window_start_;
   std::optional<MonoTime> last_frame_;
 };

@@ -40,6 +40,14 @@ TEST(FrameStats, FpsOverAWindowAndDropsAddUp) {
   EXPECT_NEAR(s.take_fps(t0 + std::chrono::seconds(1)), 11.0, 1e-9);
   for (int i = 1; i <= 5; ++i) s.on_frame(t0 + std::chrono::seconds(1) + std::chrono::milliseconds(200 * i), 0);
   EXPECT_NEAR(s.take_fps(t0 + std::chrono::seconds(2)), 5.0, 1e-9);
+  // One still every 5 s, heartbeats every second: the window grows until it holds 3 frames.
+  for (int i = 1; i <= 3; ++i) {
+    for (int k = 1; k <= 4; ++k) {
+      EXPECT_NEAR(s.take_fps(t0 + std::chrono::seconds(2 + 5 * (i - 1) + k)), 5.0, 1e-9) << "the previous figure while the window fills";
+    }
+    s.on_frame(t0 + std::chrono::seconds(2 + 5 * i), 0);
+  }
+  EXPECT_NEAR(s.take_fps(t0 + std::chrono::seconds(17)), 3.0 / 15.0, 1e-9);
 }
 
 TEST(Backoff, DoublesUpToTheCap) {
