@@ -21,7 +21,11 @@ try {
   console.log('page reports', JSON.stringify(data));
   if (Number(data.segments) !== 5) await fail(`expected 5 segments drawn, got ${data.segments}`);
   if (Number(data.observed) !== 4) await fail(`expected 4 observed segments, got ${data.observed}`);
-  if (Number(data.cameras) !== 1) await fail(`expected 1 camera marker, got ${data.cameras}`);
+  if (Number(data.cameras) !== 2) await fail(`expected 2 camera markers (street and sky), got ${data.cameras}`);
+  if (!(Number(data.clouds) >= 0 && Number(data.clouds) <= 1)) await fail(`expected the cloud cover, got ${data.clouds}`);
+  if (Number(data.districts) !== 4) await fail(`expected 4 districts, got ${data.districts}`);
+  const overlay = await page.evaluate(() => [...document.querySelectorAll('img.leaflet-image-layer')].map(i => [i.complete, i.naturalWidth]));
+  if (!overlay.some(([done, w]) => done && w > 0)) await fail(`the cloud overlay image did not load: ${JSON.stringify(overlay)}`);
   if (Number(data.objects) < 10) await fail(`expected the 12 live objects, got ${data.objects}`);
   // Live objects move: the same marker is somewhere else a second later.
   const where = () => page.evaluate(() => {

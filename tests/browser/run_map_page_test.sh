@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Opt-in browser test of the map page (ctest -L browser): a hub with a small road graph, a
-# simulated edge publishing segments and moving objects over loopback DDS, and headless
-# Chromium loading http://127.0.0.1:PORT/. Needs Debian's chromium (LIVEMAP_WITH_BROWSER=1
+# simulated edge publishing segments and moving objects over loopback DDS, a sky camera
+# replaying the WSISEG stills, and headless Chromium loading http://127.0.0.1:PORT/. Needs Debian's chromium (LIVEMAP_WITH_BROWSER=1
 # boards/common/install-deps.sh) and playwright-core from the npm registry (installed here).
 set -euo pipefail
 bin="$1"; src="$2"; work="$3"
@@ -14,9 +14,9 @@ cp "$src/tests/browser/map_page.mjs" "$work/"
 tmp=$(mktemp -d)
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 domain=$(( 150 + RANDOM % 50 ))
-python3 - "$tmp" "$port" "$domain" <<'PY'
+python3 - "$tmp" "$port" "$domain" "$src" <<'PY'
 import json, sys
-tmp, port, domain = sys.argv[1], sys.argv[2], sys.argv[3]
+tmp, port, domain, src = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
 lon0, lat0, d = -0.9425, 51.4388, 0.0006
 pts = [(0, 0), (1, 0), (2, 0), (2, 1), (1, 1)]
 feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[lon0 + a[0] * d, lat0 + a[1] * d], [lon0 + b[0] * d, lat0 + b[1] * d]]},
@@ -28,17 +28,24 @@ open(f"{tmp}/hub.yaml", "w").write(f"""id: hub-browser
 site: {{name: browser test, crs_epsg: 27700, origin: [473600, 171600, 0]}}
 http: {{bind_address: 127.0.0.1, port: {port}}}
 database: {{path: {tmp}/hub.sqlite3}}
-cameras: [{{id: sim-0, name: Simulated camera, position: [5, 5]}}]
+cameras: [{{id: sim-0, name: Simulated camera, position: [5, 5]}}, {{id: sky-0, role: sky, position: [40, 60]}}]
 road_graph: {tmp}/roads.geojson
+clouds: {{update_period_s: 1, districts: {src}/config/sites/pets2009-districts.geojson}}
 dds: {{domain_id: {domain}}}
 """)
 PY
 "$bin/livemap-hub" --config "$tmp/hub.yaml" > "$tmp/hub.log" 2>&1 & hub=$!
 "$bin/livemap-bench" edge-sim --camera sim-0 --domain "$domain" --outbox-dir "$tmp/outbox" --rate 4 --segments 4 --objects 12 > "$tmp/sim.log" 2>&1 & sim=$!
-trap 'kill $sim $hub 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
+sky_data="$src/../shared/data/sky/wsiseg"
+"$bin/livemap-edge" --config "$src/config/cameras/wsiseg-sky.yaml" --set id=sky-0 --set "source.uri=$sky_data/images" \
+  --set source.fps_override=4 --set sky.analysis_period_s=0.25 --set sky.window_s=10 --set "sky.valid_mask=$sky_data/mask_cam.png" \
+  --set "outbox.dir=$tmp/outbox" --set "dds.domain_id=$domain" > "$tmp/sky.log" 2>&1 & sky=$!
+trap 'kill $sim $sky $hub 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
 # Wait until the simulated edge's segments reached the hub.
 for _ in $(seq 150); do
   [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"observed"' | wc -l) -ge 4 ]] && break; sleep 0.2
 done
+# ... and the sky camera's first window made a cloud field.
+for _ in $(seq 150); do curl -sf "http://127.0.0.1:$port/api/v1/clouds" >/dev/null && break; sleep 0.2; done
 node "$work/map_page.mjs" "http://127.0.0.1:$port/" "$work/map_page.png"
