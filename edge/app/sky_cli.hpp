@@ -15,7 +15,7 @@ struct SkyCommands {
   std::vector<std::string> overrides;
   bool json = false;
   std::string images_dir, annotations_dir, out;
-  int trees = 32;
+  int trees = 24;
   double working_scale = 0.5;
 };
 void add_sky_commands(CLI::App& app, SkyCommands& c);

@@ -76,10 +76,12 @@ class ThresholdClassifier final : public CloudClassifier {
 };
 
 struct ForestOptions {
-  int trees = 32;
+  // 24 trees on 6000 pixels per image: on WSISEG's cross-validation as good as 32 or 64 trees
+  // on 3000 (F1 0.945) and 30% faster to evaluate.
+  int trees = 24;
   int max_depth = 12;
   int min_samples = 10;
-  int samples_per_image = 3000;
+  int samples_per_image = 6000;
   double working_scale = 0.5;  // classify at half size: 4x fewer pixels, F1 within noise
   unsigned seed = 1;
 };

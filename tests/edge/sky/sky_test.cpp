@@ -180,8 +180,8 @@ TEST(CloudMask, ForestBeatsTheFixedThresholdInCrossValidationOnWsiseg) {
   std::printf("WSISEG %d-fold: forest pixel F1 %.4f, fraction MAE %.4f, okta within 1: %d/%d; fixed threshold F1 %.4f, MAE %.4f\n", kFolds,
               forest_pixels.f1(), forest_mae, okta_ok, n, baseline_pixels.f1(), baseline_mae);
   EXPECT_GT(forest_pixels.f1(), baseline_pixels.f1() + 0.03);
-  EXPECT_GE(forest_pixels.f1(), 0.93);
-  EXPECT_LE(forest_mae, 0.025);
+  EXPECT_GE(forest_pixels.f1(), 0.94);
+  EXPECT_LE(forest_mae, 0.021);
   EXPECT_LT(forest_mae, 0.6 * baseline_mae);
   EXPECT_GE(okta_ok, n - 1);  // ≥ 95% of images
 }
