@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The main job: installs what is missing, builds, starts livemap-hub, one livemap-edge
 # replaying the PETS 2009 video (Debian's opencv-doc) against its calibration, and one sky
-# camera replaying the WSISEG all-sky stills (../shared/data/sky/wsiseg, when present) with
-# a cloud classifier trained on them, and serves the hub on http://127.0.0.1:8080/ until Ctrl-C.
+# camera replaying the WSISEG all-sky stills (../shared/data/sky/wsiseg, when present; the
+# build trains its cloud classifier on them), and serves the hub on http://127.0.0.1:8080/
+# until Ctrl-C.
 #   LIVEMAP_DEMO_PORT=8081 bash config/demo.sh    another port
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -22,12 +23,9 @@ edge=$!
 sky_dir="$root/../shared/data/sky/wsiseg"
 sky=""
 if [ -d "$sky_dir/images" ]; then
-  # The sky camera's cloud classifier, trained once on the annotated stills (about 10 s).
-  [ -f "$state/sky-model.yml" ] || "$build/bin/livemap-edge" sky-train --images "$sky_dir/images" \
-    --annotations "$sky_dir/annotation" --valid-mask "$sky_dir/mask_cam.png" -o "$state/sky-model.yml" >"$state/sky-train.log" 2>&1
   "$build/bin/livemap-edge" --config "$root/config/cameras/wsiseg-sky.yaml" \
     --set "source.uri=$sky_dir/images" --set "sky.valid_mask=$sky_dir/mask_cam.png" \
-    --set "sky.model=$state/sky-model.yml" --set "outbox.dir=$state/outbox" >"$state/sky.log" 2>&1 &
+    --set "outbox.dir=$state/outbox" >"$state/sky.log" 2>&1 &
   sky=$!
 fi
 stop() {

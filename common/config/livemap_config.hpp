@@ -91,6 +91,7 @@ struct OutboxConfig {
 };
 
 enum class SkyProjection { kFisheye, kCalibrated };
+enum class SkyClassifier { kAuto, kThreshold };
 
 // A sky camera (role: sky): how its pixels map to directions, how clouds are told from
 // sky, and where its samples land on the cloud-base plane.
@@ -102,7 +103,8 @@ struct SkyConfig {
   double azimuth_of_up_deg = 0;
   bool east_is_left = true;
   std::filesystem::path valid_mask;    // PNG, non-zero where the sky is seen
-  std::filesystem::path model;         // cloud forest from `livemap-edge sky-train`; empty: fixed threshold
+  SkyClassifier classifier = SkyClassifier::kAuto;
+  std::filesystem::path model;         // cloud forest from `livemap-edge sky-train`; empty: the build's default
   double nbrr_threshold = 0.145;
   std::vector<double> position_in_site;  // [x, y]; empty: the pose's camera centre
   double cloud_base_m = 1500;

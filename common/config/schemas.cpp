@@ -200,8 +200,13 @@ const Schema<SkyConfig>& sky_schema() {
                                       .description = "Fisheye: east appears left of north (a camera looking up); false for a mirrored image."});
     s.path(&SkyConfig::valid_mask, {.key = "valid_mask", .def = "", .must_exist = true,
                                     .description = "PNG at the image size, non-zero where sky is seen (lens circle minus obstructions)."});
+    s.choice(&SkyConfig::classifier,
+             ChoiceOpts<SkyClassifier>{.key = "classifier",
+                                       .choices = {{"auto", SkyClassifier::kAuto}, {"threshold", SkyClassifier::kThreshold}},
+                                       .def = SkyClassifier::kAuto,
+                                       .description = "auto: the forest of sky.model, else the one this build trained (on WSISEG), else the fixed threshold; threshold: always the fixed NBRR threshold."});
     s.path(&SkyConfig::model, {.key = "model", .def = "", .must_exist = true,
-                               .description = "Cloud classifier from `livemap-edge sky-train`; empty: the fixed NBRR threshold."});
+                               .description = "Cloud classifier from `livemap-edge sky-train`; empty: the build's default (see classifier)."});
     s.number(&SkyConfig::nbrr_threshold, {.key = "nbrr_threshold", .min = -1, .max = 1, .def = 0.145,
                                           .description = "Without a model: cloud where (B − R)/(B + R) is below this."});
     s.vector(&SkyConfig::position_in_site, {.key = "position_in_site", .unit = "m", .size = 2, .min = -1e7, .max = 1e7,

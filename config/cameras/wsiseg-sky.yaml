@@ -23,7 +23,8 @@ sky:
   max_zenith_deg: 90
   azimuth_of_up_deg: 0
   east_is_left: true
-  model: ""                  # the demo trains one with `livemap-edge sky-train`; empty: fixed threshold
+  classifier: auto           # sky.model, else the forest this build trained on WSISEG, else the fixed threshold
+  model: ""
   position_in_site: [40, 60]
   cloud_base_m: 1500
   analysis_period_s: 5

@@ -23,6 +23,7 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, cv:
     auto cfg = config::load_camera(c.config, c.overrides);
     if (!cfg) return cfg.error();
     if (cfg->role != config::CameraRole::kSky) return make_error(ErrorCode::kInvalidArgument, c.config + ": camera role is not sky");
+    if (c.threshold) cfg->sky.classifier = config::SkyClassifier::kThreshold;
     return make_sky_analyzer(*cfg);
   }
   cv::Mat valid;
@@ -42,7 +43,9 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, cv:
     model.centre_px = {(size.width - 1) / 2.0, (size.height - 1) / 2.0};
     model.radius_px = {size.width / 2.0, size.height / 2.0};
   }
-  auto classifier = sky::make_classifier(c.model, sky::kClassicNbrrThreshold);
+  const std::filesystem::path model_file =
+      c.threshold ? std::filesystem::path() : (c.model.empty() ? default_sky_model() : std::filesystem::path(c.model));
+  auto classifier = sky::make_classifier(model_file, sky::kClassicNbrrThreshold);
   if (!classifier) return std::move(classifier).error().with_context("--model");
   return std::make_unique<sky::SkyAnalyzer>(sky::SkyGeometry::fisheye(model, size), valid, std::move(*classifier));
 }
@@ -120,7 +123,8 @@ void add_sky_commands(CLI::App& app, SkyCommands& c) {
   c.sky = app.add_subcommand("sky", "Sky analysis of one image: cloud fraction, okta, sectors, cloud mask");
   c.sky->add_option("--image", c.image, "Sky image (PNG/JPEG)")->required();
   c.sky->add_option("--valid-mask", c.valid_mask, "Valid-area mask (non-zero: sky); the fisheye circle is fitted to it");
-  c.sky->add_option("--model", c.model, "Cloud classifier from sky-train (default: the fixed NBRR threshold)");
+  c.sky->add_option("--model", c.model, "Cloud classifier from sky-train (default: the one this build trained, else the fixed NBRR threshold)");
+  c.sky->add_flag("--threshold", c.threshold, "Use the classic fixed NBRR threshold instead of a trained classifier");
   c.sky->add_option("--config", c.config, "Sky camera config instead of --valid-mask/--model");
   c.sky->add_option("--set", c.overrides, "Config override key.path=value")->take_all();
   c.sky->add_option("--mask-out", c.mask_out, "Write the cloud mask (255 cloud, 0 not) at the image's size");

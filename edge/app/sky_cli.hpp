@@ -14,6 +14,7 @@ struct SkyCommands {
   std::string image, valid_mask, mask_out, model, config;
   std::vector<std::string> overrides;
   bool json = false;
+  bool threshold = false;
   std::string images_dir, annotations_dir, out;
   int trees = 24;
   double working_scale = 0.5;

@@ -1,11 +1,22 @@
 #include "edge/app/sky_stage.hpp"
 
+#include <cstdlib>
+
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/geometry/camera.hpp"
 
 namespace livemap::edge {
+
+std::filesystem::path default_sky_model() {
+  if (const char* env = std::getenv("LIVEMAP_SKY_MODEL"); env && *env) return env;
+  for (const char* p : {LIVEMAP_BUILD_SKY_MODEL, LIVEMAP_INSTALL_SKY_MODEL}) {
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(p, ec)) return p;
+  }
+  return {};
+}
 
 Result<std::unique_ptr<sky::SkyAnalyzer>> make_sky_analyzer(const config::CameraConfig& c) {
   const config::SkyConfig& k = c.sky;
@@ -39,7 +50,9 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> make_sky_analyzer(const config::Camera
     if (!camera) return std::move(camera).error().with_context("sky camera model");
     geometry = sky::SkyGeometry::calibrated(*camera);
   }
-  auto classifier = sky::make_classifier(k.model, static_cast<float>(k.nbrr_threshold));
+  const std::filesystem::path model =
+      k.classifier == config::SkyClassifier::kThreshold ? std::filesystem::path() : (k.model.empty() ? default_sky_model() : k.model);
+  auto classifier = sky::make_classifier(model, static_cast<float>(k.nbrr_threshold));
   if (!classifier) return std::move(classifier).error().with_context("sky.model");
   sky::AnalyzerOptions options;
   options.rings = k.rings;

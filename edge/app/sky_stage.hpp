@@ -13,6 +13,10 @@
 
 namespace livemap::edge {
 
+// The cloud classifier this build trained (LIVEMAP_SKY_MODEL in the environment, else the
+// build tree's, else the installed one); empty when there is none.
+std::filesystem::path default_sky_model();
+
 // Geometry, valid mask and classifier of a sky camera, from its config (shared by the edge
 // process and `livemap-edge sky --config`).
 Result<std::unique_ptr<sky::SkyAnalyzer>> make_sky_analyzer(const config::CameraConfig& config);

@@ -64,10 +64,19 @@ TEST(SkyCli, TrainsAModelThenAnalysesAnImageIntoJsonAndAMask) {
   EXPECT_EQ(cloud + cv::countNonZero(mask == 0), 480 * 450) << "the mask holds only 255 and 0";
   EXPECT_NEAR(static_cast<double>(cloud) / j["sky_pixels"].get<int>(), fraction, 1e-9);
 
-  // Without a model: the fixed threshold, from the camera config.
-  auto cfg = edge({"sky", "--image", image.string(), "--config", (test::source_dir() / "config/cameras/wsiseg-sky.yaml").string(), "--json"}, dir);
+  // From the camera config: the classifier this build trained on WSISEG, or on request the
+  // fixed threshold.
+  const std::string config = (test::source_dir() / "config/cameras/wsiseg-sky.yaml").string();
+  auto cfg = edge({"sky", "--image", image.string(), "--config", config, "--json"}, dir);
   ASSERT_EQ(cfg.rc, 0) << cfg.out;
-  EXPECT_NE(cfg.out.find("fixed NBRR threshold"), std::string::npos);
+  EXPECT_NE(cfg.out.find("random forest, 24 trees"), std::string::npos) << cfg.out;
+  auto fixed = edge({"sky", "--image", image.string(), "--config", config, "--threshold", "--json"}, dir);
+  ASSERT_EQ(fixed.rc, 0) << fixed.out;
+  EXPECT_NE(fixed.out.find("fixed NBRR threshold"), std::string::npos) << fixed.out;
+  // The command line, no model named: the default classifier.
+  auto plain = edge({"sky", "--image", image.string(), "--valid-mask", (root / "mask_cam.png").string(), "--json"}, dir);
+  ASSERT_EQ(plain.rc, 0) << plain.out;
+  EXPECT_NE(plain.out.find("random forest"), std::string::npos) << plain.out;
 
   // Bad input: exit code 2 and a message naming what was wrong.
   auto missing = edge({"sky", "--image", (dir / "nope.png").string()}, dir);
