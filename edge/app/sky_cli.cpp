@@ -17,8 +17,10 @@ int fail(const std::string& what) {
 }
 
 // Analyzer for `sky --image`: from a camera config, or from the image and its valid mask
-// (fisheye fitted to the mask; without a mask, the circle inscribed in the image).
-Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, cv::Size size) {
+// (fisheye fitted to the mask; without a mask, to the lens circle found in the image, else
+// the ellipse inscribed in the image).
+Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, const cv::Mat& image) {
+  const cv::Size size = image.size();
   if (!c.config.empty()) {
     auto cfg = config::load_camera(c.config, c.overrides);
     if (!cfg) return cfg.error();
@@ -39,6 +41,10 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, cv:
     auto fitted = sky::fisheye_from_mask(valid);
     if (!fitted) return std::move(fitted).error().with_context("--valid-mask " + c.valid_mask);
     model = *fitted;
+  } else if (cv::Mat estimated = sky::estimate_valid_mask(image); !estimated.empty()) {
+    // No mask given: the lens circle found in the image itself.
+    valid = estimated;
+    model = *sky::fisheye_from_mask(valid);
   } else {
     model.centre_px = {(size.width - 1) / 2.0, (size.height - 1) / 2.0};
     model.radius_px = {size.width / 2.0, size.height / 2.0};
@@ -53,7 +59,7 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, cv:
 int run_sky(const SkyCommands& c) {
   const cv::Mat image = cv::imread(c.image, cv::IMREAD_COLOR);
   if (image.empty()) return fail("--image " + c.image + ": missing or not a readable image");
-  auto analyzer = analyzer_for(c, image.size());
+  auto analyzer = analyzer_for(c, image);
   if (!analyzer) return fail(analyzer.error().message);
   const auto t0 = std::chrono::steady_clock::now();
   auto a = (*analyzer)->analyze(image);

@@ -10,6 +10,29 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 }
 
+cv::Mat estimate_valid_mask(const cv::Mat& bgr, int level) {
+  cv::Mat gray, bright;
+  cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
+  cv::GaussianBlur(gray, gray, cv::Size(), 3);
+  bright = gray > level;
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(bright, labels, stats, centroids, 8, CV_32S);
+  int best = -1, best_area = 0;
+  for (int i = 1; i < n; ++i) {
+    if (stats.at<int>(i, cv::CC_STAT_AREA) > best_area) {
+      best_area = stats.at<int>(i, cv::CC_STAT_AREA);
+      best = i;
+    }
+  }
+  if (best < 0 || best_area < 0.2 * bgr.rows * bgr.cols) return {};
+  std::vector<cv::Point> points, hull;
+  cv::findNonZero(labels == best, points);
+  cv::convexHull(points, hull);
+  cv::Mat mask = cv::Mat::zeros(bgr.size(), CV_8U);
+  cv::fillConvexPoly(mask, hull, cv::Scalar(255));
+  return mask;
+}
+
 Result<FisheyeModel> fisheye_from_mask(const cv::Mat& valid_mask, double max_zenith_deg) {
   if (valid_mask.empty() || valid_mask.type() != CV_8UC1) {
     return make_error(ErrorCode::kInvalidArgument, "valid-area mask must be a non-empty 8-bit single-channel image");

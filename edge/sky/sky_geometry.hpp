@@ -24,6 +24,11 @@ struct FisheyeModel {
   bool east_is_left = true;       // looking up with north at the top, east is on the left
 };
 
+// The valid area of an all-sky image without a mask: the lens circle is the large bright
+// region on the dark surround (pixels brighter than `level` after smoothing, the largest
+// component, its convex hull). Empty when no such region covers at least 20% of the image.
+cv::Mat estimate_valid_mask(const cv::Mat& bgr, int level = 45);
+
 // Fits the fisheye circle to a valid-area mask (non-zero inside the lens circle).
 Result<FisheyeModel> fisheye_from_mask(const cv::Mat& valid_mask, double max_zenith_deg = 90);
 

@@ -68,6 +68,22 @@ TEST(SkyGeometry, FisheyeFittedToTheWsisegMaskLooksUpWithEastLeft) {
   EXPECT_FALSE(fisheye_from_mask(empty));
 }
 
+TEST(SkyGeometry, LensCircleIsFoundInImagesWithoutAMask) {
+  const Wsiseg& d = data();
+  double sum = 0;
+  for (const auto& im : d.images) {
+    const cv::Mat est = estimate_valid_mask(im.image.bgr);
+    ASSERT_FALSE(est.empty()) << im.name;
+    const double iou = cv::countNonZero(est & d.valid) / static_cast<double>(cv::countNonZero(est | d.valid));
+    EXPECT_GT(iou, 0.85) << im.name << ": IoU with WSISEG's mask_cam.png";
+    sum += iou;
+  }
+  // Better than the ellipse inscribed in the frame (IoU about 0.83), short of a measured mask.
+  std::printf("estimated lens circle: mean IoU %.3f with mask_cam.png\n", sum / d.images.size());
+  EXPECT_GT(sum / d.images.size(), 0.92);
+  EXPECT_TRUE(estimate_valid_mask(cv::Mat(100, 100, CV_8UC3, cv::Scalar(0, 0, 0))).empty());
+}
+
 TEST(SkyAnalysis, OktaRoundsToTheNearestEighth) {
   EXPECT_EQ(okta_from_fraction(0.0), 0);
   EXPECT_EQ(okta_from_fraction(0.06), 0);
