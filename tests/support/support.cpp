@@ -117,6 +117,14 @@ namespace beast = boost::beast;
 namespace bhttp = boost::beast::http;
 using tcp = asio::ip::tcp;
 
+CliRun run_cli(const std::string& binary, const std::vector<std::string>& args, const TempDir& dir, std::chrono::milliseconds timeout) {
+  const auto log = dir / "out.txt";
+  std::filesystem::remove(log);
+  Process p(bin_dir() / binary, args, log);
+  const auto rc = p.wait(timeout);
+  return {rc ? *rc : -1, read_file(log)};
+}
+
 HttpResult http_get(uint16_t port, const std::string& target) {
   try {
     asio::io_context ioc;

@@ -50,6 +50,15 @@ class Process {
   std::optional<int> status_;
 };
 
+// Runs one of livemap's binaries to completion (at most `timeout`) with its output in
+// `dir`/out.txt: the exit code (−1 on timeout) and everything it printed.
+struct CliRun {
+  int rc = -1;
+  std::string out;
+};
+CliRun run_cli(const std::string& binary, const std::vector<std::string>& args, const TempDir& dir,
+               std::chrono::milliseconds timeout = std::chrono::seconds(120));
+
 struct HttpResult {
   int status = 0;
   std::string body;

@@ -12,18 +12,7 @@ namespace {
 using nlohmann::json;
 using namespace std::chrono_literals;
 
-struct CliRun {
-  int rc;
-  std::string out;
-};
-
-CliRun edge(const std::vector<std::string>& args, const test::TempDir& dir) {
-  const auto log = dir / "out.txt";
-  std::filesystem::remove(log);
-  test::Process p(test::bin_dir() / "livemap-edge", args, log);
-  auto rc = p.wait(120s);
-  return {rc ? *rc : -1, test::read_file(log)};
-}
+test::CliRun edge(const std::vector<std::string>& args, const test::TempDir& dir) { return test::run_cli("livemap-edge", args, dir); }
 
 TEST(SkyCli, TrainsAModelThenAnalysesAnImageIntoJsonAndAMask) {
   test::TempDir dir;

@@ -15,19 +15,9 @@ namespace {
 
 using nlohmann::json;
 using namespace std::chrono_literals;
+using test::CliRun;
 
-struct CliRun {
-  int rc;
-  std::string out;
-};
-
-CliRun calib(const std::vector<std::string>& args, const test::TempDir& dir) {
-  const auto log = dir / "out.txt";
-  std::filesystem::remove(log);
-  test::Process p(test::bin_dir() / "livemap-calib", args, log);
-  auto rc = p.wait(120s);
-  return {rc ? *rc : -1, test::read_file(log)};
-}
+test::CliRun calib(const std::vector<std::string>& args, const test::TempDir& dir) { return test::run_cli("livemap-calib", args, dir); }
 
 json last_json_line(const std::string& out) {
   const auto start = out.rfind("\n{");
