@@ -68,6 +68,24 @@ TEST(SkyGeometry, FisheyeFittedToTheWsisegMaskLooksUpWithEastLeft) {
   EXPECT_FALSE(fisheye_from_mask(empty));
 }
 
+TEST(SkyGeometry, CalibratedTiltedCameraLooksWhereItsPosePoints) {
+  // A pinhole camera at the site origin looking north and up, 63.4° above the horizon.
+  auto pose = geo::look_at({0, 0, 0}, {0, 1000, 2000});
+  ASSERT_TRUE(pose) << pose.error().message;
+  const geo::CameraModel cam(640, 480, {500, 500, 319.5, 239.5, 0}, {}, *pose);
+  const SkyGeometry g = SkyGeometry::calibrated(cam);
+  const double zen = g.zenith().at<float>(240, 320) * 180 / M_PI;
+  EXPECT_NEAR(zen, 90 - std::atan2(2000, 1000) * 180 / M_PI, 0.2);
+  EXPECT_NEAR(g.azimuth().at<float>(240, 320) * 180 / M_PI, 0, 0.5);
+  // The image's right side looks east: azimuths grow from left to right.
+  const double left = g.azimuth().at<float>(240, 100), right = g.azimuth().at<float>(240, 540);
+  EXPECT_GT(std::remainder(right - left, 2 * M_PI), 0);
+  auto p = g.on_plane(319.5, 239.5, 1000, 85);
+  ASSERT_TRUE(p);
+  EXPECT_NEAR(p->x, 0, 2);
+  EXPECT_NEAR(p->y, 500, 3);  // 1000 m · tan(26.6°)
+}
+
 TEST(SkyGeometry, LensCircleIsFoundInImagesWithoutAMask) {
   const Wsiseg& d = data();
   double sum = 0;
