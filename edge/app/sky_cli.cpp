@@ -29,7 +29,6 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, con
     return make_sky_analyzer(*cfg);
   }
   cv::Mat valid;
-  sky::FisheyeModel model;
   if (!c.valid_mask.empty()) {
     valid = cv::imread(c.valid_mask, cv::IMREAD_GRAYSCALE);
     if (valid.empty()) return make_error(ErrorCode::kCorrupt, "--valid-mask " + c.valid_mask + ": not a readable image");
@@ -38,17 +37,12 @@ Result<std::unique_ptr<sky::SkyAnalyzer>> analyzer_for(const SkyCommands& c, con
                                                          std::to_string(valid.rows) + ", the image " + std::to_string(size.width) + "x" +
                                                          std::to_string(size.height));
     }
-    auto fitted = sky::fisheye_from_mask(valid);
-    if (!fitted) return std::move(fitted).error().with_context("--valid-mask " + c.valid_mask);
-    model = *fitted;
-  } else if (cv::Mat estimated = sky::estimate_valid_mask(image); !estimated.empty()) {
-    // No mask given: the lens circle found in the image itself.
-    valid = estimated;
-    model = *sky::fisheye_from_mask(valid);
   } else {
-    model.centre_px = {(size.width - 1) / 2.0, (size.height - 1) / 2.0};
-    model.radius_px = {size.width / 2.0, size.height / 2.0};
+    valid = sky::estimate_valid_mask(image);  // no mask given: the lens circle found in the image
   }
+  auto fitted = sky::fisheye_for(valid, size);
+  if (!fitted) return std::move(fitted).error().with_context("--valid-mask " + c.valid_mask);
+  const sky::FisheyeModel model = *fitted;
   const std::filesystem::path model_file =
       c.threshold ? std::filesystem::path() : (c.model.empty() ? default_sky_model() : std::filesystem::path(c.model));
   auto classifier = sky::make_classifier(model_file, sky::kClassicNbrrThreshold);
@@ -104,18 +98,11 @@ int run_train(const SkyCommands& c) {
     if (d.image.bgr.size() != size) return fail(d.name + " is not the size of the first image: train one camera at a time");
   }
   if (!valid.empty() && valid.size() != size) return fail("--valid-mask is not the size of the images");
-  sky::FisheyeModel model;
-  if (!valid.empty()) {
-    auto fitted = sky::fisheye_from_mask(valid);
-    if (!fitted) return fail(fitted.error().message);
-    model = *fitted;
-  } else {
-    model.centre_px = {(size.width - 1) / 2.0, (size.height - 1) / 2.0};
-    model.radius_px = {size.width / 2.0, size.height / 2.0};
-  }
+  auto model = sky::fisheye_for(valid, size);
+  if (!model) return fail(model.error().message);
   std::vector<sky::AnnotatedImage> images;
   for (const auto& d : *data) images.push_back(d.image);
-  auto forest = sky::ForestClassifier::train(images, valid, sky::SkyGeometry::fisheye(model, size),
+  auto forest = sky::ForestClassifier::train(images, valid, sky::SkyGeometry::fisheye(*model, size),
                                              sky::ForestOptions{.trees = c.trees, .working_scale = c.working_scale});
   if (!forest) return fail(forest.error().message);
   if (auto st = (*forest)->save(c.out); !st) return fail(st.error().message);

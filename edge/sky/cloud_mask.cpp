@@ -131,7 +131,7 @@ Result<std::unique_ptr<ForestClassifier>> ForestClassifier::train(const std::vec
   std::mt19937 rng(options.seed);
   cv::Mat x, y;
   const cv::Mat full_valid = valid;
-  const cv::Size work = resize_image(cv::Mat(geometry.size(), CV_8U), options.working_scale).size();
+  const cv::Size work = working_size(geometry.size(), options.working_scale);
   const SkyGeometry work_geometry = geometry.resized(work);
   const cv::Mat work_valid = full_valid.empty() ? cv::Mat() : resize_labels(full_valid, work);
   for (std::size_t k = 0; k < images.size(); ++k) {
@@ -240,6 +240,11 @@ cv::Mat resize_image(const cv::Mat& image, double scale) {
   cv::Mat out;
   cv::resize(image, out, cv::Size(), scale, scale, cv::INTER_AREA);
   return out;
+}
+
+cv::Size working_size(cv::Size size, double scale) {
+  if (scale == 1.0) return size;
+  return {cvRound(size.width * scale), cvRound(size.height * scale)};  // as cv::resize rounds
 }
 
 cv::Mat resize_labels(const cv::Mat& labels, cv::Size size) {

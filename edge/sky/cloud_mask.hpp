@@ -133,6 +133,8 @@ class ForestClassifier final : public CloudClassifier {
 
 // Resizes an image (area), a mask or annotation (nearest) by `scale`; scale 1 returns it.
 cv::Mat resize_image(const cv::Mat& image, double scale);
+// The size resize_image gives an image of `size`.
+cv::Size working_size(cv::Size size, double scale);
 cv::Mat resize_labels(const cv::Mat& labels, cv::Size size);
 
 // The classifier a camera config names: a forest model file, or the fixed threshold.

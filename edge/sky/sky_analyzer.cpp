@@ -25,7 +25,7 @@ int okta_from_fraction(double fraction) {
 SkyAnalyzer::SkyAnalyzer(SkyGeometry geometry, cv::Mat valid, std::unique_ptr<CloudClassifier> classifier,
                          AnalyzerOptions options)
     : geometry_(std::move(geometry)), classifier_(std::move(classifier)), options_(options) {
-  work_geometry_ = geometry_.resized(resize_image(cv::Mat(geometry_.size(), CV_8U), classifier_->working_scale()).size());
+  work_geometry_ = geometry_.resized(working_size(geometry_.size(), classifier_->working_scale()));
   const cv::Mat& zen = geometry_.zenith();
   const cv::Mat sees_sky = zen == zen;  // not NaN
   valid_ = valid.empty() ? sees_sky : ((valid > 0) & sees_sky);

@@ -49,6 +49,14 @@ Result<FisheyeModel> fisheye_from_mask(const cv::Mat& valid_mask, double max_zen
   return f;
 }
 
+Result<FisheyeModel> fisheye_for(const cv::Mat& valid, cv::Size size) {
+  if (!valid.empty()) return fisheye_from_mask(valid);
+  FisheyeModel f;
+  f.centre_px = {(size.width - 1) / 2.0, (size.height - 1) / 2.0};
+  f.radius_px = {size.width / 2.0, size.height / 2.0};
+  return f;
+}
+
 SkyGeometry SkyGeometry::fisheye(const FisheyeModel& model, cv::Size image) {
   SkyGeometry g;
   g.fisheye_ = model;

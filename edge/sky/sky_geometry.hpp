@@ -29,6 +29,10 @@ struct FisheyeModel {
 // component, its convex hull). Empty when no such region covers at least 20% of the image.
 cv::Mat estimate_valid_mask(const cv::Mat& bgr, int level = 45);
 
+// The fisheye of an image of `size`: fitted to `valid` when given, else the ellipse inscribed
+// in the image.
+Result<FisheyeModel> fisheye_for(const cv::Mat& valid, cv::Size size);
+
 // Fits the fisheye circle to a valid-area mask (non-zero inside the lens circle).
 Result<FisheyeModel> fisheye_from_mask(const cv::Mat& valid_mask, double max_zenith_deg = 90);
 

@@ -45,17 +45,13 @@ int run_sky(const SkyOptions& o) {
   }
   const cv::Size size = images.front().size();
   cv::Mat valid;
-  FisheyeModel model{{(size.width - 1) / 2.0, (size.height - 1) / 2.0}, {size.width / 2.0, size.height / 2.0}};
-  if (!o.valid_mask.empty()) {
-    valid = cv::imread(o.valid_mask.string(), cv::IMREAD_GRAYSCALE);
-    auto fitted = fisheye_from_mask(valid);
-    if (!fitted) {
-      std::fprintf(stderr, "livemap-bench sky: %s\n", fitted.error().message.c_str());
-      return 2;
-    }
-    model = *fitted;
+  if (!o.valid_mask.empty()) valid = cv::imread(o.valid_mask.string(), cv::IMREAD_GRAYSCALE);
+  auto model = fisheye_for(valid, size);
+  if (!model) {
+    std::fprintf(stderr, "livemap-bench sky: %s\n", model.error().message.c_str());
+    return 2;
   }
-  const SkyGeometry geometry = SkyGeometry::fisheye(model, size);
+  const SkyGeometry geometry = SkyGeometry::fisheye(*model, size);
   std::unique_ptr<CloudClassifier> forest;
   double train_s = 0;
   if (!o.model.empty()) {
