@@ -1,5 +1,6 @@
 add_subdirectory(store)
 add_subdirectory(graph)
+add_subdirectory(infer)
 add_subdirectory(live)
 add_subdirectory(ingest)
 add_subdirectory(clouds)

@@ -8,6 +8,7 @@
 #include "common/core/log.hpp"
 #include "common/core/signals.hpp"
 #include "common/core/version.hpp"
+#include "hub/app/backtest_cli.hpp"
 #include "hub/app/hub_runner.hpp"
 
 int main(int argc, char** argv) {
@@ -15,7 +16,11 @@ int main(int argc, char** argv) {
   CLI::App app{"livemap-hub: collects edge records, stores them and serves the live map"};
   cli::StartOptions start;
   cli::add_start_options(app, start, "Hub config");
+  hub::BacktestCliOptions backtest;
+  auto* backtest_cmd = hub::add_backtest_command(app, backtest);
+  app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
+  if (backtest_cmd->parsed()) return hub::run_backtest_command(backtest);
   int exit_code = 0;
   auto cfg = cli::load_config<config::HubConfig>(
       start, "livemap-hub", [](const std::string& p, const std::vector<std::string>& o) { return config::load_hub(p, o); },
