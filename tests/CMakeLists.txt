@@ -47,6 +47,10 @@ livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS liv
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)
 livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
+livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)
+livemap_test(NAME integration/traffic_test SOURCES integration/traffic_test.cpp
+  DEPS livemap_hub_store nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
+add_dependencies(test_integration_traffic_test livemap-hub livemap-bench)
 livemap_test(NAME hub/clouds/cloud_field_test SOURCES hub/clouds/cloud_field_test.cpp DEPS livemap_hub_clouds)
 livemap_test(NAME hub/api/api_test SOURCES hub/api/api_test.cpp DEPS livemap_hub_api opencv_imgcodecs)
 livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api Boost::boost)
@@ -66,8 +70,8 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
-  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp
-  DEPS livemap_edge_sky livemap_hub_clouds opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp
+  DEPS livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif

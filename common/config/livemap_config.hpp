@@ -172,6 +172,17 @@ struct CloudsConfig {
   std::filesystem::path districts;     // GeoJSON polygons in WGS84; empty: none
 };
 
+enum class TrafficSolver { kExact, kBeliefPropagation };
+
+// Traffic inference on the road graph (hub/infer, hub/traffic).
+struct TrafficConfig {
+  double update_period_s = 60;          // one inference window
+  TrafficSolver solver = TrafficSolver::kExact;
+  double max_observation_age_s = 600;   // older camera windows do not count as observed
+  double history_days = 7;              // history the model's parameters are learned from
+  double refit_period_h = 24;
+};
+
 struct DatabaseConfig {
   std::filesystem::path path;
   RetentionConfig retention;
@@ -200,6 +211,7 @@ struct HubConfig {
   std::vector<RegisteredCamera> cameras;
   std::filesystem::path road_graph;
   CloudsConfig clouds;
+  TrafficConfig traffic;
   IngestConfig ingest;
   DdsConfig dds;
   std::string log_level;

@@ -265,6 +265,27 @@ const Schema<CloudsConfig>& clouds_schema() {
   return schema;
 }
 
+const Schema<TrafficConfig>& traffic_schema() {
+  static const Schema<TrafficConfig> schema = [] {
+    Schema<TrafficConfig> s("traffic", "Traffic inference on every road-graph segment, served in /api/v1/segments and /api/v1/traffic.");
+    s.number(&TrafficConfig::update_period_s, {.key = "update_period_s", .unit = "s", .min = 1, .max = 3600, .def = 60,
+                                               .description = "Inference window: how often the state of every segment is updated and stored."});
+    s.choice(&TrafficConfig::solver,
+             ChoiceOpts<TrafficSolver>{.key = "solver",
+                                       .choices = {{"exact", TrafficSolver::kExact}, {"bp", TrafficSolver::kBeliefPropagation}},
+                                       .def = TrafficSolver::kExact,
+                                       .description = "exact: sparse Cholesky with exact variances; bp: Gaussian belief propagation, the exact solve when it does not converge."});
+    s.number(&TrafficConfig::max_observation_age_s, {.key = "max_observation_age_s", .unit = "s", .min = 10, .max = 86400, .def = 600,
+                                                     .description = "A camera window older than this no longer counts as an observation."});
+    s.number(&TrafficConfig::history_days, {.key = "history_days", .unit = "d", .min = 0, .max = 365, .def = 7,
+                                            .description = "Stored history (15-minute rollups) the model's parameters are learned from at start."});
+    s.number(&TrafficConfig::refit_period_h, {.key = "refit_period_h", .unit = "h", .min = 0.1, .max = 8760, .def = 24,
+                                              .description = "How often the parameters are learned again."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HttpConfig>& http_schema() {
   static const Schema<HttpConfig> schema = [] {
     Schema<HttpConfig> s("http", "The HTTP API and map page.");
@@ -455,6 +476,7 @@ const Schema<HubConfig>& hub_schema() {
     s.path(&HubConfig::road_graph, {.key = "road_graph", .def = "", .must_exist = true,
                                     .description = "Road graph (GeoJSON); empty: none yet."});
     s.object(&HubConfig::clouds, clouds_schema(), {.key = "clouds", .description = "Cloud field."});
+    s.object(&HubConfig::traffic, traffic_schema(), {.key = "traffic", .description = "Traffic inference (needs road_graph)."});
     s.object(&HubConfig::ingest, ingest_schema(), {.key = "ingest", .description = "Ingest validation."});
     s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});

@@ -170,7 +170,14 @@ json segment_state_json(const SegmentState& s, UtcTime now) {
               {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
 }
 
-json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now) {
+json traffic_json(const infer::SegmentEstimate& e, UtcTime t) {
+  return json{{"flow_vph", round_to(e.flow_vph, 0.1)},   {"flow_sd_vph", round_to(e.flow_sd_vph, 0.1)},
+              {"speed_mps", round_to(e.speed_mps, 0.01)}, {"speed_sd_mps", round_to(e.speed_sd_mps, 0.01)},
+              {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
+}
+
+json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now, const infer::SegmentEstimate* estimate,
+                     UtcTime estimate_t) {
   json coords = json::array();
   for (const auto& p : seg.geometry) coords.push_back(json::array({p.lon, p.lat}));
   json props{{"id", seg.id}, {"name", seg.name}, {"from", seg.from_node}, {"to", seg.to_node},
@@ -178,8 +185,9 @@ json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime 
   if (state) {
     props.update(segment_state_json(*state, now));
   } else {
-    props["status"] = "unobserved";
+    props["status"] = estimate ? "inferred" : "unobserved";
   }
+  if (estimate) props["traffic"] = traffic_json(*estimate, estimate_t);
   return json{{"type", "Feature"}, {"id", seg.id}, {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}, {"properties", props}};
 }
 
@@ -249,7 +257,8 @@ class SegmentsCache {
 
   std::pair<std::shared_ptr<const std::string>, std::shared_ptr<const std::string>> get() {
     std::lock_guard lock(mu_);
-    const uint64_t version = ctx_.live.version();
+    const auto snapshot = ctx_.traffic ? ctx_.traffic->latest() : nullptr;
+    const uint64_t version = ctx_.live.version() + (snapshot ? static_cast<uint64_t>(snapshot->t.ns()) : 0);
     const MonoTime now = ctx_.clock.mono_now();
     if (!plain_ || (version != version_ && now - built_ > std::chrono::milliseconds(100)) || now - built_ > std::chrono::seconds(5)) {
       rebuild();
@@ -265,9 +274,11 @@ class SegmentsCache {
     std::map<std::string, SegmentState> states;
     for (auto& s : ctx_.live.segments()) states.emplace(s.segment_id, std::move(s));
     json features = json::array();
+    const auto traffic = ctx_.traffic ? ctx_.traffic->latest() : nullptr;
     for (const RoadSegment& seg : ctx_.graph.segments()) {
       auto it = states.find(seg.id);
-      features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now));
+      features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now,
+                                         traffic ? traffic->find(seg.id) : nullptr, traffic ? traffic->t : UtcTime{}));
       if (it != states.end()) states.erase(it);
     }
     // Observed segments the graph does not know (no graph configured): no geometry.
@@ -661,6 +672,44 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
                               {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"batches", s.batches},
                               {"queue_depth", s.queue_depth}, {"retention_deleted", s.retention_deleted}, {"acked_seq", acks}});
   }, {.admin = true});
+
+  // Inferred traffic of every road segment: the latest update, or the stored one at `at`.
+  router.add("GET", "/api/v1/traffic", [ctx](const http::Request& req) {
+    if (auto bad = unknown_params(req, {"at"})) return *bad;
+    if (!ctx->traffic || ctx->graph.empty()) return http::error_response(404, "this hub has no road graph to infer traffic on");
+    json segs = json::array();
+    UtcTime t;
+    json meta = json::object();
+    if (auto it = req.query.find("at"); it != req.query.end()) {
+      auto at = parse_time(it->second);
+      if (!at) return http::error_response(400, "at: " + at.error().message);
+      auto stored = ctx->store.traffic_state_at(*at);
+      if (!stored) return http::error_response(503, "database: " + stored.error().message);
+      if (!*stored) return http::error_response(404, "no traffic state stored at or before " + at->iso8601());
+      t = (*stored)->t;
+      for (const auto& r : (*stored)->segments) {
+        json j = traffic_json({r.flow_vph, r.flow_sd_vph, r.speed_mps, r.speed_sd_mps, r.observed}, t);
+        j["id"] = r.segment_id;
+        segs.push_back(std::move(j));
+      }
+    } else {
+      auto snap = ctx->traffic->latest();
+      if (!snap) return http::error_response(404, "no traffic update yet");
+      t = snap->t;
+      for (std::size_t i = 0; i < snap->ids.size(); ++i) {
+        json j = traffic_json(snap->segments[i], t);
+        j["id"] = snap->ids[i];
+        segs.push_back(std::move(j));
+      }
+      meta = json{{"observed", snap->observed}, {"solver", snap->solver}, {"update_ms", round_to(snap->update_ms, 0.01)}};
+      const auto fit = ctx->traffic->last_fit();
+      meta["model"] = json{{"history_windows", fit.points}, {"segments_with_profile", fit.segments_with_profile},
+                           {"split_ratios", fit.split_ratios}};
+    }
+    json body{{"t", t.iso8601()}, {"segments", segs}};
+    body.update(meta);
+    return json_response(body);
+  });
 
   router.add("GET", "/api/v1/clouds", [ctx](const http::Request& req) {
     if (auto bad = unknown_params(req, {"at", "format", "layer"})) return *bad;

@@ -18,6 +18,7 @@
 #include "hub/live/camera_registry.hpp"
 #include "hub/live/live_map.hpp"
 #include "hub/store/store.hpp"
+#include "hub/traffic/traffic_service.hpp"
 
 namespace livemap::hub {
 
@@ -44,11 +45,15 @@ struct ApiContext {
   const clouds::CloudService* clouds = nullptr;  // null: no cloud field
   config::SiteConfig site = {};                   // for the cloud grid's georeference
   ApiLimits limits = {};
+  const TrafficService* traffic = nullptr;        // null: no traffic inference
 };
 
 nlohmann::json camera_json(const CameraView& v, const geometry::SiteProjection* projection = nullptr);
 // A GeoJSON Feature of a road segment with its live state (null properties when unobserved).
-nlohmann::json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now);
+nlohmann::json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now,
+                               const infer::SegmentEstimate* estimate = nullptr, UtcTime estimate_t = {});
+// A segment's inferred traffic: flow and speed with their sd, and whether a camera saw it.
+nlohmann::json traffic_json(const infer::SegmentEstimate& e, UtcTime t);
 nlohmann::json segment_state_json(const SegmentState& s, UtcTime now);
 nlohmann::json object_feature(const LiveObject& o);
 // FIWARE TrafficFlowObserved (NGSI-LD, normalised representation).

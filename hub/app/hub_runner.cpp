@@ -79,6 +79,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (auto st = h->clouds_->restore(); !st) return std::move(st).error().with_context("cloud field");
   h->ingest_->set_sky_listener([c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); });
 
+  h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
+
   auto link = dds::HubLink::open({config.dds.domain_id, config.dds.config}, *h->ingest_);
   if (!link) return std::move(link).error().with_context("DDS");
   h->link_ = std::move(*link);
@@ -103,7 +105,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   add_api_routes(router,
                  ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
                             .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
-                            .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site},
+                            .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
+                            .traffic = h->traffic_.get()},
                  h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
@@ -146,6 +149,7 @@ Status HubRunner::start() {
   }
   stream_thread_ = std::thread([this] { stream_loop(); });
   clouds_->start();
+  traffic_->start();
   running_ = true;
   log_->info("hub {} running: {} cameras registered, {} road segments, database {}", config_.id, config_.cameras.size(),
              graph_.segments().size(), config_.database.path.string());
@@ -162,6 +166,7 @@ void HubRunner::stop() {
   wake_.notify_all();
   if (stream_thread_.joinable()) stream_thread_.join();
   clouds_->stop();
+  traffic_->stop();
   server_->stop();
   link_->stop();
   store_->stop();

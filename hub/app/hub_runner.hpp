@@ -14,6 +14,7 @@
 #include "common/geometry/crs.hpp"
 #include "hub/api/metrics.hpp"
 #include "hub/clouds/cloud_service.hpp"
+#include "hub/traffic/traffic_service.hpp"
 #include "hub/graph/road_graph.hpp"
 #include "hub/http/http.hpp"
 #include "hub/ingest/ingest.hpp"
@@ -50,6 +51,7 @@ class HubRunner {
   std::unique_ptr<LiveMap> live_;
   std::unique_ptr<Ingest> ingest_;
   std::unique_ptr<clouds::CloudService> clouds_;
+  std::unique_ptr<TrafficService> traffic_;
   std::unique_ptr<HubMetrics> metrics_;
   std::shared_ptr<http::Broadcaster> stream_;
   std::unique_ptr<dds::HubLink> link_;

@@ -127,7 +127,7 @@ Result<Marginals> ExactSolver::solve(const Eigen::SparseMatrix<double>& J, const
     im.analysed = true;
   }
   im.ldlt.factorize(J);
-  if (im.ldlt.info() != Eigen::Success) return make_error(ErrorCode::kInvalidArgument, "the model's information matrix is singular");
+  if (im.ldlt.info() != Eigen::Success) return make_error(ErrorCode::kInvalidArgument, "the model's information matrix is singular, not positive definite (a variable no factor constrains?)");
   const Eigen::VectorXd D = im.ldlt.vectorD();
   for (int i = 0; i < n; ++i) {
     if (!(D[i] > 0)) {

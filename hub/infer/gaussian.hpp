@@ -74,7 +74,7 @@ class ExactSolver {
 struct GabpOptions {
   int max_iterations = 200;
   double tolerance = 1e-8;  // on the largest change of a mean between sweeps, relative to the means' scale
-  double damping = 0.0;     // 0: none; messages are mixed with this share of their previous value
+  double damping = 0.5;     // 0: none; messages are mixed with this share of their previous value
 };
 
 struct GabpResult {

@@ -174,6 +174,20 @@ CREATE TABLE rejected_record (
 ) STRICT, WITHOUT ROWID;
 CREATE INDEX rejected_record_received ON rejected_record (t_received_ms);
 )sql"},
+      {4, "traffic state of every road segment",
+       R"sql(
+-- The inferred traffic (hub/infer) of every road-graph segment at each stored update.
+CREATE TABLE segment_state (
+  t_ms         INTEGER NOT NULL,
+  segment_id   TEXT    NOT NULL,
+  flow_vph     REAL    NOT NULL,
+  flow_sd_vph  REAL    NOT NULL,
+  speed_mps    REAL    NOT NULL,
+  speed_sd_mps REAL    NOT NULL,
+  observed     INTEGER NOT NULL,  -- 1: a camera measured it in this window; 0: inferred
+  PRIMARY KEY (t_ms, segment_id)
+) STRICT, WITHOUT ROWID;
+)sql"},
   };
   return all;
 }

@@ -47,7 +47,7 @@ struct MovableWrite {
   MovableObjectEvent r;
   UtcTime t_received;
 };
-using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite, StoredCloudField, RejectedRecord>;
+using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite, StoredCloudField, RejectedRecord, StoredTrafficState>;
 struct Write {
   WriteBody body;
   MonoTime queued;
@@ -160,6 +160,9 @@ class SqliteStore final : public Store {
         {&insert_cloud_,
          "INSERT OR REPLACE INTO cloud_field (t_ms, x0_m, y0_m, cell_m, width, height, density, sd, cameras, samples,"
          " vx_mps, vy_mps) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)"},
+        {&insert_state_,
+         "INSERT OR REPLACE INTO segment_state (t_ms, segment_id, flow_vph, flow_sd_vph, speed_mps, speed_sd_mps, observed)"
+         " VALUES (?,?,?,?,?,?,?)"},
         {&insert_rejected_,
          "INSERT OR IGNORE INTO rejected_record (camera_id, seq, topic, reason, message, t_received_ms) VALUES (?,?,?,?,?,?)"},
         {&upsert_ack_,
@@ -233,6 +236,15 @@ class SqliteStore final : public Store {
     return enqueue(f);
   }
   Status put(const MovableObjectEvent& r, UtcTime t_received) override { return enqueue(MovableWrite{r, t_received}); }
+  Status put(const StoredTrafficState& state) override {
+    for (const auto& r : state.segments) {
+      if (r.segment_id.empty() || !std::isfinite(r.flow_vph) || !std::isfinite(r.speed_mps) || !std::isfinite(r.flow_sd_vph) ||
+          !std::isfinite(r.speed_sd_mps)) {
+        return make_error(ErrorCode::kInvalidArgument, "traffic state of segment \"" + r.segment_id + "\" is not finite");
+      }
+    }
+    return enqueue(state);
+  }
 
   Status flush() override {
     std::unique_lock lock(mu_);
@@ -462,6 +474,25 @@ class SqliteStore final : public Store {
     return out;
   }
 
+  Result<std::optional<StoredTrafficState>> traffic_state_at(UtcTime t) override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(
+        "SELECT t_ms, segment_id, flow_vph, flow_sd_vph, speed_mps, speed_sd_mps, observed FROM segment_state"
+        " WHERE t_ms = (SELECT MAX(t_ms) FROM segment_state WHERE t_ms <= ?) ORDER BY segment_id");
+    if (!s) return std::move(s).error();
+    s->bind(1, t.ms());
+    std::optional<StoredTrafficState> out;
+    if (auto st = s->each_row([&] {
+          if (!out) out.emplace().t = UtcTime::from_ms(s->column_int(0));
+          out->segments.push_back({s->column_text(1), s->column_double(2), s->column_double(3), s->column_double(4),
+                                   s->column_double(5), s->column_int(6) != 0});
+        });
+        !st) {
+      return std::move(st).error();
+    }
+    return out;
+  }
+
   std::map<std::string, uint64_t> acked_seqs() const override {
     std::lock_guard lock(mu_);
     return committed_acks_;
@@ -629,6 +660,23 @@ class SqliteStore final : public Store {
       return st;
     }
     note_reliable(b, o.camera_id, o.seq);
+    return ok();
+  }
+
+  Status apply(BatchState&, const StoredTrafficState& st) {
+    for (const auto& r : st.segments) {
+      if (auto s = insert_state_.bind(1, st.t.ms())
+                       .bind(2, r.segment_id)
+                       .bind(3, r.flow_vph)
+                       .bind(4, r.flow_sd_vph)
+                       .bind(5, r.speed_mps)
+                       .bind(6, r.speed_sd_mps)
+                       .bind(7, int64_t{r.observed})
+                       .run();
+          !s) {
+        return s;
+      }
+    }
     return ok();
   }
 
@@ -811,6 +859,7 @@ class SqliteStore final : public Store {
          " WHERE window_start_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM sky_observation WHERE id IN (SELECT id FROM sky_observation WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM rejected_record WHERE (camera_id, seq) IN (SELECT camera_id, seq FROM rejected_record WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
+        {"DELETE FROM segment_state WHERE (t_ms, segment_id) IN (SELECT t_ms, segment_id FROM segment_state WHERE t_ms < ? LIMIT 20000)", now_ms - ms(r.raw)},
         {"DELETE FROM cloud_field WHERE t_ms IN (SELECT t_ms FROM cloud_field WHERE t_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM movable_event WHERE id IN (SELECT id FROM movable_event WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.raw)},
         {"DELETE FROM edge_health WHERE id IN (SELECT id FROM edge_health WHERE t_received_ms < ? LIMIT 5000)", now_ms - ms(r.health)},
@@ -866,7 +915,7 @@ class SqliteStore final : public Store {
   sql::Database reader_;
   const Clock& clock_;
   std::mutex read_mu_;
-  sql::Statement insert_health_, upsert_status_, insert_segment_, insert_sky_, insert_movable_, insert_cloud_, insert_rejected_, upsert_ack_;
+  sql::Statement insert_health_, upsert_status_, insert_segment_, insert_sky_, insert_movable_, insert_cloud_, insert_rejected_, insert_state_, upsert_ack_;
   sql::Statement upsert_rollup_[2];
   log::Logger log_;
   AckListener ack_listener_;

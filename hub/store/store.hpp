@@ -96,6 +96,18 @@ struct RejectedRecord {
   UtcTime t_received;
 };
 
+// The traffic state of every road segment at one update (hub/infer).
+struct StoredSegmentState {
+  std::string segment_id;
+  double flow_vph = 0, flow_sd_vph = 0;
+  double speed_mps = 0, speed_sd_mps = 0;
+  bool observed = false;
+};
+struct StoredTrafficState {
+  UtcTime t;
+  std::vector<StoredSegmentState> segments;
+};
+
 using AckListener = std::function<void(const std::string& camera_id, uint64_t acked_seq)>;
 
 class Store {
@@ -114,6 +126,7 @@ class Store {
   virtual Status put(const MovableObjectEvent& r, UtcTime t_received) = 0;
   virtual Status put(const StoredCloudField& field) = 0;
   virtual Status put(const RejectedRecord& rejected) = 0;
+  virtual Status put(const StoredTrafficState& state) = 0;
   // Waits until everything queued before the call is committed (or failed).
   virtual Status flush() = 0;
 
@@ -131,6 +144,8 @@ class Store {
   virtual Result<std::vector<SkyObservation>> latest_sky_observations() = 0;
   // The stored cloud field at or before `t` (nullopt: none).
   virtual Result<std::optional<StoredCloudField>> cloud_field_at(UtcTime t) = 0;
+  // The stored traffic state at or before `t` (nullopt: none).
+  virtual Result<std::optional<StoredTrafficState>> traffic_state_at(UtcTime t) = 0;
   // Per camera, the committed ack (from camera_ack).
   virtual std::map<std::string, uint64_t> acked_seqs() const = 0;
   virtual StoreStats stats() const = 0;

@@ -99,4 +99,14 @@ struct CloudFieldOptions {
 };
 int run_cloud_field(const CloudFieldOptions& o);
 
+// livemap-bench infer: one traffic-inference update (flow and speed) on a synthetic city
+// grid of two-way streets, by the exact solve with marginal variances and by belief propagation.
+struct InferOptions {
+  std::vector<int> segments{1000, 10000, 100000};
+  double observed_share = 0.1;
+  int repeats = 3;
+  bool json = false;
+};
+int run_infer(const InferOptions& o);
+
 }  // namespace livemap::bench

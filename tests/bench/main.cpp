@@ -62,7 +62,14 @@ int main(int argc, char** argv) {
   clouds->add_option("--cameras", cf.cameras, "Sky cameras of 17 samples")->check(CLI::Range(1, 240));
   clouds->add_option("--grid", cf.grid, "Cells per side")->check(CLI::Range(10, 2000));
   clouds->add_flag("--json", cf.json, "One JSON line");
+  livemap::bench::InferOptions inf;
+  auto* infer = app.add_subcommand("infer", "Traffic inference update on a synthetic city graph: exact solve vs belief propagation");
+  infer->add_option("--segments", inf.segments, "Graph sizes (segments), one run each")->check(CLI::Range(8, 2'000'000));
+  infer->add_option("--observed", inf.observed_share, "Share of segments observed")->check(CLI::Range(0.001, 1.0));
+  infer->add_option("--repeats", inf.repeats, "Timed updates per size (the median is reported)")->check(CLI::Range(1, 100));
+  infer->add_flag("--json", inf.json, "One JSON line");
   CLI11_PARSE(app, argc, argv);
+  if (infer->parsed()) return livemap::bench::run_infer(inf);
   if (sky->parsed()) return livemap::bench::run_sky(sk);
   if (clouds->parsed()) return livemap::bench::run_cloud_field(cf);
   if (api->parsed()) return livemap::bench::run_api(ap);

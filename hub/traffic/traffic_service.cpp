@@ -1,0 +1,130 @@
+#include "hub/traffic/traffic_service.hpp"
+
+#include <algorithm>
+#include <chrono>
+
+namespace livemap::hub {
+
+const infer::SegmentEstimate* TrafficSnapshot::find(const std::string& id) const {
+  auto it = std::lower_bound(ids.begin(), ids.end(), id);
+  if (it == ids.end() || *it != id) return nullptr;
+  return &segments[static_cast<std::size_t>(it - ids.begin())];
+}
+
+TrafficService::TrafficService(config::TrafficConfig config, const RoadGraph& graph, Store& store, const LiveMap& live, const Clock& clock)
+    : config_(config), graph_(graph), store_(store), live_(live), clock_(clock), log_(log::component("hub.traffic")),
+      topo_(infer::RoadTopology::from_graph(graph)) {}
+
+TrafficService::~TrafficService() { stop(); }
+
+Status TrafficService::fit(UtcTime now) {
+  std::vector<infer::HistoryPoint> history;
+  const UtcTime from = now - std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.history_days * 86400.0));
+  for (int s = 0; s < topo_.size(); ++s) {
+    auto points = store_.segment_series(topo_.ids[static_cast<std::size_t>(s)], from, now, SeriesSource::kRollup15m,
+                                        std::chrono::minutes(15), 100'000);
+    if (!points) return std::move(points).error().with_context("traffic history of " + topo_.ids[static_cast<std::size_t>(s)]);
+    for (const SegmentPoint& p : *points) {
+      infer::HistoryPoint h{s, p.t, p.flow_vph, std::nullopt};
+      if (p.samples > 0) h.speed_mps = p.speed_mean_mps;
+      history.push_back(h);
+    }
+  }
+  infer::FitReport report;
+  auto params = infer::fit_road_model(topo_, history, infer::RoadModelParams{}, std::chrono::minutes(15), &report);
+  auto est = std::make_unique<infer::RoadEstimator>(topo_, std::move(params));
+  {
+    std::lock_guard lock(mu_);
+    fit_report_ = report;
+    last_fit_ = now;
+  }
+  estimator_ = std::move(est);
+  log_->info("traffic model for {} segments, {} junctions: {}", topo_.size(), topo_.junctions.size(), report.summary());
+  return ok();
+}
+
+Status TrafficService::update(UtcTime now) {
+  if (topo_.size() == 0) return ok();
+  const auto refit = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.refit_period_h * 3600.0));
+  if (!estimator_ || (last_fit_ && now - *last_fit_ >= refit)) {
+    if (auto st = fit(now); !st) return st;
+  }
+  const auto max_age = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.max_observation_age_s));
+  std::vector<infer::SegmentMeasurement> meas;
+  for (const SegmentState& s : live_.segments()) {
+    const int idx = topo_.find(s.segment_id);
+    if (idx < 0 || now - (s.window_start + s.window) > max_age) continue;
+    infer::SegmentMeasurement m{idx, s.flow_vph, std::max(s.flow_sd_vph, 1.0), std::nullopt, std::max(s.speed_sd_mps, 0.1)};
+    if (s.samples > 0) m.speed_mps = s.speed_mps;
+    meas.push_back(m);
+  }
+  const auto method = config_.solver == config::TrafficSolver::kBeliefPropagation ? infer::SolveMethod::kBeliefPropagation
+                                                                                  : infer::SolveMethod::kExact;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto u = estimator_->update(now, meas, method);
+  if (!u) return std::move(u).error().with_context("traffic update");
+  auto snap = std::make_shared<TrafficSnapshot>();
+  snap->update_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  snap->t = now;
+  snap->solver = method == infer::SolveMethod::kExact ? "exact" : (u->used_bp ? "bp" : "bp→exact");
+  // Sorted by id for find().
+  std::vector<int> order(static_cast<std::size_t>(topo_.size()));
+  for (int i = 0; i < topo_.size(); ++i) order[static_cast<std::size_t>(i)] = i;
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return topo_.ids[static_cast<std::size_t>(a)] < topo_.ids[static_cast<std::size_t>(b)]; });
+  StoredTrafficState stored;
+  stored.t = now;
+  for (int i : order) {
+    const auto& e = u->segments[static_cast<std::size_t>(i)];
+    snap->ids.push_back(topo_.ids[static_cast<std::size_t>(i)]);
+    snap->segments.push_back(e);
+    snap->observed += e.observed;
+    stored.segments.push_back({topo_.ids[static_cast<std::size_t>(i)], e.flow_vph, e.flow_sd_vph, e.speed_mps, e.speed_sd_mps, e.observed});
+  }
+  {
+    std::lock_guard lock(mu_);
+    snapshot_ = std::move(snap);
+  }
+  return store_.put(stored);
+}
+
+void TrafficService::start() {
+  if (thread_.joinable() || topo_.size() == 0) return;
+  stopping_ = false;
+  thread_ = std::thread([this] { loop(); });
+}
+
+void TrafficService::stop() {
+  {
+    std::lock_guard lock(mu_);
+    stopping_ = true;
+  }
+  wake_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void TrafficService::loop() {
+  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.update_period_s));
+  std::string last_error;
+  for (;;) {
+    if (auto st = update(clock_.utc_now()); !st) {
+      if (st.error().message != last_error) log_->warn("traffic not updated: {}", st.error().message);
+      last_error = st.error().message;
+    } else {
+      last_error.clear();
+    }
+    std::unique_lock lock(mu_);
+    if (wake_.wait_for(lock, period, [this] { return stopping_; })) return;
+  }
+}
+
+std::shared_ptr<const TrafficSnapshot> TrafficService::latest() const {
+  std::lock_guard lock(mu_);
+  return snapshot_;
+}
+
+infer::FitReport TrafficService::last_fit() const {
+  std::lock_guard lock(mu_);
+  return fit_report_;
+}
+
+}  // namespace livemap::hub
