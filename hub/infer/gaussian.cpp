@@ -87,16 +87,19 @@ Eigen::VectorXd takahashi_diagonal(const Eigen::SparseMatrix<double>& L, const E
       const int a = Li[begin + p];
       const double la = Lx[begin + p];
       acc[p] -= la * Zd[a];
-      // Σ_{R_q, a} for q > p lives in column a; both row lists are sorted, so walk them together.
+      // Σ_{R_q, a} for q > p lives in column a. Both row lists are sorted and R_{>p} is a
+      // subset of column a's rows, so one forward walk finds them all (mostly in step: the
+      // columns of a supernode share their rows).
       int k = Lp[a];
-      const int kend = Lp[a] + static_cast<int>(L.innerVector(a).nonZeros());
+      double sp = 0;
       for (int q = p + 1; q < m; ++q) {
         const int b = Li[begin + q];
-        k = static_cast<int>(std::lower_bound(Li + k, Li + kend, b) - Li);
-        const double z = Zx[k];  // Σ_ba; present by the clique property
+        while (Li[k] < b) ++k;
+        const double z = Zx[k];  // Σ_ba
         acc[q] -= la * z;
-        acc[p] -= Lx[begin + q] * z;
+        sp += Lx[begin + q] * z;
       }
+      acc[p] -= sp;
     }
     double d = 1.0 / D[j];
     for (int p = 0; p < m; ++p) {

@@ -4,8 +4,8 @@
 
 namespace livemap::hub::infer {
 
-GraphFilter::GraphFilter(int nodes, std::vector<Relation> relations, double q_per_h)
-    : n_(nodes), relations_(std::move(relations)), q_per_h_(q_per_h) {
+GraphFilter::GraphFilter(int nodes, std::vector<Relation> relations, double q_per_h, int carried)
+    : n_(nodes), carried_(carried < 0 ? nodes : std::min(carried, nodes)), relations_(std::move(relations)), q_per_h_(q_per_h) {
   // The relations' part of J never changes: assemble it once, with every diagonal entry
   // present so each window only adds to the diagonal.
   GaussianModel model(n_);
@@ -31,7 +31,7 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
   GaussianModel model(n_);  // the window's unary factors
   if (state_ && std::isfinite(q_per_h_)) {
     const double q = q_per_h_ * std::max(0.0, dt_h);
-    for (int i = 0; i < n_; ++i) {
+    for (int i = 0; i < carried_; ++i) {
       const double p = state_->variance[i] + q;
       if (p > 0 && std::isfinite(p) && std::isfinite(state_->mean[i])) model.add_unary(i, state_->mean[i], 1.0 / p);
     }

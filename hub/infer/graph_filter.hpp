@@ -47,7 +47,9 @@ struct FilterStep {
 class GraphFilter {
  public:
   // q_per_h: random-walk variance added per hour; infinity makes every window independent.
-  GraphFilter(int nodes, std::vector<Relation> relations, double q_per_h);
+  // Only the first `carried` nodes (all when negative) carry their value between windows;
+  // the rest are auxiliary, fixed by the relations in each window.
+  GraphFilter(int nodes, std::vector<Relation> relations, double q_per_h, int carried = -1);
 
   int size() const { return n_; }
   // Advances by dt_h hours and takes the window's observations. background: per node a mean
@@ -60,7 +62,7 @@ class GraphFilter {
   const std::optional<Marginals>& last() const { return state_; }
 
  private:
-  int n_;
+  int n_, carried_;
   std::vector<Relation> relations_;
   double q_per_h_;
   std::optional<Marginals> state_;

@@ -64,31 +64,34 @@ double split_share(const RoadTopology& topo, const RoadModelParams& params, int 
   return lanes > 0 ? topo.lanes[static_cast<std::size_t>(segment)] / lanes : 1;
 }
 
+int road_variables(const RoadTopology& topo) { return topo.size() + static_cast<int>(topo.junctions.size()); }
+
 std::vector<Relation> road_relations(const RoadTopology& topo, const RoadModelParams& params, Quantity q) {
+  // Variable n + k is junction k's inflow (flow) or mean incoming speed (speed), tied to its
+  // incoming segments by a near-exact factor; every outgoing segment relates to it alone.
+  // Marginally this is the seed's n_o = α_o Σ_I n_i + w (and v_o = mean_I v_i + q), but each
+  // segment now shares factors with about five others instead of fourteen, which keeps the
+  // Cholesky factor of a city grid about half as dense.
   std::vector<Relation> out;
-  for (const Junction& j : topo.junctions) {
+  const int n = topo.size();
+  const double sd_per_sqrt_km = q == Quantity::kFlow ? params.flow_sd_vph_per_sqrt_km : params.speed_sd_mps_per_sqrt_km;
+  const double tie = std::pow(1e-3 * sd_per_sqrt_km, 2) * 0.01;  // 1e-3 of the sd on a 10 m segment
+  for (std::size_t k = 0; k < topo.junctions.size(); ++k) {
+    const Junction& j = topo.junctions[k];
+    const int node = n + static_cast<int>(k);
+    Relation sum;
+    sum.vars.push_back(node);
+    sum.coeffs.push_back(1.0);
+    for (int i : j.in) {
+      sum.vars.push_back(i);
+      sum.coeffs.push_back(q == Quantity::kFlow ? -1.0 : -1.0 / static_cast<double>(j.in.size()));
+    }
+    sum.variance = tie;
+    out.push_back(std::move(sum));
     for (int o : j.out) {
-      const double km = topo.length_m[static_cast<std::size_t>(o)] / 1000.0;
-      Relation r;
-      r.vars.push_back(o);
-      r.coeffs.push_back(1.0);
-      if (q == Quantity::kFlow) {
-        // n_o = α_o Σ_{i ∈ I} n_i + w,  var(w) ∝ d_o
-        const double alpha = split_share(topo, params, o);
-        for (int i : j.in) {
-          r.vars.push_back(i);
-          r.coeffs.push_back(-alpha);
-        }
-        r.variance = params.flow_sd_vph_per_sqrt_km * params.flow_sd_vph_per_sqrt_km * std::max(km, 0.01);
-      } else {
-        // v_o = (Σ_{i ∈ I} v_i) / |I| + q,  var(q) ∝ d_o
-        for (int i : j.in) {
-          r.vars.push_back(i);
-          r.coeffs.push_back(-1.0 / static_cast<double>(j.in.size()));
-        }
-        r.variance = params.speed_sd_mps_per_sqrt_km * params.speed_sd_mps_per_sqrt_km * std::max(km, 0.01);
-      }
-      out.push_back(std::move(r));
+      const double km = std::max(topo.length_m[static_cast<std::size_t>(o)] / 1000.0, 0.01);
+      const double alpha = q == Quantity::kFlow ? split_share(topo, params, o) : 1.0;
+      out.push_back({{o, node}, {1.0, -alpha}, sd_per_sqrt_km * sd_per_sqrt_km * km});
     }
   }
   return out;
@@ -97,10 +100,10 @@ std::vector<Relation> road_relations(const RoadTopology& topo, const RoadModelPa
 RoadEstimator::RoadEstimator(RoadTopology topo, RoadModelParams params)
     : topo_(std::move(topo)),
       params_(std::move(params)),
-      flow_(topo_.size(), road_relations(topo_, params_, Quantity::kFlow),
-            params_.flow_rw_sd_vph_per_sqrt_h * params_.flow_rw_sd_vph_per_sqrt_h),
-      speed_(topo_.size(), road_relations(topo_, params_, Quantity::kSpeed),
-             params_.speed_rw_sd_mps_per_sqrt_h * params_.speed_rw_sd_mps_per_sqrt_h) {}
+      flow_(road_variables(topo_), road_relations(topo_, params_, Quantity::kFlow),
+            params_.flow_rw_sd_vph_per_sqrt_h * params_.flow_rw_sd_vph_per_sqrt_h, topo_.size()),
+      speed_(road_variables(topo_), road_relations(topo_, params_, Quantity::kSpeed),
+             params_.speed_rw_sd_mps_per_sqrt_h * params_.speed_rw_sd_mps_per_sqrt_h, topo_.size()) {}
 
 Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method) {
   const int n = topo_.size();

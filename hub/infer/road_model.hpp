@@ -65,8 +65,10 @@ struct RoadModelParams {
   std::map<int, Profile> flow_profile, speed_profile;  // learned per segment
 };
 
-// The seed's relations for one quantity.
+// The seed's relations for one quantity, over road_variables(topo) variables: one per
+// segment, then one per junction (its inflow, or its mean incoming speed).
 enum class Quantity { kFlow, kSpeed };
+int road_variables(const RoadTopology& topo);
 std::vector<Relation> road_relations(const RoadTopology& topo, const RoadModelParams& params, Quantity q);
 // α for segment s: the learned share, else its lanes over the lanes leaving its junction.
 double split_share(const RoadTopology& topo, const RoadModelParams& params, int segment);
