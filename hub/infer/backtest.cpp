@@ -75,9 +75,9 @@ double row_mean(const Eigen::MatrixXd& m, int t, const std::vector<bool>& visibl
 }  // namespace
 
 std::string SensorModelParams::describe(SensorGraph::Kind kind) const {
-  return fmt::format("{} {:g}, edge ×{:g}, background ×{:g}, random walk {}; measurement sd {:.3g}, step sd {:.3g}",
+  return fmt::format("{} {:g}, edge ×{:g}, {} background ×{:g}, random walk {}; measurement sd {:.3g}, step sd {:.3g}",
                      kind == SensorGraph::Kind::kAffinity ? "affinity power β" : "distance kernel ℓ (m)", kernel, edge_scale,
-                     background_scale, temporal ? fmt::format("×{:g}", q_scale) : std::string("off"), std::sqrt(obs_var),
+                     spatial_background ? "inverse-distance" : "network-mean", background_scale, temporal ? fmt::format("×{:g}", q_scale) : std::string("off"), std::sqrt(obs_var),
                      std::sqrt(q_var));
 }
 
@@ -181,11 +181,36 @@ Eigen::MatrixXd predict_sensors(const SensorGraph& g, const SensorModelParams& p
   std::vector<double> bm(static_cast<std::size_t>(g.n)), bv(static_cast<std::size_t>(g.n), p.background_var * p.background_scale);
   double level = kNaN;
   std::vector<Observation> obs;
+  // A spatial background: inverse-distance weights (power 2) over the visible sensors.
+  const bool spatial = p.spatial_background && g.position_m.size() == static_cast<std::size_t>(g.n);
+  Eigen::MatrixXd w;
+  if (spatial) {
+    w = Eigen::MatrixXd::Zero(g.n, g.n);
+    for (int i = 0; i < g.n; ++i) {
+      for (int j = 0; j < g.n; ++j) {
+        if (j == i || !visible[static_cast<std::size_t>(j)]) continue;
+        const double d = std::max(1.0, (g.position_m[static_cast<std::size_t>(i)] - g.position_m[static_cast<std::size_t>(j)]).norm());
+        w(i, j) = 1.0 / (d * d);
+      }
+    }
+  }
   for (long t = 0; t < x.rows(); ++t) {
     const double m = row_mean(x, static_cast<int>(t), visible);
     if (std::isfinite(m)) level = m;
     if (!std::isfinite(level)) continue;
     std::fill(bm.begin(), bm.end(), level);
+    if (spatial) {
+      for (int i = 0; i < g.n; ++i) {
+        double s = 0, sw = 0;
+        for (int j = 0; j < g.n; ++j) {
+          if (w(i, j) > 0 && std::isfinite(x(t, j))) {
+            s += w(i, j) * x(t, j);
+            sw += w(i, j);
+          }
+        }
+        if (sw > 0) bm[static_cast<std::size_t>(i)] = s / sw;
+      }
+    }
     obs.clear();
     for (int i = 0; i < g.n; ++i) {
       if (visible[static_cast<std::size_t>(i)] && std::isfinite(x(t, i))) obs.push_back({i, x(t, i), p.obs_var});
@@ -348,6 +373,7 @@ BacktestResult run_backtest(const SensorGraph& g, const Eigen::MatrixXd& train, 
     try_values([](SensorModelParams& q, double v) { q.edge_scale = v; }, {0.1, 0.3, 1, 3, 10});
     try_values([](SensorModelParams& q, double v) { q.background_scale = v; }, {0.1, 1, 10, 100});
     try_values([](SensorModelParams& q, double v) { q.temporal = v > 0; q.q_scale = v > 0 ? v : q.q_scale; }, {0, 0.3, 1, 3});
+    if (!g.position_m.empty()) try_values([](SensorModelParams& q, double v) { q.spatial_background = v > 0; }, {0, 1});
   }
   r.params = p;
   r.cv_mae = best;

@@ -45,6 +45,7 @@ struct SensorModelParams {
   double kernel = 1;  // β (affinity) or ℓ in metres (distance)
   double edge_scale = 1, background_scale = 1, q_scale = 1;  // multipliers on the estimated variances
   bool temporal = true;
+  bool spatial_background = false;  // background: inverse-distance weighting of the visible sensors, not their mean
   // Estimated from the training data:
   double obs_var = 1, q_var = 1, edge_var = 1, background_var = 1;
   std::string describe(SensorGraph::Kind kind) const;
