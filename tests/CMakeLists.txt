@@ -51,6 +51,9 @@ livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS liv
 livemap_test(NAME integration/traffic_test SOURCES integration/traffic_test.cpp
   DEPS livemap_hub_store nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_traffic_test livemap-hub livemap-bench)
+livemap_test(NAME hub/app/backtest_cli_test SOURCES hub/app/backtest_cli_test.cpp
+  DEPS nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
+add_dependencies(test_hub_app_backtest_cli_test livemap-hub)
 livemap_test(NAME hub/clouds/cloud_field_test SOURCES hub/clouds/cloud_field_test.cpp DEPS livemap_hub_clouds)
 livemap_test(NAME hub/api/api_test SOURCES hub/api/api_test.cpp DEPS livemap_hub_api opencv_imgcodecs)
 livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api Boost::boost)

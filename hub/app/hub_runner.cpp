@@ -47,9 +47,12 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   h->store_ = std::move(*store);
 
   if (!config.road_graph.empty()) {
-    auto graph = RoadGraph::load_geojson(config.road_graph);
+    OsmLoadReport report;
+    auto graph = RoadGraph::load(config.road_graph, &report);
     if (!graph) return std::move(graph).error().with_context("road_graph");
     h->graph_ = std::move(*graph);
+    if (report.ways) h->log_->info("road graph from OpenStreetMap: {}", report.summary());
+    for (const auto& w : report.warnings) h->log_->warn("road graph: {}", w);
   }
   auto projection = geometry::SiteProjection::create(config.site);
   if (!projection) return std::move(projection).error().with_context("site");

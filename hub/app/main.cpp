@@ -9,6 +9,7 @@
 #include "common/core/signals.hpp"
 #include "common/core/version.hpp"
 #include "hub/app/backtest_cli.hpp"
+#include "hub/app/graph_cli.hpp"
 #include "hub/app/hub_runner.hpp"
 
 int main(int argc, char** argv) {
@@ -18,9 +19,12 @@ int main(int argc, char** argv) {
   cli::add_start_options(app, start, "Hub config");
   hub::BacktestCliOptions backtest;
   auto* backtest_cmd = hub::add_backtest_command(app, backtest);
+  hub::GraphCliOptions graph;
+  auto* graph_cmd = hub::add_graph_command(app, graph);
   app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
   if (backtest_cmd->parsed()) return hub::run_backtest_command(backtest);
+  if (graph_cmd->parsed()) return hub::run_graph_command(graph);
   int exit_code = 0;
   auto cfg = cli::load_config<config::HubConfig>(
       start, "livemap-hub", [](const std::string& p, const std::vector<std::string>& o) { return config::load_hub(p, o); },

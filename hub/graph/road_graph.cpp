@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <fstream>
+#include <algorithm>
+#include <set>
 #include <sstream>
 
 #include <GeographicLib/Geodesic.hpp>
@@ -131,6 +133,124 @@ std::vector<const RoadSegment*> RoadGraph::out_of(const std::string& node) const
   std::vector<const RoadSegment*> out;
   for (auto [it, end] = by_from_.equal_range(node); it != end; ++it) out.push_back(&segments_[it->second]);
   return out;
+}
+
+std::string OsmLoadReport::summary() const {
+  return fmt::format("{} drivable ways → {} segments; {} node references missing from the extract (in {} ways), {} closed loops and {} "
+                     "pieces shorter than 0.5 m dropped; {} topology warnings",
+                     ways, segments, missing_nodes, ways_with_missing_nodes, loops_dropped, short_pieces_dropped, warnings.size());
+}
+
+Result<RoadGraph> RoadGraph::load(const std::filesystem::path& file, OsmLoadReport* report) {
+  std::string name = file.filename().string();
+  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  auto ends = [&](const std::string& suffix) { return name.size() >= suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0; };
+  if (ends(".osm") || ends(".pbf") || ends(".osm.bz2") || ends(".osm.gz")) return load_osm(file, report);
+  auto g = load_geojson(file);
+  if (!g) return g;
+  const auto problems = g->problems();
+  if (!problems.empty()) {
+    std::string all;
+    for (const auto& p : problems) all += (all.empty() ? "" : "; ") + p;
+    return make_error(ErrorCode::kInvalidArgument, file.string() + ": " + all);
+  }
+  return g;
+}
+
+std::vector<std::string> RoadGraph::problems() const {
+  // Strongly connected components of the segment graph (s → t when t leaves s's end node),
+  // by an iterative Tarjan.
+  const std::size_t n = segments_.size();
+  std::vector<std::vector<std::size_t>> next(n);
+  for (std::size_t s = 0; s < n; ++s) {
+    for (auto [it, end] = by_from_.equal_range(segments_[s].to_node); it != end; ++it) next[s].push_back(it->second);
+  }
+  std::vector<int> index(n, -1), low(n, 0), comp(n, -1);
+  std::vector<bool> on_stack(n, false);
+  std::vector<std::size_t> stack;
+  int counter = 0, ncomp = 0;
+  for (std::size_t root = 0; root < n; ++root) {
+    if (index[root] >= 0) continue;
+    std::vector<std::pair<std::size_t, std::size_t>> work{{root, 0}};
+    while (!work.empty()) {
+      auto& [v, k] = work.back();
+      if (k == 0) {
+        index[v] = low[v] = counter++;
+        stack.push_back(v);
+        on_stack[v] = true;
+      }
+      if (k < next[v].size()) {
+        const std::size_t w = next[v][k++];
+        if (index[w] < 0) {
+          work.emplace_back(w, 0);
+        } else if (on_stack[w]) {
+          low[v] = std::min(low[v], index[w]);
+        }
+        continue;
+      }
+      if (low[v] == index[v]) {
+        for (;;) {
+          const std::size_t w = stack.back();
+          stack.pop_back();
+          on_stack[w] = false;
+          comp[w] = ncomp;
+          if (w == v) break;
+        }
+        ++ncomp;
+      }
+      const std::size_t done = v;
+      work.pop_back();
+      if (!work.empty()) low[work.back().first] = std::min(low[work.back().first], low[done]);
+    }
+  }
+  std::vector<std::vector<std::size_t>> members(static_cast<std::size_t>(ncomp));
+  for (std::size_t s = 0; s < n; ++s) members[static_cast<std::size_t>(comp[s])].push_back(s);
+  std::vector<bool> has_exit(static_cast<std::size_t>(ncomp), false), has_entry(static_cast<std::size_t>(ncomp), false);
+  for (std::size_t s = 0; s < n; ++s) {
+    for (std::size_t t : next[s]) {
+      if (comp[s] != comp[t]) {
+        has_exit[static_cast<std::size_t>(comp[s])] = true;
+        has_entry[static_cast<std::size_t>(comp[t])] = true;
+      }
+    }
+  }
+  std::vector<std::string> out;
+  if (ncomp <= 1) return out;
+  for (int c = 0; c < ncomp; ++c) {
+    const auto& m = members[static_cast<std::size_t>(c)];
+    if (m.size() < 2) continue;
+    if (!std::all_of(m.begin(), m.end(), [&](std::size_t s) { return segments_[s].oneway; })) continue;
+    if (has_exit[static_cast<std::size_t>(c)] && has_entry[static_cast<std::size_t>(c)]) continue;
+    std::string ids;
+    for (std::size_t k = 0; k < m.size() && k < 8; ++k) ids += (k ? ", " : "") + segments_[m[k]].id;
+    if (m.size() > 8) ids += fmt::format(" and {} more", m.size() - 8);
+    out.push_back(fmt::format("one-way segments {} form a cycle that traffic can {}", ids,
+                              !has_exit[static_cast<std::size_t>(c)] && !has_entry[static_cast<std::size_t>(c)] ? "neither enter nor leave"
+                              : !has_exit[static_cast<std::size_t>(c)]                                          ? "enter but never leave"
+                                                                                                                : "leave but never enter"));
+  }
+  return out;
+}
+
+GraphSummary RoadGraph::summary() const {
+  GraphSummary s;
+  s.segments = segments_.size();
+  std::set<std::string> nodes;
+  for (const auto& seg : segments_) {
+    nodes.insert(seg.from_node);
+    nodes.insert(seg.to_node);
+  }
+  s.nodes = nodes.size();
+  for (const auto& node : nodes) {
+    const std::size_t in = by_to_.count(node), out = by_from_.count(node);
+    if (in == 0) ++s.sources;
+    else if (out == 0) ++s.sinks;
+    else if (in == 1 && out == 1) ++s.straight;
+    else if (out == 1) ++s.merges;
+    else if (in == 1) ++s.splits;
+    else ++s.crossings;
+  }
+  return s;
 }
 
 }  // namespace livemap::hub

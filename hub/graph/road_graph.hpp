@@ -26,8 +26,29 @@ struct RoadSegment {
   std::vector<LonLat> geometry;  // at least two points, from → to
 };
 
+// What reading an OpenStreetMap extract skipped, and the problems found.
+struct OsmLoadReport {
+  std::size_t ways = 0, segments = 0;
+  std::size_t missing_nodes = 0, ways_with_missing_nodes = 0;  // dangling node references (clipped extracts)
+  std::size_t loops_dropped = 0, short_pieces_dropped = 0;
+  std::vector<std::string> warnings;
+  std::string summary() const;
+};
+
+// Junction types found from the topology (nodes with segments in and out).
+struct GraphSummary {
+  std::size_t segments = 0, nodes = 0, straight = 0, merges = 0, splits = 0, crossings = 0, sources = 0, sinks = 0;
+};
+
 class RoadGraph {
  public:
+  // By extension: .geojson/.json (problems() are errors), .osm/.pbf/.osm.bz2 (problems() are
+  // warnings in the report: an extract clipped at its border is expected to have some).
+  static Result<RoadGraph> load(const std::filesystem::path& file, OsmLoadReport* report = nullptr);
+  // OpenStreetMap (libosmium): drivable highway=* ways cut at shared nodes into segments;
+  // oneway (and motorways, roundabouts) give one direction, other ways two segments; lanes
+  // from lanes / lanes:forward / lanes:backward.
+  static Result<RoadGraph> load_osm(const std::filesystem::path& file, OsmLoadReport* report = nullptr);
   // GeoJSON FeatureCollection; each feature a LineString with properties
   //   id (string, required), from, to (node ids, required), length_m (number > 0; computed
   //   from the geometry on the WGS84 ellipsoid when absent), lanes (integer ≥ 1, default 1),
@@ -41,6 +62,10 @@ class RoadGraph {
   // Segments ending at / leaving a node.
   std::vector<const RoadSegment*> into(const std::string& node) const;
   std::vector<const RoadSegment*> out_of(const std::string& node) const;
+  // Topology problems: groups of one-way segments that form a cycle traffic can enter but
+  // never leave (or leave but never enter), named by their segment ids.
+  std::vector<std::string> problems() const;
+  GraphSummary summary() const;
 
  private:
   std::vector<RoadSegment> segments_;

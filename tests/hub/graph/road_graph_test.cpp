@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "hub/graph/road_graph.hpp"
+#include "tests/support/support.hpp"
 
 namespace livemap::hub {
 namespace {
@@ -50,6 +51,77 @@ TEST(RoadGraph, BadGraphsAreReportedWithTheFeatureAndProperty) {
     EXPECT_NE(g.error().message.find(c.expect), std::string::npos) << g.error().message;
     EXPECT_EQ(g.error().message.rfind("roads.geojson: ", 0), 0u) << g.error().message;
   }
+}
+
+const char* kOsm = R"(<?xml version="1.0" encoding="UTF-8"?>
+<osm version="0.6" generator="livemap test">
+ <node id="1" lat="52.0900" lon="4.3000"/>
+ <node id="2" lat="52.0900" lon="4.3010"/>
+ <node id="3" lat="52.0900" lon="4.3020"/>
+ <node id="4" lat="52.0910" lon="4.3010"/>
+ <node id="5" lat="52.0890" lon="4.3010"/>
+ <way id="10"><nd ref="1"/><nd ref="2"/><nd ref="3"/><tag k="highway" v="primary"/><tag k="lanes" v="4"/><tag k="name" v="Laan"/></way>
+ <way id="11"><nd ref="4"/><nd ref="2"/><nd ref="5"/><tag k="highway" v="residential"/><tag k="oneway" v="yes"/></way>
+ <way id="12"><nd ref="3"/><nd ref="99"/><tag k="highway" v="service"/></way>
+ <way id="13"><nd ref="1"/><nd ref="5"/><tag k="highway" v="footway"/></way>
+</osm>
+)";
+
+TEST(RoadGraph, LoadsOpenStreetMapCutAtIntersectionsWithDirectionsAndLanes) {
+  test::TempDir dir;
+  test::write_file(dir / "city.osm", kOsm);
+  OsmLoadReport report;
+  auto g = RoadGraph::load(dir / "city.osm", &report);
+  ASSERT_TRUE(g) << g.error().message;
+  // Way 10 (two-way) is cut at node 2, which way 11 shares: two pieces, both directions.
+  // Way 11 is one-way: two pieces forward. Way 12's only other node is missing; the footway
+  // is not drivable.
+  EXPECT_EQ(g->segments().size(), 6u);
+  EXPECT_EQ(report.ways, 3u);
+  EXPECT_EQ(report.missing_nodes, 1u);
+  const RoadSegment* f = g->find("w10-0f");
+  const RoadSegment* r = g->find("w10-0r");
+  ASSERT_TRUE(f && r);
+  EXPECT_EQ(f->from_node, "n1");
+  EXPECT_EQ(f->to_node, "n2");
+  EXPECT_EQ(r->from_node, "n2");
+  EXPECT_EQ(f->lanes, 2);  // lanes=4 on a two-way road: two each way
+  EXPECT_EQ(f->name, "Laan");
+  EXPECT_NEAR(f->length_m, 68.5, 0.5);  // 0.001° of longitude at 52.09° N
+  ASSERT_TRUE(g->find("w11-1"));
+  EXPECT_TRUE(g->find("w11-1")->oneway);
+  EXPECT_FALSE(g->find("w11-1r"));
+  const GraphSummary s = g->summary();
+  EXPECT_EQ(s.crossings, 1u);
+  EXPECT_EQ(s.sources, 1u);
+  EXPECT_EQ(s.sinks, 1u);
+}
+
+TEST(RoadGraph, RefusesBrokenOpenStreetMapAndOneWayTraps) {
+  test::TempDir dir;
+  test::write_file(dir / "bad.osm", "<osm><way id=\"1\"><nd ref=");
+  auto bad = RoadGraph::load(dir / "bad.osm");
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("not a readable OpenStreetMap file"), std::string::npos) << bad.error().message;
+  EXPECT_FALSE(RoadGraph::load(dir / "missing.osm.pbf"));
+  // p → q → r → p is a one-way ring that the road a → p enters and nothing leaves.
+  auto seg = [](const char* id, const char* from, const char* to) {
+    return std::string(R"({"type": "Feature", "properties": {"id": ")") + id + R"(", "from": ")" + from + R"(", "to": ")" + to +
+           R"("}, "geometry": {"type": "LineString", "coordinates": [[4.30, 52.09], [4.301, 52.09]]}})";
+  };
+  test::write_file(dir / "trap.geojson", std::string(R"({"type": "FeatureCollection", "features": [)") + seg("in", "a", "p") + "," +
+                                              seg("pq", "p", "q") + "," + seg("qr", "q", "r") + "," + seg("rp", "r", "p") + "]}");
+  auto trap = RoadGraph::load(dir / "trap.geojson");
+  ASSERT_FALSE(trap);
+  EXPECT_NE(trap.error().message.find("enter but never leave"), std::string::npos) << trap.error().message;
+  EXPECT_NE(trap.error().message.find("pq"), std::string::npos);
+  // With an exit the ring is an ordinary roundabout.
+  test::write_file(dir / "ring.geojson", std::string(R"({"type": "FeatureCollection", "features": [)") + seg("in", "a", "p") + "," +
+                                              seg("pq", "p", "q") + "," + seg("qr", "q", "r") + "," + seg("rp", "r", "p") + "," +
+                                              seg("out", "q", "b") + "]}");
+  auto ring = RoadGraph::load(dir / "ring.geojson");
+  ASSERT_TRUE(ring) << ring.error().message;
+  EXPECT_TRUE(ring->problems().empty());
 }
 
 }  // namespace
