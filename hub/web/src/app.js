@@ -33,15 +33,28 @@ function speedColour(kmh) {
   return '#d73027';
 }
 
+// Inferred segments (no camera this window) show hub/infer's estimate, dashed, fading as
+// their speed's standard deviation grows.
+function inferredSpeedKmh(p) { return p && p.traffic ? p.traffic.speed_mps * 3.6 : undefined; }
+
 function segmentStyle(p) {
   if (!p || !p.status || p.status === 'unobserved') return { color: '#bbbbbb', weight: 3, opacity: 0.8, dashArray: null };
-  return { color: speedColour(p.speed_kmh), weight: 6, opacity: 0.95, dashArray: p.status === 'inferred' ? '8 6' : null };
+  if (p.status === 'inferred') {
+    const t = p.traffic || {};
+    const rel = t.speed_mps > 0 ? Math.min(1, (t.speed_sd_mps || 0) / t.speed_mps) : 1;
+    return { color: speedColour(inferredSpeedKmh(p)), weight: 5, opacity: Math.max(0.25, 0.9 - 0.65 * rel), dashArray: '8 6' };
+  }
+  return { color: speedColour(p.speed_kmh), weight: 6, opacity: 0.95, dashArray: null };
 }
 
 function segmentTooltip(id, p) {
   if (!p || p.status === 'unobserved') return `${id}: no data`;
-  const sd = p.status === 'inferred' ? ` ± ${p.speed_sd_mps ? (p.speed_sd_mps * 3.6).toFixed(1) : '?'} km/h` : '';
-  return `${p.name || id} (${p.status})<br>${p.speed_kmh} km/h${sd}, ${Math.round(p.flow_vph)} veh/h, ` +
+  if (p.status === 'inferred' && p.traffic) {
+    const t = p.traffic;
+    return `${p.name || id} (inferred, no camera)<br>${(t.speed_mps * 3.6).toFixed(1)} ± ${(t.speed_sd_mps * 3.6).toFixed(1)} km/h, ` +
+           `${Math.round(t.flow_vph)} ± ${Math.round(t.flow_sd_vph)} veh/h<br>at ${t.t}`;
+  }
+  return `${p.name || id} (${p.status})<br>${p.speed_kmh} km/h, ${Math.round(p.flow_vph)} veh/h, ` +
          `${p.density_vpkm} veh/km<br>updated ${p.updated || ''}`;
 }
 
@@ -51,6 +64,7 @@ const classColour = { person: '#6a3d9a', bicycle: '#1f78b4', car: '#e31a1c', mot
 function report() {
   document.body.dataset.segments = String(segmentLayers.size);
   document.body.dataset.observed = String([...segmentProps.values()].filter(p => p && p.status === 'observed').length);
+  document.body.dataset.inferred = String([...segmentProps.values()].filter(p => p && p.status === 'inferred').length);
   document.body.dataset.objects = String(objectMarkers.size);
   document.body.dataset.cameras = String(cameraMarkers.size);
 }
@@ -190,6 +204,7 @@ function connectStream() {
   connectStream();
   setInterval(() => loadCameras().then(report).catch(() => {}), 5000);
   setInterval(() => loadClouds().catch(() => {}), 30000);
+  setInterval(() => loadSegments().then(report).catch(() => {}), 15000);  // inferred segments change every traffic window
 })();
 
 // Read-only views for tests and for operators poking at the page from the console.
