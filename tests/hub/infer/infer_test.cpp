@@ -227,10 +227,7 @@ TEST(Backtest, OnMetrLaLivemapBeatsInverseDistanceAndTheSeedOnHiddenSensors) {
   std::iota(all.begin(), all.end(), 0);
   std::shuffle(all.begin(), all.end(), rng);
   hidden.assign(all.begin(), all.begin() + 62);  // 30 %
-  BacktestOptions o;
-  o.cv_max_steps = 144;
-  o.cv_folds = 4;
-  const BacktestResult r = run_backtest(m.g, m.train, m.test, hidden, o);
+  const BacktestResult r = run_backtest(m.g, m.train, m.test, hidden, BacktestOptions{});  // the CLI's defaults
   EXPECT_EQ(r.livemap.n, 62L * 288);
   EXPECT_LT(r.livemap.mae, 0.85 * r.idw.mae) << "livemap " << r.livemap.mae << ", idw " << r.idw.mae;
   EXPECT_LT(r.livemap.mae, r.seed.mae);
