@@ -236,4 +236,77 @@ GabpResult solve_gabp(const Eigen::SparseMatrix<double>& Jin, const Eigen::Vecto
   return r;
 }
 
+GabpResult solve_factor_gabp(int n, const std::vector<Relation>& factors, const Eigen::VectorXd& P0, const Eigen::VectorXd& h0,
+                             const GabpOptions& options) {
+  GabpResult r;
+  // Messages factor → variable, one slot per (factor, position).
+  std::vector<std::size_t> start(factors.size() + 1, 0);
+  for (std::size_t f = 0; f < factors.size(); ++f) start[f + 1] = start[f] + factors[f].vars.size();
+  std::vector<double> lam(start.back(), 0.0), eta(start.back(), 0.0);
+  Eigen::VectorXd P = P0, H = h0;  // beliefs: evidence plus every incoming message
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; ++i) mean[i] = P[i] > 0 ? H[i] / P[i] : 0.0;
+  const double keep = std::clamp(options.damping, 0.0, 0.99);
+  std::vector<double> cm, cv;  // cavity means and variances of one factor's variables
+  for (r.iterations = 1; r.iterations <= options.max_iterations; ++r.iterations) {
+    for (std::size_t f = 0; f < factors.size(); ++f) {
+      const Relation& fac = factors[f];
+      const std::size_t m = fac.vars.size(), base = start[f];
+      cm.resize(m);
+      cv.resize(m);
+      int unknown = 0;  // variables whose cavity carries no information yet
+      double S = fac.variance, M = 0;
+      for (std::size_t k = 0; k < m; ++k) {
+        const int v = fac.vars[k];
+        const double pc = P[v] - lam[base + k], hc = H[v] - eta[base + k];
+        if (pc > 1e-300 * (1 + std::fabs(P[v]))) {
+          cv[k] = 1.0 / pc;
+          cm[k] = hc / pc;
+          S += fac.coeffs[k] * fac.coeffs[k] * cv[k];
+          M += fac.coeffs[k] * cm[k];
+        } else {
+          cv[k] = std::numeric_limits<double>::infinity();
+          cm[k] = 0;
+          ++unknown;
+        }
+      }
+      for (std::size_t k = 0; k < m; ++k) {
+        const int v = fac.vars[k];
+        const double a = fac.coeffs[k];
+        double nl = 0, ne = 0;
+        const bool self_unknown = !std::isfinite(cv[k]);
+        if (a != 0 && unknown - (self_unknown ? 1 : 0) == 0) {
+          const double Sk = self_unknown ? S : S - a * a * cv[k];
+          const double Mk = self_unknown ? M : M - a * cm[k];
+          nl = a * a / Sk;
+          ne = nl * (-Mk / a);
+        }
+        nl = keep * lam[base + k] + (1 - keep) * nl;
+        ne = keep * eta[base + k] + (1 - keep) * ne;
+        P[v] += nl - lam[base + k];
+        H[v] += ne - eta[base + k];
+        lam[base + k] = nl;
+        eta[base + k] = ne;
+      }
+    }
+    double change = 0, scale = 1;
+    for (int i = 0; i < n; ++i) {
+      const double mu = P[i] > 0 ? H[i] / P[i] : 0.0;
+      change = std::max(change, std::fabs(mu - mean[i]));
+      scale = std::max(scale, std::fabs(mu));
+      mean[i] = mu;
+    }
+    r.last_change = change;
+    if (!std::isfinite(change)) break;
+    if (change <= options.tolerance * scale) {
+      r.converged = (P.array() > 0).all();
+      break;
+    }
+  }
+  if (r.iterations > options.max_iterations) r.iterations = options.max_iterations;
+  r.marginals.mean = mean;
+  r.marginals.variance = P.cwiseInverse();
+  return r;
+}
+
 }  // namespace livemap::hub::infer

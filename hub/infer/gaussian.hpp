@@ -21,6 +21,13 @@
 
 namespace livemap::hub::infer {
 
+// Σ coeffs[k]·x[vars[k]] ~ N(0, variance): a linear factor.
+struct Relation {
+  std::vector<int> vars;
+  std::vector<double> coeffs;
+  double variance = 1;
+};
+
 class GaussianModel {
  public:
   explicit GaussianModel(int variables = 0) : n_(variables), h_(Eigen::VectorXd::Zero(variables)), diag_(Eigen::VectorXd::Zero(variables)) {}
@@ -89,5 +96,15 @@ struct GabpResult {
 // when a message precision turns non-positive (the model is not walk-summable: diverging),
 // or after max_iterations; converged says which.
 GabpResult solve_gabp(const Eigen::SparseMatrix<double>& J, const Eigen::VectorXd& h, const GabpOptions& options = {});
+
+// Gaussian belief propagation on the factor graph itself: variables, unary evidence
+// (precision and information per variable) and the linear relations as factors. A factor's
+// message to one of its variables is that variable's distribution given the others' cavity
+// beliefs, x_k = −Σ_{m≠k} a_m x_m / a_k with variance (s² + Σ a_m² v_m) / a_k², so message
+// precisions stay positive even for near-exact factors where the pairwise form above breaks
+// down. Converged means are exact on any graph (Weiss and Freeman 2001); variances are exact on
+// trees and approximate (usually too small) on loops.
+GabpResult solve_factor_gabp(int n, const std::vector<Relation>& factors, const Eigen::VectorXd& unary_precision,
+                             const Eigen::VectorXd& unary_information, const GabpOptions& options = {});
 
 }  // namespace livemap::hub::infer

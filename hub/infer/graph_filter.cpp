@@ -52,7 +52,7 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
   for (int i = 0; i < n_; ++i) J.valuePtr()[diagonal_slot_[static_cast<std::size_t>(i)]] += unary[i];
   const auto& h = model.information_vector();
   if (method == SolveMethod::kBeliefPropagation) {
-    GabpResult bp = solve_gabp(J, h);
+    GabpResult bp = solve_factor_gabp(n_, relations_, unary, h, {.max_iterations = 500, .tolerance = 1e-6, .damping = 0.0});
     out.bp_iterations = bp.iterations;
     if (bp.converged) {
       out.state = std::move(bp.marginals);

@@ -4,7 +4,8 @@
 // spatial factors (fixed linear relations between nodes, seed 000 §5.3.2), a weak
 // background prior per node (a time-of-day profile, or the network's current level) and the
 // window's observations, and the posterior is solved exactly (sparse Cholesky with exact
-// marginal variances) or by Gaussian belief propagation with the exact solve as fallback.
+// marginal variances) or by Gaussian belief propagation on the factor graph with the exact
+// solve as fallback.
 //
 // Approximation, stated: between windows the filter keeps each node's marginal mean and
 // variance, not the joint covariance (a dense n×n matrix is out of reach at city scale), so
@@ -20,13 +21,6 @@
 #include "hub/infer/gaussian.hpp"
 
 namespace livemap::hub::infer {
-
-// Σ coeffs[k]·x[vars[k]] ~ N(0, variance).
-struct Relation {
-  std::vector<int> vars;
-  std::vector<double> coeffs;
-  double variance = 1;
-};
 
 struct Observation {
   int var = 0;

@@ -73,6 +73,7 @@ int run_infer(const InferOptions& o) {
       }
     }
     nlohmann::json row{{"segments", topo.size()}, {"junctions", topo.junctions.size()}, {"observed", meas.size()}};
+    std::vector<infer::SegmentEstimate> exact_state;
     for (auto method : {infer::SolveMethod::kExact, infer::SolveMethod::kBeliefPropagation}) {
       infer::RoadEstimator est(topo, infer::RoadModelParams{});
       std::vector<double> ms;
@@ -92,7 +93,23 @@ int run_infer(const InferOptions& o) {
       const bool exact = method == infer::SolveMethod::kExact;
       row[exact ? "exact_ms" : "bp_ms"] = median(ms);
       row[exact ? "exact_first_ms" : "bp_first_ms"] = first_ms;  // includes the symbolic analysis
+      if (exact) exact_state = last.segments;
       if (!exact) {
+        // How far belief propagation's last update is from the exact one.
+        double dflow = 0, dspeed = 0, sd_ratio_min = 1e300, sd_ratio_max = 0;
+        for (std::size_t s = 0; s < last.segments.size(); ++s) {
+          const auto& b = last.segments[s];
+          const auto& e = exact_state[s];
+          dflow = std::max(dflow, std::fabs(b.flow_vph - e.flow_vph));
+          dspeed = std::max(dspeed, std::fabs(b.speed_mps - e.speed_mps));
+          if (e.flow_sd_vph > 0) {
+            sd_ratio_min = std::min(sd_ratio_min, b.flow_sd_vph / e.flow_sd_vph);
+            sd_ratio_max = std::max(sd_ratio_max, b.flow_sd_vph / e.flow_sd_vph);
+          }
+        }
+        row["bp_max_flow_diff_vph"] = dflow;
+        row["bp_max_speed_diff_mps"] = dspeed;
+        row["bp_flow_sd_ratio_range"] = {sd_ratio_min, sd_ratio_max};
         row["bp_converged"] = last.used_bp;
         row["bp_fell_back"] = last.fell_back;
         row["bp_iterations"] = last.bp_iterations;
@@ -100,9 +117,12 @@ int run_infer(const InferOptions& o) {
     }
     row["ratio_bp_vs_exact"] = row["exact_ms"].get<double>() > 0 ? row["bp_ms"].get<double>() / row["exact_ms"].get<double>() : 0;
     if (!o.json) {
-      std::printf("%7d segments: exact with variances %9.2f ms (first %9.2f), belief propagation %9.2f ms (%s, %d sweeps)\n",
+      std::printf("%7d segments: exact with variances %9.2f ms (first %9.2f), belief propagation %9.2f ms (%s, %d sweeps; "
+                  "means within %.3g veh/h and %.3g m/s of exact, flow sd ×%.2f–%.2f)\n",
                   topo.size(), row["exact_ms"].get<double>(), row["exact_first_ms"].get<double>(), row["bp_ms"].get<double>(),
-                  row["bp_converged"].get<bool>() ? "converged" : "fell back to exact", row["bp_iterations"].get<int>());
+                  row["bp_converged"].get<bool>() ? "converged" : "fell back to exact", row["bp_iterations"].get<int>(),
+                  row["bp_max_flow_diff_vph"].get<double>(), row["bp_max_speed_diff_mps"].get<double>(),
+                  row["bp_flow_sd_ratio_range"][0].get<double>(), row["bp_flow_sd_ratio_range"][1].get<double>());
       std::fflush(stdout);
     }
     results.push_back(row);

@@ -91,6 +91,33 @@ TEST(Gabp, ExactOnATreeAndConvergesToTheExactMeansOnAWalkSummableLoop) {
   EXPECT_LT((lb.marginals.mean - ex->mean).cwiseAbs().maxCoeff(), 1e-5);
 }
 
+TEST(Gabp, FactorGraphFormConvergesToTheExactMeansWhereThePairwiseFormDiverges) {
+  // Three-variable factors with near-exact ties, as the junction model has: the pairwise
+  // form's message precisions turn negative, the factor form's cannot.
+  const int n = 60;
+  std::vector<Relation> factors;
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(0.5, 2.0);
+  for (int i = 0; i + 1 < n; ++i) factors.push_back({{i, i + 1}, {1.0, -1.0}, u(rng)});
+  for (int i = 0; i + 7 < n; i += 3) factors.push_back({{i, i + 3, i + 7}, {1.0, -0.5, -0.5}, 1e-6});
+  Eigen::VectorXd P = Eigen::VectorXd::Zero(n), h = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; i += 4) {
+    P[i] = 0.5;
+    h[i] = 0.5 * u(rng) * 40;
+  }
+  GaussianModel m(n);
+  for (const auto& f : factors) m.add_linear(f.vars, f.coeffs, 0.0, f.variance);
+  for (int i = 0; i < n; ++i) if (P[i] > 0) m.add_unary(i, h[i] / P[i], P[i]);
+  ExactSolver solver;
+  auto exact = solver.solve(m.information_matrix(), m.information_vector());
+  ASSERT_TRUE(exact);
+  EXPECT_FALSE(solve_gabp(m.information_matrix(), m.information_vector()).converged);
+  GabpResult fb = solve_factor_gabp(n, factors, P, h, {.max_iterations = 5000, .tolerance = 1e-10, .damping = 0});
+  ASSERT_TRUE(fb.converged) << fb.iterations << " sweeps, last change " << fb.last_change;
+  EXPECT_LT((fb.marginals.mean - exact->mean).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_TRUE((fb.marginals.variance.array() > 0).all());
+}
+
 RoadGraph graph_of(const std::string& features) {
   auto g = RoadGraph::parse_geojson(R"({"type": "FeatureCollection", "features": [)" + features + "]}", "test");
   EXPECT_TRUE(g) << g.error().message;
@@ -128,8 +155,11 @@ TEST(RoadModel, ConservesFlowThroughMergesAndSplitsAndAveragesSpeed) {
   auto ub = bp.update(UtcTime::from_ms(0), {{t.find("a"), 600, 20, 10.0, 0.5}, {t.find("b"), 300, 20, 14.0, 0.5}},
                       SolveMethod::kBeliefPropagation);
   ASSERT_TRUE(ub);
-  EXPECT_TRUE(ub->used_bp || ub->fell_back);
-  EXPECT_NEAR(ub->segments[static_cast<std::size_t>(t.find("m"))].flow_vph, m.flow_vph, 1.0);
+  EXPECT_TRUE(ub->used_bp);  // factor-graph belief propagation converges on the junction model
+  for (int s = 0; s < t.size(); ++s) {
+    EXPECT_NEAR(ub->segments[static_cast<std::size_t>(s)].flow_vph, u->segments[static_cast<std::size_t>(s)].flow_vph, 0.05);
+    EXPECT_NEAR(ub->segments[static_cast<std::size_t>(s)].speed_mps, u->segments[static_cast<std::size_t>(s)].speed_mps, 1e-3);
+  }
 }
 
 TEST(RoadModel, RandomWalkCarriesAnUnobservedWindowAndWidensItsSd) {
