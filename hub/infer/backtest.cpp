@@ -75,10 +75,72 @@ double row_mean(const Eigen::MatrixXd& m, int t, const std::vector<bool>& visibl
 }  // namespace
 
 std::string SensorModelParams::describe(SensorGraph::Kind kind) const {
-  return fmt::format("{} {:g}, edge ×{:g}, {} background ×{:g}, random walk {}; measurement sd {:.3g}, step sd {:.3g}",
-                     kind == SensorGraph::Kind::kAffinity ? "affinity power β" : "distance kernel ℓ (m)", kernel, edge_scale,
+  return fmt::format("{} {:g}, learned correlation power {:g}, edge ×{:g}, {} background ×{:g}, random walk {}; measurement sd {:.3g}, step sd {:.3g}",
+                     kind == SensorGraph::Kind::kAffinity ? "affinity power β" : "distance kernel ℓ (m)", kernel, correlation_power, edge_scale,
                      spatial_background ? "inverse-distance" : "network-mean", background_scale, temporal ? fmt::format("×{:g}", q_scale) : std::string("off"), std::sqrt(obs_var),
                      std::sqrt(q_var));
+}
+
+double EdgeCorrelation::at(double value, double distance_m) const {
+  if (median.empty()) return 1;
+  const std::size_t a = static_cast<std::size_t>(std::lower_bound(value_bins.begin(), value_bins.end() - 1, value) - value_bins.begin());
+  const std::size_t d = static_cast<std::size_t>(std::lower_bound(distance_bins.begin(), distance_bins.end() - 1, distance_m) - distance_bins.begin());
+  const double c = median[a * distance_bins.size() + d];
+  return std::isfinite(c) ? c : 0.0;
+}
+
+EdgeCorrelation learn_edge_correlation(const SensorGraph& g, const Eigen::MatrixXd& x, const std::vector<int>& observed) {
+  EdgeCorrelation ec;
+  std::vector<bool> vis(static_cast<std::size_t>(g.n), false);
+  for (int i : observed) vis[static_cast<std::size_t>(i)] = true;
+  struct Pair {
+    double value, distance, corr;
+  };
+  std::vector<Pair> pairs;
+  const bool has_pos = g.position_m.size() == static_cast<std::size_t>(g.n);
+  for (const auto& [key, value] : undirected(g)) {
+    const auto [i, j] = key;
+    if (!vis[static_cast<std::size_t>(i)] || !vis[static_cast<std::size_t>(j)]) continue;
+    double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    long n = 0;
+    for (long t = 0; t < x.rows(); ++t) {
+      const double a = x(t, i), b = x(t, j);
+      if (!std::isfinite(a) || !std::isfinite(b)) continue;
+      sx += a; sy += b; sxx += a * a; syy += b * b; sxy += a * b;
+      ++n;
+    }
+    if (n < 10) continue;
+    const double vx = sxx - sx * sx / n, vy = syy - sy * sy / n;
+    if (!(vx > 0) || !(vy > 0)) continue;
+    const double dist = has_pos ? (g.position_m[static_cast<std::size_t>(i)] - g.position_m[static_cast<std::size_t>(j)]).norm() : 0.0;
+    pairs.push_back({value, dist, (sxy - sx * sy / n) / std::sqrt(vx * vy)});
+  }
+  if (pairs.size() < 20) return ec;
+  // Value bins at the quintiles of the observed pairs' values; distance bins fixed.
+  std::vector<double> values;
+  for (const auto& p : pairs) values.push_back(p.value);
+  std::sort(values.begin(), values.end());
+  for (int q = 1; q < 5; ++q) ec.value_bins.push_back(values[values.size() * static_cast<std::size_t>(q) / 5]);
+  ec.value_bins.push_back(std::numeric_limits<double>::infinity());
+  ec.distance_bins = has_pos ? std::vector<double>{30, 100, 300, 1000, 3000, std::numeric_limits<double>::infinity()}
+                             : std::vector<double>{std::numeric_limits<double>::infinity()};
+  std::vector<std::vector<double>> cells(ec.value_bins.size() * ec.distance_bins.size());
+  std::vector<std::vector<double>> by_value(ec.value_bins.size());
+  for (const auto& p : pairs) {
+    const std::size_t a = static_cast<std::size_t>(std::lower_bound(ec.value_bins.begin(), ec.value_bins.end() - 1, p.value) - ec.value_bins.begin());
+    const std::size_t d = static_cast<std::size_t>(std::lower_bound(ec.distance_bins.begin(), ec.distance_bins.end() - 1, p.distance) - ec.distance_bins.begin());
+    cells[a * ec.distance_bins.size() + d].push_back(p.corr);
+    by_value[a].push_back(p.corr);
+  }
+  ec.median.resize(cells.size());
+  for (std::size_t a = 0; a < ec.value_bins.size(); ++a) {
+    for (std::size_t d = 0; d < ec.distance_bins.size(); ++d) {
+      const auto& c = cells[a * ec.distance_bins.size() + d];
+      // Too few pairs in a cell: the value bin's median over all distances.
+      ec.median[a * ec.distance_bins.size() + d] = c.size() >= 3 ? median(c) : median(by_value[a]);
+    }
+  }
+  return ec;
 }
 
 std::vector<Relation> sensor_relations(const SensorGraph& g, const SensorModelParams& p) {
@@ -87,8 +149,13 @@ std::vector<Relation> sensor_relations(const SensorGraph& g, const SensorModelPa
   const auto pairs = undirected(g);
   std::vector<std::pair<std::pair<int, int>, double>> kept;
   double sum = 0;
+  const bool has_pos = g.position_m.size() == static_cast<std::size_t>(g.n);
   for (const auto& [key, value] : pairs) {
-    const double w = edge_weight(g, value, p.kernel);
+    double w = edge_weight(g, value, p.kernel);
+    if (p.correlation_power > 0 && !p.correlation.empty()) {
+      const double dist = has_pos ? (g.position_m[static_cast<std::size_t>(key.first)] - g.position_m[static_cast<std::size_t>(key.second)]).norm() : 0.0;
+      w *= std::pow(std::max(0.0, p.correlation.at(value, dist)), p.correlation_power);
+    }
     if (!(w > 1e-10)) continue;
     kept.emplace_back(key, w);
     sum += w;
@@ -319,6 +386,7 @@ BacktestResult run_backtest(const SensorGraph& g, const Eigen::MatrixXd& train, 
   Eigen::MatrixXd fit = train;
   for (int h : held_out) fit.col(h).setConstant(kNaN);
   SensorModelParams p = estimate_sensor_variances(g, fit, observed);
+  p.correlation = learn_edge_correlation(g, fit, observed);
   p.kernel = g.kind == SensorGraph::Kind::kAffinity ? 2.0 : 300.0;
   // Cross-validation steps: blocks spread evenly over the whole training period, so every
   // day and hour it holds weighs in (the last day alone is a poor sample of conditions).
@@ -370,6 +438,7 @@ BacktestResult run_backtest(const SensorGraph& g, const Eigen::MatrixXd& train, 
       }
     };
     try_values([](SensorModelParams& q, double v) { q.kernel = v; }, kernels);
+    if (!p.correlation.empty()) try_values([](SensorModelParams& q, double v) { q.correlation_power = v; }, {0, 2, 4, 8});
     try_values([](SensorModelParams& q, double v) { q.edge_scale = v; }, {0.1, 0.3, 1, 3, 10});
     try_values([](SensorModelParams& q, double v) { q.background_scale = v; }, {0.1, 1, 10, 100});
     try_values([](SensorModelParams& q, double v) { q.temporal = v > 0; q.q_scale = v > 0 ? v : q.q_scale; }, {0, 0.3, 1, 3});

@@ -41,13 +41,26 @@ struct SensorGraph {
   std::vector<Eigen::Vector2d> position_m;  // local metres (for IDW and nearest); may be empty
 };
 
+// How strongly two sensors' series correlate, learned from the observed pairs of the
+// training data and tabulated by the edge's value and the sensors' distance apart (so that,
+// say, sensors side by side on opposite carriageways, which barely correlate, are told from
+// neighbours along one road): the median correlation per (value bin, distance bin).
+struct EdgeCorrelation {
+  std::vector<double> value_bins, distance_bins;  // upper bounds
+  std::vector<double> median;                      // value-major; NaN: no pairs seen
+  double at(double value, double distance_m) const;
+  bool empty() const { return median.empty(); }
+};
+
 struct SensorModelParams {
   double kernel = 1;  // β (affinity) or ℓ in metres (distance)
+  double correlation_power = 0;  // > 0: edge weights also × (learned correlation)^power
   double edge_scale = 1, background_scale = 1, q_scale = 1;  // multipliers on the estimated variances
   bool temporal = true;
   bool spatial_background = false;  // background: inverse-distance weighting of the visible sensors, not their mean
   // Estimated from the training data:
   double obs_var = 1, q_var = 1, edge_var = 1, background_var = 1;
+  EdgeCorrelation correlation;
   std::string describe(SensorGraph::Kind kind) const;
 };
 
@@ -80,6 +93,7 @@ BacktestResult run_backtest(const SensorGraph& graph, const Eigen::MatrixXd& tra
 std::vector<Relation> sensor_relations(const SensorGraph& graph, const SensorModelParams& p);
 std::vector<Relation> seed_sensor_relations(const SensorGraph& graph, SensorQuantity q);
 SensorModelParams estimate_sensor_variances(const SensorGraph& graph, const Eigen::MatrixXd& series, const std::vector<int>& observed);
+EdgeCorrelation learn_edge_correlation(const SensorGraph& graph, const Eigen::MatrixXd& series, const std::vector<int>& observed);
 // Runs the filter over `series` with `visible` sensors observed; returns the predictions of every sensor.
 Eigen::MatrixXd predict_sensors(const SensorGraph& graph, const SensorModelParams& p, const Eigen::MatrixXd& series,
                                 const std::vector<bool>& visible);
