@@ -84,6 +84,9 @@ Status TrafficService::update(UtcTime now) {
     std::lock_guard lock(mu_);
     snapshot_ = std::move(snap);
   }
+  const auto store_period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.store_period_s));
+  if (last_stored_ && now - *last_stored_ < store_period) return ok();
+  last_stored_ = now;
   return store_.put(stored);
 }
 

@@ -35,7 +35,7 @@ class TrafficService {
   ~TrafficService();
   // Learns the parameters from the store's history.
   Status fit(UtcTime now);
-  // One inference window at `now`; stores it.
+  // One inference window at `now`; stores it when traffic.store_period_s has passed.
   Status update(UtcTime now);
   void start();
   void stop();
@@ -55,7 +55,7 @@ class TrafficService {
   std::unique_ptr<infer::RoadEstimator> estimator_;  // used by update() only
   std::shared_ptr<const TrafficSnapshot> snapshot_;
   infer::FitReport fit_report_;
-  std::optional<UtcTime> last_fit_;
+  std::optional<UtcTime> last_fit_, last_stored_;
   std::condition_variable wake_;
   bool stopping_ = false;
   std::thread thread_;

@@ -38,7 +38,7 @@ TEST(TrafficLive, HubInfersUnobservedSegmentsFromASimulatedEdgeAndStoresThem) {
                    "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
                    "cameras:\n  - {id: sim-cam}\n"
                    "road_graph: " + (dir / "roads.geojson").string() + "\n"
-                   "traffic: {update_period_s: 1}\n"
+                   "traffic: {update_period_s: 1, store_period_s: 1}\n"
                    "ingest: {max_clock_skew_s: 300}\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
   test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s)) << test::read_file(dir / "hub.log");
