@@ -1,5 +1,6 @@
 // Loads the hub's map page in headless Chromium (Debian's, driven by playwright-core) and checks
-// that it renders live data: every road segment drawn, the observed ones coloured, the camera
+// that it renders live data: every road segment drawn, the observed ones coloured, the inferred
+// one dashed, the camera
 // marker, live objects that move between stream updates. Usage: node map_page.mjs URL SCREENSHOT
 import { chromium } from 'playwright-core';
 
@@ -40,8 +41,12 @@ try {
   if (moved.length === 0) await fail('no live object moved between stream updates');
   console.log(`${moved.length} objects moved`);
   const colours = await page.evaluate(() => window.livemapDebug.segmentColours());
-  if (colours['quiet'] !== '#bbbbbb') await fail(`the unobserved segment should be grey, is ${colours['quiet']}`);
-  if (Object.entries(colours).filter(([k, c]) => k !== 'quiet' && c !== '#bbbbbb').length !== 4) await fail('observed segments are not coloured by speed');
+  // No camera sees 'quiet': traffic inference gives it an estimate, drawn dashed and coloured
+  // by the inferred speed; the four observed ones are solid.
+  const dashes = await page.evaluate(() => window.livemapDebug.segmentDashes());
+  if (Number(data.inferred) !== 1) await fail(`expected 1 inferred segment, got ${data.inferred}`);
+  if (colours['quiet'] === '#bbbbbb' || dashes['quiet'] !== '8 6') await fail(`the inferred segment should be dashed and coloured, is ${colours['quiet']} ${dashes['quiet']}`);
+  if (Object.entries(colours).filter(([k, c]) => k !== 'quiet' && c !== '#bbbbbb' && !dashes[k]).length !== 4) await fail('observed segments are not solid and coloured by speed');
   if (errors.length) await fail('page errors: ' + errors.join('; '));
   if (screenshot) await page.screenshot({ path: screenshot });
   console.log('PASS');

@@ -31,6 +31,7 @@ database: {{path: {tmp}/hub.sqlite3}}
 cameras: [{{id: sim-0, name: Simulated camera, position: [5, 5]}}, {{id: sky-0, role: sky, position: [40, 60]}}]
 road_graph: {tmp}/roads.geojson
 clouds: {{update_period_s: 1, districts: {src}/config/sites/pets2009-districts.geojson}}
+traffic: {{update_period_s: 2}}
 dds: {{domain_id: {domain}}}
 """)
 PY

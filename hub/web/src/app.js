@@ -211,4 +211,5 @@ function connectStream() {
 window.livemapDebug = {
   objectPositions: () => Object.fromEntries([...objectMarkers].map(([id, m]) => [id, [m.getLatLng().lat, m.getLatLng().lng]])),
   segmentColours: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.color])),
+  segmentDashes: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.dashArray])),
 };
