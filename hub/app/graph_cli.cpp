@@ -42,17 +42,8 @@ int run_graph_command(const GraphCliOptions& o) {
   }
   const GraphSummary s = g->summary();
   if (!o.geojson_out.empty()) {
-    nlohmann::json features = nlohmann::json::array();
-    for (const auto& seg : g->segments()) {
-      nlohmann::json coords = nlohmann::json::array();
-      for (const auto& p : seg.geometry) coords.push_back({p.lon, p.lat});
-      features.push_back({{"type", "Feature"},
-                          {"properties", {{"id", seg.id}, {"from", seg.from_node}, {"to", seg.to_node}, {"length_m", seg.length_m},
-                                          {"lanes", seg.lanes}, {"oneway", seg.oneway}, {"name", seg.name}}},
-                          {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}});
-    }
     std::ofstream out(o.geojson_out);
-    out << nlohmann::json{{"type", "FeatureCollection"}, {"features", features}}.dump() << '\n';
+    out << g->to_geojson() << '\n';
     if (!out) {
       std::fprintf(stderr, "livemap-hub graph: %s cannot be written\n", o.geojson_out.c_str());
       return 2;

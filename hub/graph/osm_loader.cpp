@@ -4,7 +4,6 @@
 #include <set>
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <osmium/handler.hpp>
 #include <osmium/handler/node_locations_for_ways.hpp>
 #include <osmium/index/map/sparse_mem_array.hpp>
@@ -96,7 +95,7 @@ Result<RoadGraph> RoadGraph::load_osm(const std::filesystem::path& file, OsmLoad
       ++uses[w.nodes[k].first];
     }
   }
-  nlohmann::json features = nlohmann::json::array();
+  RoadGraph g;
   for (const OsmWay& w : ways.ways) {
     ++rep.ways;
     rep.missing_nodes += w.missing_nodes;
@@ -120,13 +119,10 @@ Result<RoadGraph> RoadGraph::load_osm(const std::filesystem::path& file, OsmLoad
         ++rep.short_pieces_dropped;
         continue;
       }
+      Status added = ok();
       auto add = [&](const std::string& id, const std::string& a, const std::string& b, std::vector<LonLat> geom, int lanes, bool oneway) {
-        nlohmann::json coords = nlohmann::json::array();
-        for (const auto& p : geom) coords.push_back({p.lon, p.lat});
-        features.push_back({{"type", "Feature"},
-                            {"properties", {{"id", id}, {"from", a}, {"to", b}, {"length_m", length}, {"lanes", std::clamp(lanes, 1, 16)},
-                                            {"oneway", oneway}, {"name", w.name}}},
-                            {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}});
+        if (!added) return;
+        added = g.insert({id, a, b, length, std::clamp(lanes, 1, 16), oneway, w.name, std::move(geom)}, fmt::format("way {}", w.id));
       };
       const std::string base = fmt::format("w{}-{}", w.id, piece++);
       if (w.oneway != 0) {
@@ -139,12 +135,11 @@ Result<RoadGraph> RoadGraph::load_osm(const std::filesystem::path& file, OsmLoad
         add(base + "f", from, to, line, fw, false);
         add(base + "r", to, from, std::vector<LonLat>(line.rbegin(), line.rend()), bw, false);
       }
+      if (!added) return make_error(ErrorCode::kInvalidArgument, file.string() + ": " + added.error().message);
     }
   }
-  auto g = parse_geojson(nlohmann::json{{"type", "FeatureCollection"}, {"features", features}}.dump(), file.string());
-  if (!g) return g;
-  rep.segments = g->segments().size();
-  for (const auto& p : g->problems()) rep.warnings.push_back(p);
+  rep.segments = g.segments().size();
+  for (const auto& p : g.problems()) rep.warnings.push_back(p);
   if (report) *report = rep;
   return g;
 }

@@ -74,9 +74,6 @@ Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::s
                                       std::tuple{"to", true, &s.to_node}, std::tuple{"name", false, &s.name}}) {
       if (auto st = text_prop(key, required, *out); !st) return std::move(st).error();
     }
-    if (s.id.size() > 31) return bad(fmt::format("{}.properties.id: \"{}\" is longer than 31 characters (the wire's limit)", where, s.id));
-    if (g.by_id_.count(s.id)) return bad(fmt::format("{}.properties.id: \"{}\" appears twice", where, s.id));
-    if (s.from_node == s.to_node) return bad(fmt::format("{}: segment \"{}\" starts and ends at node \"{}\"", where, s.id, s.from_node));
     const json coords = geom.value("coordinates", json::array());
     if (!coords.is_array() || coords.size() < 2) return bad(fmt::format("{}.geometry: a LineString needs at least two positions", where));
     for (std::size_t k = 0; k < coords.size(); ++k) {
@@ -97,9 +94,6 @@ Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::s
     } else {
       s.length_m = measured;
     }
-    if (!(s.length_m > 0) || !std::isfinite(s.length_m)) {
-      return bad(fmt::format("{}: segment \"{}\" has length {} m; lengths must be positive", where, s.id, s.length_m));
-    }
     if (props.contains("lanes") && !props["lanes"].is_null()) {
       if (!props["lanes"].is_number_integer() || props["lanes"].get<int>() < 1 || props["lanes"].get<int>() > 16) {
         return bad(where + ".properties.lanes: must be an integer from 1 to 16");
@@ -110,12 +104,39 @@ Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::s
       if (!props["oneway"].is_boolean()) return bad(where + ".properties.oneway: must be true or false");
       s.oneway = props["oneway"].get<bool>();
     }
-    g.by_id_[s.id] = g.segments_.size();
-    g.by_from_.emplace(s.from_node, g.segments_.size());
-    g.by_to_.emplace(s.to_node, g.segments_.size());
-    g.segments_.push_back(std::move(s));
+    if (auto st = g.insert(std::move(s), where); !st) return bad(st.error().message);
   }
   return g;
+}
+
+Status RoadGraph::insert(RoadSegment s, const std::string& where) {
+  auto bad = [](const std::string& what) { return make_error(ErrorCode::kInvalidArgument, what); };
+  if (s.id.size() > 31) return bad(fmt::format("{}.properties.id: \"{}\" is longer than 31 characters (the wire's limit)", where, s.id));
+  if (by_id_.count(s.id)) return bad(fmt::format("{}.properties.id: \"{}\" appears twice", where, s.id));
+  if (s.from_node == s.to_node) return bad(fmt::format("{}: segment \"{}\" starts and ends at node \"{}\"", where, s.id, s.from_node));
+  if (!(s.length_m > 0) || !std::isfinite(s.length_m)) {
+    return bad(fmt::format("{}: segment \"{}\" has length {} m; lengths must be positive", where, s.id, s.length_m));
+  }
+  if (s.lanes < 1 || s.lanes > 16) return bad(fmt::format("{}.properties.lanes: must be an integer from 1 to 16", where));
+  if (s.geometry.size() < 2) return bad(fmt::format("{}.geometry: a LineString needs at least two positions", where));
+  by_id_[s.id] = segments_.size();
+  by_from_.emplace(s.from_node, segments_.size());
+  by_to_.emplace(s.to_node, segments_.size());
+  segments_.push_back(std::move(s));
+  return ok();
+}
+
+std::string RoadGraph::to_geojson() const {
+  json features = json::array();
+  for (const RoadSegment& seg : segments_) {
+    json coords = json::array();
+    for (const auto& p : seg.geometry) coords.push_back({p.lon, p.lat});
+    features.push_back({{"type", "Feature"},
+                        {"properties", {{"id", seg.id}, {"from", seg.from_node}, {"to", seg.to_node}, {"length_m", seg.length_m},
+                                        {"lanes", seg.lanes}, {"oneway", seg.oneway}, {"name", seg.name}}},
+                        {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}});
+  }
+  return json{{"type", "FeatureCollection"}, {"features", features}}.dump();
 }
 
 const RoadSegment* RoadGraph::find(const std::string& id) const {

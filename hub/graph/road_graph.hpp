@@ -66,8 +66,13 @@ class RoadGraph {
   // never leave (or leave but never enter), named by their segment ids.
   std::vector<std::string> problems() const;
   GraphSummary summary() const;
+  // The graph as the GeoJSON load_geojson reads.
+  std::string to_geojson() const;
 
  private:
+  // Checks a segment against the graph (id length and uniqueness, distinct ends, positive
+  // length, lanes, geometry) and adds it; `where` names it in the error.
+  Status insert(RoadSegment s, const std::string& where);
   std::vector<RoadSegment> segments_;
   std::map<std::string, std::size_t> by_id_;
   std::multimap<std::string, std::size_t> by_from_, by_to_;

@@ -95,6 +95,19 @@ TEST(RoadGraph, LoadsOpenStreetMapCutAtIntersectionsWithDirectionsAndLanes) {
   EXPECT_EQ(s.crossings, 1u);
   EXPECT_EQ(s.sources, 1u);
   EXPECT_EQ(s.sinks, 1u);
+  // Written as the hub's GeoJSON and read back: the same graph.
+  auto back = RoadGraph::parse_geojson(g->to_geojson(), "round trip");
+  ASSERT_TRUE(back) << back.error().message;
+  ASSERT_EQ(back->segments().size(), g->segments().size());
+  for (const auto& seg : g->segments()) {
+    const RoadSegment* b = back->find(seg.id);
+    ASSERT_TRUE(b) << seg.id;
+    EXPECT_EQ(b->from_node, seg.from_node);
+    EXPECT_EQ(b->lanes, seg.lanes);
+    EXPECT_EQ(b->oneway, seg.oneway);
+    EXPECT_DOUBLE_EQ(b->length_m, seg.length_m);
+    EXPECT_EQ(b->geometry.size(), seg.geometry.size());
+  }
 }
 
 TEST(RoadGraph, RefusesBrokenOpenStreetMapAndOneWayTraps) {
