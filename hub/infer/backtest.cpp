@@ -8,18 +8,13 @@
 
 #include <fmt/format.h>
 
+#include "hub/infer/robust.hpp"
+
 namespace livemap::hub::infer {
 
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-double median(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
 
 constexpr std::size_t kDistanceNeighbours = 8;
 
@@ -242,73 +237,51 @@ SensorModelParams estimate_sensor_variances(const SensorGraph& g, const Eigen::M
   return p;
 }
 
-Eigen::MatrixXd predict_sensors(const SensorGraph& g, const SensorModelParams& p, const Eigen::MatrixXd& x, const std::vector<bool>& visible) {
-  GraphFilter filter(g.n, sensor_relations(g, p), p.temporal ? p.q_var * p.q_scale : std::numeric_limits<double>::infinity());
-  Eigen::MatrixXd out = Eigen::MatrixXd::Constant(x.rows(), g.n, kNaN);
-  std::vector<double> bm(static_cast<std::size_t>(g.n)), bv(static_cast<std::size_t>(g.n), p.background_var * p.background_scale);
-  double level = kNaN;
-  std::vector<Observation> obs;
-  // A spatial background: inverse-distance weights (power 2) over the visible sensors.
-  const bool spatial = p.spatial_background && g.position_m.size() == static_cast<std::size_t>(g.n);
-  Eigen::MatrixXd w;
-  if (spatial) {
-    w = Eigen::MatrixXd::Zero(g.n, g.n);
-    for (int i = 0; i < g.n; ++i) {
-      for (int j = 0; j < g.n; ++j) {
-        if (j == i || !visible[static_cast<std::size_t>(j)]) continue;
-        const double d = std::max(1.0, (g.position_m[static_cast<std::size_t>(i)] - g.position_m[static_cast<std::size_t>(j)]).norm());
-        w(i, j) = 1.0 / (d * d);
-      }
-    }
-  }
-  for (long t = 0; t < x.rows(); ++t) {
-    const double m = row_mean(x, static_cast<int>(t), visible);
-    if (std::isfinite(m)) level = m;
-    if (!std::isfinite(level)) continue;
-    std::fill(bm.begin(), bm.end(), level);
-    if (spatial) {
-      for (int i = 0; i < g.n; ++i) {
-        double s = 0, sw = 0;
-        for (int j = 0; j < g.n; ++j) {
-          if (w(i, j) > 0 && std::isfinite(x(t, j))) {
-            s += w(i, j) * x(t, j);
-            sw += w(i, j);
-          }
-        }
-        if (sw > 0) bm[static_cast<std::size_t>(i)] = s / sw;
-      }
-    }
-    obs.clear();
-    for (int i = 0; i < g.n; ++i) {
-      if (visible[static_cast<std::size_t>(i)] && std::isfinite(x(t, i))) obs.push_back({i, x(t, i), p.obs_var});
-    }
-    auto st = filter.step(1.0, obs, bm, bv);
-    if (!st) continue;
-    out.row(t) = st->state.mean.transpose();
-  }
-  return out;
-}
+namespace {
 
-Eigen::MatrixXd predict_seed(const SensorGraph& g, SensorQuantity q, const Eigen::MatrixXd& x, const std::vector<bool>& visible) {
-  GraphFilter filter(g.n, seed_sensor_relations(g, q), std::numeric_limits<double>::infinity());
-  Eigen::MatrixXd out = Eigen::MatrixXd::Constant(x.rows(), g.n, kNaN);
-  // Nodes the relations leave unconstrained fall back to the observed mean (an almost flat prior).
-  std::vector<double> bm(static_cast<std::size_t>(g.n)), bv(static_cast<std::size_t>(g.n), 1e8);
+// Runs a filter over the steps of x: the visible sensors' values are the observations (variance
+// obs_var), every node's background is the visible sensors' mean at that step, or the
+// `spatial` prediction where it has one; returns every node's posterior mean per step.
+Eigen::MatrixXd run_filter(GraphFilter& filter, const Eigen::MatrixXd& x, const std::vector<bool>& visible, double obs_var,
+                           double background_var, const Eigen::MatrixXd* spatial) {
+  const int n = filter.size();
+  Eigen::MatrixXd out = Eigen::MatrixXd::Constant(x.rows(), n, kNaN);
+  std::vector<double> bm(static_cast<std::size_t>(n)), bv(static_cast<std::size_t>(n), background_var);
   std::vector<Observation> obs;
   double level = kNaN;
   for (long t = 0; t < x.rows(); ++t) {
     const double m = row_mean(x, static_cast<int>(t), visible);
     if (std::isfinite(m)) level = m;
     if (!std::isfinite(level)) continue;
-    std::fill(bm.begin(), bm.end(), level);
+    for (int i = 0; i < n; ++i) {
+      const double b = spatial ? (*spatial)(t, i) : kNaN;
+      bm[static_cast<std::size_t>(i)] = std::isfinite(b) ? b : level;
+    }
     obs.clear();
-    for (int i = 0; i < g.n; ++i) {
-      if (visible[static_cast<std::size_t>(i)] && std::isfinite(x(t, i))) obs.push_back({i, x(t, i), 1e-2});
+    for (int i = 0; i < n; ++i) {
+      if (visible[static_cast<std::size_t>(i)] && std::isfinite(x(t, i))) obs.push_back({i, x(t, i), obs_var});
     }
     auto st = filter.step(1.0, obs, bm, bv);
     if (st) out.row(t) = st->state.mean.transpose();
   }
   return out;
+}
+
+}  // namespace
+
+Eigen::MatrixXd predict_sensors(const SensorGraph& g, const SensorModelParams& p, const Eigen::MatrixXd& x, const std::vector<bool>& visible) {
+  GraphFilter filter(g.n, sensor_relations(g, p), p.temporal ? p.q_var * p.q_scale : std::numeric_limits<double>::infinity());
+  // The spatial background is inverse-distance weighting (power 2) of the visible sensors.
+  const bool spatial = p.spatial_background && g.position_m.size() == static_cast<std::size_t>(g.n);
+  const Eigen::MatrixXd idw = spatial ? predict_idw(g, x, visible, 2.0) : Eigen::MatrixXd();
+  return run_filter(filter, x, visible, p.obs_var, p.background_var * p.background_scale, spatial ? &idw : nullptr);
+}
+
+Eigen::MatrixXd predict_seed(const SensorGraph& g, SensorQuantity q, const Eigen::MatrixXd& x, const std::vector<bool>& visible) {
+  GraphFilter filter(g.n, seed_sensor_relations(g, q), std::numeric_limits<double>::infinity());
+  // Observed sensors nearly clamped; nodes the relations leave unconstrained fall back to the
+  // observed mean (an almost flat prior).
+  return run_filter(filter, x, visible, 1e-2, 1e8, nullptr);
 }
 
 Eigen::MatrixXd predict_idw(const SensorGraph& g, const Eigen::MatrixXd& x, const std::vector<bool>& visible, double power) {

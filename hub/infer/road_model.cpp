@@ -6,18 +6,9 @@
 
 #include <fmt/format.h>
 
+#include "hub/infer/robust.hpp"
+
 namespace livemap::hub::infer {
-
-namespace {
-
-double median(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
-
-}  // namespace
 
 RoadTopology RoadTopology::from_graph(const RoadGraph& graph) {
   RoadTopology t;
