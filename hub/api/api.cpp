@@ -257,24 +257,26 @@ class SegmentsCache {
 
   std::pair<std::shared_ptr<const std::string>, std::shared_ptr<const std::string>> get() {
     std::lock_guard lock(mu_);
-    const auto snapshot = ctx_.traffic ? ctx_.traffic->latest() : nullptr;
-    const uint64_t version = ctx_.live.version() + (snapshot ? static_cast<uint64_t>(snapshot->t.ns()) : 0);
+    // Rebuilt when the live map or the traffic snapshot changed.
+    const uint64_t version = ctx_.live.version();
+    auto snapshot = ctx_.traffic ? ctx_.traffic->latest() : nullptr;
     const MonoTime now = ctx_.clock.mono_now();
-    if (!plain_ || (version != version_ && now - built_ > std::chrono::milliseconds(100)) || now - built_ > std::chrono::seconds(5)) {
-      rebuild();
+    const bool changed = version != version_ || snapshot != traffic_;
+    if (!plain_ || (changed && now - built_ > std::chrono::milliseconds(100)) || now - built_ > std::chrono::seconds(5)) {
+      rebuild(snapshot);
       version_ = version;
+      traffic_ = std::move(snapshot);
       built_ = now;
     }
     return {plain_, gz_};
   }
 
  private:
-  void rebuild() {
+  void rebuild(const std::shared_ptr<const TrafficSnapshot>& traffic) {
     const UtcTime now = ctx_.clock.utc_now();
     std::map<std::string, SegmentState> states;
     for (auto& s : ctx_.live.segments()) states.emplace(s.segment_id, std::move(s));
     json features = json::array();
-    const auto traffic = ctx_.traffic ? ctx_.traffic->latest() : nullptr;
     for (const RoadSegment& seg : ctx_.graph.segments()) {
       auto it = states.find(seg.id);
       features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now,
@@ -296,6 +298,7 @@ class SegmentsCache {
   const ApiContext& ctx_;
   std::mutex mu_;
   uint64_t version_ = 0;
+  std::shared_ptr<const TrafficSnapshot> traffic_;
   MonoTime built_{};
   std::shared_ptr<const std::string> plain_, gz_;
 };

@@ -13,7 +13,13 @@ const infer::SegmentEstimate* TrafficSnapshot::find(const std::string& id) const
 
 TrafficService::TrafficService(config::TrafficConfig config, const RoadGraph& graph, Store& store, const LiveMap& live, const Clock& clock)
     : config_(config), graph_(graph), store_(store), live_(live), clock_(clock), log_(log::component("hub.traffic")),
-      topo_(infer::RoadTopology::from_graph(graph)) {}
+      topo_(infer::RoadTopology::from_graph(graph)) {
+  // Snapshots list segments sorted by id, for TrafficSnapshot::find.
+  by_id_.resize(static_cast<std::size_t>(topo_.size()));
+  for (int i = 0; i < topo_.size(); ++i) by_id_[static_cast<std::size_t>(i)] = i;
+  std::sort(by_id_.begin(), by_id_.end(),
+            [&](int a, int b) { return topo_.ids[static_cast<std::size_t>(a)] < topo_.ids[static_cast<std::size_t>(b)]; });
+}
 
 TrafficService::~TrafficService() { stop(); }
 
@@ -67,13 +73,11 @@ Status TrafficService::update(UtcTime now) {
   snap->update_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   snap->t = now;
   snap->solver = method == infer::SolveMethod::kExact ? "exact" : (u->used_bp ? "bp" : "bp→exact");
-  // Sorted by id for find().
-  std::vector<int> order(static_cast<std::size_t>(topo_.size()));
-  for (int i = 0; i < topo_.size(); ++i) order[static_cast<std::size_t>(i)] = i;
-  std::sort(order.begin(), order.end(), [&](int a, int b) { return topo_.ids[static_cast<std::size_t>(a)] < topo_.ids[static_cast<std::size_t>(b)]; });
   StoredTrafficState stored;
   stored.t = now;
-  for (int i : order) {
+  snap->ids.reserve(by_id_.size());
+  snap->segments.reserve(by_id_.size());
+  for (int i : by_id_) {
     const auto& e = u->segments[static_cast<std::size_t>(i)];
     snap->ids.push_back(topo_.ids[static_cast<std::size_t>(i)]);
     snap->segments.push_back(e);

@@ -51,6 +51,7 @@ class TrafficService {
   const Clock& clock_;
   log::Logger log_;
   infer::RoadTopology topo_;
+  std::vector<int> by_id_;  // segment indices in id order
   mutable std::mutex mu_;
   std::unique_ptr<infer::RoadEstimator> estimator_;  // used by update() only
   std::shared_ptr<const TrafficSnapshot> snapshot_;
