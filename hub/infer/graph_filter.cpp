@@ -47,9 +47,7 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
     model.add_unary(o.var, o.value, 1.0 / o.variance);
     out.observed[static_cast<std::size_t>(o.var)] = true;
   }
-  Eigen::SparseMatrix<double> J = relations_J_;
-  const Eigen::VectorXd unary = model.diagonal();
-  for (int i = 0; i < n_; ++i) J.valuePtr()[diagonal_slot_[static_cast<std::size_t>(i)]] += unary[i];
+  const Eigen::VectorXd& unary = model.diagonal();
   const auto& h = model.information_vector();
   if (method == SolveMethod::kBeliefPropagation) {
     GabpResult bp = solve_factor_gabp(n_, relations_, unary, h, {.max_iterations = 500, .tolerance = 1e-6, .damping = 0.0});
@@ -62,11 +60,14 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
     }
   }
   if (!out.used_bp) {
+    // J = the relations' fixed part plus this window's unary precisions on the diagonal.
+    Eigen::SparseMatrix<double> J = relations_J_;
+    for (int i = 0; i < n_; ++i) J.valuePtr()[diagonal_slot_[static_cast<std::size_t>(i)]] += unary[i];
     auto exact = exact_.solve(J, h, variances);
     if (!exact) return std::move(exact).error();
     out.state = std::move(*exact);
   }
-  if (!variances || out.state.variance.size() != n_) {
+  if (out.state.variance.size() != n_) {
     // Without variances the filter carries the predicted ones (it stays consistent, if loose).
     Eigen::VectorXd v(n_);
     for (int i = 0; i < n_; ++i) v[i] = state_ ? state_->variance[i] : 1e6;
