@@ -16,7 +16,7 @@ cameras:
     name: All-sky camera on the campus roof
     role: sky
     position: [40, 60]
-road_graph: ""
+road_graph: sites/pets2009-roads.geojson
 clouds:
   cell_m: 250
   margin_m: 3000

@@ -1,5 +1,8 @@
 add_subdirectory(capture)
 add_subdirectory(outbox)
 add_subdirectory(sky)
+add_subdirectory(perception)
+add_subdirectory(tracking)
+add_subdirectory(measure)
 add_subdirectory(calib)
 add_subdirectory(app)

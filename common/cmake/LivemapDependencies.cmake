@@ -4,7 +4,7 @@
 find_package(Threads REQUIRED)
 find_package(CycloneDDS 0.10 REQUIRED)             # cyclonedds-dev (C API + idlc)
 find_package(SQLite3 REQUIRED)                     # libsqlite3-dev
-find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio ml video)  # libopencv-dev
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio ml video objdetect dnn)  # libopencv-dev
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)        # libeigen3-dev
 find_package(Boost 1.74 REQUIRED)                  # libboost-dev (Beast, Asio: header-only)
 find_package(yaml-cpp REQUIRED)                    # libyaml-cpp-dev

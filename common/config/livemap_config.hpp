@@ -116,6 +116,53 @@ struct SkyConfig {
   double motion_max_zenith_deg = 60;
 };
 
+// Street cameras: what finds objects in a frame (edge/perception).
+enum class DetectorKind { kMotion, kHog, kDnn };
+
+// The background model (seed 001 §7 adapted to one camera): static scene, moving entities,
+// movable objects.
+struct BackgroundConfig {
+  int working_width = 384;           // pixels; the height follows the image's aspect
+  double threshold = 22;             // grey levels: a pixel differs from the background
+  double still_threshold = 10;       // grey levels between frames: a pixel is not moving (θ_v)
+  int accumulate_frames = 50;        // cap of w in s += (f − s) / w
+  double movable_after_s = 8;        // a still foreground region this old becomes a movable object
+  double min_movable_area_px = 60;   // at the working resolution
+};
+
+struct DetectorConfig {
+  DetectorKind kind = DetectorKind::kMotion;
+  std::filesystem::path model;         // dnn: .onnx or .weights
+  std::filesystem::path model_config;  // dnn: Darknet .cfg (with .weights)
+  std::filesystem::path class_names;   // dnn: one name per line (COCO order when empty)
+  int input_width = 352;               // dnn network input
+  int input_height = 352;
+  double confidence = 0.4;
+  double nms_iou = 0.45;
+  int inference_interval = 1;          // run the detector on every n-th frame
+  std::filesystem::path roi_mask;      // PNG at the image size, non-zero where objects count
+  double min_box_area_px = 300;        // motion: smallest blob (original pixels)
+  double hog_scale = 1.05;
+  int hog_upscale = 2;                 // hog: upscale factor for people smaller than its 64x128 window
+};
+
+struct TrackingConfig {
+  int confirm_hits = 3;                // matched frames before a track is confirmed
+  double max_coast_s = 2.0;            // a track unmatched for this long is dropped
+  double pixel_noise_px = 3;           // foot-point noise, turned into metres by range
+  double min_position_noise_m = 0.1;
+  double acceleration_mps2 = 1.5;      // white-noise acceleration of the motion model
+  double gate_chi2 = 13.8;             // Mahalanobis² gate (2 dof, 99.9 %)
+  int size_window = 9;                 // median window of height and width
+  double max_speed_mps = 60;           // association refuses faster motion
+};
+
+struct MeasureConfig {
+  double window_s = 60;                // SegmentObservation window
+  double object_state_hz = 5;          // ObjectState rate per track for the live view
+  double segment_length_m = 0;         // 0: each polygon's long axis
+};
+
 struct CameraConfig {
   std::string id;
   std::string board;
@@ -132,6 +179,10 @@ struct CameraConfig {
   GeorefConfig georef;
   std::vector<SegmentConfig> segments;
   std::vector<CountLineConfig> count_lines;
+  BackgroundConfig background;
+  DetectorConfig detector;
+  TrackingConfig tracking;
+  MeasureConfig measure;
   SkyConfig sky;
   HealthConfig health;
   OutboxConfig outbox;

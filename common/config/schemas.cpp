@@ -180,6 +180,107 @@ const Schema<OutboxConfig>& outbox_schema() {
   return schema;
 }
 
+const Schema<BackgroundConfig>& background_schema() {
+  static const Schema<BackgroundConfig> schema = [] {
+    Schema<BackgroundConfig> s("background", "Background model of a street camera: static scene, moving entities and movable objects (seed 001 §7).");
+    s.number(&BackgroundConfig::working_width, {.key = "working_width", .unit = "px", .min = 64, .max = 4096, .def = 384,
+                                                .description = "Width the model works at; the height follows the image's aspect."});
+    s.number(&BackgroundConfig::threshold, {.key = "threshold", .min = 2, .max = 128, .def = 22,
+                                            .description = "Grey levels by which a pixel must differ from the background to be foreground (θ_d)."});
+    s.number(&BackgroundConfig::still_threshold, {.key = "still_threshold", .min = 1, .max = 128, .def = 10,
+                                                  .description = "Grey levels of change between frames below which a pixel is still (θ_v)."});
+    s.number(&BackgroundConfig::accumulate_frames, {.key = "accumulate_frames", .min = 2, .max = 100000, .def = 50,
+                                                    .description = "Cap of w in s += (f − s)/w: the background's memory in frames."});
+    s.number(&BackgroundConfig::movable_after_s, {.key = "movable_after_s", .unit = "s", .min = 0.5, .max = 86400, .def = 8,
+                                                  .description = "A still foreground region this old is a movable object (parked vehicle, dropped object) and joins the background."});
+    s.number(&BackgroundConfig::min_movable_area_px, {.key = "min_movable_area_px", .unit = "px", .min = 1, .max = 1e7, .def = 60,
+                                                      .description = "Smallest movable object, in pixels of the working resolution."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<DetectorConfig>& detector_schema() {
+  static const Schema<DetectorConfig> schema = [] {
+    Schema<DetectorConfig> s("detector", "What finds objects in a frame.");
+    s.choice(&DetectorConfig::kind,
+             ChoiceOpts<DetectorKind>{.key = "kind",
+                                      .choices = {{"motion", DetectorKind::kMotion}, {"hog", DetectorKind::kHog}, {"dnn", DetectorKind::kDnn}},
+                                      .def = DetectorKind::kMotion,
+                                      .description = "motion: blobs of the background model; hog: OpenCV's HOG people detector; dnn: an ONNX or Darknet network through cv::dnn."});
+    s.path(&DetectorConfig::model, {.key = "model", .def = "", .must_exist = true,
+                                    .description = "dnn: the network, .onnx (FastestDet output) or Darknet .weights (YOLO output)."});
+    s.path(&DetectorConfig::model_config, {.key = "model_config", .def = "", .must_exist = true,
+                                           .description = "dnn: the Darknet .cfg that goes with .weights."});
+    s.path(&DetectorConfig::class_names, {.key = "class_names", .def = "", .must_exist = true,
+                                          .description = "dnn: the network's class names, one per line; empty: COCO's 80 in order."});
+    s.number(&DetectorConfig::input_width, {.key = "input_width", .unit = "px", .min = 32, .max = 4096, .def = 352,
+                                            .description = "dnn: network input width."});
+    s.number(&DetectorConfig::input_height, {.key = "input_height", .unit = "px", .min = 32, .max = 4096, .def = 352,
+                                             .description = "dnn: network input height."});
+    s.number(&DetectorConfig::confidence, {.key = "confidence", .min = 0, .max = 1, .def = 0.4,
+                                           .description = "Detections below this score are dropped (dnn, hog)."});
+    s.number(&DetectorConfig::nms_iou, {.key = "nms_iou", .min = 0, .max = 1, .def = 0.45,
+                                        .description = "Non-maximum suppression overlap (intersection over union)."});
+    s.number(&DetectorConfig::inference_interval, {.key = "inference_interval", .min = 1, .max = 1000, .def = 1,
+                                                   .description = "Run the detector on every n-th frame; between, tracks are predicted."});
+    s.path(&DetectorConfig::roi_mask, {.key = "roi_mask", .def = "", .must_exist = true,
+                                       .description = "PNG at the image size, non-zero where objects count (their foot point); empty: everywhere."});
+    s.number(&DetectorConfig::min_box_area_px, {.key = "min_box_area_px", .unit = "px", .min = 1, .max = 1e7, .def = 300,
+                                                .description = "motion: smallest blob, in pixels of the original image."});
+    s.number(&DetectorConfig::hog_scale, {.key = "hog_scale", .min = 1.01, .max = 2, .def = 1.05, .description = "hog: pyramid scale step."});
+    s.number(&DetectorConfig::hog_upscale, {.key = "hog_upscale", .min = 1, .max = 4, .def = 2,
+                                            .description = "hog: upscale factor, for people smaller than the 64x128 window."});
+    s.check([](const DetectorConfig& d, const std::string&, const auto& fail) {
+      if (d.kind != DetectorKind::kDnn) return;
+      if (d.model.empty()) fail("model", "is required with kind: dnn");
+      const auto ext = d.model.extension().string();
+      if (ext == ".weights" && d.model_config.empty()) fail("model_config", "is required with a Darknet .weights model");
+      if (!d.model.empty() && ext != ".weights" && ext != ".onnx") fail("model", "\"" + d.model.string() + "\" is neither .onnx nor .weights");
+    });
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<TrackingConfig>& tracking_schema() {
+  static const Schema<TrackingConfig> schema = [] {
+    Schema<TrackingConfig> s("tracking", "Tracking in the site frame, in metres.");
+    s.number(&TrackingConfig::confirm_hits, {.key = "confirm_hits", .min = 1, .max = 100, .def = 3,
+                                             .description = "Matched detections before a tentative track is confirmed."});
+    s.number(&TrackingConfig::max_coast_s, {.key = "max_coast_s", .unit = "s", .min = 0.1, .max = 60, .def = 2,
+                                            .description = "A track not matched for this long is dropped; until then it may be re-identified by motion."});
+    s.number(&TrackingConfig::pixel_noise_px, {.key = "pixel_noise_px", .unit = "px", .min = 0.1, .max = 100, .def = 3,
+                                               .description = "Foot-point noise in pixels; its size on the ground grows with range."});
+    s.number(&TrackingConfig::min_position_noise_m, {.key = "min_position_noise_m", .unit = "m", .min = 0.001, .max = 10, .def = 0.1,
+                                                     .description = "Floor of the position measurement noise."});
+    s.number(&TrackingConfig::acceleration_mps2, {.key = "acceleration_mps2", .unit = "m/s²", .min = 0.01, .max = 50, .def = 1.5,
+                                                  .description = "Motion model: white-noise acceleration (constant velocity)."});
+    s.number(&TrackingConfig::gate_chi2, {.key = "gate_chi2", .min = 1, .max = 1000, .def = 13.8,
+                                          .description = "Association gate on the squared Mahalanobis distance (2 dof)."});
+    s.number(&TrackingConfig::size_window, {.key = "size_window", .min = 1, .max = 255, .def = 9,
+                                            .description = "Median window of the height and width measurements."});
+    s.number(&TrackingConfig::max_speed_mps, {.key = "max_speed_mps", .unit = "m/s", .min = 1, .max = 150, .def = 60,
+                                              .description = "Associations implying a faster motion are refused."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<MeasureConfig>& measure_schema() {
+  static const Schema<MeasureConfig> schema = [] {
+    Schema<MeasureConfig> s("measure", "Segment measurement and the live object stream.");
+    s.number(&MeasureConfig::window_s, {.key = "window_s", .unit = "s", .min = 1, .max = 3600, .def = 60,
+                                        .description = "SegmentObservation window."});
+    s.number(&MeasureConfig::object_state_hz, {.key = "object_state_hz", .unit = "Hz", .min = 0, .max = 60, .def = 5,
+                                               .description = "ObjectState rate per confirmed track; 0: none."});
+    s.number(&MeasureConfig::segment_length_m, {.key = "segment_length_m", .unit = "m", .min = 0, .max = 1e5, .def = 0,
+                                                .description = "Length for density; 0: each polygon's long axis."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<SkyConfig>& sky_schema() {
   static const Schema<SkyConfig> schema = [] {
     Schema<SkyConfig> s("sky", "Sky analysis of a camera with role: sky (cloud mask, cover per sector, cloud motion).");
@@ -421,6 +522,10 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::georef, georef_schema(), {.key = "georef", .description = "Georeferencing table."});
     s.list(&CameraConfig::segments, segment_schema(), {.key = "segments", .max_items = 256, .description = "Road segments measured."});
     s.list(&CameraConfig::count_lines, count_line_schema(), {.key = "count_lines", .max_items = 256, .description = "Count lines."});
+    s.object(&CameraConfig::background, background_schema(), {.key = "background", .description = "Background model (street cameras)."});
+    s.object(&CameraConfig::detector, detector_schema(), {.key = "detector", .description = "Detector (street cameras)."});
+    s.object(&CameraConfig::tracking, tracking_schema(), {.key = "tracking", .description = "Tracker (street cameras)."});
+    s.object(&CameraConfig::measure, measure_schema(), {.key = "measure", .description = "Measurement (street cameras)."});
     s.object(&CameraConfig::sky, sky_schema(), {.key = "sky", .description = "Sky analysis (role: sky)."});
     s.object(&CameraConfig::health, health_schema(), {.key = "health", .description = "Heartbeat."});
     s.object(&CameraConfig::outbox, outbox_schema(), {.key = "outbox", .description = "Outbox of reliable records."});

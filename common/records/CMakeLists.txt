@@ -1,3 +1,3 @@
 livemap_library(NAME livemap_records
-  SOURCES records.cpp
-  PUBLIC_DEPS livemap_core)
+  SOURCES records.cpp records_json.cpp
+  PUBLIC_DEPS livemap_core nlohmann_json::nlohmann_json)

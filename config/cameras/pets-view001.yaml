@@ -45,6 +45,28 @@ cam_from_site:
               0.779192860483,  0.558892031593, -0.283722017462]
   translation_m: [0.82873214225, -3.1754796051, 35.469298547]
 dsm: ""                    # no DSM for this site: the ground plane z = 0
+# The campus road as this camera sees it, cut at the lamp post (image column 400); polygons
+# are the image corners (0,190) (400,215) (400,305) (0,262) and (400,215) (768,290) (768,480)
+# (400,305) put on the ground plane. Ids are segments of ../sites/pets2009-roads.geojson.
+segments:
+  - id: campus-road-west
+    polygon: [[-5.59, 9.41], [-3.74, -3.95], [-10.16, -7.85], [-11.44, 2.50]]
+  - id: campus-road-east
+    polygon: [[-3.74, -3.95], [-6.22, -13.96], [-14.48, -16.15], [-10.16, -7.85]]
+# Across the road at the lamp post; walking east (into campus-road-east) is positive. It
+# gives campus-road-east a direct count instead of N·v/d.
+count_lines:
+  - id: lamp-post
+    segment: campus-road-east
+    line: [[-3.74, -3.95], [-10.16, -7.85]]
+detector:
+  kind: motion              # 600+ fps on one core; dnn with ../shared/data/models for classes
+  min_box_area_px: 300
+background:
+  working_width: 384
+measure:
+  window_s: 60
+  object_state_hz: 5
 georef:
   max_range_m: 500
   cache_dir: /var/lib/livemap/cache

@@ -1,5 +1,7 @@
 #include "edge/app/edge_runner.hpp"
 
+#include <cmath>
+
 #include <fmt/format.h>
 
 #include "common/core/version.hpp"
@@ -50,7 +52,30 @@ Status EdgeRunner::configure_sky() {
   return ok();
 }
 
+Status EdgeRunner::configure_street(std::unique_ptr<Georeferencing> georef) {
+  if (config_.role != config::CameraRole::kStreet) return ok();
+  const double fps = config_.source.fps_override > 0 ? config_.source.fps_override : 10.0;
+  auto pipeline = StreetPipeline::create(config_, *georef, fps);
+  if (!pipeline) return std::move(pipeline).error();
+  georef_ = std::move(georef);
+  street_ = std::move(*pipeline);
+  street_fps_ = fps;
+  log_->info("street pipeline: {}", street_->describe());
+  return ok();
+}
+
 void EdgeRunner::on_frame(const Frame& frame) {
+  if (street_) {
+    auto out = street_->process(frame);
+    for (const auto& o : out.objects) {
+      if (auto st = publisher_.publish(o); !st) log_->debug("ObjectState not sent: {}", st.error().message);
+    }
+    for (auto& r : out.reliable) {
+      if (!reliable_) break;
+      if (auto st = reliable_(r); !st) log_->error("record not stored: {}", st.error().message);
+    }
+    return;
+  }
   if (!sky_) return;
   auto obs = sky_->on_frame(frame);
   if (!obs) {
@@ -121,6 +146,14 @@ void EdgeRunner::capture_loop() {
       }
       opened = true;
       log_->info("capturing from {} at {:.2f} fps", source_->describe(), source_->fps());
+      if (street_ && std::fabs(street_fps_ - source_->fps()) > 0.01 && source_->fps() > 0) {
+        // The pipeline's time constants (frames to maturity, nominal frame interval) follow
+        // the rate the source really delivers.
+        if (auto p = StreetPipeline::create(config_, *georef_, source_->fps())) {
+          street_ = std::move(*p);
+          street_fps_ = source_->fps();
+        }
+      }
     }
     auto frame = source_->read();
     if (!frame) {

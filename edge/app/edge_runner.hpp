@@ -15,7 +15,9 @@
 #include "common/core/time.hpp"
 #include "common/records/ports.hpp"
 #include "edge/capture/frame_source.hpp"
+#include "edge/app/georeferencing.hpp"
 #include "edge/app/sky_stage.hpp"
+#include "edge/app/street_pipeline.hpp"
 #include "edge/outbox/outbox.hpp"
 
 namespace livemap::edge {
@@ -61,6 +63,9 @@ class EdgeRunner {
              const Clock& clock, Backoff backoff = {}, const Outbox* outbox = nullptr, ReliableSink reliable = {});
   // The sky stage of a role: sky camera; fails on a broken sky config (mask, model).
   Status configure_sky();
+  // The perception pipeline of a role: street camera, on the georeferencing prepared at
+  // start; fails on a broken detector config (model, mask). Without it, frames are only counted.
+  Status configure_street(std::unique_ptr<Georeferencing> georef);
   ~EdgeRunner();
   Status start();
   void stop();
@@ -82,6 +87,9 @@ class EdgeRunner {
   const Outbox* outbox_;
   ReliableSink reliable_;
   std::unique_ptr<SkyStage> sky_;
+  std::unique_ptr<Georeferencing> georef_;
+  std::unique_ptr<StreetPipeline> street_;
+  double street_fps_ = 0;
   log::Logger log_;
 
   mutable std::mutex mu_;

@@ -11,6 +11,7 @@
 #include "common/dds/link.hpp"
 #include "edge/app/edge_runner.hpp"
 #include "edge/app/georeferencing.hpp"
+#include "edge/app/replay.hpp"
 #include "edge/app/sky_cli.hpp"
 #include "edge/capture/frame_source.hpp"
 #include "edge/outbox/sender.hpp"
@@ -22,9 +23,12 @@ int main(int argc, char** argv) {
   cli::add_start_options(app, start, "Camera config");
   edge::SkyCommands sky_commands;
   edge::add_sky_commands(app, sky_commands);
+  edge::ReplayCommand replay_command;
+  edge::add_replay_command(app, replay_command);
   app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
   if (const int rc = edge::run_sky_commands(sky_commands); rc >= 0) return rc;
+  if (const int rc = edge::run_replay_command(replay_command); rc >= 0) return rc;
   int exit_code = 0;
   auto cfg = cli::load_config<config::CameraConfig>(
       start, "livemap-edge", [](const std::string& p, const std::vector<std::string>& o) { return config::load_camera(p, o); },
@@ -35,13 +39,15 @@ int main(int argc, char** argv) {
 
   TerminationSignals signals;  // before any thread starts
   SystemClock clock;
+  std::unique_ptr<edge::Georeferencing> georef;
   if (cfg->role == config::CameraRole::kStreet) {
     // The georeferencing table is built (and cached) at start; sky cameras have none.
-    auto georef = edge::prepare_georeferencing(*cfg, logger);
-    if (!georef) {
-      logger->critical("georeferencing: {}", georef.error().message);
+    auto prepared = edge::prepare_georeferencing(*cfg, logger);
+    if (!prepared) {
+      logger->critical("georeferencing: {}", prepared.error().message);
       return 1;
     }
+    georef = std::move(*prepared);
   }
   auto source = edge::make_frame_source(cfg->source, clock);
   if (!source) {
@@ -72,6 +78,12 @@ int main(int argc, char** argv) {
       edge::SenderOptions{.resend_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(cfg->outbox.resend_after_s))});
   edge::EdgeRunner runner(*cfg, std::move(*source), **link, clock, {}, outbox->get(),
                           [&sender](edge::ReliableRecord& r) { return sender->submit(r); });
+  if (georef) {
+    if (auto st = runner.configure_street(std::move(georef)); !st) {
+      logger->critical("{}", st.error().message);
+      return 1;
+    }
+  }
   if (auto st = runner.configure_sky(); !st) {
     logger->critical("{}", st.error().message);
     return 1;

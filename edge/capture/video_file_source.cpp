@@ -29,7 +29,9 @@ Status VideoFileSource::open() {
                                   : (std::isfinite(header_fps) && header_fps > 0 ? header_fps : 25.0);
   next_index_ = 0;
   t_start_ = clock_.mono_now();
+  utc_start_ = clock_.utc_now();
   index_at_start_ = 0;
+  media_frames_ = 0;
   return ok();
 }
 
@@ -59,7 +61,7 @@ Result<Frame> VideoFileSource::read() {
       capture_.set(cv::CAP_PROP_POS_FRAMES, 0);
       index_at_start_ = 0;
       next_index_ = 0;
-      t_start_ = clock_.mono_now();
+      if (source_.real_time) t_start_ = clock_.mono_now();
       if (!capture_.read(frame.image) || frame.image.empty()) {
         return make_error(ErrorCode::kUnavailable, describe() + " cannot be rewound");
       }
@@ -67,8 +69,17 @@ Result<Frame> VideoFileSource::read() {
       return make_error(ErrorCode::kUnavailable, describe() + (is_file() ? " ended" : " stopped delivering frames"));
     }
   }
-  frame.t_capture = clock_.utc_now();
-  frame.t_capture_mono = clock_.mono_now();
+  if (is_file() && !source_.real_time) {
+    // Decoded as fast as possible: frames are stamped with the video's own time line (from
+    // the open, one period per frame, rewinds included) so speeds and windows stay true.
+    const auto at = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(static_cast<double>(media_frames_) / fps_));
+    frame.t_capture = utc_start_ + at;
+    frame.t_capture_mono = t_start_ + at;
+  } else {
+    frame.t_capture = clock_.utc_now();
+    frame.t_capture_mono = clock_.mono_now();
+  }
+  media_frames_ += 1 + frame.dropped_before;
   frame.index = next_index_++;
   return frame;
 }

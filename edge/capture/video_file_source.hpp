@@ -27,6 +27,8 @@ class VideoFileSource final : public FrameSource {
   uint64_t next_index_ = 0;
   MonoTime t_start_{};
   uint64_t index_at_start_ = 0;
+  UtcTime utc_start_{};
+  uint64_t media_frames_ = 0;  // frames since open, skipped ones and rewinds included
 };
 
 }  // namespace livemap::edge

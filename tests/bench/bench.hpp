@@ -2,7 +2,10 @@
 // baselines measured in the same run so that ratios survive a noisy machine.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
+#include <string>
+#include <vector>
 
 namespace livemap::bench {
 
@@ -108,5 +111,29 @@ struct InferOptions {
   bool json = false;
 };
 int run_infer(const InferOptions& o);
+
+}  // namespace livemap::bench
+
+namespace livemap::bench {
+
+// livemap-bench edge: end-to-end frames per second of the street pipeline on one core, the
+// median time of each stage, and decoding alone as the same-run baseline.
+struct EdgeOptions {
+  std::filesystem::path config, video;
+  std::vector<std::string> overrides;
+  std::string detector;
+  int64_t frames = 0;
+  bool json = false;
+};
+int run_edge(const EdgeOptions& o);
+
+// livemap-bench mot: CLEAR MOT and IDF1 of --tracks against --reference (MOTChallenge files).
+struct MotOptions {
+  std::filesystem::path reference, tracks;
+  double iou = 0.5;
+  int64_t first_frame = 0, last_frame = 0;
+  bool json = false;
+};
+int run_mot(const MotOptions& o);
 
 }  // namespace livemap::bench

@@ -1,0 +1,232 @@
+#include "edge/app/replay.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "common/core/log.hpp"
+#include "common/records/records_json.hpp"
+#include "edge/app/street_pipeline.hpp"
+#include "edge/capture/video_file_source.hpp"
+
+namespace livemap::edge {
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(std::clamp(q, 0.0, 1.0) * static_cast<double>(v.size() - 1))];
+}
+
+}  // namespace
+
+Result<ReplayReport> replay(const ReplayOptions& o) {
+  auto overrides = o.overrides;
+  if (!o.detector.empty()) overrides.push_back("detector.kind=" + o.detector);
+  auto cfg = config::load_camera(o.config, overrides);
+  if (!cfg) return std::move(cfg).error();
+  if (cfg->role != config::CameraRole::kStreet) return make_error(ErrorCode::kInvalidArgument, o.config.string() + ": camera role is not street");
+  cfg->georef.cache_dir.clear();
+  auto logger = log::component("edge.replay");
+  auto georef = prepare_georeferencing(*cfg, logger);
+  if (!georef) return std::move(georef).error();
+
+  config::SourceConfig source;
+  source.kind = config::SourceKind::kFile;
+  source.uri = o.video.string();
+  source.fps_override = o.fps > 0 ? o.fps : cfg->source.fps_override;
+  source.loop = false;
+  source.real_time = false;
+  SystemClock clock;
+  VideoFileSource video(source, clock);
+  if (auto st = video.open(); !st) return std::move(st).error().with_context("--video");
+
+  auto pipeline = StreetPipeline::create(*cfg, **georef, video.fps());
+  if (!pipeline) return std::move(pipeline).error();
+  StreetPipeline& p = **pipeline;
+
+  std::ofstream mot, records;
+  if (!o.mot_out.empty()) {
+    mot.open(o.mot_out);
+    if (!mot) return make_error(ErrorCode::kUnavailable, "--mot-out: cannot write " + o.mot_out.string());
+  }
+  if (!o.records_out.empty()) {
+    records.open(o.records_out);
+    if (!records) return make_error(ErrorCode::kUnavailable, "--records-out: cannot write " + o.records_out.string());
+  }
+
+  ReplayReport report;
+  report.pipeline = p.describe();
+  std::vector<double> decode, background, detect, georeference, track, measure, speeds;
+  // MOT rows of tentative tracks wait until the track is confirmed (a track that never is
+  // writes none): the file shows tracks from their first detection, as an offline reader expects.
+  std::map<uint64_t, std::vector<std::string>> pending;
+  std::map<uint64_t, int> mot_ids;  // 64-bit track id → small MOT id, in order of confirmation
+  std::set<uint64_t> confirmed;
+  auto write_records = [&](const FrameOutput& out) {
+    for (const auto& r : out.reliable) {
+      std::visit([&](const auto& rec) {
+        using T = std::decay_t<decltype(rec)>;
+        if constexpr (std::is_same_v<T, SegmentObservation>) ++report.segment_observations;
+        if constexpr (std::is_same_v<T, MovableObjectEvent>) ++report.movable_events;
+        if (records.is_open()) records << to_json(rec).dump() << '\n';
+      }, r);
+    }
+    for (const auto& s : out.objects) {
+      ++report.object_states;
+      speeds.push_back(std::hypot(s.velocity_in_site_mps.x, s.velocity_in_site_mps.y));
+      if (records.is_open()) records << to_json(s).dump() << '\n';
+    }
+  };
+
+  const auto t_start = std::chrono::steady_clock::now();
+  UtcTime last_utc{};
+  for (;;) {
+    if (o.frames > 0 && report.frames >= o.frames) break;
+    const auto t0 = std::chrono::steady_clock::now();
+    auto frame = video.read();
+    if (!frame) break;  // the end of the file
+    decode.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    if (frame->image.cols != cfg->image.width || frame->image.rows != cfg->image.height) {
+      return make_error(ErrorCode::kInvalidArgument, fmt::format("--video {} is {}x{}, the camera is calibrated at {}x{}", o.video.string(),
+                                                                 frame->image.cols, frame->image.rows, cfg->image.width, cfg->image.height));
+    }
+    auto out = p.process(*frame);
+    last_utc = frame->t_capture;
+    ++report.frames;
+    const auto& times = p.times();
+    background.push_back(times.background);
+    detect.push_back(times.detect);
+    georeference.push_back(times.georeference);
+    track.push_back(times.track);
+    measure.push_back(times.measure);
+    write_records(out);
+    for (const auto& t : p.tracker().tracks()) {
+      if (!t.matched_this_frame) continue;
+      const std::string row = fmt::format("{:.2f},{:.2f},{:.2f},{:.2f},{:.3f},-1,-1,-1", t.box.left, t.box.top, t.box.width,
+                                          t.box.height, t.confidence);
+      const int64_t mot_frame = static_cast<int64_t>(frame->index) + 1;
+      if (t.status == TrackStatus::kTentative) {
+        pending[t.id].push_back(fmt::format("{},{}", mot_frame, row));
+        continue;
+      }
+      auto [it, fresh] = mot_ids.try_emplace(t.id, static_cast<int>(mot_ids.size()) + 1);
+      if (fresh) confirmed.insert(t.id);
+      if (mot.is_open()) {
+        if (auto pit = pending.find(t.id); pit != pending.end()) {
+          for (const auto& early : pit->second) {
+            const auto comma = early.find(',');
+            mot << early.substr(0, comma) << ',' << it->second << early.substr(comma) << '\n';
+            ++report.mot_rows;
+          }
+          pending.erase(pit);
+        }
+        mot << mot_frame << ',' << it->second << ',' << row << '\n';
+        ++report.mot_rows;
+      }
+    }
+    if (!o.frames_out.empty() && frame->index % static_cast<uint64_t>(o.frames_out_every) == 0) {
+      cv::Mat shown = frame->image.clone();
+      for (const auto& d : p.detections()) {
+        cv::rectangle(shown, cv::Rect2d(d.box.left, d.box.top, d.box.width, d.box.height), cv::Scalar(160, 160, 160), 1);
+      }
+      for (const auto& t : p.tracker().tracks()) {
+        if (t.status == TrackStatus::kTentative) continue;
+        const cv::Scalar colour = t.matched_this_frame ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 140, 255);
+        cv::rectangle(shown, cv::Rect2d(t.box.left, t.box.top, t.box.width, t.box.height), colour, 2);
+        const auto id = mot_ids.find(t.id);
+        cv::putText(shown, fmt::format("{} {:.1f}m/s", id != mot_ids.end() ? id->second : 0, t.speed_mps()),
+                    cv::Point(static_cast<int>(t.box.left), static_cast<int>(t.box.top) - 3), cv::FONT_HERSHEY_SIMPLEX, 0.4, colour, 1);
+      }
+      cv::imwrite((o.frames_out / fmt::format("frame-{:06d}.png", frame->index + 1)).string(), shown);
+      cv::imwrite((o.frames_out / fmt::format("foreground-{:06d}.png", frame->index + 1)).string(), p.background().foreground());
+    }
+    // Rows of tentative tracks that died are dropped.
+    if (pending.size() > 256) {
+      std::set<uint64_t> alive;
+      for (const auto& t : p.tracker().tracks()) alive.insert(t.id);
+      std::erase_if(pending, [&](const auto& kv) { return !alive.contains(kv.first); });
+    }
+  }
+  write_records(p.finish(last_utc));
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  report.fps = report.seconds > 0 ? static_cast<double>(report.frames) / report.seconds : 0;
+  report.decode_ms = median(decode);
+  report.background_ms = median(background);
+  report.detect_ms = median(detect);
+  report.georeference_ms = median(georeference);
+  report.track_ms = median(track);
+  report.measure_ms = median(measure);
+  report.tracks_started = p.tracker().tracks_started();
+  report.tracks_confirmed = confirmed.size();
+  report.speed_p05 = quantile(speeds, 0.05);
+  report.speed_median = quantile(speeds, 0.5);
+  report.speed_p95 = quantile(speeds, 0.95);
+  if (report.frames == 0) return make_error(ErrorCode::kInvalidArgument, "--video " + o.video.string() + ": no frame could be decoded");
+  return report;
+}
+
+void add_replay_command(CLI::App& app, ReplayCommand& c) {
+  c.command = app.add_subcommand("replay", "Run the street pipeline on a video file as fast as possible (evaluation)");
+  auto& o = c.options;
+  c.command->add_option("--config", o.config, "Camera config")->required();
+  c.command->add_option("--set", o.overrides, "Override a config field: key.path=value")->take_all();
+  c.command->add_option("--video", o.video, "Video file")->required();
+  c.command->add_option("--fps", o.fps, "Frame rate of the file (overrides its header)")->check(CLI::Range(0.1, 1000.0));
+  c.command->add_option("--frames", o.frames, "Stop after N frames")->check(CLI::Range(int64_t{1}, int64_t{100'000'000}));
+  c.command->add_option("--detector", o.detector, "Detector (overrides detector.kind)")->check(CLI::IsMember({"motion", "hog", "dnn"}));
+  c.command->add_option("--mot-out", o.mot_out, "Tracks in MOTChallenge form: frame,id,left,top,width,height,conf,-1,-1,-1");
+  c.command->add_option("--records-out", o.records_out, "Records it would publish, one JSON object per line");
+  c.command->add_option("--frames-out", o.frames_out, "Write every n-th frame with its tracks drawn into this directory")->check(CLI::ExistingDirectory);
+  c.command->add_option("--frames-out-every", o.frames_out_every, "n for --frames-out")->check(CLI::Range(1, 100000));
+  c.command->add_flag("--json", o.json, "Print the summary as one JSON line");
+}
+
+int run_replay_command(const ReplayCommand& c) {
+  if (!c.command || !c.command->parsed()) return -1;
+  if (c.options.mot_out.empty() && c.options.records_out.empty() && !c.options.json) {
+    std::fprintf(stderr, "livemap-edge replay: give --mot-out, --records-out or --json\n");
+    return 2;
+  }
+  auto r = replay(c.options);
+  if (!r) {
+    std::fprintf(stderr, "livemap-edge replay: %s\n", r.error().message.c_str());
+    return 2;
+  }
+  nlohmann::json j = {{"frames", r->frames},
+                      {"seconds", r->seconds},
+                      {"fps", r->fps},
+                      {"stage_median_ms",
+                       {{"decode", r->decode_ms}, {"background", r->background_ms}, {"detect", r->detect_ms},
+                        {"georeference", r->georeference_ms}, {"track", r->track_ms}, {"measure", r->measure_ms}}},
+                      {"tracks_started", r->tracks_started},
+                      {"tracks_confirmed", r->tracks_confirmed},
+                      {"object_states", r->object_states},
+                      {"segment_observations", r->segment_observations},
+                      {"movable_events", r->movable_events},
+                      {"mot_rows", r->mot_rows},
+                      {"speed_mps", {{"p05", r->speed_p05}, {"median", r->speed_median}, {"p95", r->speed_p95}}},
+                      {"pipeline", r->pipeline}};
+  if (c.options.json) {
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("%s\n", j.dump(2).c_str());
+  }
+  return 0;
+}
+
+}  // namespace livemap::edge

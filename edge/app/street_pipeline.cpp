@@ -1,0 +1,166 @@
+#include "edge/app/street_pipeline.hpp"
+
+#include <chrono>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+
+namespace livemap::edge {
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+double seconds(MonoTime t) { return std::chrono::duration<double>(t.time_since_epoch()).count(); }
+
+}  // namespace
+
+ObjectState to_object_state(const Track& t, const std::string& camera_id, UtcTime t_capture, const std::string& segment_id) {
+  ObjectState o;
+  o.camera_id = camera_id;
+  o.track_id = t.id;
+  o.t_capture = t_capture;
+  o.object_class = t.object_class();
+  o.position_in_site_m = {t.x[0], t.x[1], t.z};
+  const Eigen::Vector2d v = t.velocity();
+  o.velocity_in_site_mps = {v.x(), v.y()};
+  o.heading_deg = t.heading_deg();
+  o.height_m = t.height_m.value().value_or(0);
+  o.width_m = t.width_m.value().value_or(0);
+  o.length_m = o.width_m;  // one camera cannot see depth; the footprint is taken as square
+  o.confidence = std::clamp(t.confidence, 0.0, 1.0);
+  o.segment_id = segment_id;
+  return o;
+}
+
+StreetPipeline::StreetPipeline(const config::CameraConfig& camera, const Georeferencing& georef, double fps,
+                               std::unique_ptr<Detector> detector)
+    : camera_(camera),
+      georef_(georef),
+      fps_(fps),
+      detector_(std::move(detector)),
+      background_(camera.background, cv::Size(camera.image.width, camera.image.height), fps),
+      tracker_(camera.tracking, georef.lut, georef.has_pose ? &georef.camera : nullptr, fps),
+      meter_(camera) {}
+
+Result<std::unique_ptr<StreetPipeline>> StreetPipeline::create(const config::CameraConfig& camera, const Georeferencing& georef,
+                                                               double fps) {
+  auto detector = make_detector(camera.detector, cv::Size(camera.image.width, camera.image.height));
+  if (!detector) return std::move(detector).error().with_context("camera " + camera.id);
+  return std::unique_ptr<StreetPipeline>(new StreetPipeline(camera, georef, fps, std::move(*detector)));
+}
+
+std::string StreetPipeline::describe() const {
+  return fmt::format("{}; background at {}x{}; {} segments, {} count lines", detector_->describe(), background_.working_size().width,
+                     background_.working_size().height, camera_.segments.size(), camera_.count_lines.size());
+}
+
+MovableObjectEvent StreetPipeline::to_event(const MovableRegion& r) const {
+  MovableObjectEvent e;
+  e.camera_id = camera_.id;
+  e.object_id = r.object_id;
+  e.kind = r.kind;
+  e.t_event = r.t_event;
+  e.t_first_seen = r.t_first_seen;
+  e.t_last_seen = r.t_event;
+  // The footprint: the ground points under the region's lower outline (the part of an
+  // object that touches the ground), as a convex polygon in the site frame.
+  std::vector<cv::Point2f> ground;
+  const auto& lut = georef_.lut;
+  for (int i = 0; i <= 8; ++i) {
+    const double u = r.box.x + (r.box.width - 1) * i / 8.0;
+    // The lowest outline point in this column.
+    double lowest = -1;
+    for (std::size_t k = 0; k < r.outline.size(); ++k) {
+      const auto& a = r.outline[k];
+      const auto& b = r.outline[(k + 1) % r.outline.size()];
+      if ((a.x - u) * (b.x - u) > 0 || a.x == b.x) continue;
+      const double y = a.y + (b.y - a.y) * (u - a.x) / static_cast<double>(b.x - a.x);
+      lowest = std::max(lowest, y);
+    }
+    if (lowest < 0) continue;
+    if (auto p = lut.lookup(u, lowest - 1)) ground.emplace_back(static_cast<float>((*p)[0]), static_cast<float>((*p)[1]));
+  }
+  std::vector<cv::Point2f> hull;
+  if (ground.size() >= 3) cv::convexHull(ground, hull);
+  if (hull.size() < 3 && !ground.empty()) {
+    // A line (seen edge-on): give it a 0.5 m depth away from the camera.
+    cv::Point2f a = ground.front(), b = ground.back();
+    const auto c = georef_.has_pose ? georef_.camera.centre_in_site() : Eigen::Vector3d(a.x, a.y - 1, 0);
+    Eigen::Vector2d away(((a + b) / 2).x - c.x(), ((a + b) / 2).y - c.y());
+    if (away.norm() < 1e-9) away = {0, 1};
+    away = away.normalized() * 0.5;
+    hull = {a, b, {b.x + static_cast<float>(away.x()), b.y + static_cast<float>(away.y())},
+            {a.x + static_cast<float>(away.x()), a.y + static_cast<float>(away.y())}};
+  }
+  for (const auto& p : hull) e.footprint_in_site_m.push_back({p.x, p.y});
+  return e;
+}
+
+FrameOutput StreetPipeline::process(const Frame& frame) {
+  FrameOutput out;
+  const double t_s = seconds(frame.t_capture_mono);
+  const double dt = last_t_ ? std::clamp(t_s - *last_t_, 0.0, 5.0 / fps_) : 1.0 / fps_;
+  last_t_ = t_s;
+
+  auto t0 = std::chrono::steady_clock::now();
+  std::vector<cv::Rect> tracked;
+  for (const auto& b : tracker_.moving_boxes()) {
+    tracked.emplace_back(static_cast<int>(b.left), static_cast<int>(b.top), static_cast<int>(b.width + 1), static_cast<int>(b.height + 1));
+  }
+  background_.update(frame.image, tracked, frame.t_capture);
+  for (const auto& r : background_.take_events()) {
+    auto e = to_event(r);
+    if (e.footprint_in_site_m.size() >= 3) out.reliable.emplace_back(std::move(e));
+  }
+  times_.background = ms_since(t0);
+
+  const bool run_detector = frames_ % static_cast<uint64_t>(std::max(1, camera_.detector.inference_interval)) == 0;
+  ++frames_;
+  t0 = std::chrono::steady_clock::now();
+  if (run_detector) {
+    auto found = detector_->detect({frame.image, background_.foreground()});
+    detections_ = found ? std::move(*found) : std::vector<Detection>{};
+  }
+  times_.detect = run_detector ? ms_since(t0) : 0;
+
+  t0 = std::chrono::steady_clock::now();
+  auto fixes = run_detector ? tracker_.georeference(detections_) : std::vector<GroundFix>{};
+  times_.georeference = ms_since(t0);
+
+  t0 = std::chrono::steady_clock::now();
+  tracker_.update(std::move(fixes), t_s, frame.t_capture, !run_detector);
+  times_.track = ms_since(t0);
+
+  t0 = std::chrono::steady_clock::now();
+  for (auto& o : meter_.take_windows(frame.t_capture)) out.reliable.emplace_back(std::move(o));
+  meter_.observe(tracker_.tracks(), frame.t_capture, dt);
+  if (camera_.measure.object_state_hz > 0) {
+    const double period = 1.0 / camera_.measure.object_state_hz;
+    for (const auto& t : tracker_.tracks()) {
+      if (t.status != TrackStatus::kConfirmed || !t.reportable()) continue;
+      auto [it, fresh] = last_sent_.try_emplace(t.id, -1e300);
+      if (!fresh && t_s - it->second < period - 1e-6) continue;
+      it->second = t_s;
+      out.objects.push_back(to_object_state(t, camera_.id, frame.t_capture, meter_.segment_at(t.position())));
+    }
+    if (last_sent_.size() > tracker_.tracks().size() * 2 + 64) {
+      std::unordered_map<uint64_t, double> keep;
+      for (const auto& t : tracker_.tracks()) {
+        if (auto it = last_sent_.find(t.id); it != last_sent_.end()) keep.insert(*it);
+      }
+      last_sent_.swap(keep);
+    }
+  }
+  times_.measure = ms_since(t0);
+  return out;
+}
+
+FrameOutput StreetPipeline::finish(UtcTime now) {
+  FrameOutput out;
+  for (auto& o : meter_.take_windows(now, true)) out.reliable.emplace_back(std::move(o));
+  return out;
+}
+
+}  // namespace livemap::edge

@@ -1,0 +1,191 @@
+#include "edge/measure/segment_meter.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Eigenvalues>
+
+namespace livemap::edge {
+namespace {
+
+double cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+// Extent of the polygon along its principal axis.
+double long_axis(const std::vector<Eigen::Vector2d>& polygon) {
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& p : polygon) mean += p;
+  mean /= static_cast<double>(polygon.size());
+  Eigen::Matrix2d c = Eigen::Matrix2d::Zero();
+  for (const auto& p : polygon) c += (p - mean) * (p - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(c);
+  const Eigen::Vector2d axis = es.eigenvectors().col(1);
+  double lo = 1e300, hi = -1e300;
+  for (const auto& p : polygon) {
+    const double t = (p - mean).dot(axis);
+    lo = std::min(lo, t), hi = std::max(hi, t);
+  }
+  return hi - lo;
+}
+
+int64_t window_of(UtcTime t, double window_s) {
+  return static_cast<int64_t>(std::floor(static_cast<double>(t.ns()) * 1e-9 / window_s));
+}
+
+}  // namespace
+
+bool point_in_polygon(const Eigen::Vector2d& p, const std::vector<Eigen::Vector2d>& polygon) {
+  bool inside = false;
+  for (std::size_t i = 0, j = polygon.size() - 1; i < polygon.size(); j = i++) {
+    const auto& a = polygon[i];
+    const auto& b = polygon[j];
+    if ((a.y() > p.y()) != (b.y() > p.y()) && p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) inside = !inside;
+  }
+  return inside;
+}
+
+int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& p, const Eigen::Vector2d& q) {
+  // A point on the line counts as its right side, so a path that touches it and returns is
+  // not counted and one that goes on is counted once.
+  const Eigen::Vector2d d = q - p;
+  const bool a_left = cross(d, a - p) > 0, b_left = cross(d, b - p) > 0;
+  if (a_left == b_left) return 0;
+  // The path must meet the line within its extent: p and q on different sides of a→b.
+  const Eigen::Vector2d e = b - a;
+  const double sp = cross(e, p - a), sq = cross(e, q - a);
+  if ((sp > 0 && sq > 0) || (sp < 0 && sq < 0)) return 0;
+  return a_left ? 1 : -1;
+}
+
+SegmentMeter::SegmentMeter(const config::CameraConfig& camera) : camera_id_(camera.id), window_s_(camera.measure.window_s) {
+  for (const auto& s : camera.segments) {
+    Segment seg;
+    seg.id = s.id;
+    for (const auto& p : s.polygon_in_site) seg.polygon.emplace_back(p[0], p[1]);
+    seg.length_m = camera.measure.segment_length_m > 0 ? camera.measure.segment_length_m : long_axis(seg.polygon);
+    segments_.push_back(std::move(seg));
+  }
+  acc_.resize(segments_.size());
+  for (const auto& l : camera.count_lines) {
+    Line line;
+    line.id = l.id;
+    line.a = {l.line_in_site[0][0], l.line_in_site[0][1]};
+    line.b = {l.line_in_site[1][0], l.line_in_site[1][1]};
+    for (std::size_t i = 0; i < segments_.size(); ++i) {
+      if (!l.segment.empty() && segments_[i].id == l.segment) line.segment = static_cast<int>(i);
+    }
+    if (line.segment >= 0) acc_[static_cast<std::size_t>(line.segment)].has_line = true;
+    lines_.push_back(line);
+    line_totals_.push_back({l.id});
+  }
+}
+
+std::string SegmentMeter::segment_at(const Eigen::Vector2d& p) const {
+  for (const auto& s : segments_) {
+    if (point_in_polygon(p, s.polygon)) return s.id;
+  }
+  return {};
+}
+
+void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double frame_dt_s) {
+  const int64_t w = window_of(utc, window_s_);
+  if (!window_index_) window_index_ = w;
+  for (std::size_t i = 0; i < segments_.size(); ++i) {
+    Accumulator& a = acc_[i];
+    a.observed_s += frame_dt_s;
+    bool occupied = false;
+    for (const auto& t : tracks) {
+      if (!t.reportable()) continue;
+      if (!point_in_polygon(t.position(), segments_[i].polygon)) continue;
+      occupied = true;
+      a.time_spent_s += frame_dt_s;
+      a.distance_m += t.speed_mps() * frame_dt_s;
+      TrackWindow& tw = a.tracks[t.id];
+      tw.object_class = t.object_class();
+      tw.time_s += frame_dt_s;
+      tw.distance_m += t.speed_mps() * frame_dt_s;
+    }
+    if (occupied) a.occupied_s += frame_dt_s;
+  }
+  for (const auto& t : tracks) {
+    if (!t.reportable()) continue;
+    const Eigen::Vector2d now = t.position();
+    auto it = last_position_.find(t.id);
+    if (it != last_position_.end()) {
+      for (std::size_t l = 0; l < lines_.size(); ++l) {
+        const int sign = crossing_sign(it->second, now, lines_[l].a, lines_[l].b);
+        if (sign == 0) continue;
+        (sign > 0 ? line_totals_[l].positive : line_totals_[l].negative) += 1;
+        if (lines_[l].segment >= 0) {
+          Accumulator& a = acc_[static_cast<std::size_t>(lines_[l].segment)];
+          ++a.crossings;
+          ++a.crossings_by_class[static_cast<std::size_t>(t.object_class())];
+        }
+      }
+    }
+    last_position_[t.id] = now;
+  }
+  // Forget positions of tracks that ended.
+  if (last_position_.size() > tracks.size() * 2 + 64) {
+    std::unordered_map<uint64_t, Eigen::Vector2d> keep;
+    for (const auto& t : tracks) {
+      if (auto it = last_position_.find(t.id); it != last_position_.end()) keep.emplace(t.id, it->second);
+    }
+    last_position_.swap(keep);
+  }
+}
+
+void SegmentMeter::close_window(std::vector<SegmentObservation>& out) {
+  const auto start = UtcTime::from_ns(static_cast<int64_t>(std::llround(static_cast<double>(*window_index_) * window_s_ * 1e9)));
+  for (std::size_t i = 0; i < segments_.size(); ++i) {
+    Accumulator& a = acc_[i];
+    // A window the camera saw for less than a quarter of its length (start-up, the end of a
+    // replay, a long outage) is not published: its rates would rest on a few seconds.
+    if (a.observed_s < 0.25 * window_s_) {
+      a = Accumulator{.has_line = a.has_line};
+      continue;
+    }
+    SegmentObservation o;
+    o.camera_id = camera_id_;
+    o.segment_id = segments_[i].id;
+    o.window_start = start;
+    o.window = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(window_s_));
+    const double l = std::max(segments_[i].length_m, 1e-3), t = a.observed_s;
+    o.density_vpkm = a.time_spent_s / (l * t) * 1000.0;
+    o.occupancy = std::clamp(a.occupied_s / t, 0.0, 1.0);
+    // Speeds: space-mean over the window; sd across the tracks' own mean speeds.
+    o.speed_mean_mps = a.time_spent_s > 0 ? a.distance_m / a.time_spent_s : 0;
+    double sum = 0, sum2 = 0;
+    int n = 0;
+    for (const auto& [id, tw] : a.tracks) {
+      if (tw.time_s <= 0) continue;
+      const double v = tw.distance_m / tw.time_s;
+      sum += v, sum2 += v * v, ++n;
+    }
+    o.speed_sd_mps = n > 1 ? std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1))) : 0;
+    o.samples = static_cast<uint16_t>(std::min<std::size_t>(a.tracks.size(), 65535));
+    if (a.has_line) {
+      o.count = a.crossings;
+      o.counts_by_class = a.crossings_by_class;
+      o.flow_vph = a.crossings / t * 3600.0;
+    } else {
+      o.count = static_cast<uint32_t>(a.tracks.size());
+      for (const auto& [id, tw] : a.tracks) ++o.counts_by_class[static_cast<std::size_t>(tw.object_class)];
+      o.flow_vph = a.distance_m / (l * t) * 3600.0;
+    }
+    out.push_back(o);
+    a = Accumulator{.has_line = a.has_line};
+  }
+}
+
+std::vector<SegmentObservation> SegmentMeter::take_windows(UtcTime now, bool flush) {
+  std::vector<SegmentObservation> out;
+  if (!window_index_) return out;
+  const int64_t w = window_of(now, window_s_);
+  if (w > *window_index_ || flush) {
+    close_window(out);
+    window_index_ = w > *window_index_ ? w : *window_index_ + 1;
+  }
+  return out;
+}
+
+}  // namespace livemap::edge

@@ -1,0 +1,87 @@
+// Segment measurement (seed 000 §5.3.1, with Edie's generalised definitions): per window and
+// per segment polygon, from the confirmed tracks' positions and speeds in the site frame,
+//   total time spent TT = Σ dt over samples inside, total distance D = Σ speed·dt,
+//   density k = TT / (L·T), flow q = D / (L·T), space-mean speed v = D / TT = q / k,
+// which is the seed's N = n·d/v with N the mean number present. L is the polygon's long axis
+// (or measure.segment_length_m), T the time the camera actually observed in the window.
+// Count lines count tracks whose foot path crosses them (sign by direction); a line with a
+// `segment` replaces that segment's count and flow with its crossings (both directions),
+// a direct count being better than N·v/d. Windows are aligned to UTC multiples of
+// measure.window_s so that windows of different cameras and the hub's rollups line up.
+#pragma once
+
+#include <array>
+#include <map>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "common/config/livemap_config.hpp"
+#include "common/core/time.hpp"
+#include "common/records/records.hpp"
+#include "edge/tracking/tracker.hpp"
+
+namespace livemap::edge {
+
+struct CountLineTotals {
+  std::string id;
+  uint64_t positive = 0, negative = 0;
+};
+
+class SegmentMeter {
+ public:
+  explicit SegmentMeter(const config::CameraConfig& camera);
+
+  // One processed frame: `frame_dt_s` is the time it stands for (the frame interval).
+  void observe(const std::vector<Track>& tracks, UtcTime utc, double frame_dt_s);
+  // Windows that ended at or before `now`, one SegmentObservation per segment (seq 0: the
+  // outbox numbers them). `flush` also closes the current window (at the end of a replay).
+  std::vector<SegmentObservation> take_windows(UtcTime now, bool flush = false);
+
+  // The segment whose polygon holds the point; empty when none.
+  std::string segment_at(const Eigen::Vector2d& p) const;
+  double segment_length_m(std::size_t i) const { return segments_[i].length_m; }
+  const std::vector<CountLineTotals>& count_line_totals() const { return line_totals_; }
+
+ private:
+  struct TrackWindow {
+    ObjectClass object_class = ObjectClass::kUnknown;
+    double time_s = 0, distance_m = 0;
+  };
+  struct Accumulator {
+    double observed_s = 0, occupied_s = 0, time_spent_s = 0, distance_m = 0;
+    std::unordered_map<uint64_t, TrackWindow> tracks;
+    uint32_t crossings = 0;
+    std::array<uint32_t, kObjectClassCount> crossings_by_class{};
+    bool has_line = false;
+  };
+  struct Segment {
+    std::string id;
+    std::vector<Eigen::Vector2d> polygon;
+    double length_m = 0;
+  };
+  struct Line {
+    std::string id;
+    Eigen::Vector2d a, b;
+    int segment = -1;
+  };
+  void close_window(std::vector<SegmentObservation>& out);
+
+  std::string camera_id_;
+  double window_s_;
+  std::vector<Segment> segments_;
+  std::vector<Line> lines_;
+  std::vector<CountLineTotals> line_totals_;
+  std::vector<Accumulator> acc_;
+  std::optional<int64_t> window_index_;  // floor(utc / window)
+  std::unordered_map<uint64_t, Eigen::Vector2d> last_position_;
+};
+
+bool point_in_polygon(const Eigen::Vector2d& p, const std::vector<Eigen::Vector2d>& polygon);
+// +1 when the path a→b crosses the line p→q from its left to its right, −1 the other way, 0 none.
+int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& p, const Eigen::Vector2d& q);
+
+}  // namespace livemap::edge

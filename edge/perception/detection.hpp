@@ -1,0 +1,59 @@
+// Detectors behind one interface (ARCHITECTURE.md, Edge): each turns a frame into boxes in the
+// original image's pixels with a class and a score. Which one runs is the camera config's
+// `detector.kind`; all of them honour the region-of-interest mask.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <opencv2/core/mat.hpp>
+
+#include "common/config/livemap_config.hpp"
+#include "common/core/result.hpp"
+#include "common/geometry/object_geometry.hpp"
+#include "common/records/records.hpp"
+
+namespace livemap::edge {
+
+struct Detection {
+  geo::BoxPx box;  // original image pixels
+  ObjectClass object_class = ObjectClass::kUnknown;
+  double confidence = 0;  // 0..1
+};
+
+// What a detector may use besides the frame: the background model's foreground mask at its
+// working resolution (empty when there is none).
+struct DetectionInput {
+  const cv::Mat& frame;       // BGR, the original image
+  const cv::Mat& foreground;  // 8-bit, non-zero = foreground; any size (scaled to the frame)
+};
+
+class Detector {
+ public:
+  virtual ~Detector() = default;
+  virtual std::string describe() const = 0;
+  virtual Result<std::vector<Detection>> detect(const DetectionInput& in) = 0;
+};
+
+// The detector a camera config names, for images of `image` size. Missing or unreadable
+// models, a mask of the wrong size: an error naming the config field.
+Result<std::unique_ptr<Detector>> make_detector(const config::DetectorConfig& config, cv::Size image);
+
+// COCO class name → livemap class; nullopt for classes the map does not carry.
+std::optional<ObjectClass> object_class_from_name(std::string_view name);
+// The 80 COCO class names in the order of the usual detectors' outputs.
+const std::vector<std::string>& coco_class_names();
+
+// Per-class non-maximum suppression (cv::dnn::NMSBoxes), highest scores kept.
+std::vector<Detection> suppress_overlaps(std::vector<Detection> detections, double score_threshold, double nms_iou);
+
+// Drops detections whose foot point (centre of the lower edge) falls where `mask` is zero.
+// An empty mask keeps all.
+void apply_roi(const cv::Mat& mask, std::vector<Detection>& detections);
+
+double intersection_over_union(const geo::BoxPx& a, const geo::BoxPx& b);
+
+}  // namespace livemap::edge

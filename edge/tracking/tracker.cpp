@@ -1,0 +1,269 @@
+#include "edge/tracking/tracker.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include <Eigen/Dense>
+
+#include "edge/tracking/assignment.hpp"
+
+namespace livemap::edge {
+namespace {
+
+// splitmix64's finaliser: a bijection of 64-bit values.
+uint64_t mix64(uint64_t z) {
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+constexpr double kInitialSpeedSd = 3.0;  // m/s, a new track's velocity before its second fix
+
+// Fastest plausible motion of a class (m/s); the config's limit for vehicles and the unknown.
+double speed_limit(ObjectClass c, double configured) {
+  switch (c) {
+    case ObjectClass::kPerson: return std::min(configured, 7.0);
+    case ObjectClass::kBicycle: return std::min(configured, 20.0);
+    default: return configured;
+  }
+}
+
+}  // namespace
+
+ObjectClass Track::object_class() const {
+  std::size_t best = 0;
+  for (std::size_t i = 1; i < class_votes.size(); ++i) {
+    if (class_votes[i] > class_votes[best]) best = i;
+  }
+  if (class_votes[best] > 0) return static_cast<ObjectClass>(best);
+  const auto h = height_m.value(), w = width_m.value();
+  if (!h || !w) return ObjectClass::kUnknown;
+  if (*h >= 1.0 && *h <= 2.4 && *w <= 1.3) return ObjectClass::kPerson;
+  if (*w > 1.6) return ObjectClass::kCar;
+  return ObjectClass::kUnknown;
+}
+
+Eigen::Vector2d Track::velocity() const {
+  const double f = filter_speed_mps();
+  if (f < 1e-9) return Eigen::Vector2d::Zero();
+  return x.tail<2>() * (speed_mps() / f);
+}
+
+double Track::heading_deg() const {
+  if (filter_speed_mps() < 1e-6) return 0;
+  double h = std::atan2(x[2], x[3]) * 180.0 / M_PI;
+  return h < 0 ? h + 360 : h;
+}
+
+Tracker::Tracker(const config::TrackingConfig& config, const geo::GeoLut& lut, const geo::CameraModel* camera, double nominal_fps)
+    : config_(config), lut_(lut), camera_(camera), nominal_dt_(nominal_fps > 0 ? 1.0 / nominal_fps : 0.1) {
+  std::random_device rd;
+  id_key_ = (static_cast<uint64_t>(rd()) << 32) ^ rd();
+}
+
+uint64_t Tracker::next_id() {
+  // Distinct counters give distinct ids; 0 is skipped (it means "none" on the wire).
+  for (;;) {
+    const uint64_t id = mix64(id_key_ + ++id_counter_ * 0x9e3779b97f4a7c15ULL);
+    if (id != 0) return id;
+  }
+}
+
+std::optional<GroundFix> Tracker::measure(const Detection& d) const {
+  const double u = d.box.left + d.box.width / 2 - 0.5, v = d.box.top + d.box.height - 0.5;  // pixel-centre coordinates
+  const auto foot = lut_.lookup(u, v);
+  if (!foot) return std::nullopt;
+  // Jacobian of the ground position with respect to the pixel, by central differences.
+  const double h = 1.0;
+  const auto pu0 = lut_.lookup(u - h, v), pu1 = lut_.lookup(u + h, v);
+  const auto pv0 = lut_.lookup(u, v - h), pv1 = lut_.lookup(u, v + h);
+  Eigen::Matrix2d j = Eigen::Matrix2d::Zero();
+  if (pu0 && pu1) j.col(0) = ((*pu1 - *pu0) / (2 * h)).head<2>();
+  if (pv0 && pv1) j.col(1) = ((*pv1 - *pv0) / (2 * h)).head<2>();
+  const double s = config_.pixel_noise_px, m = config_.min_position_noise_m;
+  GroundFix out{d, foot->head<2>(), (*foot)[2], s * s * j * j.transpose() + m * m * Eigen::Matrix2d::Identity()};
+  return out;
+}
+
+void Tracker::predict(Track& t, double dt) const {
+  if (dt <= 0) return;
+  Eigen::Matrix4d f = Eigen::Matrix4d::Identity();
+  f(0, 2) = f(1, 3) = dt;
+  const double q = config_.acceleration_mps2 * config_.acceleration_mps2;
+  Eigen::Matrix4d qm = Eigen::Matrix4d::Zero();
+  const double dt2 = dt * dt, dt3 = dt2 * dt, dt4 = dt3 * dt;
+  for (int a = 0; a < 2; ++a) {
+    qm(a, a) = q * dt4 / 4;
+    qm(a, a + 2) = qm(a + 2, a) = q * dt3 / 2;
+    qm(a + 2, a + 2) = q * dt2;
+  }
+  t.x = f * t.x;
+  t.p = f * t.p * f.transpose() + qm;
+}
+
+void Tracker::correct(Track& t, const Measurement& m, double t_s, UtcTime utc) {
+  Eigen::Matrix<double, 2, 4> hm = Eigen::Matrix<double, 2, 4>::Zero();
+  hm(0, 0) = hm(1, 1) = 1;
+  const Eigen::Vector2d innovation = m.z - hm * t.x;
+  const Eigen::Matrix2d s = hm * t.p * hm.transpose() + m.r;
+  const Eigen::Matrix<double, 4, 2> k = t.p * hm.transpose() * s.inverse();
+  t.x += k * innovation;
+  t.p = (Eigen::Matrix4d::Identity() - k * hm) * t.p;
+  t.p = 0.5 * (t.p + t.p.transpose());
+  record_match(t, m, t_s, utc);
+}
+
+void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime utc) {
+  t.z = m.elevation;
+  if (t.hits == 0) t.first_fix = m.z;
+  t.travelled_m = std::max(t.travelled_m, (m.z - t.first_fix).norm());
+  t.last_fix = m.z;
+  const Detection& d = m.detection;
+  t.box = d.box;
+  t.confidence = d.confidence;
+  if (d.object_class != ObjectClass::kUnknown) t.class_votes[static_cast<std::size_t>(d.object_class)] += d.confidence;
+  if (camera_) {
+    if (auto g = geo::measure_object_at(*camera_, Eigen::Vector3d(m.z.x(), m.z.y(), m.elevation), d.box)) {
+      if (g->height_m > 0 && std::isfinite(g->height_m)) t.height_m.push(g->height_m);
+      if (g->width_m > 0 && std::isfinite(g->width_m)) t.width_m.push(g->width_m);
+    }
+  }
+  if (t.hits >= 2) t.speed_window.push(t.filter_speed_mps());  // not the two-point start
+  ++t.hits;
+  t.frames_since_match = 0;
+  t.t_last_match = t_s;
+  t.utc_last_match = utc;
+  t.matched_this_frame = true;
+  if (t.status != TrackStatus::kConfirmed && t.hits >= config_.confirm_hits) t.status = TrackStatus::kConfirmed;
+  if (t.status == TrackStatus::kLost) t.status = TrackStatus::kConfirmed;
+}
+
+void Tracker::associate(std::vector<Track*>& candidates, std::vector<Measurement>& measurements, std::vector<char>& used, bool two_point,
+                        double t_s, UtcTime utc) {
+  if (candidates.empty()) return;
+  std::vector<int> free;
+  for (int j = 0; j < static_cast<int>(measurements.size()); ++j) {
+    if (!used[static_cast<std::size_t>(j)]) free.push_back(j);
+  }
+  if (free.empty()) return;
+  const double inf = std::numeric_limits<double>::infinity();
+  Eigen::MatrixXd cost(static_cast<Eigen::Index>(candidates.size()), static_cast<Eigen::Index>(free.size()));
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    const Track& t = *candidates[i];
+    const double elapsed = std::max(t_s - t.t_last_match, nominal_dt_);
+    for (std::size_t jj = 0; jj < free.size(); ++jj) {
+      const Measurement& m = measurements[static_cast<std::size_t>(free[jj])];
+      double c = inf;
+      const ObjectClass dc = m.detection.object_class, tc = t.object_class();
+      const bool class_ok = dc == ObjectClass::kUnknown || tc == ObjectClass::kUnknown || dc == tc;
+      if (class_ok) {
+        const Eigen::Vector2d d = m.z - t.position();
+        const Eigen::Matrix2d s = t.p.topLeftCorner<2, 2>() + m.r;
+        const ObjectClass known = dc != ObjectClass::kUnknown ? dc : tc;
+        const double limit = speed_limit(known, config_.max_speed_mps);
+        if (two_point && t.hits == 1) {
+          // Before a velocity is known: anything reachable at the speed limit, plus noise.
+          const double reach = limit * elapsed + 3 * std::sqrt(s.trace());
+          if (d.norm() <= reach) c = d.squaredNorm() / (s.trace() + 1e-9) + std::log(s.determinant() + 1e-12);
+        } else {
+          const double d2 = d.dot(s.ldlt().solve(d));
+          // The jump from the last fix must also be physically possible.
+          const double reach = limit * elapsed + 3 * std::sqrt(m.r.trace());
+          if (d2 <= config_.gate_chi2 && (m.z - t.last_fix).norm() <= reach) c = d2 + std::log(s.determinant() + 1e-12);
+        }
+      }
+      cost(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(jj)) = c;
+    }
+  }
+  for (const auto& [i, jj] : solve_assignment(cost)) {
+    Track& t = *candidates[static_cast<std::size_t>(i)];
+    Measurement& m = measurements[static_cast<std::size_t>(free[static_cast<std::size_t>(jj)])];
+    if (two_point && t.hits == 1) {
+      // Two-point initialisation: velocity from the two fixes, position from the newer one.
+      const double dt = std::max(t_s - t.t_last_match, 1e-3);
+      const Eigen::Vector2d v = (m.z - t.position()) / dt;
+      t.x << m.z, v;
+      t.p.setZero();
+      t.p.topLeftCorner<2, 2>() = m.r;
+      t.p.bottomRightCorner<2, 2>() = 2 * m.r / (dt * dt) + Eigen::Matrix2d::Identity() * (config_.acceleration_mps2 * dt) *
+                                                                  (config_.acceleration_mps2 * dt);
+      t.p.topRightCorner<2, 2>() = m.r / dt;
+      t.p.bottomLeftCorner<2, 2>() = m.r / dt;
+      record_match(t, m, t_s, utc);
+    } else {
+      correct(t, m, t_s, utc);
+    }
+    used[static_cast<std::size_t>(free[static_cast<std::size_t>(jj)])] = 1;
+  }
+}
+
+std::vector<GroundFix> Tracker::georeference(const std::vector<Detection>& detections) const {
+  std::vector<GroundFix> out;
+  out.reserve(detections.size());
+  for (const auto& d : detections) {
+    if (auto m = measure(d)) out.push_back(*m);
+  }
+  return out;
+}
+
+void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime utc, bool predict_only) {
+  const double dt = t_last_ < 0 ? 0 : t_s - t_last_;
+  t_last_ = t_s;
+  for (auto& t : tracks_) {
+    predict(t, dt);
+    t.matched_this_frame = false;
+  }
+  if (!predict_only) {
+    std::vector<char> used(measurements.size(), 0);
+    // Confirmed tracks first, then lost ones (re-identification), then tentative ones.
+    for (const TrackStatus stage : {TrackStatus::kConfirmed, TrackStatus::kLost, TrackStatus::kTentative}) {
+      std::vector<Track*> candidates;
+      for (auto& t : tracks_) {
+        if (t.status == stage) candidates.push_back(&t);
+      }
+      associate(candidates, measurements, used, stage == TrackStatus::kTentative, t_s, utc);
+    }
+    for (std::size_t j = 0; j < measurements.size(); ++j) {
+      if (used[j]) continue;
+      const Measurement& m = measurements[j];
+      Track t;
+      t.id = next_id();
+      ++started_;
+      t.x << m.z, 0, 0;
+      t.p.setZero();
+      t.p.topLeftCorner<2, 2>() = m.r;
+      t.p(2, 2) = t.p(3, 3) = kInitialSpeedSd * kInitialSpeedSd;
+      t.height_m = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
+      t.width_m = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
+      t.speed_window = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
+      t.t_first = t_s;
+      t.utc_first = utc;
+      record_match(t, m, t_s, utc);
+      if (config_.confirm_hits <= 1) t.status = TrackStatus::kConfirmed;
+      tracks_.push_back(std::move(t));
+    }
+  }
+  // Lifecycle: unmatched tentative tracks die after one missed detection frame; confirmed ones
+  // coast as lost until max_coast_s.
+  for (auto& t : tracks_) {
+    if (t.matched_this_frame || predict_only) continue;
+    ++t.frames_since_match;
+    if (t.status == TrackStatus::kConfirmed) t.status = TrackStatus::kLost;
+  }
+  std::erase_if(tracks_, [&](const Track& t) {
+    if (t.status == TrackStatus::kTentative) return t.frames_since_match > 1;
+    return t_s - t.t_last_match > config_.max_coast_s;
+  });
+}
+
+std::vector<geo::BoxPx> Tracker::moving_boxes(double min_travel_m, double min_speed_mps) const {
+  std::vector<geo::BoxPx> out;
+  for (const auto& t : tracks_) {
+    if (t.frames_since_match > 2) continue;
+    if (t.travelled_m >= min_travel_m || (t.hits > 1 && t.speed_mps() >= min_speed_mps)) out.push_back(t.box);
+  }
+  return out;
+}
+
+}  // namespace livemap::edge
