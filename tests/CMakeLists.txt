@@ -42,6 +42,10 @@ livemap_test(NAME common/dds/link_test SOURCES common/dds/link_test.cpp DEPS liv
 livemap_test(NAME edge/capture/capture_test SOURCES edge/capture/capture_test.cpp DEPS livemap_edge_capture)
 livemap_test(NAME edge/outbox/outbox_test SOURCES edge/outbox/outbox_test.cpp DEPS livemap_edge_outbox)
 livemap_test(NAME edge/sky/sky_test SOURCES edge/sky/sky_test.cpp DEPS livemap_edge_sky opencv_imgcodecs opencv_imgproc opencv_ml TIMEOUT 600)
+livemap_test(NAME edge/perception/perception_test SOURCES edge/perception/perception_test.cpp
+  DEPS livemap_edge_perception opencv_imgcodecs opencv_imgproc opencv_videoio TIMEOUT 300)
+livemap_test(NAME edge/tracking/tracking_test SOURCES edge/tracking/tracking_test.cpp DEPS livemap_edge_tracking)
+livemap_test(NAME edge/measure/measure_test SOURCES edge/measure/measure_test.cpp DEPS livemap_edge_measure)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
@@ -63,6 +67,9 @@ add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
 livemap_test(NAME edge/app/sky_cli_test SOURCES edge/app/sky_cli_test.cpp
   DEPS opencv_imgcodecs opencv_core nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
 add_dependencies(test_edge_app_sky_cli_test livemap-edge)
+livemap_test(NAME edge/app/replay_cli_test SOURCES edge/app/replay_cli_test.cpp
+  DEPS nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
+add_dependencies(test_edge_app_replay_cli_test livemap-edge)
 livemap_test(NAME integration/clouds_test SOURCES integration/clouds_test.cpp
   DEPS livemap_hub_store opencv_imgcodecs nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_clouds_test livemap-edge livemap-hub)
@@ -84,6 +91,9 @@ set_tests_properties(bench/georef_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 1
 add_test(NAME bench/sky_smoke COMMAND livemap-bench sky --images ${PROJECT_SOURCE_DIR}/../shared/data/sky/wsiseg/images
          --valid-mask ${PROJECT_SOURCE_DIR}/../shared/data/sky/wsiseg/mask_cam.png --repeats 1 --json)
 set_tests_properties(bench/sky_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"threshold_images_per_s\"")
+add_test(NAME bench/edge_smoke COMMAND livemap-bench edge --config ${PROJECT_SOURCE_DIR}/config/cameras/pets-view001.yaml
+         --video ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/vtest.avi --frames 200 --json)
+set_tests_properties(bench/edge_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"fps\"")
 find_package(GDAL REQUIRED)
 find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # libgeographiclib-dev
 livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp

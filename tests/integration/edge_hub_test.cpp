@@ -146,6 +146,49 @@ TEST_F(EdgeHubTest, HubRestartRestoresTheLastKnownStatus) {
   EXPECT_FALSE((*c)["last_heartbeat"].is_null());
 }
 
+// The demo path: the real video through background model, motion detector, tracker and
+// segment meter; people reach the live map as objects in metres and the segments the camera
+// sees get windows in SQLite (5 s windows here instead of 60 s).
+TEST_F(EdgeHubTest, PeopleInTheVideoReachTheMapAndTheSegmentsGetWindows) {
+  test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
+  auto args = edge_args();
+  for (const char* o : {"measure.window_s=5", "measure.object_state_hz=5"}) {
+    args.push_back("--set");
+    args.push_back(o);
+  }
+  test::Process edge(test::bin_dir() / "livemap-edge", args, dir / "edge.log");
+  ASSERT_TRUE(wait_online(30s)) << logs();
+  int people = 0;
+  double max_speed = 0;
+  ASSERT_TRUE(test::eventually([&] {
+    auto r = test::http_get(port, "/api/v1/objects");
+    if (r.status != 200) return false;
+    const json body = json::parse(r.body);
+    people = 0;
+    for (const auto& f : body["features"]) {
+      if (f["properties"]["camera"] != "pets-view001") continue;
+      if (f["properties"]["class"] == "person") ++people;
+      max_speed = std::max(max_speed, f["properties"]["speed_mps"].get<double>());
+      const double h = f["properties"]["height_m"].get<double>();
+      EXPECT_TRUE(h == 0 || (h > 0.3 && h < 3.0)) << f.dump();
+    }
+    return people >= 3;
+  }, 30s)) << "people on the map: " << people << "\n" << logs();
+  EXPECT_LT(max_speed, 4.0) << "walkers, not cars";
+  auto database = sql::Database::open(db, true);
+  ASSERT_TRUE(database);
+  ASSERT_TRUE(test::eventually([&] {
+    auto n = database->query_int("SELECT COUNT(*) FROM segment_observation WHERE camera_id = 'pets-view001' AND segment_id IN "
+                                 "('campus-road-west', 'campus-road-east') AND count > 0");
+    return n && *n >= 2;
+  }, 40s)) << logs();
+  // Walking speeds, in cm/s to read them as an integer.
+  auto speed = database->query_int("SELECT CAST(AVG(speed_mean_mps) * 100 AS INTEGER) FROM segment_observation WHERE camera_id = 'pets-view001' AND count > 0");
+  ASSERT_TRUE(speed);
+  EXPECT_GT(*speed, 40);
+  EXPECT_LT(*speed, 200);
+}
+
 TEST_F(EdgeHubTest, BadConfigsAreRefusedWithTheReason) {
   test::Process bad_hub(test::bin_dir() / "livemap-hub",
                         {"--config", (test::source_dir() / "config/hub.yaml").string(), "--set", "http.port=99999"},

@@ -1,0 +1,133 @@
+// `livemap-edge replay` on the real PETS 2009 video: MOTChallenge rows, the records it would
+// publish, walking speeds, and the refusals of bad input.
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "tests/support/support.hpp"
+
+namespace livemap {
+namespace {
+
+using nlohmann::json;
+
+test::CliRun edge(const std::vector<std::string>& args, const test::TempDir& dir) { return test::run_cli("livemap-edge", args, dir); }
+
+std::string config() { return (test::source_dir() / "config/cameras/pets-view001.yaml").string(); }
+std::string video() { return test::shared_data("video/pets2009-s2l1/vtest.avi").string(); }
+
+json last_json_line(const std::string& out) {
+  std::istringstream in(out);
+  std::string line, last;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] == '{') last = line;
+  }
+  return json::parse(last);
+}
+
+TEST(ReplayCli, PetsVideoGivesMotTracksRecordsAndWalkingSpeeds) {
+  test::TempDir dir;
+  const auto mot = dir.path() / "tracks.txt", records = dir.path() / "records.jsonl";
+  auto r = edge({"replay", "--config", config(), "--video", video(), "--set", "measure.window_s=20", "--mot-out", mot.string(),
+                 "--records-out", records.string(), "--json"},
+                dir);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const json summary = last_json_line(r.out);
+  EXPECT_EQ(summary["frames"], 795);
+  EXPECT_GT(summary["fps"].get<double>(), 0);
+  EXPECT_GE(summary["tracks_confirmed"].get<int>(), 15) << "S2L1 has about twenty walkers";
+
+  std::ifstream in(mot);
+  std::map<int, std::set<int>> ids_per_frame;
+  std::set<int> ids;
+  int rows = 0, first_frame = 1'000'000, last_frame = 0;
+  for (std::string line; std::getline(in, line);) {
+    std::replace(line.begin(), line.end(), ',', ' ');
+    std::istringstream s(line);
+    int frame = 0, id = 0, a = 0, b = 0, c = 0;
+    double left = 0, top = 0, w = 0, h = 0, conf = 0;
+    ASSERT_TRUE(s >> frame >> id >> left >> top >> w >> h >> conf >> a >> b >> c) << line;
+    EXPECT_EQ(a, -1);
+    EXPECT_GE(frame, 1);
+    EXPECT_LE(frame, 795);
+    EXPECT_GE(left, -1);
+    EXPECT_GE(top, -1);
+    EXPECT_LE(left + w, 769);
+    EXPECT_LE(top + h, 577);
+    EXPECT_TRUE(ids_per_frame[frame].insert(id).second) << "id " << id << " twice in frame " << frame;
+    ids.insert(id);
+    first_frame = std::min(first_frame, frame);
+    last_frame = std::max(last_frame, frame);
+    ++rows;
+  }
+  EXPECT_EQ(rows, summary["mot_rows"].get<int>());
+  EXPECT_LE(first_frame, 5) << "walkers are in view from the first frame";
+  EXPECT_GE(last_frame, 790);
+  EXPECT_EQ(*ids.begin(), 1);
+  // Most frames show several people (S2L1 has 3-8 in view at a time).
+  int busy = 0;
+  for (const auto& [f, s] : ids_per_frame) busy += s.size() >= 3;
+  EXPECT_GT(busy, 600);
+
+  std::ifstream rec(records);
+  int windows = 0, states = 0;
+  std::vector<double> speeds;
+  for (std::string line; std::getline(rec, line);) {
+    const json j = json::parse(line);
+    if (j["type"] == "SegmentObservation") {
+      ++windows;
+      EXPECT_TRUE(j["segment_id"] == "campus-road-west" || j["segment_id"] == "campus-road-east") << line;
+      EXPECT_GE(j["occupancy"].get<double>(), 0);
+      EXPECT_LE(j["occupancy"].get<double>(), 1);
+      if (j["count"].get<int>() > 0) {
+        EXPECT_GT(j["speed_mean_mps"].get<double>(), 0.5) << line;
+        EXPECT_LT(j["speed_mean_mps"].get<double>(), 2.0) << line;
+        EXPECT_LT(j["speed_sd_mps"].get<double>(), 1.0) << line;
+      }
+    } else if (j["type"] == "ObjectState") {
+      ++states;
+      const auto& v = j["velocity_in_site_mps"];
+      speeds.push_back(std::hypot(v[0].get<double>(), v[1].get<double>()));
+      EXPECT_EQ(j["camera_id"], "pets-view001");
+    }
+  }
+  EXPECT_GE(windows, 6) << "two segments, 20 s windows, 113 s of video";
+  ASSERT_GT(states, 500);
+  std::sort(speeds.begin(), speeds.end());
+  const double median = speeds[speeds.size() / 2], p99 = speeds[speeds.size() * 99 / 100];
+  EXPECT_GT(median, 0.5);
+  EXPECT_LT(median, 2.0);
+  EXPECT_LT(p99, 3.5) << "no speed spikes from box jitter";
+}
+
+TEST(ReplayCli, BadInputIsRefusedWithTheReason) {
+  test::TempDir dir;
+  const std::string mot = (dir.path() / "t.txt").string();
+  auto r = edge({"replay", "--config", config(), "--video", (dir.path() / "missing.avi").string(), "--mot-out", mot}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("missing.avi"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", config(), "--video", test::shared_data("video/traffic-bgslibrary/video02.avi").string(), "--mot-out", mot}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("320x240"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("768x576"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", config(), "--video", video(), "--detector", "dnn", "--mot-out", mot}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("detector.model"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", (test::source_dir() / "config/cameras/wsiseg-sky.yaml").string(), "--video", video(), "--mot-out", mot}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("not street"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", config(), "--video", video()}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("--mot-out"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace livemap

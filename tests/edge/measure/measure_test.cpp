@@ -1,0 +1,115 @@
+// Segment windows from tracks: Edie's definitions against hand-computed values, count lines
+// with direction, UTC-aligned windows.
+#include <gtest/gtest.h>
+
+#include "edge/measure/segment_meter.hpp"
+
+namespace livemap::edge {
+namespace {
+
+config::CameraConfig camera_with_segment(bool with_line) {
+  config::CameraConfig c;
+  c.id = "cam";
+  c.measure.window_s = 60;
+  // A 10 m × 4 m road along x from 0 to 10.
+  c.segments.push_back({"road", {{0, -2}, {10, -2}, {10, 2}, {0, 2}}});
+  if (with_line) c.count_lines.push_back({"mid", "road", {{{5, 3}}, {{5, -3}}}});  // pointing south: left is east
+  return c;
+}
+
+Track moving(uint64_t id, Eigen::Vector2d p, Eigen::Vector2d v) {
+  Track t;
+  t.id = id;
+  t.status = TrackStatus::kConfirmed;
+  t.x << p, v;
+  t.class_votes[static_cast<std::size_t>(ObjectClass::kCar)] = 1;
+  t.t_first = 0;
+  t.t_last_match = 5;
+  for (int i = 0; i < 3; ++i) t.speed_window.push(v.norm());
+  return t;
+}
+
+UtcTime at(double s) { return UtcTime::from_ms(1'700'000'040'000 + static_cast<int64_t>(s * 1000)); }  // a minute boundary
+
+TEST(SegmentMeter, EdieFlowDensityAndSpeedOfSteadyTraffic) {
+  SegmentMeter m(camera_with_segment(false));
+  EXPECT_NEAR(m.segment_length_m(0), 10, 1e-9);
+  // Cars at 2 m/s entering every 10 s: each spends 5 s in the 10 m road, so on average half a
+  // car is present. k = 0.5 / 10 m = 50 /km, v = 2 m/s, q = k v = 360 /h.
+  const double dt = 0.1;
+  std::vector<SegmentObservation> out;
+  for (int f = 0; f < 700; ++f) {
+    const double t = f * dt;
+    std::vector<Track> tracks;
+    for (int car = 0; car < 8; ++car) {
+      const double x = (t - car * 10.0) * 2.0;
+      if (x >= -1 && x <= 11) tracks.push_back(moving(100 + car, {x, 0}, {2, 0}));
+    }
+    for (auto& o : m.take_windows(at(t))) out.push_back(o);
+    m.observe(tracks, at(t), dt);
+  }
+  ASSERT_EQ(out.size(), 1u);
+  const auto& o = out[0];
+  EXPECT_EQ(o.segment_id, "road");
+  EXPECT_EQ(o.window_start, at(0));
+  EXPECT_EQ(o.window, std::chrono::seconds(60));
+  EXPECT_NEAR(o.density_vpkm, 50, 2);
+  EXPECT_NEAR(o.speed_mean_mps, 2, 1e-6);
+  EXPECT_NEAR(o.flow_vph, 360, 15);
+  EXPECT_NEAR(o.occupancy, 0.5, 0.03);
+  EXPECT_EQ(o.count, 6u);  // cars 0-5 were inside during the first minute
+  EXPECT_EQ(o.counts_by_class[static_cast<std::size_t>(ObjectClass::kCar)], 6u);
+  EXPECT_NEAR(o.speed_sd_mps, 0, 1e-9);
+}
+
+TEST(SegmentMeter, ACountLineGivesDirectCountsAndDirections) {
+  SegmentMeter m(camera_with_segment(true));
+  std::vector<SegmentObservation> out;
+  const double dt = 0.1;
+  for (int f = 0; f < 610; ++f) {
+    const double t = f * dt;
+    std::vector<Track> tracks;
+    tracks.push_back(moving(1, {t * 0.5, 0.5}, {0.5, 0}));           // eastwards, crosses at t = 10 s
+    tracks.push_back(moving(2, {10 - t * 0.25, -0.5}, {-0.25, 0}));  // westwards, crosses at t = 20 s
+    tracks.push_back(moving(3, {4.9, 1}, {0, 0}));                   // stands just west of the line
+    for (auto& o : m.take_windows(at(t))) out.push_back(o);
+    m.observe(tracks, at(t), dt);
+  }
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].count, 2u) << "the crossings, both directions";
+  EXPECT_NEAR(out[0].flow_vph, 2 * 60.0, 1e-6);
+  const auto& totals = m.count_line_totals();
+  ASSERT_EQ(totals.size(), 1u);
+  EXPECT_EQ(totals[0].negative, 1u) << "the line points south (its left is east): track 1, walking east, crosses from right to left";
+  EXPECT_EQ(totals[0].positive, 1u);
+}
+
+TEST(SegmentMeter, ShortWindowsAndTentativeTracksAreNotPublished) {
+  SegmentMeter m(camera_with_segment(false));
+  std::vector<SegmentObservation> out;
+  Track tentative = moving(5, {5, 0}, {1, 0});
+  tentative.status = TrackStatus::kTentative;
+  for (int f = 0; f < 100; ++f) {  // 10 s of a 60 s window
+    for (auto& o : m.take_windows(at(f * 0.1))) out.push_back(o);
+    m.observe({tentative}, at(f * 0.1), 0.1);
+  }
+  for (auto& o : m.take_windows(at(61))) out.push_back(o);
+  EXPECT_TRUE(out.empty()) << "a window seen for 10 s of 60 is not published";
+}
+
+TEST(Geometry, CrossingSignsAndPolygons) {
+  const Eigen::Vector2d p(0, 0), q(0, 10);  // pointing north: left is west
+  EXPECT_EQ(crossing_sign({-1, 5}, {1, 5}, p, q), 1);
+  EXPECT_EQ(crossing_sign({1, 5}, {-1, 5}, p, q), -1);
+  EXPECT_EQ(crossing_sign({-1, 12}, {1, 12}, p, q), 0) << "beyond the line's end";
+  EXPECT_EQ(crossing_sign({-1, 5}, {-0.5, 5}, p, q), 0);
+  // Touching and going on counts once; touching and coming back not at all.
+  EXPECT_EQ(crossing_sign({-1, 5}, {0, 5}, p, q) + crossing_sign({0, 5}, {1, 5}, p, q), 1);
+  EXPECT_EQ(crossing_sign({1, 5}, {0, 5}, p, q) + crossing_sign({0, 5}, {1, 5}, p, q), 0);
+  const std::vector<Eigen::Vector2d> tri = {{0, 0}, {4, 0}, {0, 4}};
+  EXPECT_TRUE(point_in_polygon({1, 1}, tri));
+  EXPECT_FALSE(point_in_polygon({3, 3}, tri));
+}
+
+}  // namespace
+}  // namespace livemap::edge
