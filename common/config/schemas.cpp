@@ -53,6 +53,16 @@ const Schema<SourceConfig>& source_schema() {
                                 .description = "File path, stream URL, /dev/videoN, or libcamera camera id. Relative file paths are taken from the config file's directory."});
     s.number(&SourceConfig::fps_override, {.key = "fps_override", .unit = "Hz", .min = 0, .max = 1000, .def = 0,
                                            .description = "Frame rate to assume instead of the source's header (0: trust the source)."});
+    s.choice(&SourceConfig::format,
+             ChoiceOpts<PixelFormat>{.key = "format",
+                                     .choices = {{"auto", PixelFormat::kAuto}, {"yuyv", PixelFormat::kYuyv}, {"mjpeg", PixelFormat::kMjpeg}},
+                                     .def = PixelFormat::kAuto,
+                                     .description = "v4l2: pixel format to request; auto takes YUYV when the device offers it, else MJPEG."});
+    s.number(&SourceConfig::width, {.key = "width", .unit = "px", .min = 0, .max = 8192, .def = 0,
+                                    .description = "v4l2/libcamera: capture width; 0: image.width."});
+    s.number(&SourceConfig::height, {.key = "height", .unit = "px", .min = 0, .max = 8192, .def = 0,
+                                     .description = "v4l2/libcamera: capture height; 0: image.height."});
+    s.number(&SourceConfig::buffers, {.key = "buffers", .min = 2, .max = 32, .def = 4, .description = "v4l2: memory-mapped buffers."});
     s.flag(&SourceConfig::loop, {.key = "loop", .def = false, .description = "Files: start again at the end (replay demos)."});
     s.flag(&SourceConfig::real_time, {.key = "real_time", .def = true,
                                       .description = "Files: decode at the frame rate rather than as fast as possible."});

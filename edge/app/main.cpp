@@ -49,7 +49,10 @@ int main(int argc, char** argv) {
     }
     georef = std::move(*prepared);
   }
-  auto source = edge::make_frame_source(cfg->source, clock);
+  config::SourceConfig source_config = cfg->source;
+  if (source_config.width == 0) source_config.width = cfg->image.width;    // capture at the calibrated size
+  if (source_config.height == 0) source_config.height = cfg->image.height;
+  auto source = edge::make_frame_source(source_config, clock);
   if (!source) {
     logger->critical("{}", source.error().message);
     return 1;

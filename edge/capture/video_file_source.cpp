@@ -1,5 +1,10 @@
 #include "edge/capture/video_file_source.hpp"
 #include "edge/capture/image_directory_source.hpp"
+#include "common/core/features.hpp"
+#include "edge/capture/v4l2_source.hpp"
+#if LIVEMAP_HAVE_LIBCAMERA
+#include "edge/capture/libcamera_source.hpp"
+#endif
 
 #include <cmath>
 #include <filesystem>
@@ -92,9 +97,13 @@ Result<std::unique_ptr<FrameSource>> make_frame_source(const config::SourceConfi
     case config::SourceKind::kImages:
       return std::unique_ptr<FrameSource>(std::make_unique<ImageDirectorySource>(source, clock));
     case config::SourceKind::kV4l2:
-      return make_error(ErrorCode::kUnavailable, "source kind v4l2: this livemap-edge has no V4L2 backend yet; use kind file or url");
+      return std::unique_ptr<FrameSource>(std::make_unique<V4l2Source>(source, clock));
     case config::SourceKind::kLibcamera:
-      return make_error(ErrorCode::kUnavailable, "source kind libcamera: this livemap-edge has no libcamera backend yet; use kind file or url");
+#if LIVEMAP_HAVE_LIBCAMERA
+      return std::unique_ptr<FrameSource>(std::make_unique<LibcameraSource>(source, clock));
+#else
+      return make_error(ErrorCode::kUnavailable, "source kind libcamera: this livemap-edge was built without libcamera (install libcamera-dev and rebuild); use kind v4l2, file or url");
+#endif
   }
   return make_error(ErrorCode::kInvalidArgument, "unknown source kind");
 }

@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include "common/core/features.hpp"
+#include "edge/capture/v4l2_source.hpp"
+
 #include "edge/capture/video_file_source.hpp"
 #include "tests/support/support.hpp"
 
@@ -79,15 +82,52 @@ TEST(VideoFileSource, AFileThatIsNotAVideoIsRefused) {
   EXPECT_EQ(st.error().code, ErrorCode::kUnavailable);
 }
 
-TEST(FrameSourceFactory, RefusesBackendsThisBuildDoesNotHave) {
+TEST(FrameSourceFactory, GivesEachKindItsBackend) {
   SystemClock clock;
   auto v4l2 = make_frame_source({.kind = config::SourceKind::kV4l2, .uri = "/dev/video0"}, clock);
-  ASSERT_FALSE(v4l2);
-  EXPECT_NE(v4l2.error().message.find("v4l2"), std::string::npos);
+  ASSERT_TRUE(v4l2);
+  EXPECT_EQ((*v4l2)->describe(), "v4l2 /dev/video0");
   auto file = make_frame_source({.kind = config::SourceKind::kFile, .uri = pets_video()}, clock);
   ASSERT_TRUE(file);
   EXPECT_EQ((*file)->describe(), "file " + pets_video());
 }
+
+// The device paths that are not cameras: refused with what is wrong, and the runner's retry
+// codes (kNotFound for a missing device, kInvalidArgument for a wrong one).
+TEST(V4l2Source, MissingAndWrongDevicesAreRefusedWithTheReason) {
+  SystemClock clock;
+  V4l2Source missing({.kind = config::SourceKind::kV4l2, .uri = "/dev/video-livemap-none"}, clock);
+  auto st = missing.open();
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(st.error().message.find("/dev/video-livemap-none"), std::string::npos);
+  V4l2Source null_device({.kind = config::SourceKind::kV4l2, .uri = "/dev/null"}, clock);
+  st = null_device.open();
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(st.error().message.find("not a V4L2 device"), std::string::npos) << st.error().message;
+  test::TempDir dir;
+  test::write_file(dir.path() / "video9", "");
+  V4l2Source file({.kind = config::SourceKind::kV4l2, .uri = (dir.path() / "video9").string()}, clock);
+  st = file.open();
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("not a character device"), std::string::npos);
+  auto r = file.read();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().code, ErrorCode::kUnavailable);
+}
+
+#if LIVEMAP_HAVE_LIBCAMERA
+TEST(LibcameraSource, AnUnknownCameraIsRefusedNamingTheCamerasFound) {
+  SystemClock clock;
+  auto src = make_frame_source({.kind = config::SourceKind::kLibcamera, .uri = "/base/soc/i2c0mux/i2c@1/imx708@1a"}, clock);
+  ASSERT_TRUE(src);
+  auto st = (*src)->open();
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("imx708"), std::string::npos) << st.error().message;
+  EXPECT_NE(st.error().message.find("cameras found"), std::string::npos) << st.error().message;
+}
+#endif
 
 }  // namespace
 }  // namespace livemap::edge
