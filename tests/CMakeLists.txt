@@ -112,6 +112,14 @@ add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)
 
+# Opt-in (labels device;slow): the V4L2 backend against the kernel's vivid driver, booted under
+# qemu-system-x86_64 -accel tcg (ctest -L device).
+livemap_executable(NAME v4l2_probe SOURCES device/v4l2_probe.cpp DEPS livemap_edge_capture nlohmann_json::nlohmann_json)
+set_target_properties(v4l2_probe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+add_test(NAME edge/capture/v4l2_vivid_test
+  COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_vivid_test.sh $<TARGET_FILE:v4l2_probe> ${CMAKE_BINARY_DIR}/tests/vivid)
+set_tests_properties(edge/capture/v4l2_vivid_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1200)
+
 # Opt-in: the map page in headless Chromium (ctest -L browser; needs LIVEMAP_WITH_BROWSER=1
 # boards/common/install-deps.sh for Debian's chromium, and the npm registry for playwright-core).
 add_test(NAME integration/map_page_browser_test

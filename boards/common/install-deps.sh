@@ -13,6 +13,10 @@ command -v npm >/dev/null 2>&1 || wanted+=(npm)
 if [[ "${LIVEMAP_WITH_BROWSER:-0}" == 1 ]]; then
   mapfile -t -O "${#wanted[@]}" wanted < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "$here/debian-packages-browser.txt" | grep -v '^$')
 fi
+# The opt-in device tests (ctest -L device) need QEMU and busybox.
+if [[ "${LIVEMAP_WITH_DEVICE_TESTS:-0}" == 1 ]]; then
+  mapfile -t -O "${#wanted[@]}" wanted < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "$here/debian-packages-device.txt" | grep -v '^$')
+fi
 missing=()
 for pkg in "${wanted[@]}"; do
   status=$(dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null || true)

@@ -38,13 +38,13 @@ enum class PixelFormat { kAuto, kYuyv, kMjpeg };
 
 struct SourceConfig {
   SourceKind kind = SourceKind::kFile;
-  PixelFormat format = PixelFormat::kAuto;  // v4l2: what to ask the driver for
-  int width = 0, height = 0;                // v4l2/libcamera: 0 takes the camera's image size
-  int buffers = 4;                          // v4l2: mmap buffers
   std::string uri;            // file path, rtsp:// URL, image directory, /dev/videoN, or libcamera camera id
   double fps_override = 0;    // 0: trust the source's own frame rate
   bool loop = false;          // files only: start again at the end
   bool real_time = true;      // files only: pace decoding at the frame rate
+  PixelFormat format = PixelFormat::kAuto;  // v4l2: what to ask the driver for
+  int width = 0, height = 0;                // v4l2/libcamera: 0 takes the camera's image size
+  int buffers = 4;                          // v4l2: mmap buffers
 };
 
 struct ImageSize {
