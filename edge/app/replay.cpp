@@ -117,6 +117,7 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
     write_records(out);
     for (const auto& t : p.tracker().tracks()) {
       if (!t.matched_this_frame) continue;
+      if (!o.mot_class.empty() && t.object_class() != ObjectClass::kUnknown && o.mot_class != to_string(t.object_class())) continue;
       const std::string row = fmt::format("{:.2f},{:.2f},{:.2f},{:.2f},{:.3f},-1,-1,-1", t.box.left, t.box.top, t.box.width,
                                           t.box.height, t.confidence);
       const int64_t mot_frame = static_cast<int64_t>(frame->index) + 1;
@@ -190,6 +191,8 @@ void add_replay_command(CLI::App& app, ReplayCommand& c) {
   c.command->add_option("--frames", o.frames, "Stop after N frames")->check(CLI::Range(int64_t{1}, int64_t{100'000'000}));
   c.command->add_option("--detector", o.detector, "Detector (overrides detector.kind)")->check(CLI::IsMember({"motion", "hog", "dnn"}));
   c.command->add_option("--mot-out", o.mot_out, "Tracks in MOTChallenge form: frame,id,left,top,width,height,conf,-1,-1,-1");
+  c.command->add_option("--mot-class", o.mot_class, "Only tracks of this class in --mot-out (as for a pedestrian benchmark)")
+      ->check(CLI::IsMember({"person", "bicycle", "car", "motorcycle", "bus", "truck"}));
   c.command->add_option("--records-out", o.records_out, "Records it would publish, one JSON object per line");
   c.command->add_option("--frames-out", o.frames_out, "Write every n-th frame with its tracks drawn into this directory")->check(CLI::ExistingDirectory);
   c.command->add_option("--frames-out-every", o.frames_out_every, "n for --frames-out")->check(CLI::Range(1, 100000));

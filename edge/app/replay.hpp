@@ -25,6 +25,7 @@ struct ReplayOptions {
   std::filesystem::path mot_out, records_out;
   std::filesystem::path frames_out;  // annotated frames (tracks drawn), for a person checking the set-up
   int frames_out_every = 25;
+  std::string mot_class;  // only tracks of this class (and of none yet) in --mot-out; empty: all
   bool json = false;
 };
 

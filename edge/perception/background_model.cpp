@@ -53,7 +53,10 @@ void BackgroundModel::update(const cv::Mat& frame, const std::vector<cv::Rect>& 
   const float theta_d = static_cast<float>(config_.threshold);
   const int theta_v = static_cast<int>(config_.still_threshold);
   const auto w_cap = static_cast<uint16_t>(std::min(config_.accumulate_frames, 65535));
-  const auto mature = static_cast<uint16_t>(std::min(mature_frames_, 65535));
+  // While the scene settles (the first two maturing periods) ghosts of what stood in the
+  // first frame are absorbed four times sooner.
+  const bool settling = frames_ < static_cast<uint64_t>(2 * mature_frames_);
+  const auto mature = static_cast<uint16_t>(std::min(settling ? std::max(2, mature_frames_ / 4) : mature_frames_, 65535));
   bool any_mature = false;
   for (int y = 0; y < size_.height; ++y) {
     const uint8_t* f = gray_.ptr<uint8_t>(y);
@@ -85,14 +88,14 @@ void BackgroundModel::update(const cv::Mat& frame, const std::vector<cv::Rect>& 
     }
   }
   cv::morphologyEx(foreground_, foreground_, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(3, 3)));
-  if (any_mature) promote(t);
+  if (any_mature) promote(t, mature);
   gray_.copyTo(previous_);
   ++frames_;
 }
 
-void BackgroundModel::promote(UtcTime t) {
+void BackgroundModel::promote(UtcTime t, int mature) {
   cv::Mat ripe;
-  cv::compare(still_, cv::Scalar(mature_frames_), ripe, cv::CMP_GE);
+  cv::compare(still_, cv::Scalar(mature), ripe, cv::CMP_GE);
   cv::morphologyEx(ripe, ripe, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(ripe, labels, stats, centroids, 8, CV_32S);

@@ -11,7 +11,8 @@
 //     (removed); any other still change, older than `movable_after_s`, is an object that
 //     arrived (appeared). Either way the region then joins S, so parked vehicles stop being
 //     foreground, and the event is reported once with its region.
-// During the first two maturing periods regions join S without events (the scene settles).
+// During the first two maturing periods regions join S without events and four times sooner
+// (the scene settles: ghosts of people in the first frame fade within a couple of seconds).
 // Works on grey images at the configured working resolution.
 #pragma once
 
@@ -55,7 +56,7 @@ class BackgroundModel {
   uint64_t frames() const { return frames_; }
 
  private:
-  void promote(UtcTime t);
+  void promote(UtcTime t, int mature_frames);
 
   config::BackgroundConfig config_;
   cv::Size image_;

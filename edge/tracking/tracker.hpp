@@ -60,10 +60,12 @@ struct Track {
   // blobs that kicks the filter for a frame or two does not show as a speed spike.
   double speed_mps() const { return speed_window.value().value_or(filter_speed_mps()); }
   double filter_speed_mps() const { return std::hypot(x[2], x[3]); }
-  // What the map may see: a confirmed (or briefly lost) track that has a class, or has lasted
-  // a second without one (fragments of a split blob rarely do).
+  // What the map may see: a confirmed (or briefly lost) track with three speed samples in its
+  // median (so its speed is not the start-up transient) that has a class, or has lasted a
+  // second without one (fragments of a split blob rarely do).
   bool reportable() const {
-    return status != TrackStatus::kTentative && (object_class() != ObjectClass::kUnknown || t_last_match - t_first >= 1.0);
+    return status != TrackStatus::kTentative && speed_window.size() >= 3 &&
+           (object_class() != ObjectClass::kUnknown || t_last_match - t_first >= 1.0);
   }
   // Velocity with the filter's direction and the smoothed speed.
   Eigen::Vector2d velocity() const;
