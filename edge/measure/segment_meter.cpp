@@ -5,6 +5,8 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "common/geometry/polygon.hpp"
+
 namespace livemap::edge {
 namespace {
 
@@ -32,16 +34,6 @@ int64_t window_of(UtcTime t, double window_s) {
 }
 
 }  // namespace
-
-bool point_in_polygon(const Eigen::Vector2d& p, const std::vector<Eigen::Vector2d>& polygon) {
-  bool inside = false;
-  for (std::size_t i = 0, j = polygon.size() - 1; i < polygon.size(); j = i++) {
-    const auto& a = polygon[i];
-    const auto& b = polygon[j];
-    if ((a.y() > p.y()) != (b.y() > p.y()) && p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) inside = !inside;
-  }
-  return inside;
-}
 
 int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& p, const Eigen::Vector2d& q) {
   // A point on the line counts as its right side, so a path that touches it and returns is
@@ -81,7 +73,7 @@ SegmentMeter::SegmentMeter(const config::CameraConfig& camera) : camera_id_(came
 
 std::string SegmentMeter::segment_at(const Eigen::Vector2d& p) const {
   for (const auto& s : segments_) {
-    if (point_in_polygon(p, s.polygon)) return s.id;
+    if (geo::point_in_polygon(p, s.polygon)) return s.id;
   }
   return {};
 }
@@ -95,7 +87,7 @@ void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double
     bool occupied = false;
     for (const auto& t : tracks) {
       if (!t.reportable()) continue;
-      if (!point_in_polygon(t.position(), segments_[i].polygon)) continue;
+      if (!geo::point_in_polygon(t.position(), segments_[i].polygon)) continue;
       occupied = true;
       a.time_spent_s += frame_dt_s;
       a.distance_m += t.speed_mps() * frame_dt_s;

@@ -80,7 +80,6 @@ class SegmentMeter {
   std::unordered_map<uint64_t, Eigen::Vector2d> last_position_;
 };
 
-bool point_in_polygon(const Eigen::Vector2d& p, const std::vector<Eigen::Vector2d>& polygon);
 // +1 when the path a→b crosses the line p→q from its left to its right, −1 the other way, 0 none.
 int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& p, const Eigen::Vector2d& q);
 

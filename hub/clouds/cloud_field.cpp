@@ -1,5 +1,7 @@
 #include "hub/clouds/cloud_field.hpp"
 
+#include "common/geometry/polygon.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -163,23 +165,13 @@ Result<Field> interpolate(const std::vector<SkyObservation>& observations, const
   return f;
 }
 
-bool inside(const std::vector<Eigen::Vector2d>& ring, const Eigen::Vector2d& p) {
-  bool in = false;
-  for (std::size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) {
-    const auto& a = ring[i];
-    const auto& b = ring[j];
-    if ((a.y() > p.y()) != (b.y() > p.y()) && p.x() < (b.x() - a.x()) * (p.y() - a.y()) / (b.y() - a.y()) + a.x()) in = !in;
-  }
-  return in;
-}
-
 DistrictCover district_cover(const Field& field, const District& district) {
   DistrictCover c;
   if (district.ring.size() < 3) return c;
   double sum = 0, sd = 0;
   for (int row = 0; row < field.grid.height; ++row) {
     for (int col = 0; col < field.grid.width; ++col) {
-      if (!inside(district.ring, field.grid.centre(col, row))) continue;
+      if (!geo::point_in_polygon(field.grid.centre(col, row), district.ring)) continue;
       const std::size_t i = static_cast<std::size_t>(row) * field.grid.width + col;
       sum += field.density[i];
       sd += field.sd[i];

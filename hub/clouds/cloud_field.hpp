@@ -108,6 +108,5 @@ struct DistrictCover {
   int cells = 0;     // 0: the district is smaller than a cell; its centroid's value is used
 };
 DistrictCover district_cover(const Field& field, const District& district);
-bool inside(const std::vector<Eigen::Vector2d>& ring, const Eigen::Vector2d& p);
 
 }  // namespace livemap::hub::clouds

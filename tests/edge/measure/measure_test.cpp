@@ -2,6 +2,7 @@
 // with direction, UTC-aligned windows.
 #include <gtest/gtest.h>
 
+#include "common/geometry/polygon.hpp"
 #include "edge/measure/segment_meter.hpp"
 
 namespace livemap::edge {
@@ -107,8 +108,8 @@ TEST(Geometry, CrossingSignsAndPolygons) {
   EXPECT_EQ(crossing_sign({-1, 5}, {0, 5}, p, q) + crossing_sign({0, 5}, {1, 5}, p, q), 1);
   EXPECT_EQ(crossing_sign({1, 5}, {0, 5}, p, q) + crossing_sign({0, 5}, {1, 5}, p, q), 0);
   const std::vector<Eigen::Vector2d> tri = {{0, 0}, {4, 0}, {0, 4}};
-  EXPECT_TRUE(point_in_polygon({1, 1}, tri));
-  EXPECT_FALSE(point_in_polygon({3, 3}, tri));
+  EXPECT_TRUE(geo::point_in_polygon({1, 1}, tri));
+  EXPECT_FALSE(geo::point_in_polygon({3, 3}, tri));
 }
 
 }  // namespace
