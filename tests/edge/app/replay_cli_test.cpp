@@ -104,6 +104,28 @@ TEST(ReplayCli, PetsVideoGivesMotTracksRecordsAndWalkingSpeeds) {
   EXPECT_LT(p99, 3.5) << "no speed spikes from box jitter";
 }
 
+// detector.inference_interval skips the detector on the frames between (the tracker only
+// predicts there) and measure.object_state_hz sets the live-view rate per track.
+TEST(ReplayCli, InferenceIntervalAndObjectStateRateAreHonoured) {
+  test::TempDir dir;
+  auto run = [&](const std::vector<std::string>& sets) {
+    std::vector<std::string> args = {"replay", "--config", config(), "--video", video(), "--frames", "300", "--json"};
+    for (const auto& s : sets) args.insert(args.end(), {"--set", s});
+    auto r = edge(args, dir);
+    EXPECT_EQ(r.rc, 0) << r.out;
+    return last_json_line(r.out);
+  };
+  const json every = run({});
+  const json third = run({"detector.inference_interval=3"});
+  EXPECT_GT(every["stage_median_ms"]["detect"].get<double>(), 0);
+  EXPECT_EQ(third["stage_median_ms"]["detect"].get<double>(), 0) << "two frames in three skip the detector";
+  EXPECT_GE(third["tracks_confirmed"].get<int>(), every["tracks_confirmed"].get<int>() / 3) << "tracks still form";
+  const json slow = run({"measure.object_state_hz=1"});
+  const double ratio = slow["object_states"].get<double>() / every["object_states"].get<double>();
+  EXPECT_GT(ratio, 0.15);
+  EXPECT_LT(ratio, 0.45) << "1 Hz against 5 Hz on a 7 fps video (every 7th frame against every 2nd)";
+}
+
 TEST(ReplayCli, BadInputIsRefusedWithTheReason) {
   test::TempDir dir;
   const std::string mot = (dir.path() / "t.txt").string();
