@@ -274,14 +274,41 @@ struct HubConfig {
   std::string log_level;
 };
 
+// A GPIO line of a board: a chip (name like gpiochip0, label or path) and a line name as
+// `gpioinfo` lists it. An empty chip: the board has no such line.
+struct GpioLineConfig {
+  std::string chip;
+  std::string line;
+  bool active_low = false;
+};
+
+// A board profile (boards/<board>/profile.yaml): what a camera config's `board` names.
+struct BoardProfile {
+  std::string name;
+  std::string description;
+  SourceKind capture = SourceKind::kV4l2;   // the usual camera of the board
+  PixelFormat format = PixelFormat::kAuto;
+  std::string device;                       // /dev/videoN or a libcamera camera id; empty: the first found
+  GpioLineConfig status_led, tamper_switch, illuminator;
+  std::string thermal_zone;                 // sysfs file giving millidegrees Celsius; empty: none
+  double cpu_quota_percent = 100;           // systemd CPUQuota of one camera's unit
+  int memory_max_mb = 512;                  // systemd MemoryMax of one camera's unit
+  int working_width = 384;                  // background model default
+  DetectorKind detector = DetectorKind::kMotion;
+  std::string notes;
+};
+
 const Schema<SiteConfig>& site_schema();
 const Schema<CameraConfig>& camera_schema();
+const Schema<BoardProfile>& board_schema();
 const Schema<HubConfig>& hub_schema();
 
 Result<CameraConfig> load_camera(const std::filesystem::path& file,
                                  const std::vector<std::string>& overrides = {});
 Result<HubConfig> load_hub(const std::filesystem::path& file,
                            const std::vector<std::string>& overrides = {});
+
+Result<BoardProfile> load_board(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
 
 // The generated reference of every config file livemap reads.
 std::string reference();

@@ -580,6 +580,77 @@ const Schema<CameraConfig>& camera_schema() {
   return schema;
 }
 
+namespace {
+
+const Schema<GpioLineConfig>& gpio_line_schema() {
+  static const Schema<GpioLineConfig> schema = [] {
+    Schema<GpioLineConfig> s("gpio_line", "One GPIO line through libgpiod: chip and line name as `gpioinfo` shows them.");
+    s.text(&GpioLineConfig::chip, {.key = "chip", .def = "", .max_length = 64,
+                                   .description = "Chip name (gpiochip0), label or /dev path; empty: the board has no such line."});
+    s.text(&GpioLineConfig::line, {.key = "line", .def = "", .max_length = 64, .description = "Line name, for example GPIO17."});
+    s.flag(&GpioLineConfig::active_low, {.key = "active_low", .def = false, .description = "The line is active when low."});
+    s.check([](const GpioLineConfig& g, const std::string&, const auto& fail) {
+      if (g.chip.empty() != g.line.empty()) fail("line", "give chip and line together (or neither: no such line)");
+    });
+    return s;
+  }();
+  return schema;
+}
+
+}  // namespace
+
+const Schema<BoardProfile>& board_schema() {
+  static const Schema<BoardProfile> schema = [] {
+    Schema<BoardProfile> s("board", "A board profile, boards/<board>/profile.yaml: the defaults and hardware of one kind of edge unit.");
+    s.text(&BoardProfile::name, {.key = "name", .required = true, .max_length = 64, .allowed_chars = kIdChars,
+                                 .description = "Board name, as camera configs give it in `board` (the folder's name)."});
+    s.text(&BoardProfile::description, {.key = "description", .def = "", .max_length = 256, .description = "What the board is."});
+    s.choice(&BoardProfile::capture,
+             ChoiceOpts<SourceKind>{.key = "capture",
+                                    .choices = {{"v4l2", SourceKind::kV4l2}, {"libcamera", SourceKind::kLibcamera}, {"url", SourceKind::kUrl}},
+                                    .def = SourceKind::kV4l2,
+                                    .description = "Capture backend of the board's usual camera."});
+    s.choice(&BoardProfile::format,
+             ChoiceOpts<PixelFormat>{.key = "format",
+                                     .choices = {{"auto", PixelFormat::kAuto}, {"yuyv", PixelFormat::kYuyv}, {"mjpeg", PixelFormat::kMjpeg}},
+                                     .def = PixelFormat::kAuto, .description = "Default pixel format (v4l2)."});
+    s.text(&BoardProfile::device, {.key = "device", .def = "", .max_length = 256,
+                                   .description = "Default device: /dev/videoN or a libcamera camera id; empty: the first one found."});
+    s.object(&BoardProfile::status_led, gpio_line_schema(), {.key = "status_led", .description = "Status LED output."});
+    s.object(&BoardProfile::tamper_switch, gpio_line_schema(), {.key = "tamper_switch", .description = "Tamper or door switch input."});
+    s.object(&BoardProfile::illuminator, gpio_line_schema(), {.key = "illuminator", .description = "IR illuminator output, where fitted."});
+    s.text(&BoardProfile::thermal_zone, {.key = "thermal_zone", .def = "", .max_length = 256,
+                                         .description = "Sysfs file of the SoC temperature in millidegrees Celsius; empty: none."});
+    s.number(&BoardProfile::cpu_quota_percent, {.key = "cpu_quota_percent", .unit = "%", .min = 10, .max = 6400, .def = 100,
+                                                .description = "CPU quota of one camera's service (100 = one core)."});
+    s.number(&BoardProfile::memory_max_mb, {.key = "memory_max_mb", .unit = "MiB", .min = 64, .max = 65536, .def = 512,
+                                            .description = "Memory limit of one camera's service."});
+    s.number(&BoardProfile::working_width, {.key = "working_width", .unit = "px", .min = 64, .max = 4096, .def = 384,
+                                            .description = "Default background.working_width."});
+    s.choice(&BoardProfile::detector,
+             ChoiceOpts<DetectorKind>{.key = "detector",
+                                      .choices = {{"motion", DetectorKind::kMotion}, {"hog", DetectorKind::kHog}, {"dnn", DetectorKind::kDnn}},
+                                      .def = DetectorKind::kMotion, .description = "Default detector.kind."});
+    s.text(&BoardProfile::notes, {.key = "notes", .def = "", .max_length = 2048, .description = "Where the numbers come from, what to check on the unit."});
+    s.check([](const BoardProfile& b, const std::string&, const auto& fail) {
+      if (!b.thermal_zone.empty() && b.thermal_zone.rfind("/sys/", 0) != 0) fail("thermal_zone", "must be a file under /sys/");
+      if (!b.device.empty() && b.capture == SourceKind::kV4l2 && b.device.rfind("/dev/", 0) != 0) fail("device", "a v4l2 device is a /dev path");
+    });
+    return s;
+  }();
+  return schema;
+}
+
+Result<BoardProfile> load_board(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
+  auto b = load_file(board_schema(), file, overrides);
+  if (!b) return b;
+  const std::string folder = file.parent_path().filename().string();
+  if (file.filename() == "profile.yaml" && !folder.empty() && b->name != folder) {
+    return make_error(ErrorCode::kInvalidArgument, file.string() + ": name: \"" + b->name + "\" is not the folder's name \"" + folder + "\"");
+  }
+  return b;
+}
+
 const Schema<HubConfig>& hub_schema() {
   static const Schema<HubConfig> schema = [] {
     Schema<HubConfig> s("hub", "The hub: `livemap-hub --config FILE`.");
@@ -621,7 +692,7 @@ Result<HubConfig> load_hub(const std::filesystem::path& file, const std::vector<
 }
 
 std::string reference() {
-  return reference_markdown({&camera_schema(), &hub_schema()}, "livemap configuration reference");
+  return reference_markdown({&camera_schema(), &hub_schema(), &board_schema()}, "livemap configuration reference");
 }
 
 }  // namespace livemap::config

@@ -250,3 +250,52 @@ TEST(PetsExample, TranscriptionReproducesTheTsaiCalibration) {
 
 }  // namespace
 }  // namespace livemap::config
+
+namespace livemap::config {
+namespace {
+
+// Every board folder holds a profile that the schema accepts, named as its folder.
+TEST(BoardProfiles, EveryProfileLoads) {
+  const auto boards = test::source_dir() / "boards";
+  int profiles = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(boards)) {
+    if (!entry.is_directory() || entry.path().filename() == "common") continue;
+    const auto file = entry.path() / "profile.yaml";
+    ASSERT_TRUE(std::filesystem::exists(file)) << entry.path() << " has no profile.yaml";
+    auto b = load_board(file);
+    ASSERT_TRUE(b) << b.error().message;
+    EXPECT_EQ(b->name, entry.path().filename().string());
+    EXPECT_FALSE(b->thermal_zone.empty());
+    ++profiles;
+  }
+  EXPECT_EQ(profiles, 4) << "rpi4, rpi5, jetson-orin-nano, x86-generic";
+  auto pi = load_board(boards / "rpi4/profile.yaml");
+  ASSERT_TRUE(pi);
+  EXPECT_EQ(pi->capture, SourceKind::kLibcamera);
+  EXPECT_EQ(pi->tamper_switch.line, "GPIO27");
+  EXPECT_TRUE(pi->tamper_switch.active_low);
+  auto x86 = load_board(boards / "x86-generic/profile.yaml");
+  ASSERT_TRUE(x86);
+  EXPECT_TRUE(x86->status_led.chip.empty()) << "no GPIO on a generic PC";
+}
+
+TEST(BoardProfiles, BrokenProfilesAreRefusedNamingTheField) {
+  test::TempDir dir;
+  std::filesystem::create_directories(dir.path() / "rpi4");
+  const auto file = dir.path() / "rpi4/profile.yaml";
+  test::write_file(file, "name: rpi4\nstatus_led: {chip: gpiochip0}\n");
+  auto b = load_board(file);
+  ASSERT_FALSE(b);
+  EXPECT_NE(b.error().message.find("status_led.line"), std::string::npos) << b.error().message;
+  test::write_file(file, "name: rpi5\n");
+  b = load_board(file);
+  ASSERT_FALSE(b);
+  EXPECT_NE(b.error().message.find("folder"), std::string::npos) << b.error().message;
+  test::write_file(file, "name: rpi4\nthermal_zone: /etc/passwd\n");
+  b = load_board(file);
+  ASSERT_FALSE(b);
+  EXPECT_NE(b.error().message.find("thermal_zone"), std::string::npos) << b.error().message;
+}
+
+}  // namespace
+}  // namespace livemap::config
