@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <opencv2/core/mat.hpp>
@@ -21,6 +22,11 @@ struct Frame {
   uint64_t index = 0;       // 0-based position in the source (for files: the frame number)
   uint32_t dropped_before = 0;  // frames skipped just before this one (late pipeline, driver gaps)
 };
+
+// Stamps a frame with a device's CLOCK_MONOTONIC capture time (the clock steady_clock reads
+// on Linux), its UTC derived through the clock's current offset. A stamp in the future or
+// older than 5 s is not believed: the frame gets "now".
+void stamp_from_device(Frame& frame, std::optional<MonoTime> device_stamp, const Clock& clock);
 
 class FrameSource {
  public:

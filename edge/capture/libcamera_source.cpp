@@ -137,15 +137,11 @@ Result<Frame> LibcameraSource::read() {
   } else {
     cv::cvtColor(cv::Mat(height_, width_, CV_8UC2, data, static_cast<std::size_t>(stride_)), frame.image, cv::COLOR_YUV2BGR_YUYV);
   }
-  const MonoTime now_mono = clock_.mono_now();
-  const UtcTime now_utc = clock_.utc_now();
-  MonoTime stamp = now_mono;
+  std::optional<MonoTime> sensor;
   if (auto ts = request->metadata().get(libcamera::controls::SensorTimestamp)) {
-    const MonoTime sensor{std::chrono::duration_cast<MonoTime::duration>(std::chrono::nanoseconds(*ts))};
-    if (sensor <= now_mono && now_mono - sensor < std::chrono::seconds(5)) stamp = sensor;
+    sensor = MonoTime{std::chrono::duration_cast<MonoTime::duration>(std::chrono::nanoseconds(*ts))};
   }
-  frame.t_capture_mono = stamp;
-  frame.t_capture = now_utc - std::chrono::duration_cast<Duration>(now_mono - stamp);
+  stamp_from_device(frame, sensor, clock_);
   frame.index = index_++;
   request->reuse(libcamera::Request::ReuseBuffers);
   camera_->queueRequest(request);

@@ -158,17 +158,12 @@ Result<Frame> V4l2Source::read() {
     return make_error(ErrorCode::kUnavailable, fmt::format("{}: VIDIOC_DQBUF: {}", describe(), std::strerror(errno)));
   }
   Frame frame;
-  const MonoTime now_mono = clock_.mono_now();
-  const UtcTime now_utc = clock_.utc_now();
-  // The driver's stamp is CLOCK_MONOTONIC, the clock steady_clock reads on Linux.
-  MonoTime stamp = now_mono;
+  std::optional<MonoTime> driver;
   if ((b.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC && (b.timestamp.tv_sec || b.timestamp.tv_usec)) {
     const auto since = std::chrono::seconds(b.timestamp.tv_sec) + std::chrono::microseconds(b.timestamp.tv_usec);
-    const MonoTime driver{std::chrono::duration_cast<MonoTime::duration>(since)};
-    if (driver <= now_mono && now_mono - driver < std::chrono::seconds(5)) stamp = driver;
+    driver = MonoTime{std::chrono::duration_cast<MonoTime::duration>(since)};
   }
-  frame.t_capture_mono = stamp;
-  frame.t_capture = now_utc - std::chrono::duration_cast<Duration>(now_mono - stamp);
+  stamp_from_device(frame, driver, clock_);
   if (last_sequence_ >= 0 && static_cast<int64_t>(b.sequence) > last_sequence_ + 1) {
     frame.dropped_before = static_cast<uint32_t>(static_cast<int64_t>(b.sequence) - last_sequence_ - 1);
   }

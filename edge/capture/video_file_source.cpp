@@ -89,6 +89,15 @@ Result<Frame> VideoFileSource::read() {
   return frame;
 }
 
+void stamp_from_device(Frame& frame, std::optional<MonoTime> device_stamp, const Clock& clock) {
+  const MonoTime now_mono = clock.mono_now();
+  const UtcTime now_utc = clock.utc_now();
+  MonoTime stamp = now_mono;
+  if (device_stamp && *device_stamp <= now_mono && now_mono - *device_stamp < std::chrono::seconds(5)) stamp = *device_stamp;
+  frame.t_capture_mono = stamp;
+  frame.t_capture = now_utc - std::chrono::duration_cast<Duration>(now_mono - stamp);
+}
+
 Result<std::unique_ptr<FrameSource>> make_frame_source(const config::SourceConfig& source, const Clock& clock) {
   switch (source.kind) {
     case config::SourceKind::kFile:

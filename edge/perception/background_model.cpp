@@ -88,12 +88,12 @@ void BackgroundModel::update(const cv::Mat& frame, const std::vector<cv::Rect>& 
     }
   }
   cv::morphologyEx(foreground_, foreground_, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(3, 3)));
-  if (any_mature) promote(t, mature);
+  if (any_mature) promote(t, mature, settling);
   gray_.copyTo(previous_);
   ++frames_;
 }
 
-void BackgroundModel::promote(UtcTime t, int mature) {
+void BackgroundModel::promote(UtcTime t, int mature, bool settling) {
   cv::Mat ripe;
   cv::compare(still_, cv::Scalar(mature), ripe, cv::CMP_GE);
   cv::morphologyEx(ripe, ripe, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
@@ -154,10 +154,9 @@ void BackgroundModel::promote(UtcTime t, int mature) {
       still_.at<uint16_t>(pt) = 0;
       foreground_.at<uint8_t>(pt) = 0;
     }
-    // Until the model has seen one full maturing period, still changes are the scene settling
-    // (people standing in the first frame walking off), not objects arriving: no event.
-    const bool learning = frames_ < static_cast<uint64_t>(2 * mature_frames_);
-    if (area < config_.min_movable_area_px || learning) continue;
+    // While the scene settles, still changes are ghosts of what stood in the first frame
+    // walking off, not objects arriving: no event.
+    if (area < config_.min_movable_area_px || settling) continue;
     MovableRegion r;
     r.object_id = id;
     r.kind = removed ? MovableEventKind::kRemoved : MovableEventKind::kAppeared;

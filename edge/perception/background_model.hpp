@@ -56,7 +56,7 @@ class BackgroundModel {
   uint64_t frames() const { return frames_; }
 
  private:
-  void promote(UtcTime t, int mature_frames);
+  void promote(UtcTime t, int mature_frames, bool settling);
 
   config::BackgroundConfig config_;
   cv::Size image_;
