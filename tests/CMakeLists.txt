@@ -47,6 +47,7 @@ livemap_test(NAME edge/perception/perception_test SOURCES edge/perception/percep
 livemap_test(NAME edge/tracking/tracking_test SOURCES edge/tracking/tracking_test.cpp DEPS livemap_edge_tracking)
 livemap_test(NAME edge/measure/measure_test SOURCES edge/measure/measure_test.cpp DEPS livemap_edge_measure)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
+livemap_test(NAME edge/appliance/appliance_test SOURCES edge/appliance/appliance_test.cpp DEPS livemap_edge_appliance)
 livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)

@@ -7,7 +7,7 @@ device: /dev/video0
 # 40-pin header on the tegra234 main GPIO controller; line names follow the pinmux
 # (PQ.05 is pin 29, PQ.06 pin 31, PG.06 pin 15 on the developer kit carrier).
 status_led:    {chip: tegra234-gpio, line: PQ.05}
-tamper_switch: {chip: tegra234-gpio, line: PQ.06, active_low: true}
+tamper_switch: {chip: tegra234-gpio, line: PQ.06}   # door switch to GND: open door = high (pull-up)
 illuminator:   {chip: tegra234-gpio, line: PG.06}
 thermal_zone: /sys/class/thermal/thermal_zone0/temp
 cpu_quota_percent: 400     # of 6 cores

@@ -7,7 +7,7 @@ capture: libcamera
 format: auto
 device: ""
 status_led:    {chip: pinctrl-rp1, line: GPIO17}
-tamper_switch: {chip: pinctrl-rp1, line: GPIO27, active_low: true}
+tamper_switch: {chip: pinctrl-rp1, line: GPIO27}   # door switch to GND: open door = high (pull-up)
 illuminator:   {chip: pinctrl-rp1, line: GPIO22}
 thermal_zone: /sys/class/thermal/thermal_zone0/temp
 cpu_quota_percent: 300

@@ -168,6 +168,18 @@ struct MeasureConfig {
   double segment_length_m = 0;         // 0: each polygon's long axis
 };
 
+// The unit on its pole (edge/appliance): board profile, GPIO, watchdog and hub link.
+struct ApplianceConfig {
+  std::filesystem::path board_profile;   // empty: the installed boards/<board>/profile.yaml
+  bool gpio = true;                      // false: leave the board's GPIO lines alone
+  double tamper_debounce_ms = 50;
+  double illuminator_on_below = 40;      // mean luma 0–255
+  double illuminator_off_above = 90;
+  double illuminator_dwell_s = 30;
+  double watchdog_frame_gap_s = 10;      // no frame for this long: watchdog pings stop
+  double hub_link_grace_s = 3;           // no hub matched for this long: the link is lost
+};
+
 struct CameraConfig {
   std::string id;
   std::string board;
@@ -193,6 +205,7 @@ struct CameraConfig {
   OutboxConfig outbox;
   DdsConfig dds;
   std::string log_level;
+  ApplianceConfig appliance;
 };
 
 struct HttpConfig {

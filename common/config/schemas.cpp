@@ -190,6 +190,32 @@ const Schema<OutboxConfig>& outbox_schema() {
   return schema;
 }
 
+const Schema<ApplianceConfig>& appliance_schema() {
+  static const Schema<ApplianceConfig> schema = [] {
+    Schema<ApplianceConfig> s("appliance", "The unit on its pole: board profile, GPIO, service watchdog and hub link.");
+    s.path(&ApplianceConfig::board_profile, {.key = "board_profile", .def = "", .must_exist = true,
+                                             .description = "Board profile file; empty: `<prefix>/share/livemap/boards/<board>/profile.yaml`."});
+    s.flag(&ApplianceConfig::gpio, {.key = "gpio", .def = true, .description = "Drive the profile's status LED and illuminator and read its tamper switch."});
+    s.number(&ApplianceConfig::tamper_debounce_ms, {.key = "tamper_debounce_ms", .unit = "ms", .min = 1, .max = 5000, .def = 50.0,
+                                                    .description = "A tamper switch level counts once it held this long."});
+    s.number(&ApplianceConfig::illuminator_on_below, {.key = "illuminator_on_below", .min = 0, .max = 255, .def = 40.0,
+                                                      .description = "Illuminator on when the scene's mean luma stays below this."});
+    s.number(&ApplianceConfig::illuminator_off_above, {.key = "illuminator_off_above", .min = 0, .max = 255, .def = 90.0,
+                                                       .description = "Illuminator off when the scene's mean luma stays above this (above the lamp's own light)."});
+    s.number(&ApplianceConfig::illuminator_dwell_s, {.key = "illuminator_dwell_s", .unit = "s", .min = 0, .max = 3600, .def = 30.0,
+                                                     .description = "How long the scene must stay past a threshold before the illuminator switches."});
+    s.number(&ApplianceConfig::watchdog_frame_gap_s, {.key = "watchdog_frame_gap_s", .unit = "s", .min = 0.5, .max = 3600, .def = 10.0,
+                                                      .description = "Service watchdog pings stop when no frame arrived for this long."});
+    s.number(&ApplianceConfig::hub_link_grace_s, {.key = "hub_link_grace_s", .unit = "s", .min = 0, .max = 3600, .def = 3.0,
+                                                  .description = "The hub link counts as lost once no hub has been matched for this long."});
+    s.check([](const ApplianceConfig& a, const std::string&, const auto& fail) {
+      if (a.illuminator_off_above <= a.illuminator_on_below) fail("illuminator_off_above", "must be above illuminator_on_below (hysteresis)");
+    });
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<BackgroundConfig>& background_schema() {
   static const Schema<BackgroundConfig> schema = [] {
     Schema<BackgroundConfig> s("background", "Background model of a street camera: static scene, moving entities and movable objects (seed 001 §7).");
@@ -541,6 +567,7 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::outbox, outbox_schema(), {.key = "outbox", .description = "Outbox of reliable records."});
     s.object(&CameraConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.text(&CameraConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
+    s.object(&CameraConfig::appliance, appliance_schema(), {.key = "appliance", .description = "Board, GPIO, watchdog and hub link."});
     s.check([](const CameraConfig& c, const std::string&, const auto& fail) {
       check_log_level(c.log_level, fail);
       const bool has_pose = c.cam_from_site.rotation.size() == 9;
@@ -617,7 +644,7 @@ const Schema<BoardProfile>& board_schema() {
     s.text(&BoardProfile::device, {.key = "device", .def = "", .max_length = 256,
                                    .description = "Default device: /dev/videoN or a libcamera camera id; empty: the first one found."});
     s.object(&BoardProfile::status_led, gpio_line_schema(), {.key = "status_led", .description = "Status LED output."});
-    s.object(&BoardProfile::tamper_switch, gpio_line_schema(), {.key = "tamper_switch", .description = "Tamper or door switch input."});
+    s.object(&BoardProfile::tamper_switch, gpio_line_schema(), {.key = "tamper_switch", .description = "Tamper or door switch input, pulled up: active (after active_low) means the enclosure is open."});
     s.object(&BoardProfile::illuminator, gpio_line_schema(), {.key = "illuminator", .description = "IR illuminator output, where fitted."});
     s.text(&BoardProfile::thermal_zone, {.key = "thermal_zone", .def = "", .max_length = 256,
                                          .description = "Sysfs file of the SoC temperature in millidegrees Celsius; empty: none."});

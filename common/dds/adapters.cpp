@@ -289,6 +289,11 @@ Status to_wire(const EdgeHealth& in, livemap_wire_EdgeHealth& out) {
   p.id(in.software_version, out.software_version, "software_version");
   p.id(in.board, out.board, "board");
   out.outbox_floor_seq = in.outbox_floor_seq;
+  out.tamper_changed_ms = in.tamper_changed ? p.ms(*in.tamper_changed) : 0;
+  out.tamper_events = in.tamper_events;
+  out.illuminator_on = in.illuminator_on;
+  out.hub_outages = in.hub_outages;
+  out.last_outage_s = in.last_outage_s;
   return p.status();
 }
 
@@ -311,6 +316,11 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   out.software_version = u.id(in.software_version, "software_version");
   out.board = u.id(in.board, "board");
   out.outbox_floor_seq = in.outbox_floor_seq;
+  if (in.tamper_changed_ms != 0) out.tamper_changed = UtcTime::from_ms(in.tamper_changed_ms);
+  out.tamper_events = in.tamper_events;
+  out.illuminator_on = in.illuminator_on;
+  out.hub_outages = in.hub_outages;
+  out.last_outage_s = in.last_outage_s;
   return u.done(std::move(out));
 }
 

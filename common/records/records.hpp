@@ -105,6 +105,12 @@ struct EdgeHealth {
   // Lowest seq the edge's outbox can still send (everything lower is acknowledged or was
   // dropped by the outbox's bounds); 0: the edge keeps no outbox.
   uint64_t outbox_floor_seq = 0;
+  // The unit on its pole (edge/appliance).
+  std::optional<UtcTime> tamper_changed;  // last accepted change of the tamper switch
+  uint32_t tamper_events = 0;             // enclosure openings since the process started
+  bool illuminator_on = false;
+  uint32_t hub_outages = 0;               // hub link losses since start, counted when the link returns
+  uint32_t last_outage_s = 0;             // how long the last one lasted
 };
 
 struct HubAck {

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include <fmt/format.h>
+#include <opencv2/core.hpp>
 
 #include "common/core/version.hpp"
 
@@ -87,6 +88,12 @@ void EdgeRunner::on_frame(const Frame& frame) {
   if (auto st = reliable_(r); !st) log_->error("SkyObservation not stored: {}", st.error().message);
 }
 
+void EdgeRunner::attach(Appliance* appliance, ServiceNotifier* notifier, std::string thermal_zone) {
+  appliance_ = appliance;
+  notifier_ = notifier;
+  thermal_zone_ = std::move(thermal_zone);
+}
+
 EdgeRunner::~EdgeRunner() { stop(); }
 
 Status EdgeRunner::start() {
@@ -95,6 +102,7 @@ Status EdgeRunner::start() {
   started_ = true;
   stopping_ = false;
   t_started_ = clock_.mono_now();
+  link_seen_ = t_started_;
   capture_thread_ = std::thread([this] { capture_loop(); });
   health_thread_ = std::thread([this] { health_loop(); });
   return ok();
@@ -168,20 +176,75 @@ void EdgeRunner::capture_loop() {
       stats_.on_frame(frame->t_capture_mono, frame->dropped_before);
       if (state_ != EdgeState::kStopping) state_ = EdgeState::kRunning;
     }
+    if (appliance_ && appliance_->snapshot().has_illuminator &&
+        (!last_brightness_ || frame->t_capture_mono - *last_brightness_ >= std::chrono::seconds(1))) {
+      // Scene brightness for the illuminator, once a second: mean luma of the frame.
+      last_brightness_ = frame->t_capture_mono;
+      const cv::Scalar m = cv::mean(frame->image);
+      const double luma = frame->image.channels() >= 3 ? 0.114 * m[0] + 0.587 * m[1] + 0.299 * m[2] : m[0];
+      appliance_->on_brightness(frame->t_capture_mono, luma);
+    }
     on_frame(*frame);
   }
 }
 
 void EdgeRunner::health_loop() {
   const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.health.period_s));
+  // Supervision runs more often than heartbeats: the LED and the hub link follow within
+  // 250 ms, and the watchdog is pinged at least twice per interval.
+  Duration tick = std::min<Duration>(period, std::chrono::milliseconds(250));
+  if (notifier_ && notifier_->watchdog_interval()) tick = std::min<Duration>(tick, *notifier_->watchdog_interval() / 2);
+  MonoTime next_heartbeat = clock_.mono_now() + period;
   for (;;) {
-    if (!wait_or_stop(period)) return;
+    if (!wait_or_stop(tick)) return;
+    const MonoTime now = clock_.mono_now();
+    supervise(now);
+    if (now < next_heartbeat) continue;
+    next_heartbeat = std::max(next_heartbeat + period, now);
     {
       std::lock_guard lock(mu_);
-      fps_ = stats_.take_fps(clock_.mono_now());
+      fps_ = stats_.take_fps(now);
     }
     if (auto st = publisher_.publish(health()); !st) log_->warn("heartbeat not sent: {}", st.error().message);
   }
+}
+
+void EdgeRunner::supervise(MonoTime now) {
+  const bool connected = publisher_.hub_connected();
+  EdgeState state;
+  std::optional<MonoTime> last_frame;
+  {
+    std::lock_guard lock(mu_);
+    state = state_;
+    last_frame = stats_.last_frame();
+    if (connected) {
+      link_seen_ = now;
+      if (link_lost_) {
+        link_lost_ = false;
+        ++hub_outages_;
+        last_outage_s_ = static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::seconds>(now - link_lost_since_).count());
+        const uint64_t held = outbox_ ? outbox_->stats().depth : 0;
+        log_->info("hub link back after {} s (outage {}); {} records held in the outbox are being sent", last_outage_s_, hub_outages_, held);
+      }
+    } else if (!link_lost_ && now - link_seen_ >= std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.appliance.hub_link_grace_s))) {
+      link_lost_ = true;
+      link_lost_since_ = link_seen_;
+      log_->warn("hub link lost: no hub on DDS for {:.0f} s; measuring on, records are held in the outbox",
+                 std::chrono::duration<double>(now - link_seen_).count());
+    }
+  }
+  if (appliance_) appliance_->set_status(state, !link_lost_);
+  if (!notifier_) return;
+  // READY once capture delivers frames (DDS was started before the runner); the watchdog is
+  // pinged only while frames keep coming, so a stalled capture gets the unit restarted.
+  const Duration gap = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.appliance.watchdog_frame_gap_s));
+  const bool frames_flow = last_frame && now - *last_frame < gap;
+  if (frames_flow && !ready_sent_) {
+    ready_sent_ = true;
+    notifier_->ready(fmt::format("capturing camera {} from {}", config_.id, source_->describe()));
+    log_->info("ready: frames are flowing");
+  }
+  if (frames_flow) notifier_->watchdog();
 }
 
 EdgeHealth EdgeRunner::health() const {
@@ -194,7 +257,16 @@ EdgeHealth EdgeRunner::health() const {
   h.frames_total = stats_.frames_total();
   h.drops_total = stats_.drops_total();
   h.uptime_s = static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::seconds>(clock_.mono_now() - t_started_).count());
-  h.tamper = false;
+  h.temperature_c = read_temperature_c(thermal_zone_);
+  if (appliance_) {
+    const Appliance::Snapshot a = appliance_->snapshot();
+    h.tamper = a.tamper;
+    h.tamper_changed = a.tamper_changed;
+    h.tamper_events = a.tamper_events;
+    h.illuminator_on = a.illuminator_on;
+  }
+  h.hub_outages = hub_outages_;
+  h.last_outage_s = last_outage_s_;
   if (outbox_) {
     const OutboxStats o = outbox_->stats();
     h.outbox_depth = static_cast<uint32_t>(std::min<uint64_t>(o.depth, UINT32_MAX));

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "common/config/livemap_config.hpp"
+#include "common/core/service_notifier.hpp"
 #include "common/core/log.hpp"
 #include "common/core/time.hpp"
 #include "common/records/ports.hpp"
@@ -18,6 +19,7 @@
 #include "edge/app/georeferencing.hpp"
 #include "edge/app/sky_stage.hpp"
 #include "edge/app/street_pipeline.hpp"
+#include "edge/appliance/appliance.hpp"
 #include "edge/outbox/outbox.hpp"
 
 namespace livemap::edge {
@@ -66,6 +68,10 @@ class EdgeRunner {
   // The perception pipeline of a role: street camera, on the georeferencing prepared at
   // start; fails on a broken detector config (model, mask). Without it, frames are only counted.
   Status configure_street(std::unique_ptr<Georeferencing> georef);
+  // The unit's board (LED, tamper switch, illuminator; may be null), the service manager to
+  // tell READY / WATCHDOG (may be null) and the board's thermal zone file (may be empty).
+  // Before start().
+  void attach(Appliance* appliance, ServiceNotifier* notifier, std::string thermal_zone);
   ~EdgeRunner();
   Status start();
   void stop();
@@ -77,6 +83,8 @@ class EdgeRunner {
   void capture_loop();
   void on_frame(const Frame& frame);
   void health_loop();
+  // Every health tick: the hub link's state, the LED pattern, READY and the watchdog ping.
+  void supervise(MonoTime now);
   bool wait_or_stop(Duration d);  // false when stopping
 
   config::CameraConfig config_;
@@ -90,6 +98,9 @@ class EdgeRunner {
   std::unique_ptr<Georeferencing> georef_;
   std::unique_ptr<StreetPipeline> street_;
   double street_fps_ = 0;
+  Appliance* appliance_ = nullptr;
+  ServiceNotifier* notifier_ = nullptr;
+  std::string thermal_zone_;
   log::Logger log_;
 
   mutable std::mutex mu_;
@@ -101,6 +112,14 @@ class EdgeRunner {
   double fps_ = 0;
   uint32_t reconnects_ = 0;
   MonoTime t_started_{};
+  // The hub link (supervise(), health thread).
+  bool link_lost_ = false;
+  MonoTime link_seen_{};
+  MonoTime link_lost_since_{};
+  uint32_t hub_outages_ = 0;
+  uint32_t last_outage_s_ = 0;
+  bool ready_sent_ = false;
+  std::optional<MonoTime> last_brightness_;
 
   std::thread capture_thread_;
   std::thread health_thread_;

@@ -6,6 +6,7 @@
 #include "common/cli/start.hpp"
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
+#include "common/core/service_notifier.hpp"
 #include "common/core/signals.hpp"
 #include "common/core/version.hpp"
 #include "common/dds/link.hpp"
@@ -13,6 +14,8 @@
 #include "edge/app/georeferencing.hpp"
 #include "edge/app/replay.hpp"
 #include "edge/app/sky_cli.hpp"
+#include "edge/appliance/appliance.hpp"
+#include "edge/appliance/board.hpp"
 #include "edge/capture/frame_source.hpp"
 #include "edge/outbox/sender.hpp"
 
@@ -39,6 +42,8 @@ int main(int argc, char** argv) {
 
   TerminationSignals signals;  // before any thread starts
   SystemClock clock;
+  auto notifier = make_service_notifier();
+  notifier->status("preparing georeferencing");
   std::unique_ptr<edge::Georeferencing> georef;
   if (cfg->role == config::CameraRole::kStreet) {
     // The georeferencing table is built (and cached) at start; sky cameras have none.
@@ -81,6 +86,20 @@ int main(int argc, char** argv) {
       edge::SenderOptions{.resend_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(cfg->outbox.resend_after_s))});
   edge::EdgeRunner runner(*cfg, std::move(*source), **link, clock, {}, outbox->get(),
                           [&sender](edge::ReliableRecord& r) { return sender->submit(r); });
+  // The board: a missing profile, chip or line is an error in the log (naming the profile
+  // field), and the unit runs on without that part.
+  std::unique_ptr<edge::GpioProvider> gpio;
+  std::unique_ptr<edge::Appliance> appliance;
+  std::string thermal_zone;
+  if (auto board = edge::load_board_of(*cfg)) {
+    thermal_zone = board->profile.thermal_zone;
+    if (cfg->appliance.gpio) gpio = edge::make_gpiod_provider("livemap-edge@" + cfg->id);
+    appliance = std::make_unique<edge::Appliance>(board->profile, board->file.string(), cfg->appliance, gpio.get(), clock);
+    appliance->start();
+  } else {
+    logger->error("board profile: {}; running without GPIO and temperature", board.error().message);
+  }
+  runner.attach(appliance.get(), notifier.get(), thermal_zone);
   if (georef) {
     if (auto st = runner.configure_street(std::move(georef)); !st) {
       logger->critical("{}", st.error().message);
@@ -101,9 +120,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   logger->info("livemap-edge {} camera {} started", kVersion, cfg->id);
+  notifier->status("waiting for the first frame");
   const int signo = signals.wait();
   logger->info("signal {}: stopping", signo);
+  notifier->stopping();
   runner.stop();
+  if (appliance) appliance->stop();
   sender->stop();
   (*link)->stop();
   return 0;

@@ -18,6 +18,7 @@ class FakeFrameSource final : public FrameSource {
     double fps = 100;
     uint64_t frames_before_failure = UINT64_MAX;  // read() fails after this many frames
     int failed_opens = 0;                         // open() fails this many times first
+    double stall_s = 0;                           // the failing read() first hangs this long (a stuck camera)
   };
   FakeFrameSource(Script script, const Clock& clock) : script_(script), clock_(clock) {}
 
@@ -34,6 +35,10 @@ class FakeFrameSource final : public FrameSource {
   Result<Frame> read() override {
     if (!open_) return make_error(ErrorCode::kUnavailable, "fake source is closed");
     if (served_since_open_ >= script_.frames_before_failure) {
+      if (script_.stall_s > 0) {
+        std::this_thread::sleep_for(std::chrono::duration<double>(script_.stall_s));
+        ++stalls_;
+      }
       return make_error(ErrorCode::kUnavailable, "fake source failed");
     }
     std::this_thread::sleep_for(std::chrono::duration<double>(1.0 / script_.fps));
@@ -49,6 +54,7 @@ class FakeFrameSource final : public FrameSource {
   double fps() const override { return script_.fps; }
   std::string describe() const override { return "fake"; }
   int opens() const { return opens_.load(); }
+  int stalls() const { return stalls_.load(); }
 
  private:
   Script script_;
@@ -58,6 +64,7 @@ class FakeFrameSource final : public FrameSource {
   uint64_t served_since_open_ = 0;
   int failed_opens_so_far_ = 0;
   std::atomic<int> opens_{0};
+  std::atomic<int> stalls_{0};
 };
 
 }  // namespace livemap::edge

@@ -135,6 +135,11 @@ json camera_json(const CameraView& v, const geometry::SiteProjection* projection
     j["uptime_s"] = h.uptime_s;
     j["temperature_c"] = h.temperature_c ? json(*h.temperature_c) : json(nullptr);
     j["tamper"] = h.tamper;
+    j["tamper_changed"] = h.tamper_changed ? json(h.tamper_changed->iso8601()) : json(nullptr);
+    j["tamper_events"] = h.tamper_events;
+    j["illuminator_on"] = h.illuminator_on;
+    j["hub_outages"] = h.hub_outages;
+    j["last_outage_s"] = h.last_outage_s;
     j["outbox_depth"] = h.outbox_depth;
     j["last_seq"] = h.last_seq;
     j["source_reconnects"] = h.source_reconnects;

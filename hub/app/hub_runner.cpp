@@ -133,6 +133,7 @@ void HubRunner::stream_loop() {
       if (wake_.wait_for(lock, period, [this] { return stopping_; })) return;
     }
     const MonoTime now = clock_.mono_now();
+    stream_tick_ns_.store(now.time_since_epoch().count(), std::memory_order_relaxed);
     LiveChanges changes = live_->take_changes(now);
     const bool empty = changes.segments.empty() && changes.objects.empty() && changes.objects_gone.empty();
     if (empty && now - last_keepalive < std::chrono::seconds(15)) continue;
@@ -140,6 +141,12 @@ void HubRunner::stream_loop() {
     if (stream_->subscribers() == 0) continue;
     stream_->publish("update", stream_message(changes, clock_.utc_now()));
   }
+}
+
+bool HubRunner::alive(MonoTime now, Duration within) const {
+  if (!running_) return false;
+  const int64_t tick = stream_tick_ns_.load(std::memory_order_relaxed);
+  return tick != 0 && now.time_since_epoch().count() - tick < within.count();
 }
 
 Status HubRunner::start() {

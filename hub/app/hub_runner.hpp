@@ -2,6 +2,8 @@
 // open the DDS link, bind HTTP; start them in dependency order; stop in reverse.
 #pragma once
 
+#include <atomic>
+
 #include <condition_variable>
 #include <memory>
 #include <optional>
@@ -36,6 +38,8 @@ class HubRunner {
   Status start();
   void stop();
   uint16_t http_port() const { return server_->port(); }
+  // For the service watchdog: the hub's periodic loop turned within `within`.
+  bool alive(MonoTime now, Duration within) const;
 
  private:
   HubRunner(const config::HubConfig& config, const Clock& clock);
@@ -60,7 +64,8 @@ class HubRunner {
   std::mutex mu_;
   std::condition_variable wake_;
   bool stopping_ = false;
-  bool running_ = false;
+  std::atomic<bool> running_{false};
+  std::atomic<int64_t> stream_tick_ns_{0};  // steady_clock time of the stream loop's last turn
 };
 
 }  // namespace livemap::hub

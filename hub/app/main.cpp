@@ -1,11 +1,17 @@
 // livemap-hub: the aggregator.
+#include <condition_variable>
 #include <cstdio>
+#include <mutex>
+#include <thread>
+
+#include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
 
 #include "common/cli/start.hpp"
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
+#include "common/core/service_notifier.hpp"
 #include "common/core/signals.hpp"
 #include "common/core/version.hpp"
 #include "hub/app/backtest_cli.hpp"
@@ -46,8 +52,31 @@ int main(int argc, char** argv) {
   }
   std::printf("livemap-hub listening on http://%s:%u/\n", cfg->http.bind_address.c_str(), (*hub)->http_port());
   std::fflush(stdout);
+  // READY once the store, the DDS link and HTTP are up; the watchdog is pinged while the
+  // hub's own loops keep turning (HubRunner::alive).
+  auto notifier = make_service_notifier();
+  notifier->ready(fmt::format("serving http://{}:{}/, {} cameras", cfg->http.bind_address, (*hub)->http_port(), cfg->cameras.size()));
+  std::thread watchdog;
+  std::mutex watchdog_mu;
+  std::condition_variable watchdog_wake;
+  bool stopping = false;
+  if (const auto interval = notifier->watchdog_interval()) {
+    watchdog = std::thread([&, interval = *interval] {
+      std::unique_lock lock(watchdog_mu);
+      while (!watchdog_wake.wait_for(lock, interval / 3, [&] { return stopping; })) {
+        if ((*hub)->alive(clock.mono_now(), interval)) notifier->watchdog();
+      }
+    });
+  }
   const int signo = signals.wait();
   logger->info("signal {}: stopping", signo);
+  notifier->stopping();
+  {
+    std::lock_guard lock(watchdog_mu);
+    stopping = true;
+  }
+  watchdog_wake.notify_all();
+  if (watchdog.joinable()) watchdog.join();
   (*hub)->stop();
   return 0;
 }

@@ -188,6 +188,15 @@ CREATE TABLE segment_state (
   PRIMARY KEY (t_ms, segment_id)
 ) STRICT, WITHOUT ROWID;
 )sql"},
+      {5, "the unit on its pole: tamper switch, illuminator, hub link outages",
+       R"sql(
+ALTER TABLE camera_status ADD COLUMN tamper_changed_ms INTEGER;  -- NULL: the switch never changed
+ALTER TABLE camera_status ADD COLUMN tamper_events     INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE camera_status ADD COLUMN illuminator_on    INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE camera_status ADD COLUMN hub_outages       INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE camera_status ADD COLUMN last_outage_s     INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE edge_health   ADD COLUMN hub_outages       INTEGER NOT NULL DEFAULT 0;
+)sql"},
   };
   return all;
 }

@@ -134,16 +134,19 @@ class SqliteStore final : public Store {
     const Spec specs[] = {
         {&insert_health_,
          "INSERT INTO edge_health (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
-         " uptime_s, temperature_c, tamper, outbox_depth) VALUES (?,?,?,?,?,?,?,?,?,?,?)"},
+         " uptime_s, temperature_c, tamper, outbox_depth, hub_outages) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)"},
         {&upsert_status_,
          "INSERT INTO camera_status (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
-         " uptime_s, temperature_c, tamper, outbox_depth, source_reconnects, last_seq, software_version, board)"
-         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
+         " uptime_s, temperature_c, tamper, outbox_depth, hub_outages, source_reconnects, last_seq, software_version, board,"
+         " tamper_changed_ms, tamper_events, illuminator_on, last_outage_s)"
+         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
          " ON CONFLICT (camera_id) DO UPDATE SET state=excluded.state, fps=excluded.fps,"
          " frames_total=excluded.frames_total, drops_total=excluded.drops_total, uptime_s=excluded.uptime_s,"
          " temperature_c=excluded.temperature_c, tamper=excluded.tamper, outbox_depth=excluded.outbox_depth,"
          " source_reconnects=excluded.source_reconnects, last_seq=excluded.last_seq,"
          " software_version=excluded.software_version, board=excluded.board, t_sent_ms=excluded.t_sent_ms,"
+         " hub_outages=excluded.hub_outages, tamper_changed_ms=excluded.tamper_changed_ms,"
+         " tamper_events=excluded.tamper_events, illuminator_on=excluded.illuminator_on, last_outage_s=excluded.last_outage_s,"
          " t_received_ms=excluded.t_received_ms"
          " WHERE excluded.t_sent_ms >= camera_status.t_sent_ms"},
         {&insert_segment_,
@@ -257,12 +260,13 @@ class SqliteStore final : public Store {
   // What read_rows() reads, in its order: the shared heartbeat columns, then the status-only
   // ones (edge_health has no such columns and selects constants in their place).
   static constexpr const char* kShared =
-      "camera_id, state, fps, frames_total, drops_total, uptime_s, temperature_c, tamper, outbox_depth, ";
+      "camera_id, state, fps, frames_total, drops_total, uptime_s, temperature_c, tamper, outbox_depth, hub_outages, ";
 
   Result<std::vector<CameraStatusRow>> camera_status() override {
     std::lock_guard lock(read_mu_);
     auto s = reader_.prepare(std::string("SELECT ") + kShared +
-                             "source_reconnects, last_seq, software_version, board, t_sent_ms, t_received_ms"
+                             "source_reconnects, last_seq, software_version, board, t_sent_ms, t_received_ms,"
+                             " tamper_changed_ms, tamper_events, illuminator_on, last_outage_s"
                              " FROM camera_status ORDER BY camera_id");
     if (!s) return std::move(s).error();
     return read_rows(*s);
@@ -272,7 +276,7 @@ class SqliteStore final : public Store {
                                                       std::size_t limit) override {
     std::lock_guard lock(read_mu_);
     auto s = reader_.prepare(std::string("SELECT ") + kShared +
-                             "0, 0, '', '', t_sent_ms, t_received_ms FROM edge_health"
+                             "0, 0, '', '', t_sent_ms, t_received_ms, NULL, 0, 0, 0 FROM edge_health"
                              " WHERE camera_id = ? AND t_sent_ms >= ? AND t_sent_ms < ? ORDER BY t_sent_ms LIMIT ?");
     if (!s) return std::move(s).error();
     s->bind(1, camera_id).bind(2, from.ms()).bind(3, to.ms()).bind(4, static_cast<int64_t>(limit));
@@ -542,12 +546,17 @@ class SqliteStore final : public Store {
       if (!s.column_is_null(6)) h.temperature_c = s.column_double(6);
       h.tamper = s.column_int(7) != 0;
       h.outbox_depth = static_cast<uint32_t>(s.column_int(8));
-      h.source_reconnects = static_cast<uint32_t>(s.column_int(9));
-      h.last_seq = static_cast<uint64_t>(s.column_int(10));
-      h.software_version = s.column_text(11);
-      h.board = s.column_text(12);
-      h.t_sent = UtcTime::from_ms(s.column_int(13));
-      r.t_received = UtcTime::from_ms(s.column_int(14));
+      h.hub_outages = static_cast<uint32_t>(s.column_int(9));
+      h.source_reconnects = static_cast<uint32_t>(s.column_int(10));
+      h.last_seq = static_cast<uint64_t>(s.column_int(11));
+      h.software_version = s.column_text(12);
+      h.board = s.column_text(13);
+      h.t_sent = UtcTime::from_ms(s.column_int(14));
+      r.t_received = UtcTime::from_ms(s.column_int(15));
+      if (!s.column_is_null(16)) h.tamper_changed = UtcTime::from_ms(s.column_int(16));
+      h.tamper_events = static_cast<uint32_t>(s.column_int(17));
+      h.illuminator_on = s.column_int(18) != 0;
+      h.last_outage_s = static_cast<uint32_t>(s.column_int(19));
       rows.push_back(std::move(r));
     });
         !st) {
@@ -556,7 +565,7 @@ class SqliteStore final : public Store {
     return rows;
   }
 
-  // The eleven columns edge_health and camera_status share, in the same order, as ?1..?11.
+  // The twelve columns edge_health and camera_status share, in the same order, as ?1..?12.
   static sql::Statement& bind_heartbeat(sql::Statement& st, const HealthWrite& w) {
     const EdgeHealth& h = w.health;
     return st.bind(1, h.camera_id)
@@ -569,7 +578,8 @@ class SqliteStore final : public Store {
         .bind(8, static_cast<int64_t>(h.uptime_s))
         .bind(9, h.temperature_c)
         .bind(10, int64_t{h.tamper})
-        .bind(11, int64_t{h.outbox_depth});
+        .bind(11, int64_t{h.outbox_depth})
+        .bind(12, int64_t{h.hub_outages});
   }
 
   // The state one transaction changes, kept so a rollback can restore it.
@@ -608,12 +618,20 @@ class SqliteStore final : public Store {
     if (auto st = bind_heartbeat(insert_health_, w).run(); !st) return st;
     const EdgeHealth& h = w.health;
     if (h.outbox_floor_seq > 0) tracker(b, h.camera_id).floor(h.outbox_floor_seq);
-    return bind_heartbeat(upsert_status_, w)
-        .bind(12, int64_t{h.source_reconnects})
-        .bind(13, static_cast<int64_t>(h.last_seq))
-        .bind(14, h.software_version)
-        .bind(15, h.board)
-        .run();
+    bind_heartbeat(upsert_status_, w)
+        .bind(13, int64_t{h.source_reconnects})
+        .bind(14, static_cast<int64_t>(h.last_seq))
+        .bind(15, h.software_version)
+        .bind(16, h.board)
+        .bind(18, int64_t{h.tamper_events})
+        .bind(19, int64_t{h.illuminator_on})
+        .bind(20, int64_t{h.last_outage_s});
+    if (h.tamper_changed) {
+      upsert_status_.bind(17, h.tamper_changed->ms());
+    } else {
+      upsert_status_.bind_null(17);
+    }
+    return upsert_status_.run();
   }
 
   Status apply(BatchState& b, const SegmentWrite& w) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "edge/app/edge_runner.hpp"
+#include "edge/appliance/fake_gpio.hpp"
 #include "edge/capture/fake_frame_source.hpp"
 #include "tests/support/support.hpp"
 
@@ -16,7 +17,8 @@ class RecordingPublisher final : public RecordPublisher {
   Status publish(const SegmentObservation&) override { return ok(); }
   Status publish(const SkyObservation&) override { return ok(); }
   Status publish(const MovableObjectEvent&) override { return ok(); }
-  bool hub_connected() const override { return true; }
+  bool hub_connected() const override { return connected.load(); }
+  std::atomic<bool> connected{true};
   std::vector<EdgeHealth> snapshot() { std::lock_guard l(mu); return health; }
   std::mutex mu;
   std::vector<EdgeHealth> health;
@@ -112,6 +114,99 @@ TEST(EdgeRunner, StopsPromptlyEvenWhileBackingOff) {
   runner.stop();
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(2));
   EXPECT_EQ(pub.snapshot().back().state, EdgeState::kStopping);
+}
+
+// What the runner told the service manager, with when.
+class RecordingNotifier final : public ServiceNotifier {
+ public:
+  struct Event {
+    std::string what;
+    MonoTime t;
+  };
+  void ready(std::string_view) override { add("READY"); }
+  void watchdog() override { add("WATCHDOG"); }
+  void stopping() override { add("STOPPING"); }
+  void status(std::string_view) override {}
+  std::optional<Duration> watchdog_interval() const override { return std::chrono::milliseconds(400); }
+  std::vector<Event> events() { std::lock_guard l(mu); return log; }
+  int count(const std::string& what) {
+    std::lock_guard l(mu);
+    return static_cast<int>(std::count_if(log.begin(), log.end(), [&](const Event& e) { return e.what == what; }));
+  }
+
+ private:
+  void add(std::string what) { std::lock_guard l(mu); log.push_back({std::move(what), std::chrono::steady_clock::now()}); }
+  std::mutex mu;
+  std::vector<Event> log;
+};
+
+TEST(EdgeRunner, ReadyOnceFramesFlowAndTheWatchdogOnlyWhileTheyDo) {
+  SystemClock clock;
+  RecordingPublisher pub;
+  RecordingNotifier notifier;
+  // The camera refuses to open for ~0.3 s, delivers 0.5 s of frames, then hangs for 2 s.
+  auto src = std::make_unique<FakeFrameSource>(
+      FakeFrameSource::Script{.fps = 50, .frames_before_failure = 25, .failed_opens = 2, .stall_s = 2.0}, clock);
+  FakeFrameSource* raw = src.get();
+  auto cfg = camera(0.2);
+  cfg.appliance.watchdog_frame_gap_s = 0.5;
+  EdgeRunner runner(cfg, std::move(src), pub, clock, Backoff{std::chrono::milliseconds(100), std::chrono::milliseconds(200)});
+  runner.attach(nullptr, &notifier, "");
+  const MonoTime t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(runner.start());
+  ASSERT_TRUE(test::eventually([&] { return raw->stalls() >= 1; }, std::chrono::seconds(6)));
+  const MonoTime stall_end = std::chrono::steady_clock::now();
+  ASSERT_TRUE(test::eventually([&] { return notifier.count("WATCHDOG") > 0 && notifier.events().back().t > stall_end + std::chrono::milliseconds(300); },
+                               std::chrono::seconds(5)))
+      << "pings resume with the frames";
+  runner.stop();
+  const auto events = notifier.events();
+  ASSERT_FALSE(events.empty());
+  EXPECT_EQ(events.front().what, "READY");
+  EXPECT_GT(events.front().t - t0, std::chrono::milliseconds(250)) << "not before the camera opened";
+  EXPECT_EQ(notifier.count("READY"), 1);
+  // The stall began ~0.5 s after the frames did and lasted 2 s: with a 0.5 s gap allowed, no
+  // ping may fall in [stall start + 0.5 s + one tick, stall end].
+  const MonoTime frames_began = events.front().t;
+  int pings_before = 0, pings_in_stall = 0, pings_after = 0;
+  for (const auto& e : events) {
+    if (e.what != "WATCHDOG") continue;
+    if (e.t < frames_began + std::chrono::milliseconds(500)) ++pings_before;
+    else if (e.t > frames_began + std::chrono::milliseconds(1300) && e.t < stall_end - std::chrono::milliseconds(100)) ++pings_in_stall;
+    else if (e.t > stall_end) ++pings_after;
+  }
+  EXPECT_GE(pings_before, 1);
+  EXPECT_EQ(pings_in_stall, 0) << "no WATCHDOG while the camera hangs";
+  EXPECT_GE(pings_after, 1);
+}
+
+TEST(EdgeRunner, AHubOutageShowsOnTheLedAndIsCountedWhenTheLinkReturns) {
+  SystemClock clock;
+  RecordingPublisher pub;
+  pub.connected = false;
+  FakeGpio gpio;
+  gpio.add_line("gpiochip0", "LED");
+  config::BoardProfile board;
+  board.name = "x86-generic";
+  board.status_led = {"gpiochip0", "LED"};
+  auto cfg = camera(0.1);
+  cfg.appliance.hub_link_grace_s = 0.3;
+  Appliance appliance(board, "profile.yaml", cfg.appliance, &gpio, clock);
+  auto src = std::make_unique<FakeFrameSource>(FakeFrameSource::Script{.fps = 50}, clock);
+  EdgeRunner runner(cfg, std::move(src), pub, clock);
+  runner.attach(&appliance, nullptr, "");
+  ASSERT_TRUE(runner.start());
+  ASSERT_TRUE(test::eventually([&] { return appliance.snapshot().pattern == LedPattern::kNoHubLink; }, std::chrono::seconds(3)));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  EXPECT_EQ(runner.health().hub_outages, 0u) << "counted when the link returns";
+  EXPECT_GT(runner.health().frames_total, 40u) << "capture goes on without a hub";
+  pub.connected = true;
+  ASSERT_TRUE(test::eventually([&] { return runner.health().hub_outages == 1; }, std::chrono::seconds(3)));
+  EXPECT_GE(runner.health().last_outage_s, 1u);
+  EXPECT_EQ(appliance.snapshot().pattern, LedPattern::kRunning);
+  ASSERT_TRUE(test::eventually([&] { return !pub.snapshot().empty() && pub.snapshot().back().hub_outages == 1; }, std::chrono::seconds(3)))
+      << "the next heartbeat reports it";
+  runner.stop();
 }
 
 }  // namespace
