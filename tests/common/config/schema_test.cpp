@@ -273,7 +273,7 @@ TEST(BoardProfiles, EveryProfileLoads) {
   ASSERT_TRUE(pi);
   EXPECT_EQ(pi->capture, SourceKind::kLibcamera);
   EXPECT_EQ(pi->tamper_switch.line, "GPIO27");
-  EXPECT_TRUE(pi->tamper_switch.active_low);
+  EXPECT_FALSE(pi->tamper_switch.active_low) << "open door = high through the pull-up = tamper";
   auto x86 = load_board(boards / "x86-generic/profile.yaml");
   ASSERT_TRUE(x86);
   EXPECT_TRUE(x86->status_led.chip.empty()) << "no GPIO on a generic PC";
