@@ -65,6 +65,9 @@ livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap
 livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp
   DEPS livemap_hub_store LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
+livemap_test(NAME integration/appliance_test SOURCES integration/appliance_test.cpp
+  DEPS livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
+add_dependencies(test_integration_appliance_test livemap-edge livemap-hub)
 livemap_test(NAME edge/app/sky_cli_test SOURCES edge/app/sky_cli_test.cpp
   DEPS opencv_imgcodecs opencv_core nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
 add_dependencies(test_edge_app_sky_cli_test livemap-edge)
