@@ -10,7 +10,7 @@ configure_file(version.hpp.in ${LIVEMAP_GENERATED_DIR}/common/core/version.hpp @
 configure_file(features.hpp.in ${LIVEMAP_GENERATED_DIR}/common/core/features.hpp @ONLY)
 
 livemap_library(NAME livemap_core
-  SOURCES result.cpp time.cpp log.cpp signals.cpp service_notifier.cpp
+  SOURCES result.cpp time.cpp log.cpp signals.cpp service_notifier.cpp paths.cpp
   PUBLIC_DEPS spdlog::spdlog Threads::Threads)
 if(LIVEMAP_HAVE_LIBSYSTEMD)
   target_link_libraries(livemap_core PRIVATE PkgConfig::LIBSYSTEMD)

@@ -13,8 +13,7 @@ livemap_executable(NAME livemap-edge
 set(LIVEMAP_SKY_DATA ${PROJECT_SOURCE_DIR}/../shared/data/sky/wsiseg)
 set(LIVEMAP_SKY_MODEL ${CMAKE_BINARY_DIR}/share/sky/default-forest.yml)
 target_compile_definitions(livemap_edge_app PRIVATE
-  LIVEMAP_BUILD_SKY_MODEL="${LIVEMAP_SKY_MODEL}"
-  LIVEMAP_INSTALL_SKY_MODEL="${CMAKE_INSTALL_PREFIX}/share/livemap/sky/default-forest.yml")
+  LIVEMAP_BUILD_SKY_MODEL="${LIVEMAP_SKY_MODEL}")
 if(EXISTS ${LIVEMAP_SKY_DATA}/images AND EXISTS ${LIVEMAP_SKY_DATA}/annotation)
   file(GLOB LIVEMAP_SKY_TRAINING ${LIVEMAP_SKY_DATA}/images/*.png ${LIVEMAP_SKY_DATA}/annotation/*.png)
   add_custom_command(OUTPUT ${LIVEMAP_SKY_MODEL}

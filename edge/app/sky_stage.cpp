@@ -5,13 +5,14 @@
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "common/core/paths.hpp"
 #include "common/geometry/camera.hpp"
 
 namespace livemap::edge {
 
 std::filesystem::path default_sky_model() {
   if (const char* env = std::getenv("LIVEMAP_SKY_MODEL"); env && *env) return env;
-  for (const char* p : {LIVEMAP_BUILD_SKY_MODEL, LIVEMAP_INSTALL_SKY_MODEL}) {
+  for (const std::filesystem::path& p : {installed_share_dir() / "sky/default-forest.yml", std::filesystem::path(LIVEMAP_BUILD_SKY_MODEL)}) {
     std::error_code ec;
     if (std::filesystem::is_regular_file(p, ec)) return p;
   }

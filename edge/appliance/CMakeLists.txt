@@ -7,5 +7,4 @@ if(LIVEMAP_HAVE_LIBGPIOD)
 endif()
 # Where a camera's `board` is looked up: the installed profiles, then this source tree's.
 target_compile_definitions(livemap_edge_appliance PRIVATE
-  LIVEMAP_INSTALL_BOARDS_DIR="${CMAKE_INSTALL_PREFIX}/share/livemap/boards"
   LIVEMAP_SOURCE_BOARDS_DIR="${PROJECT_SOURCE_DIR}/boards")

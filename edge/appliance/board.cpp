@@ -2,21 +2,24 @@
 
 #include <system_error>
 
+#include "common/core/paths.hpp"
+
 namespace livemap::edge {
 
 Result<LoadedBoard> load_board_of(const config::CameraConfig& camera) {
   std::filesystem::path file = camera.appliance.board_profile;
   if (file.empty()) {
     std::error_code ec;
-    for (const char* dir : {LIVEMAP_INSTALL_BOARDS_DIR, LIVEMAP_SOURCE_BOARDS_DIR}) {
-      const auto candidate = std::filesystem::path(dir) / camera.board / "profile.yaml";
+    const std::filesystem::path installed = installed_share_dir() / "boards";
+    for (const std::filesystem::path& dir : {installed, std::filesystem::path(LIVEMAP_SOURCE_BOARDS_DIR)}) {
+      const auto candidate = dir / camera.board / "profile.yaml";
       if (std::filesystem::exists(candidate, ec)) {
         file = candidate;
         break;
       }
     }
     if (file.empty()) {
-      return make_error(ErrorCode::kNotFound, "board '" + camera.board + "': no profile.yaml under " + LIVEMAP_INSTALL_BOARDS_DIR +
+      return make_error(ErrorCode::kNotFound, "board '" + camera.board + "': no profile.yaml under " + installed.string() +
                                                   " or " + LIVEMAP_SOURCE_BOARDS_DIR + " (set appliance.board_profile)");
     }
   }

@@ -165,6 +165,15 @@ Status Outbox::load_state() {
   return ok();
 }
 
+Status Outbox::continue_after(uint64_t seq) {
+  std::lock_guard lock(mu_);
+  if (seq <= stats_.last_seq) return ok();
+  if (auto st = set_meta_locked("last_seq", static_cast<int64_t>(seq)); !st) return st;
+  stats_.last_seq = seq;
+  if (stats_.depth == 0) stats_.floor_seq = seq + 1;
+  return ok();
+}
+
 Status Outbox::set_meta_locked(const char* key, int64_t value) { return set_meta_.bind(1, key).bind(2, value).run(); }
 
 Status Outbox::append(ReliableRecord& record) {

@@ -54,6 +54,11 @@ class Outbox {
   // Up to `limit` held rows with seq > after, in seq order.
   Result<std::vector<ReliableRecord>> read_after(uint64_t after, std::size_t limit);
 
+  // Makes the next seq at least `seq` + 1. A replacement unit's fresh outbox starts after
+  // every seq its predecessor can have used (provisioning seeds it from the clock), so the
+  // hub does not take its records for duplicates. Never moves the sequence back.
+  Status continue_after(uint64_t seq);
+
   OutboxStats stats() const;
   const std::filesystem::path& path() const { return db_.path(); }
 

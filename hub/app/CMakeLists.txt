@@ -4,8 +4,7 @@ livemap_library(NAME livemap_hub_app
               livemap_hub_store livemap_hub_graph livemap_hub_api livemap_hub_infer livemap_hub_traffic CLI11::CLI11
   PRIVATE_DEPS fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_definitions(livemap_hub_app PRIVATE
-  LIVEMAP_BUILD_WEB_DIR="${CMAKE_BINARY_DIR}/web"
-  LIVEMAP_INSTALL_WEB_DIR="${CMAKE_INSTALL_PREFIX}/share/livemap/web")
+  LIVEMAP_BUILD_WEB_DIR="${CMAKE_BINARY_DIR}/web")
 
 livemap_executable(NAME livemap-hub
   SOURCES main.cpp

@@ -2,13 +2,14 @@
 
 #include <fstream>
 
+#include "common/core/paths.hpp"
 #include "hub/api/api.hpp"
 
 namespace livemap::hub {
 
 std::filesystem::path default_web_root() {
-  for (const char* dir : {LIVEMAP_BUILD_WEB_DIR, LIVEMAP_INSTALL_WEB_DIR}) {
-    if (std::filesystem::exists(std::filesystem::path(dir) / "index.html")) return dir;
+  for (const std::filesystem::path& dir : {installed_share_dir() / "web", std::filesystem::path(LIVEMAP_BUILD_WEB_DIR)}) {
+    if (std::filesystem::exists(dir / "index.html")) return dir;
   }
   return {};
 }

@@ -57,6 +57,26 @@ TEST(Outbox, SequenceNumbersAreConsecutiveDurableAndNeverReused) {
   EXPECT_EQ(seq_of(r), 4u) << "a seq is never reused after everything was acknowledged";
 }
 
+TEST(Outbox, AReplacementUnitContinuesAfterItsPredecessorsSequence) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  ASSERT_TRUE(o);
+  ASSERT_TRUE((*o)->continue_after(1'797'000'000'000'000));
+  EXPECT_EQ((*o)->stats().floor_seq, 1'797'000'000'000'001u);
+  ReliableRecord r = obs("x", 1);
+  ASSERT_TRUE((*o)->append(r));
+  EXPECT_EQ(seq_of(r), 1'797'000'000'000'001u);
+  ASSERT_TRUE((*o)->continue_after(5));
+  ReliableRecord r2 = obs("y", 1);
+  ASSERT_TRUE((*o)->append(r2));
+  EXPECT_EQ(seq_of(r2), 1'797'000'000'000'002u) << "never back";
+  o->reset();
+  auto again = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  ASSERT_TRUE(again);
+  EXPECT_EQ((*again)->stats().last_seq, 1'797'000'000'000'002u) << "durable";
+}
+
 TEST(Outbox, RowsRoundTripAndSurviveReopenUntilAcked) {
   test::TempDir dir;
   FakeClock clock;
