@@ -29,6 +29,7 @@ include(common/cmake/LivemapDependencies.cmake)
 add_subdirectory(common)
 add_subdirectory(edge)
 add_subdirectory(hub)
+include(common/cmake/LivemapPackaging.cmake)
 
 if(LIVEMAP_BUILD_TESTS)
   enable_testing()

@@ -68,6 +68,16 @@ add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
 livemap_test(NAME integration/appliance_test SOURCES integration/appliance_test.cpp
   DEPS livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_appliance_test livemap-edge livemap-hub)
+livemap_test(NAME edge/provision/provision_test SOURCES edge/provision/provision_test.cpp
+  DEPS livemap_sqlite livemap_core nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
+add_dependencies(test_edge_provision_provision_test livemap-provision)
+# The shipped systemd units (verify, security exposure) and the Debian packages installed on
+# this machine (root only; skipped otherwise).
+add_test(NAME systemd/units_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/units_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+set_tests_properties(systemd/units_test PROPERTIES LABELS unit SKIP_RETURN_CODE 77 TIMEOUT 120)
+add_test(NAME systemd/package_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/package_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+set_tests_properties(systemd/package_test PROPERTIES LABELS "integration;package" SKIP_RETURN_CODE 77 TIMEOUT 600
+  RESOURCE_LOCK system_packages)
 livemap_test(NAME edge/app/sky_cli_test SOURCES edge/app/sky_cli_test.cpp
   DEPS opencv_imgcodecs opencv_core nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
 add_dependencies(test_edge_app_sky_cli_test livemap-edge)

@@ -23,7 +23,7 @@ if(NPM_EXECUTABLE)
     DEPENDS ${leaflet_stamp} ${web_sources}
     COMMENT "Assembling the map page into ${web_out}")
   add_custom_target(livemap_web ALL DEPENDS ${web_out}/index.html)
-  install(DIRECTORY ${web_out}/ DESTINATION share/livemap/web)
+  install(DIRECTORY ${web_out}/ DESTINATION share/livemap/web COMPONENT hub)
 else()
   message(WARNING "livemap: npm not found; the hub is built without its map page")
 endif()
