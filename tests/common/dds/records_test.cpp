@@ -297,9 +297,26 @@ TEST(Adapters, RoundTripEveryRecord) {
   ASSERT_TRUE(hb->temperature_c);
   EXPECT_DOUBLE_EQ(*hb->temperature_c, -12.3);
   EXPECT_TRUE(hb->tamper);
+  EXPECT_FALSE(hb->tamper_changed) << "no change of the switch yet";
   EdgeHealth unknown_temp{.camera_id = "c"};
   ASSERT_TRUE(to_wire(unknown_temp, wh));
   EXPECT_FALSE(from_wire(wh)->temperature_c.has_value());
+  // The unit on its pole: tamper time, illuminator, hub outages.
+  EdgeHealth pole{.camera_id = "c", .tamper = true};
+  pole.tamper_changed = UtcTime::from_ms(1'797'000'000'123);
+  pole.tamper_events = 3;
+  pole.illuminator_on = true;
+  pole.hub_outages = 2;
+  pole.last_outage_s = 4711;
+  ASSERT_TRUE(to_wire(pole, wh));
+  auto pb = from_wire(wh);
+  ASSERT_TRUE(pb);
+  ASSERT_TRUE(pb->tamper_changed);
+  EXPECT_EQ(pb->tamper_changed->ms(), 1'797'000'000'123);
+  EXPECT_EQ(pb->tamper_events, 3u);
+  EXPECT_TRUE(pb->illuminator_on);
+  EXPECT_EQ(pb->hub_outages, 2u);
+  EXPECT_EQ(pb->last_outage_s, 4711u);
 }
 
 TEST(Adapters, ToWireRefusesWhatDoesNotFit) {

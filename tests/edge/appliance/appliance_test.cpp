@@ -215,6 +215,29 @@ TEST(Appliance, WithoutGpioSupportTheProfileLinesAreReported) {
   a.stop();
 }
 
+TEST(GpiodProvider, AMissingChipIsNamedAndTheApplianceRunsWithoutIt) {
+  auto gpio = make_gpiod_provider("livemap-test");
+  if (!gpio) GTEST_SKIP() << "this build has no libgpiod";
+  // This machine has no GPIO chips (no /dev/gpiochip*), like a PC without a GPIO header.
+  if (std::filesystem::exists("/dev/gpiochip0")) GTEST_SKIP() << "this machine has a GPIO chip";
+  auto out = gpio->output({"gpiochip0", "GPIO17"}, false);
+  ASSERT_FALSE(out);
+  EXPECT_NE(out.error().message.find("chip 'gpiochip0': no such GPIO chip"), std::string::npos) << out.error().message;
+  config::CameraConfig cam;
+  cam.board = "rpi4";
+  auto board = load_board_of(cam);
+  ASSERT_TRUE(board) << board.error().message;
+  FakeClock clock;
+  std::vector<std::string> problems;
+  Appliance a(board->profile, board->file.string(), {}, gpio.get(), clock, &problems);
+  ASSERT_EQ(problems.size(), 3u);
+  EXPECT_NE(problems[0].find("profile.yaml: status_led: chip 'gpiochip0': no such GPIO chip"), std::string::npos) << problems[0];
+  EXPECT_NE(problems[1].find("illuminator:"), std::string::npos) << problems[1];
+  EXPECT_NE(problems[2].find("tamper_switch:"), std::string::npos) << problems[2];
+  a.set_status(EdgeState::kRunning, false);
+  EXPECT_EQ(a.snapshot().pattern, LedPattern::kNoHubLink) << "the state is still tracked";
+}
+
 TEST(Board, TheCamerasBoardIsFoundAndMustMatchItsName) {
   config::CameraConfig cam;
   cam.board = "rpi4";
