@@ -19,19 +19,18 @@ inline int fast_floor(double x) {
 }
 
 // The part [t_in, t_out] of a ray inside the grid's box [0, w-1] x [0, h-1] (grid coordinates)
-// and below the surface's top; false when it never is.
-bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double min_range,
-                  double max_range, double& t_in, double& t_out) {
+// and below the surface's top; false when it never is. `inv` holds 1/dg per axis (inf for 0).
+bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, const Eigen::Vector3d& inv,
+                  double min_range, double max_range, double& t_in, double& t_out) {
   t_in = min_range;
   t_out = max_range;
-  const double lo[2] = {0, 0};
   const double hi[2] = {static_cast<double>(dsm.width() - 1), static_cast<double>(dsm.height() - 1)};
   for (int a = 0; a < 2; ++a) {
     if (dg[a] == 0) {
-      if (og[a] < lo[a] || og[a] > hi[a]) return false;
+      if (og[a] < 0 || og[a] > hi[a]) return false;
       continue;
     }
-    double ta = (lo[a] - og[a]) / dg[a], tb = (hi[a] - og[a]) / dg[a];
+    double ta = -og[a] * inv[a], tb = (hi[a] - og[a]) * inv[a];
     if (ta > tb) std::swap(ta, tb);
     t_in = std::max(t_in, ta);
     t_out = std::min(t_out, tb);
@@ -41,7 +40,7 @@ bool clip_to_grid(const Dsm& dsm, const Eigen::Vector3d& og, const Eigen::Vector
   if (dg.z() == 0) {
     if (og.z() > top) return false;
   } else {
-    const double t_top = (top - og.z()) / dg.z();
+    const double t_top = (top - og.z()) * inv.z();
     if (dg.z() < 0) {
       t_in = std::max(t_in, t_top);
     } else {
@@ -83,7 +82,7 @@ CastResult hit_at(const Ray& ray, double t) {
 
 }  // namespace
 
-RayCaster::RayCaster(const Dsm& dsm) : dsm_(dsm) {
+RayCaster::RayCaster(const Dsm& dsm) : dsm_(dsm), inv_sx_(1.0 / dsm.sx()), inv_sy_(1.0 / dsm.sy()) {
   constexpr float kHole = std::numeric_limits<float>::infinity();
   Level base;
   base.nx = dsm.width() - 1;
@@ -98,7 +97,24 @@ RayCaster::RayCaster(const Dsm& dsm) : dsm_(dsm) {
     }
   }
   levels_.push_back(std::move(base));
-  while (levels_.back().nx > 1 || levels_.back().ny > 1) {
+  // Each block's (2^l + 1)^2 nodes, contiguous: the cells of a block the ray descends into
+  // are read from a few consecutive cache lines instead of one line per row of the raster.
+  {
+    const int nbx = (dsm.width() - 1 + kBlock - 1) / kBlock, nby = (dsm.height() - 1 + kBlock - 1) / kBlock;
+    tiles_.assign(static_cast<std::size_t>(nbx) * static_cast<std::size_t>(nby) * kTileStride, std::numeric_limits<float>::quiet_NaN());
+    for (int by = 0; by < nby; ++by) {
+      for (int bx = 0; bx < nbx; ++bx) {
+        float* tile = &tiles_[(static_cast<std::size_t>(by) * static_cast<std::size_t>(nbx) + static_cast<std::size_t>(bx)) * kTileStride];
+        for (int v = 0; v <= kBlock; ++v) {
+          for (int u = 0; u <= kBlock; ++u) {
+            const int i = bx * kBlock + u, j = by * kBlock + v;
+            if (i < dsm.width() && j < dsm.height()) tile[v * kTileNodes + u] = dsm.node(i, j);
+          }
+        }
+      }
+    }
+  }
+  while (static_cast<int>(levels_.size()) <= kBlockLevel) {
     const Level& fine = levels_.back();
     Level coarse;
     coarse.nx = (fine.nx + 1) / 2;
@@ -114,12 +130,10 @@ RayCaster::RayCaster(const Dsm& dsm) : dsm_(dsm) {
   }
 }
 
-bool RayCaster::intersect_cell(int i, int j, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t0,
-                               double t1, double& t_hit) const {
-  const double z00 = dsm_.node(i, j), z10 = dsm_.node(i + 1, j), z01 = dsm_.node(i, j + 1), z11 = dsm_.node(i + 1, j + 1);
-  // Reject quickly when the ray stays above the cell's highest corner.
-  const double zr0 = og.z() + t0 * dg.z(), zr1 = og.z() + t1 * dg.z();
-  if (std::min(zr0, zr1) > std::max(std::max(z00, z10), std::max(z01, z11))) return false;
+bool RayCaster::intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
+                               double t0, double t1, double& t_hit) {
+  const double z00 = corners[0], z10 = corners[1], z01 = corners[2], z11 = corners[3];
+  const double zr0 = og.z() + t0 * dg.z();
   // Patch z = a + b u + c v + e u v, with (u, v) = (u0, v0) + s (du, dv) and s = t − t0.
   const double u0 = og.x() + t0 * dg.x() - i, v0 = og.y() + t0 * dg.y() - j;
   const double du = dg.x(), dv = dg.y();
@@ -139,79 +153,103 @@ bool RayCaster::intersect_cell(int i, int j, const Eigen::Vector3d& og, const Ei
 
 CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double max_range_m, CastStats* stats) const {
   const Dsm& d = dsm_;
-  const Eigen::Vector3d og((ray.origin.x() - d.x0()) / d.sx(), (ray.origin.y() - d.y0()) / d.sy(), ray.origin.z());
-  const Eigen::Vector3d dg(ray.direction.x() / d.sx(), ray.direction.y() / d.sy(), ray.direction.z());
-  double t_in = 0, t_out = 0;
-  if (!clip_to_grid(d, og, dg, min_range_m, max_range_m, t_in, t_out)) return {};
-
-  // Where the ray starts inside the grid, it must start above the surface.
-  const double z_surface = d.elevation_grid(og.x() + t_in * dg.x(), og.y() + t_in * dg.y());
-  if (std::isnan(z_surface)) return {CastStatus::kNoData, ray.at(t_in), t_in};
-  if (og.z() + t_in * dg.z() < z_surface) {
-    return {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
-  }
-
-  // Maximum-mipmap traversal. At the current ray parameter t, take the block of `level` that
-  // holds the ray's ground point; if the ray stays above the block's highest node until it
-  // leaves the block, jump to the exit and try a coarser level; otherwise descend. At level 0
-  // the block is one cell: intersect its patch.
-  const int cells_x = d.width() - 1, cells_y = d.height() - 1;
-  const int top = static_cast<int>(levels_.size()) - 1;
-  const double inv_x = dg.x() != 0 ? 1.0 / dg.x() : kInf;
-  const double inv_y = dg.y() != 0 ? 1.0 / dg.y() : kInf;
-  // A nudge along the ray (1e-9 cells) decides which block a point on a boundary belongs to.
-  const double nudge = 1e-9 / std::max({std::fabs(dg.x()), std::fabs(dg.y()), 1e-12});
-  // Per ray: which block edge the ray leaves through on each axis, and raw level arrays.
-  const int step_x = dg.x() > 0 ? 1 : 0, step_y = dg.y() > 0 ? 1 : 0;
+  const Eigen::Vector3d og((ray.origin.x() - d.x0()) * inv_sx_, (ray.origin.y() - d.y0()) * inv_sy_, ray.origin.z());
+  const Eigen::Vector3d dg(ray.direction.x() * inv_sx_, ray.direction.y() * inv_sy_, ray.direction.z());
   const bool moves_x = dg.x() != 0, moves_y = dg.y() != 0;
-  std::array<const float*, 32> lvl{};
-  std::array<int, 32> lvl_nx{};
-  for (int l = 0; l <= top && l < 32; ++l) {
-    lvl[static_cast<std::size_t>(l)] = levels_[static_cast<std::size_t>(l)].max.data();
-    lvl_nx[static_cast<std::size_t>(l)] = levels_[static_cast<std::size_t>(l)].nx;
+  const Eigen::Vector3d inv(moves_x ? 1.0 / dg.x() : kInf, moves_y ? 1.0 / dg.y() : kInf, dg.z() != 0 ? 1.0 / dg.z() : kInf);
+  double t_in = 0, t_out = 0;
+  if (!clip_to_grid(d, og, dg, inv, min_range_m, max_range_m, t_in, t_out)) return {};
+
+  // Where the ray starts inside the grid, it must start above the surface (checked on the
+  // bilinear patch only when the start is not above the start cell's highest corner).
+  const int cells_x = d.width() - 1, cells_y = d.height() - 1;
+  const float* cell_max = levels_[0].max.data();
+  {
+    const double sx = og.x() + t_in * dg.x(), sy = og.y() + t_in * dg.y(), sz = og.z() + t_in * dg.z();
+    const int si = std::clamp(fast_floor(sx), 0, cells_x - 1), sj = std::clamp(fast_floor(sy), 0, cells_y - 1);
+    if (!(sz > cell_max[static_cast<std::size_t>(sj) * static_cast<std::size_t>(cells_x) + static_cast<std::size_t>(si)])) {
+      const double z_surface = d.elevation_grid(sx, sy);
+      if (std::isnan(z_surface)) return {CastStatus::kNoData, ray.at(t_in), t_in};
+      if (sz < z_surface) return {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
+    }
   }
-  int level = std::min(top, 3);
+
+  // Two-level traversal (Amanatides–Woo DDA on both): blocks of kBlock x kBlock cells with
+  // their highest node, then the cells of a block the ray might not pass above, each cell with
+  // its highest corner, then the cell's bilinear patch in closed form. The DDA steps are
+  // incremental (no floor or division per step), and the coarse table is small enough to stay
+  // in L1 cache, which is where the time goes on a 400 x 400 DSM.
+  const Level& blocks = levels_[static_cast<std::size_t>(kBlockLevel)];
+  const float* block_max = blocks.max.data();
+  const int nbx = blocks.nx, nby = blocks.ny;
+  const int step_x = dg.x() > 0 ? 1 : -1, step_y = dg.y() > 0 ? 1 : -1;
+  const double inv_x = inv.x(), inv_y = inv.y();
+  // A nudge along the ray (1e-9 cells) decides which cell a point on a boundary belongs to.
+  const double nudge = 1e-9 / std::max({std::fabs(dg.x()), std::fabs(dg.y()), 1e-12});
+  const bool descending = dg.z() < 0;
+  // The lowest height of the ray over [t0, t1].
+  auto z_low = [&](double t0, double t1) { return og.z() + (descending ? t1 : t0) * dg.z(); };
+  // Where the ray crosses the grid line `index` (in cells) on each axis.
+  auto cross_x = [&](int index) { return moves_x ? (static_cast<double>(index) - og.x()) * inv_x : kInf; };
+  auto cross_y = [&](int index) { return moves_y ? (static_cast<double>(index) - og.y()) * inv_y : kInf; };
+
   double t = t_in;
-  int prev_ci = -1, prev_cj = -1;  // the cell before the last exit, to decide how far to ascend
-  bool exited = false;
-  for (int guard = 0; t < t_out && guard < 1'000'000; ++guard) {
+  const double px0 = og.x() + (t + nudge) * dg.x(), py0 = og.y() + (t + nudge) * dg.y();
+  int ci = std::clamp(fast_floor(px0), 0, cells_x - 1), cj = std::clamp(fast_floor(py0), 0, cells_y - 1);
+  int bx = ci >> kBlockLevel, by = cj >> kBlockLevel;
+  double bt_x = cross_x((bx + (step_x > 0)) * kBlock), bt_y = cross_y((by + (step_y > 0)) * kBlock);
+  const double bdt_x = moves_x ? kBlock * std::fabs(inv_x) : kInf, bdt_y = moves_y ? kBlock * std::fabs(inv_y) : kInf;
+  const double cdt_x = moves_x ? std::fabs(inv_x) : kInf, cdt_y = moves_y ? std::fabs(inv_y) : kInf;
+  for (;;) {
     if (stats) ++stats->iterations;
-    const double px = og.x() + (t + nudge) * dg.x(), py = og.y() + (t + nudge) * dg.y();
-    if (px < 0 || py < 0 || px > cells_x || py > cells_y) break;  // left the grid
-    const int ci = std::min(fast_floor(px), cells_x - 1);
-    const int cj = std::min(fast_floor(py), cells_y - 1);
-    if (exited) {
-      // A coarser block is worth testing only if the ray crossed its boundary too (a
-      // sibling's parent already failed): go up to the coarsest level whose block changed.
-      const auto changed = static_cast<unsigned>((ci ^ prev_ci) | (cj ^ prev_cj));
-      level = std::min(top, std::max(level, static_cast<int>(std::bit_width(changed)) - 1));
-      exited = false;
-    }
-    const int bi = ci >> level, bj = cj >> level;
-    // Where the ray leaves this block: cells [bi·2^l, (bi+1)·2^l] on x, likewise on y.
-    const double tx = moves_x ? (static_cast<double>((bi + step_x) << level) - og.x()) * inv_x : kInf;
-    const double ty = moves_y ? (static_cast<double>((bj + step_y) << level) - og.y()) * inv_y : kInf;
-    double t_exit = std::min(std::min(tx, ty), t_out);
-    if (t_exit <= t) t_exit = std::min(t_out, t + 2 * nudge);  // on a corner: step past it
-    const double z_low = og.z() + (dg.z() < 0 ? t_exit : t) * dg.z();
-    const float block_max = lvl[static_cast<std::size_t>(level)][static_cast<std::size_t>(bj) * static_cast<std::size_t>(lvl_nx[static_cast<std::size_t>(level)]) + static_cast<std::size_t>(bi)];
-    bool pass = z_low > block_max;
-    if (!pass && level == 0) {
-      // The ray may meet this cell's patch.
-      if (d.is_hole(ci, cj) || d.is_hole(ci + 1, cj) || d.is_hole(ci, cj + 1) || d.is_hole(ci + 1, cj + 1)) {
-        return {CastStatus::kNoData, ray.at(t), t};
+    const double t_block_exit = std::min({bt_x, bt_y, t_out});
+    if (!(z_low(t, t_block_exit) > block_max[static_cast<std::size_t>(by) * static_cast<std::size_t>(nbx) + static_cast<std::size_t>(bx)])) {
+      // The ray may meet a cell of this block: walk its cells.
+      const double qx = og.x() + (t + nudge) * dg.x(), qy = og.y() + (t + nudge) * dg.y();
+      ci = std::clamp(fast_floor(qx), bx * kBlock, std::min(cells_x, (bx + 1) * kBlock) - 1);
+      cj = std::clamp(fast_floor(qy), by * kBlock, std::min(cells_y, (by + 1) * kBlock) - 1);
+      double ct_x = cross_x(ci + (step_x > 0)), ct_y = cross_y(cj + (step_y > 0));
+      const float* tile = &tiles_[(static_cast<std::size_t>(by) * static_cast<std::size_t>(nbx) + static_cast<std::size_t>(bx)) * kTileStride];
+      double tc = t;
+      while (tc < t_block_exit) {
+        if (stats) ++stats->iterations;
+        const double t_cell_exit = std::min({ct_x, ct_y, t_block_exit});
+        const float* row = tile + (cj - by * kBlock) * kTileNodes + (ci - bx * kBlock);
+        const float corners[4] = {row[0], row[1], row[kTileNodes], row[kTileNodes + 1]};
+        // NaN (a hole) makes the comparison fail, as it must.
+        const float m = std::max(std::max(corners[0], corners[1]), std::max(corners[2], corners[3]));
+        if (!(z_low(tc, t_cell_exit) > m)) {
+          if (std::isnan(corners[0]) || std::isnan(corners[1]) || std::isnan(corners[2]) || std::isnan(corners[3])) {
+            return {CastStatus::kNoData, ray.at(tc), tc};  // a hole under the ray
+          }
+          if (stats) ++stats->cells;
+          double t_hit = 0;
+          if (intersect_cell(ci, cj, corners, og, dg, tc, t_cell_exit, t_hit)) return hit_at(ray, t_hit);
+        }
+        tc = t_cell_exit;
+        // Which axis the ray steps along is data-dependent: select, do not branch.
+        const bool along_x = ct_x <= ct_y;
+        ci += along_x ? step_x : 0;
+        cj += along_x ? 0 : step_y;
+        ct_x += along_x ? cdt_x : 0;
+        ct_y += along_x ? 0 : cdt_y;
+        // Leaving the block (or the grid) ends the walk; rounding may put the last cell
+        // crossing a hair before the block's exit.
+        if (static_cast<unsigned>(ci - bx * kBlock) >= static_cast<unsigned>(kBlock) ||
+            static_cast<unsigned>(cj - by * kBlock) >= static_cast<unsigned>(kBlock) ||
+            static_cast<unsigned>(ci) >= static_cast<unsigned>(cells_x) || static_cast<unsigned>(cj) >= static_cast<unsigned>(cells_y)) {
+          break;
+        }
       }
-      double t_hit = 0;
-      if (stats) ++stats->cells;
-      if (intersect_cell(ci, cj, og, dg, t, t_exit, t_hit)) return hit_at(ray, t_hit);
-      pass = true;  // it does not: move on as if above it
     }
-    // Ascending or descending is data-dependent and mispredicts as a branch: select instead.
-    t = pass ? t_exit : t;
-    level = pass ? level : level - 1;
-    exited = pass;
-    prev_ci = ci;
-    prev_cj = cj;
+    t = t_block_exit;
+    if (t >= t_out) break;
+    const bool along_x = bt_x <= bt_y;
+    bx += along_x ? step_x : 0;
+    by += along_x ? 0 : step_y;
+    bt_x += along_x ? bdt_x : 0;
+    bt_y += along_x ? 0 : bdt_y;
+    if (static_cast<unsigned>(bx) >= static_cast<unsigned>(nbx) || static_cast<unsigned>(by) >= static_cast<unsigned>(nby)) break;  // left the grid
   }
   return {CastStatus::kMiss, ray.at(t_out), t_out};
 }

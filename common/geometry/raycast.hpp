@@ -1,13 +1,16 @@
 // First intersection of a viewing ray with a DSM (seed 002 §4.2).
 //
 //   RayCaster::cast  exact: the surface is bilinear between DSM nodes and each cell's patch is
-//                    intersected in closed form (a quadratic in the ray parameter). A maximum
-//                    mipmap (level l holds the highest node of each 2^l x 2^l block of cells)
-//                    drives the traversal: the ray advances through the largest block it
-//                    passes entirely above, and descends to finer levels only where it might
-//                    meet the surface (after Tevs, Ihrke and Seidel, "Maximum mipmaps for fast,
-//                    accurate, and scalable dynamic height field rendering", I3D 2008). No step
-//                    size, no approximation beyond floating point.
+//                    intersected in closed form (a quadratic in the ray parameter). A two-level
+//                    grid traversal (Amanatides and Woo's incremental DDA on both levels) drives
+//                    it: blocks of 8 x 8 cells with their highest node (a level of a maximum
+//                    mipmap, after Tevs, Ihrke and Seidel, I3D 2008), passed in one step where the
+//                    ray stays above them; inside a block it might meet, its cells with their
+//                    highest corner, read from the block's nodes stored contiguously; then the
+//                    patch. A full mipmap descent was tried first: fewer steps (18 a ray on
+//                    Athens) but each costs a floor, a division-free exit and a data-dependent
+//                    level change, and the two-level walk is twice as fast. No step size, no
+//                    approximation beyond floating point.
 //   march_seed       the seed's fixed-step search (eq. 7–10): steps of one grid spacing along
 //                    the ray, elevation = mean of the 4 surrounding nodes, linear interpolation
 //                    between the last two steps. Kept as the reference to beat.
@@ -53,15 +56,23 @@ class RayCaster {
 
  private:
   // Intersection inside one cell between ray parameters [t0, t1]; false when none.
-  bool intersect_cell(int i, int j, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t0, double t1,
-                      double& t_hit) const;
+  // `corners`: z of nodes (i, j), (i+1, j), (i, j+1), (i+1, j+1).
+  static bool intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
+                             double t0, double t1, double& t_hit);
   struct Level {
     int nx = 0, ny = 0;
     std::vector<float> max;  // +inf where the block holds a hole
     float at(int i, int j) const { return max[static_cast<std::size_t>(j) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(i)]; }
   };
+  // The traversal's coarse level: blocks of 2^kBlockLevel cells a side.
+  static constexpr int kBlockLevel = 3;
+  static constexpr int kBlock = 1 << kBlockLevel;
+  static constexpr int kTileNodes = kBlock + 1;
+  static constexpr std::size_t kTileStride = 96;  // ≥ kTileNodes², whole 64-byte lines of floats
   const Dsm& dsm_;
-  std::vector<Level> levels_;  // levels_[0]: one entry per cell
+  double inv_sx_, inv_sy_;     // 1 / grid spacing per axis
+  std::vector<Level> levels_;
+  std::vector<float> tiles_;   // per block, its nodes row by row (kTileNodes a row), NaN outside the grid  // levels_[0]: one entry per cell; level l: blocks of 2^l cells
 };
 
 CastResult march_seed(const Dsm& dsm, const Ray& ray, double max_range_m);

@@ -112,7 +112,7 @@ void compare_on(const testing::DsmCase& c) {
     const Ray r = cam.ray_through({u(rng), v(rng)});
     const CastResult ref = cast_dense(dsm, r, 500, 0.002);
     const CastResult exact = caster.cast(r, 500);
-    ASSERT_EQ(exact.status == CastStatus::kHit, ref.status == CastStatus::kHit) << c.name << " ray " << k;
+    ASSERT_EQ(exact.status == CastStatus::kHit, ref.status == CastStatus::kHit) << c.name << " ray " << k << " status " << static_cast<int>(exact.status) << " at " << exact.range << " ref at " << ref.range;
     if (!ref.hit()) continue;
     ++hits;
     worst_exact = std::max(worst_exact, (exact.point - ref.point).norm());
