@@ -16,6 +16,9 @@ namespace livemap {
 
 using Duration = std::chrono::nanoseconds;
 
+// A duration given in (fractional) seconds, as config files give them.
+constexpr Duration from_seconds(double s) { return std::chrono::duration_cast<Duration>(std::chrono::duration<double>(s)); }
+
 class UtcTime {
  public:
   constexpr UtcTime() = default;

@@ -189,7 +189,7 @@ void EdgeRunner::capture_loop() {
 }
 
 void EdgeRunner::health_loop() {
-  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.health.period_s));
+  const auto period = from_seconds(config_.health.period_s);
   // Supervision runs more often than heartbeats: the LED and the hub link follow within
   // 250 ms, and the watchdog is pinged at least twice per interval.
   Duration tick = std::min<Duration>(period, std::chrono::milliseconds(250));
@@ -226,7 +226,7 @@ void EdgeRunner::supervise(MonoTime now) {
         const uint64_t held = outbox_ ? outbox_->stats().depth : 0;
         log_->info("hub link back after {} s (outage {}); {} records held in the outbox are being sent", last_outage_s_, hub_outages_, held);
       }
-    } else if (!link_lost_ && now - link_seen_ >= std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.appliance.hub_link_grace_s))) {
+    } else if (!link_lost_ && now - link_seen_ >= from_seconds(config_.appliance.hub_link_grace_s)) {
       link_lost_ = true;
       link_lost_since_ = link_seen_;
       log_->warn("hub link lost: no hub on DDS for {:.0f} s; measuring on, records are held in the outbox",
@@ -237,7 +237,7 @@ void EdgeRunner::supervise(MonoTime now) {
   if (!notifier_) return;
   // READY once capture delivers frames (DDS was started before the runner); the watchdog is
   // pinged only while frames keep coming, so a stalled capture gets the unit restarted.
-  const Duration gap = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.appliance.watchdog_frame_gap_s));
+  const Duration gap = from_seconds(config_.appliance.watchdog_frame_gap_s);
   const bool frames_flow = last_frame && now - *last_frame < gap;
   if (frames_flow && !ready_sent_) {
     ready_sent_ = true;

@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
   const auto outbox_path = cfg->outbox.dir / (cfg->id + ".sqlite3");
   auto outbox = edge::Outbox::open(outbox_path,  cfg->id,
                                    {.max_records = static_cast<std::size_t>(cfg->outbox.max_records),
-                                    .max_age = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(cfg->outbox.max_age_s))},
+                                    .max_age = from_seconds(cfg->outbox.max_age_s)},
                                    clock);
   if (!outbox) {
     logger->critical("{}", outbox.error().message);
@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
   }
   sender = std::make_unique<edge::OutboxSender>(
       **outbox, **link, clock,
-      edge::SenderOptions{.resend_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(cfg->outbox.resend_after_s))});
+      edge::SenderOptions{.resend_after = from_seconds(cfg->outbox.resend_after_s)});
   edge::EdgeRunner runner(*cfg, std::move(*source), **link, clock, {}, outbox->get(),
                           [&sender](edge::ReliableRecord& r) { return sender->submit(r); });
   // The board: a missing profile, chip or line is an error in the log (naming the profile

@@ -68,7 +68,7 @@ Result<std::unique_ptr<SkyStage>> SkyStage::create(const config::CameraConfig& c
   sky::ObserverOptions o;
   o.camera_id = c.id;
   o.cloud_base_m = c.sky.cloud_base_m;
-  o.window = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(c.sky.window_s));
+  o.window = from_seconds(c.sky.window_s);
   if (!c.sky.position_in_site.empty()) {
     o.position_in_site = {c.sky.position_in_site[0], c.sky.position_in_site[1]};
   } else {
@@ -83,7 +83,7 @@ SkyStage::SkyStage(const config::CameraConfig& c, std::unique_ptr<sky::SkyAnalyz
     : analyzer_(std::move(analyzer)),
       motion_(analyzer_->geometry(), sky::MotionOptions{.max_zenith_deg = c.sky.motion_max_zenith_deg}),
       observer_(std::move(options)),
-      period_(std::chrono::duration_cast<Duration>(std::chrono::duration<double>(c.sky.analysis_period_s))),
+      period_(from_seconds(c.sky.analysis_period_s)),
       cloud_base_m_(c.sky.cloud_base_m) {}
 
 Result<std::optional<SkyObservation>> SkyStage::on_frame(const Frame& frame) {

@@ -96,9 +96,9 @@ Appliance::Appliance(const config::BoardProfile& profile, const std::string& pro
                      GpioProvider* gpio, const Clock& clock, std::vector<std::string>* problems)
     : clock_(clock),
       log_(log::component("edge.appliance")),
-      debouncer_(std::chrono::duration_cast<Duration>(std::chrono::duration<double, std::milli>(options.tamper_debounce_ms))),
+      debouncer_(from_seconds(options.tamper_debounce_ms / 1000.0)),
       illuminator_(options.illuminator_on_below, options.illuminator_off_above,
-                   std::chrono::duration_cast<Duration>(std::chrono::duration<double>(options.illuminator_dwell_s))) {
+                   from_seconds(options.illuminator_dwell_s)) {
   pattern_since_ = clock_.mono_now();
   auto fail = [&](const char* field, const Error& e) {
     const std::string msg = fmt::format("{}: {}: {}; running without it", profile_file, field, e.message);
@@ -114,29 +114,24 @@ Appliance::Appliance(const config::BoardProfile& profile, const std::string& pro
     }
     return;
   }
-  if (!profile.status_led.chip.empty()) {
-    if (auto out = gpio->output(profile.status_led, true)) {
-      led_ = std::move(*out);
-      snap_.has_led = true;
-      led_written_ = true;
-    } else {
-      fail("status_led", out.error());
-    }
-  }
-  if (!profile.illuminator.chip.empty()) {
-    if (auto out = gpio->output(profile.illuminator, false)) {
-      lamp_ = std::move(*out);
-      snap_.has_illuminator = true;
-    } else {
-      fail("illuminator", out.error());
-    }
-  }
+  auto request_output = [&](const config::GpioLineConfig& line, const char* field, bool initial) -> std::unique_ptr<GpioOutput> {
+    if (line.chip.empty()) return nullptr;
+    auto out = gpio->output(line, initial);
+    if (out) return std::move(*out);
+    fail(field, out.error());
+    return nullptr;
+  };
+  led_ = request_output(profile.status_led, "status_led", true);
+  lamp_ = request_output(profile.illuminator, "illuminator", false);
+  snap_.has_led = led_ != nullptr;
+  snap_.has_illuminator = lamp_ != nullptr;
+  if (led_) led_written_ = true;
   if (!profile.tamper_switch.chip.empty()) {
     if (auto in = gpio->input(profile.tamper_switch, true)) {
       tamper_in_ = std::move(*in);
       snap_.has_tamper = true;
       if (auto v = tamper_in_->value()) {
-        debouncer_ = Debouncer(std::chrono::duration_cast<Duration>(std::chrono::duration<double, std::milli>(options.tamper_debounce_ms)), *v);
+        debouncer_.reset(*v);
         snap_.tamper = *v;
         if (*v) log_->warn("tamper switch open at start");
       }

@@ -39,6 +39,8 @@ LedPattern led_pattern_for(EdgeState state, bool hub_link, bool tamper);
 class Debouncer {
  public:
   explicit Debouncer(Duration debounce, bool initial = false) : debounce_(debounce), stable_(initial), pending_(initial) {}
+  // Starts over at a known level (the switch as read when its line was requested).
+  void reset(bool level) { stable_ = pending_ = level; }
   void feed(const GpioEdge& e);
   // A newly accepted level and when its run began, or none.
   std::optional<GpioEdge> poll(MonoTime now);

@@ -40,7 +40,7 @@ Result<Frame> ImageDirectorySource::read() {
     next_ = 0;
   }
   if (source_.real_time) {
-    const auto due = t_start_ + std::chrono::duration_cast<Duration>(std::chrono::duration<double>(index_ / fps_));
+    const auto due = t_start_ + from_seconds(index_ / fps_);
     std::this_thread::sleep_until(due);
   }
   Frame frame;

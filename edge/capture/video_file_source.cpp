@@ -77,7 +77,7 @@ Result<Frame> VideoFileSource::read() {
   if (is_file() && !source_.real_time) {
     // Decoded as fast as possible: frames are stamped with the video's own time line (from
     // the open, one period per frame, rewinds included) so speeds and windows stay true.
-    const auto at = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(static_cast<double>(media_frames_) / fps_));
+    const auto at = from_seconds(static_cast<double>(media_frames_) / fps_);
     frame.t_capture = utc_start_ + at;
     frame.t_capture_mono = t_start_ + at;
   } else {

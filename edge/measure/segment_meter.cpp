@@ -140,7 +140,7 @@ void SegmentMeter::close_window(std::vector<SegmentObservation>& out) {
     o.camera_id = camera_id_;
     o.segment_id = segments_[i].id;
     o.window_start = start;
-    o.window = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(window_s_));
+    o.window = from_seconds(window_s_);
     const double l = std::max(segments_[i].length_m, 1e-3), t = a.observed_s;
     o.density_vpkm = a.time_spent_s / (l * t) * 1000.0;
     o.occupancy = std::clamp(a.occupied_s / t, 0.0, 1.0);

@@ -21,7 +21,7 @@ HubRunner::~HubRunner() { stop(); }
 
 namespace {
 
-Duration days(double d) { return std::chrono::duration_cast<Duration>(std::chrono::duration<double>(d * 86400)); }
+Duration days(double d) { return from_seconds(d * 86400); }
 
 Result<std::string> read_token(const std::filesystem::path& file) {
   std::ifstream in(file);
@@ -59,13 +59,13 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (!projection) return std::move(projection).error().with_context("site");
   h->projection_.emplace(std::move(*projection));
 
-  const auto offline_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config.ingest.offline_after_s));
+  const auto offline_after = from_seconds(config.ingest.offline_after_s);
   h->registry_ = std::make_unique<CameraRegistry>(config.cameras, offline_after);
   auto rows = h->store_->camera_status();
   if (!rows) return std::move(rows).error().with_context("reading camera_status");
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
-  h->live_ = std::make_unique<LiveMap>(std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config.ingest.object_ttl_s)));
+  h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s));
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);
@@ -126,7 +126,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
 }
 
 void HubRunner::stream_loop() {
-  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.http.stream_period_s));
+  const auto period = from_seconds(config_.http.stream_period_s);
   MonoTime last_keepalive = clock_.mono_now();
   for (;;) {
     {

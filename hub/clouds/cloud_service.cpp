@@ -107,7 +107,7 @@ FieldOptions CloudService::field_options() const {
   FieldOptions o;
   o.spline.smoothing = config_.smoothing;
   o.uncertainty = {config_.sample_sd, config_.prior_sd, config_.correlation_length_m};
-  o.max_age = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.max_observation_age_s));
+  o.max_age = from_seconds(config_.max_observation_age_s);
   return o;
 }
 
@@ -159,7 +159,7 @@ Status CloudService::update(UtcTime now) {
   {
     std::lock_guard lock(mu_);
     field_ = shared;
-    const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.store_period_s));
+    const auto period = from_seconds(config_.store_period_s);
     if (!last_stored_ || now - *last_stored_ >= period) {
       last_stored_ = now;
       store_now = true;
@@ -188,7 +188,7 @@ void CloudService::stop() {
 }
 
 void CloudService::loop() {
-  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.update_period_s));
+  const auto period = from_seconds(config_.update_period_s);
   std::string last_error;
   for (;;) {
     {

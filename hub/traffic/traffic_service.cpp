@@ -25,7 +25,7 @@ TrafficService::~TrafficService() { stop(); }
 
 Status TrafficService::fit(UtcTime now) {
   std::vector<infer::HistoryPoint> history;
-  const UtcTime from = now - std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.history_days * 86400.0));
+  const UtcTime from = now - from_seconds(config_.history_days * 86400.0);
   for (int s = 0; s < topo_.size(); ++s) {
     auto points = store_.segment_series(topo_.ids[static_cast<std::size_t>(s)], from, now, SeriesSource::kRollup15m,
                                         std::chrono::minutes(15), 100'000);
@@ -51,11 +51,11 @@ Status TrafficService::fit(UtcTime now) {
 
 Status TrafficService::update(UtcTime now) {
   if (topo_.size() == 0) return ok();
-  const auto refit = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.refit_period_h * 3600.0));
+  const auto refit = from_seconds(config_.refit_period_h * 3600.0);
   if (!estimator_ || (last_fit_ && now - *last_fit_ >= refit)) {
     if (auto st = fit(now); !st) return st;
   }
-  const auto max_age = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.max_observation_age_s));
+  const auto max_age = from_seconds(config_.max_observation_age_s);
   std::vector<infer::SegmentMeasurement> meas;
   for (const SegmentState& s : live_.segments()) {
     const int idx = topo_.find(s.segment_id);
@@ -88,7 +88,7 @@ Status TrafficService::update(UtcTime now) {
     std::lock_guard lock(mu_);
     snapshot_ = std::move(snap);
   }
-  const auto store_period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.store_period_s));
+  const auto store_period = from_seconds(config_.store_period_s);
   if (last_stored_ && now - *last_stored_ < store_period) return ok();
   last_stored_ = now;
   return store_.put(stored);
@@ -110,7 +110,7 @@ void TrafficService::stop() {
 }
 
 void TrafficService::loop() {
-  const auto period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.update_period_s));
+  const auto period = from_seconds(config_.update_period_s);
   std::string last_error;
   for (;;) {
     if (auto st = update(clock_.utc_now()); !st) {

@@ -246,7 +246,7 @@ int run_edge_sim(const EdgeSimOptions& o) {
   }
   sender = std::make_unique<edge::OutboxSender>(
       **outbox, **link, clock,
-      edge::SenderOptions{.resend_after = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(o.resend_after_s))});
+      edge::SenderOptions{.resend_after = from_seconds(o.resend_after_s)});
   if (auto st = (*link)->start(); !st) return 1;
   sender->start();
 
