@@ -82,7 +82,9 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"DSM path that does not exist", "dsm=/nonexistent/dsm.tif", "dsm: file \"/nonexistent/dsm.tif\" does not exist"},
         BadCase{"bad log level", "log_level=chatty", "log_level: value \"chatty\" is not one of"},
         BadCase{"heartbeat too fast", "health.period_s=0.01", "health.period_s: value 0.01 is below the minimum 0.1 s"},
-        BadCase{"domain id above DDS's range", "dds.domain_id=300", "dds.domain_id: value 300 is above the maximum 232"}));
+        BadCase{"domain id above DDS's range", "dds.domain_id=300", "dds.domain_id: value 300 is above the maximum 232"},
+        BadCase{"illuminator without hysteresis", "appliance.illuminator_off_above=30", "illuminator_off_above: must be above illuminator_on_below"},
+        BadCase{"board profile that does not exist", "appliance.board_profile=/nonexistent/board.yaml", "appliance.board_profile: file \"/nonexistent/board.yaml\" does not exist"}));
 
 TEST(CameraConfig, AllErrorsAreReportedAtOnceWithLineNumbers) {
   TempDir dir;
