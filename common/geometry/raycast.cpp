@@ -1,8 +1,6 @@
 #include "common/geometry/raycast.hpp"
 
 #include <algorithm>
-#include <array>
-#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -80,58 +78,10 @@ CastResult hit_at(const Ray& ray, double t) {
   return {CastStatus::kHit, ray.at(t), t};
 }
 
-}  // namespace
-
-RayCaster::RayCaster(const Dsm& dsm) : dsm_(dsm), inv_sx_(1.0 / dsm.sx()), inv_sy_(1.0 / dsm.sy()) {
-  constexpr float kHole = std::numeric_limits<float>::infinity();
-  Level base;
-  base.nx = dsm.width() - 1;
-  base.ny = dsm.height() - 1;
-  base.max.resize(static_cast<std::size_t>(base.nx) * static_cast<std::size_t>(base.ny));
-  for (int j = 0; j < base.ny; ++j) {
-    for (int i = 0; i < base.nx; ++i) {
-      const float a = dsm.node(i, j), b = dsm.node(i + 1, j), c = dsm.node(i, j + 1), d = dsm.node(i + 1, j + 1);
-      const bool hole = std::isnan(a) || std::isnan(b) || std::isnan(c) || std::isnan(d);
-      base.max[static_cast<std::size_t>(j) * static_cast<std::size_t>(base.nx) + static_cast<std::size_t>(i)] =
-          hole ? kHole : std::max(std::max(a, b), std::max(c, d));
-    }
-  }
-  levels_.push_back(std::move(base));
-  // Each block's (2^l + 1)^2 nodes, contiguous: the cells of a block the ray descends into
-  // are read from a few consecutive cache lines instead of one line per row of the raster.
-  {
-    const int nbx = (dsm.width() - 1 + kBlock - 1) / kBlock, nby = (dsm.height() - 1 + kBlock - 1) / kBlock;
-    tiles_.assign(static_cast<std::size_t>(nbx) * static_cast<std::size_t>(nby) * kTileStride, std::numeric_limits<float>::quiet_NaN());
-    for (int by = 0; by < nby; ++by) {
-      for (int bx = 0; bx < nbx; ++bx) {
-        float* tile = &tiles_[(static_cast<std::size_t>(by) * static_cast<std::size_t>(nbx) + static_cast<std::size_t>(bx)) * kTileStride];
-        for (int v = 0; v <= kBlock; ++v) {
-          for (int u = 0; u <= kBlock; ++u) {
-            const int i = bx * kBlock + u, j = by * kBlock + v;
-            if (i < dsm.width() && j < dsm.height()) tile[v * kTileNodes + u] = dsm.node(i, j);
-          }
-        }
-      }
-    }
-  }
-  while (static_cast<int>(levels_.size()) <= kBlockLevel) {
-    const Level& fine = levels_.back();
-    Level coarse;
-    coarse.nx = (fine.nx + 1) / 2;
-    coarse.ny = (fine.ny + 1) / 2;
-    coarse.max.assign(static_cast<std::size_t>(coarse.nx) * static_cast<std::size_t>(coarse.ny), -kHole);
-    for (int j = 0; j < fine.ny; ++j) {
-      for (int i = 0; i < fine.nx; ++i) {
-        float& m = coarse.max[static_cast<std::size_t>(j / 2) * static_cast<std::size_t>(coarse.nx) + static_cast<std::size_t>(i / 2)];
-        m = std::max(m, fine.at(i, j));
-      }
-    }
-    levels_.push_back(std::move(coarse));
-  }
-}
-
-bool RayCaster::intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
-                               double t0, double t1, double& t_hit) {
+// Intersection of the ray with cell (i, j)'s bilinear patch between ray parameters [t0, t1];
+// false when none. `corners`: z of nodes (i, j), (i+1, j), (i, j+1), (i+1, j+1).
+bool intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t0,
+                    double t1, double& t_hit) {
   const double z00 = corners[0], z10 = corners[1], z01 = corners[2], z11 = corners[3];
   const double zr0 = og.z() + t0 * dg.z();
   // Patch z = a + b u + c v + e u v, with (u, v) = (u0, v0) + s (du, dv) and s = t − t0.
@@ -141,13 +91,69 @@ bool RayCaster::intersect_cell(int i, int j, const float* corners, const Eigen::
   const double qa = e * du * dv;
   const double qb = b * du + c * dv + e * (u0 * dv + v0 * du) - dg.z();
   const double qc = a + b * u0 + c * v0 + e * u0 * v0 - zr0;
-  double s = 0;
   if (qc >= 0) {  // already on or below the surface at the cell's entry
     t_hit = t0;
     return true;
   }
-  if (!first_root(qa, qb, qc, t1 - t0, s)) return false;
-  t_hit = t0 + std::clamp(s, 0.0, t1 - t0);
+  // f(s) = qa s² + qb s + qc is below zero at s = 0. It has a root in [0, smax] when it is not
+  // below zero at smax, or when it is concave with its peak inside the bracket and not below
+  // zero there: decided before any square root or division, since most cells the walk
+  // reaches are passed.
+  const double smax = t1 - t0;
+  const double f_end = (qa * smax + qb) * smax + qc;
+  if (f_end < 0) {
+    if (!(qa < 0)) return false;
+    const double disc = qb * qb - 4 * qa * qc;
+    // The peak s* = −qb / (2 qa) lies in (0, smax) when qb > 0 and qb < −2 qa smax.
+    if (!(disc >= 0 && qb > 0 && qb < -2 * qa * smax)) return false;
+  }
+  double s = 0;
+  if (!first_root(qa, qb, qc, smax, s)) s = f_end >= 0 ? smax : 0;  // a root rounded out of the bracket
+  t_hit = t0 + std::clamp(s, 0.0, smax);
+  return true;
+}
+
+}  // namespace
+
+RayCaster::Layout RayCaster::make_layout(const Dsm& dsm, bool x_major) {
+  constexpr float kHole = std::numeric_limits<float>::infinity();
+  const int cells_x = dsm.width() - 1, cells_y = dsm.height() - 1;
+  Layout l;
+  l.cells_major = x_major ? cells_x : cells_y;
+  l.cells_minor = x_major ? cells_y : cells_x;
+  const int blocks_major = (l.cells_major + kBlock - 1) / kBlock, blocks_minor = (l.cells_minor + kBlock - 1) / kBlock;
+  l.cell_pitch = l.cells_minor + 2;
+  l.block_pitch = blocks_minor + 2;
+  l.cells.assign(static_cast<std::size_t>(l.cell_pitch) * static_cast<std::size_t>(l.cells_major + 2), -kHole);
+  l.blocks.assign(static_cast<std::size_t>(l.block_pitch) * static_cast<std::size_t>(blocks_major + 2), -kHole);
+  for (int j = 0; j < cells_y; ++j) {
+    for (int i = 0; i < cells_x; ++i) {
+      const float a = dsm.node(i, j), b = dsm.node(i + 1, j), c = dsm.node(i, j + 1), d = dsm.node(i + 1, j + 1);
+      const bool hole = std::isnan(a) || std::isnan(b) || std::isnan(c) || std::isnan(d);
+      const float top = hole ? kHole : std::max(std::max(a, b), std::max(c, d));
+      const int m = x_major ? i : j, n = x_major ? j : i;
+      l.cells[static_cast<std::size_t>(m + 1) * static_cast<std::size_t>(l.cell_pitch) + static_cast<std::size_t>(n + 1)] = top;
+      float& block = l.blocks[static_cast<std::size_t>((m >> kBlockLevel) + 1) * static_cast<std::size_t>(l.block_pitch) +
+                              static_cast<std::size_t>((n >> kBlockLevel) + 1)];
+      block = std::max(block, top);
+    }
+  }
+  return l;
+}
+
+RayCaster::RayCaster(const Dsm& dsm)
+    : dsm_(dsm), inv_sx_(1.0 / dsm.sx()), inv_sy_(1.0 / dsm.sy()), x_major_(make_layout(dsm, true)), y_major_(make_layout(dsm, false)) {}
+
+bool RayCaster::meet_cell(int i, int j, float cell_max, const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
+                          double t0, double t1, CastResult& out) const {
+  if (cell_max == std::numeric_limits<float>::infinity()) {  // a hole under the ray
+    out = {CastStatus::kNoData, ray.at(t0), t0};
+    return true;
+  }
+  const float corners[4] = {dsm_.node(i, j), dsm_.node(i + 1, j), dsm_.node(i, j + 1), dsm_.node(i + 1, j + 1)};
+  double t_hit = 0;
+  if (!intersect_cell(i, j, corners, og, dg, t0, t1, t_hit)) return false;
+  out = hit_at(ray, t_hit);
   return true;
 }
 
@@ -155,101 +161,108 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
   const Dsm& d = dsm_;
   const Eigen::Vector3d og((ray.origin.x() - d.x0()) * inv_sx_, (ray.origin.y() - d.y0()) * inv_sy_, ray.origin.z());
   const Eigen::Vector3d dg(ray.direction.x() * inv_sx_, ray.direction.y() * inv_sy_, ray.direction.z());
-  const bool moves_x = dg.x() != 0, moves_y = dg.y() != 0;
-  const Eigen::Vector3d inv(moves_x ? 1.0 / dg.x() : kInf, moves_y ? 1.0 / dg.y() : kInf, dg.z() != 0 ? 1.0 / dg.z() : kInf);
+  const Eigen::Vector3d inv(dg.x() != 0 ? 1.0 / dg.x() : kInf, dg.y() != 0 ? 1.0 / dg.y() : kInf, dg.z() != 0 ? 1.0 / dg.z() : kInf);
   double t_in = 0, t_out = 0;
   if (!clip_to_grid(d, og, dg, inv, min_range_m, max_range_m, t_in, t_out)) return {};
 
   // Where the ray starts inside the grid, it must start above the surface (checked on the
   // bilinear patch only when the start is not above the start cell's highest corner).
   const int cells_x = d.width() - 1, cells_y = d.height() - 1;
-  const float* cell_max = levels_[0].max.data();
-  {
-    const double sx = og.x() + t_in * dg.x(), sy = og.y() + t_in * dg.y(), sz = og.z() + t_in * dg.z();
-    const int si = std::clamp(fast_floor(sx), 0, cells_x - 1), sj = std::clamp(fast_floor(sy), 0, cells_y - 1);
-    if (!(sz > cell_max[static_cast<std::size_t>(sj) * static_cast<std::size_t>(cells_x) + static_cast<std::size_t>(si)])) {
-      const double z_surface = d.elevation_grid(sx, sy);
-      if (std::isnan(z_surface)) return {CastStatus::kNoData, ray.at(t_in), t_in};
-      if (sz < z_surface) return {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
-    }
+  // (The clip puts the start inside the grid up to rounding; a hair outside would read as a hole.)
+  const double sx = std::clamp(og.x() + t_in * dg.x(), 0.0, static_cast<double>(cells_x));
+  const double sy = std::clamp(og.y() + t_in * dg.y(), 0.0, static_cast<double>(cells_y));
+  const double sz = og.z() + t_in * dg.z();
+  const int si = std::clamp(fast_floor(sx), 0, cells_x - 1), sj = std::clamp(fast_floor(sy), 0, cells_y - 1);
+  const float start_max = y_major_.cell(sj, si);
+  if (!(sz > start_max)) {
+    const double z_surface = d.elevation_grid(sx, sy);
+    if (std::isnan(z_surface)) return {CastStatus::kNoData, ray.at(t_in), t_in};
+    if (sz < z_surface) return {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
   }
+  if (dg.x() == 0 && dg.y() == 0) {  // straight up or down: one cell
+    if (stats) ++stats->iterations;
+    CastResult r;
+    if (!(og.z() + (dg.z() < 0 ? t_out : t_in) * dg.z() > start_max)) {
+      if (stats) ++stats->cells;
+      if (meet_cell(si, sj, start_max, ray, og, dg, t_in, t_out, r)) return r;
+    }
+    return {CastStatus::kMiss, ray.at(t_out), t_out};
+  }
+  if (dg.z() < 0) return stats ? walk<true, true>(ray, og, dg, t_in, t_out, stats) : walk<false, true>(ray, og, dg, t_in, t_out, nullptr);
+  return stats ? walk<true, false>(ray, og, dg, t_in, t_out, stats) : walk<false, false>(ray, og, dg, t_in, t_out, nullptr);
+}
 
-  // Two-level traversal (Amanatides–Woo DDA on both): blocks of kBlock x kBlock cells with
-  // their highest node, then the cells of a block the ray might not pass above, each cell with
-  // its highest corner, then the cell's bilinear patch in closed form. The DDA steps are
-  // incremental (no floor or division per step), and the coarse table is small enough to stay
-  // in L1 cache, which is where the time goes on a 400 x 400 DSM.
-  const Level& blocks = levels_[static_cast<std::size_t>(kBlockLevel)];
-  const float* block_max = blocks.max.data();
-  const int nbx = blocks.nx, nby = blocks.ny;
-  const int step_x = dg.x() > 0 ? 1 : -1, step_y = dg.y() > 0 ? 1 : -1;
-  const double inv_x = inv.x(), inv_y = inv.y();
-  // A nudge along the ray (1e-9 cells) decides which cell a point on a boundary belongs to.
-  const double nudge = 1e-9 / std::max({std::fabs(dg.x()), std::fabs(dg.y()), 1e-12});
-  const bool descending = dg.z() < 0;
-  // The lowest height of the ray over [t0, t1].
-  auto z_low = [&](double t0, double t1) { return og.z() + (descending ? t1 : t0) * dg.z(); };
-  // Where the ray crosses the grid line `index` (in cells) on each axis.
-  auto cross_x = [&](int index) { return moves_x ? (static_cast<double>(index) - og.x()) * inv_x : kInf; };
-  auto cross_y = [&](int index) { return moves_y ? (static_cast<double>(index) - og.y()) * inv_y : kInf; };
+template <bool kStats, bool kDescending>
+CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t_in, double t_out,
+                           CastStats* stats) const {
+  // Major axis m (the ray moves at least as far along it as along the minor axis n), so a
+  // column one unit wide on m spans at most one unit boundary on n.
+  const bool x_major = std::fabs(dg.x()) >= std::fabs(dg.y());
+  const Layout& l = x_major ? x_major_ : y_major_;
+  const double om = x_major ? og.x() : og.y(), dm = x_major ? dg.x() : dg.y();
+  const double on = x_major ? og.y() : og.x(), dn = x_major ? dg.y() : dg.x();
+  const double oz = og.z(), dz = dg.z();
+  const double inv_m = 1.0 / dm, inv_n = dn != 0 ? 1.0 / dn : kInf;
+  const int sm = dm > 0 ? 1 : -1;
+  const double cell_dt = std::fabs(inv_m), block_dt = kBlock * cell_dt;
+  // A nudge along the ray (1e-9 cells) decides which column a point on a boundary belongs to.
+  const double nudge = 1e-9 * cell_dt;
+  const int last_n = l.cells_minor - 1;
+  // The ray's lowest height over [t0, t1]: at t1 going down, at t0 going up.
+  auto z_low = [&](double t0, double t1) { return oz + (kDescending ? t1 : t0) * dz; };
+  // The minor-axis cell at ray parameter t; the ray is inside the grid there up to rounding,
+  // so truncation is the floor and only the far edge needs clamping.
+  auto minor_cell = [&](double t) { return std::min(static_cast<int>(on + t * dn), last_n); };
+  auto major_cell = [&](double t, int lo, int hi) { return std::clamp(fast_floor(om + (t + nudge) * dm), lo, hi); };
+  const float* blocks = l.blocks.data() + l.block_pitch + 1;
+  const float* cells = l.cells.data() + l.cell_pitch + 1;
 
   double t = t_in;
-  const double px0 = og.x() + (t + nudge) * dg.x(), py0 = og.y() + (t + nudge) * dg.y();
-  int ci = std::clamp(fast_floor(px0), 0, cells_x - 1), cj = std::clamp(fast_floor(py0), 0, cells_y - 1);
-  int bx = ci >> kBlockLevel, by = cj >> kBlockLevel;
-  double bt_x = cross_x((bx + (step_x > 0)) * kBlock), bt_y = cross_y((by + (step_y > 0)) * kBlock);
-  const double bdt_x = moves_x ? kBlock * std::fabs(inv_x) : kInf, bdt_y = moves_y ? kBlock * std::fabs(inv_y) : kInf;
-  const double cdt_x = moves_x ? std::fabs(inv_x) : kInf, cdt_y = moves_y ? std::fabs(inv_y) : kInf;
+  int bm = major_cell(t, 0, l.cells_major - 1) >> kBlockLevel;
+  double tb_next = (static_cast<double>((bm + (sm > 0)) * kBlock) - om) * inv_m;
+  int na = minor_cell(t) >> kBlockLevel;
   for (;;) {
-    if (stats) ++stats->iterations;
-    const double t_block_exit = std::min({bt_x, bt_y, t_out});
-    if (!(z_low(t, t_block_exit) > block_max[static_cast<std::size_t>(by) * static_cast<std::size_t>(nbx) + static_cast<std::size_t>(bx)])) {
-      // The ray may meet a cell of this block: walk its cells.
-      const double qx = og.x() + (t + nudge) * dg.x(), qy = og.y() + (t + nudge) * dg.y();
-      ci = std::clamp(fast_floor(qx), bx * kBlock, std::min(cells_x, (bx + 1) * kBlock) - 1);
-      cj = std::clamp(fast_floor(qy), by * kBlock, std::min(cells_y, (by + 1) * kBlock) - 1);
-      double ct_x = cross_x(ci + (step_x > 0)), ct_y = cross_y(cj + (step_y > 0));
-      const float* tile = &tiles_[(static_cast<std::size_t>(by) * static_cast<std::size_t>(nbx) + static_cast<std::size_t>(bx)) * kTileStride];
+    if constexpr (kStats) ++stats->iterations;
+    const double t_exit = std::min(tb_next, t_out);
+    const int nb = minor_cell(t_exit) >> kBlockLevel;
+    const float* block_row = blocks + static_cast<std::ptrdiff_t>(bm) * l.block_pitch;
+    if (!(z_low(t, t_exit) > std::max(block_row[na], block_row[nb]))) [[unlikely]] {
+      // The ray may meet a cell of this block column: the same walk over its cell columns.
+      const int first = bm * kBlock;
+      int cm = major_cell(t, first, first + kBlock - 1);
+      double tc_next = (static_cast<double>(cm + (sm > 0)) - om) * inv_m;
       double tc = t;
-      while (tc < t_block_exit) {
-        if (stats) ++stats->iterations;
-        const double t_cell_exit = std::min({ct_x, ct_y, t_block_exit});
-        const float* row = tile + (cj - by * kBlock) * kTileNodes + (ci - bx * kBlock);
-        const float corners[4] = {row[0], row[1], row[kTileNodes], row[kTileNodes + 1]};
-        // NaN (a hole) makes the comparison fail, as it must.
-        const float m = std::max(std::max(corners[0], corners[1]), std::max(corners[2], corners[3]));
-        if (!(z_low(tc, t_cell_exit) > m)) {
-          if (std::isnan(corners[0]) || std::isnan(corners[1]) || std::isnan(corners[2]) || std::isnan(corners[3])) {
-            return {CastStatus::kNoData, ray.at(tc), tc};  // a hole under the ray
+      int ja = minor_cell(tc);
+      for (;;) {
+        if constexpr (kStats) ++stats->iterations;
+        const double tc_exit = std::min(tc_next, t_exit);
+        const int jb = minor_cell(tc_exit);
+        const float* cell_row = cells + static_cast<std::ptrdiff_t>(cm) * l.cell_pitch;
+        if (!(z_low(tc, tc_exit) > std::max(cell_row[ja], cell_row[jb]))) [[unlikely]] {
+          // Its one or two cells in order along the ray, split where it crosses between them.
+          const double t_split = ja == jb ? tc_exit : std::clamp((static_cast<double>(std::max(ja, jb)) - on) * inv_n, tc, tc_exit);
+          CastResult r;
+          if (!(z_low(tc, t_split) > cell_row[ja])) {
+            if constexpr (kStats) ++stats->cells;
+            if (meet_cell(x_major ? cm : ja, x_major ? ja : cm, cell_row[ja], ray, og, dg, tc, t_split, r)) return r;
           }
-          if (stats) ++stats->cells;
-          double t_hit = 0;
-          if (intersect_cell(ci, cj, corners, og, dg, tc, t_cell_exit, t_hit)) return hit_at(ray, t_hit);
+          if (jb != ja && !(z_low(t_split, tc_exit) > cell_row[jb])) {
+            if constexpr (kStats) ++stats->cells;
+            if (meet_cell(x_major ? cm : jb, x_major ? jb : cm, cell_row[jb], ray, og, dg, t_split, tc_exit, r)) return r;
+          }
         }
-        tc = t_cell_exit;
-        // Which axis the ray steps along is data-dependent: select, do not branch.
-        const bool along_x = ct_x <= ct_y;
-        ci += along_x ? step_x : 0;
-        cj += along_x ? 0 : step_y;
-        ct_x += along_x ? cdt_x : 0;
-        ct_y += along_x ? 0 : cdt_y;
-        // Leaving the block (or the grid) ends the walk; rounding may put the last cell
-        // crossing a hair before the block's exit.
-        if (static_cast<unsigned>(ci - bx * kBlock) >= static_cast<unsigned>(kBlock) ||
-            static_cast<unsigned>(cj - by * kBlock) >= static_cast<unsigned>(kBlock) ||
-            static_cast<unsigned>(ci) >= static_cast<unsigned>(cells_x) || static_cast<unsigned>(cj) >= static_cast<unsigned>(cells_y)) {
-          break;
-        }
+        if (tc_exit >= t_exit) break;
+        tc = tc_exit;
+        ja = jb;
+        cm += sm;
+        tc_next += cell_dt;
       }
     }
-    t = t_block_exit;
-    if (t >= t_out) break;
-    const bool along_x = bt_x <= bt_y;
-    bx += along_x ? step_x : 0;
-    by += along_x ? 0 : step_y;
-    bt_x += along_x ? bdt_x : 0;
-    bt_y += along_x ? 0 : bdt_y;
-    if (static_cast<unsigned>(bx) >= static_cast<unsigned>(nbx) || static_cast<unsigned>(by) >= static_cast<unsigned>(nby)) break;  // left the grid
+    if (t_exit >= t_out) break;
+    t = t_exit;
+    na = nb;
+    bm += sm;
+    tb_next += block_dt;
   }
   return {CastStatus::kMiss, ray.at(t_out), t_out};
 }

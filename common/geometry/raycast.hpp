@@ -2,15 +2,16 @@
 //
 //   RayCaster::cast  exact: the surface is bilinear between DSM nodes and each cell's patch is
 //                    intersected in closed form (a quadratic in the ray parameter). A two-level
-//                    grid traversal (Amanatides and Woo's incremental DDA on both levels) drives
-//                    it: blocks of 8 x 8 cells with their highest node (a level of a maximum
-//                    mipmap, after Tevs, Ihrke and Seidel, I3D 2008), passed in one step where the
-//                    ray stays above them; inside a block it might meet, its cells with their
-//                    highest corner, read from the block's nodes stored contiguously; then the
-//                    patch. A full mipmap descent was tried first: fewer steps (18 a ray on
-//                    Athens) but each costs a floor, a division-free exit and a data-dependent
-//                    level change, and the two-level walk is twice as fast. No step size, no
-//                    approximation beyond floating point.
+//                    grid traversal drives it, stepping along the ray's major axis (the one it
+//                    moves along fastest): blocks of 8 x 8 cells with their highest node (a level
+//                    of a maximum mipmap, after Tevs, Ihrke and Seidel, I3D 2008), one block
+//                    column a step; inside a column the ray moves at most one block on the other
+//                    axis, so it crosses one or two blocks, tested together. Where it might meet
+//                    one, the same walk over its cell columns, one or two cells each, each cell
+//                    with its highest corner, then the patch. Stepping one axis only leaves no
+//                    data-dependent choice of axis in the loop (a 2-D Amanatides–Woo DDA makes
+//                    one every step), and a step's work does not depend on the previous step's
+//                    outcome. No step size, no approximation beyond floating point.
 //   march_seed       the seed's fixed-step search (eq. 7–10): steps of one grid spacing along
 //                    the ray, elevation = mean of the 4 surrounding nodes, linear interpolation
 //                    between the last two steps. Kept as the reference to beat.
@@ -41,7 +42,7 @@ struct CastResult {
 
 // How much work a cast did (for benchmarks).
 struct CastStats {
-  uint64_t iterations = 0;  // traversal steps at any mipmap level
+  uint64_t iterations = 0;  // block and cell column steps
   uint64_t cells = 0;       // cell patches intersected
 };
 
@@ -55,24 +56,31 @@ class RayCaster {
   const Dsm& dsm() const { return dsm_; }
 
  private:
-  // Intersection inside one cell between ray parameters [t0, t1]; false when none.
-  // `corners`: z of nodes (i, j), (i+1, j), (i, j+1), (i+1, j+1).
-  static bool intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
-                             double t0, double t1, double& t_hit);
-  struct Level {
-    int nx = 0, ny = 0;
-    std::vector<float> max;  // +inf where the block holds a hole
-    float at(int i, int j) const { return max[static_cast<std::size_t>(j) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(i)]; }
+  // The cells' and blocks' highest corners with one axis as rows: for the x-major layout a row
+  // is a column of the DSM (x fixed), for the y-major layout a row of it. Unit (major m,
+  // minor n) is at (m + 1) * pitch + n + 1; a ring of -inf around the grid absorbs a step
+  // that rounding puts just outside it. +inf marks a cell next to a hole (or a block with one).
+  struct Layout {
+    std::vector<float> cells, blocks;
+    int cell_pitch = 0, block_pitch = 0;
+    int cells_major = 0, cells_minor = 0;
+    float cell(int m, int n) const { return cells[static_cast<std::size_t>(m + 1) * static_cast<std::size_t>(cell_pitch) + static_cast<std::size_t>(n + 1)]; }
   };
-  // The traversal's coarse level: blocks of 2^kBlockLevel cells a side.
-  static constexpr int kBlockLevel = 3;
+  static constexpr int kBlockLevel = 3;  // blocks of 2^3 = 8 cells a side
   static constexpr int kBlock = 1 << kBlockLevel;
-  static constexpr int kTileNodes = kBlock + 1;
-  static constexpr std::size_t kTileStride = 96;  // ≥ kTileNodes², whole 64-byte lines of floats
+  static Layout make_layout(const Dsm& dsm, bool x_major);
+
+  template <bool kStats, bool kDescending>
+  CastResult walk(const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t_in, double t_out,
+                  CastStats* stats) const;
+  // The patch of cell (i, j) between ray parameters [t0, t1], once the ray is known to come
+  // down to its highest corner there: true (with `out` set) when the cast ends in it.
+  bool meet_cell(int i, int j, float cell_max, const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
+                 double t0, double t1, CastResult& out) const;
+
   const Dsm& dsm_;
-  double inv_sx_, inv_sy_;     // 1 / grid spacing per axis
-  std::vector<Level> levels_;
-  std::vector<float> tiles_;   // per block, its nodes row by row (kTileNodes a row), NaN outside the grid  // levels_[0]: one entry per cell; level l: blocks of 2^l cells
+  double inv_sx_, inv_sy_;  // 1 / grid spacing per axis
+  Layout x_major_, y_major_;
 };
 
 CastResult march_seed(const Dsm& dsm, const Ray& ray, double max_range_m);

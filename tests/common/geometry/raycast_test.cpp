@@ -1,3 +1,5 @@
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -97,6 +99,138 @@ TEST(RayCaster, HolesMaxRangeUpwardRaysAndBuriedOrigins) {
       << "never crosses the DSM";
   // Entering from outside the extent already below the surface: what lies beyond is unknown.
   EXPECT_EQ(caster.cast({{-5, 10, 1}, {1, 0, 0}}, 100).status, CastStatus::kNoData);
+}
+
+// The first intersection by brute force: every cell of the grid, its part of the ray by slab
+// clipping, the patch's quadratic solved in long double. A hole cell the ray crosses below the
+// DSM's top ends it with kNoData, as in RayCaster.
+struct Reference {
+  CastStatus status = CastStatus::kMiss;
+  double t = 0;
+};
+Reference brute_force(const Dsm& dsm, const Ray& r, double max_range) {
+  Reference best{CastStatus::kMiss, std::numeric_limits<double>::infinity()};
+  const long double ox = r.origin.x(), oy = r.origin.y(), oz = r.origin.z();
+  const long double dx = r.direction.x(), dy = r.direction.y(), dz = r.direction.z();
+  // Below the top of the DSM only.
+  long double t_lo = 0, t_hi = max_range;
+  if (dz > 0) t_hi = std::min<long double>(t_hi, (dsm.max_z() - oz) / dz);
+  if (dz < 0) t_lo = std::max<long double>(t_lo, (dsm.max_z() - oz) / dz);
+  if (dz == 0 && oz > dsm.max_z()) return best;
+  for (int j = 0; j + 1 < dsm.height(); ++j) {
+    for (int i = 0; i + 1 < dsm.width(); ++i) {
+      long double a = t_lo, b = t_hi;
+      const long double lo[2] = {static_cast<long double>(i), static_cast<long double>(j)};
+      const long double o[2] = {ox, oy}, d[2] = {dx, dy};
+      for (int k = 0; k < 2; ++k) {
+        if (d[k] == 0) {
+          if (o[k] < lo[k] || o[k] > lo[k] + 1) a = 1, b = 0;
+          continue;
+        }
+        long double e0 = (lo[k] - o[k]) / d[k], e1 = (lo[k] + 1 - o[k]) / d[k];
+        if (e0 > e1) std::swap(e0, e1);
+        a = std::max(a, e0);
+        b = std::min(b, e1);
+      }
+      if (a > b || a >= best.t) continue;
+      const long double z00 = dsm.node(i, j), z10 = dsm.node(i + 1, j), z01 = dsm.node(i, j + 1), z11 = dsm.node(i + 1, j + 1);
+      if (std::isnan(z00) || std::isnan(z10) || std::isnan(z01) || std::isnan(z11)) {
+        best = {CastStatus::kNoData, static_cast<double>(a)};
+        continue;
+      }
+      // z_ray(t) − z_patch(u(t), v(t)) = 0 with u = ox + t dx − i, v = oy + t dy − j.
+      const long double u0 = ox - i, v0 = oy - j;
+      const long double B = z10 - z00, C = z01 - z00, E = z00 - z10 - z01 + z11;
+      const long double qa = E * dx * dy;
+      const long double qb = B * dx + C * dy + E * (u0 * dy + v0 * dx) - dz;
+      const long double qc = z00 + B * u0 + C * v0 + E * u0 * v0 - oz;
+      auto f = [&](long double t) { return (qa * t + qb) * t + qc; };  // ≥ 0: on or below
+      long double root = -1;
+      if (f(a) >= 0) {
+        root = a;
+      } else if (std::fabs(qa) < 1e-18L) {
+        if (qb != 0) {
+          const long double s = -qc / qb;
+          if (s >= a && s <= b) root = s;
+        }
+      } else {
+        const long double disc = qb * qb - 4 * qa * qc;
+        if (disc >= 0) {
+          // The cancellation-free pair of roots.
+          const long double q = -0.5L * (qb + (qb >= 0 ? std::sqrt(disc) : -std::sqrt(disc)));
+          const long double s1 = q / qa, s2 = q != 0 ? qc / q : s1;
+          for (const long double s : {std::min(s1, s2), std::max(s1, s2)}) {
+            if (s >= a - 1e-12L && s <= b + 1e-12L) {
+              root = std::clamp(s, a, b);
+              break;
+            }
+          }
+        }
+      }
+      if (root >= 0 && root < best.t) best = {CastStatus::kHit, static_cast<double>(root)};
+    }
+  }
+  // Entering the grid (or the layer below the DSM's top) already under the surface: what lies
+  // before is unknown.
+  long double t_start = t_lo;
+  const long double o2[2] = {ox, oy}, d2[2] = {dx, dy}, hi2[2] = {dsm.width() - 1.0L, dsm.height() - 1.0L};
+  for (int k = 0; k < 2; ++k) {
+    if (d2[k] != 0) t_start = std::max(t_start, std::min(-o2[k] / d2[k], (hi2[k] - o2[k]) / d2[k]));
+  }
+  if (best.status == CastStatus::kHit && t_start > 0 && best.t <= t_start + 1e-12L) best.status = CastStatus::kNoData;
+  if (best.status == CastStatus::kMiss) best.t = 0;
+  return best;
+}
+
+TEST(RayCaster, AgreesWithBruteForceInEveryDirection) {
+  // A rough 41 x 37 surface (five blocks by four and a part), a few holes, and rays chosen to
+  // hit the traversal's edge cases: along grid lines and block boundaries, through block
+  // corners, axis-aligned, horizontal, rising, from outside the grid and ending inside it.
+  const int w = 41, h = 37;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> rough(-2, 2);
+  std::vector<float> z(static_cast<std::size_t>(w * h));
+  for (int j = 0; j < h; ++j) {
+    for (int i = 0; i < w; ++i) z[static_cast<std::size_t>(j * w + i)] = 10 + 4 * std::sin(0.3 * i) * std::cos(0.2 * j) + rough(rng);
+  }
+  z[static_cast<std::size_t>(20 * w + 17)] = std::numeric_limits<float>::quiet_NaN();
+  z[static_cast<std::size_t>(5 * w + 33)] = std::numeric_limits<float>::quiet_NaN();
+  const Dsm dsm = *Dsm::from_grid(w, h, 0, 0, 1, 1, std::move(z));
+  const RayCaster caster(dsm);
+  std::uniform_real_distribution<double> px(-10, w + 10), py(-10, h + 10), pz(0, 30), dir(-1, 1);
+  std::uniform_int_distribution<int> grid_x(0, w - 1), grid_y(0, h - 1), kind(0, 7);
+  int checked = 0, hits = 0, holes = 0;
+  for (int k = 0; k < 4000; ++k) {
+    Eigen::Vector3d o(px(rng), py(rng), pz(rng)), d(dir(rng), dir(rng), dir(rng) - 0.3);
+    switch (kind(rng)) {
+      case 0: o.x() = grid_x(rng); break;                       // on a grid line
+      case 1: o.y() = 8 * (grid_y(rng) / 8); d.y() = 0; break;  // along a block boundary
+      case 2: o.head<2>() = Eigen::Vector2d(8, 16); d.x() = d.y() = 0.5; break;  // through block corners
+      case 3: d.x() = 0; break;                                  // axis-aligned in plan
+      case 4: d.z() = 0; break;                                  // horizontal
+      case 5: d.z() = std::fabs(d.z()) * 0.2; break;             // rising
+      case 6: d.x() = d.y() = 0; d.z() = -1; break;              // straight down
+      default: break;
+    }
+    if (d.norm() < 1e-3) continue;
+    const Ray r{o, d.normalized()};
+    const CastResult got = caster.cast(r, 200);
+    if (got.status == CastStatus::kOriginBelowSurface) continue;
+    const Reference ref = brute_force(dsm, r, 200);
+    ++checked;
+    // Where the ray starts inside the grid below the surface RayCaster says so first; the
+    // brute force sees that as a hit at t = 0.
+    ASSERT_EQ(got.status, ref.status) << "ray " << k << " from " << o.transpose() << " along " << r.direction.transpose() << ": t "
+                                      << got.range << " vs " << ref.t;
+    if (got.status == CastStatus::kHit || got.status == CastStatus::kNoData) {
+      // Ten nanometres: the brute force solves in long double, the caster in double.
+      EXPECT_NEAR(got.range, ref.t, 1e-8) << "ray " << k;
+      (got.status == CastStatus::kHit ? hits : holes) += 1;
+    }
+  }
+  EXPECT_GT(checked, 3000);
+  EXPECT_GT(hits, 700);
+  EXPECT_GT(holes, 5);
 }
 
 // Rays from a street camera over a real DSM, all three casts against each other.
