@@ -1,5 +1,6 @@
 // livemap-bench georef: the lookup table, the exact ray cast and the seed's fixed-step march
 // on a real DSM, timed in the same run, and both casts' errors against a dense reference.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <random>
@@ -90,15 +91,28 @@ int run_georef(const GeorefOptions& o) {
   // The same rays through both casts.
   std::vector<geo::Ray> rays;
   for (int i = 0; i < o.rays; ++i) rays.push_back(cam.ray_through({ru(rng), rv(rng)}));
+  // Timed in turns, exact then march, `repeats` times: the machine's speed drifts (other
+  // tenants, frequency), and a ratio taken within one turn cancels most of it. The speedup
+  // reported is the median of the per-turn ratios.
   int exact_hits = 0, march_hits = 0;
-  const double exact_s = median_time(o.repeats, [&] {
+  std::vector<double> exact_t, march_t, ratio;
+  for (int rep = 0; rep < std::max(o.repeats, 5); ++rep) {
+    auto t0 = Clock::now();
     exact_hits = 0;
     for (const auto& r : rays) exact_hits += caster.cast(r, max_range).hit() ? 1 : 0;
-  });
-  const double march_s = median_time(o.repeats, [&] {
+    exact_t.push_back(seconds_since(t0));
+    t0 = Clock::now();
     march_hits = 0;
     for (const auto& r : rays) march_hits += geo::march_seed(*dsm, r, max_range).hit() ? 1 : 0;
-  });
+    march_t.push_back(seconds_since(t0));
+    ratio.push_back(march_t.back() / exact_t.back());
+  }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  const double exact_s = median(exact_t), march_s = median(march_t), speedup = median(ratio);
+  const auto [ratio_lo, ratio_hi] = std::minmax_element(ratio.begin(), ratio.end());
 
   geo::CastStats work;
   for (const auto& r : rays) caster.cast_between(r, 0, max_range, &work);
@@ -141,7 +155,9 @@ int run_georef(const GeorefOptions& o) {
                    {"lut_lookup_random_ns", lookup_s / static_cast<double>(queries.size()) * 1e9},
                    {"exact_ray_ns", exact_ns},
                    {"march_ray_ns", march_ns},
-                   {"speedup_exact_vs_march", march_ns / exact_ns},
+                   {"speedup_exact_vs_march", speedup},
+                   {"speedup_range", {*ratio_lo, *ratio_hi}},
+                   {"cast_turns", ratio.size()},
                    {"rays", rays.size()},
                    {"exact_iterations_per_ray", static_cast<double>(work.iterations) / static_cast<double>(rays.size())},
                    {"exact_cells_per_ray", static_cast<double>(work.cells) / static_cast<double>(rays.size())},
