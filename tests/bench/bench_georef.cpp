@@ -94,25 +94,45 @@ int run_georef(const GeorefOptions& o) {
   // Timed in turns, exact then march, `repeats` times: the machine's speed drifts (other
   // tenants, frequency), and a ratio taken within one turn cancels most of it. The speedup
   // reported is the median of the per-turn ratios.
-  int exact_hits = 0, march_hits = 0;
-  std::vector<double> exact_t, march_t, ratio;
-  for (int rep = 0; rep < std::max(o.repeats, 5); ++rep) {
-    auto t0 = Clock::now();
-    exact_hits = 0;
-    for (const auto& r : rays) exact_hits += caster.cast(r, max_range).hit() ? 1 : 0;
-    exact_t.push_back(seconds_since(t0));
-    t0 = Clock::now();
-    march_hits = 0;
-    for (const auto& r : rays) march_hits += geo::march_seed(*dsm, r, max_range).hit() ? 1 : 0;
-    march_t.push_back(seconds_since(t0));
-    ratio.push_back(march_t.back() / exact_t.back());
-  }
   auto median = [](std::vector<double> v) {
     std::sort(v.begin(), v.end());
     return v[v.size() / 2];
   };
-  const double exact_s = median(exact_t), march_s = median(march_t), speedup = median(ratio);
-  const auto [ratio_lo, ratio_hi] = std::minmax_element(ratio.begin(), ratio.end());
+  struct Turns {
+    double exact_s = 0, march_s = 0, speedup = 0, lo = 0, hi = 0;
+    int exact_hits = 0, march_hits = 0;
+  };
+  auto in_turns = [&](const std::vector<geo::Ray>& set) {
+    Turns out;
+    std::vector<double> exact_t, march_t, ratio;
+    for (int rep = 0; rep < std::max(o.repeats, 5); ++rep) {
+      auto t0 = Clock::now();
+      out.exact_hits = 0;
+      for (const auto& r : set) out.exact_hits += caster.cast(r, max_range).hit() ? 1 : 0;
+      exact_t.push_back(seconds_since(t0));
+      t0 = Clock::now();
+      out.march_hits = 0;
+      for (const auto& r : set) out.march_hits += geo::march_seed(*dsm, r, max_range).hit() ? 1 : 0;
+      march_t.push_back(seconds_since(t0));
+      ratio.push_back(march_t.back() / exact_t.back());
+    }
+    out.exact_s = median(exact_t);
+    out.march_s = median(march_t);
+    out.speedup = median(ratio);
+    out.lo = *std::min_element(ratio.begin(), ratio.end());
+    out.hi = *std::max_element(ratio.begin(), ratio.end());
+    return out;
+  };
+  const Turns all = in_turns(rays);
+  const int exact_hits = all.exact_hits, march_hits = all.march_hits;
+  const double exact_s = all.exact_s, march_s = all.march_s, speedup = all.speedup;
+  // The same split by what the rays meet: the march's cost grows with the distance it walks
+  // (rays that rise over the city walk to the DSM's edge), the exact cast's much less.
+  std::vector<geo::Ray> hitting, passing;
+  for (const auto& r : rays) (caster.cast(r, max_range).hit() ? hitting : passing).push_back(r);
+  const Turns on_hits = hitting.empty() ? Turns{} : in_turns(hitting);
+  const Turns on_misses = passing.empty() ? Turns{} : in_turns(passing);
+  auto per_ray_ns = [](double s, std::size_t n) { return n ? s / static_cast<double>(n) * 1e9 : 0.0; };
 
   geo::CastStats work;
   for (const auto& r : rays) caster.cast_between(r, 0, max_range, &work);
@@ -156,8 +176,15 @@ int run_georef(const GeorefOptions& o) {
                    {"exact_ray_ns", exact_ns},
                    {"march_ray_ns", march_ns},
                    {"speedup_exact_vs_march", speedup},
-                   {"speedup_range", {*ratio_lo, *ratio_hi}},
-                   {"cast_turns", ratio.size()},
+                   {"speedup_range", {all.lo, all.hi}},
+                   {"cast_turns", std::max(o.repeats, 5)},
+                   {"hit_rays", hitting.size()},
+                   {"exact_hit_ray_ns", per_ray_ns(on_hits.exact_s, hitting.size())},
+                   {"march_hit_ray_ns", per_ray_ns(on_hits.march_s, hitting.size())},
+                   {"speedup_on_hits", on_hits.speedup},
+                   {"exact_miss_ray_ns", per_ray_ns(on_misses.exact_s, passing.size())},
+                   {"march_miss_ray_ns", per_ray_ns(on_misses.march_s, passing.size())},
+                   {"speedup_on_misses", on_misses.speedup},
                    {"rays", rays.size()},
                    {"exact_iterations_per_ray", static_cast<double>(work.iterations) / static_cast<double>(rays.size())},
                    {"exact_cells_per_ray", static_cast<double>(work.cells) / static_cast<double>(rays.size())},
