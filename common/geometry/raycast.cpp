@@ -108,7 +108,8 @@ bool intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& o
     if (!(disc >= 0 && qb > 0 && qb < -2 * qa * smax)) return false;
   }
   double s = 0;
-  if (!first_root(qa, qb, qc, smax, s)) s = f_end >= 0 ? smax : 0;  // a root rounded out of the bracket
+  // A root rounded out of the bracket: its end where the sign changes there, else the peak.
+  if (!first_root(qa, qb, qc, smax, s)) s = f_end >= 0 ? smax : -qb / (2 * qa);
   t_hit = t0 + std::clamp(s, 0.0, smax);
   return true;
 }
