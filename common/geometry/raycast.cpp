@@ -189,13 +189,13 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
     }
     return {CastStatus::kMiss, ray.at(t_out), t_out};
   }
-  if (dg.z() < 0) return stats ? walk<true, true>(ray, og, dg, t_in, t_out, stats) : walk<false, true>(ray, og, dg, t_in, t_out, nullptr);
-  return stats ? walk<true, false>(ray, og, dg, t_in, t_out, stats) : walk<false, false>(ray, og, dg, t_in, t_out, nullptr);
+  if (dg.z() < 0) return stats ? walk<true, true>(ray, og, dg, inv, t_in, t_out, stats) : walk<false, true>(ray, og, dg, inv, t_in, t_out, nullptr);
+  return stats ? walk<true, false>(ray, og, dg, inv, t_in, t_out, stats) : walk<false, false>(ray, og, dg, inv, t_in, t_out, nullptr);
 }
 
 template <bool kStats, bool kDescending>
-CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t_in, double t_out,
-                           CastStats* stats) const {
+CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, const Eigen::Vector3d& inv,
+                           double t_in, double t_out, CastStats* stats) const {
   // Major axis m (the ray moves at least as far along it as along the minor axis n), so a
   // column one unit wide on m spans at most one unit boundary on n.
   const bool x_major = std::fabs(dg.x()) >= std::fabs(dg.y());
@@ -203,7 +203,7 @@ CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eige
   const double om = x_major ? og.x() : og.y(), dm = x_major ? dg.x() : dg.y();
   const double on = x_major ? og.y() : og.x(), dn = x_major ? dg.y() : dg.x();
   const double oz = og.z(), dz = dg.z();
-  const double inv_m = 1.0 / dm, inv_n = dn != 0 ? 1.0 / dn : kInf;
+  const double inv_m = x_major ? inv.x() : inv.y(), inv_n = x_major ? inv.y() : inv.x();  // dm is never 0 here
   const int sm = dm > 0 ? 1 : -1;
   const double cell_dt = std::fabs(inv_m), block_dt = kBlock * cell_dt;
   // A nudge along the ray (1e-9 cells) decides which column a point on a boundary belongs to.
@@ -217,6 +217,12 @@ CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eige
   auto major_cell = [&](double t, int lo, int hi) { return std::clamp(fast_floor(om + (t + nudge) * dm), lo, hi); };
   const float* blocks = l.blocks.data() + l.block_pitch + 1;
   const float* cells = l.cells.data() + l.cell_pitch + 1;
+  // Cell (major m, minor n), highest corner `top`, over [t0, t1]: true when the cast ends there.
+  auto try_cell = [&](int m, int n, float top, double t0, double t1, CastResult& out) {
+    if (z_low(t0, t1) > top) return false;
+    if constexpr (kStats) ++stats->cells;
+    return meet_cell(x_major ? m : n, x_major ? n : m, top, ray, og, dg, t0, t1, out);
+  };
 
   double t = t_in;
   int bm = major_cell(t, 0, l.cells_major - 1) >> kBlockLevel;
@@ -243,14 +249,8 @@ CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eige
           // Its one or two cells in order along the ray, split where it crosses between them.
           const double t_split = ja == jb ? tc_exit : std::clamp((static_cast<double>(std::max(ja, jb)) - on) * inv_n, tc, tc_exit);
           CastResult r;
-          if (!(z_low(tc, t_split) > cell_row[ja])) {
-            if constexpr (kStats) ++stats->cells;
-            if (meet_cell(x_major ? cm : ja, x_major ? ja : cm, cell_row[ja], ray, og, dg, tc, t_split, r)) return r;
-          }
-          if (jb != ja && !(z_low(t_split, tc_exit) > cell_row[jb])) {
-            if constexpr (kStats) ++stats->cells;
-            if (meet_cell(x_major ? cm : jb, x_major ? jb : cm, cell_row[jb], ray, og, dg, t_split, tc_exit, r)) return r;
-          }
+          if (try_cell(cm, ja, cell_row[ja], tc, t_split, r)) return r;
+          if (jb != ja && try_cell(cm, jb, cell_row[jb], t_split, tc_exit, r)) return r;
         }
         if (tc_exit >= t_exit) break;
         tc = tc_exit;

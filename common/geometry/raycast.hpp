@@ -71,8 +71,9 @@ class RayCaster {
   static Layout make_layout(const Dsm& dsm, bool x_major);
 
   template <bool kStats, bool kDescending>
-  CastResult walk(const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t_in, double t_out,
-                  CastStats* stats) const;
+  // `inv`: 1 / dg per axis (inf for 0), as the clip computed it.
+  CastResult walk(const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, const Eigen::Vector3d& inv, double t_in,
+                  double t_out, CastStats* stats) const;
   // The patch of cell (i, j) between ray parameters [t0, t1], once the ray is known to come
   // down to its highest corner there: true (with `out` set) when the cast ends in it.
   bool meet_cell(int i, int j, float cell_max, const Ray& ray, const Eigen::Vector3d& og, const Eigen::Vector3d& dg,
