@@ -28,21 +28,48 @@ struct Header {
 
 }  // namespace
 
+SurfaceCast each_ray(RayCast cast) {
+  return [cast = std::move(cast)](std::span<const Ray> rays, std::span<CastResult> out) {
+    for (std::size_t k = 0; k < rays.size() && k < out.size(); ++k) out[k] = cast(rays[k]);
+  };
+}
+
 GeoLut GeoLut::build(const CameraModel& camera, const SurfaceCast& cast, int threads) {
   GeoLut lut;
   lut.width_ = camera.width();
   lut.height_ = camera.height();
   lut.data_.assign(static_cast<std::size_t>(lut.width_) * static_cast<std::size_t>(lut.height_), LutEntry{kNaN, kNaN, kNaN, kNaN});
   const int n = threads > 0 ? threads : std::max(1u, std::thread::hardware_concurrency());
-  std::atomic<int> next_row{0};
+  // Work items are bands of kTile rows, cast a kTile x kTile tile at a time: neighbouring
+  // pixels' rays stay close over most of their length, which a bundle cast shares.
+  const int bands = (lut.height_ + kTile - 1) / kTile;
+  std::atomic<int> next_band{0};
   auto work = [&] {
-    for (int v; (v = next_row.fetch_add(1)) < lut.height_;) {
-      for (int u = 0; u < lut.width_; ++u) {
-        const CastResult r = cast(camera.ray_through({static_cast<double>(u), static_cast<double>(v)}));
-        if (!r.hit()) continue;
-        lut.data_[static_cast<std::size_t>(v) * static_cast<std::size_t>(lut.width_) + static_cast<std::size_t>(u)] = {
-            static_cast<float>(r.point.x()), static_cast<float>(r.point.y()), static_cast<float>(r.point.z()),
-            static_cast<float>(r.range)};
+    std::vector<Ray> rays;
+    std::vector<CastResult> results;
+    std::vector<std::pair<int, int>> pixels;
+    for (int band; (band = next_band.fetch_add(1)) < bands;) {
+      const int v0 = band * kTile, v1 = std::min(lut.height_, v0 + kTile);
+      for (int u0 = 0; u0 < lut.width_; u0 += kTile) {
+        const int u1 = std::min(lut.width_, u0 + kTile);
+        rays.clear();
+        pixels.clear();
+        for (int v = v0; v < v1; ++v) {
+          for (int u = u0; u < u1; ++u) {
+            rays.push_back(camera.ray_through({static_cast<double>(u), static_cast<double>(v)}));
+            pixels.emplace_back(u, v);
+          }
+        }
+        results.resize(rays.size());
+        cast(rays, results);
+        for (std::size_t k = 0; k < rays.size(); ++k) {
+          const CastResult& r = results[k];
+          if (!r.hit()) continue;
+          const auto [u, v] = pixels[k];
+          lut.data_[static_cast<std::size_t>(v) * static_cast<std::size_t>(lut.width_) + static_cast<std::size_t>(u)] = {
+              static_cast<float>(r.point.x()), static_cast<float>(r.point.y()), static_cast<float>(r.point.z()),
+              static_cast<float>(r.range)};
+        }
       }
     }
   };

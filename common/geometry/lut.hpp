@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <functional>
 #include <optional>
+#include <span>
 #include <vector>
 
 #include "common/core/result.hpp"
@@ -16,8 +17,13 @@
 
 namespace livemap::geo {
 
-// What a pixel's ray meets: a DSM (RayCaster) or the ground plane.
-using SurfaceCast = std::function<CastResult(const Ray&)>;
+// What the viewing rays of a tile of neighbouring pixels meet, out[k] for rays[k]: a DSM
+// (RayCaster::cast_bundle, which shares the walk of rays from one point) or the ground plane.
+using SurfaceCast = std::function<void(std::span<const Ray> rays, std::span<CastResult> out)>;
+// What one ray meets.
+using RayCast = std::function<CastResult(const Ray&)>;
+// A SurfaceCast that casts each ray of the tile alone.
+SurfaceCast each_ray(RayCast cast);
 
 struct LutEntry {
   float x, y, z;  // site frame, metres; x is NaN where the ray meets nothing usable
@@ -27,7 +33,9 @@ struct LutEntry {
 class GeoLut {
  public:
   GeoLut() = default;
-  // Casts every pixel centre of the camera's image; threads ≤ 0 uses all cores.
+  // Casts every pixel centre of the camera's image, in tiles of kTile x kTile pixels;
+  // threads ≤ 0 uses all cores.
+  static constexpr int kTile = 8;
   static GeoLut build(const CameraModel& camera, const SurfaceCast& cast, int threads = 0);
   // The table of a camera calibrated by a ground homography only: every pixel maps to the
   // plane z = 0 through `ground_from_image` (raw pixels); ranges are unknown and set to 1.

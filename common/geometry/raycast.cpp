@@ -158,13 +158,18 @@ bool RayCaster::meet_cell(int i, int j, float cell_max, const Ray& ray, const Ei
   return true;
 }
 
-CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double max_range_m, CastStats* stats) const {
+bool RayCaster::set_up(const Ray& ray, double min_range_m, double max_range_m, Setup& s, CastResult& out, CastStats* stats) const {
   const Dsm& d = dsm_;
-  const Eigen::Vector3d og((ray.origin.x() - d.x0()) * inv_sx_, (ray.origin.y() - d.y0()) * inv_sy_, ray.origin.z());
-  const Eigen::Vector3d dg(ray.direction.x() * inv_sx_, ray.direction.y() * inv_sy_, ray.direction.z());
-  const Eigen::Vector3d inv(dg.x() != 0 ? 1.0 / dg.x() : kInf, dg.y() != 0 ? 1.0 / dg.y() : kInf, dg.z() != 0 ? 1.0 / dg.z() : kInf);
-  double t_in = 0, t_out = 0;
-  if (!clip_to_grid(d, og, dg, inv, min_range_m, max_range_m, t_in, t_out)) return {};
+  s.og = {(ray.origin.x() - d.x0()) * inv_sx_, (ray.origin.y() - d.y0()) * inv_sy_, ray.origin.z()};
+  s.dg = {ray.direction.x() * inv_sx_, ray.direction.y() * inv_sy_, ray.direction.z()};
+  const Eigen::Vector3d& og = s.og;
+  const Eigen::Vector3d& dg = s.dg;
+  s.inv = {dg.x() != 0 ? 1.0 / dg.x() : kInf, dg.y() != 0 ? 1.0 / dg.y() : kInf, dg.z() != 0 ? 1.0 / dg.z() : kInf};
+  if (!clip_to_grid(d, og, dg, s.inv, min_range_m, max_range_m, s.t_in, s.t_out)) {
+    out = {};
+    return false;
+  }
+  const double t_in = s.t_in, t_out = s.t_out;
 
   // Where the ray starts inside the grid, it must start above the surface (checked on the
   // bilinear patch only when the start is not above the start cell's highest corner).
@@ -177,20 +182,173 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
   const float start_max = y_major_.cell(sj, si);
   if (!(sz > start_max)) {
     const double z_surface = d.elevation_grid(sx, sy);
-    if (std::isnan(z_surface)) return {CastStatus::kNoData, ray.at(t_in), t_in};
-    if (sz < z_surface) return {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
+    if (std::isnan(z_surface)) {
+      out = {CastStatus::kNoData, ray.at(t_in), t_in};
+      return false;
+    }
+    if (sz < z_surface) {
+      out = {t_in == 0 ? CastStatus::kOriginBelowSurface : CastStatus::kNoData, ray.at(t_in), t_in};
+      return false;
+    }
   }
   if (dg.x() == 0 && dg.y() == 0) {  // straight up or down: one cell
     if (stats) ++stats->iterations;
-    CastResult r;
     if (!(og.z() + (dg.z() < 0 ? t_out : t_in) * dg.z() > start_max)) {
       if (stats) ++stats->cells;
-      if (meet_cell(si, sj, start_max, ray, og, dg, t_in, t_out, r)) return r;
+      if (meet_cell(si, sj, start_max, ray, og, dg, t_in, t_out, out)) return false;
     }
-    return {CastStatus::kMiss, ray.at(t_out), t_out};
+    out = {CastStatus::kMiss, ray.at(t_out), t_out};
+    return false;
   }
-  if (dg.z() < 0) return stats ? walk<true, true>(ray, og, dg, inv, t_in, t_out, stats) : walk<false, true>(ray, og, dg, inv, t_in, t_out, nullptr);
-  return stats ? walk<true, false>(ray, og, dg, inv, t_in, t_out, stats) : walk<false, false>(ray, og, dg, inv, t_in, t_out, nullptr);
+  return true;
+}
+
+CastResult RayCaster::walk_from(const Ray& ray, const Setup& s, double t_from, CastStats* stats) const {
+  if (s.dg.z() < 0) {
+    return stats ? walk<true, true>(ray, s.og, s.dg, s.inv, t_from, s.t_out, stats) : walk<false, true>(ray, s.og, s.dg, s.inv, t_from, s.t_out, nullptr);
+  }
+  return stats ? walk<true, false>(ray, s.og, s.dg, s.inv, t_from, s.t_out, stats) : walk<false, false>(ray, s.og, s.dg, s.inv, t_from, s.t_out, nullptr);
+}
+
+CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double max_range_m, CastStats* stats) const {
+  Setup s;
+  CastResult r;
+  if (!set_up(ray, min_range_m, max_range_m, s, r, stats)) return r;
+  return walk_from(ray, s, s.t_in, stats);
+}
+
+void RayCaster::cast_bundle(std::span<const Ray> rays, double max_range_m, std::span<CastResult> out, CastStats* stats) const {
+  // In chunks, so the rays' set-ups stay on the stack.
+  constexpr std::size_t kChunk = 256;
+  enum class Part : uint8_t { kDone, kAlone, kMember };
+  const std::size_t n_all = std::min(rays.size(), out.size());
+  for (std::size_t first = 0; first < n_all; first += kChunk) {
+    const std::size_t n = std::min(kChunk, n_all - first);
+    const Ray* r = rays.data() + first;
+    CastResult* o = out.data() + first;
+    Setup s[kChunk];
+    Part part[kChunk];
+    // Every ray is clipped and start-checked alone, as cast() does; the bundle is the rays
+    // still to walk that leave the first one's origin along its major axis and direction.
+    Bundle b;
+    std::size_t members = 0;
+    const Ray* lead = nullptr;
+    for (std::size_t k = 0; k < n; ++k) {
+      part[k] = Part::kDone;
+      if (!set_up(r[k], 0, max_range_m, s[k], o[k], stats)) continue;
+      part[k] = Part::kAlone;
+      const bool x_major = std::fabs(s[k].dg.x()) >= std::fabs(s[k].dg.y());
+      const double dm = x_major ? s[k].dg.x() : s[k].dg.y();
+      const int sm = dm > 0 ? 1 : -1;
+      if (!lead) {
+        lead = &r[k];
+        b.x_major = x_major;
+        b.sm = sm;
+        b.om = x_major ? s[k].og.x() : s[k].og.y();
+        b.on = x_major ? s[k].og.y() : s[k].og.x();
+        b.oz = s[k].og.z();
+        b.gn_lo = b.gz_lo = b.a_begin = kInf;
+        b.gn_hi = b.a_end = -kInf;
+      } else if (r[k].origin != lead->origin || x_major != b.x_major || sm != b.sm) {
+        continue;
+      }
+      part[k] = Part::kMember;
+      ++members;
+      const double adm = std::fabs(dm), inv_adm = 1.0 / adm;
+      const double gn = (x_major ? s[k].dg.y() : s[k].dg.x()) * inv_adm, gz = s[k].dg.z() * inv_adm;
+      b.gn_lo = std::min(b.gn_lo, gn);
+      b.gn_hi = std::max(b.gn_hi, gn);
+      b.gz_lo = std::min(b.gz_lo, gz);
+      b.a_begin = std::min(b.a_begin, s[k].t_in * adm);
+      b.a_end = std::max(b.a_end, s[k].t_out * adm);
+    }
+    // A bundle of one gains nothing: its ray walks alone.
+    std::optional<int> open;
+    bool walked = false;
+    if (members > 1) {
+      open = open_until(b, stats);
+      walked = true;
+    }
+    for (std::size_t k = 0; k < n; ++k) {
+      if (part[k] == Part::kDone) continue;
+      double t_from = s[k].t_in;
+      if (part[k] == Part::kMember && walked) {
+        if (!open) {  // no ray of the bundle meets anything
+          o[k] = {CastStatus::kMiss, r[k].at(s[k].t_out), s[k].t_out};
+          continue;
+        }
+        // Where the ray reaches the boundary, computed as the walk computes its column edges.
+        const double om = b.x_major ? s[k].og.x() : s[k].og.y();
+        const double inv_m = b.x_major ? s[k].inv.x() : s[k].inv.y();
+        const double t_open = (static_cast<double>(*open) - om) * inv_m;
+        if (t_open >= s[k].t_out) {
+          o[k] = {CastStatus::kMiss, r[k].at(s[k].t_out), s[k].t_out};
+          continue;
+        }
+        t_from = std::max(t_from, t_open);
+      }
+      o[k] = walk_from(r[k], s[k], t_from, stats);
+    }
+  }
+}
+
+std::optional<int> RayCaster::open_until(const Bundle& b, CastStats* stats) const {
+  const Layout& l = b.x_major ? x_major_ : y_major_;
+  // The bounds are widened by far more than rounding can move a ray (1e-13 cells or metres
+  // here), so a ray the bundle passes over is above every node it passes.
+  constexpr double kSlack = 1e-6;
+  const int blocks_major = (l.cells_major + kBlock - 1) / kBlock;
+  const int blocks_minor = (l.cells_minor + kBlock - 1) / kBlock;
+  const float* blocks = l.blocks.data() + l.block_pitch + 1;
+  const float* cells = l.cells.data() + l.cell_pitch + 1;
+  // Over the stretch [a0, a1] of the bundle: the minor cells it may be in, its lowest height.
+  struct Span {
+    int lo, hi;
+    double z_low;
+  };
+  auto span = [&](double a0, double a1, int units_minor, int level) -> std::optional<Span> {
+    const double n_lo = b.on + std::min(a0 * b.gn_lo, a1 * b.gn_lo) - kSlack;
+    const double n_hi = b.on + std::max(a0 * b.gn_hi, a1 * b.gn_hi) + kSlack;
+    const double cells_minor = static_cast<double>(l.cells_minor);
+    if (n_hi < 0 || n_lo > cells_minor) return std::nullopt;  // outside the grid: no ray is walking here
+    const int lo = std::max(0, fast_floor(std::max(n_lo, 0.0))) >> level;
+    const int hi = std::min(units_minor - 1, fast_floor(std::min(n_hi, cells_minor)) >> level);
+    return Span{lo, hi, b.oz + std::min(a0 * b.gz_lo, a1 * b.gz_lo) - kSlack};
+  };
+  auto clear = [](const float* row, const Span& sp) {
+    for (int n = sp.lo; n <= sp.hi; ++n) {
+      if (!(sp.z_low > row[n])) return false;
+    }
+    return true;
+  };
+  // Grid coordinate of the major axis at distance a, and the distance at a coordinate.
+  auto dist = [&](double x) { return (x - b.om) * b.sm; };
+  const double x_begin = b.om + b.sm * b.a_begin;
+  int bm = fast_floor(x_begin) >> kBlockLevel;
+  if (b.sm < 0 && static_cast<double>(bm * kBlock) == x_begin) --bm;  // on an edge going back: the block behind
+  for (double a = b.a_begin; a < b.a_end; bm += b.sm) {
+    const int near = b.sm > 0 ? bm * kBlock : (bm + 1) * kBlock;
+    const double a1 = std::min(b.a_end, dist(near + b.sm * kBlock));
+    const double a0 = a;
+    a = a1;
+    if (stats) ++stats->iterations;
+    if (bm < 0 || bm >= blocks_major) continue;
+    const auto block_span = span(a0, a1, blocks_minor, kBlockLevel);
+    if (!block_span || clear(blocks + static_cast<std::ptrdiff_t>(bm) * l.block_pitch, *block_span)) continue;
+    // Some ray may meet a cell of this block column: the bundle's own cell columns.
+    for (int k = 0; k < kBlock; ++k) {
+      const int cm = b.sm > 0 ? bm * kBlock + k : (bm + 1) * kBlock - 1 - k;
+      if (cm < 0 || cm >= l.cells_major) continue;
+      const int edge = b.sm > 0 ? cm : cm + 1;  // where the ray enters the column
+      const double c0 = std::max(a0, dist(edge)), c1 = std::min(a1, dist(edge + b.sm));
+      if (c1 < c0) continue;
+      if (stats) ++stats->iterations;
+      const auto cell_span = span(c0, c1, l.cells_minor, 0);
+      if (!cell_span || clear(cells + static_cast<std::ptrdiff_t>(cm) * l.cell_pitch, *cell_span)) continue;
+      return edge;
+    }
+  }
+  return std::nullopt;
 }
 
 template <bool kStats, bool kDescending>

@@ -19,6 +19,8 @@
 //                    for measuring the other two.
 #pragma once
 
+#include <optional>
+#include <span>
 #include <vector>
 
 #include "common/geometry/camera.hpp"
@@ -53,6 +55,15 @@ class RayCaster {
   // Only ray parameters in [min_range_m, max_range_m]; a ray already below the surface at
   // min_range_m gives kNoData (the bracket started too late).
   CastResult cast_between(const Ray& ray, double min_range_m, double max_range_m, CastStats* stats = nullptr) const;
+  // Rays that leave one point (a camera's pixels, neighbours in its image), cast together:
+  // out[k] is what cast(rays[k], max_range_m) gives (the same status; the range the same up
+  // to the rounding of where the walk starts, 1e-12 m). The bundle first walks the DSM once
+  // for all its rays, bounding where any of them can be in each column (their minor
+  // coordinate and lowest height, linear in the distance along the major axis), up to the
+  // first cell column one of them might meet; each ray's own walk starts there, so the walk
+  // over the open part of the scene is shared. Rays from another origin, or stepping along
+  // another axis or direction than the first, are cast alone.
+  void cast_bundle(std::span<const Ray> rays, double max_range_m, std::span<CastResult> out, CastStats* stats = nullptr) const;
   const Dsm& dsm() const { return dsm_; }
 
  private:
@@ -69,6 +80,28 @@ class RayCaster {
   static constexpr int kBlockLevel = 3;  // blocks of 2^3 = 8 cells a side
   static constexpr int kBlock = 1 << kBlockLevel;
   static Layout make_layout(const Dsm& dsm, bool x_major);
+
+  // A ray in grid coordinates (x, y in cells, z in metres), clipped to the grid: [t_in, t_out].
+  struct Setup {
+    Eigen::Vector3d og, dg, inv;  // origin, direction, 1 / direction per axis (inf for 0)
+    double t_in = 0, t_out = 0;
+  };
+  // Clips the ray and checks its start; false when that already decides the cast (`out` set).
+  bool set_up(const Ray& ray, double min_range_m, double max_range_m, Setup& s, CastResult& out, CastStats* stats) const;
+  CastResult walk_from(const Ray& ray, const Setup& s, double t_from, CastStats* stats) const;
+  // Bounds on a bundle of rays from one point, in the distance a ≥ 0 (cells) travelled along
+  // their common major axis: minor coordinate on + a·gn with gn in [gn_lo, gn_hi], height
+  // oz + a·gz with gz ≥ gz_lo, over a in [a_begin, a_end].
+  struct Bundle {
+    bool x_major = true;
+    int sm = 1;  // direction along the major axis
+    double om = 0, on = 0, oz = 0;
+    double gn_lo = 0, gn_hi = 0, gz_lo = 0;
+    double a_begin = 0, a_end = 0;
+  };
+  // The major-axis cell boundary (a grid coordinate) before which none of the bundle's rays
+  // can meet the surface; nullopt when none meets it before a_end.
+  std::optional<int> open_until(const Bundle& b, CastStats* stats) const;
 
   template <bool kStats, bool kDescending>
   // `inv`: 1 / dg per axis (inf for 0), as the clip computed it.

@@ -32,8 +32,12 @@ Result<std::unique_ptr<Georeferencing>> prepare_georeferencing(const config::Cam
   }
   const double range = c.georef.max_range_m;
   const geo::RayCaster* caster = g->caster.get();
-  const geo::SurfaceCast cast = [caster, range](const geo::Ray& r) {
-    return caster ? caster->cast(r, range) : geo::cast_plane(r, 0.0, range);
+  const geo::SurfaceCast cast = [caster, range](std::span<const geo::Ray> rays, std::span<geo::CastResult> out) {
+    if (caster) {
+      caster->cast_bundle(rays, range, out);
+    } else {
+      for (std::size_t k = 0; k < rays.size(); ++k) out[k] = geo::cast_plane(rays[k], 0.0, range);
+    }
   };
   const uint64_t key = geo::GeoLut::cache_key(g->camera, surface_hash, range);
   const auto t0 = std::chrono::steady_clock::now();

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <random>
+#include <span>
 
 #include <nlohmann/json.hpp>
 
@@ -58,7 +59,10 @@ int run_georef(const GeorefOptions& o) {
                              {-0.08, 0.01, 0, 0.0005, -0.0003}, *pose);
   const geo::RayCaster caster(*dsm);
   const double max_range = o.max_range_m;
-  const geo::SurfaceCast cast = [&](const geo::Ray& r) { return caster.cast(r, max_range); };
+  // The table build casts 8 x 8 tiles of pixels as bundles, as the edge unit does.
+  const geo::SurfaceCast cast = [&](std::span<const geo::Ray> rs, std::span<geo::CastResult> out) {
+    caster.cast_bundle(rs, max_range, out);
+  };
 
   // Lookup-table build: one core (the figure the edge budget is set by) and all cores.
   geo::GeoLut lut;
@@ -102,17 +106,16 @@ int run_georef(const GeorefOptions& o) {
     double exact_s = 0, march_s = 0, speedup = 0, lo = 0, hi = 0;
     int exact_hits = 0, march_hits = 0;
   };
-  auto in_turns = [&](const std::vector<geo::Ray>& set) {
+  // `exact` and `march` each cast the whole set once and return how many rays hit.
+  auto turns_of = [&](auto&& exact, auto&& march) {
     Turns out;
     std::vector<double> exact_t, march_t, ratio;
     for (int rep = 0; rep < std::max(o.repeats, 5); ++rep) {
       auto t0 = Clock::now();
-      out.exact_hits = 0;
-      for (const auto& r : set) out.exact_hits += caster.cast(r, max_range).hit() ? 1 : 0;
+      out.exact_hits = exact();
       exact_t.push_back(seconds_since(t0));
       t0 = Clock::now();
-      out.march_hits = 0;
-      for (const auto& r : set) out.march_hits += geo::march_seed(*dsm, r, max_range).hit() ? 1 : 0;
+      out.march_hits = march();
       march_t.push_back(seconds_since(t0));
       ratio.push_back(march_t.back() / exact_t.back());
     }
@@ -122,6 +125,20 @@ int run_georef(const GeorefOptions& o) {
     out.lo = *std::min_element(ratio.begin(), ratio.end());
     out.hi = *std::max_element(ratio.begin(), ratio.end());
     return out;
+  };
+  auto march_all = [&](const std::vector<geo::Ray>& set) {
+    int hits = 0;
+    for (const auto& r : set) hits += geo::march_seed(*dsm, r, max_range).hit() ? 1 : 0;
+    return hits;
+  };
+  auto in_turns = [&](const std::vector<geo::Ray>& set) {
+    return turns_of(
+        [&] {
+          int hits = 0;
+          for (const auto& r : set) hits += caster.cast(r, max_range).hit() ? 1 : 0;
+          return hits;
+        },
+        [&] { return march_all(set); });
   };
   const Turns all = in_turns(rays);
   const int exact_hits = all.exact_hits, march_hits = all.march_hits;
@@ -133,6 +150,40 @@ int run_georef(const GeorefOptions& o) {
   const Turns on_hits = hitting.empty() ? Turns{} : in_turns(hitting);
   const Turns on_misses = passing.empty() ? Turns{} : in_turns(passing);
   auto per_ray_ns = [](double s, std::size_t n) { return n ? s / static_cast<double>(n) * 1e9 : 0.0; };
+
+  // The way the table build casts: 8 x 8 tiles of neighbouring pixels (as many rays as
+  // above, tiles at random places), each tile as one bundle, against the march over the same
+  // rays in the same order, and against casting them one by one in that order.
+  constexpr int kTile = geo::GeoLut::kTile;
+  std::vector<geo::Ray> tiled;
+  std::uniform_real_distribution<double> tu(0, o.width - kTile), tv(0, o.height - kTile);
+  while (tiled.size() + kTile * kTile <= rays.size()) {
+    const int u0 = static_cast<int>(tu(rng)), v0 = static_cast<int>(tv(rng));
+    for (int v = v0; v < v0 + kTile; ++v) {
+      for (int u = u0; u < u0 + kTile; ++u) tiled.push_back(cam.ray_through({static_cast<double>(u), static_cast<double>(v)}));
+    }
+  }
+  std::vector<geo::CastResult> bundled(tiled.size());
+  auto cast_tiles = [&] {
+    int hits = 0;
+    for (std::size_t k = 0; k < tiled.size(); k += kTile * kTile) {
+      const std::span<const geo::Ray> in(tiled.data() + k, kTile * kTile);
+      caster.cast_bundle(in, max_range, std::span<geo::CastResult>(bundled.data() + k, kTile * kTile));
+    }
+    for (const auto& r : bundled) hits += r.hit() ? 1 : 0;
+    return hits;
+  };
+  const Turns tiles = turns_of(cast_tiles, [&] { return march_all(tiled); });
+  const Turns tiles_alone = in_turns(tiled);
+  // The bundle's answers against the rays cast alone: the same to the bit.
+  int bundle_disagreements = 0;
+  double bundle_max_diff_m = 0;
+  cast_tiles();
+  for (std::size_t k = 0; k < tiled.size(); ++k) {
+    const auto alone = caster.cast(tiled[k], max_range);
+    if (alone.status != bundled[k].status) ++bundle_disagreements;
+    bundle_max_diff_m = std::max(bundle_max_diff_m, (alone.point - bundled[k].point).norm());
+  }
 
   geo::CastStats work;
   for (const auto& r : rays) caster.cast_between(r, 0, max_range, &work);
@@ -186,6 +237,15 @@ int run_georef(const GeorefOptions& o) {
                    {"march_miss_ray_ns", per_ray_ns(on_misses.march_s, passing.size())},
                    {"speedup_on_misses", on_misses.speedup},
                    {"rays", rays.size()},
+                   {"tile_rays", tiled.size()},
+                   {"exact_bundle_ray_ns", per_ray_ns(tiles.exact_s, tiled.size())},
+                   {"march_tile_ray_ns", per_ray_ns(tiles.march_s, tiled.size())},
+                   {"speedup_bundle_vs_march", tiles.speedup},
+                   {"speedup_bundle_range", {tiles.lo, tiles.hi}},
+                   {"exact_tile_ray_alone_ns", per_ray_ns(tiles_alone.exact_s, tiled.size())},
+                   {"speedup_alone_vs_march_on_tiles", tiles_alone.speedup},
+                   {"bundle_disagreements", bundle_disagreements},
+                   {"bundle_max_diff_m", bundle_max_diff_m},
                    {"exact_iterations_per_ray", static_cast<double>(work.iterations) / static_cast<double>(rays.size())},
                    {"exact_cells_per_ray", static_cast<double>(work.cells) / static_cast<double>(rays.size())},
                    {"march_steps_per_ray", static_cast<double>(march_steps) / static_cast<double>(rays.size())},

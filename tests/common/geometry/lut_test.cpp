@@ -17,7 +17,7 @@ void round_trip_on(const testing::DsmCase& c) {
   const Dsm dsm = testing::load_dsm(c);
   const RayCaster caster(dsm);
   const CameraModel cam = testing::street_camera(dsm);
-  const GeoLut lut = GeoLut::build(cam, [&](const Ray& r) { return caster.cast(r, 500); }, 0);
+  const GeoLut lut = GeoLut::build(cam, [&](std::span<const Ray> rays, std::span<CastResult> out) { caster.cast_bundle(rays, 500, out); }, 0);
   const Georeferencer geo(cam, caster, lut, 500);
   int visible = 0, lut_within_1cm = 0;
   double worst_cast = 0, worst_locate = 0;
@@ -88,7 +88,7 @@ TEST(GeoLut, CacheIsKeyedByCameraAndSurface) {
   const Dsm dsm = testing::load_dsm(kAthens);
   const RayCaster caster(dsm);
   const CameraModel cam = testing::street_camera(dsm, {0, 0}, 20, 70, 320, 180);
-  const SurfaceCast cast = [&](const Ray& r) { return caster.cast(r, 500); };
+  const SurfaceCast cast = [&](std::span<const Ray> rays, std::span<CastResult> out) { caster.cast_bundle(rays, 500, out); };
   test::TempDir dir;
   const auto file = dir / "lut.bin";
   const uint64_t key = GeoLut::cache_key(cam, dsm.content_hash(), 500);
@@ -124,7 +124,7 @@ TEST(GeoLut, GroundPlaneWithoutADsm) {
   // Looking 11° down with a ±20° field of view: the top rows see the sky.
   auto pose = look_at({0, 0, 8}, {0, 20, 4});
   const CameraModel cam(640, 360, {500, 500, 319.5, 179.5, 0}, {}, *pose);
-  const GeoLut lut = GeoLut::build(cam, [](const Ray& r) { return cast_plane(r, 0, 300); }, 1);
+  const GeoLut lut = GeoLut::build(cam, each_ray([](const Ray& r) { return cast_plane(r, 0, 300); }), 1);
   const auto p = lut.lookup(319.5, 179.5);
   ASSERT_TRUE(p);
   EXPECT_NEAR(p->y(), 40.0, 0.005);
@@ -134,12 +134,35 @@ TEST(GeoLut, GroundPlaneWithoutADsm) {
   EXPECT_FALSE(lut.lookup(640, 10));
 }
 
+// The table cast in bundles of 8 x 8 pixels is the table cast ray by ray.
+TEST(GeoLut, BundledBuildEqualsTheRayByRayBuild) {
+  for (const auto& c : {kAthens, kGoteborg}) {
+    const Dsm dsm = testing::load_dsm(c);
+    const RayCaster caster(dsm);
+    const CameraModel cam = testing::street_camera(dsm);
+    const GeoLut bundled = GeoLut::build(cam, [&](std::span<const Ray> rays, std::span<CastResult> out) { caster.cast_bundle(rays, 500, out); }, 0);
+    const GeoLut alone = GeoLut::build(cam, each_ray([&](const Ray& r) { return caster.cast(r, 500); }), 0);
+    ASSERT_EQ(bundled.valid_count(), alone.valid_count()) << c.name;
+    EXPECT_GT(alone.valid_count(), static_cast<std::size_t>(cam.width() * cam.height() / 4)) << c.name;
+    float worst = 0;
+    for (int v = 0; v < cam.height(); ++v) {
+      for (int u = 0; u < cam.width(); ++u) {
+        const LutEntry &a = bundled.entry(u, v), &b = alone.entry(u, v);
+        ASSERT_EQ(std::isnan(a.x), std::isnan(b.x)) << c.name << " pixel " << u << "," << v;
+        if (std::isnan(a.x)) continue;
+        worst = std::max({worst, std::fabs(a.x - b.x), std::fabs(a.y - b.y), std::fabs(a.z - b.z), std::fabs(a.range - b.range)});
+      }
+    }
+    EXPECT_LE(worst, 1e-4f) << c.name;  // float rounding of values a few hundred metres at most
+  }
+}
+
 // Vertical poles of known height standing on the surface come back with their height.
 TEST(ObjectGeometry, PolesOfKnownHeightOnTheAthensSurface) {
   const Dsm dsm = testing::load_dsm(kAthens);
   const RayCaster caster(dsm);
   const CameraModel cam = testing::street_camera(dsm);
-  const GeoLut lut = GeoLut::build(cam, [&](const Ray& r) { return caster.cast(r, 500); }, 0);
+  const GeoLut lut = GeoLut::build(cam, [&](std::span<const Ray> rays, std::span<CastResult> out) { caster.cast_bundle(rays, 500, out); }, 0);
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> px(200, 1700), py(500, 1000), h(0.5, 4.0);
   int measured = 0;

@@ -182,10 +182,8 @@ Reference brute_force(const Dsm& dsm, const Ray& r, double max_range) {
   return best;
 }
 
-TEST(RayCaster, AgreesWithBruteForceInEveryDirection) {
-  // A rough 41 x 37 surface (five blocks by four and a part), a few holes, and rays chosen to
-  // hit the traversal's edge cases: along grid lines and block boundaries, through block
-  // corners, axis-aligned, horizontal, rising, from outside the grid and ending inside it.
+// A rough 41 x 37 surface (five blocks by four and a part) with two holes.
+Dsm rough_dsm() {
   const int w = 41, h = 37;
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> rough(-2, 2);
@@ -195,7 +193,16 @@ TEST(RayCaster, AgreesWithBruteForceInEveryDirection) {
   }
   z[static_cast<std::size_t>(20 * w + 17)] = std::numeric_limits<float>::quiet_NaN();
   z[static_cast<std::size_t>(5 * w + 33)] = std::numeric_limits<float>::quiet_NaN();
-  const Dsm dsm = *Dsm::from_grid(w, h, 0, 0, 1, 1, std::move(z));
+  return *Dsm::from_grid(w, h, 0, 0, 1, 1, std::move(z));
+}
+
+TEST(RayCaster, AgreesWithBruteForceInEveryDirection) {
+  // Rays chosen to hit the traversal's edge cases: along grid lines and block boundaries,
+  // through block corners, axis-aligned, horizontal, rising, from outside the grid and ending
+  // inside it.
+  const Dsm dsm = rough_dsm();
+  const int w = dsm.width(), h = dsm.height();
+  std::mt19937 rng(5);
   const RayCaster caster(dsm);
   std::uniform_real_distribution<double> px(-10, w + 10), py(-10, h + 10), pz(0, 30), dir(-1, 1);
   std::uniform_int_distribution<int> grid_x(0, w - 1), grid_y(0, h - 1), kind(0, 7);
@@ -233,6 +240,60 @@ TEST(RayCaster, AgreesWithBruteForceInEveryDirection) {
   EXPECT_GT(holes, 5);
 }
 
+TEST(RayCaster, BundlesAgreeWithBruteForceAndWithRaysCastAlone) {
+  // Bundles of rays from one point, as narrow as a tile of pixels and as wide as half a
+  // radian, from above, inside and outside the grid; some bundles carry strays that the
+  // bundle must leave to be cast alone: another origin, the other major axis, straight down.
+  const Dsm dsm = rough_dsm();
+  const RayCaster caster(dsm);
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> px(-10, dsm.width() + 10), py(-10, dsm.height() + 10), pz(5, 40), unit(-1, 1);
+  std::uniform_int_distribution<int> size(1, 200), kind(0, 5);
+  const double spreads[] = {1e-4, 1e-3, 1e-2, 0.1, 0.5};
+  int rays_checked = 0, hits = 0, holes = 0, strays = 0;
+  for (int b = 0; b < 300; ++b) {
+    const Eigen::Vector3d o(px(rng), py(rng), pz(rng));
+    const Eigen::Vector3d axis = Eigen::Vector3d(unit(rng), unit(rng), unit(rng) - 0.5).normalized();
+    const double spread = spreads[b % 5];
+    std::vector<Ray> rays;
+    const int n = size(rng);
+    for (int k = 0; k < n; ++k) {
+      Eigen::Vector3d d = (axis + spread * Eigen::Vector3d(unit(rng), unit(rng), unit(rng))).normalized();
+      Eigen::Vector3d from = o;
+      if (k > 0 && kind(rng) == 0) {
+        switch (kind(rng)) {
+          case 0: from.x() += 1e-7; break;              // another origin
+          case 1: d = {d.y(), d.x(), d.z()}; break;     // the other major axis, mostly
+          case 2: d = {0, 0, -1}; break;                // straight down
+          default: d = -d; break;                       // the other way
+        }
+        ++strays;
+      }
+      rays.push_back({from, d});
+    }
+    std::vector<CastResult> got(rays.size());
+    caster.cast_bundle(rays, 200, got);
+    for (std::size_t k = 0; k < rays.size(); ++k) {
+      const CastResult alone = caster.cast(rays[k], 200);
+      ASSERT_EQ(got[k].status, alone.status) << "bundle " << b << " ray " << k;
+      EXPECT_NEAR(got[k].range, alone.range, 1e-9) << "bundle " << b << " ray " << k;
+      if (got[k].status == CastStatus::kOriginBelowSurface) continue;
+      const Reference ref = brute_force(dsm, rays[k], 200);
+      ASSERT_EQ(got[k].status, ref.status) << "bundle " << b << " ray " << k << ": t " << got[k].range << " vs " << ref.t;
+      if (got[k].status == CastStatus::kHit || got[k].status == CastStatus::kNoData) {
+        EXPECT_NEAR(got[k].range, ref.t, 1e-8) << "bundle " << b << " ray " << k;
+        (got[k].status == CastStatus::kHit ? hits : holes) += 1;
+      }
+      ++rays_checked;
+    }
+  }
+  std::printf("%d rays in bundles: %d hits, %d over holes, %d strays\n", rays_checked, hits, holes, strays);
+  EXPECT_GT(rays_checked, 20000);
+  EXPECT_GT(hits, 4000);
+  EXPECT_GT(holes, 20);
+  EXPECT_GT(strays, 1000);
+}
+
 // Rays from a street camera over a real DSM, all three casts against each other.
 void compare_on(const testing::DsmCase& c) {
   const Dsm dsm = testing::load_dsm(c);
@@ -256,7 +317,31 @@ void compare_on(const testing::DsmCase& c) {
       worst_march = std::max(worst_march, (march.point - ref.point).norm());
     }
   }
-  std::printf("%s: %d hits; worst error exact %.2e m, seed march %.3f m\n", c.name, hits, worst_exact, worst_march);
+  // 8 x 8 tiles of pixels cast as bundles: the same answers as ray by ray, and the walk
+  // over the open part of the scene is shared.
+  CastStats alone_work, bundle_work;
+  int tile_rays = 0;
+  double worst_bundle = 0;
+  for (int t = 0; t < 40; ++t) {
+    const int u0 = static_cast<int>(u(rng)) / 8 * 8, v0 = static_cast<int>(v(rng)) / 8 * 8;
+    std::vector<Ray> tile;
+    for (int dv = 0; dv < 8; ++dv) {
+      for (int du = 0; du < 8; ++du) tile.push_back(cam.ray_through({u0 + du + 0.0, v0 + dv + 0.0}));
+    }
+    std::vector<CastResult> got(tile.size());
+    caster.cast_bundle(tile, 500, got, &bundle_work);
+    for (std::size_t k = 0; k < tile.size(); ++k) {
+      const CastResult alone = caster.cast_between(tile[k], 0, 500, &alone_work);
+      ASSERT_EQ(got[k].status, alone.status) << c.name << " tile " << t << " ray " << k;
+      worst_bundle = std::max(worst_bundle, std::fabs(got[k].range - alone.range));
+      ++tile_rays;
+    }
+  }
+  EXPECT_LT(worst_bundle, 1e-9);
+  EXPECT_LT(bundle_work.iterations, alone_work.iterations / 2) << "the bundle shares the walk";
+  std::printf("%s: %d hits; worst error exact %.2e m, seed march %.3f m; tiles: %.1f steps a ray alone, %.1f in bundles\n", c.name,
+              hits, worst_exact, worst_march, static_cast<double>(alone_work.iterations) / tile_rays,
+              static_cast<double>(bundle_work.iterations) / tile_rays);
   EXPECT_GT(hits, 150);
   EXPECT_LT(worst_exact, 0.01) << "exact cast within 1 cm of the dense reference";
   EXPECT_GT(worst_march, 10 * worst_exact) << "the fixed-step march is visibly worse";

@@ -77,7 +77,7 @@ class TrackerTest : public ::testing::Test {
     auto cam = geo::CameraModel::from_config(cfg);
     ASSERT_TRUE(cam);
     camera = *cam;
-    lut = geo::GeoLut::build(camera, [](const geo::Ray& r) { return geo::cast_plane(r, 0.0, 500); }, 2);
+    lut = geo::GeoLut::build(camera, geo::each_ray([](const geo::Ray& r) { return geo::cast_plane(r, 0.0, 500); }), 2);
   }
   // The box of a 1.75 m, 0.5 m wide walker standing at p, with pixel jitter.
   std::optional<Detection> render(const Eigen::Vector2d& p, std::mt19937& rng, double jitter_px) const {
