@@ -41,7 +41,9 @@ GeoLut GeoLut::build(const CameraModel& camera, const SurfaceCast& cast, int thr
   lut.data_.assign(static_cast<std::size_t>(lut.width_) * static_cast<std::size_t>(lut.height_), LutEntry{kNaN, kNaN, kNaN, kNaN});
   const int n = threads > 0 ? threads : std::max(1u, std::thread::hardware_concurrency());
   // Work items are bands of kTile rows, cast a kTile x kTile tile at a time: neighbouring
-  // pixels' rays stay close over most of their length, which a bundle cast shares.
+  // pixels' rays stay close over most of their length, which a bundle cast shares (16 x 16
+  // measured fastest on the Athens DSM: 4 x 4 and 8 x 8 share less, and wider tiles meet
+  // an obstacle sooner).
   const int bands = (lut.height_ + kTile - 1) / kTile;
   std::atomic<int> next_band{0};
   auto work = [&] {

@@ -35,7 +35,7 @@ class GeoLut {
   GeoLut() = default;
   // Casts every pixel centre of the camera's image, in tiles of kTile x kTile pixels;
   // threads ≤ 0 uses all cores.
-  static constexpr int kTile = 8;
+  static constexpr int kTile = 16;
   static GeoLut build(const CameraModel& camera, const SurfaceCast& cast, int threads = 0);
   // The table of a camera calibrated by a ground homography only: every pixel maps to the
   // plane z = 0 through `ground_from_image` (raw pixels); ranges are unknown and set to 1.

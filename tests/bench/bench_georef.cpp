@@ -59,7 +59,7 @@ int run_georef(const GeorefOptions& o) {
                              {-0.08, 0.01, 0, 0.0005, -0.0003}, *pose);
   const geo::RayCaster caster(*dsm);
   const double max_range = o.max_range_m;
-  // The table build casts 8 x 8 tiles of pixels as bundles, as the edge unit does.
+  // The table build casts tiles of pixels as bundles, as the edge unit does.
   const geo::SurfaceCast cast = [&](std::span<const geo::Ray> rs, std::span<geo::CastResult> out) {
     caster.cast_bundle(rs, max_range, out);
   };
@@ -92,9 +92,6 @@ int run_georef(const GeorefOptions& o) {
     }
   });
 
-  // The same rays through both casts.
-  std::vector<geo::Ray> rays;
-  for (int i = 0; i < o.rays; ++i) rays.push_back(cam.ray_through({ru(rng), rv(rng)}));
   // Timed in turns, exact then march, `repeats` times: the machine's speed drifts (other
   // tenants, frequency), and a ratio taken within one turn cancels most of it. The speedup
   // reported is the median of the per-turn ratios.
@@ -140,50 +137,54 @@ int run_georef(const GeorefOptions& o) {
         },
         [&] { return march_all(set); });
   };
-  const Turns all = in_turns(rays);
-  const int exact_hits = all.exact_hits, march_hits = all.march_hits;
-  const double exact_s = all.exact_s, march_s = all.march_s, speedup = all.speedup;
-  // The same split by what the rays meet: the march's cost grows with the distance it walks
-  // (rays that rise over the city walk to the DSM's edge), the exact cast's much less.
-  std::vector<geo::Ray> hitting, passing;
-  for (const auto& r : rays) (caster.cast(r, max_range).hit() ? hitting : passing).push_back(r);
-  const Turns on_hits = hitting.empty() ? Turns{} : in_turns(hitting);
-  const Turns on_misses = passing.empty() ? Turns{} : in_turns(passing);
   auto per_ray_ns = [](double s, std::size_t n) { return n ? s / static_cast<double>(n) * 1e9 : 0.0; };
 
-  // The way the table build casts: 8 x 8 tiles of neighbouring pixels (as many rays as
-  // above, tiles at random places), each tile as one bundle, against the march over the same
-  // rays in the same order, and against casting them one by one in that order.
+  // The exact cast as georeferencing runs it, the table build's way: tiles of kTile x kTile
+  // neighbouring pixels at random places (as many rays as `rays`), each tile one bundle;
+  // the march over the same rays in the same order. Also the same rays cast one by one.
   constexpr int kTile = geo::GeoLut::kTile;
   std::vector<geo::Ray> tiled;
   std::uniform_real_distribution<double> tu(0, o.width - kTile), tv(0, o.height - kTile);
-  while (tiled.size() + kTile * kTile <= rays.size()) {
+  while (tiled.size() + kTile * kTile <= static_cast<std::size_t>(std::max(o.rays, kTile * kTile))) {
     const int u0 = static_cast<int>(tu(rng)), v0 = static_cast<int>(tv(rng));
     for (int v = v0; v < v0 + kTile; ++v) {
       for (int u = u0; u < u0 + kTile; ++u) tiled.push_back(cam.ray_through({static_cast<double>(u), static_cast<double>(v)}));
     }
   }
   std::vector<geo::CastResult> bundled(tiled.size());
-  auto cast_tiles = [&] {
+  auto cast_tiles = [&](geo::CastStats* stats) {
     int hits = 0;
     for (std::size_t k = 0; k < tiled.size(); k += kTile * kTile) {
       const std::span<const geo::Ray> in(tiled.data() + k, kTile * kTile);
-      caster.cast_bundle(in, max_range, std::span<geo::CastResult>(bundled.data() + k, kTile * kTile));
+      caster.cast_bundle(in, max_range, std::span<geo::CastResult>(bundled.data() + k, kTile * kTile), stats);
     }
     for (const auto& r : bundled) hits += r.hit() ? 1 : 0;
     return hits;
   };
-  const Turns tiles = turns_of(cast_tiles, [&] { return march_all(tiled); });
+  const Turns tiles = turns_of([&] { return cast_tiles(nullptr); }, [&] { return march_all(tiled); });
   const Turns tiles_alone = in_turns(tiled);
-  // The bundle's answers against the rays cast alone: the same to the bit.
+  // The bundles' answers against the same rays cast alone.
+  geo::CastStats bundle_work;
+  cast_tiles(&bundle_work);
   int bundle_disagreements = 0;
   double bundle_max_diff_m = 0;
-  cast_tiles();
   for (std::size_t k = 0; k < tiled.size(); ++k) {
     const auto alone = caster.cast(tiled[k], max_range);
     if (alone.status != bundled[k].status) ++bundle_disagreements;
     bundle_max_diff_m = std::max(bundle_max_diff_m, (alone.point - bundled[k].point).norm());
   }
+
+  // Isolated rays through random pixels, one cast each: nothing shared between neighbours,
+  // and the branch predictor sees unrelated rays one after another.
+  std::vector<geo::Ray> rays;
+  for (int i = 0; i < o.rays; ++i) rays.push_back(cam.ray_through({ru(rng), rv(rng)}));
+  const Turns single = in_turns(rays);
+  // The same split by what the rays meet: the march's cost grows with the distance it walks
+  // (rays that rise over the city walk to the DSM's edge), the exact cast's much less.
+  std::vector<geo::Ray> hitting, passing;
+  for (const auto& r : rays) (caster.cast(r, max_range).hit() ? hitting : passing).push_back(r);
+  const Turns on_hits = hitting.empty() ? Turns{} : in_turns(hitting);
+  const Turns on_misses = passing.empty() ? Turns{} : in_turns(passing);
 
   geo::CastStats work;
   for (const auto& r : rays) caster.cast_between(r, 0, max_range, &work);
@@ -193,16 +194,18 @@ int run_georef(const GeorefOptions& o) {
   // Errors against the dense reference (0.2 % of a cell per step, then bisection).
   double max_exact = 0, max_march = 0, sum_exact = 0, sum_march = 0;
   int compared = 0, march_compared = 0, status_disagreements = 0;
-  for (int i = 0; i < std::min<int>(o.reference_rays, static_cast<int>(rays.size())); ++i) {
-    const auto ref = geo::cast_dense(*dsm, rays[static_cast<std::size_t>(i)], max_range, 0.002);
-    const auto ex = caster.cast(rays[static_cast<std::size_t>(i)], max_range);
+  // On rays spread over all the tiles, the bundles' own answers.
+  const std::size_t ref_stride = std::max<std::size_t>(1, tiled.size() / static_cast<std::size_t>(std::max(1, o.reference_rays)));
+  for (std::size_t k = 0; k < tiled.size(); k += ref_stride) {
+    const auto ref = geo::cast_dense(*dsm, tiled[k], max_range, 0.002);
+    const auto& ex = bundled[k];
     if (ref.hit() != ex.hit()) ++status_disagreements;
     if (!ref.hit() || !ex.hit()) continue;
     const double e = (ex.point - ref.point).norm();
     max_exact = std::max(max_exact, e);
     sum_exact += e;
     ++compared;
-    const auto m = geo::march_seed(*dsm, rays[static_cast<std::size_t>(i)], max_range);
+    const auto m = geo::march_seed(*dsm, tiled[k], max_range);
     if (m.hit()) {
       const double em = (m.point - ref.point).norm();
       max_march = std::max(max_march, em);
@@ -211,8 +214,7 @@ int run_georef(const GeorefOptions& o) {
     }
   }
 
-  const double exact_ns = exact_s / static_cast<double>(rays.size()) * 1e9;
-  const double march_ns = march_s / static_cast<double>(rays.size()) * 1e9;
+  const double n_tiled = static_cast<double>(tiled.size()), n_single = static_cast<double>(rays.size());
   nlohmann::json j{{"bench", "georef"},
                    {"dsm", o.dsm.string()},
                    {"dsm_size", {dsm->width(), dsm->height()}},
@@ -224,33 +226,35 @@ int run_georef(const GeorefOptions& o) {
                    {"lut_valid_fraction", static_cast<double>(lut.valid_count()) / (static_cast<double>(o.width) * o.height)},
                    {"lut_lookup_ns", lookup_warm_s / static_cast<double>(near_queries.size()) * 1e9},
                    {"lut_lookup_random_ns", lookup_s / static_cast<double>(queries.size()) * 1e9},
-                   {"exact_ray_ns", exact_ns},
-                   {"march_ray_ns", march_ns},
-                   {"speedup_exact_vs_march", speedup},
-                   {"speedup_range", {all.lo, all.hi}},
+                   {"tile", kTile},
+                   {"rays", tiled.size()},
+                   {"exact_ray_ns", per_ray_ns(tiles.exact_s, tiled.size())},
+                   {"march_ray_ns", per_ray_ns(tiles.march_s, tiled.size())},
+                   {"speedup_exact_vs_march", tiles.speedup},
+                   {"speedup_range", {tiles.lo, tiles.hi}},
                    {"cast_turns", std::max(o.repeats, 5)},
-                   {"hit_rays", hitting.size()},
-                   {"exact_hit_ray_ns", per_ray_ns(on_hits.exact_s, hitting.size())},
-                   {"march_hit_ray_ns", per_ray_ns(on_hits.march_s, hitting.size())},
-                   {"speedup_on_hits", on_hits.speedup},
-                   {"exact_miss_ray_ns", per_ray_ns(on_misses.exact_s, passing.size())},
-                   {"march_miss_ray_ns", per_ray_ns(on_misses.march_s, passing.size())},
-                   {"speedup_on_misses", on_misses.speedup},
-                   {"rays", rays.size()},
-                   {"tile_rays", tiled.size()},
-                   {"exact_bundle_ray_ns", per_ray_ns(tiles.exact_s, tiled.size())},
-                   {"march_tile_ray_ns", per_ray_ns(tiles.march_s, tiled.size())},
-                   {"speedup_bundle_vs_march", tiles.speedup},
-                   {"speedup_bundle_range", {tiles.lo, tiles.hi}},
-                   {"exact_tile_ray_alone_ns", per_ray_ns(tiles_alone.exact_s, tiled.size())},
-                   {"speedup_alone_vs_march_on_tiles", tiles_alone.speedup},
+                   {"exact_hits", tiles.exact_hits},
+                   {"march_hits", tiles.march_hits},
+                   {"bundle_iterations_per_ray", static_cast<double>(bundle_work.iterations) / n_tiled},
                    {"bundle_disagreements", bundle_disagreements},
                    {"bundle_max_diff_m", bundle_max_diff_m},
-                   {"exact_iterations_per_ray", static_cast<double>(work.iterations) / static_cast<double>(rays.size())},
-                   {"exact_cells_per_ray", static_cast<double>(work.cells) / static_cast<double>(rays.size())},
-                   {"march_steps_per_ray", static_cast<double>(march_steps) / static_cast<double>(rays.size())},
-                   {"exact_hits", exact_hits},
-                   {"march_hits", march_hits},
+                   {"tile_rays_alone_ns", per_ray_ns(tiles_alone.exact_s, tiled.size())},
+                   {"speedup_tile_rays_alone_vs_march", tiles_alone.speedup},
+                   {"single_rays", rays.size()},
+                   {"single_exact_ray_ns", per_ray_ns(single.exact_s, rays.size())},
+                   {"single_march_ray_ns", per_ray_ns(single.march_s, rays.size())},
+                   {"single_speedup_exact_vs_march", single.speedup},
+                   {"single_speedup_range", {single.lo, single.hi}},
+                   {"single_hit_rays", hitting.size()},
+                   {"single_exact_hit_ray_ns", per_ray_ns(on_hits.exact_s, hitting.size())},
+                   {"single_march_hit_ray_ns", per_ray_ns(on_hits.march_s, hitting.size())},
+                   {"single_speedup_on_hits", on_hits.speedup},
+                   {"single_exact_miss_ray_ns", per_ray_ns(on_misses.exact_s, passing.size())},
+                   {"single_march_miss_ray_ns", per_ray_ns(on_misses.march_s, passing.size())},
+                   {"single_speedup_on_misses", on_misses.speedup},
+                   {"single_iterations_per_ray", static_cast<double>(work.iterations) / n_single},
+                   {"single_cells_per_ray", static_cast<double>(work.cells) / n_single},
+                   {"single_march_steps_per_ray", static_cast<double>(march_steps) / n_single},
                    {"reference_rays_compared", compared},
                    {"hit_status_disagreements", status_disagreements},
                    {"max_err_exact_m", max_exact},

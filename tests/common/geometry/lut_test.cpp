@@ -134,7 +134,7 @@ TEST(GeoLut, GroundPlaneWithoutADsm) {
   EXPECT_FALSE(lut.lookup(640, 10));
 }
 
-// The table cast in bundles of 8 x 8 pixels is the table cast ray by ray.
+// The table cast in bundles of 16 x 16 pixels is the table cast ray by ray.
 TEST(GeoLut, BundledBuildEqualsTheRayByRayBuild) {
   for (const auto& c : {kAthens, kGoteborg}) {
     const Dsm dsm = testing::load_dsm(c);

@@ -317,16 +317,16 @@ void compare_on(const testing::DsmCase& c) {
       worst_march = std::max(worst_march, (march.point - ref.point).norm());
     }
   }
-  // 8 x 8 tiles of pixels cast as bundles: the same answers as ray by ray, and the walk
-  // over the open part of the scene is shared.
+  // 16 x 16 tiles of pixels cast as bundles, as the lookup table does: the same answers as
+  // ray by ray, and the walk over the open part of the scene is shared.
   CastStats alone_work, bundle_work;
   int tile_rays = 0;
   double worst_bundle = 0;
   for (int t = 0; t < 40; ++t) {
-    const int u0 = static_cast<int>(u(rng)) / 8 * 8, v0 = static_cast<int>(v(rng)) / 8 * 8;
+    const int u0 = static_cast<int>(u(rng)) / 16 * 16, v0 = static_cast<int>(v(rng)) / 16 * 16;
     std::vector<Ray> tile;
-    for (int dv = 0; dv < 8; ++dv) {
-      for (int du = 0; du < 8; ++du) tile.push_back(cam.ray_through({u0 + du + 0.0, v0 + dv + 0.0}));
+    for (int dv = 0; dv < 16 && v0 + dv < cam.height(); ++dv) {
+      for (int du = 0; du < 16 && u0 + du < cam.width(); ++du) tile.push_back(cam.ray_through({u0 + du + 0.0, v0 + dv + 0.0}));
     }
     std::vector<CastResult> got(tile.size());
     caster.cast_bundle(tile, 500, got, &bundle_work);
