@@ -220,67 +220,71 @@ CastResult RayCaster::cast_between(const Ray& ray, double min_range_m, double ma
 void RayCaster::cast_bundle(std::span<const Ray> rays, double max_range_m, std::span<CastResult> out, CastStats* stats) const {
   // In chunks, so the rays' set-ups stay on the stack.
   constexpr std::size_t kChunk = 256;
-  enum class Part : uint8_t { kDone, kAlone, kMember };
+  constexpr uint8_t kDone = 0xff, kAlone = 0xfe;
   const std::size_t n_all = std::min(rays.size(), out.size());
   for (std::size_t first = 0; first < n_all; first += kChunk) {
     const std::size_t n = std::min(kChunk, n_all - first);
     const Ray* r = rays.data() + first;
     CastResult* o = out.data() + first;
     Setup s[kChunk];
-    Part part[kChunk];
-    // Every ray is clipped and start-checked alone, as cast() does; the bundle is the rays
-    // still to walk that leave the first one's origin along its major axis and direction.
-    Bundle b;
-    std::size_t members = 0;
-    const Ray* lead = nullptr;
+    uint8_t part[kChunk];  // the ray's bundle, or kDone / kAlone
+    // Every ray is clipped and start-checked alone, as cast() does. The rays still to walk
+    // form up to four bundles, one per major axis and direction along it (a tile of pixels
+    // can straddle the diagonal); a bundle's rays leave its first ray's origin, the others
+    // walk alone.
+    Bundle b[4];
+    const Ray* lead[4] = {nullptr, nullptr, nullptr, nullptr};
+    std::size_t members[4] = {0, 0, 0, 0};
     for (std::size_t k = 0; k < n; ++k) {
-      part[k] = Part::kDone;
+      part[k] = kDone;
       if (!set_up(r[k], 0, max_range_m, s[k], o[k], stats)) continue;
-      part[k] = Part::kAlone;
+      part[k] = kAlone;
       const bool x_major = std::fabs(s[k].dg.x()) >= std::fabs(s[k].dg.y());
       const double dm = x_major ? s[k].dg.x() : s[k].dg.y();
       const int sm = dm > 0 ? 1 : -1;
-      if (!lead) {
-        lead = &r[k];
-        b.x_major = x_major;
-        b.sm = sm;
-        b.om = x_major ? s[k].og.x() : s[k].og.y();
-        b.on = x_major ? s[k].og.y() : s[k].og.x();
-        b.oz = s[k].og.z();
-        b.gn_lo = b.gz_lo = b.a_begin = kInf;
-        b.gn_hi = b.a_end = -kInf;
-      } else if (r[k].origin != lead->origin || x_major != b.x_major || sm != b.sm) {
+      const uint8_t c = static_cast<uint8_t>((x_major ? 2 : 0) + (sm > 0 ? 1 : 0));
+      Bundle& bc = b[c];
+      if (!lead[c]) {
+        lead[c] = &r[k];
+        bc.x_major = x_major;
+        bc.sm = sm;
+        bc.om = x_major ? s[k].og.x() : s[k].og.y();
+        bc.on = x_major ? s[k].og.y() : s[k].og.x();
+        bc.oz = s[k].og.z();
+        bc.gn_lo = bc.gz_lo = bc.a_begin = kInf;
+        bc.gn_hi = bc.a_end = -kInf;
+      } else if (r[k].origin != lead[c]->origin) {
         continue;
       }
-      part[k] = Part::kMember;
-      ++members;
+      part[k] = c;
+      ++members[c];
       const double adm = std::fabs(dm), inv_adm = 1.0 / adm;
       const double gn = (x_major ? s[k].dg.y() : s[k].dg.x()) * inv_adm, gz = s[k].dg.z() * inv_adm;
-      b.gn_lo = std::min(b.gn_lo, gn);
-      b.gn_hi = std::max(b.gn_hi, gn);
-      b.gz_lo = std::min(b.gz_lo, gz);
-      b.a_begin = std::min(b.a_begin, s[k].t_in * adm);
-      b.a_end = std::max(b.a_end, s[k].t_out * adm);
+      bc.gn_lo = std::min(bc.gn_lo, gn);
+      bc.gn_hi = std::max(bc.gn_hi, gn);
+      bc.gz_lo = std::min(bc.gz_lo, gz);
+      bc.a_begin = std::min(bc.a_begin, s[k].t_in * adm);
+      bc.a_end = std::max(bc.a_end, s[k].t_out * adm);
     }
     // A bundle of one gains nothing: its ray walks alone.
-    std::optional<int> open;
-    bool walked = false;
-    if (members > 1) {
-      open = open_until(b, stats);
-      walked = true;
+    std::optional<int> open[4];
+    for (int c = 0; c < 4; ++c) {
+      if (members[c] > 1) open[c] = open_until(b[c], stats);
     }
     for (std::size_t k = 0; k < n; ++k) {
-      if (part[k] == Part::kDone) continue;
+      if (part[k] == kDone) continue;
       double t_from = s[k].t_in;
-      if (part[k] == Part::kMember && walked) {
-        if (!open) {  // no ray of the bundle meets anything
+      if (part[k] != kAlone && members[part[k]] > 1) {
+        const Bundle& bc = b[part[k]];
+        const std::optional<int>& edge = open[part[k]];
+        if (!edge) {  // no ray of the bundle meets anything
           o[k] = {CastStatus::kMiss, r[k].at(s[k].t_out), s[k].t_out};
           continue;
         }
-        // Where the ray reaches the boundary, computed as the walk computes its column edges.
-        const double om = b.x_major ? s[k].og.x() : s[k].og.y();
-        const double inv_m = b.x_major ? s[k].inv.x() : s[k].inv.y();
-        const double t_open = (static_cast<double>(*open) - om) * inv_m;
+        // Where the ray reaches the edge, computed as the walk computes its column edges.
+        const double om = bc.x_major ? s[k].og.x() : s[k].og.y();
+        const double inv_m = bc.x_major ? s[k].inv.x() : s[k].inv.y();
+        const double t_open = (static_cast<double>(*edge) - om) * inv_m;
         if (t_open >= s[k].t_out) {
           o[k] = {CastStatus::kMiss, r[k].at(s[k].t_out), s[k].t_out};
           continue;

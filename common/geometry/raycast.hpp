@@ -61,8 +61,8 @@ class RayCaster {
   // for all its rays, bounding where any of them can be in each column (their minor
   // coordinate and lowest height, linear in the distance along the major axis), up to the
   // first cell column one of them might meet; each ray's own walk starts there, so the walk
-  // over the open part of the scene is shared. Rays from another origin, or stepping along
-  // another axis or direction than the first, are cast alone.
+  // over the open part of the scene is shared. The rays form one bundle per major axis and
+  // direction along it; a ray from another origin than its bundle's first is cast alone.
   void cast_bundle(std::span<const Ray> rays, double max_range_m, std::span<CastResult> out, CastStats* stats = nullptr) const;
   const Dsm& dsm() const { return dsm_; }
 

@@ -242,8 +242,9 @@ TEST(RayCaster, AgreesWithBruteForceInEveryDirection) {
 
 TEST(RayCaster, BundlesAgreeWithBruteForceAndWithRaysCastAlone) {
   // Bundles of rays from one point, as narrow as a tile of pixels and as wide as half a
-  // radian, from above, inside and outside the grid; some bundles carry strays that the
-  // bundle must leave to be cast alone: another origin, the other major axis, straight down.
+  // radian, from above, inside and outside the grid; some bundles carry strays: rays from
+  // another origin (cast alone), along the other major axis or the other way (bundles of
+  // their own), straight down (decided at set-up).
   const Dsm dsm = rough_dsm();
   const RayCaster caster(dsm);
   std::mt19937 rng(17);
