@@ -239,6 +239,7 @@ void RayCaster::cast_bundle(std::span<const Ray> rays, double max_range_m, std::
       part[k] = kDone;
       if (!set_up(r[k], 0, max_range_m, s[k], o[k], stats)) continue;
       part[k] = kAlone;
+      if (!(s[k].t_out > s[k].t_in)) continue;  // a point: nothing to share
       const bool x_major = std::fabs(s[k].dg.x()) >= std::fabs(s[k].dg.y());
       const double dm = x_major ? s[k].dg.x() : s[k].dg.y();
       const int sm = dm > 0 ? 1 : -1;
