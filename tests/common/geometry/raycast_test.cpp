@@ -295,6 +295,23 @@ TEST(RayCaster, BundlesAgreeWithBruteForceAndWithRaysCastAlone) {
   EXPECT_GT(strays, 1000);
 }
 
+// Rays whose span is a single point (no range, starting on the surface) meet it there, in a
+// bundle as alone.
+TEST(RayCaster, BundleOfRaysWithoutRange) {
+  const Dsm dsm = tilted_plane(50, 2, 0, 0);
+  const RayCaster caster(dsm);
+  const Eigen::Vector3d o(10.5, 20.25, 2.0);
+  const std::vector<Ray> rays{{o, Eigen::Vector3d(1, 0.2, -0.3).normalized()}, {o, Eigen::Vector3d(1, 0.3, -0.2).normalized()}};
+  std::vector<CastResult> got(rays.size());
+  caster.cast_bundle(rays, 0, got);
+  for (std::size_t k = 0; k < rays.size(); ++k) {
+    const CastResult alone = caster.cast(rays[k], 0);
+    EXPECT_EQ(alone.status, CastStatus::kHit) << k;
+    EXPECT_EQ(got[k].status, alone.status) << k;
+    EXPECT_EQ(got[k].range, 0.0) << k;
+  }
+}
+
 // Rays from a street camera over a real DSM, all three casts against each other.
 void compare_on(const testing::DsmCase& c) {
   const Dsm dsm = testing::load_dsm(c);
