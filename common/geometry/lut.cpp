@@ -49,28 +49,25 @@ GeoLut GeoLut::build(const CameraModel& camera, const SurfaceCast& cast, int thr
   auto work = [&] {
     std::vector<Ray> rays;
     std::vector<CastResult> results;
-    std::vector<std::pair<int, int>> pixels;
     for (int band; (band = next_band.fetch_add(1)) < bands;) {
       const int v0 = band * kTile, v1 = std::min(lut.height_, v0 + kTile);
       for (int u0 = 0; u0 < lut.width_; u0 += kTile) {
         const int u1 = std::min(lut.width_, u0 + kTile);
         rays.clear();
-        pixels.clear();
         for (int v = v0; v < v1; ++v) {
-          for (int u = u0; u < u1; ++u) {
-            rays.push_back(camera.ray_through({static_cast<double>(u), static_cast<double>(v)}));
-            pixels.emplace_back(u, v);
-          }
+          for (int u = u0; u < u1; ++u) rays.push_back(camera.ray_through({static_cast<double>(u), static_cast<double>(v)}));
         }
         results.resize(rays.size());
         cast(rays, results);
-        for (std::size_t k = 0; k < rays.size(); ++k) {
-          const CastResult& r = results[k];
-          if (!r.hit()) continue;
-          const auto [u, v] = pixels[k];
-          lut.data_[static_cast<std::size_t>(v) * static_cast<std::size_t>(lut.width_) + static_cast<std::size_t>(u)] = {
-              static_cast<float>(r.point.x()), static_cast<float>(r.point.y()), static_cast<float>(r.point.z()),
-              static_cast<float>(r.range)};
+        // The results in the order the rays were made: row by row through the tile.
+        const CastResult* r = results.data();
+        for (int v = v0; v < v1; ++v) {
+          for (int u = u0; u < u1; ++u, ++r) {
+            if (!r->hit()) continue;
+            lut.data_[static_cast<std::size_t>(v) * static_cast<std::size_t>(lut.width_) + static_cast<std::size_t>(u)] = {
+                static_cast<float>(r->point.x()), static_cast<float>(r->point.y()), static_cast<float>(r->point.z()),
+                static_cast<float>(r->range)};
+          }
         }
       }
     }

@@ -78,6 +78,10 @@ CastResult hit_at(const Ray& ray, double t) {
   return {CastStatus::kHit, ray.at(t), t};
 }
 
+CastResult miss_at(const Ray& ray, double t) {
+  return {CastStatus::kMiss, ray.at(t), t};
+}
+
 // Intersection of the ray with cell (i, j)'s bilinear patch between ray parameters [t0, t1];
 // false when none. `corners`: z of nodes (i, j), (i+1, j), (i, j+1), (i+1, j+1).
 bool intersect_cell(int i, int j, const float* corners, const Eigen::Vector3d& og, const Eigen::Vector3d& dg, double t0,
@@ -197,7 +201,7 @@ bool RayCaster::set_up(const Ray& ray, double min_range_m, double max_range_m, S
       if (stats) ++stats->cells;
       if (meet_cell(si, sj, start_max, ray, og, dg, t_in, t_out, out)) return false;
     }
-    out = {CastStatus::kMiss, ray.at(t_out), t_out};
+    out = miss_at(ray, t_out);
     return false;
   }
   return true;
@@ -274,25 +278,18 @@ void RayCaster::cast_bundle(std::span<const Ray> rays, double max_range_m, std::
     }
     for (std::size_t k = 0; k < n; ++k) {
       if (part[k] == kDone) continue;
-      double t_from = s[k].t_in;
-      if (part[k] != kAlone && members[part[k]] > 1) {
-        const Bundle& bc = b[part[k]];
-        const std::optional<int>& edge = open[part[k]];
-        if (!edge) {  // no ray of the bundle meets anything
-          o[k] = {CastStatus::kMiss, r[k].at(s[k].t_out), s[k].t_out};
-          continue;
-        }
-        // Where the ray reaches the edge, computed as the walk computes its column edges.
-        const double om = bc.x_major ? s[k].og.x() : s[k].og.y();
-        const double inv_m = bc.x_major ? s[k].inv.x() : s[k].inv.y();
-        const double t_open = (static_cast<double>(*edge) - om) * inv_m;
-        if (t_open >= s[k].t_out) {
-          o[k] = {CastStatus::kMiss, r[k].at(s[k].t_out), s[k].t_out};
-          continue;
-        }
-        t_from = std::max(t_from, t_open);
+      if (part[k] == kAlone || members[part[k]] < 2) {
+        o[k] = walk_from(r[k], s[k], s[k].t_in, stats);
+        continue;
       }
-      o[k] = walk_from(r[k], s[k], t_from, stats);
+      // The ray is open up to where it reaches its bundle's edge (computed as the walk computes
+      // its column edges), or all the way when no ray of the bundle meets anything.
+      const Bundle& bc = b[part[k]];
+      const std::optional<int>& edge = open[part[k]];
+      const double om = bc.x_major ? s[k].og.x() : s[k].og.y();
+      const double inv_m = bc.x_major ? s[k].inv.x() : s[k].inv.y();
+      const double t_from = edge ? std::max(s[k].t_in, (static_cast<double>(*edge) - om) * inv_m) : kInf;
+      o[k] = t_from < s[k].t_out ? walk_from(r[k], s[k], t_from, stats) : miss_at(r[k], s[k].t_out);
     }
   }
 }
@@ -428,7 +425,7 @@ CastResult RayCaster::walk(const Ray& ray, const Eigen::Vector3d& og, const Eige
     bm += sm;
     tb_next += block_dt;
   }
-  return {CastStatus::kMiss, ray.at(t_out), t_out};
+  return miss_at(ray, t_out);
 }
 
 CastResult march_seed(const Dsm& dsm, const Ray& ray, double max_range_m) {
