@@ -146,7 +146,9 @@ struct DetectorConfig {
   double nms_iou = 0.45;
   int inference_interval = 1;          // run the detector on every n-th frame
   std::filesystem::path roi_mask;      // PNG at the image size, non-zero where objects count
+  std::vector<std::array<double, 2>> roi_polygon;  // image pixels; objects count where their foot point is inside
   double min_box_area_px = 300;        // motion: smallest blob (original pixels)
+  bool check_size = true;              // drop boxes of impossible metric size for their class
   double hog_scale = 1.05;
   int hog_upscale = 2;                 // hog: upscale factor for people smaller than its 64x128 window
 };
@@ -160,6 +162,9 @@ struct TrackingConfig {
   double gate_chi2 = 13.8;             // Mahalanobis² gate (2 dof, 99.9 %)
   int size_window = 9;                 // median window of height and width
   double max_speed_mps = 60;           // association refuses faster motion
+  double high_score = 0.5;             // detections at or above start tracks and are matched first
+  double low_score = 0.1;              // between low and high: only continue confirmed tracks
+  double recovery_radius_m = 1.5;      // a lost track may take a detection this close to its last fix
 };
 
 struct MeasureConfig {

@@ -262,12 +262,19 @@ const Schema<DetectorConfig>& detector_schema() {
                                                    .description = "Run the detector on every n-th frame; between, tracks are predicted."});
     s.path(&DetectorConfig::roi_mask, {.key = "roi_mask", .def = "", .must_exist = true,
                                        .description = "PNG at the image size, non-zero where objects count (their foot point); empty: everywhere."});
+    s.points(&DetectorConfig::roi_polygon, {.key = "roi_polygon", .unit = "px", .min_items = 0, .max_items = 64,
+                                            .description = "Polygon in image pixels, where objects count (their foot point); with roi_mask, both must hold; empty: everywhere."});
     s.number(&DetectorConfig::min_box_area_px, {.key = "min_box_area_px", .unit = "px", .min = 1, .max = 1e7, .def = 300,
                                                 .description = "motion: smallest blob, in pixels of the original image."});
+    s.flag(&DetectorConfig::check_size, {.key = "check_size", .def = true,
+                                         .description = "Drop boxes whose size through the calibration is impossible for their class (a person 1.0-2.4 m tall and 0.25-1.4 m wide as boxed), and boxes cut by the image's side that are narrower than a whole object."});
     s.number(&DetectorConfig::hog_scale, {.key = "hog_scale", .min = 1.01, .max = 2, .def = 1.05, .description = "hog: pyramid scale step."});
     s.number(&DetectorConfig::hog_upscale, {.key = "hog_upscale", .min = 1, .max = 4, .def = 2,
                                             .description = "hog: upscale factor, for people smaller than the 64x128 window."});
     s.check([](const DetectorConfig& d, const std::string&, const auto& fail) {
+      if (!d.roi_polygon.empty() && d.roi_polygon.size() < 3) {
+        fail("roi_polygon", fmt::format("has {} points; a polygon needs at least 3", d.roi_polygon.size()));
+      }
       if (d.kind != DetectorKind::kDnn) return;
       if (d.model.empty()) fail("model", "is required with kind: dnn");
       const auto ext = d.model.extension().string();
@@ -298,6 +305,15 @@ const Schema<TrackingConfig>& tracking_schema() {
                                             .description = "Median window of the height and width measurements."});
     s.number(&TrackingConfig::max_speed_mps, {.key = "max_speed_mps", .unit = "m/s", .min = 1, .max = 150, .def = 60,
                                               .description = "Associations implying a faster motion are refused."});
+    s.number(&TrackingConfig::high_score, {.key = "high_score", .min = 0, .max = 1, .def = 0.5,
+                                           .description = "Detections scoring at least this are matched first and may start tracks."});
+    s.number(&TrackingConfig::low_score, {.key = "low_score", .min = 0, .max = 1, .def = 0.1,
+                                          .description = "Detections between low_score and high_score only continue tracks matched on the frame before (a half-occluded walker keeps its track); below: dropped."});
+    s.number(&TrackingConfig::recovery_radius_m, {.key = "recovery_radius_m", .unit = "m", .min = 0, .max = 50, .def = 1.5,
+                                                  .description = "A lost track may also take a detection within this distance of its last observed position (plus the noise), however far its prediction has drifted; 0: off."});
+    s.check([](const TrackingConfig& t, const std::string&, const auto& fail) {
+      if (t.low_score > t.high_score) fail("low_score", fmt::format("{} is above high_score {}", t.low_score, t.high_score));
+    });
     return s;
   }();
   return schema;

@@ -105,12 +105,29 @@ void Tracker::predict(Track& t, double dt) const {
 void Tracker::correct(Track& t, const Measurement& m, double t_s, UtcTime utc) {
   Eigen::Matrix<double, 2, 4> hm = Eigen::Matrix<double, 2, 4>::Zero();
   hm(0, 0) = hm(1, 1) = 1;
-  const Eigen::Vector2d innovation = m.z - hm * t.x;
-  const Eigen::Matrix2d s = hm * t.p * hm.transpose() + m.r;
-  const Eigen::Matrix<double, 4, 2> k = t.p * hm.transpose() * s.inverse();
-  t.x += k * innovation;
-  t.p = (Eigen::Matrix4d::Identity() - k * hm) * t.p;
-  t.p = 0.5 * (t.p + t.p.transpose());
+  auto update = [&](const Eigen::Vector2d& z, const Eigen::Matrix2d& r) {
+    const Eigen::Vector2d innovation = z - hm * t.x;
+    const Eigen::Matrix2d s = hm * t.p * hm.transpose() + r;
+    const Eigen::Matrix<double, 4, 2> k = t.p * hm.transpose() * s.inverse();
+    t.x += k * innovation;
+    t.p = (Eigen::Matrix4d::Identity() - k * hm) * t.p;
+    t.p = 0.5 * (t.p + t.p.transpose());
+  };
+  if (t.frames_since_match > 0 && t.hits > 1) {
+    // Found again after a gap: the prediction coasted on a velocity nothing confirmed. Start
+    // again from the filter as it was at the last match and re-run the gap on virtual
+    // observations along the straight line from the last fix to this one (OC-SORT's ORU).
+    const int steps = t.frames_since_match + 1;
+    const double dt = (t_s - t.t_last_match) / steps;
+    t.x = t.x_at_match;
+    t.p = t.p_at_match;
+    for (int k = 1; k < steps; ++k) {
+      predict(t, dt);
+      update(t.last_fix + (m.z - t.last_fix) * (static_cast<double>(k) / steps), m.r);
+    }
+    predict(t, dt);
+  }
+  update(m.z, m.r);
   record_match(t, m, t_s, utc);
 }
 
@@ -119,6 +136,8 @@ void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime u
   if (t.hits == 0) t.first_fix = m.z;
   t.travelled_m = std::max(t.travelled_m, (m.z - t.first_fix).norm());
   t.last_fix = m.z;
+  t.x_at_match = t.x;
+  t.p_at_match = t.p;
   const Detection& d = m.detection;
   t.box = d.box;
   t.confidence = d.confidence;
@@ -131,6 +150,7 @@ void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime u
   }
   if (t.hits >= 2) t.speed_window.push(t.filter_speed_mps());  // not the two-point start
   ++t.hits;
+  t.gap_frames = t.frames_since_match;
   t.frames_since_match = 0;
   t.t_last_match = t_s;
   t.utc_last_match = utc;
@@ -139,47 +159,61 @@ void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime u
   if (t.status == TrackStatus::kLost) t.status = TrackStatus::kConfirmed;
 }
 
-void Tracker::associate(std::vector<Track*>& candidates, std::vector<Measurement>& measurements, std::vector<char>& used, bool two_point,
-                        double t_s, UtcTime utc) {
+double Tracker::cost(const Track& t, const Measurement& m, Round round, double t_s) const {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  const ObjectClass dc = m.detection.object_class, tc = t.object_class();
+  if (dc != ObjectClass::kUnknown && tc != ObjectClass::kUnknown && dc != tc) return inf;
+  const double elapsed = std::max(t_s - t.t_last_match, nominal_dt_);
+  const double limit = speed_limit(dc != ObjectClass::kUnknown ? dc : tc, config_.max_speed_mps);
+  const double noise_m = 3 * std::sqrt(m.r.trace());
+  const Eigen::Matrix2d s = t.p.topLeftCorner<2, 2>() + m.r;
+  const Eigen::Vector2d d = m.z - t.position();
+  // A tentative track past its second fix has a velocity: it is compared by prediction.
+  if (round == Round::kTwoPoint && t.hits > 1) round = Round::kPredicted;
+  switch (round) {
+    case Round::kTwoPoint: {
+      // Before a velocity is known: anything reachable at the speed limit, plus noise.
+      if (d.norm() > limit * elapsed + 3 * std::sqrt(s.trace())) return inf;
+      return d.squaredNorm() / (s.trace() + 1e-9) + std::log(s.determinant() + 1e-12);
+    }
+    case Round::kPredicted: {
+      const double d2 = d.dot(s.ldlt().solve(d));
+      // The jump from the last fix must also be physically possible.
+      if (d2 > config_.gate_chi2 || (m.z - t.last_fix).norm() > limit * elapsed + noise_m) return inf;
+      return d2 + std::log(s.determinant() + 1e-12);
+    }
+    case Round::kLastFix: {
+      // Where it was last seen, not where its prediction drifted to (a walker who stopped
+      // behind an occluder reappears where it vanished).
+      const double from_last = (m.z - t.last_fix).norm();
+      const double radius = config_.recovery_radius_m + noise_m;
+      if (config_.recovery_radius_m <= 0 || from_last > radius || from_last > limit * elapsed + noise_m) return inf;
+      return from_last / radius;
+    }
+  }
+  return inf;
+}
+
+void Tracker::associate(const std::vector<Track*>& candidates, const std::vector<Measurement>& measurements,
+                        const std::vector<int>& eligible, std::vector<char>& used, Round round, double t_s, UtcTime utc) {
   if (candidates.empty()) return;
   std::vector<int> free;
-  for (int j = 0; j < static_cast<int>(measurements.size()); ++j) {
+  for (int j : eligible) {
     if (!used[static_cast<std::size_t>(j)]) free.push_back(j);
   }
   if (free.empty()) return;
-  const double inf = std::numeric_limits<double>::infinity();
-  Eigen::MatrixXd cost(static_cast<Eigen::Index>(candidates.size()), static_cast<Eigen::Index>(free.size()));
+  Eigen::MatrixXd c(static_cast<Eigen::Index>(candidates.size()), static_cast<Eigen::Index>(free.size()));
   for (std::size_t i = 0; i < candidates.size(); ++i) {
-    const Track& t = *candidates[i];
-    const double elapsed = std::max(t_s - t.t_last_match, nominal_dt_);
     for (std::size_t jj = 0; jj < free.size(); ++jj) {
-      const Measurement& m = measurements[static_cast<std::size_t>(free[jj])];
-      double c = inf;
-      const ObjectClass dc = m.detection.object_class, tc = t.object_class();
-      const bool class_ok = dc == ObjectClass::kUnknown || tc == ObjectClass::kUnknown || dc == tc;
-      if (class_ok) {
-        const Eigen::Vector2d d = m.z - t.position();
-        const Eigen::Matrix2d s = t.p.topLeftCorner<2, 2>() + m.r;
-        const ObjectClass known = dc != ObjectClass::kUnknown ? dc : tc;
-        const double limit = speed_limit(known, config_.max_speed_mps);
-        if (two_point && t.hits == 1) {
-          // Before a velocity is known: anything reachable at the speed limit, plus noise.
-          const double reach = limit * elapsed + 3 * std::sqrt(s.trace());
-          if (d.norm() <= reach) c = d.squaredNorm() / (s.trace() + 1e-9) + std::log(s.determinant() + 1e-12);
-        } else {
-          const double d2 = d.dot(s.ldlt().solve(d));
-          // The jump from the last fix must also be physically possible.
-          const double reach = limit * elapsed + 3 * std::sqrt(m.r.trace());
-          if (d2 <= config_.gate_chi2 && (m.z - t.last_fix).norm() <= reach) c = d2 + std::log(s.determinant() + 1e-12);
-        }
-      }
-      cost(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(jj)) = c;
+      c(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(jj)) =
+          cost(*candidates[i], measurements[static_cast<std::size_t>(free[jj])], round, t_s);
     }
   }
-  for (const auto& [i, jj] : solve_assignment(cost)) {
+  for (const auto& [i, jj] : solve_assignment(c)) {
     Track& t = *candidates[static_cast<std::size_t>(i)];
-    Measurement& m = measurements[static_cast<std::size_t>(free[static_cast<std::size_t>(jj)])];
-    if (two_point && t.hits == 1) {
+    const std::size_t j = static_cast<std::size_t>(free[static_cast<std::size_t>(jj)]);
+    const Measurement& m = measurements[j];
+    if (round == Round::kTwoPoint && t.hits == 1) {
       // Two-point initialisation: velocity from the two fixes, position from the newer one.
       const double dt = std::max(t_s - t.t_last_match, 1e-3);
       const Eigen::Vector2d v = (m.z - t.position()) / dt;
@@ -194,7 +228,7 @@ void Tracker::associate(std::vector<Track*>& candidates, std::vector<Measurement
     } else {
       correct(t, m, t_s, utc);
     }
-    used[static_cast<std::size_t>(free[static_cast<std::size_t>(jj)])] = 1;
+    used[j] = 1;
   }
 }
 
@@ -207,41 +241,61 @@ std::vector<GroundFix> Tracker::georeference(const std::vector<Detection>& detec
   return out;
 }
 
+void Tracker::start_track(const Measurement& m, double t_s, UtcTime utc) {
+  Track t;
+  t.id = next_id();
+  ++started_;
+  t.x << m.z, 0, 0;
+  t.p.setZero();
+  t.p.topLeftCorner<2, 2>() = m.r;
+  t.p(2, 2) = t.p(3, 3) = kInitialSpeedSd * kInitialSpeedSd;
+  t.height_m = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
+  t.width_m = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
+  t.speed_window = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
+  t.t_first = t_s;
+  t.utc_first = utc;
+  record_match(t, m, t_s, utc);
+  if (config_.confirm_hits <= 1) t.status = TrackStatus::kConfirmed;
+  tracks_.push_back(std::move(t));
+}
+
 void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime utc, bool predict_only) {
   const double dt = t_last_ < 0 ? 0 : t_s - t_last_;
   t_last_ = t_s;
   for (auto& t : tracks_) {
     predict(t, dt);
     t.matched_this_frame = false;
+    t.gap_frames = 0;
   }
   if (!predict_only) {
-    std::vector<char> used(measurements.size(), 0);
-    // Confirmed tracks first, then lost ones (re-identification), then tentative ones.
-    for (const TrackStatus stage : {TrackStatus::kConfirmed, TrackStatus::kLost, TrackStatus::kTentative}) {
-      std::vector<Track*> candidates;
-      for (auto& t : tracks_) {
-        if (t.status == stage) candidates.push_back(&t);
+    // Confident and weak detections (ByteTrack); those below low_score take no part.
+    std::vector<int> high, low;
+    for (int j = 0; j < static_cast<int>(measurements.size()); ++j) {
+      const double score = measurements[static_cast<std::size_t>(j)].detection.confidence;
+      if (score >= config_.high_score) {
+        high.push_back(j);
+      } else if (score >= config_.low_score) {
+        low.push_back(j);
       }
-      associate(candidates, measurements, used, stage == TrackStatus::kTentative, t_s, utc);
     }
-    for (std::size_t j = 0; j < measurements.size(); ++j) {
-      if (used[j]) continue;
-      const Measurement& m = measurements[j];
-      Track t;
-      t.id = next_id();
-      ++started_;
-      t.x << m.z, 0, 0;
-      t.p.setZero();
-      t.p.topLeftCorner<2, 2>() = m.r;
-      t.p(2, 2) = t.p(3, 3) = kInitialSpeedSd * kInitialSpeedSd;
-      t.height_m = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
-      t.width_m = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
-      t.speed_window = geo::MedianWindow(static_cast<std::size_t>(config_.size_window));
-      t.t_first = t_s;
-      t.utc_first = utc;
-      record_match(t, m, t_s, utc);
-      if (config_.confirm_hits <= 1) t.status = TrackStatus::kConfirmed;
-      tracks_.push_back(std::move(t));
+    std::vector<char> used(measurements.size(), 0);
+    auto with_status = [&](TrackStatus status) {
+      std::vector<Track*> out;
+      for (auto& t : tracks_) {
+        if (t.status == status && !t.matched_this_frame) out.push_back(&t);
+      }
+      return out;
+    };
+    // Confirmed tracks take the confident detections first, then the weak ones; lost tracks
+    // the confident ones left, by prediction and then by where they were last seen; then
+    // tentative tracks. What confident detections are left start tracks.
+    associate(with_status(TrackStatus::kConfirmed), measurements, high, used, Round::kPredicted, t_s, utc);
+    associate(with_status(TrackStatus::kConfirmed), measurements, low, used, Round::kPredicted, t_s, utc);
+    associate(with_status(TrackStatus::kLost), measurements, high, used, Round::kPredicted, t_s, utc);
+    associate(with_status(TrackStatus::kLost), measurements, high, used, Round::kLastFix, t_s, utc);
+    associate(with_status(TrackStatus::kTentative), measurements, high, used, Round::kTwoPoint, t_s, utc);
+    for (int j : high) {
+      if (!used[static_cast<std::size_t>(j)]) start_track(measurements[static_cast<std::size_t>(j)], t_s, utc);
     }
   }
   // Lifecycle: unmatched tentative tracks die after one missed detection frame; confirmed ones

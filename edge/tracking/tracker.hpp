@@ -8,6 +8,11 @@
 // after, and lost (coasting on its prediction, still matchable: re-identification by motion
 // and geometry only) until `max_coast_s`. Tentative tracks get their velocity from their
 // first two positions (two-point initialisation) so fast objects are not gated out.
+// Detections are split by score as ByteTrack does: confident ones are matched first and may
+// start tracks; weak ones (a half-occluded walker) only continue tracks matched on the frame
+// before. A track found again after a gap is re-anchored on its last real observation
+// (OC-SORT's observation-centric re-update), and a lost track whose prediction drifted may
+// still take a detection close to where it was last seen (observation-centric recovery).
 // No appearance features are computed, kept or sent. Track ids are random 64-bit values
 // from a per-process random key run through a bijective mixer: never reused in a process,
 // unpredictable across restarts.
@@ -38,10 +43,13 @@ struct Track {
   Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
   double z = 0;                                 // elevation of the foot (m)
   Eigen::Vector2d last_fix = Eigen::Vector2d::Zero();  // position of the last matched detection
+  Eigen::Vector4d x_at_match = Eigen::Vector4d::Zero();  // the filter right after the last match
+  Eigen::Matrix4d p_at_match = Eigen::Matrix4d::Identity();
   Eigen::Vector2d first_fix = Eigen::Vector2d::Zero();
   double travelled_m = 0;                       // farthest fix from the first one
   int hits = 0;
-  int frames_since_match = 0;
+  int frames_since_match = 0;                   // detection frames missed since the last match
+  int gap_frames = 0;                           // on the frame it was found again: the frames it missed
   double t_last_match = 0;                      // seconds on the tracker's clock
   double t_first = 0;
   UtcTime utc_first, utc_last_match;
@@ -110,8 +118,12 @@ class Tracker {
   void correct(Track& t, const Measurement& m, double t_s, UtcTime utc);
   void record_match(Track& t, const Measurement& m, double t_s, UtcTime utc);
   uint64_t next_id();
-  void associate(std::vector<Track*>& candidates, std::vector<Measurement>& measurements, std::vector<char>& used, bool two_point,
-                 double t_s, UtcTime utc);
+  // How a round of association compares a track with a detection.
+  enum class Round { kPredicted, kTwoPoint, kLastFix };
+  void associate(const std::vector<Track*>& candidates, const std::vector<Measurement>& measurements, const std::vector<int>& eligible,
+                 std::vector<char>& used, Round round, double t_s, UtcTime utc);
+  double cost(const Track& t, const Measurement& m, Round round, double t_s) const;
+  void start_track(const Measurement& m, double t_s, UtcTime utc);
 
   config::TrackingConfig config_;
   const geo::GeoLut& lut_;

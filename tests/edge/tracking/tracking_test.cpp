@@ -178,6 +178,113 @@ TEST_F(TrackerTest, LifecycleTentativeConfirmedLostDropped) {
   EXPECT_NE(tracker.tracks()[0].id, id);
 }
 
+TEST_F(TrackerTest, WeakDetectionsContinueTracksButStartNone) {
+  // ByteTrack's two rounds: a walker half hidden (its detector score drops to 0.3, between
+  // low_score and high_score) keeps its track; the same weak box alone starts nothing.
+  config::TrackingConfig c = cfg.tracking;
+  c.high_score = 0.5;
+  c.low_score = 0.1;
+  Tracker tracker(c, lut, &camera, 10);
+  std::mt19937 rng(8);
+  const Walker w{{-9, 0}, {1.0, 0}};
+  auto seen_at = [&](int f, double score) {
+    std::vector<Detection> dets;
+    if (auto d = render(w.start + w.velocity * (f / 10.0), rng, 0.5)) {
+      d->confidence = score;
+      dets.push_back(*d);
+    }
+    tracker.update(dets, f / 10.0, UtcTime::from_ms(f * 100));
+  };
+  for (int f = 0; f < 4; ++f) seen_at(f, 0.9);
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  const uint64_t id = tracker.tracks()[0].id;
+  for (int f = 4; f < 10; ++f) {
+    seen_at(f, 0.3);
+    ASSERT_EQ(tracker.tracks().size(), 1u) << "frame " << f;
+    EXPECT_TRUE(tracker.tracks()[0].matched_this_frame) << "frame " << f;
+    EXPECT_EQ(tracker.tracks()[0].status, TrackStatus::kConfirmed);
+  }
+  EXPECT_EQ(tracker.tracks()[0].id, id);
+
+  Tracker fresh(c, lut, &camera, 10);
+  for (int f = 0; f < 6; ++f) {
+    std::vector<Detection> dets;
+    if (auto d = render(w.start + w.velocity * (f / 10.0), rng, 0.5)) {
+      d->confidence = 0.3;
+      dets.push_back(*d);
+    }
+    fresh.update(dets, f / 10.0, UtcTime::from_ms(f * 100));
+  }
+  EXPECT_TRUE(fresh.tracks().empty()) << "weak boxes start no track";
+  EXPECT_EQ(fresh.tracks_started(), 0u);
+  // Below low_score a box takes no part at all, not even for a confirmed track.
+  c.low_score = 0.4;
+  Tracker strict(c, lut, &camera, 10);
+  std::mt19937 rng2(8);
+  for (int f = 0; f < 4; ++f) {
+    std::vector<Detection> dets;
+    if (auto d = render(w.start + w.velocity * (f / 10.0), rng2, 0.5)) dets.push_back(*d);
+    strict.update(dets, f / 10.0, UtcTime::from_ms(f * 100));
+  }
+  std::vector<Detection> weak;
+  if (auto d = render(w.start + w.velocity * 0.4, rng2, 0.5)) weak.push_back(*d), weak.back().confidence = 0.3;
+  strict.update(weak, 0.4, UtcTime::from_ms(400));
+  ASSERT_EQ(strict.tracks().size(), 1u);
+  EXPECT_FALSE(strict.tracks()[0].matched_this_frame);
+}
+
+TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
+  // She walks east at 1.2 m/s for 2 s, stops behind a post at once and stands there; she is
+  // hidden for 1.5 s, long enough for the coasting prediction to walk on 1.8 m. Found again
+  // where she vanished (observation-centric recovery), her track is re-anchored on that
+  // observation (observation-centric re-update): the same identity, and standing still.
+  config::TrackingConfig c = cfg.tracking;
+  c.max_coast_s = 3;
+  c.recovery_radius_m = 1.5;
+  Tracker tracker(c, lut, &camera, 10);
+  std::mt19937 rng(4);
+  const Eigen::Vector2d start(-10, -2), velocity(1.2, 0);
+  const Eigen::Vector2d stop = start + velocity * 2.0;
+  auto frame = [&](int f, bool visible) {
+    const double t = f / 10.0;
+    const Eigen::Vector2d p = t < 2.0 ? Eigen::Vector2d(start + velocity * t) : stop;
+    std::vector<Detection> dets;
+    if (visible) {
+      if (auto d = render(p, rng, 0.5)) dets.push_back(*d);
+    }
+    tracker.update(dets, t, UtcTime::from_ms(f * 100));
+  };
+  for (int f = 0; f <= 20; ++f) frame(f, true);
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  const uint64_t id = tracker.tracks()[0].id;
+  for (int f = 21; f < 36; ++f) frame(f, false);
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  EXPECT_GT((tracker.tracks()[0].position() - stop).norm(), 1.2) << "the prediction walked on";
+  frame(36, true);
+  ASSERT_EQ(tracker.tracks().size(), 1u) << "found again, not a new track";
+  const Track& t = tracker.tracks()[0];
+  EXPECT_EQ(t.id, id);
+  EXPECT_TRUE(t.matched_this_frame);
+  EXPECT_EQ(t.gap_frames, 15);
+  EXPECT_LT((t.position() - stop).norm(), 0.3);
+  EXPECT_LT(t.filter_speed_mps(), 0.5) << "re-anchored on her observations, not on the coasted velocity";
+  // Without recovery by her last position nor a wide gate, the same scene starts a new track.
+  c.recovery_radius_m = 0;
+  c.gate_chi2 = 4;
+  Tracker plain(c, lut, &camera, 10);
+  std::mt19937 rng2(4);
+  for (int f = 0; f <= 36; ++f) {
+    const double time = f / 10.0;
+    const Eigen::Vector2d p = time < 2.0 ? Eigen::Vector2d(start + velocity * time) : stop;
+    std::vector<Detection> dets;
+    if (f <= 20 || f == 36) {
+      if (auto d = render(p, rng2, 0.5)) dets.push_back(*d);
+    }
+    plain.update(dets, time, UtcTime::from_ms(f * 100));
+  }
+  EXPECT_EQ(plain.tracks_started(), 2u) << "the recovery round is what keeps her identity";
+}
+
 TEST_F(TrackerTest, IdsAreDistinctRandomAndNotShared) {
   Tracker a(cfg.tracking, lut, &camera, 10), b(cfg.tracking, lut, &camera, 10);
   std::set<uint64_t> seen;
