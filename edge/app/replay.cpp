@@ -14,6 +14,7 @@
 
 #include "common/core/log.hpp"
 #include "common/records/records_json.hpp"
+#include "edge/app/mot_writer.hpp"
 #include "edge/app/street_pipeline.hpp"
 #include "edge/capture/video_file_source.hpp"
 
@@ -72,11 +73,8 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
   ReplayReport report;
   report.pipeline = p.describe();
   std::vector<double> decode, background, detect, georeference, track, measure, speeds;
-  // MOT rows of tentative tracks wait until the track is confirmed (a track that never is
-  // writes none): the file shows tracks from their first detection, as an offline reader expects.
-  std::map<uint64_t, std::vector<std::string>> pending;
-  std::map<uint64_t, int> mot_ids;  // 64-bit track id → small MOT id, in order of confirmation
-  std::set<uint64_t> confirmed;
+  const double fill_s = o.mot_fill_gaps_s >= 0 ? o.mot_fill_gaps_s : cfg->tracking.max_coast_s;
+  MotWriter mot_writer(mot.is_open() ? &mot : nullptr, static_cast<int64_t>(std::floor(fill_s * video.fps() + 1e-9)));
   auto write_records = [&](const FrameOutput& out) {
     for (const auto& r : out.reliable) {
       std::visit([&](const auto& rec) {
@@ -115,31 +113,9 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
     track.push_back(times.track);
     measure.push_back(times.measure);
     write_records(out);
-    for (const auto& t : p.tracker().tracks()) {
-      if (!t.matched_this_frame) continue;
-      if (!o.mot_class.empty() && t.object_class() != ObjectClass::kUnknown && o.mot_class != to_string(t.object_class())) continue;
-      const std::string row = fmt::format("{:.2f},{:.2f},{:.2f},{:.2f},{:.3f},-1,-1,-1", t.box.left, t.box.top, t.box.width,
-                                          t.box.height, t.confidence);
-      const int64_t mot_frame = static_cast<int64_t>(frame->index) + 1;
-      if (t.status == TrackStatus::kTentative) {
-        pending[t.id].push_back(fmt::format("{},{}", mot_frame, row));
-        continue;
-      }
-      auto [it, fresh] = mot_ids.try_emplace(t.id, static_cast<int>(mot_ids.size()) + 1);
-      if (fresh) confirmed.insert(t.id);
-      if (mot.is_open()) {
-        if (auto pit = pending.find(t.id); pit != pending.end()) {
-          for (const auto& early : pit->second) {
-            const auto comma = early.find(',');
-            mot << early.substr(0, comma) << ',' << it->second << early.substr(comma) << '\n';
-            ++report.mot_rows;
-          }
-          pending.erase(pit);
-        }
-        mot << mot_frame << ',' << it->second << ',' << row << '\n';
-        ++report.mot_rows;
-      }
-    }
+    mot_writer.write(static_cast<int64_t>(frame->index) + 1, p.tracker().tracks(), [&](const Track& t) {
+      return o.mot_class.empty() || t.object_class() == ObjectClass::kUnknown || o.mot_class == to_string(t.object_class());
+    });
     if (!o.frames_out.empty() && frame->index % static_cast<uint64_t>(o.frames_out_every) == 0) {
       cv::Mat shown = frame->image.clone();
       for (const auto& d : p.detections()) {
@@ -149,18 +125,11 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
         if (t.status == TrackStatus::kTentative) continue;
         const cv::Scalar colour = t.matched_this_frame ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 140, 255);
         cv::rectangle(shown, cv::Rect2d(t.box.left, t.box.top, t.box.width, t.box.height), colour, 2);
-        const auto id = mot_ids.find(t.id);
-        cv::putText(shown, fmt::format("{} {:.1f}m/s", id != mot_ids.end() ? id->second : 0, t.speed_mps()),
+        cv::putText(shown, fmt::format("{} {:.1f}m/s", mot_writer.id_of(t.id), t.speed_mps()),
                     cv::Point(static_cast<int>(t.box.left), static_cast<int>(t.box.top) - 3), cv::FONT_HERSHEY_SIMPLEX, 0.4, colour, 1);
       }
       cv::imwrite((o.frames_out / fmt::format("frame-{:06d}.png", frame->index + 1)).string(), shown);
       cv::imwrite((o.frames_out / fmt::format("foreground-{:06d}.png", frame->index + 1)).string(), p.background().foreground());
-    }
-    // Rows of tentative tracks that died are dropped.
-    if (pending.size() > 256) {
-      std::set<uint64_t> alive;
-      for (const auto& t : p.tracker().tracks()) alive.insert(t.id);
-      std::erase_if(pending, [&](const auto& kv) { return !alive.contains(kv.first); });
     }
   }
   write_records(p.finish(last_utc));
@@ -173,7 +142,9 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
   report.track_ms = median(track);
   report.measure_ms = median(measure);
   report.tracks_started = p.tracker().tracks_started();
-  report.tracks_confirmed = confirmed.size();
+  report.tracks_confirmed = mot_writer.tracks_written();
+  report.mot_rows = mot_writer.rows();
+  report.mot_filled_rows = mot_writer.filled_rows();
   report.speed_p05 = quantile(speeds, 0.05);
   report.speed_median = quantile(speeds, 0.5);
   report.speed_p95 = quantile(speeds, 0.95);
@@ -193,6 +164,9 @@ void add_replay_command(CLI::App& app, ReplayCommand& c) {
   c.command->add_option("--mot-out", o.mot_out, "Tracks in MOTChallenge form: frame,id,left,top,width,height,conf,-1,-1,-1");
   c.command->add_option("--mot-class", o.mot_class, "Only tracks of this class in --mot-out (as for a pedestrian benchmark)")
       ->check(CLI::IsMember({"person", "bicycle", "car", "motorcycle", "bus", "truck"}));
+  c.command->add_option("--mot-fill-gaps", o.mot_fill_gaps_s,
+                        "Fill a track's missed frames in --mot-out by interpolation when it is found again within this many seconds (default: tracking.max_coast_s; 0: off)")
+      ->check(CLI::Range(0.0, 60.0));
   c.command->add_option("--records-out", o.records_out, "Records it would publish, one JSON object per line");
   c.command->add_option("--frames-out", o.frames_out, "Write every n-th frame with its tracks drawn into this directory")->check(CLI::ExistingDirectory);
   c.command->add_option("--frames-out-every", o.frames_out_every, "n for --frames-out")->check(CLI::Range(1, 100000));
@@ -222,6 +196,7 @@ int run_replay_command(const ReplayCommand& c) {
                       {"segment_observations", r->segment_observations},
                       {"movable_events", r->movable_events},
                       {"mot_rows", r->mot_rows},
+                      {"mot_filled_rows", r->mot_filled_rows},
                       {"speed_mps", {{"p05", r->speed_p05}, {"median", r->speed_median}, {"p95", r->speed_p95}}},
                       {"pipeline", r->pipeline}};
   if (c.options.json) {

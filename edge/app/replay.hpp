@@ -25,6 +25,7 @@ struct ReplayOptions {
   std::filesystem::path mot_out, records_out;
   std::filesystem::path frames_out;  // annotated frames (tracks drawn), for a person checking the set-up
   int frames_out_every = 25;
+  double mot_fill_gaps_s = -1;  // fill gaps up to this long in --mot-out; < 0: tracking.max_coast_s
   std::string mot_class;  // only tracks of this class (and of none yet) in --mot-out; empty: all
   bool json = false;
 };
@@ -36,7 +37,7 @@ struct ReplayReport {
   double fps = 0;
   double decode_ms = 0, background_ms = 0, detect_ms = 0, georeference_ms = 0, track_ms = 0, measure_ms = 0;
   uint64_t tracks_started = 0, tracks_confirmed = 0;
-  uint64_t object_states = 0, segment_observations = 0, movable_events = 0, mot_rows = 0;
+  uint64_t object_states = 0, segment_observations = 0, movable_events = 0, mot_rows = 0, mot_filled_rows = 0;
   double speed_p05 = 0, speed_median = 0, speed_p95 = 0;  // of confirmed tracks' ObjectStates (m/s)
   std::string pipeline;
 };
