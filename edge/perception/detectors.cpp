@@ -112,8 +112,13 @@ class DnnDetector final : public Detector {
     const double W = in.frame.cols, H = in.frame.rows;
     auto add = [&](int cls, double score, double cx, double cy, double w, double h) {
       if (cls < 0 || cls >= static_cast<int>(classes_.size()) || !classes_[cls]) return;
+      // Clipped to the image: a box past its edge shows part of an object (the size check
+      // knows a box cut by the border).
+      const double x0 = std::clamp((cx - w / 2) * W, 0.0, W), x1 = std::clamp((cx + w / 2) * W, 0.0, W);
+      const double y0 = std::clamp((cy - h / 2) * H, 0.0, H), y1 = std::clamp((cy + h / 2) * H, 0.0, H);
+      if (x1 - x0 < 1 || y1 - y0 < 1) return;
       Detection d;
-      d.box = {(cx - w / 2) * W, (cy - h / 2) * H, w * W, h * H};
+      d.box = {x0, y0, x1 - x0, y1 - y0};
       d.object_class = *classes_[cls];
       d.confidence = score;
       found.push_back(d);
@@ -315,15 +320,32 @@ Result<std::unique_ptr<Detector>> make_detector(const config::DetectorConfig& co
       break;
     }
   }
+  // The region of interest: the mask file and the polygon, both when both are given.
+  cv::Mat roi;
   if (!config.roi_mask.empty()) {
-    cv::Mat mask = cv::imread(config.roi_mask.string(), cv::IMREAD_GRAYSCALE);
-    if (mask.empty()) return make_error(ErrorCode::kInvalidArgument, "detector.roi_mask: cannot read " + config.roi_mask.string() + " as an image");
-    if (mask.size() != image) {
+    roi = cv::imread(config.roi_mask.string(), cv::IMREAD_GRAYSCALE);
+    if (roi.empty()) return make_error(ErrorCode::kInvalidArgument, "detector.roi_mask: cannot read " + config.roi_mask.string() + " as an image");
+    if (roi.size() != image) {
       return make_error(ErrorCode::kInvalidArgument, fmt::format("detector.roi_mask: {} is {}x{}, the image is {}x{}", config.roi_mask.string(),
-                                                                 mask.cols, mask.rows, image.width, image.height));
+                                                                 roi.cols, roi.rows, image.width, image.height));
     }
-    detector = std::make_unique<MaskedDetector>(std::move(detector), std::move(mask));
   }
+  if (!config.roi_polygon.empty()) {
+    cv::Mat inside = cv::Mat::zeros(image, CV_8UC1);
+    std::vector<cv::Point> polygon;
+    for (const auto& [u, v] : config.roi_polygon) polygon.emplace_back(static_cast<int>(std::lround(u)), static_cast<int>(std::lround(v)));
+    cv::fillPoly(inside, std::vector<std::vector<cv::Point>>{polygon}, cv::Scalar(255));
+    if (cv::countNonZero(inside) == 0) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        fmt::format("detector.roi_polygon: covers no pixel of the {}x{} image", image.width, image.height));
+    }
+    if (roi.empty()) {
+      roi = inside;
+    } else {
+      cv::bitwise_and(roi, inside, roi);
+    }
+  }
+  if (!roi.empty()) detector = std::make_unique<MaskedDetector>(std::move(detector), std::move(roi));
   return detector;
 }
 
