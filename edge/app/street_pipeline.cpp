@@ -41,6 +41,7 @@ StreetPipeline::StreetPipeline(const config::CameraConfig& camera, const Georefe
       fps_(fps),
       detector_(std::move(detector)),
       background_(camera.background, cv::Size(camera.image.width, camera.image.height), fps),
+      size_prior_(georef.has_pose ? &georef.camera : nullptr, georef.lut, cv::Size(camera.image.width, camera.image.height)),
       tracker_(camera.tracking, georef.lut, georef.has_pose ? &georef.camera : nullptr, fps),
       meter_(camera) {}
 
@@ -122,6 +123,7 @@ FrameOutput StreetPipeline::process(const Frame& frame) {
   if (run_detector) {
     auto found = detector_->detect({frame.image, background_.foreground()});
     detections_ = found ? std::move(*found) : std::vector<Detection>{};
+    if (camera_.detector.check_size) size_prior_.apply(detections_, &dropped_by_size_);
   }
   times_.detect = run_detector ? ms_since(t0) : 0;
 

@@ -17,6 +17,7 @@
 #include "edge/outbox/outbox.hpp"
 #include "edge/perception/background_model.hpp"
 #include "edge/perception/detection.hpp"
+#include "edge/perception/size_prior.hpp"
 #include "edge/tracking/tracker.hpp"
 
 namespace livemap::edge {
@@ -45,6 +46,8 @@ class StreetPipeline {
   const SegmentMeter& meter() const { return meter_; }
   const StageTimes& times() const { return times_; }
   const std::vector<Detection>& detections() const { return detections_; }
+  // Detections dropped by the size check so far, by SizeVerdict.
+  const std::array<uint64_t, 7>& dropped_by_size() const { return dropped_by_size_; }
   std::string describe() const;
 
  private:
@@ -56,6 +59,8 @@ class StreetPipeline {
   double fps_;
   std::unique_ptr<Detector> detector_;
   BackgroundModel background_;
+  SizePrior size_prior_;
+  std::array<uint64_t, 7> dropped_by_size_{};
   Tracker tracker_;
   SegmentMeter meter_;
   StageTimes times_;
