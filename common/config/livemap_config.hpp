@@ -165,12 +165,14 @@ struct TrackingConfig {
   double high_score = 0.5;             // detections at or above start tracks and are matched first
   double low_score = 0.1;              // between low and high: only continue confirmed tracks
   double recovery_radius_m = 1.5;      // a lost track may take a detection this close to its last fix
+  double stitch_s = 2.0;               // a new track may continue one that ended this recently
 };
 
 struct MeasureConfig {
   double window_s = 60;                // SegmentObservation window
   double object_state_hz = 5;          // ObjectState rate per track for the live view
   double segment_length_m = 0;         // 0: each polygon's long axis
+  double count_lag_s = 2.0;            // counts are decided this long after an object's last crossing
 };
 
 // The unit on its pole (edge/appliance): board profile, GPIO, watchdog and hub link.

@@ -311,6 +311,8 @@ const Schema<TrackingConfig>& tracking_schema() {
                                           .description = "Detections between low_score and high_score only continue tracks matched on the frame before (a half-occluded walker keeps its track); below: dropped."});
     s.number(&TrackingConfig::recovery_radius_m, {.key = "recovery_radius_m", .unit = "m", .min = 0, .max = 50, .def = 1.5,
                                                   .description = "A lost track may also take a detection within this distance of its last observed position (plus the noise), however far its prediction has drifted; 0: off."});
+    s.number(&TrackingConfig::stitch_s, {.key = "stitch_s", .unit = "s", .min = 0, .max = 60, .def = 2,
+                                         .description = "When a new track is confirmed, it continues (takes the root identity of) a lost or ended track of its class whose last fix it could have come from, ended at most this long before it began; counts use the root. 0: no stitching."});
     s.check([](const TrackingConfig& t, const std::string&, const auto& fail) {
       if (t.low_score > t.high_score) fail("low_score", fmt::format("{} is above high_score {}", t.low_score, t.high_score));
     });
@@ -328,6 +330,8 @@ const Schema<MeasureConfig>& measure_schema() {
                                                .description = "ObjectState rate per confirmed track; 0: none."});
     s.number(&MeasureConfig::segment_length_m, {.key = "segment_length_m", .unit = "m", .min = 0, .max = 1e5, .def = 0,
                                                 .description = "Length for density; 0: each polygon's long axis."});
+    s.number(&MeasureConfig::count_lag_s, {.key = "count_lag_s", .unit = "s", .min = 0, .max = 60, .def = 2,
+                                           .description = "Counts are decided this long after an object's last crossing of a count line (once, in the direction of its net crossing), so a fragment of its track can be stitched to its predecessor first; windows are published this long after they end. Live ObjectStates are not delayed."});
     return s;
   }();
   return schema;

@@ -1,7 +1,9 @@
 #include "edge/measure/segment_meter.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Eigenvalues>
 
@@ -48,7 +50,8 @@ int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eige
   return a_left ? 1 : -1;
 }
 
-SegmentMeter::SegmentMeter(const config::CameraConfig& camera) : camera_id_(camera.id), window_s_(camera.measure.window_s) {
+SegmentMeter::SegmentMeter(const config::CameraConfig& camera)
+    : camera_id_(camera.id), window_s_(camera.measure.window_s), lag_s_(camera.measure.count_lag_s) {
   for (const auto& s : camera.segments) {
     Segment seg;
     seg.id = s.id;
@@ -56,7 +59,6 @@ SegmentMeter::SegmentMeter(const config::CameraConfig& camera) : camera_id_(came
     seg.length_m = camera.measure.segment_length_m > 0 ? camera.measure.segment_length_m : long_axis(seg.polygon);
     segments_.push_back(std::move(seg));
   }
-  acc_.resize(segments_.size());
   for (const auto& l : camera.count_lines) {
     Line line;
     line.id = l.id;
@@ -65,10 +67,10 @@ SegmentMeter::SegmentMeter(const config::CameraConfig& camera) : camera_id_(came
     for (std::size_t i = 0; i < segments_.size(); ++i) {
       if (!l.segment.empty() && segments_[i].id == l.segment) line.segment = static_cast<int>(i);
     }
-    if (line.segment >= 0) acc_[static_cast<std::size_t>(line.segment)].has_line = true;
     lines_.push_back(line);
     line_totals_.push_back({l.id});
   }
+  pending_.resize(lines_.size());
 }
 
 std::string SegmentMeter::segment_at(const Eigen::Vector2d& p) const {
@@ -78,11 +80,21 @@ std::string SegmentMeter::segment_at(const Eigen::Vector2d& p) const {
   return {};
 }
 
+std::vector<SegmentMeter::Accumulator>& SegmentMeter::window(int64_t index) {
+  auto [it, fresh] = windows_.try_emplace(index);
+  if (fresh) {
+    it->second.resize(segments_.size());
+    for (const auto& l : lines_) {
+      if (l.segment >= 0) it->second[static_cast<std::size_t>(l.segment)].has_line = true;
+    }
+  }
+  return it->second;
+}
+
 void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double frame_dt_s) {
-  const int64_t w = window_of(utc, window_s_);
-  if (!window_index_) window_index_ = w;
+  auto& acc = window(window_of(utc, window_s_));
   for (std::size_t i = 0; i < segments_.size(); ++i) {
-    Accumulator& a = acc_[i];
+    Accumulator& a = acc[i];
     a.observed_s += frame_dt_s;
     bool occupied = false;
     for (const auto& t : tracks) {
@@ -91,7 +103,7 @@ void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double
       occupied = true;
       a.time_spent_s += frame_dt_s;
       a.distance_m += t.speed_mps() * frame_dt_s;
-      TrackWindow& tw = a.tracks[t.id];
+      TrackWindow& tw = a.tracks[t.root()];
       tw.object_class = t.object_class();
       tw.time_s += frame_dt_s;
       tw.distance_m += t.speed_mps() * frame_dt_s;
@@ -100,42 +112,71 @@ void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double
   }
   for (const auto& t : tracks) {
     if (!t.reportable()) continue;
+    // The path of the object, whichever fragment of its track carries it now.
     const Eigen::Vector2d now = t.position();
-    auto it = last_position_.find(t.id);
+    auto it = last_position_.find(t.root());
     if (it != last_position_.end()) {
       for (std::size_t l = 0; l < lines_.size(); ++l) {
         const int sign = crossing_sign(it->second, now, lines_[l].a, lines_[l].b);
         if (sign == 0) continue;
-        (sign > 0 ? line_totals_[l].positive : line_totals_[l].negative) += 1;
-        if (lines_[l].segment >= 0) {
-          Accumulator& a = acc_[static_cast<std::size_t>(lines_[l].segment)];
-          ++a.crossings;
-          ++a.crossings_by_class[static_cast<std::size_t>(t.object_class())];
-        }
+        auto [c, fresh] = pending_[l].try_emplace(t.root());
+        if (fresh) c->second.first = utc;
+        c->second.net += sign;
+        c->second.last = utc;
       }
     }
-    last_position_[t.id] = now;
+    for (auto& p : pending_) {
+      if (auto c = p.find(t.root()); c != p.end()) c->second.object_class = t.object_class();
+    }
+    last_position_[t.root()] = now;
   }
-  // Forget positions of tracks that ended.
+  decide(utc, std::numeric_limits<int64_t>::min());
+  // Forget positions of objects no track carries (their crossings are decided on their own).
   if (last_position_.size() > tracks.size() * 2 + 64) {
     std::unordered_map<uint64_t, Eigen::Vector2d> keep;
     for (const auto& t : tracks) {
-      if (auto it = last_position_.find(t.id); it != last_position_.end()) keep.emplace(t.id, it->second);
+      if (auto it = last_position_.find(t.root()); it != last_position_.end()) keep.emplace(t.root(), it->second);
     }
     last_position_.swap(keep);
   }
 }
 
-void SegmentMeter::close_window(std::vector<SegmentObservation>& out) {
-  const auto start = UtcTime::from_ns(static_cast<int64_t>(std::llround(static_cast<double>(*window_index_) * window_s_ * 1e9)));
+void SegmentMeter::decide(UtcTime now, int64_t through_window) {
+  for (std::size_t l = 0; l < lines_.size(); ++l) {
+    std::erase_if(pending_[l], [&](const auto& kv) {
+      const Crossing& c = kv.second;
+      const bool due = std::chrono::duration<double>(now - c.last).count() >= lag_s_;
+      if (!due && window_of(c.first, window_s_) > through_window) return false;
+      if (c.net == 0) return true;  // crossed and came back: not counted
+      const auto cls = static_cast<std::size_t>(c.object_class);
+      CountLineTotals& totals = line_totals_[l];
+      if (c.net > 0) {
+        ++totals.positive, ++totals.positive_by_class[cls];
+      } else {
+        ++totals.negative, ++totals.negative_by_class[cls];
+      }
+      if (lines_[l].segment >= 0) {
+        // The window of its first crossing, or the oldest still open.
+        auto w = windows_.find(window_of(c.first, window_s_));
+        if (w == windows_.end()) w = windows_.begin();
+        if (w != windows_.end()) {
+          Accumulator& a = w->second[static_cast<std::size_t>(lines_[l].segment)];
+          ++a.crossings;
+          ++a.crossings_by_class[cls];
+        }
+      }
+      return true;
+    });
+  }
+}
+
+void SegmentMeter::close_window(int64_t index, std::vector<Accumulator>& acc, std::vector<SegmentObservation>& out) const {
+  const auto start = UtcTime::from_ns(static_cast<int64_t>(std::llround(static_cast<double>(index) * window_s_ * 1e9)));
   for (std::size_t i = 0; i < segments_.size(); ++i) {
-    Accumulator& a = acc_[i];
+    const Accumulator& a = acc[i];
     // A window the camera saw for less than a quarter of its length (start-up, the end of a
     // replay, a long outage) is not published: its rates would rest on a few seconds.
-    if (a.observed_s < 0.25 * window_s_) {
-      a = Accumulator{.has_line = a.has_line};
-      continue;
-    }
+    if (a.observed_s < 0.25 * window_s_) continue;
     SegmentObservation o;
     o.camera_id = camera_id_;
     o.segment_id = segments_[i].id;
@@ -144,7 +185,7 @@ void SegmentMeter::close_window(std::vector<SegmentObservation>& out) {
     const double l = std::max(segments_[i].length_m, 1e-3), t = a.observed_s;
     o.density_vpkm = a.time_spent_s / (l * t) * 1000.0;
     o.occupancy = std::clamp(a.occupied_s / t, 0.0, 1.0);
-    // Speeds: space-mean over the window; sd across the tracks' own mean speeds.
+    // Speeds: space-mean over the window; sd across the objects' own mean speeds.
     o.speed_mean_mps = a.time_spent_s > 0 ? a.distance_m / a.time_spent_s : 0;
     double sum = 0, sum2 = 0;
     int n = 0;
@@ -165,17 +206,20 @@ void SegmentMeter::close_window(std::vector<SegmentObservation>& out) {
       o.flow_vph = a.distance_m / (l * t) * 3600.0;
     }
     out.push_back(o);
-    a = Accumulator{.has_line = a.has_line};
   }
 }
 
 std::vector<SegmentObservation> SegmentMeter::take_windows(UtcTime now, bool flush) {
   std::vector<SegmentObservation> out;
-  if (!window_index_) return out;
-  const int64_t w = window_of(now, window_s_);
-  if (w > *window_index_ || flush) {
-    close_window(out);
-    window_index_ = w > *window_index_ ? w : *window_index_ + 1;
+  if (flush) decide(now, std::numeric_limits<int64_t>::max());
+  for (auto it = windows_.begin(); it != windows_.end();) {
+    const double end_s = static_cast<double>(it->first + 1) * window_s_;
+    if (!flush && static_cast<double>(now.ns()) * 1e-9 < end_s + lag_s_) break;
+    // Crossings of this window still pending (an object going back and forth over the line
+    // for longer than the lag) are decided as they stand.
+    decide(now, it->first);
+    close_window(it->first, it->second, out);
+    it = windows_.erase(it);
   }
   return out;
 }

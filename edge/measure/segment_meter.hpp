@@ -8,6 +8,11 @@
 // `segment` replaces that segment's count and flow with its crossings (both directions),
 // a direct count being better than N·v/d. Windows are aligned to UTC multiples of
 // measure.window_s so that windows of different cameras and the hub's rollups line up.
+// Objects are counted under their track's root (Track::root): fragments of one object's
+// track stitched together count once. A count line counts an object once, in the direction
+// of its net crossing, measure.count_lag_s after its last crossing (so a fragment can be
+// stitched first and jitter across the line cancels); the crossing belongs to the window of
+// its first crossing, and a window is published count_lag_s after it ends.
 #pragma once
 
 #include <array>
@@ -29,6 +34,7 @@ namespace livemap::edge {
 struct CountLineTotals {
   std::string id;
   uint64_t positive = 0, negative = 0;
+  std::array<uint64_t, kObjectClassCount> positive_by_class{}, negative_by_class{};
 };
 
 class SegmentMeter {
@@ -37,8 +43,9 @@ class SegmentMeter {
 
   // One processed frame: `frame_dt_s` is the time it stands for (the frame interval).
   void observe(const std::vector<Track>& tracks, UtcTime utc, double frame_dt_s);
-  // Windows that ended at or before `now`, one SegmentObservation per segment (seq 0: the
-  // outbox numbers them). `flush` also closes the current window (at the end of a replay).
+  // Windows that ended count_lag_s or more before `now`, one SegmentObservation per segment
+  // (seq 0: the outbox numbers them). `flush` decides every pending count and closes every
+  // window (at the end of a replay).
   std::vector<SegmentObservation> take_windows(UtcTime now, bool flush = false);
 
   // The segment whose polygon holds the point; empty when none.
@@ -53,7 +60,7 @@ class SegmentMeter {
   };
   struct Accumulator {
     double observed_s = 0, occupied_s = 0, time_spent_s = 0, distance_m = 0;
-    std::unordered_map<uint64_t, TrackWindow> tracks;
+    std::unordered_map<uint64_t, TrackWindow> tracks;  // by root
     uint32_t crossings = 0;
     std::array<uint32_t, kObjectClassCount> crossings_by_class{};
     bool has_line = false;
@@ -68,16 +75,26 @@ class SegmentMeter {
     Eigen::Vector2d a, b;
     int segment = -1;
   };
-  void close_window(std::vector<SegmentObservation>& out);
+  // An object's crossings of one line not yet decided.
+  struct Crossing {
+    int net = 0;  // +1 per crossing in the line's direction, −1 per one against
+    UtcTime first, last;
+    ObjectClass object_class = ObjectClass::kUnknown;
+  };
+  std::vector<Accumulator>& window(int64_t index);
+  // Decides the crossings whose lag has passed, and all of those first made in a window up to
+  // `through_window`.
+  void decide(UtcTime now, int64_t through_window);
+  void close_window(int64_t index, std::vector<Accumulator>& acc, std::vector<SegmentObservation>& out) const;
 
   std::string camera_id_;
-  double window_s_;
+  double window_s_, lag_s_;
   std::vector<Segment> segments_;
   std::vector<Line> lines_;
   std::vector<CountLineTotals> line_totals_;
-  std::vector<Accumulator> acc_;
-  std::optional<int64_t> window_index_;  // floor(utc / window)
-  std::unordered_map<uint64_t, Eigen::Vector2d> last_position_;
+  std::map<int64_t, std::vector<Accumulator>> windows_;  // open windows, by floor(utc / window)
+  std::vector<std::unordered_map<uint64_t, Crossing>> pending_;  // per line, by root
+  std::unordered_map<uint64_t, Eigen::Vector2d> last_position_;  // by root
 };
 
 // +1 when the path a→b crosses the line p→q from its left to its right, −1 the other way, 0 none.

@@ -298,8 +298,14 @@ void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime ut
       if (!used[static_cast<std::size_t>(j)]) start_track(measurements[static_cast<std::size_t>(j)], t_s, utc);
     }
   }
+  // Tracks confirmed on this frame may continue one that was lost or ended.
+  if (config_.stitch_s > 0) {
+    for (auto& t : tracks_) {
+      if (t.matched_this_frame && t.status == TrackStatus::kConfirmed && t.hits == std::max(1, config_.confirm_hits) && t.root_id == 0) stitch(t);
+    }
+  }
   // Lifecycle: unmatched tentative tracks die after one missed detection frame; confirmed ones
-  // coast as lost until max_coast_s.
+  // coast as lost until max_coast_s, and are remembered stitch_s longer.
   for (auto& t : tracks_) {
     if (t.matched_this_frame || predict_only) continue;
     ++t.frames_since_match;
@@ -307,8 +313,51 @@ void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime ut
   }
   std::erase_if(tracks_, [&](const Track& t) {
     if (t.status == TrackStatus::kTentative) return t.frames_since_match > 1;
-    return t_s - t.t_last_match > config_.max_coast_s;
+    if (t_s - t.t_last_match <= config_.max_coast_s) return false;
+    if (config_.stitch_s > 0) ended_.push_back({t.root(), t.last_fix, t.x_at_match.tail<2>(), t.t_last_match, t.object_class()});
+    return true;
   });
+  std::erase_if(ended_, [&](const Ended& e) { return t_s - e.t_last_match > config_.max_coast_s + config_.stitch_s; });
+}
+
+void Tracker::stitch(Track& t) {
+  // Where each candidate would be when this track began, from its last fix and velocity; the
+  // nearest within reach is its predecessor. Reach: the recovery radius, plus half the
+  // distance its own speed covers in the gap (it may have slowed or turned).
+  const ObjectClass tc = t.object_class();
+  auto reachable = [&](const Eigen::Vector2d& last_fix, const Eigen::Vector2d& v, double t_last, ObjectClass c) -> std::optional<double> {
+    const double gap = t.t_first - t_last;
+    if (gap < 0 || gap > config_.max_coast_s + config_.stitch_s) return std::nullopt;
+    if (c != ObjectClass::kUnknown && tc != ObjectClass::kUnknown && c != tc) return std::nullopt;
+    if ((t.first_fix - last_fix).norm() > speed_limit(c != ObjectClass::kUnknown ? c : tc, config_.max_speed_mps) * std::max(gap, nominal_dt_) + 1.0) {
+      return std::nullopt;
+    }
+    const double d = (t.first_fix - (last_fix + v * gap)).norm();
+    if (d > std::max(config_.recovery_radius_m, 0.5) + 0.5 * v.norm() * gap + 0.5) return std::nullopt;
+    return d;
+  };
+  double best = std::numeric_limits<double>::infinity();
+  uint64_t root = 0;
+  std::ptrdiff_t ended_at = -1;
+  Track* lost = nullptr;
+  for (std::size_t i = 0; i < ended_.size(); ++i) {
+    const Ended& e = ended_[i];
+    if (auto d = reachable(e.last_fix, e.velocity, e.t_last_match, e.object_class); d && *d < best) {
+      best = *d, root = e.root, ended_at = static_cast<std::ptrdiff_t>(i), lost = nullptr;
+    }
+  }
+  for (auto& other : tracks_) {
+    if (&other == &t || other.status != TrackStatus::kLost || other.matched_this_frame) continue;
+    if (auto d = reachable(other.last_fix, other.x_at_match.tail<2>(), other.t_last_match, other.object_class()); d && *d < best) {
+      best = *d, root = other.root(), ended_at = -1, lost = &other;
+    }
+  }
+  if (root == 0) return;
+  t.root_id = root;
+  ++stitched_;
+  if (ended_at >= 0) ended_.erase(ended_.begin() + ended_at);
+  // A lost track that is continued is ended: the new one carries it on.
+  if (lost) lost->t_last_match = -std::numeric_limits<double>::infinity();
 }
 
 std::vector<geo::BoxPx> Tracker::moving_boxes(double min_travel_m, double min_speed_mps) const {

@@ -38,6 +38,7 @@ enum class TrackStatus : uint8_t { kTentative, kConfirmed, kLost };
 
 struct Track {
   uint64_t id = 0;
+  uint64_t root_id = 0;                         // the first track of the chain it continues (stitched); 0: itself
   TrackStatus status = TrackStatus::kTentative;
   Eigen::Vector4d x = Eigen::Vector4d::Zero();  // x, y (m), vx, vy (m/s), site frame
   Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
@@ -79,6 +80,8 @@ struct Track {
   Eigen::Vector2d velocity() const;
   double heading_deg() const;  // clockwise from north; 0 when standing
   Eigen::Vector2d position() const { return x.head<2>(); }
+  // The identity counts are kept under: the track it was stitched to, else its own.
+  uint64_t root() const { return root_id != 0 ? root_id : id; }
 };
 
 // A detection placed on the ground: its foot point in the site frame and the covariance of
@@ -110,6 +113,7 @@ class Tracker {
   // a ghost left by a departed object must be allowed to fade into the background.
   std::vector<geo::BoxPx> moving_boxes(double min_travel_m = 1.0, double min_speed_mps = 0.3) const;
   uint64_t tracks_started() const { return started_; }
+  uint64_t tracks_stitched() const { return stitched_; }
 
  private:
   using Measurement = GroundFix;
@@ -124,6 +128,17 @@ class Tracker {
                  std::vector<char>& used, Round round, double t_s, UtcTime utc);
   double cost(const Track& t, const Measurement& m, Round round, double t_s) const;
   void start_track(const Measurement& m, double t_s, UtcTime utc);
+  // A track confirmed this frame continues a lost or recently ended one it could have come from.
+  void stitch(Track& t);
+
+  // A confirmed track that ended (dropped after coasting), kept stitch_s for stitching.
+  struct Ended {
+    uint64_t root = 0;
+    Eigen::Vector2d last_fix, velocity;
+    double t_last_match = 0;
+    ObjectClass object_class = ObjectClass::kUnknown;
+  };
+  std::vector<Ended> ended_;
 
   config::TrackingConfig config_;
   const geo::GeoLut& lut_;
@@ -131,7 +146,7 @@ class Tracker {
   double nominal_dt_;
   std::vector<Track> tracks_;
   double t_last_ = -1;
-  uint64_t id_key_ = 0, id_counter_ = 0, started_ = 0;
+  uint64_t id_key_ = 0, id_counter_ = 0, started_ = 0, stitched_ = 0;
 };
 
 }  // namespace livemap::edge

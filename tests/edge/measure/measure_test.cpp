@@ -67,13 +67,16 @@ TEST(SegmentMeter, ACountLineGivesDirectCountsAndDirections) {
   SegmentMeter m(camera_with_segment(true));
   std::vector<SegmentObservation> out;
   const double dt = 0.1;
-  for (int f = 0; f < 610; ++f) {
+  for (int f = 0; f < 640; ++f) {
     const double t = f * dt;
     std::vector<Track> tracks;
     tracks.push_back(moving(1, {t * 0.5, 0.5}, {0.5, 0}));           // eastwards, crosses at t = 10 s
     tracks.push_back(moving(2, {10 - t * 0.25, -0.5}, {-0.25, 0}));  // westwards, crosses at t = 20 s
     tracks.push_back(moving(3, {4.9, 1}, {0, 0}));                   // stands just west of the line
     for (auto& o : m.take_windows(at(t))) out.push_back(o);
+    if (t < 61.95) {
+      EXPECT_TRUE(out.empty()) << "published count_lag_s (2 s) after the window, not at " << t;
+    }
     m.observe(tracks, at(t), dt);
   }
   ASSERT_EQ(out.size(), 1u);
@@ -83,6 +86,54 @@ TEST(SegmentMeter, ACountLineGivesDirectCountsAndDirections) {
   ASSERT_EQ(totals.size(), 1u);
   EXPECT_EQ(totals[0].negative, 1u) << "the line points south (its left is east): track 1, walking east, crosses from right to left";
   EXPECT_EQ(totals[0].positive, 1u);
+}
+
+TEST(SegmentMeter, AnObjectCountsOnceWhateverItsTrackDoesAtTheLine) {
+  // Decided count_lag_s after the last crossing, once, in the net direction: a walker whose
+  // foot jitters back and forth over the line, and a car whose track fragments at the line
+  // (the second fragment stitched to the first: the same root) each count once.
+  auto cam = camera_with_segment(true);
+  cam.measure.count_lag_s = 2;
+  SegmentMeter m(cam);
+  std::vector<SegmentObservation> out;
+  const double dt = 0.1;
+  for (int f = 0; f < 640; ++f) {
+    const double t = f * dt;
+    std::vector<Track> tracks;
+    // Jitter: ±0.2 m about x = 5 for 3 s around t = 10 s, then on east.
+    const double x = t < 8.5 ? 0.5 * t : (t < 11.5 ? 5.0 + 0.2 * ((f % 2) ? 1 : -1) : 5.0 + 0.5 * (t - 11.5));
+    tracks.push_back(moving(1, {x, 1.0}, {0.5, 0}));
+    // The car: fragment 7 until t = 20 s (x = 4.8), fragment 8 (root 7) from t = 20.5 s (x = 5.3).
+    if (t >= 15 && t < 20) tracks.push_back(moving(7, {4.8 - (20 - t) * 0.1, -1.0}, {0.1, 0}));
+    if (t >= 20.5 && t < 40) {
+      Track frag = moving(8, {5.3 + (t - 20.5) * 0.1, -1.0}, {0.1, 0});
+      frag.root_id = 7;
+      tracks.push_back(frag);
+    }
+    for (auto& o : m.take_windows(at(t))) out.push_back(o);
+    m.observe(tracks, at(t), dt);
+    if (f == 114) {
+      EXPECT_EQ(m.count_line_totals()[0].negative, 0u) << "still jittering: not decided yet";
+    }
+  }
+  const auto& totals = m.count_line_totals();
+  EXPECT_EQ(totals[0].negative, 2u) << "both go east, from the line's right to its left";
+  EXPECT_EQ(totals[0].positive, 0u);
+  EXPECT_EQ(totals[0].negative_by_class[static_cast<std::size_t>(ObjectClass::kCar)], 2u);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].count, 2u);
+  EXPECT_EQ(out[0].samples, 2u) << "two objects, the car's two fragments one";
+}
+
+TEST(SegmentMeter, FlushDecidesWhatIsPending) {
+  SegmentMeter m(camera_with_segment(true));
+  for (int f = 0; f < 130; ++f) m.observe({moving(1, {f * 0.05, 0.5}, {0.5, 0})}, at(f * 0.1), 0.1);  // crosses at 10 s
+  EXPECT_EQ(m.count_line_totals()[0].negative, 1u) << "2 s after the crossing";
+  SegmentMeter n(camera_with_segment(true));
+  for (int f = 0; f < 105; ++f) n.observe({moving(1, {f * 0.05, 0.5}, {0.5, 0})}, at(f * 0.1), 0.1);
+  EXPECT_EQ(n.count_line_totals()[0].negative, 0u) << "0.4 s after: not yet";
+  n.take_windows(at(10.5), true);
+  EXPECT_EQ(n.count_line_totals()[0].negative, 1u);
 }
 
 TEST(SegmentMeter, ShortWindowsAndTentativeTracksAreNotPublished) {
