@@ -1,5 +1,6 @@
 // The tracks of a replay as MOTChallenge rows (frame,id,left,top,width,height,conf,-1,-1,-1),
-// the form MOT scorers read. Tracks get small ids in the order they are confirmed. Rows of a
+// the form MOT scorers read. Tracks get small ids in the order they are confirmed; a track
+// stitched to a predecessor (Track::root) writes under the predecessor's id. Rows of a
 // tentative track wait until it is confirmed (a track that never is writes none), so the
 // file shows each track from its first detection, as an offline reader expects. A track found
 // again after missing up to `max_gap_frames` frames gets the frames it missed filled by linear
@@ -37,8 +38,8 @@ class MotWriter {
     write(frame, tracks, [](const Track&) { return true; });
   }
 
-  // The small id of a confirmed track; 0 when it has none yet.
-  int id_of(uint64_t track_id) const;
+  // The small id of a confirmed track (of its root); 0 when it has none yet.
+  int id_of(const Track& t) const;
   std::size_t tracks_written() const { return ids_.size(); }
   uint64_t rows() const { return rows_; }
   uint64_t filled_rows() const { return filled_; }
@@ -50,6 +51,7 @@ class MotWriter {
     double confidence = 0;
   };
   void add(int64_t frame, const Track& t);
+  void fill(const Seen& before, const Seen& now, int id);
   void emit(int64_t frame, int id, const geo::BoxPx& box, double confidence);
   void forget_dead(const std::vector<Track>& tracks);
 
@@ -57,7 +59,7 @@ class MotWriter {
   int64_t max_gap_;
   std::map<uint64_t, int> ids_;                      // track id → small id
   std::map<uint64_t, std::vector<Seen>> pending_;    // tentative tracks' rows
-  std::map<uint64_t, Seen> last_;                    // confirmed tracks' last written row
+  std::map<uint64_t, Seen> last_;                    // last written row, by root
   uint64_t rows_ = 0, filled_ = 0;
 };
 

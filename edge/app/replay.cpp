@@ -17,6 +17,7 @@
 #include "edge/app/mot_writer.hpp"
 #include "edge/app/street_pipeline.hpp"
 #include "edge/capture/video_file_source.hpp"
+#include "edge/perception/size_prior.hpp"
 
 namespace livemap::edge {
 namespace {
@@ -125,7 +126,7 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
         if (t.status == TrackStatus::kTentative) continue;
         const cv::Scalar colour = t.matched_this_frame ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 140, 255);
         cv::rectangle(shown, cv::Rect2d(t.box.left, t.box.top, t.box.width, t.box.height), colour, 2);
-        cv::putText(shown, fmt::format("{} {:.1f}m/s", mot_writer.id_of(t.id), t.speed_mps()),
+        cv::putText(shown, fmt::format("{} {:.1f}m/s", mot_writer.id_of(t), t.speed_mps()),
                     cv::Point(static_cast<int>(t.box.left), static_cast<int>(t.box.top) - 3), cv::FONT_HERSHEY_SIMPLEX, 0.4, colour, 1);
       }
       cv::imwrite((o.frames_out / fmt::format("frame-{:06d}.png", frame->index + 1)).string(), shown);
@@ -143,6 +144,9 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
   report.measure_ms = median(measure);
   report.tracks_started = p.tracker().tracks_started();
   report.tracks_confirmed = mot_writer.tracks_written();
+  report.tracks_stitched = p.tracker().tracks_stitched();
+  report.dropped_by_size = p.dropped_by_size();
+  report.count_lines = p.meter().count_line_totals();
   report.mot_rows = mot_writer.rows();
   report.mot_filled_rows = mot_writer.filled_rows();
   report.speed_p05 = quantile(speeds, 0.05);
@@ -199,6 +203,21 @@ int run_replay_command(const ReplayCommand& c) {
                       {"mot_filled_rows", r->mot_filled_rows},
                       {"speed_mps", {{"p05", r->speed_p05}, {"median", r->speed_median}, {"p95", r->speed_p95}}},
                       {"pipeline", r->pipeline}};
+  j["tracks_stitched"] = r->tracks_stitched;
+  nlohmann::json dropped = nlohmann::json::object();
+  for (std::size_t v = 1; v < r->dropped_by_size.size(); ++v) dropped[std::string(to_string(static_cast<SizeVerdict>(v)))] = r->dropped_by_size[v];
+  j["dropped_by_size"] = dropped;
+  // Positive: the line's stated direction (from its left to its right).
+  nlohmann::json lines = nlohmann::json::array();
+  for (const auto& l : r->count_lines) {
+    nlohmann::json by_class = nlohmann::json::object();
+    for (std::size_t k = 0; k < kObjectClassCount; ++k) {
+      if (l.positive_by_class[k] + l.negative_by_class[k] == 0) continue;
+      by_class[std::string(to_string(static_cast<ObjectClass>(k)))] = {{"positive", l.positive_by_class[k]}, {"negative", l.negative_by_class[k]}};
+    }
+    lines.push_back({{"id", l.id}, {"positive", l.positive}, {"negative", l.negative}, {"by_class", by_class}});
+  }
+  j["count_lines"] = lines;
   if (c.options.json) {
     std::printf("%s\n", j.dump().c_str());
   } else {

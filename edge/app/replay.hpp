@@ -12,6 +12,7 @@
 
 #include "common/config/livemap_config.hpp"
 #include "common/core/result.hpp"
+#include "edge/measure/segment_meter.hpp"
 
 namespace livemap::edge {
 
@@ -40,6 +41,9 @@ struct ReplayReport {
   uint64_t object_states = 0, segment_observations = 0, movable_events = 0, mot_rows = 0, mot_filled_rows = 0;
   double speed_p05 = 0, speed_median = 0, speed_p95 = 0;  // of confirmed tracks' ObjectStates (m/s)
   std::string pipeline;
+  uint64_t tracks_stitched = 0;                    // tracks that continued a predecessor
+  std::array<uint64_t, 7> dropped_by_size{};       // by SizeVerdict
+  std::vector<CountLineTotals> count_lines;        // after the last frame, every count decided
 };
 
 // Loads the config (with overrides and --fps/--detector applied), prepares georeferencing

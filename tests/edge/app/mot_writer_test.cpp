@@ -42,8 +42,8 @@ TEST(MotWriter, TentativeRowsWaitAndShortGapsAreInterpolated) {
   w.write(2, {track(a, TrackStatus::kTentative, 12)});  // b died tentative
   EXPECT_EQ(w.rows(), 0u) << "nothing before confirmation";
   w.write(3, {track(a, TrackStatus::kConfirmed, 14)});
-  EXPECT_EQ(w.id_of(a), 1);
-  EXPECT_EQ(w.id_of(b), 0);
+  EXPECT_EQ(w.id_of(track(a, TrackStatus::kConfirmed, 0)), 1);
+  EXPECT_EQ(w.id_of(track(b, TrackStatus::kConfirmed, 0)), 0);
   w.write(4, {track(a, TrackStatus::kLost, 0, false)});
   w.write(5, {track(a, TrackStatus::kLost, 0, false)});
   w.write(6, {track(a, TrackStatus::kConfirmed, 26)});  // 2 frames missed: filled
@@ -74,7 +74,7 @@ TEST(MotWriter, TheClassFilterAndNoFilling) {
   ASSERT_EQ(r.size(), 2u);
   EXPECT_EQ(r[0][0], 1);
   EXPECT_EQ(r[1][0], 3) << "max gap 0: no filling";
-  EXPECT_EQ(w.id_of(2), 0) << "filtered out: never given an id";
+  EXPECT_EQ(w.id_of(track(2, TrackStatus::kConfirmed, 0)), 0) << "filtered out: never given an id";
 }
 
 }  // namespace
