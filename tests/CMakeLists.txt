@@ -45,6 +45,8 @@ livemap_test(NAME edge/sky/sky_test SOURCES edge/sky/sky_test.cpp DEPS livemap_e
 livemap_test(NAME edge/perception/perception_test SOURCES edge/perception/perception_test.cpp
   DEPS livemap_edge_perception opencv_imgcodecs opencv_imgproc opencv_videoio TIMEOUT 300)
 livemap_test(NAME edge/tracking/tracking_test SOURCES edge/tracking/tracking_test.cpp DEPS livemap_edge_tracking)
+livemap_test(NAME edge/perception/size_prior_test SOURCES edge/perception/size_prior_test.cpp DEPS livemap_edge_perception)
+livemap_test(NAME edge/app/mot_writer_test SOURCES edge/app/mot_writer_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME edge/measure/measure_test SOURCES edge/measure/measure_test.cpp DEPS livemap_edge_measure)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME edge/appliance/appliance_test SOURCES edge/appliance/appliance_test.cpp DEPS livemap_edge_appliance)
@@ -83,7 +85,7 @@ livemap_test(NAME edge/app/sky_cli_test SOURCES edge/app/sky_cli_test.cpp
 add_dependencies(test_edge_app_sky_cli_test livemap-edge)
 livemap_test(NAME edge/app/replay_cli_test SOURCES edge/app/replay_cli_test.cpp
   DEPS nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
-add_dependencies(test_edge_app_replay_cli_test livemap-edge)
+add_dependencies(test_edge_app_replay_cli_test livemap-edge livemap-bench)
 livemap_test(NAME integration/clouds_test SOURCES integration/clouds_test.cpp
   DEPS livemap_hub_store opencv_imgcodecs nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_clouds_test livemap-edge livemap-hub)

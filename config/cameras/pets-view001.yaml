@@ -59,9 +59,26 @@ count_lines:
   - id: lamp-post
     segment: campus-road-east
     line: [[-3.74, -3.95], [-10.16, -7.85]]
+# The best of the detectors scored on the PETS dev frames (CLEAR MOT at IoU 0.5, see
+# edge/tracking/README.md): Yolo-Fastest's person-only network at 640x480, the image's own
+# 4:3 shape (walkers here are 25-45 px wide; at 320x320 they shrink below what it finds).
+# Boxes down to 0.1 are kept for the tracker's second round (tracking.low_score).
 detector:
-  kind: motion              # 600+ fps on one core; dnn with ../shared/data/models for classes
+  kind: dnn
+  model: ../../../shared/data/models/yolo-fastest/yolo-fastest-1.1_body.weights
+  model_config: ../../../shared/data/models/yolo-fastest/yolo-fastest-1.1_body.cfg
+  class_names: ../../../shared/data/models/yolo-fastest/body.names
+  input_width: 640
+  input_height: 480
+  confidence: 0.1
+  nms_iou: 0.45
   min_box_area_px: 300
+  # The crossroads and the roads off it, up to the hedge: the far footpath beyond the lawn
+  # (walkers under 30 px tall, not measured by any segment) is outside.
+  roi_polygon: [[0, 165], [320, 115], [768, 100], [768, 576], [0, 576]]
+tracking:
+  high_score: 0.5
+  low_score: 0.1
 background:
   working_width: 384
 measure:

@@ -62,14 +62,17 @@ done
 # Provision a camera with the installed tools and run the installed edge on it as the
 # service's user, the way the unit would (a short video for a source).
 video="$src/../shared/data/video/pets2009-s2l1/vtest.avi"
-if [ -f "$video" ]; then
+models="$(cd "$src/../shared/data/models/yolo-fastest" 2>/dev/null && pwd || true)"   # the example's detector, bundled by provision
+if [ -f "$video" ] && [ -n "$models" ]; then
   install -m 0644 "$video" "$work/vtest.avi"; chmod 755 "$work"
   sed 's/^id: pets-view001/id: pkg-test-cam/' /usr/share/livemap/examples/cameras/pets-view001.yaml > "$work/cam.yaml"
   cp -r /usr/share/livemap/examples/sites /usr/share/livemap/examples/dds "$work/"
   mkdir -p "$work/cameras" && mv "$work/cam.yaml" "$work/cameras/cam.yaml"
   /usr/bin/livemap-provision bundle --board /usr/share/livemap/boards/x86-generic/profile.yaml --camera "$work/cameras/cam.yaml" \
     --hub 127.0.0.1 --interface lo --dds-identity pkg-test -o "$work/livemap-bundle" --set "source.uri=$work/vtest.avi" \
-    --set dds.domain_id=7 > "$work/provision.log" 2>&1 || { cat "$work/provision.log"; fail "provision bundle"; }
+    --set dds.domain_id=7 --set "detector.model=$models/yolo-fastest-1.1_body.weights" \
+    --set "detector.model_config=$models/yolo-fastest-1.1_body.cfg" --set "detector.class_names=$models/body.names" \
+    > "$work/provision.log" 2>&1 || { cat "$work/provision.log"; fail "provision bundle"; }
   /usr/bin/livemap-provision install --from "$work/livemap-bundle" --no-enable >> "$work/provision.log" 2>&1 || { cat "$work/provision.log"; fail "provision install"; }
   [ "$(stat -c %U /var/lib/livemap/outbox/pkg-test-cam.sqlite3)" = livemap ] || fail "outbox not owned by livemap"
   timeout -s TERM 8 runuser -u livemap -- /usr/bin/livemap-edge --config /etc/livemap/cameras/pkg-test-cam.yaml > "$work/edge.log" 2>&1 || true

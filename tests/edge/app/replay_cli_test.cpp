@@ -17,6 +17,10 @@ using nlohmann::json;
 
 test::CliRun edge(const std::vector<std::string>& args, const test::TempDir& dir) { return test::run_cli("livemap-edge", args, dir); }
 
+// Set from the figures of the shipped config at the time (MOTA 0.854, IDF1 0.849).
+constexpr double kDevMotaFloor = 0.82;
+constexpr double kDevIdf1Floor = 0.81;
+
 std::string config() { return (test::source_dir() / "config/cameras/pets-view001.yaml").string(); }
 std::string video() { return test::shared_data("video/pets2009-s2l1/vtest.avi").string(); }
 
@@ -104,6 +108,32 @@ TEST(ReplayCli, PetsVideoGivesMotTracksRecordsAndWalkingSpeeds) {
   EXPECT_LT(p99, 3.5) << "no speed spikes from box jitter";
 }
 
+// The quality guard: the shipped PETS config, scored with CLEAR MOT and IDF1 at IoU 0.5 on
+// the dev frames whose reference tracks are published (video frames 0-299). The floors sit a
+// little under the figures measured when they were set (edge/tracking/README.md); a change
+// that loses identities or boxes fails here.
+TEST(ReplayCli, ThePetsDefaultKeepsItsScoreOnTheDevFrames) {
+  test::TempDir dir;
+  const auto mot = dir.path() / "tracks.txt";
+  auto r = edge({"replay", "--config", config(), "--video", video(), "--frames", "300", "--mot-out", mot.string(), "--json"}, dir);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto s = test::run_cli("livemap-bench", {"mot", "--reference", test::shared_data("video/pets2009-s2l1/gt-dev-frames-0-299.txt").string(),
+                                           "--tracks", mot.string(), "--first-frame", "1", "--last-frame", "300", "--iou", "0.5", "--json"},
+                         dir);
+  ASSERT_EQ(s.rc, 0) << s.out;
+  const json score = last_json_line(s.out);
+  EXPECT_EQ(score["reference_ids"], 10);
+  EXPECT_GE(score["mota"].get<double>(), kDevMotaFloor) << s.out;
+  EXPECT_GE(score["idf1"].get<double>(), kDevIdf1Floor) << s.out;
+  EXPECT_LE(score["id_switches"].get<int>(), 15) << s.out;
+  // The same tracks at a looser match score higher, never lower: the scorer is consistent.
+  auto loose = test::run_cli("livemap-bench", {"mot", "--reference", test::shared_data("video/pets2009-s2l1/gt-dev-frames-0-299.txt").string(),
+                                               "--tracks", mot.string(), "--first-frame", "1", "--last-frame", "300", "--iou", "0.3", "--json"},
+                             dir);
+  ASSERT_EQ(loose.rc, 0) << loose.out;
+  EXPECT_GE(last_json_line(loose.out)["mota"].get<double>(), score["mota"].get<double>());
+}
+
 // detector.inference_interval skips the detector on the frames between (the tracker only
 // predicts there) and measure.object_state_hz sets the live-view rate per track.
 TEST(ReplayCli, InferenceIntervalAndObjectStateRateAreHonoured) {
@@ -138,9 +168,23 @@ TEST(ReplayCli, BadInputIsRefusedWithTheReason) {
   EXPECT_NE(r.out.find("320x240"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("768x576"), std::string::npos) << r.out;
 
-  r = edge({"replay", "--config", config(), "--video", video(), "--detector", "dnn", "--mot-out", mot}, dir);
+  r = edge({"replay", "--config", config(), "--video", video(), "--set", "detector.model=", "--mot-out", mot}, dir);
   EXPECT_EQ(r.rc, 2);
   EXPECT_NE(r.out.find("detector.model"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", config(), "--video", video(), "--set", "detector.roi_polygon=[[0,0],[10,10]]", "--mot-out", mot}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("detector.roi_polygon"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", config(), "--video", video(), "--set", "detector.roi_polygon=[[900,900],[1000,900],[1000,1000]]", "--mot-out",
+            mot},
+           dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("covers no pixel"), std::string::npos) << r.out;
+
+  r = edge({"replay", "--config", config(), "--video", video(), "--set", "tracking.low_score=0.7", "--mot-out", mot}, dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("tracking.low_score"), std::string::npos) << r.out;
 
   r = edge({"replay", "--config", (test::source_dir() / "config/cameras/wsiseg-sky.yaml").string(), "--video", video(), "--mot-out", mot}, dir);
   EXPECT_EQ(r.rc, 2);

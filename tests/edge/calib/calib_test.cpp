@@ -363,6 +363,7 @@ TEST(CameraYaml, UpdatesOnlyWhenTheResultValidates) {
   auto text = test::read_file(dir / "cam.yaml");
   text.replace(text.find("../sites/pets2009.yaml"), 22, (test::source_dir() / "config/sites/pets2009.yaml").string());
   text.replace(text.find("../dds/loopback.xml"), 19, (test::source_dir() / "config/dds/loopback.xml").string());
+  for (std::size_t at; (at = text.find("../../../shared/data/")) != std::string::npos;) text.replace(at, 21, test::shared_data("").string() + "/");
   test::write_file(dir / "cam.yaml", text);
   const geo::CameraModel cam = pets_camera();
   geo::Rigid3 moved = cam.cam_from_site();
