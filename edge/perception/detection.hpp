@@ -47,7 +47,16 @@ std::optional<ObjectClass> object_class_from_name(std::string_view name);
 // The 80 COCO class names in the order of the usual detectors' outputs.
 const std::vector<std::string>& coco_class_names();
 
-// Per-class non-maximum suppression (cv::dnn::NMSBoxes), highest scores kept.
+// Detectors confuse the classes within a family with each other (a van boxed as car, then as
+// truck; bicycle and motorcycle): 1 for vehicles (car, bus, truck), 2 for two-wheelers, 3 for
+// persons, 0 for unknown.
+int class_family(ObjectClass c);
+// Whether a detection of class `a` may be the same object as one of class `b`: either is
+// unknown, or both are of one family.
+bool classes_compatible(ObjectClass a, ObjectClass b);
+
+// Non-maximum suppression (cv::dnn::NMSBoxes) per class family, highest scores kept: a vehicle
+// boxed both as car and as truck keeps one box.
 std::vector<Detection> suppress_overlaps(std::vector<Detection> detections, double score_threshold, double nms_iou);
 
 // Drops detections whose foot point (centre of the lower edge) falls where `mask` is zero.

@@ -242,14 +242,32 @@ double intersection_over_union(const geo::BoxPx& a, const geo::BoxPx& b) {
   return uni > 0 ? inter / uni : 0;
 }
 
+int class_family(ObjectClass c) {
+  switch (c) {
+    case ObjectClass::kCar:
+    case ObjectClass::kBus:
+    case ObjectClass::kTruck: return 1;
+    case ObjectClass::kBicycle:
+    case ObjectClass::kMotorcycle: return 2;
+    case ObjectClass::kPerson: return 3;
+    case ObjectClass::kUnknown: return 0;
+  }
+  return 0;
+}
+
+bool classes_compatible(ObjectClass a, ObjectClass b) {
+  if (a == ObjectClass::kUnknown || b == ObjectClass::kUnknown || a == b) return true;
+  return class_family(a) == class_family(b);
+}
+
 std::vector<Detection> suppress_overlaps(std::vector<Detection> detections, double score_threshold, double nms_iou) {
   std::vector<Detection> kept;
-  for (int cls = 0; cls < static_cast<int>(kObjectClassCount); ++cls) {
+  for (int family = 0; family <= 3; ++family) {
     std::vector<cv::Rect2d> boxes;
     std::vector<float> scores;
     std::vector<std::size_t> index;
     for (std::size_t i = 0; i < detections.size(); ++i) {
-      if (static_cast<int>(detections[i].object_class) != cls) continue;
+      if (class_family(detections[i].object_class) != family) continue;
       const auto& b = detections[i].box;
       boxes.emplace_back(b.left, b.top, b.width, b.height);
       scores.push_back(static_cast<float>(detections[i].confidence));

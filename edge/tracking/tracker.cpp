@@ -162,7 +162,7 @@ void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime u
 double Tracker::cost(const Track& t, const Measurement& m, Round round, double t_s) const {
   constexpr double inf = std::numeric_limits<double>::infinity();
   const ObjectClass dc = m.detection.object_class, tc = t.object_class();
-  if (dc != ObjectClass::kUnknown && tc != ObjectClass::kUnknown && dc != tc) return inf;
+  if (!classes_compatible(dc, tc)) return inf;
   const double elapsed = std::max(t_s - t.t_last_match, nominal_dt_);
   const double limit = speed_limit(dc != ObjectClass::kUnknown ? dc : tc, config_.max_speed_mps);
   const double noise_m = 3 * std::sqrt(m.r.trace());
@@ -322,18 +322,21 @@ void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime ut
 
 void Tracker::stitch(Track& t) {
   // Where each candidate would be when this track began, from its last fix and velocity; the
-  // nearest within reach is its predecessor. Reach: the recovery radius, plus half the
-  // distance its own speed covers in the gap (it may have slowed or turned).
+  // nearest within reach is its predecessor. Reach: the recovery radius, plus a fifth of the
+  // distance its own speed covers in the gap (it may have slowed). Both moving, they must head
+  // the same way (within about 35°): a vehicle on the other carriageway is not a fragment.
   const ObjectClass tc = t.object_class();
+  const Eigen::Vector2d v_new = t.x.tail<2>();
   auto reachable = [&](const Eigen::Vector2d& last_fix, const Eigen::Vector2d& v, double t_last, ObjectClass c) -> std::optional<double> {
     const double gap = t.t_first - t_last;
     if (gap < 0 || gap > config_.max_coast_s + config_.stitch_s) return std::nullopt;
-    if (c != ObjectClass::kUnknown && tc != ObjectClass::kUnknown && c != tc) return std::nullopt;
+    if (!classes_compatible(c, tc)) return std::nullopt;
     if ((t.first_fix - last_fix).norm() > speed_limit(c != ObjectClass::kUnknown ? c : tc, config_.max_speed_mps) * std::max(gap, nominal_dt_) + 1.0) {
       return std::nullopt;
     }
+    if (v.norm() > 1.0 && v_new.norm() > 1.0 && v.dot(v_new) < 0.8 * v.norm() * v_new.norm()) return std::nullopt;
     const double d = (t.first_fix - (last_fix + v * gap)).norm();
-    if (d > std::max(config_.recovery_radius_m, 0.5) + 0.5 * v.norm() * gap + 0.5) return std::nullopt;
+    if (d > std::max(config_.recovery_radius_m, 0.5) + 0.2 * v.norm() * gap + 0.5) return std::nullopt;
     return d;
   };
   double best = std::numeric_limits<double>::infinity();
