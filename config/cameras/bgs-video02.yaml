@@ -50,13 +50,21 @@ count_lines:
   - id: left-carriageway
     segment: highway-left
     line: [[-11.89, 84.38], [-6.37, 85.11]]     # image (0, 120) to (100, 120)
+# Yolo-Fastest 1.1 XL (COCO) at 416x320: cars here are 20-40 px; at 320x256 it misses close
+# pairs, motion blobs merge vehicles side by side and fragment lorries (see edge/tracking/README.md).
 detector:
-  kind: motion
+  kind: dnn
+  model: ../../../shared/data/models/yolo-fastest/yolo-fastest-1.1-xl.weights
+  model_config: ../../../shared/data/models/yolo-fastest/yolo-fastest-1.1-xl.cfg
+  input_width: 416
+  input_height: 320
+  confidence: 0.1
   min_box_area_px: 60
 background:
   working_width: 320
 tracking:
   max_speed_mps: 60
+  high_score: 0.3         # vehicles this small score lower than walkers at 640x480
 measure:
   window_s: 10
   object_state_hz: 5
