@@ -1,6 +1,7 @@
 #include "edge/app/georeferencing.hpp"
 
 #include <chrono>
+#include <cmath>
 
 #include <fmt/format.h>
 
@@ -13,6 +14,7 @@ Result<std::unique_ptr<Georeferencing>> prepare_georeferencing(const config::Cam
     Eigen::Matrix3d h;
     for (int i = 0; i < 9; ++i) h(i / 3, i % 3) = c.ground_from_image[static_cast<std::size_t>(i)];
     g->has_pose = false;
+    g->ground_from_image = h;
     g->lut = geo::GeoLut::from_homography(c.image.width, c.image.height, h);
     log->info("georeferencing table {}x{} from the ground homography: {:.1f}% of pixels on the ground (no pose: no "
               "object heights)", g->lut.width(), g->lut.height(),
@@ -55,6 +57,25 @@ Result<std::unique_ptr<Georeferencing>> prepare_georeferencing(const config::Cam
             100.0 * static_cast<double>(g->lut.valid_count()) / (static_cast<double>(g->lut.width()) * g->lut.height()),
             g->dsm ? "DSM" : "ground plane", range);
   return g;
+}
+
+std::optional<Eigen::Vector2d> Georeferencing::pixel_of(const Eigen::Vector2d& p) const {
+  std::optional<Eigen::Vector2d> px;
+  if (has_pose) {
+    // On the ground plane, or on the DSM's surface under the point.
+    double z = dsm ? dsm->elevation(p.x(), p.y()) : 0;
+    if (!std::isfinite(z)) z = 0;
+    px = camera.project({p.x(), p.y(), z});
+  } else {
+    const Eigen::Vector3d q = ground_from_image.inverse() * Eigen::Vector3d(p.x(), p.y(), 1);
+    if (std::abs(q.z()) > 1e-12) px = Eigen::Vector2d(q.x() / q.z(), q.y() / q.z());
+  }
+  if (!px || px->x() < 0 || px->y() < 0 || px->x() > lut.width() - 1 || px->y() > lut.height() - 1) return std::nullopt;
+  const auto seen = lut.lookup(px->x(), px->y());
+  if (!seen) return std::nullopt;
+  const double range = has_pose ? (camera.centre_in_site().head<2>() - p).norm() : 0;
+  if ((seen->head<2>() - p).norm() > std::max(0.5, 0.05 * range)) return std::nullopt;
+  return px;
 }
 
 }  // namespace livemap::edge

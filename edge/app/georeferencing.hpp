@@ -18,8 +18,14 @@ struct Georeferencing {
   std::unique_ptr<geo::Dsm> dsm;  // null: ground plane
   std::unique_ptr<geo::RayCaster> caster;
   geo::GeoLut lut;
+  Eigen::Matrix3d ground_from_image = Eigen::Matrix3d::Identity();  // without a pose
   bool from_cache = false;
   double build_ms = 0;
+
+  // The pixel that sees the ground point (x, y) of the site frame (through the pose, or the
+  // inverse homography), when it lies in the image and the table there agrees within 5 % of
+  // the range (not hidden behind a building of the DSM); nullopt otherwise.
+  std::optional<Eigen::Vector2d> pixel_of(const Eigen::Vector2d& ground_in_site) const;
 };
 
 Result<std::unique_ptr<Georeferencing>> prepare_georeferencing(const config::CameraConfig& c, const log::Logger& log);

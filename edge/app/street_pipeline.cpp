@@ -47,6 +47,19 @@ StreetPipeline::StreetPipeline(const config::CameraConfig& camera, const Georefe
 
 Result<std::unique_ptr<StreetPipeline>> StreetPipeline::create(const config::CameraConfig& camera, const Georeferencing& georef,
                                                                double fps) {
+  // A count line must cross ground this camera sees: some point along it maps into the image.
+  for (std::size_t i = 0; i < camera.count_lines.size(); ++i) {
+    const auto& l = camera.count_lines[i].line_in_site;
+    const Eigen::Vector2d a(l[0][0], l[0][1]), b(l[1][0], l[1][1]);
+    bool seen = false;
+    for (int k = 0; k <= 32 && !seen; ++k) seen = georef.pixel_of(a + (b - a) * (k / 32.0)).has_value();
+    if (!seen) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        fmt::format("camera {}: count_lines[{}].line ({}): from ({}, {}) to ({}, {}) m it crosses no ground this camera sees "
+                                    "(it maps outside the {}x{} image, behind the camera or beyond the horizon)",
+                                    camera.id, i, camera.count_lines[i].id, a.x(), a.y(), b.x(), b.y(), camera.image.width, camera.image.height));
+    }
+  }
   auto detector = make_detector(camera.detector, cv::Size(camera.image.width, camera.image.height));
   if (!detector) return std::move(detector).error().with_context("camera " + camera.id);
   return std::unique_ptr<StreetPipeline>(new StreetPipeline(camera, georef, fps, std::move(*detector)));

@@ -126,8 +126,13 @@ class DnnDetector final : public Detector {
     if (layout_ == DnnLayout::kFastestDet) {
       // 1 × (1 + 4 + C) × h × w: objectness, tanh offsets, sigmoid sizes, class scores.
       const cv::Mat& m = outs.at(0);
-      if (m.dims != 4 || m.size[1] < 6) return make_error(ErrorCode::kInvalidArgument, "dnn: FastestDet output is not 1×(5+C)×H×W");
+      if (m.dims != 4 || m.size[1] < 6) {
+        return make_error(ErrorCode::kInvalidArgument, "detector.model: the network's output is not FastestDet's 1×(5+C)×H×W map");
+      }
       const int channels = m.size[1], gh = m.size[2], gw = m.size[3];
+      if (channels - 5 != static_cast<int>(classes_.size())) {
+        return make_error(ErrorCode::kInvalidArgument, fmt::format("detector.class_names: {} names for a network of {} classes", classes_.size(), channels - 5));
+      }
       const float* data = m.ptr<float>();
       const std::size_t plane = static_cast<std::size_t>(gh) * gw;
       for (int gy = 0; gy < gh; ++gy) {
@@ -153,8 +158,13 @@ class DnnDetector final : public Detector {
       }
     } else {
       // Each head: N × (4 + 1 + C) rows of normalised cx, cy, w, h, objectness, class scores.
+      int heads = 0;
       for (const auto& m : outs) {
         if (m.dims != 2 || m.cols < 6) continue;
+        ++heads;
+        if (m.cols - 5 != static_cast<int>(classes_.size())) {
+          return make_error(ErrorCode::kInvalidArgument, fmt::format("detector.class_names: {} names for a network of {} classes", classes_.size(), m.cols - 5));
+        }
         for (int r = 0; r < m.rows; ++r) {
           const float* row = m.ptr<float>(r);
           if (row[4] <= 0) continue;
@@ -168,6 +178,7 @@ class DnnDetector final : public Detector {
           add(best, score, row[0], row[1], row[2], row[3]);
         }
       }
+      if (heads == 0) return make_error(ErrorCode::kInvalidArgument, "detector.model: none of the network's outputs are YOLO rows (N×(5+C))");
     }
     return suppress_overlaps(std::move(found), config_.confidence, config_.nms_iou);
   }

@@ -134,6 +134,38 @@ TEST(ReplayCli, ThePetsDefaultKeepsItsScoreOnTheDevFrames) {
   EXPECT_GE(last_json_line(loose.out)["mota"].get<double>(), score["mota"].get<double>());
 }
 
+// Vehicles on the divided highway of bgslibrary's video02: each carriageway's count line, in
+// its traffic's direction, against the counts made by hand from the frames (24 vehicles cross
+// image row 120 on the right carriageway, 8 in full view on the left; edge/tracking/README.md).
+TEST(ReplayCli, HighwayCountLinesCountEachCarriagewayInItsDirection) {
+  test::TempDir dir;
+  auto r = edge({"replay", "--config", (test::source_dir() / "config/cameras/bgs-video02.yaml").string(), "--video",
+                 test::shared_data("video/traffic-bgslibrary/video02.avi").string(), "--json"},
+                dir);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const json summary = last_json_line(r.out);
+  ASSERT_EQ(summary["count_lines"].size(), 2u) << summary.dump();
+  std::map<std::string, json> lines;
+  for (const auto& l : summary["count_lines"]) lines[l["id"].get<std::string>()] = l;
+  const json right = lines.at("right-carriageway"), left = lines.at("left-carriageway");
+  EXPECT_GE(right["positive"].get<int>(), 20) << right.dump();
+  EXPECT_LE(right["positive"].get<int>(), 28) << right.dump();
+  EXPECT_LE(right["negative"].get<int>(), 1) << "nothing drives against the traffic: " << right.dump();
+  EXPECT_GE(left["positive"].get<int>(), 5) << left.dump();
+  EXPECT_LE(left["positive"].get<int>(), 11) << left.dump();
+  EXPECT_LE(left["negative"].get<int>(), 1) << left.dump();
+  // By class: vehicles only, and the classes add up to the line's totals.
+  int by_class = 0;
+  for (const auto& [cls, n] : right["by_class"].items()) {
+    EXPECT_TRUE(cls == "car" || cls == "truck" || cls == "bus" || cls == "motorcycle") << cls;
+    by_class += n["positive"].get<int>();
+  }
+  EXPECT_EQ(by_class, right["positive"].get<int>());
+  // Motorway speeds (the calibration's scale): the median between 15 and 40 m/s.
+  EXPECT_GT(summary["speed_mps"]["median"].get<double>(), 15);
+  EXPECT_LT(summary["speed_mps"]["median"].get<double>(), 40);
+}
+
 // detector.inference_interval skips the detector on the frames between (the tracker only
 // predicts there) and measure.object_state_hz sets the live-view rate per track.
 TEST(ReplayCli, InferenceIntervalAndObjectStateRateAreHonoured) {
@@ -185,6 +217,21 @@ TEST(ReplayCli, BadInputIsRefusedWithTheReason) {
   r = edge({"replay", "--config", config(), "--video", video(), "--set", "tracking.low_score=0.7", "--mot-out", mot}, dir);
   EXPECT_EQ(r.rc, 2);
   EXPECT_NE(r.out.find("tracking.low_score"), std::string::npos) << r.out;
+
+  // A class list that does not fit the network, either way round.
+  r = edge({"replay", "--config", config(), "--video", video(), "--set",
+            "detector.class_names=" + test::shared_data("models/fastestdet/coco.names").string(), "--mot-out", mot},
+           dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("detector.class_names: 80 names for a network of 1 classes"), std::string::npos) << r.out;
+
+  // A count line the calibration puts off the ground the camera sees (behind it).
+  r = edge({"replay", "--config", config(), "--video", video(), "--set", "count_lines=[{id: behind, line: [[-40, -30], [-35, -30]]}]",
+            "--mot-out", mot},
+           dir);
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_NE(r.out.find("count_lines[0].line (behind)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("crosses no ground this camera sees"), std::string::npos) << r.out;
 
   r = edge({"replay", "--config", (test::source_dir() / "config/cameras/wsiseg-sky.yaml").string(), "--video", video(), "--mot-out", mot}, dir);
   EXPECT_EQ(r.rc, 2);
