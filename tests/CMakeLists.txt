@@ -46,6 +46,7 @@ livemap_test(NAME edge/perception/perception_test SOURCES edge/perception/percep
   DEPS livemap_edge_perception opencv_imgcodecs opencv_imgproc opencv_videoio TIMEOUT 300)
 livemap_test(NAME edge/tracking/tracking_test SOURCES edge/tracking/tracking_test.cpp DEPS livemap_edge_tracking)
 livemap_test(NAME edge/perception/size_prior_test SOURCES edge/perception/size_prior_test.cpp DEPS livemap_edge_perception)
+livemap_test(NAME edge/perception/appearance_test SOURCES edge/perception/appearance_test.cpp DEPS livemap_edge_perception livemap_edge_tracking opencv_videoio)
 livemap_test(NAME edge/app/mot_writer_test SOURCES edge/app/mot_writer_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME edge/measure/measure_test SOURCES edge/measure/measure_test.cpp DEPS livemap_edge_measure)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)

@@ -166,6 +166,8 @@ struct TrackingConfig {
   double low_score = 0.1;              // between low and high: only continue confirmed tracks
   double recovery_radius_m = 1.5;      // a lost track may take a detection this close to its last fix
   double stitch_s = 2.0;               // a new track may continue one that ended this recently
+  double appearance_weight = 2.0;      // cost per unit of appearance distance, in the recovery rounds
+  double appearance_gate = 0.4;        // above this appearance distance, no recovery or stitch
 };
 
 struct MeasureConfig {

@@ -313,6 +313,10 @@ const Schema<TrackingConfig>& tracking_schema() {
                                                   .description = "A lost track may also take a detection within this distance of its last observed position (plus the noise), however far its prediction has drifted; 0: off."});
     s.number(&TrackingConfig::stitch_s, {.key = "stitch_s", .unit = "s", .min = 0, .max = 60, .def = 2,
                                          .description = "When a new track is confirmed, it continues (takes the root identity of) a lost or ended track of its class whose last fix it could have come from, ended at most this long before it began; counts use the root. 0: no stitching."});
+    s.number(&TrackingConfig::appearance_weight, {.key = "appearance_weight", .min = 0, .max = 100, .def = 2,
+                                                  .description = "Weight of the appearance distance (colour histograms of the body's parts, 0-1; RAM only, one track on one camera) in the cost of finding a lost track again; 0: appearance is not used."});
+    s.number(&TrackingConfig::appearance_gate, {.key = "appearance_gate", .min = 0, .max = 1, .def = 0.4,
+                                                .description = "A lost or ended track is not found again in, or stitched to, a detection that looks more different than this (appearance distance 0-1)."});
     s.check([](const TrackingConfig& t, const std::string&, const auto& fail) {
       if (t.low_score > t.high_score) fail("low_score", fmt::format("{} is above high_score {}", t.low_score, t.high_score));
     });

@@ -137,6 +137,9 @@ FrameOutput StreetPipeline::process(const Frame& frame) {
     auto found = detector_->detect({frame.image, background_.foreground()});
     detections_ = found ? std::move(*found) : std::vector<Detection>{};
     if (camera_.detector.check_size) size_prior_.apply(detections_, &dropped_by_size_);
+    if (camera_.tracking.appearance_weight > 0) {
+      for (auto& d : detections_) d.appearance = describe_appearance(frame.image, d.box);
+    }
   }
   times_.detect = run_detector ? ms_since(t0) : 0;
 

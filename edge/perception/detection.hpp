@@ -15,6 +15,7 @@
 #include "common/core/result.hpp"
 #include "common/geometry/object_geometry.hpp"
 #include "common/records/records.hpp"
+#include "edge/perception/appearance.hpp"
 
 namespace livemap::edge {
 
@@ -22,6 +23,7 @@ struct Detection {
   geo::BoxPx box;  // original image pixels
   ObjectClass object_class = ObjectClass::kUnknown;
   double confidence = 0;  // 0..1
+  Appearance appearance;  // RAM only: see appearance.hpp
 };
 
 // What a detector may use besides the frame: the background model's foreground mask at its

@@ -141,6 +141,7 @@ void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime u
   const Detection& d = m.detection;
   t.box = d.box;
   t.confidence = d.confidence;
+  blend_appearance(t.appearance, d.appearance, 0.2);
   if (d.object_class != ObjectClass::kUnknown) t.class_votes[static_cast<std::size_t>(d.object_class)] += d.confidence;
   if (camera_) {
     if (auto g = geo::measure_object_at(*camera_, Eigen::Vector3d(m.z.x(), m.z.y(), m.elevation), d.box)) {
@@ -168,6 +169,7 @@ double Tracker::cost(const Track& t, const Measurement& m, Round round, double t
   const double noise_m = 3 * std::sqrt(m.r.trace());
   const Eigen::Matrix2d s = t.p.topLeftCorner<2, 2>() + m.r;
   const Eigen::Vector2d d = m.z - t.position();
+  const double look = appearance_distance(t.appearance, m.detection.appearance);
   // A tentative track past its second fix has a velocity: it is compared by prediction.
   if (round == Round::kTwoPoint && t.hits > 1) round = Round::kPredicted;
   switch (round) {
@@ -180,6 +182,11 @@ double Tracker::cost(const Track& t, const Measurement& m, Round round, double t
       const double d2 = d.dot(s.ldlt().solve(d));
       // The jump from the last fix must also be physically possible.
       if (d2 > config_.gate_chi2 || (m.z - t.last_fix).norm() > limit * elapsed + noise_m) return inf;
+      // A lost track found again must also look like itself.
+      if (t.status == TrackStatus::kLost && config_.appearance_weight > 0) {
+        if (look > config_.appearance_gate) return inf;
+        return d2 + std::log(s.determinant() + 1e-12) + config_.appearance_weight * look;
+      }
       return d2 + std::log(s.determinant() + 1e-12);
     }
     case Round::kLastFix: {
@@ -188,7 +195,8 @@ double Tracker::cost(const Track& t, const Measurement& m, Round round, double t
       const double from_last = (m.z - t.last_fix).norm();
       const double radius = config_.recovery_radius_m + noise_m;
       if (config_.recovery_radius_m <= 0 || from_last > radius || from_last > limit * elapsed + noise_m) return inf;
-      return from_last / radius;
+      if (config_.appearance_weight > 0 && look > config_.appearance_gate) return inf;
+      return from_last / radius + config_.appearance_weight * look;
     }
   }
   return inf;
@@ -314,7 +322,7 @@ void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime ut
   std::erase_if(tracks_, [&](const Track& t) {
     if (t.status == TrackStatus::kTentative) return t.frames_since_match > 1;
     if (t_s - t.t_last_match <= config_.max_coast_s) return false;
-    if (config_.stitch_s > 0) ended_.push_back({t.root(), t.last_fix, t.x_at_match.tail<2>(), t.t_last_match, t.object_class()});
+    if (config_.stitch_s > 0) ended_.push_back({t.root(), t.last_fix, t.x_at_match.tail<2>(), t.t_last_match, t.object_class(), t.appearance});
     return true;
   });
   std::erase_if(ended_, [&](const Ended& e) { return t_s - e.t_last_match > config_.max_coast_s + config_.stitch_s; });
@@ -327,7 +335,9 @@ void Tracker::stitch(Track& t) {
   // the same way (within about 35°): a vehicle on the other carriageway is not a fragment.
   const ObjectClass tc = t.object_class();
   const Eigen::Vector2d v_new = t.x.tail<2>();
-  auto reachable = [&](const Eigen::Vector2d& last_fix, const Eigen::Vector2d& v, double t_last, ObjectClass c) -> std::optional<double> {
+  auto reachable = [&](const Eigen::Vector2d& last_fix, const Eigen::Vector2d& v, double t_last, ObjectClass c,
+                       const Appearance& look) -> std::optional<double> {
+    if (config_.appearance_weight > 0 && appearance_distance(look, t.appearance) > config_.appearance_gate) return std::nullopt;
     const double gap = t.t_first - t_last;
     if (gap < 0 || gap > config_.max_coast_s + config_.stitch_s) return std::nullopt;
     if (!classes_compatible(c, tc)) return std::nullopt;
@@ -345,13 +355,14 @@ void Tracker::stitch(Track& t) {
   Track* lost = nullptr;
   for (std::size_t i = 0; i < ended_.size(); ++i) {
     const Ended& e = ended_[i];
-    if (auto d = reachable(e.last_fix, e.velocity, e.t_last_match, e.object_class); d && *d < best) {
+    if (auto d = reachable(e.last_fix, e.velocity, e.t_last_match, e.object_class, e.appearance); d && *d < best) {
       best = *d, root = e.root, ended_at = static_cast<std::ptrdiff_t>(i), lost = nullptr;
     }
   }
   for (auto& other : tracks_) {
     if (&other == &t || other.status != TrackStatus::kLost || other.matched_this_frame) continue;
-    if (auto d = reachable(other.last_fix, other.x_at_match.tail<2>(), other.t_last_match, other.object_class()); d && *d < best) {
+    if (auto d = reachable(other.last_fix, other.x_at_match.tail<2>(), other.t_last_match, other.object_class(), other.appearance);
+        d && *d < best) {
       best = *d, root = other.root(), ended_at = -1, lost = &other;
     }
   }

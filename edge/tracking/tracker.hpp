@@ -13,7 +13,9 @@
 // before. A track found again after a gap is re-anchored on its last real observation
 // (OC-SORT's observation-centric re-update), and a lost track whose prediction drifted may
 // still take a detection close to where it was last seen (observation-centric recovery).
-// No appearance features are computed, kept or sent. Track ids are random 64-bit values
+// A track keeps a running mean of its detections' appearance (appearance.hpp) in RAM while it
+// lives, to find it again after a gap; it is never sent, stored or shared with another track
+// or camera. Track ids are random 64-bit values
 // from a per-process random key run through a bijective mixer: never reused in a process,
 // unpredictable across restarts.
 #pragma once
@@ -59,6 +61,7 @@ struct Track {
   std::array<double, kObjectClassCount> class_votes{};
   geo::MedianWindow height_m{9}, width_m{9};
   geo::MedianWindow speed_window{9};           // |v| after each match
+  Appearance appearance;                        // RAM only, this track alone (appearance.hpp)
 
   bool matched_this_frame = false;
 
@@ -137,6 +140,7 @@ class Tracker {
     Eigen::Vector2d last_fix, velocity;
     double t_last_match = 0;
     ObjectClass object_class = ObjectClass::kUnknown;
+    Appearance appearance;  // dropped with the entry, stitch_s after the track ended
   };
   std::vector<Ended> ended_;
 
