@@ -25,6 +25,9 @@ struct SizeBound {
   bool ok = true;
   uint64_t bytes = 0;
   std::string why;
+  int collections = 0;                   // bounded sequences and arrays, at any depth
+  int numeric_sequences = 0;             // sequences of plain numbers
+  std::vector<uint64_t> numeric_arrays;  // the lengths of arrays of plain numbers
 };
 
 // XCDR2 aligns to at most 4 bytes: padding before a member is below min(size, 4).
@@ -92,6 +95,9 @@ void walk(const uint32_t* ops, SizeBound& b, int depth = 0) {
     } else if (type == DDS_OP_VAL_BSQ || type == DDS_OP_VAL_ARR) {
       const bool seq = type == DDS_OP_VAL_BSQ;
       const uint64_t n = ops[i + 2];
+      ++b.collections;
+      if (is_primitive(sub) && seq) ++b.numeric_sequences;
+      if (is_primitive(sub) && !seq) b.numeric_arrays.push_back(n);
       if (sub == DDS_OP_VAL_1BY) {
         b.ok = false;
         b.why = std::string(seq ? "byte sequence" : "byte array") + " of " + std::to_string(n);
@@ -214,6 +220,48 @@ TEST(WireTypes, TheCheckCatchesAnImageField) {
   walk(text, d);
   EXPECT_FALSE(d.ok);
   EXPECT_EQ(d.why, "unbounded string");
+}
+
+// The appearance rule (README, privacy): a track's appearance descriptor (colour histograms
+// of body parts) lives in the edge's RAM for that track alone. No record could carry one: the
+// per-track record has no list or array at all; no record has a sequence of plain numbers (a
+// histogram or an embedding is one); the only arrays of numbers are per-class counts (one
+// entry per ObjectClass) of a segment's window, and the lists there are of footprint points
+// and cloud samples, each a struct of named fields.
+TEST(WireTypes, NoRecordCanCarryAnAppearanceDescriptor) {
+  const SizeBound object = bound_of(livemap_wire_ObjectState_desc);
+  ASSERT_TRUE(object.ok) << object.why;
+  EXPECT_EQ(object.collections, 0) << "ObjectState, the one record per track, holds no sequence or array";
+  const struct {
+    const char* name;
+    const dds_topic_descriptor_t* desc;
+  } types[] = {{"ObjectState", &livemap_wire_ObjectState_desc},
+               {"SegmentObservation", &livemap_wire_SegmentObservation_desc},
+               {"SkyObservation", &livemap_wire_SkyObservation_desc},
+               {"MovableObjectEvent", &livemap_wire_MovableObjectEvent_desc},
+               {"EdgeHealth", &livemap_wire_EdgeHealth_desc},
+               {"HubAck", &livemap_wire_HubAck_desc}};
+  for (const auto& t : types) {
+    const SizeBound b = bound_of(*t.desc);
+    EXPECT_EQ(b.numeric_sequences, 0) << t.name << " has a sequence of numbers";
+    for (const uint64_t n : b.numeric_arrays) {
+      EXPECT_EQ(n, static_cast<uint64_t>(livemap_wire_OBJECT_CLASS_COUNT)) << t.name << " has an array of " << n << " numbers";
+      EXPECT_STREQ(t.name, "SegmentObservation") << "per-class counts belong to a segment's window";
+    }
+  }
+  // The check sees one: instructions as idlc emits them for  sequence<float, 64> appearance;
+  const uint32_t histogram[] = {u32(DDS_OP_DLC), u32(DDS_OP_ADR) | u32(DDS_OP_TYPE_BSQ) | u32(DDS_OP_SUBTYPE_4BY) | u32(DDS_OP_FLAG_FP), 0u,
+                                64u, u32(DDS_OP_RTS)};
+  SizeBound h;
+  walk(histogram, h);
+  EXPECT_EQ(h.numeric_sequences, 1);
+  // ... and for  float appearance[64];
+  const uint32_t fixed[] = {u32(DDS_OP_DLC), u32(DDS_OP_ADR) | u32(DDS_OP_TYPE_ARR) | u32(DDS_OP_SUBTYPE_4BY) | u32(DDS_OP_FLAG_FP), 0u, 64u,
+                            u32(DDS_OP_RTS)};
+  SizeBound a;
+  walk(fixed, a);
+  ASSERT_EQ(a.numeric_arrays.size(), 1u);
+  EXPECT_EQ(a.numeric_arrays[0], 64u);
 }
 
 TEST(WireTypes, TypicalSerializedSizes) {
