@@ -17,8 +17,8 @@ using nlohmann::json;
 
 test::CliRun edge(const std::vector<std::string>& args, const test::TempDir& dir) { return test::run_cli("livemap-edge", args, dir); }
 
-// Set from the figures of the shipped config at the time (MOTA 0.854, IDF1 0.849).
-constexpr double kDevMotaFloor = 0.82;
+// Set from the figures of the shipped config at the time (MOTA 0.864, IDF1 0.847).
+constexpr double kDevMotaFloor = 0.83;
 constexpr double kDevIdf1Floor = 0.81;
 
 std::string config() { return (test::source_dir() / "config/cameras/pets-view001.yaml").string(); }
