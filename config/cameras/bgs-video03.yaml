@@ -42,8 +42,10 @@ count_lines:
   - id: carriageway
     segment: carriageway
     line: [[-4.59, 81.52], [4.01, 82.14]]       # image (100, 100) to (270, 100)
-# Yolo-Fastest 1.1 XL (COCO) at 416x320, as for bgs-video02.
+# Yolo-Fastest 1.1 XL (COCO) at 416x320, as for bgs-video02, on every second frame: the
+# camera gives 60 fps and the network takes 25 ms on one core (73 fps end to end this way).
 detector:
+  inference_interval: 2
   kind: dnn
   model: ../../../shared/data/models/yolo-fastest/yolo-fastest-1.1-xl.weights
   model_config: ../../../shared/data/models/yolo-fastest/yolo-fastest-1.1-xl.cfg
