@@ -184,10 +184,10 @@ TEST_F(TrackerTest, WeakDetectionsContinueTracksButStartNone) {
   config::TrackingConfig c = cfg.tracking;
   c.high_score = 0.5;
   c.low_score = 0.1;
-  Tracker tracker(c, lut, &camera, 10);
-  std::mt19937 rng(8);
   const Walker w{{-9, 0}, {1.0, 0}};
-  auto seen_at = [&](int f, double score) {
+  std::mt19937 rng(8);
+  // The walker's box at frame f (10 fps) with the given score, into `tracker`.
+  auto step = [&](Tracker& tracker, int f, double score) {
     std::vector<Detection> dets;
     if (auto d = render(w.start + w.velocity * (f / 10.0), rng, 0.5)) {
       d->confidence = score;
@@ -195,11 +195,12 @@ TEST_F(TrackerTest, WeakDetectionsContinueTracksButStartNone) {
     }
     tracker.update(dets, f / 10.0, UtcTime::from_ms(f * 100));
   };
-  for (int f = 0; f < 4; ++f) seen_at(f, 0.9);
+  Tracker tracker(c, lut, &camera, 10);
+  for (int f = 0; f < 4; ++f) step(tracker, f, 0.9);
   ASSERT_EQ(tracker.tracks().size(), 1u);
   const uint64_t id = tracker.tracks()[0].id;
   for (int f = 4; f < 10; ++f) {
-    seen_at(f, 0.3);
+    step(tracker, f, 0.3);
     ASSERT_EQ(tracker.tracks().size(), 1u) << "frame " << f;
     EXPECT_TRUE(tracker.tracks()[0].matched_this_frame) << "frame " << f;
     EXPECT_EQ(tracker.tracks()[0].status, TrackStatus::kConfirmed);
@@ -207,28 +208,15 @@ TEST_F(TrackerTest, WeakDetectionsContinueTracksButStartNone) {
   EXPECT_EQ(tracker.tracks()[0].id, id);
 
   Tracker fresh(c, lut, &camera, 10);
-  for (int f = 0; f < 6; ++f) {
-    std::vector<Detection> dets;
-    if (auto d = render(w.start + w.velocity * (f / 10.0), rng, 0.5)) {
-      d->confidence = 0.3;
-      dets.push_back(*d);
-    }
-    fresh.update(dets, f / 10.0, UtcTime::from_ms(f * 100));
-  }
+  for (int f = 0; f < 6; ++f) step(fresh, f, 0.3);
   EXPECT_TRUE(fresh.tracks().empty()) << "weak boxes start no track";
   EXPECT_EQ(fresh.tracks_started(), 0u);
+
   // Below low_score a box takes no part at all, not even for a confirmed track.
   c.low_score = 0.4;
   Tracker strict(c, lut, &camera, 10);
-  std::mt19937 rng2(8);
-  for (int f = 0; f < 4; ++f) {
-    std::vector<Detection> dets;
-    if (auto d = render(w.start + w.velocity * (f / 10.0), rng2, 0.5)) dets.push_back(*d);
-    strict.update(dets, f / 10.0, UtcTime::from_ms(f * 100));
-  }
-  std::vector<Detection> weak;
-  if (auto d = render(w.start + w.velocity * 0.4, rng2, 0.5)) weak.push_back(*d), weak.back().confidence = 0.3;
-  strict.update(weak, 0.4, UtcTime::from_ms(400));
+  for (int f = 0; f < 4; ++f) step(strict, f, 0.9);
+  step(strict, 4, 0.3);
   ASSERT_EQ(strict.tracks().size(), 1u);
   EXPECT_FALSE(strict.tracks()[0].matched_this_frame);
 }
@@ -241,11 +229,10 @@ TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
   config::TrackingConfig c = cfg.tracking;
   c.max_coast_s = 3;
   c.recovery_radius_m = 1.5;
-  Tracker tracker(c, lut, &camera, 10);
-  std::mt19937 rng(4);
   const Eigen::Vector2d start(-10, -2), velocity(1.2, 0);
   const Eigen::Vector2d stop = start + velocity * 2.0;
-  auto frame = [&](int f, bool visible) {
+  std::mt19937 rng(4);
+  auto frame = [&](Tracker& tracker, int f, bool visible) {
     const double t = f / 10.0;
     const Eigen::Vector2d p = t < 2.0 ? Eigen::Vector2d(start + velocity * t) : stop;
     std::vector<Detection> dets;
@@ -254,13 +241,14 @@ TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
     }
     tracker.update(dets, t, UtcTime::from_ms(f * 100));
   };
-  for (int f = 0; f <= 20; ++f) frame(f, true);
+  Tracker tracker(c, lut, &camera, 10);
+  for (int f = 0; f <= 20; ++f) frame(tracker, f, true);
   ASSERT_EQ(tracker.tracks().size(), 1u);
   const uint64_t id = tracker.tracks()[0].id;
-  for (int f = 21; f < 36; ++f) frame(f, false);
+  for (int f = 21; f < 36; ++f) frame(tracker, f, false);
   ASSERT_EQ(tracker.tracks().size(), 1u);
   EXPECT_GT((tracker.tracks()[0].position() - stop).norm(), 1.2) << "the prediction walked on";
-  frame(36, true);
+  frame(tracker, 36, true);
   ASSERT_EQ(tracker.tracks().size(), 1u) << "found again, not a new track";
   const Track& t = tracker.tracks()[0];
   EXPECT_EQ(t.id, id);
@@ -272,16 +260,8 @@ TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
   c.recovery_radius_m = 0;
   c.gate_chi2 = 4;
   Tracker plain(c, lut, &camera, 10);
-  std::mt19937 rng2(4);
-  for (int f = 0; f <= 36; ++f) {
-    const double time = f / 10.0;
-    const Eigen::Vector2d p = time < 2.0 ? Eigen::Vector2d(start + velocity * time) : stop;
-    std::vector<Detection> dets;
-    if (f <= 20 || f == 36) {
-      if (auto d = render(p, rng2, 0.5)) dets.push_back(*d);
-    }
-    plain.update(dets, time, UtcTime::from_ms(f * 100));
-  }
+  rng.seed(4);
+  for (int f = 0; f <= 36; ++f) frame(plain, f, f <= 20 || f == 36);
   EXPECT_EQ(plain.tracks_started(), 2u) << "the recovery round is what keeps her identity";
 }
 
