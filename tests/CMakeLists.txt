@@ -111,6 +111,9 @@ set_tests_properties(bench/sky_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 
 add_test(NAME bench/edge_smoke COMMAND livemap-bench edge --config ${PROJECT_SOURCE_DIR}/config/cameras/pets-view001.yaml
          --video ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/vtest.avi --frames 200 --json)
 set_tests_properties(bench/edge_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"fps\"")
+add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt
+         --tracks ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt --first-frame 1 --last-frame 300 --json)
+set_tests_properties(bench/mot_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"mota\":1[.,}]")
 find_package(GDAL REQUIRED)
 find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # libgeographiclib-dev
 livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp

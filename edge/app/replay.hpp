@@ -13,6 +13,7 @@
 #include "common/config/livemap_config.hpp"
 #include "common/core/result.hpp"
 #include "edge/measure/segment_meter.hpp"
+#include "edge/perception/size_prior.hpp"
 
 namespace livemap::edge {
 
@@ -42,7 +43,7 @@ struct ReplayReport {
   double speed_p05 = 0, speed_median = 0, speed_p95 = 0;  // of confirmed tracks' ObjectStates (m/s)
   std::string pipeline;
   uint64_t tracks_stitched = 0;                    // tracks that continued a predecessor
-  std::array<uint64_t, 7> dropped_by_size{};       // by SizeVerdict
+  SizeVerdictCounts dropped_by_size{};             // by SizeVerdict
   std::vector<CountLineTotals> count_lines;        // after the last frame, every count decided
 };
 

@@ -138,7 +138,9 @@ FrameOutput StreetPipeline::process(const Frame& frame) {
     detections_ = found ? std::move(*found) : std::vector<Detection>{};
     if (camera_.detector.check_size) size_prior_.apply(detections_, &dropped_by_size_);
     if (camera_.tracking.appearance_weight > 0) {
-      for (auto& d : detections_) d.appearance = describe_appearance(frame.image, d.box);
+      for (auto& d : detections_) {
+        if (d.confidence >= camera_.tracking.low_score) d.appearance = describe_appearance(frame.image, d.box);
+      }
     }
   }
   times_.detect = run_detector ? ms_since(t0) : 0;

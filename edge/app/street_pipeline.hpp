@@ -47,7 +47,7 @@ class StreetPipeline {
   const StageTimes& times() const { return times_; }
   const std::vector<Detection>& detections() const { return detections_; }
   // Detections dropped by the size check so far, by SizeVerdict.
-  const std::array<uint64_t, 7>& dropped_by_size() const { return dropped_by_size_; }
+  const SizeVerdictCounts& dropped_by_size() const { return dropped_by_size_; }
   std::string describe() const;
 
  private:
@@ -60,7 +60,7 @@ class StreetPipeline {
   std::unique_ptr<Detector> detector_;
   BackgroundModel background_;
   SizePrior size_prior_;
-  std::array<uint64_t, 7> dropped_by_size_{};
+  SizeVerdictCounts dropped_by_size_{};
   Tracker tracker_;
   SegmentMeter meter_;
   StageTimes times_;

@@ -77,7 +77,7 @@ SizeVerdict SizePrior::check(const Detection& d) const {
   return SizeVerdict::kPlausible;
 }
 
-void SizePrior::apply(std::vector<Detection>& detections, std::array<uint64_t, 7>* dropped) const {
+void SizePrior::apply(std::vector<Detection>& detections, SizeVerdictCounts* dropped) const {
   std::erase_if(detections, [&](const Detection& d) {
     const SizeVerdict v = check(d);
     if (v != SizeVerdict::kPlausible && dropped) ++(*dropped)[static_cast<std::size_t>(v)];

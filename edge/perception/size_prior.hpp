@@ -11,6 +11,8 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -33,6 +35,9 @@ struct SizeRange {
 const SizeRange& size_range(ObjectClass c);
 
 enum class SizeVerdict { kPlausible, kTooShort, kTooTall, kTooNarrow, kTooWide, kCutByBorder, kOffGround };
+inline constexpr std::size_t kSizeVerdictCount = 7;
+// Detections per verdict, indexed by SizeVerdict.
+using SizeVerdictCounts = std::array<uint64_t, kSizeVerdictCount>;
 std::string_view to_string(SizeVerdict v);
 
 class SizePrior {
@@ -42,7 +47,7 @@ class SizePrior {
 
   SizeVerdict check(const Detection& d) const;
   // Drops implausible detections; counts per verdict are added to `dropped` when given.
-  void apply(std::vector<Detection>& detections, std::array<uint64_t, 7>* dropped = nullptr) const;
+  void apply(std::vector<Detection>& detections, SizeVerdictCounts* dropped = nullptr) const;
 
   // The height in pixels of an upright object `height_m` tall standing at foot pixel (u, v);
   // nullopt without a pose or where the pixel has no ground.

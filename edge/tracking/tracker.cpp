@@ -321,6 +321,7 @@ void Tracker::update(std::vector<GroundFix> measurements, double t_s, UtcTime ut
   }
   std::erase_if(tracks_, [&](const Track& t) {
     if (t.status == TrackStatus::kTentative) return t.frames_since_match > 1;
+    if (t.superseded) return true;
     if (t_s - t.t_last_match <= config_.max_coast_s) return false;
     if (config_.stitch_s > 0) ended_.push_back({t.root(), t.last_fix, t.x_at_match.tail<2>(), t.t_last_match, t.object_class(), t.appearance});
     return true;
@@ -371,7 +372,7 @@ void Tracker::stitch(Track& t) {
   ++stitched_;
   if (ended_at >= 0) ended_.erase(ended_.begin() + ended_at);
   // A lost track that is continued is ended: the new one carries it on.
-  if (lost) lost->t_last_match = -std::numeric_limits<double>::infinity();
+  if (lost) lost->superseded = true;
 }
 
 std::vector<geo::BoxPx> Tracker::moving_boxes(double min_travel_m, double min_speed_mps) const {

@@ -64,6 +64,7 @@ struct Track {
   Appearance appearance;                        // RAM only, this track alone (appearance.hpp)
 
   bool matched_this_frame = false;
+  bool superseded = false;                      // a stitched successor carries it on: ended now
 
   // The detector's votes; without any (motion blobs), the class its measured size suggests:
   // 1.0–2.4 m tall and at most 1.3 m wide is a person, wider than 1.6 m a car.

@@ -76,7 +76,7 @@ TEST_F(SizePriorTest, RealWalkersPassAndImpossibleBoxesAreRefusedByReason) {
   EXPECT_EQ(prior.check(half), SizeVerdict::kPlausible);
 
   std::vector<Detection> all = {*whole, *box(at, 3.5, 0.6), sliver};
-  std::array<uint64_t, 7> dropped{};
+  SizeVerdictCounts dropped{};
   prior.apply(all, &dropped);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(dropped[static_cast<std::size_t>(SizeVerdict::kTooTall)], 1u);
