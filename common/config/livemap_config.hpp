@@ -280,6 +280,8 @@ struct IngestConfig {
   double max_record_age_s = 30 * 86400.0;
   double object_ttl_s = 3.0;
   double max_distance_m = 50'000;  // from the site origin
+  double clock_correct_above_s = 2.0;  // edge clocks further off than this are corrected
+  std::size_t max_objects_per_camera = 2000;  // live objects held per camera
 };
 
 struct HubConfig {

@@ -522,13 +522,17 @@ const Schema<IngestConfig>& ingest_schema() {
     s.number(&IngestConfig::offline_after_s, {.key = "offline_after_s", .unit = "s", .min = 0.5, .max = 3600, .def = 3.0,
                                               .description = "A camera with no heartbeat for this long is shown offline."});
     s.number(&IngestConfig::max_clock_skew_s, {.key = "max_clock_skew_s", .unit = "s", .min = 1, .max = 86400 * 7, .def = 300,
-                                               .description = "Records stamped further than this from the hub's clock (in the future) are rejected."});
+                                               .description = "Records stamped further than this in the future of the hub's clock, after the camera's clock correction, are refused as clock_skew and left unacknowledged at the edge (resent once the camera's clock offset is known)."});
     s.number(&IngestConfig::max_record_age_s, {.key = "max_record_age_s", .unit = "s", .min = 60, .max = 86400 * 3650, .def = 30 * 86400.0,
                                                .description = "Reliable records whose window started longer ago than this are rejected (too_old)."});
     s.number(&IngestConfig::object_ttl_s, {.key = "object_ttl_s", .unit = "s", .min = 0.2, .max = 60, .def = 3.0,
                                            .description = "A live object not updated for this long leaves the map."});
     s.number(&IngestConfig::max_distance_m, {.key = "max_distance_m", .unit = "m", .min = 100, .max = 1e6, .def = 50'000,
                                              .description = "Positions further than this from the site origin are rejected (out_of_range)."});
+    s.number(&IngestConfig::clock_correct_above_s, {.key = "clock_correct_above_s", .unit = "s", .min = 0.1, .max = 3600, .def = 2.0,
+                                                    .description = "A camera whose clock offset (estimated from its heartbeats, as NTP's clock filter does) is larger than this has its records' times corrected by the offset, flagged in clock_correction_ms, and shows a clock fault."});
+    s.number(&IngestConfig::max_objects_per_camera, {.key = "max_objects_per_camera", .min = 10, .max = 1'000'000, .def = 2000,
+                                                      .description = "Live objects held per camera; past it the camera's stalest object makes room (counted in livemap_live_objects_evicted_total)."});
     return s;
   }();
   return schema;

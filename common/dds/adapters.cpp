@@ -11,6 +11,7 @@ namespace livemap::dds {
 namespace {
 
 constexpr uint16_t kTemperatureUnknown = 0x8000;
+constexpr int64_t kLatestMs = 7'258'118'400'000;  // 2200-01-01T00:00:00Z
 
 // Collects the first conversion error so each adapter reads as a list of fields.
 class Pack {
@@ -70,6 +71,19 @@ class Unpack {
   void version(uint16_t v) {
     if (v == 0) fail("schema_version is 0");
   }
+  // Milliseconds since the epoch, from 1970 to 2200: later times overflow the nanosecond clock.
+  UtcTime time(int64_t ms, const char* field) {
+    if (ms < 0 || ms > kLatestMs) {
+      fail(fmt::format("{} {} ms is outside 1970-2200", field, ms));
+      return {};
+    }
+    return UtcTime::from_ms(ms);
+  }
+  // Sequence numbers are stored as SQLite integers: below 2^63.
+  uint64_t seq(uint64_t v, const char* field) {
+    if (v > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) fail(fmt::format("{} {} is beyond 2^63 - 1", field, v));
+    return v;
+  }
   void fail(std::string message) {
     if (error_.empty()) error_ = std::move(message);
   }
@@ -126,7 +140,7 @@ Result<ObjectState> from_wire(const livemap_wire_ObjectState& in) {
   out.camera_id = u.id(in.camera_id, "camera_id");
   u.version(in.schema_version);
   out.track_id = in.track_id;
-  out.t_capture = UtcTime::from_ms(in.t_capture_ms);
+  out.t_capture = u.time(in.t_capture_ms, "t_capture_ms");
   out.object_class = u.enumeration<ObjectClass>(raw(in.object_class), kObjectClassCount, "object_class");
   out.position_in_site_m = {in.x_mm / 1000.0, in.y_mm / 1000.0, in.z_mm / 1000.0};
   out.velocity_in_site_mps = {in.vx_cmps / 100.0, in.vy_cmps / 100.0};
@@ -167,8 +181,8 @@ Result<SegmentObservation> from_wire(const livemap_wire_SegmentObservation& in) 
   out.camera_id = u.id(in.camera_id, "camera_id");
   out.segment_id = u.id(in.segment_id, "segment_id");
   u.version(in.schema_version);
-  out.window_start = UtcTime::from_ms(in.window_start_ms);
-  out.seq = in.seq;
+  out.window_start = u.time(in.window_start_ms, "window_start_ms");
+  out.seq = u.seq(in.seq, "seq");
   out.window = std::chrono::milliseconds(in.window_ms);
   out.count = in.count;
   for (std::size_t i = 0; i < kObjectClassCount; ++i) out.counts_by_class[i] = in.counts_by_class[i];
@@ -176,7 +190,6 @@ Result<SegmentObservation> from_wire(const livemap_wire_SegmentObservation& in) 
   out.speed_mean_mps = in.speed_mean_cmps / 100.0;
   out.speed_sd_mps = in.speed_sd_cmps / 100.0;
   out.density_vpkm = in.density_vpkm_milli / 1000.0;
-  if (in.occupancy_permille > 1000) u.fail(fmt::format("occupancy {}‰ is above 1000", in.occupancy_permille));
   out.occupancy = in.occupancy_permille / 1000.0;
   out.samples = in.samples;
   return u.done(std::move(out));
@@ -212,16 +225,14 @@ Result<SkyObservation> from_wire(const livemap_wire_SkyObservation& in) {
   SkyObservation out;
   out.camera_id = u.id(in.camera_id, "camera_id");
   u.version(in.schema_version);
-  out.window_start = UtcTime::from_ms(in.window_start_ms);
-  out.seq = in.seq;
+  out.window_start = u.time(in.window_start_ms, "window_start_ms");
+  out.seq = u.seq(in.seq, "seq");
   out.window = std::chrono::milliseconds(in.window_ms);
-  if (in.cloud_fraction_permille > 1000) u.fail("cloud_fraction is above 1000 permille");
   out.cloud_fraction = in.cloud_fraction_permille / 1000.0;
   out.cloud_base_m = in.cloud_base_m;
   out.cloud_velocity_mps = {in.cloud_vx_cmps / 100.0, in.cloud_vy_cmps / 100.0};
   for (uint32_t i = 0; i < in.samples._length; ++i) {
     const auto& s = in.samples._buffer[i];
-    if (s.density_permille > 1000) u.fail("a cloud sample's density is above 1000 permille");
     out.samples.push_back({{s.x_dm / 10.0, s.y_dm / 10.0}, s.density_permille / 1000.0});
   }
   return u.done(std::move(out));
@@ -257,12 +268,12 @@ Result<MovableObjectEvent> from_wire(const livemap_wire_MovableObjectEvent& in) 
   out.camera_id = u.id(in.camera_id, "camera_id");
   u.version(in.schema_version);
   out.object_id = in.object_id;
-  out.seq = in.seq;
+  out.seq = u.seq(in.seq, "seq");
   out.kind = u.enumeration<MovableEventKind>(raw(in.kind), 2, "kind");
   out.object_class = u.enumeration<ObjectClass>(raw(in.object_class), kObjectClassCount, "object_class");
-  out.t_event = UtcTime::from_ms(in.t_event_ms);
-  out.t_first_seen = UtcTime::from_ms(in.t_first_seen_ms);
-  out.t_last_seen = UtcTime::from_ms(in.t_last_seen_ms);
+  out.t_event = u.time(in.t_event_ms, "t_event_ms");
+  out.t_first_seen = u.time(in.t_first_seen_ms, "t_first_seen_ms");
+  out.t_last_seen = u.time(in.t_last_seen_ms, "t_last_seen_ms");
   for (uint32_t i = 0; i < in.footprint._length; ++i) {
     out.footprint_in_site_m.push_back({in.footprint._buffer[i].x_mm / 1000.0, in.footprint._buffer[i].y_mm / 1000.0});
   }
@@ -294,6 +305,8 @@ Status to_wire(const EdgeHealth& in, livemap_wire_EdgeHealth& out) {
   out.illuminator_on = in.illuminator_on;
   out.hub_outages = in.hub_outages;
   out.last_outage_s = in.last_outage_s;
+  out.clock_sync = static_cast<uint8_t>(in.clock_sync);
+  out.clock_max_error_ms = in.clock_max_error_ms;
   return p.status();
 }
 
@@ -302,7 +315,7 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   EdgeHealth out;
   out.camera_id = u.id(in.camera_id, "camera_id");
   u.version(in.schema_version);
-  out.t_sent = UtcTime::from_ms(in.t_sent_ms);
+  out.t_sent = u.time(in.t_sent_ms, "t_sent_ms");
   out.state = u.enumeration<EdgeState>(raw(in.state), kEdgeStateCount, "state");
   out.fps = in.fps_milli / 1000.0;
   out.frames_total = in.frames_total;
@@ -312,15 +325,17 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   out.tamper = in.tamper;
   out.outbox_depth = in.outbox_depth;
   out.source_reconnects = in.source_reconnects;
-  out.last_seq = in.last_seq;
+  out.last_seq = u.seq(in.last_seq, "last_seq");
   out.software_version = u.id(in.software_version, "software_version");
   out.board = u.id(in.board, "board");
-  out.outbox_floor_seq = in.outbox_floor_seq;
-  if (in.tamper_changed_ms != 0) out.tamper_changed = UtcTime::from_ms(in.tamper_changed_ms);
+  out.outbox_floor_seq = u.seq(in.outbox_floor_seq, "outbox_floor_seq");
+  if (in.tamper_changed_ms != 0) out.tamper_changed = u.time(in.tamper_changed_ms, "tamper_changed_ms");
   out.tamper_events = in.tamper_events;
   out.illuminator_on = in.illuminator_on;
   out.hub_outages = in.hub_outages;
   out.last_outage_s = in.last_outage_s;
+  out.clock_sync = u.enumeration<ClockSync>(in.clock_sync, 3, "clock_sync");
+  out.clock_max_error_ms = in.clock_max_error_ms;
   return u.done(std::move(out));
 }
 
@@ -340,8 +355,8 @@ Result<HubAck> from_wire(const livemap_wire_HubAck& in) {
   HubAck out;
   out.camera_id = u.id(in.camera_id, "camera_id");
   u.version(in.schema_version);
-  out.acked_seq = in.acked_seq;
-  out.t_ack = UtcTime::from_ms(in.t_ack_ms);
+  out.acked_seq = u.seq(in.acked_seq, "acked_seq");
+  out.t_ack = u.time(in.t_ack_ms, "t_ack_ms");
   out.hub_id = u.id(in.hub_id, "hub_id");
   return u.done(std::move(out));
 }

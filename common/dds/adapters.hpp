@@ -1,7 +1,9 @@
 // The one conversion between wire types (generated from livemap_records.idl) and the domain
 // value types in common/records. to_wire refuses values the wire cannot hold (non-finite,
 // outside the fixed-point range, ids too long) instead of clamping them silently; from_wire
-// refuses what a well-behaved edge never sends (unknown enum values, unterminated ids).
+// refuses what a well-behaved edge never sends (unknown enum values, unterminated ids). Values
+// that fit the wire but are out of their range (occupancy above 1000 permille) pass through:
+// the hub's validation refuses them by name and, for reliable records, settles their seq.
 #pragma once
 
 #include <vector>

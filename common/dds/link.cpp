@@ -1,6 +1,7 @@
 #include "common/dds/link.hpp"
 
 #include <array>
+#include <cstring>
 
 #include "common/dds/adapters.hpp"
 #include "common/dds/cyclone.hpp"
@@ -203,6 +204,16 @@ HubLink::~HubLink() { stop(); }
 
 namespace {
 
+// The camera and seq of a sample that failed conversion, where they can still be read.
+template <class W>
+SampleOrigin origin_of(const W& w) {
+  SampleOrigin o;
+  const std::size_t len = strnlen(w.camera_id, sizeof w.camera_id);
+  if (len < sizeof w.camera_id) o.camera_id.assign(w.camera_id, len);
+  if constexpr (requires { w.seq; }) o.seq = w.seq;
+  return o;
+}
+
 template <class W>
 Status attach_reader(ReaderLoop& loop, dds_entity_t reader, RecordSink& sink) {
   return loop.attach(reader, [reader, &sink] {
@@ -211,7 +222,7 @@ Status attach_reader(ReaderLoop& loop, dds_entity_t reader, RecordSink& sink) {
       if (r) {
         sink.on_record(*r);
       } else {
-        sink.on_malformed(TopicTraits<W>::name, r.error());
+        sink.on_malformed(TopicTraits<W>::name, origin_of(w), r.error());
       }
     });
   });

@@ -2,12 +2,19 @@
 // implementations live in common/dds (link.hpp); tests use in-memory fakes.
 #pragma once
 
+#include <cstdint>
+#include <string>
 #include <string_view>
 
 #include "common/core/result.hpp"
 #include "common/records/records.hpp"
 
 namespace livemap {
+
+struct SampleOrigin {
+  std::string camera_id;
+  uint64_t seq = 0;
+};
 
 class RecordPublisher {
  public:
@@ -33,7 +40,10 @@ class RecordSink {
   virtual void on_record(const SkyObservation& r) = 0;
   virtual void on_record(const MovableObjectEvent& r) = 0;
   // A sample that arrived but cannot be converted (unknown enum value, unterminated id).
-  virtual void on_malformed(std::string_view topic, const Error& why) = 0;
+  // `origin` names its camera and, for reliable topics, its seq where the sample still
+  // carries them readably (empty id, seq 0: it does not), so a reliable record can be
+  // settled rather than resent for ever.
+  virtual void on_malformed(std::string_view topic, const SampleOrigin& origin, const Error& why) = 0;
 };
 
 }  // namespace livemap

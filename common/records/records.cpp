@@ -33,6 +33,15 @@ const char* to_string(EdgeState s) {
   return "unknown";
 }
 
+const char* to_string(ClockSync s) {
+  switch (s) {
+    case ClockSync::kUnknown: return "unknown";
+    case ClockSync::kUnsynchronised: return "unsynchronised";
+    case ClockSync::kSynchronised: return "synchronised";
+  }
+  return "unknown";
+}
+
 std::optional<EdgeState> edge_state_from_string(std::string_view s) {
   for (const auto& [state, name] : kEdgeStates) {
     if (name == s) return state;

@@ -19,6 +19,10 @@ enum class ObjectClass : uint8_t { kUnknown, kPerson, kBicycle, kCar, kMotorcycl
 inline constexpr std::size_t kObjectClassCount = 7;
 const char* to_string(ObjectClass c);
 
+// The edge's clock as its kernel sees it (adjtimex): whether NTP/timesyncd keeps it in step.
+enum class ClockSync : uint8_t { kUnknown, kUnsynchronised, kSynchronised };
+const char* to_string(ClockSync s);
+
 enum class EdgeState : uint8_t { kBooting, kRunning, kDegraded, kNoSource, kFault, kStopping };
 const char* to_string(EdgeState s);
 std::optional<EdgeState> edge_state_from_string(std::string_view s);
@@ -111,6 +115,8 @@ struct EdgeHealth {
   bool illuminator_on = false;
   uint32_t hub_outages = 0;               // hub link losses since start, counted when the link returns
   uint32_t last_outage_s = 0;             // how long the last one lasted
+  ClockSync clock_sync = ClockSync::kUnknown;
+  uint32_t clock_max_error_ms = 0;        // the kernel's maximum error estimate; 0: unknown
 };
 
 struct HubAck {

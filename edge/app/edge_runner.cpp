@@ -258,6 +258,9 @@ EdgeHealth EdgeRunner::health() const {
   h.drops_total = stats_.drops_total();
   h.uptime_s = static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::seconds>(clock_.mono_now() - t_started_).count());
   h.temperature_c = read_temperature_c(thermal_zone_);
+  const KernelClock kc = read_kernel_clock();
+  h.clock_sync = kc.sync;
+  h.clock_max_error_ms = kc.max_error_ms;
   if (appliance_) {
     const Appliance::Snapshot a = appliance_->snapshot();
     h.tamper = a.tamper;

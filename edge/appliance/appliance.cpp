@@ -1,5 +1,8 @@
 #include "edge/appliance/appliance.hpp"
 
+#include <sys/timex.h>
+
+#include <algorithm>
 #include <fstream>
 
 #include <fmt/format.h>
@@ -90,6 +93,16 @@ std::optional<double> read_temperature_c(const std::string& file) {
   long milli = 0;
   if (!(in >> milli)) return std::nullopt;
   return static_cast<double>(milli) / 1000.0;
+}
+
+KernelClock read_kernel_clock() {
+  struct timex tx {};
+  const int state = adjtimex(&tx);
+  if (state < 0) return {};
+  KernelClock k;
+  k.sync = state == TIME_ERROR || (tx.status & STA_UNSYNC) ? ClockSync::kUnsynchronised : ClockSync::kSynchronised;
+  k.max_error_ms = static_cast<uint32_t>(std::clamp<long>(tx.maxerror / 1000, 0, UINT32_MAX));
+  return k;
 }
 
 Appliance::Appliance(const config::BoardProfile& profile, const std::string& profile_file, const config::ApplianceConfig& options,

@@ -72,6 +72,15 @@ class IlluminatorControl {
 // Degrees Celsius from a sysfs thermal zone (millidegrees); none when unreadable.
 std::optional<double> read_temperature_c(const std::string& thermal_zone_file);
 
+// The kernel's view of the system clock (adjtimex(2) with no modes set, which any user may
+// call): synchronised unless the kernel reports TIME_ERROR (STA_UNSYNC, set until NTP or
+// systemd-timesyncd disciplines the clock), and its maximum error estimate.
+struct KernelClock {
+  ClockSync sync = ClockSync::kUnknown;
+  uint32_t max_error_ms = 0;
+};
+KernelClock read_kernel_clock();
+
 class Appliance {
  public:
   struct Snapshot {

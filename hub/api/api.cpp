@@ -151,6 +151,11 @@ json camera_json(const CameraView& v, const geometry::SiteProjection* projection
     j["fps"] = nullptr;
     j["outbox_depth"] = nullptr;
   }
+  j["clock"] = {{"offset_s", v.clock.offset_ms ? json(static_cast<double>(*v.clock.offset_ms) / 1000.0) : json(nullptr)},
+                {"fault", v.clock.fault},
+                {"steps", v.clock.steps},
+                {"sync", v.health ? to_string(v.health->clock_sync) : "unknown"},
+                {"max_error_ms", v.health ? json(v.health->clock_max_error_ms) : json(nullptr)}};
   j["last_heartbeat"] = v.t_last_heartbeat ? json(v.t_last_heartbeat->iso8601()) : json(nullptr);
   j["last_heartbeat_ms"] = v.t_last_heartbeat ? json(v.t_last_heartbeat->ms()) : json(nullptr);
   return j;
@@ -451,11 +456,9 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
 
   router.add("GET", "/metrics", [ctx, stream](const http::Request&) {
     const auto cams = ctx->cameras.snapshot(ctx->clock.mono_now());
-    std::size_t online = 0;
-    for (const auto& c : cams) online += c.online ? 1 : 0;
     http::Response r;
     r.content_type = "text/plain; version=0.0.4; charset=utf-8";
-    r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), online, cams.size(),
+    r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), cams,
                                  ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size());
     return r;
   });

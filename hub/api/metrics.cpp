@@ -39,9 +39,22 @@ void add_value(pm::MetricFamily& f, double v, std::vector<pm::ClientMetric::Labe
 }  // namespace
 
 std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
-                               std::size_t cameras_online, std::size_t cameras_total, std::size_t live_objects,
+                               const std::vector<CameraView>& cameras, std::size_t live_objects,
                                std::size_t live_segments) const {
   std::vector<pm::MetricFamily> out = registry_->Collect();
+  std::size_t cameras_online = 0;
+  for (const auto& c : cameras) cameras_online += c.online ? 1 : 0;
+  const std::size_t cameras_total = cameras.size();
+
+  // Per registered camera (a bounded set: the registry): its clock as the hub sees it.
+  auto offset = family("livemap_camera_clock_offset_seconds", "Estimated offset of the camera's clock from the hub's (edge minus hub)", pm::MetricType::Gauge);
+  auto fault = family("livemap_camera_clock_fault", "1 while the camera's clock is off by more than ingest.clock_correct_above_s or unsynchronised", pm::MetricType::Gauge);
+  for (const auto& c : cameras) {
+    if (c.clock.offset_ms) add_value(offset, static_cast<double>(*c.clock.offset_ms) / 1000.0, {{"camera", c.camera.id}});
+    add_value(fault, c.clock.fault ? 1 : 0, {{"camera", c.camera.id}});
+  }
+  out.push_back(std::move(offset));
+  out.push_back(std::move(fault));
 
   auto accepted = family("livemap_ingest_records_total", "Records accepted by ingest, by record type", pm::MetricType::Counter);
   for (std::size_t k = 0; k < ingest.accepted.size(); ++k) {

@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <prometheus/family.h>
 #include <prometheus/histogram.h>
@@ -12,6 +13,7 @@
 
 #include "hub/http/http.hpp"
 #include "hub/ingest/ingest.hpp"
+#include "hub/live/camera_registry.hpp"
 #include "hub/store/store.hpp"
 
 namespace livemap::hub {
@@ -22,7 +24,7 @@ class HubMetrics {
   // For ServerOptions::observer.
   void observe_request(const std::string& method, const std::string& route, int status, double seconds);
   std::string render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
-                     std::size_t cameras_online, std::size_t cameras_total, std::size_t live_objects,
+                     const std::vector<CameraView>& cameras, std::size_t live_objects,
                      std::size_t live_segments) const;
 
  private:

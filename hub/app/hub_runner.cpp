@@ -60,7 +60,9 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   h->projection_.emplace(std::move(*projection));
 
   const auto offline_after = from_seconds(config.ingest.offline_after_s);
-  h->registry_ = std::make_unique<CameraRegistry>(config.cameras, offline_after);
+  h->registry_ = std::make_unique<CameraRegistry>(
+      config.cameras, offline_after,
+      std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config.ingest.clock_correct_above_s)));
   auto rows = h->store_->camera_status();
   if (!rows) return std::move(rows).error().with_context("reading camera_status");
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);

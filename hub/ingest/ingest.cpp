@@ -73,9 +73,10 @@ Rejection check_window(Duration window) {
 
 }  // namespace
 
-Rejection validate(const EdgeHealth& h, UtcTime now, const config::IngestConfig& cfg) {
+Rejection validate(const EdgeHealth& h, UtcTime, const config::IngestConfig&) {
+  // A heartbeat's time is not checked against the hub's clock: heartbeats are how the hub
+  // measures the camera's clock offset, and a camera with a wrong clock must still be seen.
   if (h.t_sent.ms() <= 0) return out_of_range("heartbeat has no timestamp");
-  if (auto bad = check_time(h.t_sent, "heartbeat", now, cfg, false)) return bad;
   if (!finite_in(h.fps, 0, 1000)) return out_of_range(fmt::format("fps {} is outside [0, 1000]", h.fps));
   if (h.temperature_c && !finite_in(*h.temperature_c, -80, 200)) {
     return out_of_range(fmt::format("temperature {} °C is implausible", *h.temperature_c));
@@ -155,7 +156,13 @@ void Ingest::reject(const std::string& camera, RejectReason reason, const std::s
   {
     std::lock_guard lock(mu_);
     ++counters_.rejected[static_cast<std::size_t>(reason)];
-    first = logged_.emplace(camera, reason).second;
+    // Bounded: a peer inventing camera ids cannot grow the set (past the bound, one line per
+    // reason for all further cameras).
+    if (logged_.size() < kMaxLoggedKinds) {
+      first = logged_.emplace(camera, reason).second;
+    } else {
+      first = logged_.emplace("(further cameras)", reason).second;
+    }
   }
   if (first) {
     log_->warn("rejected a record from camera \"{}\" ({}): {}; further rejects of this kind are only counted", camera,
@@ -178,7 +185,12 @@ bool Ingest::admit(const std::string& camera_id, const char* topic, const Reject
 bool Ingest::admit_reliable(const std::string& camera_id, uint64_t seq, const char* topic, const Rejection& bad, UtcTime now) {
   if (!admit(camera_id, topic, bad)) {
     // Unknown cameras are not acknowledged (the hub does not talk to them); a bad seq cannot be.
-    if (bad && registry_.is_registered(camera_id) && seq > 0 && bad->first != RejectReason::kBadSequence) {
+    // A record refused for its time is settled only when it is old by a clock the hub knows:
+    // ahead of the hub (even after correction), or old before the camera's clock offset is
+    // known, it stays unacknowledged at the edge and comes again, so a wrong clock loses nothing.
+    const bool clock_doubt = bad && (bad->first == RejectReason::kClockSkew ||
+                                     (bad->first == RejectReason::kTooOld && !registry_.clock_offset(camera_id)));
+    if (bad && !clock_doubt && registry_.is_registered(camera_id) && seq > 0 && bad->first != RejectReason::kBadSequence) {
       if (auto st = store_.put(RejectedRecord{camera_id, seq, topic, to_string(bad->first), bad->second, now}); !st) {
         log_->warn("rejected {} seq {} of camera \"{}\" not settled: {}", topic, seq, camera_id, st.error().message);
       }
@@ -186,6 +198,12 @@ bool Ingest::admit_reliable(const std::string& camera_id, uint64_t seq, const ch
     return false;
   }
   return true;
+}
+
+Duration Ingest::correction_for(const std::string& camera_id) const {
+  const auto offset = registry_.clock_offset(camera_id);
+  if (!offset || std::abs(std::chrono::duration<double>(*offset).count()) <= cfg_.clock_correct_above_s) return {};
+  return *offset;
 }
 
 void Ingest::count(RecordKind k) {
@@ -204,8 +222,10 @@ void Ingest::on_record(const EdgeHealth& r) {
   count(RecordKind::kHealth);
 }
 
-void Ingest::on_record(const ObjectState& r) {
+void Ingest::on_record(const ObjectState& in) {
   const UtcTime now = clock_.utc_now();
+  ObjectState r = in;
+  r.t_capture = r.t_capture - correction_for(r.camera_id);
   if (!admit(r.camera_id, "ObjectState", validate(r, now, cfg_))) return;
   auto ll = projection_.to_lonlat({r.position_in_site_m.x, r.position_in_site_m.y});
   if (!ll) {
@@ -216,14 +236,17 @@ void Ingest::on_record(const ObjectState& r) {
   count(RecordKind::kObject);
 }
 
-void Ingest::on_record(const SegmentObservation& r) {
+void Ingest::on_record(const SegmentObservation& in) {
   const UtcTime now = clock_.utc_now();
+  const Duration correction = correction_for(in.camera_id);
+  SegmentObservation r = in;
+  r.window_start = r.window_start - correction;
   Rejection bad = validate(r, now, cfg_);
   if (!bad && !graph_.empty() && !graph_.find(r.segment_id)) {
     bad = std::pair{RejectReason::kUnknownSegment, fmt::format("segment \"{}\" is not in the road graph", r.segment_id)};
   }
   if (!admit_reliable(r.camera_id, r.seq, "SegmentObservation", bad, now)) return;
-  if (auto st = store_.put(r, now); !st) {
+  if (auto st = store_.put(r, Receipt(now, correction)); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
   }
@@ -231,10 +254,13 @@ void Ingest::on_record(const SegmentObservation& r) {
   count(RecordKind::kSegment);
 }
 
-void Ingest::on_record(const SkyObservation& r) {
+void Ingest::on_record(const SkyObservation& in) {
   const UtcTime now = clock_.utc_now();
+  const Duration correction = correction_for(in.camera_id);
+  SkyObservation r = in;
+  r.window_start = r.window_start - correction;
   if (!admit_reliable(r.camera_id, r.seq, "SkyObservation", validate(r, now, cfg_), now)) return;
-  if (auto st = store_.put(r, now); !st) {
+  if (auto st = store_.put(r, Receipt(now, correction)); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
   }
@@ -242,18 +268,33 @@ void Ingest::on_record(const SkyObservation& r) {
   count(RecordKind::kSky);
 }
 
-void Ingest::on_record(const MovableObjectEvent& r) {
+void Ingest::on_record(const MovableObjectEvent& in) {
   const UtcTime now = clock_.utc_now();
+  const Duration correction = correction_for(in.camera_id);
+  MovableObjectEvent r = in;
+  r.t_event = r.t_event - correction;
+  r.t_first_seen = r.t_first_seen - correction;
+  r.t_last_seen = r.t_last_seen - correction;
   if (!admit_reliable(r.camera_id, r.seq, "MovableObjectEvent", validate(r, now, cfg_), now)) return;
-  if (auto st = store_.put(r, now); !st) {
+  if (auto st = store_.put(r, Receipt(now, correction)); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
   }
   count(RecordKind::kMovable);
 }
 
-void Ingest::on_malformed(std::string_view topic, const Error& why) {
-  reject(std::string(topic), RejectReason::kMalformed, why.message);
+void Ingest::on_malformed(std::string_view topic, const SampleOrigin& origin, const Error& why) {
+  const UtcTime now = clock_.utc_now();
+  const std::string camera = origin.camera_id.empty() ? std::string("(unreadable id)") : origin.camera_id;
+  const Rejection bad = std::pair{RejectReason::kMalformed, why.message};
+  // A reliable record that still names a registered camera and a seq is settled like any
+  // content rejection: resending the same bytes cannot fix it, and an unsettled seq would
+  // hold the camera's acknowledgement back for ever.
+  if (origin.seq > 0 && origin.seq <= kMaxSeq && registry_.is_registered(origin.camera_id)) {
+    (void)admit_reliable(camera, origin.seq, std::string(topic).c_str(), bad, now);
+    return;
+  }
+  reject(camera, RejectReason::kMalformed, fmt::format("{}: {}", topic, why.message));
 }
 
 IngestCounters Ingest::counters() const {

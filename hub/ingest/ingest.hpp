@@ -56,6 +56,8 @@ Rejection validate(const MovableObjectEvent& e, UtcTime now, const config::Inges
 
 class Ingest final : public RecordSink {
  public:
+  static constexpr uint64_t kMaxSeq = 9'223'372'036'854'775'807ULL;  // SQLite's largest integer
+  static constexpr std::size_t kMaxLoggedKinds = 1024;               // (camera, reason) pairs logged once each
   // `graph` may be empty: segment ids are then not checked. `projection` places live objects.
   Ingest(config::IngestConfig cfg, CameraRegistry& registry, Store& store, LiveMap& live, const RoadGraph& graph,
          const geometry::SiteProjection& projection, const Clock& clock);
@@ -65,7 +67,7 @@ class Ingest final : public RecordSink {
   void on_record(const SegmentObservation& r) override;
   void on_record(const SkyObservation& r) override;
   void on_record(const MovableObjectEvent& r) override;
-  void on_malformed(std::string_view topic, const Error& why) override;
+  void on_malformed(std::string_view topic, const SampleOrigin& origin, const Error& why) override;
 
   IngestCounters counters() const;
   // Called with every stored SkyObservation (the cloud field); set before records flow.
@@ -78,6 +80,9 @@ class Ingest final : public RecordSink {
   // acknowledged, the refusal kept in rejected_record), since resending cannot fix it.
   bool admit_reliable(const std::string& camera_id, uint64_t seq, const char* topic, const Rejection& bad, UtcTime now);
   void count(RecordKind k);
+  // What to subtract from the camera's times: its clock offset, where that is larger than
+  // ingest.clock_correct_above_s; zero otherwise or while unknown.
+  Duration correction_for(const std::string& camera_id) const;
 
   config::IngestConfig cfg_;
   CameraRegistry& registry_;

@@ -197,6 +197,18 @@ ALTER TABLE camera_status ADD COLUMN hub_outages       INTEGER NOT NULL DEFAULT 
 ALTER TABLE camera_status ADD COLUMN last_outage_s     INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE edge_health   ADD COLUMN hub_outages       INTEGER NOT NULL DEFAULT 0;
 )sql"},
+      {6, "edge clocks: the kernel's sync state, and the correction the hub applied to each record",
+       R"sql(
+ALTER TABLE camera_status ADD COLUMN clock_sync          TEXT    NOT NULL DEFAULT 'unknown';
+ALTER TABLE camera_status ADD COLUMN clock_max_error_ms  INTEGER NOT NULL DEFAULT 0;
+-- Milliseconds the hub subtracted from the edge's times (its estimate of the edge clock's
+-- offset); 0: the edge clock was within ingest.clock_correct_above_s and its times are as sent.
+ALTER TABLE segment_observation ADD COLUMN clock_correction_ms INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE sky_observation     ADD COLUMN clock_correction_ms INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE movable_event       ADD COLUMN clock_correction_ms INTEGER NOT NULL DEFAULT 0;
+-- Health history is read by the hub's receipt time, which a wrong edge clock cannot move.
+CREATE INDEX edge_health_camera_received ON edge_health (camera_id, t_received_ms);
+)sql"},
   };
   return all;
 }

@@ -38,14 +38,17 @@ struct HealthWrite {
 struct SegmentWrite {
   SegmentObservation r;
   UtcTime t_received;
+  int64_t clock_correction_ms = 0;
 };
 struct SkyWrite {
   SkyObservation r;
   UtcTime t_received;
+  int64_t clock_correction_ms = 0;
 };
 struct MovableWrite {
   MovableObjectEvent r;
   UtcTime t_received;
+  int64_t clock_correction_ms = 0;
 };
 using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite, StoredCloudField, RejectedRecord, StoredTrafficState>;
 struct Write {
@@ -138,8 +141,8 @@ class SqliteStore final : public Store {
         {&upsert_status_,
          "INSERT INTO camera_status (camera_id, t_sent_ms, t_received_ms, state, fps, frames_total, drops_total,"
          " uptime_s, temperature_c, tamper, outbox_depth, hub_outages, source_reconnects, last_seq, software_version, board,"
-         " tamper_changed_ms, tamper_events, illuminator_on, last_outage_s)"
-         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
+         " tamper_changed_ms, tamper_events, illuminator_on, last_outage_s, clock_sync, clock_max_error_ms)"
+         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"
          " ON CONFLICT (camera_id) DO UPDATE SET state=excluded.state, fps=excluded.fps,"
          " frames_total=excluded.frames_total, drops_total=excluded.drops_total, uptime_s=excluded.uptime_s,"
          " temperature_c=excluded.temperature_c, tamper=excluded.tamper, outbox_depth=excluded.outbox_depth,"
@@ -147,19 +150,20 @@ class SqliteStore final : public Store {
          " software_version=excluded.software_version, board=excluded.board, t_sent_ms=excluded.t_sent_ms,"
          " hub_outages=excluded.hub_outages, tamper_changed_ms=excluded.tamper_changed_ms,"
          " tamper_events=excluded.tamper_events, illuminator_on=excluded.illuminator_on, last_outage_s=excluded.last_outage_s,"
-         " t_received_ms=excluded.t_received_ms"
-         " WHERE excluded.t_sent_ms >= camera_status.t_sent_ms"},
+         " t_received_ms=excluded.t_received_ms, clock_sync=excluded.clock_sync, clock_max_error_ms=excluded.clock_max_error_ms"
+         // By the hub's clock: an edge clock stepping back must not freeze the status.
+         " WHERE excluded.t_received_ms >= camera_status.t_received_ms"},
         {&insert_segment_,
          "INSERT OR IGNORE INTO segment_observation (camera_id, seq, segment_id, window_start_ms, window_ms, count,"
          " n_unknown, n_person, n_bicycle, n_car, n_motorcycle, n_bus, n_truck, flow_vph, speed_mean_mps,"
-         " speed_sd_mps, density_vpkm, occupancy, samples, t_received_ms)"
-         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"},
+         " speed_sd_mps, density_vpkm, occupancy, samples, t_received_ms, clock_correction_ms)"
+         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"},
         {&insert_sky_,
          "INSERT OR IGNORE INTO sky_observation (camera_id, seq, window_start_ms, window_ms, cloud_fraction,"
-         " cloud_base_m, cloud_vx_mps, cloud_vy_mps, samples, t_received_ms) VALUES (?,?,?,?,?,?,?,?,?,?)"},
+         " cloud_base_m, cloud_vx_mps, cloud_vy_mps, samples, t_received_ms, clock_correction_ms) VALUES (?,?,?,?,?,?,?,?,?,?,?)"},
         {&insert_movable_,
          "INSERT OR IGNORE INTO movable_event (camera_id, seq, object_id, kind, object_class, t_event_ms,"
-         " t_first_seen_ms, t_last_seen_ms, footprint, t_received_ms) VALUES (?,?,?,?,?,?,?,?,?,?)"},
+         " t_first_seen_ms, t_last_seen_ms, footprint, t_received_ms, clock_correction_ms) VALUES (?,?,?,?,?,?,?,?,?,?,?)"},
         {&insert_cloud_,
          "INSERT OR REPLACE INTO cloud_field (t_ms, x0_m, y0_m, cell_m, width, height, density, sd, cameras, samples,"
          " vx_mps, vy_mps) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)"},
@@ -229,8 +233,10 @@ class SqliteStore final : public Store {
   }
 
   Status put(const EdgeHealth& health, UtcTime t_received) override { return enqueue(HealthWrite{health, t_received}); }
-  Status put(const SegmentObservation& r, UtcTime t_received) override { return enqueue(SegmentWrite{r, t_received}); }
-  Status put(const SkyObservation& r, UtcTime t_received) override { return enqueue(SkyWrite{r, t_received}); }
+  Status put(const SegmentObservation& r, Receipt receipt) override {
+    return enqueue(SegmentWrite{r, receipt.t_received, correction_ms(receipt)});
+  }
+  Status put(const SkyObservation& r, Receipt receipt) override { return enqueue(SkyWrite{r, receipt.t_received, correction_ms(receipt)}); }
   Status put(const StoredCloudField& f) override {
     if (f.width <= 0 || f.height <= 0 || f.density.size() != static_cast<std::size_t>(f.width) * static_cast<std::size_t>(f.height) ||
         f.sd.size() != f.density.size()) {
@@ -238,7 +244,9 @@ class SqliteStore final : public Store {
     }
     return enqueue(f);
   }
-  Status put(const MovableObjectEvent& r, UtcTime t_received) override { return enqueue(MovableWrite{r, t_received}); }
+  Status put(const MovableObjectEvent& r, Receipt receipt) override {
+    return enqueue(MovableWrite{r, receipt.t_received, correction_ms(receipt)});
+  }
   Status put(const StoredTrafficState& state) override {
     for (const auto& r : state.segments) {
       if (r.segment_id.empty() || !std::isfinite(r.flow_vph) || !std::isfinite(r.speed_mps) || !std::isfinite(r.flow_sd_vph) ||
@@ -266,7 +274,7 @@ class SqliteStore final : public Store {
     std::lock_guard lock(read_mu_);
     auto s = reader_.prepare(std::string("SELECT ") + kShared +
                              "source_reconnects, last_seq, software_version, board, t_sent_ms, t_received_ms,"
-                             " tamper_changed_ms, tamper_events, illuminator_on, last_outage_s"
+                             " tamper_changed_ms, tamper_events, illuminator_on, last_outage_s, clock_sync, clock_max_error_ms"
                              " FROM camera_status ORDER BY camera_id");
     if (!s) return std::move(s).error();
     return read_rows(*s);
@@ -276,8 +284,9 @@ class SqliteStore final : public Store {
                                                       std::size_t limit) override {
     std::lock_guard lock(read_mu_);
     auto s = reader_.prepare(std::string("SELECT ") + kShared +
-                             "0, 0, '', '', t_sent_ms, t_received_ms, NULL, 0, 0, 0 FROM edge_health"
-                             " WHERE camera_id = ? AND t_sent_ms >= ? AND t_sent_ms < ? ORDER BY t_sent_ms LIMIT ?");
+                             "0, 0, '', '', t_sent_ms, t_received_ms, NULL, 0, 0, 0, 'unknown', 0 FROM edge_health"
+                             // By the hub's clock, which an edge's wrong clock cannot move.
+                             " WHERE camera_id = ? AND t_received_ms >= ? AND t_received_ms < ? ORDER BY t_received_ms LIMIT ?");
     if (!s) return std::move(s).error();
     s->bind(1, camera_id).bind(2, from.ms()).bind(3, to.ms()).bind(4, static_cast<int64_t>(limit));
     return read_rows(*s);
@@ -518,6 +527,10 @@ class SqliteStore final : public Store {
   }
 
  private:
+  static int64_t correction_ms(const Receipt& r) {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(r.clock_correction).count();
+  }
+
   Status enqueue(WriteBody w) {
     {
       std::lock_guard lock(mu_);
@@ -557,6 +570,11 @@ class SqliteStore final : public Store {
       h.tamper_events = static_cast<uint32_t>(s.column_int(17));
       h.illuminator_on = s.column_int(18) != 0;
       h.last_outage_s = static_cast<uint32_t>(s.column_int(19));
+      const std::string sync = s.column_text(20);
+      for (ClockSync c : {ClockSync::kUnsynchronised, ClockSync::kSynchronised}) {
+        if (sync == to_string(c)) h.clock_sync = c;
+      }
+      h.clock_max_error_ms = static_cast<uint32_t>(s.column_int(21));
       rows.push_back(std::move(r));
     });
         !st) {
@@ -625,7 +643,9 @@ class SqliteStore final : public Store {
         .bind(16, h.board)
         .bind(18, int64_t{h.tamper_events})
         .bind(19, int64_t{h.illuminator_on})
-        .bind(20, int64_t{h.last_outage_s});
+        .bind(20, int64_t{h.last_outage_s})
+        .bind(21, std::string_view(to_string(h.clock_sync)))
+        .bind(22, int64_t{h.clock_max_error_ms});
     if (h.tamper_changed) {
       upsert_status_.bind(17, h.tamper_changed->ms());
     } else {
@@ -650,7 +670,8 @@ class SqliteStore final : public Store {
         .bind(17, o.density_vpkm)
         .bind(18, o.occupancy)
         .bind(19, int64_t{o.samples})
-        .bind(20, w.t_received.ms());
+        .bind(20, w.t_received.ms())
+        .bind(21, w.clock_correction_ms);
     if (auto st = insert_segment_.run(); !st) return st;
     if (note_reliable(b, o.camera_id, o.seq)) {
       b.rollup[0][{o.segment_id, floor_to(o.window_start.ms(), 60'000)}].add(o);
@@ -673,6 +694,7 @@ class SqliteStore final : public Store {
                       .bind(8, o.cloud_velocity_mps.y)
                       .bind(9, samples.dump())
                       .bind(10, w.t_received.ms())
+                      .bind(11, w.clock_correction_ms)
                       .run();
         !st) {
       return st;
@@ -742,6 +764,7 @@ class SqliteStore final : public Store {
                       .bind(8, e.t_last_seen.ms())
                       .bind(9, footprint_json(e.footprint_in_site_m))
                       .bind(10, w.t_received.ms())
+                      .bind(11, w.clock_correction_ms)
                       .run();
         !st) {
       return st;

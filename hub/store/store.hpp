@@ -108,6 +108,15 @@ struct StoredTrafficState {
   std::vector<StoredSegmentState> segments;
 };
 
+// How the hub received a reliable record: when, and by how much it corrected the edge's
+// times (the edge clock's estimated offset, subtracted; zero when none was applied).
+struct Receipt {
+  Receipt(UtcTime t) : t_received(t) {}  // NOLINT(google-explicit-constructor): most records need no correction
+  Receipt(UtcTime t, Duration correction) : t_received(t), clock_correction(correction) {}
+  UtcTime t_received;
+  Duration clock_correction{};
+};
+
 using AckListener = std::function<void(const std::string& camera_id, uint64_t acked_seq)>;
 
 class Store {
@@ -121,9 +130,9 @@ class Store {
   // Queues a heartbeat: the history row and the camera's latest status; its outbox floor
   // lets the camera's ack move past seqs the edge dropped.
   virtual Status put(const EdgeHealth& health, UtcTime t_received) = 0;
-  virtual Status put(const SegmentObservation& r, UtcTime t_received) = 0;
-  virtual Status put(const SkyObservation& r, UtcTime t_received) = 0;
-  virtual Status put(const MovableObjectEvent& r, UtcTime t_received) = 0;
+  virtual Status put(const SegmentObservation& r, Receipt receipt) = 0;
+  virtual Status put(const SkyObservation& r, Receipt receipt) = 0;
+  virtual Status put(const MovableObjectEvent& r, Receipt receipt) = 0;
   virtual Status put(const StoredCloudField& field) = 0;
   virtual Status put(const RejectedRecord& rejected) = 0;
   virtual Status put(const StoredTrafficState& state) = 0;

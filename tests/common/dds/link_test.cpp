@@ -16,7 +16,7 @@ class RecordingSink final : public RecordSink {
   void on_record(const SegmentObservation& r) override { std::lock_guard l(mu); segments.push_back(r); }
   void on_record(const SkyObservation& r) override { std::lock_guard l(mu); sky.push_back(r); }
   void on_record(const MovableObjectEvent& r) override { std::lock_guard l(mu); movable.push_back(r); }
-  void on_malformed(std::string_view, const Error&) override { std::lock_guard l(mu); ++malformed; }
+  void on_malformed(std::string_view, const SampleOrigin&, const Error&) override { std::lock_guard l(mu); ++malformed; }
   template <class F>
   auto with(F f) { std::lock_guard l(mu); return f(*this); }
 

@@ -390,5 +390,40 @@ TEST(Adapters, FromWireRefusesWhatAWellBehavedEdgeNeverSends) {
   EXPECT_FALSE(from_wire(w));
 }
 
+TEST(Adapters, FromWireRefusesTimesAndSeqsTheHubCannotHoldButPassesRangesToValidation) {
+  const SegmentObservation good{.camera_id = "c", .segment_id = "s", .window_start = UtcTime::from_ms(1'700'000'000'000), .seq = 5,
+                                .window = std::chrono::seconds(30)};
+  livemap_wire_SegmentObservation w{};
+  ASSERT_TRUE(to_wire(good, w));
+  w.window_start_ms = 18'446'744'073'709'551;  // the year 2554: nanoseconds would overflow
+  auto r = from_wire(w);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("window_start_ms 18446744073709551 ms is outside 1970-2200"), std::string::npos) << r.error().message;
+  ASSERT_TRUE(to_wire(good, w));
+  w.seq = 1ULL << 63;  // would be stored negative
+  r = from_wire(w);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("beyond 2^63"), std::string::npos) << r.error().message;
+  // Fits the wire, out of its range: converted, for validation to refuse by name and settle.
+  ASSERT_TRUE(to_wire(good, w));
+  w.occupancy_permille = 5000;
+  r = from_wire(w);
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_DOUBLE_EQ(r->occupancy, 5.0);
+
+  livemap_wire_EdgeHealth h{};
+  ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "c", .t_sent = UtcTime::from_ms(1'700'000'000'000)}, h));
+  h.outbox_floor_seq = ~0ULL;
+  EXPECT_FALSE(from_wire(h));
+  ASSERT_TRUE(to_wire(EdgeHealth{.camera_id = "c", .t_sent = UtcTime::from_ms(1'700'000'000'000),
+                                 .clock_sync = ClockSync::kSynchronised, .clock_max_error_ms = 12}, h));
+  auto back = from_wire(h);
+  ASSERT_TRUE(back);
+  EXPECT_EQ(back->clock_sync, ClockSync::kSynchronised);
+  EXPECT_EQ(back->clock_max_error_ms, 12u);
+  h.clock_sync = 7;
+  EXPECT_FALSE(from_wire(h));
+}
+
 }  // namespace
 }  // namespace livemap::dds

@@ -28,7 +28,6 @@ TEST(Validate, TableOfBadHeartbeats) {
   EdgeHealth hot = hb("c", now);
   hot.temperature_c = 500;
   const Case cases[] = {
-      {"an hour in the future", hb("c", now + std::chrono::hours(1)), RejectReason::kClockSkew},
       {"no timestamp", hb("c", UtcTime::from_ms(0)), RejectReason::kOutOfRange},
       {"negative fps", hb("c", now, -1), RejectReason::kOutOfRange},
       {"NaN fps", hb("c", now, std::nan("")), RejectReason::kOutOfRange},
@@ -42,6 +41,8 @@ TEST(Validate, TableOfBadHeartbeats) {
   }
   EXPECT_FALSE(validate(hb("c", now - std::chrono::hours(5)), now, kCfg)) << "old is fine (replayed after an outage)";
   EXPECT_FALSE(validate(hb("c", now + std::chrono::seconds(10)), now, kCfg)) << "small skew is fine";
+  EXPECT_FALSE(validate(hb("c", now + std::chrono::hours(1)), now, kCfg))
+      << "a heartbeat is never refused for its clock: it is how the hub measures the camera's offset";
 }
 
 SegmentObservation seg(const std::string& cam, uint64_t seq, UtcTime t, const std::string& segment = "s1") {
@@ -100,7 +101,7 @@ const char* kGraph = R"({"type": "FeatureCollection", "features": [
    "properties": {"id": "s1", "from": "a", "to": "b", "lanes": 2}}]})";
 
 struct IngestFixture {
-  IngestFixture() : registry({{.id = "cam-a", .name = "A"}}, std::chrono::seconds(3)) {
+  IngestFixture() : registry({{.id = "cam-a", .name = "A"}}, std::chrono::seconds(3), std::chrono::seconds(2)) {
     auto opened = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
     EXPECT_TRUE(opened);
     store = std::move(opened).value();
@@ -131,15 +132,15 @@ TEST(Ingest, AcceptsRegisteredCamerasAndCountsRejectsByReason) {
   ingest.on_record(hb("intruder", f.clock.utc_now()));
   ingest.on_record(hb("intruder", f.clock.utc_now()));
   ingest.on_record(hb("cam-a", f.clock.utc_now() + std::chrono::hours(2)));
+  ingest.on_record(seg("cam-b", 1, f.clock.utc_now()));
   ingest.on_record(SegmentObservation{.camera_id = "intruder"});
   ingest.on_record(seg("cam-a", 1, f.clock.utc_now(), "not-in-graph"));
-  ingest.on_malformed("livemap_EdgeHealth", make_error(ErrorCode::kInvalidArgument, "state has the unknown value 9"));
+  ingest.on_malformed("livemap_EdgeHealth", {}, make_error(ErrorCode::kInvalidArgument, "state has the unknown value 9"));
   ASSERT_TRUE(f.store->flush());
 
   const IngestCounters c = ingest.counters();
-  EXPECT_EQ(c.accepted_total(), 1u);
-  EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kUnknownCamera)], 3u);
-  EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kClockSkew)], 1u);
+  EXPECT_EQ(c.accepted_total(), 2u) << "both heartbeats of cam-a, the one from a clock two hours ahead too";
+  EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kUnknownCamera)], 4u);
   EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kMalformed)], 1u);
   EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kUnknownSegment)], 1u);
   auto rows = f.store->camera_status();
@@ -199,6 +200,121 @@ TEST(Ingest, RefusedReliableRecordsAreSettledSoTheAckMovesOn) {
   ASSERT_TRUE(n);
   EXPECT_EQ(*n, 1);
   EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM sky_observation"), 0);
+}
+
+int64_t count_rows(const test::TempDir& dir, const std::string& sql) {
+  auto db = sql::Database::open(dir.path() / "hub.sqlite3", true);
+  EXPECT_TRUE(db) << db.error().message;
+  auto n = db->query_int(sql);
+  EXPECT_TRUE(n) << sql;
+  return n ? *n : -1;
+}
+
+TEST(Ingest, ACameraWhoseClockRunsAnHourAheadLosesNothing) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  const Duration ahead = std::chrono::hours(1);
+  auto edge_now = [&] { return f.clock.utc_now() + ahead; };
+  // Before the hub has heard a heartbeat it cannot tell a wrong clock from a wrong record:
+  // the record is refused but not settled, so the edge keeps it and sends it again.
+  ingest.on_record(seg("cam-a", 1, edge_now()));
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().count("cam-a"), 0u) << "not acknowledged: the edge must keep seq 1";
+  EXPECT_EQ(count_rows(f.dir, "SELECT COUNT(*) FROM rejected_record"), 0);
+  EXPECT_EQ(ingest.counters().rejected[static_cast<std::size_t>(RejectReason::kClockSkew)], 1u);
+
+  // Heartbeats give the offset; then everything is stored, times corrected and flagged.
+  for (int i = 0; i < 3; ++i) {
+    ingest.on_record(hb("cam-a", edge_now()));
+    f.clock.advance(std::chrono::seconds(1));
+  }
+  const auto offset = f.registry.clock_offset("cam-a");
+  ASSERT_TRUE(offset);
+  EXPECT_EQ(std::chrono::duration_cast<std::chrono::seconds>(*offset).count(), 3600);
+  ingest.on_record(seg("cam-a", 1, edge_now() - std::chrono::seconds(30)));  // the resend
+  for (uint64_t seq = 2; seq <= 5; ++seq) ingest.on_record(seg("cam-a", seq, edge_now()));
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().at("cam-a"), 5u);
+  EXPECT_EQ(count_rows(f.dir, "SELECT COUNT(*) FROM segment_observation WHERE clock_correction_ms = 3600000"), 5);
+  const int64_t hub_ms = f.clock.utc_now().ms();
+  EXPECT_EQ(count_rows(f.dir, "SELECT COUNT(*) FROM segment_observation WHERE window_start_ms BETWEEN " +
+                                  std::to_string(hub_ms - 60'000) + " AND " + std::to_string(hub_ms)),
+            5)
+      << "stored at the hub's time, not an hour ahead";
+  const auto views = f.registry.snapshot(f.clock.mono_now());
+  ASSERT_EQ(views.size(), 1u);
+  EXPECT_TRUE(views[0].online) << "the camera is seen";
+  EXPECT_TRUE(views[0].clock.fault);
+}
+
+TEST(Ingest, ACameraWhoseClockIsAYearBehindIsCorrectedNotRefusedAsTooOld) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  const Duration behind = std::chrono::hours(24 * 365);
+  ingest.on_record(seg("cam-a", 1, f.clock.utc_now() - behind));
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().count("cam-a"), 0u) << "too old by an unknown clock: kept at the edge";
+  ingest.on_record(hb("cam-a", f.clock.utc_now() - behind));
+  ingest.on_record(seg("cam-a", 1, f.clock.utc_now() - behind));
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().at("cam-a"), 1u);
+  // A record that is old by the camera's corrected clock is old: settled, kept as a refusal.
+  ingest.on_record(seg("cam-a", 2, f.clock.utc_now() - behind - std::chrono::hours(24 * 40)));
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().at("cam-a"), 2u);
+  EXPECT_EQ(count_rows(f.dir, "SELECT COUNT(*) FROM rejected_record WHERE seq = 2 AND reason = 'too_old'"), 1);
+}
+
+TEST(Ingest, AMalformedReliableRecordIsSettledSoTheAckMovesOn) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  const UtcTime t = f.clock.utc_now();
+  ingest.on_record(seg("cam-a", 1, t));
+  ingest.on_malformed("livemap_SegmentObservation", {.camera_id = "cam-a", .seq = 2},
+                      make_error(ErrorCode::kInvalidArgument, "segment_id is not terminated"));
+  ingest.on_record(seg("cam-a", 3, t));
+  // Unreadable camera or a seq beyond SQLite's integers: counted, nothing settled.
+  ingest.on_malformed("livemap_SegmentObservation", {.camera_id = "", .seq = 4}, make_error(ErrorCode::kInvalidArgument, "x"));
+  ingest.on_malformed("livemap_SegmentObservation", {.camera_id = "cam-a", .seq = ~0ULL}, make_error(ErrorCode::kInvalidArgument, "x"));
+  ASSERT_TRUE(f.store->flush());
+  EXPECT_EQ(f.store->acked_seqs().at("cam-a"), 3u);
+  EXPECT_EQ(count_rows(f.dir, "SELECT COUNT(*) FROM rejected_record WHERE seq = 2 AND reason = 'malformed'"), 1);
+  EXPECT_EQ(ingest.counters().rejected[static_cast<std::size_t>(RejectReason::kMalformed)], 3u);
+}
+
+TEST(ClockFilter, TakesTheLeastDelayedSampleAndConfirmsStepsBack) {
+  ClockFilter f;
+  EXPECT_FALSE(f.offset_ms());
+  for (int64_t s : {-40, -15, -90, -22}) f.add(s);  // offset 0, delays 15..90 ms
+  EXPECT_EQ(*f.offset_ms(), -15);
+  f.add(-60'000);  // one heartbeat delivered a minute late (after a reconnect)
+  EXPECT_EQ(*f.offset_ms(), -15) << "one late sample moves nothing";
+  f.add(-20);
+  f.add(-3'600'010);  // the edge clock steps back an hour
+  f.add(-3'600'030);
+  EXPECT_EQ(*f.offset_ms(), -15) << "not yet confirmed";
+  f.add(-3'600'020);
+  EXPECT_EQ(*f.offset_ms(), -3'600'010) << "three in a row: the step is taken";
+  EXPECT_EQ(f.steps(), 1u);
+  f.add(5'000);  // and forward again: the maximum takes it at once
+  EXPECT_EQ(*f.offset_ms(), 5'000);
+  EXPECT_EQ(f.steps(), 2u);
+}
+
+TEST(CameraRegistry, AnEdgeClockSteppingBackKeepsTheCameraOnline) {
+  FakeClock clock;
+  CameraRegistry registry({{.id = "a"}}, std::chrono::seconds(3));
+  for (int i = 0; i < 10; ++i) {
+    // The edge clock jumps back an hour after the fifth heartbeat; heartbeats keep coming.
+    const UtcTime edge = clock.utc_now() - (i >= 5 ? std::chrono::hours(1) : Duration{});
+    registry.on_heartbeat(hb("a", edge), clock.utc_now(), clock.mono_now());
+    clock.advance(std::chrono::seconds(1));
+    const auto v = registry.snapshot(clock.mono_now());
+    EXPECT_TRUE(v[0].online) << "heartbeat " << i;
+    EXPECT_EQ(v[0].health->t_sent, edge) << "the newest heartbeat by receipt is shown";
+  }
+  EXPECT_EQ(std::chrono::duration_cast<std::chrono::minutes>(*registry.clock_offset("a")).count(), -60);
+  EXPECT_TRUE(registry.snapshot(clock.mono_now())[0].clock.fault);
 }
 
 TEST(CameraRegistry, OnlineFollowsTheMonotonicAgeOfTheLastHeartbeat) {

@@ -62,8 +62,10 @@ TEST(SqliteStore, HeartbeatsAreStoredAndTheLatestStatusKept) {
   ASSERT_TRUE((*store)->start());
   for (int i = 1; i <= 50; ++i) ASSERT_TRUE((*store)->put(heartbeat("cam-a", 1000 * i, i), UtcTime::from_ms(1000 * i + 5)));
   ASSERT_TRUE((*store)->put(heartbeat("cam-b", 7000, 3.5), UtcTime::from_ms(7005)));
-  // An older heartbeat arriving late does not overwrite the newest status.
-  ASSERT_TRUE((*store)->put(heartbeat("cam-a", 500, 99), UtcTime::from_ms(51'000)));
+  // The newest by the hub's receipt wins: an edge clock that stepped back (t_sent 500 ms)
+  // still updates the status, and a heartbeat the hub received earlier does not.
+  ASSERT_TRUE((*store)->put(heartbeat("cam-a", 500, 50), UtcTime::from_ms(51'000)));
+  ASSERT_TRUE((*store)->put(heartbeat("cam-a", 99'000, 99), UtcTime::from_ms(40'000)));
   ASSERT_TRUE((*store)->flush());
 
   auto status = (*store)->camera_status();
@@ -74,7 +76,8 @@ TEST(SqliteStore, HeartbeatsAreStoredAndTheLatestStatusKept) {
   EXPECT_EQ((*status)[0].health.board, "rpi5");
   ASSERT_TRUE((*status)[0].health.temperature_c);
   EXPECT_DOUBLE_EQ(*(*status)[0].health.temperature_c, 41.5);
-  EXPECT_EQ((*status)[0].t_received.ms(), 50'005);
+  EXPECT_EQ((*status)[0].t_received.ms(), 51'000);
+  EXPECT_EQ((*status)[0].health.t_sent.ms(), 500);
   EXPECT_DOUBLE_EQ((*status)[1].health.fps, 3.5);
 
   auto history = (*store)->health_history("cam-a", UtcTime::from_ms(10'000), UtcTime::from_ms(20'000), 100);
@@ -84,7 +87,7 @@ TEST(SqliteStore, HeartbeatsAreStoredAndTheLatestStatusKept) {
   EXPECT_EQ(history->back().health.t_sent.ms(), 19'000);
 
   const StoreStats s = (*store)->stats();
-  EXPECT_EQ(s.committed, 52u);
+  EXPECT_EQ(s.committed, 53u);
   EXPECT_EQ(s.failed, 0u);
   EXPECT_GT(s.db_bytes, 0);
   (*store)->stop();
