@@ -1,5 +1,13 @@
 #include "edge/outbox/outbox.hpp"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -102,11 +110,49 @@ Result<ReliableRecord> decode(const std::string& camera, uint64_t seq, const std
 
 }  // namespace
 
-Outbox::Outbox(sql::Database db, std::string camera_id, OutboxLimits limits, const Clock& clock)
-    : db_(std::move(db)), camera_id_(std::move(camera_id)), limits_(limits), clock_(clock) {}
+Outbox::Outbox(sql::Database db, int lock_fd, std::string camera_id, OutboxLimits limits, const Clock& clock)
+    : db_(std::move(db)), lock_fd_(lock_fd), camera_id_(std::move(camera_id)), limits_(limits), clock_(clock) {}
+
+Outbox::~Outbox() {
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the flock
+}
+
+namespace {
+
+// Takes the outbox's lock file; the descriptor holds the lock until closed.
+Result<int> lock_outbox(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path(), ec);
+  const std::string lock_path = path.string() + ".lock";
+  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) return make_error(ErrorCode::kIo, fmt::format("outbox lock {}: {}", lock_path, std::strerror(errno)));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    std::string holder;
+    std::ifstream(lock_path) >> holder;
+    ::close(fd);
+    if (err == EWOULDBLOCK) {
+      return make_error(ErrorCode::kUnavailable,
+                        fmt::format("outbox {} is in use by another process{}: two writers would hand out the same sequence numbers",
+                                    path.string(), holder.empty() ? "" : " (pid " + holder + ")"));
+    }
+    return make_error(ErrorCode::kIo, fmt::format("outbox lock {}: {}", lock_path, std::strerror(err)));
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) == 0) (void)!::write(fd, pid.data(), pid.size());
+  return fd;
+}
+
+}  // namespace
 
 Result<std::unique_ptr<Outbox>> Outbox::open(const std::filesystem::path& path, const std::string& camera_id,
                                              OutboxLimits limits, const Clock& clock) {
+  auto lock = lock_outbox(path);
+  if (!lock) return std::move(lock).error();
+  struct Unlock {
+    int fd;
+    ~Unlock() { if (fd >= 0) ::close(fd); }
+  } unlock{*lock};
   auto db = sql::Database::open(path);
   if (!db) return std::move(db).error().with_context("outbox");
   if (auto st = db->exec("CREATE TABLE IF NOT EXISTS outbox_meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL) STRICT;"
@@ -128,8 +174,19 @@ Result<std::unique_ptr<Outbox>> Outbox::open(const std::filesystem::path& path, 
                       fmt::format("outbox {} belongs to camera \"{}\", not \"{}\": refusing to mix their sequence numbers",
                                   path.string(), *owner, camera_id));
   }
-  std::unique_ptr<Outbox> o(new Outbox(std::move(*db), camera_id, limits, clock));
+  std::unique_ptr<Outbox> o(new Outbox(std::move(*db), *lock, camera_id, limits, clock));
+  unlock.fd = -1;  // the outbox holds it now
   if (auto st = o->load_state(); !st) return std::move(st).error();
+  if (o->stats_.last_seq == 0 && limits.start_from_clock) {
+    const UtcTime now = clock.utc_now();
+    if (now.ms() < kOutboxClockFloorMs) {
+      return make_error(ErrorCode::kUnavailable,
+                        fmt::format("outbox {} is new and the clock reads {}, before 2020: a sequence start that no earlier outbox of "
+                                    "camera \"{}\" used cannot be chosen until the clock is synchronised",
+                                    path.string(), now.iso8601(), camera_id));
+    }
+    if (auto st = o->continue_after(static_cast<uint64_t>(now.ms()) * 1000); !st) return std::move(st).error();
+  }
   return o;
 }
 
@@ -138,6 +195,9 @@ Status Outbox::load_state() {
                             " COALESCE((SELECT MAX(seq) FROM outbox), 0))");
   auto acked = db_.query_int("SELECT COALESCE((SELECT value FROM outbox_meta WHERE key='acked_seq'), 0)");
   auto dropped = db_.query_int("SELECT COALESCE((SELECT value FROM outbox_meta WHERE key='dropped'), 0)");
+  auto first_seq = db_.query_int("SELECT COALESCE((SELECT value FROM outbox_meta WHERE key='first_seq'), 0)");
+  if (!first_seq) return std::move(first_seq).error();
+  stats_.first_seq = static_cast<uint64_t>(*first_seq);
   auto depth = db_.query_int("SELECT COUNT(*) FROM outbox");
   if (!last) return std::move(last).error();
   if (!acked) return std::move(acked).error();
@@ -204,8 +264,12 @@ Status Outbox::append(std::vector<ReliableRecord>& records) {
     ++seq;
   }
   if (auto st = set_meta_locked("last_seq", static_cast<int64_t>(seq - 1)); !st) return fail(st);
+  if (stats_.first_seq == 0) {
+    if (auto st = set_meta_locked("first_seq", static_cast<int64_t>(first)); !st) return fail(st);
+  }
   const OutboxStats before = stats_;
   stats_.last_seq = seq - 1;
+  if (stats_.first_seq == 0) stats_.first_seq = first;
   stats_.depth += records.size();
   if (before.depth == 0) stats_.floor_seq = first;
   if (auto st = enforce_bounds_locked(now_ms); !st) {

@@ -29,7 +29,16 @@ uint64_t seq_of(const ReliableRecord& r);
 struct OutboxLimits {
   std::size_t max_records = 500'000;
   Duration max_age = std::chrono::hours(24 * 7);
+  // A fresh outbox (no file, or a wiped one) starts its sequence at the clock's milliseconds
+  // x 1000, past anything an earlier outbox of the same camera can have used (it would have
+  // had to write a million records a second since): the hub would otherwise take the new
+  // records for duplicates of the old seqs and drop them. Off: start at 1 (tests, tools).
+  bool start_from_clock = true;
 };
+
+// The earliest wall-clock time a fresh outbox accepts for its clock start: a unit whose clock
+// reads earlier (no RTC, NTP not yet synchronised) cannot choose a safe start and is refused.
+inline constexpr int64_t kOutboxClockFloorMs = 1'577'836'800'000;  // 2020-01-01T00:00:00Z
 
 struct OutboxStats {
   uint64_t depth = 0;      // rows held (unacknowledged)
@@ -37,11 +46,14 @@ struct OutboxStats {
   uint64_t acked_seq = 0;  // highest seq the hub acknowledged
   uint64_t floor_seq = 1;  // lowest seq still sendable; everything below is acked or dropped
   uint64_t dropped = 0;    // rows dropped by the bounds, ever
+  uint64_t first_seq = 0;  // the first seq this outbox file assigned (0: none yet)
 };
 
 class Outbox {
  public:
-  // Opens or creates the outbox of `camera_id`. Refuses a file that belongs to another camera.
+  // Opens or creates the outbox of `camera_id`. Refuses a file that belongs to another camera,
+  // and one another process holds: the outbox is locked (flock on `<path>.lock`) for as long
+  // as this object lives, since two writers would hand out the same seqs.
   static Result<std::unique_ptr<Outbox>> open(const std::filesystem::path& path, const std::string& camera_id,
                                               OutboxLimits limits, const Clock& clock);
 
@@ -61,14 +73,18 @@ class Outbox {
 
   OutboxStats stats() const;
   const std::filesystem::path& path() const { return db_.path(); }
+  ~Outbox();
+  Outbox(const Outbox&) = delete;
+  Outbox& operator=(const Outbox&) = delete;
 
  private:
-  Outbox(sql::Database db, std::string camera_id, OutboxLimits limits, const Clock& clock);
+  Outbox(sql::Database db, int lock_fd, std::string camera_id, OutboxLimits limits, const Clock& clock);
   Status load_state();
   Status enforce_bounds_locked(int64_t now_ms);
   Status set_meta_locked(const char* key, int64_t value);
 
   sql::Database db_;
+  int lock_fd_ = -1;
   std::string camera_id_;
   OutboxLimits limits_;
   const Clock& clock_;

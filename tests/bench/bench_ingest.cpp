@@ -317,7 +317,7 @@ int run_edge_sim(const EdgeSimOptions& o) {
   (*link)->stop();
   const edge::OutboxStats s = (*outbox)->stats();
   std::printf("%s\n", json{{"camera", o.camera}, {"last_seq", s.last_seq}, {"acked_seq", s.acked_seq}, {"depth", s.depth},
-                           {"dropped", s.dropped}}.dump().c_str());
+                           {"dropped", s.dropped}, {"first_seq", s.first_seq}}.dump().c_str());
   std::fflush(stdout);
   return 0;
 }

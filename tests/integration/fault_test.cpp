@@ -58,14 +58,14 @@ struct Rig {
                                  "--rate", std::to_string(rate), "--segments", "50", "--resend-after", "2", "--drain", "120"},
         dir / (camera + "-" + std::to_string(n) + ".log"));
   }
-  // Stops an edge (it drains its outbox first) and returns the last seq it assigned.
-  uint64_t finish_edge(const std::string& camera) {
+  // Stops an edge (it drains its outbox first) and returns the first and last seq it assigned.
+  std::pair<uint64_t, uint64_t> finish_edge(const std::string& camera) {
     auto& p = edges.at(camera);
     p->signal(SIGTERM);
     auto rc = p->wait(150s);
     EXPECT_TRUE(rc && *rc == 0) << camera << " did not drain and exit";
     // The last line of the newest log of this camera is its JSON summary.
-    uint64_t last = 0;
+    uint64_t first = 0, last = 0;
     for (const auto& e : fs::directory_iterator(dir.path())) {
       const std::string name = e.path().filename().string();
       if (name.rfind(camera + "-", 0) != 0) continue;
@@ -76,20 +76,24 @@ struct Rig {
           EXPECT_EQ(j["depth"], 0) << camera << ": the outbox still held records at exit";
           EXPECT_EQ(j["dropped"], 0);
           last = std::max(last, j["last_seq"].get<uint64_t>());
+          first = j["first_seq"].get<uint64_t>();
         }
       }
     }
-    std::printf("%s produced seq 1..%llu\n", camera.c_str(), static_cast<unsigned long long>(last));
-    return last;
+    std::printf("%s produced seq %llu..%llu\n", camera.c_str(), static_cast<unsigned long long>(first), static_cast<unsigned long long>(last));
+    return {first, last};
   }
-  // Every seq 1..last of the camera is in the database exactly once.
-  void expect_exactly_once(const std::string& camera, uint64_t last) {
+  // Every seq first..last of the camera is in the database exactly once.
+  void expect_exactly_once(const std::string& camera, std::pair<uint64_t, uint64_t> range) {
+    const auto [first, last] = range;
+    const int64_t n = last >= first && first > 0 ? static_cast<int64_t>(last - first + 1) : 0;
     auto db = sql::Database::open(dir / "hub.sqlite3", true);
     ASSERT_TRUE(db) << db.error().message;
     const std::string where = " FROM segment_observation WHERE camera_id = '" + camera + "'";
-    EXPECT_EQ(*db->query_int("SELECT COUNT(*)" + where), static_cast<int64_t>(last)) << camera;
-    EXPECT_EQ(*db->query_int("SELECT COUNT(DISTINCT seq)" + where), static_cast<int64_t>(last)) << camera;
-    EXPECT_EQ(*db->query_int("SELECT COALESCE(MIN(seq), 0)" + where), last > 0 ? 1 : 0) << camera;
+    EXPECT_GT(n, 0) << camera;
+    EXPECT_EQ(*db->query_int("SELECT COUNT(*)" + where), n) << camera;
+    EXPECT_EQ(*db->query_int("SELECT COUNT(DISTINCT seq)" + where), n) << camera;
+    EXPECT_EQ(*db->query_int("SELECT COALESCE(MIN(seq), 0)" + where), static_cast<int64_t>(first)) << camera;
     EXPECT_EQ(*db->query_int("SELECT COALESCE(MAX(seq), 0)" + where), static_cast<int64_t>(last)) << camera;
     EXPECT_EQ(*db->query_text("PRAGMA integrity_check"), "ok");
   }
@@ -107,9 +111,9 @@ TEST(Fault, HubKilledRepeatedlyDuringIngestLosesNothing) {
     rig.start_hub();
     std::this_thread::sleep_for(std::chrono::milliseconds(1500 + 500 * i));
   }
-  const uint64_t last0 = rig.finish_edge("sim-0");
-  const uint64_t last1 = rig.finish_edge("sim-1");
-  EXPECT_GT(last0, 1000u) << "the edge measured through the kills";
+  const auto last0 = rig.finish_edge("sim-0");
+  const auto last1 = rig.finish_edge("sim-1");
+  EXPECT_GT(last0.second - last0.first, 1000u) << "the edge measured through the kills";
   rig.hub->signal(SIGTERM);
   rig.hub->wait(30s);
   rig.expect_exactly_once("sim-0", last0);
@@ -127,8 +131,8 @@ TEST(Fault, EdgeKilledAndRestartedContinuesItsSequence) {
     rig.start_edge("sim-0");
     std::this_thread::sleep_for(2s);
   }
-  const uint64_t last = rig.finish_edge("sim-0");
-  EXPECT_GT(last, 1000u);
+  const auto last = rig.finish_edge("sim-0");
+  EXPECT_GT(last.second - last.first, 1000u);
   rig.hub->signal(SIGTERM);
   rig.hub->wait(30s);
   rig.expect_exactly_once("sim-0", last);
@@ -145,13 +149,50 @@ TEST(Fault, HubDownForAWhileAsEdgesKeepMeasuring) {
   std::this_thread::sleep_for(std::chrono::duration<double>(outage_s()));
   rig.start_hub();
   std::this_thread::sleep_for(2s);
-  const uint64_t last0 = rig.finish_edge("sim-0");
-  const uint64_t last1 = rig.finish_edge("sim-1");
-  EXPECT_GT(last0, static_cast<uint64_t>(200 * outage_s())) << "records made during the outage count too";
+  const auto last0 = rig.finish_edge("sim-0");
+  const auto last1 = rig.finish_edge("sim-1");
+  EXPECT_GT(last0.second - last0.first, static_cast<uint64_t>(200 * outage_s())) << "records made during the outage count too";
   rig.hub->signal(SIGTERM);
   rig.hub->wait(30s);
   rig.expect_exactly_once("sim-0", last0);
   rig.expect_exactly_once("sim-1", last1);
+}
+
+TEST(Fault, AWipedOutboxLosesNothingAndASecondProcessOnAnOutboxIsRefused) {
+  Rig rig;
+  rig.start_hub();
+  rig.start_edge("sim-0");
+  std::this_thread::sleep_for(3s);
+  // A second process on the same camera's outbox is refused at once, naming the holder.
+  test::Process twin(test::bin_dir() / "livemap-bench",
+                     {"edge-sim", "--camera", "sim-0", "--domain", std::to_string(rig.domain), "--outbox-dir", (rig.dir / "outbox").string()},
+                     rig.dir / "twin.log");
+  auto twin_rc = twin.wait(20s);
+  ASSERT_TRUE(twin_rc);
+  EXPECT_NE(*twin_rc, 0);
+  EXPECT_NE(test::read_file(rig.dir / "twin.log").find("is in use by another process (pid"), std::string::npos);
+  const auto first_life = rig.finish_edge("sim-0");
+
+  // The operator wipes the outbox directory and the camera starts again.
+  fs::remove_all(rig.dir / "outbox");
+  for (const auto& e : fs::directory_iterator(rig.dir.path())) {
+    if (e.path().filename().string().rfind("sim-0-", 0) == 0) fs::rename(e.path(), rig.dir / ("first-life-" + e.path().filename().string()));
+  }
+  rig.edges.erase("sim-0");
+  rig.start_edge("sim-0");
+  std::this_thread::sleep_for(3s);
+  const auto second_life = rig.finish_edge("sim-0");
+  EXPECT_GT(second_life.first, first_life.second) << "the new outbox starts past every seq of the old one";
+  rig.hub->signal(SIGTERM);
+  rig.hub->wait(30s);
+
+  auto db = sql::Database::open(rig.dir / "hub.sqlite3", true);
+  ASSERT_TRUE(db);
+  const int64_t produced = static_cast<int64_t>(first_life.second - first_life.first + 1 + second_life.second - second_life.first + 1);
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation WHERE camera_id = 'sim-0'"), produced)
+      << "both lives stored, none taken for a duplicate";
+  EXPECT_EQ(*db->query_int("SELECT COUNT(DISTINCT seq) FROM segment_observation WHERE camera_id = 'sim-0'"), produced);
+  EXPECT_EQ(*db->query_text("PRAGMA integrity_check"), "ok");
 }
 
 }  // namespace

@@ -1,3 +1,5 @@
+#include <unistd.h>
+
 #include <atomic>
 #include <mutex>
 
@@ -27,6 +29,9 @@ SegmentObservation obs(const std::string& segment, double flow) {
   return o;
 }
 
+// Most tests read seqs from 1; the clock start has its own tests.
+const OutboxLimits kFromOne{.start_from_clock = false};
+
 std::vector<ReliableRecord> batch(int n) {
   std::vector<ReliableRecord> v;
   for (int i = 0; i < n; ++i) v.emplace_back(obs("seg-" + std::to_string(i), 100.0 + i));
@@ -37,7 +42,7 @@ TEST(Outbox, SequenceNumbersAreConsecutiveDurableAndNeverReused) {
   test::TempDir dir;
   FakeClock clock;
   {
-    auto o = Outbox::open(dir / "out/cam.sqlite3", "cam-a", {}, clock);
+    auto o = Outbox::open(dir / "out/cam.sqlite3", "cam-a", kFromOne, clock);
     ASSERT_TRUE(o) << o.error().message;
     auto b = batch(3);
     ASSERT_TRUE((*o)->append(b));
@@ -48,7 +53,7 @@ TEST(Outbox, SequenceNumbersAreConsecutiveDurableAndNeverReused) {
     EXPECT_EQ((*o)->stats().depth, 0u);
     EXPECT_EQ((*o)->stats().floor_seq, 4u);
   }
-  auto o = Outbox::open(dir / "out/cam.sqlite3", "cam-a", {}, clock);
+  auto o = Outbox::open(dir / "out/cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(o);
   EXPECT_EQ((*o)->stats().last_seq, 3u);
   EXPECT_EQ((*o)->stats().acked_seq, 3u);
@@ -60,7 +65,7 @@ TEST(Outbox, SequenceNumbersAreConsecutiveDurableAndNeverReused) {
 TEST(Outbox, AReplacementUnitContinuesAfterItsPredecessorsSequence) {
   test::TempDir dir;
   FakeClock clock;
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(o);
   ASSERT_TRUE((*o)->continue_after(1'797'000'000'000'000));
   EXPECT_EQ((*o)->stats().floor_seq, 1'797'000'000'000'001u);
@@ -72,7 +77,7 @@ TEST(Outbox, AReplacementUnitContinuesAfterItsPredecessorsSequence) {
   ASSERT_TRUE((*o)->append(r2));
   EXPECT_EQ(seq_of(r2), 1'797'000'000'000'002u) << "never back";
   o->reset();
-  auto again = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  auto again = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(again);
   EXPECT_EQ((*again)->stats().last_seq, 1'797'000'000'000'002u) << "durable";
 }
@@ -81,7 +86,7 @@ TEST(Outbox, RowsRoundTripAndSurviveReopenUntilAcked) {
   test::TempDir dir;
   FakeClock clock;
   {
-    auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+    auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
     ASSERT_TRUE(o);
     std::vector<ReliableRecord> v = batch(2);
     SkyObservation sky;
@@ -100,7 +105,7 @@ TEST(Outbox, RowsRoundTripAndSurviveReopenUntilAcked) {
     ASSERT_TRUE((*o)->append(v));
     ASSERT_TRUE((*o)->ack(1));
   }
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(o);
   auto rows = (*o)->read_after(0, 100);
   ASSERT_TRUE(rows) << rows.error().message;
@@ -125,11 +130,59 @@ TEST(Outbox, RowsRoundTripAndSurviveReopenUntilAcked) {
   EXPECT_EQ(after3->size(), 1u);
 }
 
+TEST(Outbox, AWipedOutboxStartsPastEverySeqItsPredecessorUsed) {
+  test::TempDir dir;
+  FakeClock clock;
+  uint64_t last_before = 0;
+  {
+    auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+    ASSERT_TRUE(o) << o.error().message;
+    auto b = batch(500);
+    ASSERT_TRUE((*o)->append(b));
+    EXPECT_EQ(seq_of(b[0]), static_cast<uint64_t>(clock.utc_now().ms()) * 1000 + 1) << "the clock start";
+    EXPECT_EQ((*o)->stats().first_seq, seq_of(b[0]));
+    last_before = seq_of(b.back());
+  }
+  // The operator wipes the outbox directory; the same camera starts again a second later.
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(dir.path() / (std::string("cam.sqlite3") + suffix));
+  clock.advance(std::chrono::seconds(1));
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  ASSERT_TRUE(o) << o.error().message;
+  ReliableRecord r = obs("x", 1);
+  ASSERT_TRUE((*o)->append(r));
+  EXPECT_GT(seq_of(r), last_before) << "no seq of the wiped outbox is handed out again";
+}
+
+TEST(Outbox, ANewOutboxRefusesAClockThatCannotBeRight) {
+  test::TempDir dir;
+  FakeClock clock(UtcTime::from_ms(86'400'000));  // 1970-01-02: no RTC, not yet synchronised
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  ASSERT_FALSE(o);
+  EXPECT_NE(o.error().message.find("until the clock is synchronised"), std::string::npos) << o.error().message;
+  // An existing outbox continues its own sequence whatever the clock says.
+  FakeClock good;
+  ASSERT_TRUE(Outbox::open(dir / "old.sqlite3", "cam-a", {}, good));
+  EXPECT_TRUE(Outbox::open(dir / "old.sqlite3", "cam-a", {}, clock));
+}
+
+TEST(Outbox, IsLockedByTheProcessThatHoldsIt) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto first = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  ASSERT_TRUE(first) << first.error().message;
+  auto second = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  ASSERT_FALSE(second) << "two writers would hand out the same seqs";
+  EXPECT_NE(second.error().message.find("is in use by another process (pid " + std::to_string(::getpid()) + ")"), std::string::npos)
+      << second.error().message;
+  first->reset();
+  EXPECT_TRUE(Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock)) << "released when the outbox closes";
+}
+
 TEST(Outbox, RefusesAnotherCamerasFile) {
   test::TempDir dir;
   FakeClock clock;
-  ASSERT_TRUE(Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock));
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-b", {}, clock);
+  ASSERT_TRUE(Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock));
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-b", kFromOne, clock);
   ASSERT_FALSE(o);
   EXPECT_NE(o.error().message.find("belongs to camera \"cam-a\""), std::string::npos) << o.error().message;
 }
@@ -137,7 +190,7 @@ TEST(Outbox, RefusesAnotherCamerasFile) {
 TEST(Outbox, AcksOnlyMoveForward) {
   test::TempDir dir;
   FakeClock clock;
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(o);
   auto b = batch(10);
   ASSERT_TRUE((*o)->append(b));
@@ -153,7 +206,7 @@ TEST(Outbox, AcksOnlyMoveForward) {
 TEST(Outbox, FullOutboxDropsTheOldestAndMovesTheFloor) {
   test::TempDir dir;
   FakeClock clock;
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {.max_records = 100}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {.max_records = 100, .start_from_clock = false}, clock);
   ASSERT_TRUE(o);
   auto b = batch(250);
   ASSERT_TRUE((*o)->append(b));
@@ -171,7 +224,7 @@ TEST(Outbox, FullOutboxDropsTheOldestAndMovesTheFloor) {
 TEST(Outbox, OldRowsAreDroppedByAge) {
   test::TempDir dir;
   FakeClock clock;
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {.max_age = std::chrono::hours(1)}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {.max_age = std::chrono::hours(1), .start_from_clock = false}, clock);
   ASSERT_TRUE(o);
   auto old = batch(5);
   ASSERT_TRUE((*o)->append(old));
@@ -218,7 +271,7 @@ std::vector<uint64_t> range(uint64_t a, uint64_t b) {
 TEST(OutboxSender, SendsInOrderOnlyToAHubAndReplaysUnackedOnReconnect) {
   test::TempDir dir;
   SystemClock clock;
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(o);
   FakeLink link;
   OutboxSender sender(**o, link, clock, {.batch = 7, .resend_after = std::chrono::hours(1), .idle_poll = std::chrono::milliseconds(10)});
@@ -251,7 +304,7 @@ TEST(OutboxSender, SendsInOrderOnlyToAHubAndReplaysUnackedOnReconnect) {
 TEST(OutboxSender, ResendsWhenAcksStall) {
   test::TempDir dir;
   SystemClock clock;
-  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", {}, clock);
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
   ASSERT_TRUE(o);
   FakeLink link;
   link.connected = true;
