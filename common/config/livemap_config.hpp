@@ -93,6 +93,7 @@ struct OutboxConfig {
   int max_records = 500'000;
   double max_age_s = 7 * 86400.0;
   double resend_after_s = 5.0;
+  std::string hub_id;  // the hub whose acks are accepted; empty: any hub
 };
 
 enum class SkyProjection { kFisheye, kCalibrated };

@@ -185,6 +185,8 @@ const Schema<OutboxConfig>& outbox_schema() {
                                         .description = "Records older than this are dropped unacknowledged (and counted)."});
     s.number(&OutboxConfig::resend_after_s, {.key = "resend_after_s", .unit = "s", .min = 0.5, .max = 3600, .def = 5.0,
                                              .description = "With records outstanding and no ack progress for this long, send again from the last ack."});
+    s.text(&OutboxConfig::hub_id, {.key = "hub_id", .def = "", .max_length = kMaxIdLength,
+                                   .description = "The id of the hub (its `id:`) whose acknowledgements this edge accepts; an ack from another hub id is refused and counted. Empty: any hub (rely on DDS Security to keep other participants out)."});
     return s;
   }();
   return schema;

@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
   }
   sender = std::make_unique<edge::OutboxSender>(
       **outbox, **link, clock,
-      edge::SenderOptions{.resend_after = from_seconds(cfg->outbox.resend_after_s)});
+      edge::SenderOptions{.resend_after = from_seconds(cfg->outbox.resend_after_s), .hub_id = cfg->outbox.hub_id});
   edge::EdgeRunner runner(*cfg, std::move(*source), **link, clock, {}, outbox->get(),
                           [&sender](edge::ReliableRecord& r) { return sender->submit(r); });
   // The board: a missing profile, chip or line is an error in the log (naming the profile

@@ -1,5 +1,7 @@
 #include "edge/outbox/sender.hpp"
 
+#include <algorithm>
+
 namespace livemap::edge {
 
 OutboxSender::OutboxSender(Outbox& outbox, RecordPublisher& publisher, const Clock& clock, SenderOptions options)
@@ -44,6 +46,27 @@ Status OutboxSender::submit(ReliableRecord& record) {
 }
 
 void OutboxSender::on_ack(const HubAck& ack) {
+  {
+    std::lock_guard lock(mu_);
+    const OutboxStats s = outbox_.stats();
+    const bool foreign = !options_.hub_id.empty() && ack.hub_id != options_.hub_id;
+    const bool ahead = ack.acked_seq > std::max(highest_sent_, s.floor_seq - 1);
+    if (foreign || ahead) {
+      ++acks_refused_;
+      bool& logged = foreign ? logged_foreign_ : logged_ahead_;
+      if (!logged) {
+        logged = true;
+        if (foreign) {
+          log_->warn("refused an ack from hub \"{}\": this edge accepts acks from hub \"{}\" (outbox.hub_id); further refusals are only counted",
+                     ack.hub_id, options_.hub_id);
+        } else {
+          log_->warn("refused an ack up to seq {} from hub \"{}\": this process has sent nothing past seq {}; further refusals are only counted",
+                     ack.acked_seq, ack.hub_id, highest_sent_);
+        }
+      }
+      return;
+    }
+  }
   if (auto st = outbox_.ack(ack.acked_seq); !st) {
     log_->warn("could not apply the hub's ack up to {}: {}", ack.acked_seq, st.error().message);
     return;
@@ -58,6 +81,10 @@ uint64_t OutboxSender::replays() const {
 uint64_t OutboxSender::sent() const {
   std::lock_guard lock(mu_);
   return sent_;
+}
+uint64_t OutboxSender::acks_refused() const {
+  std::lock_guard lock(mu_);
+  return acks_refused_;
 }
 
 void OutboxSender::loop() {
@@ -110,6 +137,11 @@ void OutboxSender::loop() {
     }
     uint64_t n = 0;
     for (const auto& r : *rows) {
+      {
+        // Before the write: the hub's ack for it can arrive before publish() returns.
+        std::lock_guard lock(mu_);
+        highest_sent_ = std::max(highest_sent_, seq_of(r));
+      }
       const Status st = std::visit([this](const auto& x) { return publisher_.publish(x); }, r);
       if (!st) {
         // The writer is full or the hub left: keep the cursor here and try again.

@@ -874,7 +874,15 @@ class SqliteStore final : public Store {
     }
     if (auto st = writer_.exec("COMMIT"); !st) return rollback(st);
     uint64_t lost_delta = 0;
-    for (const auto& [camera, before] : b.saved) lost_delta += trackers_[camera].lost_at_edge - before.lost_at_edge;
+    for (const auto& [camera, before] : b.saved) {
+      const uint64_t lost = trackers_[camera].lost_at_edge - before.lost_at_edge;
+      if (lost > 0) {
+        log_->warn("camera \"{}\": its outbox floor moved the ack past {} seqs never received (to {}): dropped by the edge's "
+                   "bounds, a new outbox, or a heartbeat no real edge sent",
+                   camera, lost, trackers_[camera].acked);
+      }
+      lost_delta += lost;
+    }
     {
       std::lock_guard lock(mu_);
       stats_.duplicates += b.duplicates;

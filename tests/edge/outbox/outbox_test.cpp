@@ -325,5 +325,31 @@ TEST(OutboxSender, ResendsWhenAcksStall) {
   sender.stop();
 }
 
+TEST(OutboxSender, RefusesAcksNoRealHubWouldSend) {
+  test::TempDir dir;
+  SystemClock clock;
+  auto o = Outbox::open(dir / "cam.sqlite3", "cam-a", kFromOne, clock);
+  ASSERT_TRUE(o);
+  FakeLink link;
+  OutboxSender sender(**o, link, clock, {.resend_after = std::chrono::hours(1), .idle_poll = std::chrono::milliseconds(10), .hub_id = "hub-1"});
+  sender.start();
+  auto b = batch(50);
+  ASSERT_TRUE(sender.submit(b));
+  // No hub listens yet: a forged ack covering the unsent records deletes nothing.
+  sender.on_ack(HubAck{.camera_id = "cam-a", .acked_seq = 50, .hub_id = "hub-1"});
+  EXPECT_EQ((*o)->stats().depth, 50u) << "an ack past everything sent is refused";
+  link.connected = true;
+  std::vector<uint64_t> got;
+  ASSERT_TRUE(test::eventually([&] { auto t = link.taken(); got.insert(got.end(), t.begin(), t.end()); return got.size() >= 50; },
+                               std::chrono::seconds(5), std::chrono::milliseconds(5)));
+  // Another participant claiming to be a hub.
+  sender.on_ack(HubAck{.camera_id = "cam-a", .acked_seq = 50, .hub_id = "impostor"});
+  EXPECT_EQ((*o)->stats().depth, 50u) << "an ack from another hub id is refused";
+  EXPECT_EQ(sender.acks_refused(), 2u);
+  sender.on_ack(HubAck{.camera_id = "cam-a", .acked_seq = 50, .hub_id = "hub-1"});
+  EXPECT_EQ((*o)->stats().depth, 0u) << "the real hub's ack of what was sent";
+  sender.stop();
+}
+
 }  // namespace
 }  // namespace livemap::edge
