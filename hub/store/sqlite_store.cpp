@@ -56,6 +56,8 @@ struct Write {
   MonoTime queued;
 };
 
+inline constexpr uint64_t kSequenceRestartSkip = 1ULL << 32;
+
 // Per camera: everything up to `acked` is committed; `above` holds committed seqs past a gap.
 struct SeqTracker {
   uint64_t acked = 0;
@@ -82,7 +84,10 @@ struct SeqTracker {
       ++present;
       above.erase(above.begin());
     }
-    lost_at_edge += (target - acked) - present;
+    // A skip no outbox's bounds can make (2^32 seqs: decades of records) is a new outbox
+    // starting from the clock (edge/outbox), not a loss.
+    const uint64_t skipped = (target - acked) - present;
+    if (skipped < kSequenceRestartSkip) lost_at_edge += skipped;
     acked = target;
     advance();
   }
@@ -876,6 +881,9 @@ class SqliteStore final : public Store {
     uint64_t lost_delta = 0;
     for (const auto& [camera, before] : b.saved) {
       const uint64_t lost = trackers_[camera].lost_at_edge - before.lost_at_edge;
+      if (lost == 0 && trackers_[camera].acked - before.acked >= kSequenceRestartSkip) {
+        log_->info("camera \"{}\" started a new outbox sequence at {}", camera, trackers_[camera].acked + 1);
+      }
       if (lost > 0) {
         log_->warn("camera \"{}\": its outbox floor moved the ack past {} seqs never received (to {}): dropped by the edge's "
                    "bounds, a new outbox, or a heartbeat no real edge sent",

@@ -236,6 +236,17 @@ TEST(SqliteStore, TheEdgesOutboxFloorLetsTheAckPassDroppedRecords) {
   ASSERT_TRUE((*store)->flush());
   EXPECT_EQ(log.last("cam-a"), 11u);
   EXPECT_EQ((*store)->stats().lost_at_edge, 7u);
+
+  // A new outbox of the same camera starts from the clock (ms x 1000): its floor moves the
+  // ack past the unused seqs between the two, which are no loss.
+  const uint64_t start = 1'797'000'000'000'001ULL;
+  for (uint64_t seq = start; seq < start + 3; ++seq) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 1000, 1, 1, 1, 1), clock.utc_now()));
+  h.outbox_floor_seq = start;
+  h.last_seq = start + 2;
+  ASSERT_TRUE((*store)->put(h, clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), start + 2);
+  EXPECT_EQ((*store)->stats().lost_at_edge, 7u) << "a sequence restart is not counted as lost";
   (*store)->stop();
 }
 
