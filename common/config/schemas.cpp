@@ -534,7 +534,7 @@ const Schema<IngestConfig>& ingest_schema() {
     s.number(&IngestConfig::clock_correct_above_s, {.key = "clock_correct_above_s", .unit = "s", .min = 0.1, .max = 3600, .def = 2.0,
                                                     .description = "A camera whose clock offset (estimated from its heartbeats, as NTP's clock filter does) is larger than this has its records' times corrected by the offset, flagged in clock_correction_ms, and shows a clock fault."});
     s.number(&IngestConfig::max_objects_per_camera, {.key = "max_objects_per_camera", .min = 10, .max = 1'000'000, .def = 2000,
-                                                      .description = "Live objects held per camera; past it the camera's stalest object makes room (counted in livemap_live_objects_evicted_total)."});
+                                                      .description = "Live objects held per camera; past it the camera's new tracks are refused until its old ones expire (counted in livemap_live_objects_refused_total), so one sender cannot grow the hub's memory."});
     return s;
   }();
   return schema;

@@ -18,6 +18,7 @@ enum class ErrorCode {
   kNotFound,         // a named thing does not exist (file, camera, segment)
   kUnavailable,      // a resource is temporarily not there (camera, hub, busy database)
   kIo,               // the OS or a C library failed
+  kNoSpace,          // the disk (or filesystem) is full
   kCorrupt,          // stored data failed its own checks
   kOutOfRange,       // a value is outside its allowed range
   kInternal,         // a broken invariant inside livemap

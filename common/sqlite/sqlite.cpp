@@ -24,6 +24,9 @@ Status check(int rc, sqlite3* db, std::string_view what) {
     case SQLITE_CANTOPEN:
       code = ErrorCode::kNotFound;
       break;
+    case SQLITE_FULL:
+      code = ErrorCode::kNoSpace;
+      break;
     default:
       break;
   }

@@ -3,6 +3,7 @@
 #include <sys/timex.h>
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 
 #include <fmt/format.h>
@@ -98,7 +99,13 @@ std::optional<double> read_temperature_c(const std::string& file) {
 KernelClock read_kernel_clock() {
   struct timex tx {};
   const int state = adjtimex(&tx);
-  if (state < 0) return {};
+  if (state < 0) {
+    // ProtectClock= in the unit filters adjtimex even read-only: ask systemd-timesyncd,
+    // which touches this file once it has synchronised the clock.
+    std::error_code ec;
+    if (std::filesystem::exists("/run/systemd/timesync/synchronized", ec)) return {ClockSync::kSynchronised, 0};
+    return {};
+  }
   KernelClock k;
   k.sync = state == TIME_ERROR || (tx.status & STA_UNSYNC) ? ClockSync::kUnsynchronised : ClockSync::kSynchronised;
   k.max_error_ms = static_cast<uint32_t>(std::clamp<long>(tx.maxerror / 1000, 0, UINT32_MAX));

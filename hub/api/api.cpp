@@ -446,12 +446,20 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
 
   router.add("GET", "/healthz", [ctx](const http::Request&) {
     const StoreStats s = ctx->store.stats();
-    return json_response(json{{"status", "ok"},
-                              {"hub", ctx->hub_id},
-                              {"version", kVersion},
-                              {"revision", kGitRevision},
-                              {"store", {{"queue_depth", s.queue_depth}, {"committed", s.committed}, {"failed", s.failed}}},
-                              {"time", ctx->clock.utc_now().iso8601()}});
+    // 503 while the store cannot write: a load balancer or monitor sees the hub is not
+    // storing what it receives (the edges hold their records meanwhile).
+    http::Response r = json_response(json{{"status", s.fault.empty() ? "ok" : "degraded"},
+                                          {"hub", ctx->hub_id},
+                                          {"version", kVersion},
+                                          {"revision", kGitRevision},
+                                          {"store", {{"queue_depth", s.queue_depth},
+                                                     {"committed", s.committed},
+                                                     {"failed", s.failed},
+                                                     {"fault", s.fault.empty() ? json(nullptr) : json(s.fault)},
+                                                     {"fault_for_s", s.fault_for_s}}},
+                                          {"time", ctx->clock.utc_now().iso8601()}});
+    if (!s.fault.empty()) r.status = 503;
+    return r;
   });
 
   router.add("GET", "/metrics", [ctx, stream](const http::Request&) {
@@ -459,7 +467,8 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     http::Response r;
     r.content_type = "text/plain; version=0.0.4; charset=utf-8";
     r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), cams,
-                                 ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size());
+                                 ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size(),
+                                 ctx->live.objects_refused());
     return r;
   });
 

@@ -15,10 +15,28 @@ HubMetrics::HubMetrics() : registry_(std::make_shared<pm::Registry>()) {
                    .Register(*registry_);
 }
 
+namespace {
+
+// Label values come from a fixed set, whatever a client sends: an invented method is "other"
+// (a label per distinct method would let any client grow /metrics without bound).
+const std::string& method_label(const std::string& method) {
+  static const std::string kKnown[] = {"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PATCH", "CONNECT", "TRACE"};
+  static const std::string kOther = "other";
+  for (const auto& m : kKnown) {
+    if (m == method) return m;
+  }
+  return kOther;
+}
+
+}  // namespace
+
 void HubMetrics::observe_request(const std::string& method, const std::string& route, int status, double seconds) {
   static const pm::Histogram::BucketBoundaries kBounds = {0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1};
-  // Family::Add is thread-safe and returns the existing histogram for known labels.
-  requests_->Add({{"method", method}, {"route", route.empty() ? "unmatched" : route}, {"status", std::to_string(status)}}, kBounds)
+  // Family::Add is thread-safe and returns the existing histogram for known labels. Routes
+  // are the router's patterns; statuses are the hub's own.
+  const int status_label = status >= 100 && status <= 599 ? status : 0;
+  requests_->Add({{"method", method_label(method)}, {"route", route.empty() ? "unmatched" : route}, {"status", std::to_string(status_label)}},
+                 kBounds)
       .Observe(seconds);
 }
 
@@ -40,7 +58,7 @@ void add_value(pm::MetricFamily& f, double v, std::vector<pm::ClientMetric::Labe
 
 std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
                                const std::vector<CameraView>& cameras, std::size_t live_objects,
-                               std::size_t live_segments) const {
+                               std::size_t live_segments, uint64_t live_objects_refused) const {
   std::vector<pm::MetricFamily> out = registry_->Collect();
   std::size_t cameras_online = 0;
   for (const auto& c : cameras) cameras_online += c.online ? 1 : 0;
@@ -80,11 +98,14 @@ std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& s
       {"livemap_store_lost_at_edge_total", "Sequence numbers below an edge's outbox floor never received", pm::MetricType::Counter, static_cast<double>(store.lost_at_edge)},
       {"livemap_store_batches_total", "Write transactions", pm::MetricType::Counter, static_cast<double>(store.batches)},
       {"livemap_store_retention_deleted_total", "Rows deleted by retention", pm::MetricType::Counter, static_cast<double>(store.retention_deleted)},
+      {"livemap_store_fault", "1 while the store cannot write (disk full)", pm::MetricType::Gauge, store.fault.empty() ? 0.0 : 1.0},
+      {"livemap_store_faults_total", "Times the store entered a fault", pm::MetricType::Counter, static_cast<double>(store.faults)},
       {"livemap_store_queue_depth", "Writes waiting for the writer thread", pm::MetricType::Gauge, static_cast<double>(store.queue_depth)},
       {"livemap_store_database_bytes", "Database file plus WAL, bytes", pm::MetricType::Gauge, static_cast<double>(store.db_bytes)},
       {"livemap_cameras_online", "Registered cameras currently online", pm::MetricType::Gauge, static_cast<double>(cameras_online)},
       {"livemap_cameras_registered", "Cameras in the registry", pm::MetricType::Gauge, static_cast<double>(cameras_total)},
       {"livemap_live_objects", "Live objects on the map", pm::MetricType::Gauge, static_cast<double>(live_objects)},
+      {"livemap_live_objects_refused_total", "New live objects refused because their camera was at ingest.max_objects_per_camera", pm::MetricType::Counter, static_cast<double>(live_objects_refused)},
       {"livemap_live_segments", "Segments with a live observation", pm::MetricType::Gauge, static_cast<double>(live_segments)},
       {"livemap_stream_clients", "Connected live-stream clients", pm::MetricType::Gauge, stream ? static_cast<double>(stream->subscribers()) : 0},
       {"livemap_stream_messages_total", "Live-stream messages published", pm::MetricType::Counter, stream ? static_cast<double>(stream->published()) : 0},

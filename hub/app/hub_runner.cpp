@@ -67,7 +67,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (!rows) return std::move(rows).error().with_context("reading camera_status");
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
-  h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s));
+  h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera);
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);

@@ -39,6 +39,8 @@ class HubRunner {
   void stop();
   uint16_t http_port() const { return server_->port(); }
   // For the service watchdog: the hub's periodic loop turned within `within`.
+  // Why the store cannot write (empty: it can), for the service status.
+  std::string store_fault() const { return store_->stats().fault; }
   bool alive(MonoTime now, Duration within) const;
 
  private:

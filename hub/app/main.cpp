@@ -63,8 +63,15 @@ int main(int argc, char** argv) {
   if (const auto interval = notifier->watchdog_interval()) {
     watchdog = std::thread([&, interval = *interval] {
       std::unique_lock lock(watchdog_mu);
+      std::string last_fault;
       while (!watchdog_wake.wait_for(lock, interval / 3, [&] { return stopping; })) {
         if ((*hub)->alive(clock.mono_now(), interval)) notifier->watchdog();
+        // A store that cannot write is reported, not restarted: a restart frees no disk.
+        std::string fault = (*hub)->store_fault();
+        if (fault != last_fault) {
+          notifier->status(fault.empty() ? "serving; the store writes again" : "DEGRADED: " + fault);
+          last_fault = std::move(fault);
+        }
       }
     });
   }

@@ -36,7 +36,8 @@ std::optional<std::string> Request::header(const std::string& lower_name) const 
 Response error_response(int status, const std::string& message) {
   Response r;
   r.status = status;
-  r.body = nlohmann::json{{"error", message}, {"status", status}}.dump();
+  // Replace, not throw: a message can quote what a client sent.
+  r.body = nlohmann::json{{"error", message}, {"status", status}}.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   return r;
 }
 
@@ -56,6 +57,32 @@ int hex_value(char c) {
   if (c >= 'a' && c <= 'f') return c - 'a' + 10;
   if (c >= 'A' && c <= 'F') return c - 'A' + 10;
   return -1;
+}
+
+// Whether `s` is well-formed UTF-8 (RFC 3629: no overlong forms, no surrogates, nothing past
+// U+10FFFF). Written out because none of the hub's libraries offers a validator on its own
+// (nlohmann::json finds bad UTF-8 only when it throws while dumping).
+bool valid_utf8(std::string_view s) {
+  for (std::size_t i = 0; i < s.size();) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    std::size_t n = 0;
+    uint32_t cp = 0;
+    if (c < 0x80) { ++i; continue; }
+    if ((c & 0xe0) == 0xc0) { n = 1; cp = c & 0x1f; }
+    else if ((c & 0xf0) == 0xe0) { n = 2; cp = c & 0x0f; }
+    else if ((c & 0xf8) == 0xf0) { n = 3; cp = c & 0x07; }
+    else return false;
+    if (s.size() - i <= n) return false;  // truncated sequence
+    for (std::size_t k = 1; k <= n; ++k) {
+      const auto cc = static_cast<unsigned char>(s[i + k]);
+      if ((cc & 0xc0) != 0x80) return false;
+      cp = (cp << 6) | (cc & 0x3f);
+    }
+    static constexpr uint32_t kMin[] = {0, 0x80, 0x800, 0x10000};
+    if (cp < kMin[n] || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff)) return false;
+    i += n + 1;
+  }
+  return true;
 }
 
 Result<std::string> percent_decode(std::string_view s, bool plus_is_space) {
@@ -80,6 +107,7 @@ Result<std::string> percent_decode(std::string_view s, bool plus_is_space) {
       out.push_back(c);
     }
   }
+  if (!valid_utf8(out)) return make_error(ErrorCode::kInvalidArgument, "not valid UTF-8");
   return out;
 }
 
@@ -102,7 +130,9 @@ Status parse_target(const std::string& target, std::string& path, std::map<std::
     const auto eq = pair.find('=');
     auto key = percent_decode(pair.substr(0, eq), true);
     auto value = percent_decode(eq == std::string_view::npos ? std::string_view() : pair.substr(eq + 1), true);
-    if (!key || !value) return make_error(ErrorCode::kInvalidArgument, "malformed query string");
+    if (!key || !value) {
+      return make_error(ErrorCode::kInvalidArgument, "malformed query string: " + (!key ? key.error().message : value.error().message));
+    }
     query[std::move(*key)] = std::move(*value);
   }
   return ok();
@@ -356,6 +386,7 @@ class SseSession final : public StreamSession<SseSession> {
 
 class WsSession final : public StreamSession<WsSession> {
  public:
+  static constexpr std::size_t kMaxClientMessage = 4096;
   WsSession(tcp::socket socket, std::shared_ptr<Broadcaster> channel)
       : StreamSession(std::move(channel)), ws_(std::move(socket)) {}
   auto executor() { return ws_.get_executor(); }
@@ -366,6 +397,9 @@ class WsSession final : public StreamSession<WsSession> {
       res.set(bhttp::field::server, std::string("livemap-hub/") + kVersion);
     }));
     ws_.text(true);
+    // Clients only send pings and the close: a message over 4 KiB (or a frame announcing one)
+    // ends the session before its payload is buffered.
+    ws_.read_message_max(kMaxClientMessage);
     ws_.async_accept(req, [me = shared_from_this()](beast::error_code ec) {
       if (ec) return me->finish();
       me->begin();
@@ -563,6 +597,10 @@ struct Server::Impl {
   bool running = false;
   log::Logger log = log::component("hub.http");
 
+  asio::steady_timer accept_pause{ioc};
+  std::chrono::steady_clock::time_point last_accept_log{};
+  uint64_t accept_failures = 0;
+
   void accept() {
     acceptor.async_accept(asio::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
       if (ec == asio::error::operation_aborted) return;
@@ -570,10 +608,22 @@ struct Server::Impl {
         beast::error_code nd;
         socket.set_option(tcp::no_delay(true), nd);
         std::make_shared<Session>(std::move(socket), router, options)->run();
-      } else {
-        log->warn("accept failed: {}", ec.message());
+        accept();
+        return;
       }
-      accept();
+      // Out of descriptors (EMFILE/ENFILE) or memory: the pending connection stays in the
+      // backlog, so accepting again at once would spin. Pause, and log once a second at most.
+      ++accept_failures;
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_accept_log >= std::chrono::seconds(1)) {
+        log->warn("accept failed: {} ({} failures so far; pausing 100 ms each; raise LimitNOFILE= if this persists)", ec.message(),
+                  accept_failures);
+        last_accept_log = now;
+      }
+      accept_pause.expires_after(std::chrono::milliseconds(100));
+      accept_pause.async_wait([this](beast::error_code wait_ec) {
+        if (wait_ec != asio::error::operation_aborted) accept();
+      });
     });
   }
 };

@@ -1,5 +1,6 @@
 #include "hub/ingest/ingest.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -91,6 +92,11 @@ Rejection validate(const EdgeHealth& h, UtcTime, const config::IngestConfig&) {
 
 Rejection validate(const ObjectState& s, UtcTime now, const config::IngestConfig& cfg) {
   if (auto bad = check_time(s.t_capture, "capture time", now, cfg, false)) return bad;
+  // A live sample is live: one captured long ago (by the camera's corrected clock) is not.
+  const double age_s = std::chrono::duration<double>(now - s.t_capture).count();
+  if (age_s > std::max(60.0, 10 * cfg.object_ttl_s)) {
+    return std::pair{RejectReason::kTooOld, fmt::format("live object captured {:.0f} s ago ({})", age_s, s.t_capture.iso8601())};
+  }
   if (auto bad = check_position(s.position_in_site_m.x, s.position_in_site_m.y, cfg, "position")) return bad;
   if (!finite_in(s.position_in_site_m.z, -1000, 10000)) return out_of_range(fmt::format("height {} m is implausible", s.position_in_site_m.z));
   if (!finite_in(std::hypot(s.velocity_in_site_mps.x, s.velocity_in_site_mps.y), 0, 100)) return out_of_range("speed above 100 m/s");
@@ -214,11 +220,12 @@ void Ingest::count(RecordKind k) {
 void Ingest::on_record(const EdgeHealth& r) {
   const UtcTime now = clock_.utc_now();
   if (!admit(r.camera_id, "EdgeHealth", validate(r, now, cfg_))) return;
+  // The camera is seen, and its clock measured, even while the store cannot write.
+  registry_.on_heartbeat(r, now, clock_.mono_now());
   if (auto st = store_.put(r, now); !st) {
     reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
     return;
   }
-  registry_.on_heartbeat(r, now, clock_.mono_now());
   count(RecordKind::kHealth);
 }
 
@@ -232,7 +239,11 @@ void Ingest::on_record(const ObjectState& in) {
     reject(r.camera_id, RejectReason::kOutOfRange, "ObjectState: " + ll.error().message);
     return;
   }
-  live_.on_object(r, ll->x(), ll->y(), now, clock_.mono_now());
+  if (!live_.on_object(r, ll->x(), ll->y(), now, clock_.mono_now())) {
+    reject(r.camera_id, RejectReason::kOutOfRange,
+           fmt::format("ObjectState: the camera has {} live objects already (ingest.max_objects_per_camera)", cfg_.max_objects_per_camera));
+    return;
+  }
   count(RecordKind::kObject);
 }
 

@@ -52,7 +52,8 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
   return s;
 }
 
-LiveMap::LiveMap(Duration object_ttl) : object_ttl_(object_ttl) {}
+LiveMap::LiveMap(Duration object_ttl, std::size_t max_objects_per_camera)
+    : object_ttl_(object_ttl), max_objects_per_camera_(max_objects_per_camera) {}
 
 bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
   std::lock_guard lock(mu_);
@@ -65,14 +66,30 @@ bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
   return true;
 }
 
-void LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono) {
+bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono) {
   std::lock_guard lock(mu_);
   const ObjectKey key{s.camera_id, s.track_id};
   auto it = objects_.find(key);
-  if (it != objects_.end() && it->second.state.t_capture > s.t_capture) return;  // out of order
-  objects_[key] = LiveObject{s, lon, lat, received, received_mono};
+  if (it != objects_.end()) {
+    if (it->second.state.t_capture > s.t_capture) return true;  // out of order
+    it->second = LiveObject{s, lon, lat, received, received_mono};
+  } else {
+    std::size_t& n = objects_per_camera_[s.camera_id];
+    if (n >= max_objects_per_camera_) {
+      ++objects_refused_;
+      return false;
+    }
+    ++n;
+    objects_.emplace(key, LiveObject{s, lon, lat, received, received_mono});
+  }
   dirty_objects_.insert(key);
   ++version_;
+  return true;
+}
+
+uint64_t LiveMap::objects_refused() const {
+  std::lock_guard lock(mu_);
+  return objects_refused_;
 }
 
 SegmentState LiveMap::fused_locked(const std::string& id) const {
@@ -117,6 +134,7 @@ LiveChanges LiveMap::take_changes(MonoTime now) {
   for (auto it = objects_.begin(); it != objects_.end();) {
     if (now - it->second.received_mono > object_ttl_) {
       c.objects_gone.push_back(it->first);
+      if (auto n = objects_per_camera_.find(it->first.first); n != objects_per_camera_.end() && --n->second == 0) objects_per_camera_.erase(n);
       it = objects_.erase(it);
       ++version_;
     } else {

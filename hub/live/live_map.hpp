@@ -53,12 +53,17 @@ struct LiveChanges {
 
 class LiveMap {
  public:
-  explicit LiveMap(Duration object_ttl = std::chrono::seconds(3));
+  // At most `max_objects_per_camera` live objects per camera: past it a camera's new tracks
+  // are refused (counted) until its old ones expire, so no sender can grow the map without
+  // bound, and one camera's flood leaves the others' objects alone.
+  explicit LiveMap(Duration object_ttl = std::chrono::seconds(3), std::size_t max_objects_per_camera = 2000);
 
   // An observation newer than the camera's current one for that segment replaces it; an
   // older one (a replay) is ignored. Returns whether it changed the live state.
   bool on_segment(const SegmentObservation& o, UtcTime received);
-  void on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono);
+  // Returns false when the camera is at its bound and the track is new (refused).
+  bool on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono);
+  uint64_t objects_refused() const;
 
   std::vector<SegmentState> segments() const;
   std::optional<SegmentState> segment(const std::string& id) const;
@@ -73,7 +78,10 @@ class LiveMap {
   using ObjectKey = std::pair<std::string, uint64_t>;
 
   Duration object_ttl_;
+  std::size_t max_objects_per_camera_;
   mutable std::mutex mu_;
+  std::map<std::string, std::size_t> objects_per_camera_;
+  uint64_t objects_refused_ = 0;
   std::map<std::string, std::map<std::string, std::pair<SegmentObservation, UtcTime>>> segments_;  // segment → camera →
   std::map<ObjectKey, LiveObject> objects_;
   std::set<std::string> dirty_segments_;

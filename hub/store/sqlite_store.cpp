@@ -522,6 +522,8 @@ class SqliteStore final : public Store {
       std::lock_guard lock(mu_);
       out = stats_;
       out.queue_depth = queue_.size();
+      out.fault = fault_;
+      if (fault_since_) out.fault_for_s = std::chrono::duration<double>(clock_.mono_now() - *fault_since_).count();
     }
     std::error_code ec;
     const auto main_size = std::filesystem::file_size(options_.path, ec);
@@ -540,6 +542,7 @@ class SqliteStore final : public Store {
     {
       std::lock_guard lock(mu_);
       if (!running_ || stopping_) return make_error(ErrorCode::kUnavailable, "store is not running");
+      if (!fault_.empty()) return make_error(ErrorCode::kUnavailable, "store cannot write: " + fault_);
       if (queue_.size() >= options_.max_queue) {
         return make_error(ErrorCode::kUnavailable, fmt::format("store queue is full ({} writes)", queue_.size()));
       }
@@ -811,7 +814,10 @@ class SqliteStore final : public Store {
       st = commit_all(batch);
     }
     uint64_t committed = 0, failed = 0;
-    if (st) {
+    if (!st && st.error().code == ErrorCode::kNoSpace) {
+      committed = commit_through_full_disk(batch, st.error().message);
+      failed = batch.size() - committed;
+    } else if (st) {
       committed = batch.size();
     } else {
       log_->error("batch of {} writes failed ({}); retrying them one by one", batch.size(), st.error().message);
@@ -846,6 +852,68 @@ class SqliteStore final : public Store {
     }
     stats_.latency_sum_ms += sum_ms;
     done_.notify_all();
+  }
+
+  // The disk is full: the store enters its fault (put() refuses, /healthz says so), and until
+  // space returns it checkpoints the WAL into the main file (a WAL only shrinks at a
+  // checkpoint) and retries the batch in small pieces, so the first freed megabyte is used.
+  // Logs once on entering, every 30 s while it lasts, and once on leaving. Returns how many
+  // writes of the batch were committed (all of them, unless the store stops first).
+  std::size_t commit_through_full_disk(std::vector<Write>& batch, const std::string& first_error) {
+    const MonoTime since = clock_.mono_now();
+    {
+      std::lock_guard lock(mu_);
+      fault_ = "database disk full: " + first_error;
+      fault_since_ = since;
+      ++stats_.faults;
+    }
+    log_->error("the database disk is full ({}): refusing new writes (the edges keep their records) and retrying every {} ms",
+                first_error, std::chrono::duration_cast<std::chrono::milliseconds>(options_.full_retry).count());
+    constexpr std::size_t kPiece = 64;
+    std::size_t done = 0;
+    MonoTime next_report = since + std::chrono::seconds(30);
+    for (;;) {
+      (void)writer_.exec("PRAGMA wal_checkpoint(TRUNCATE)");
+      while (done < batch.size()) {
+        const std::size_t n = std::min(kPiece, batch.size() - done);
+        std::vector<Write> piece(batch.begin() + static_cast<std::ptrdiff_t>(done), batch.begin() + static_cast<std::ptrdiff_t>(done + n));
+        const Status st = commit_all(piece);
+        if (!st) {
+          if (st.error().code != ErrorCode::kNoSpace && st.error().code != ErrorCode::kUnavailable) {
+            // Not the disk: that write is bad; leave it (logged) and go on with the rest.
+            log_->error("write not stored: {}", st.error().message);
+            batch.erase(batch.begin() + static_cast<std::ptrdiff_t>(done));
+            std::lock_guard lock(mu_);
+            ++stats_.failed;
+            continue;
+          }
+          break;
+        }
+        done += n;
+      }
+      if (done == batch.size()) break;
+      std::unique_lock lock(mu_);
+      if (stopping_) break;
+      if (clock_.mono_now() >= next_report) {
+        next_report = clock_.mono_now() + std::chrono::seconds(30);
+        log_->warn("the database disk is still full after {:.0f} s: {} writes held, {} queued",
+                   std::chrono::duration<double>(clock_.mono_now() - since).count(), batch.size() - done, queue_.size());
+      }
+      wake_.wait_for(lock, options_.full_retry, [this] { return stopping_; });
+    }
+    const double lasted_s = std::chrono::duration<double>(clock_.mono_now() - since).count();
+    {
+      std::lock_guard lock(mu_);
+      fault_.clear();
+      fault_since_.reset();
+    }
+    if (done == batch.size()) {
+      log_->info("the database can write again after {:.1f} s; accepting writes", lasted_s);
+    } else {
+      log_->error("stopping with the disk still full: {} writes not stored (their records are not acknowledged and stay at the edges)",
+                  batch.size() - done);
+    }
+    return done;
   }
 
   Status commit_all(std::vector<Write>& batch) {
@@ -984,6 +1052,8 @@ class SqliteStore final : public Store {
   std::deque<Write> queue_;
   StoreStats stats_;
   std::map<std::string, uint64_t> committed_acks_;
+  std::string fault_;
+  std::optional<MonoTime> fault_since_;
   bool running_ = false;
   bool stopping_ = false;
   std::thread thread_;

@@ -44,6 +44,11 @@ struct StoreStats {
   // Cumulative counts per kLatencyBoundsMs bucket, plus the +Inf bucket; sum in ms.
   std::array<uint64_t, kLatencyBoundsMs.size() + 1> latency_buckets{};
   double latency_sum_ms = 0;
+  // Why the store cannot write right now (disk full); empty while it can. While set, put()
+  // refuses new writes (the edges keep their records) and the writer retries what it holds.
+  std::string fault;
+  double fault_for_s = 0;
+  uint64_t faults = 0;       // times the store entered a fault, ever
 };
 
 // One point of a segment's time series: raw observations or a rollup bucket (all cameras).
@@ -162,7 +167,10 @@ class Store {
 
 struct SqliteStoreOptions {
   std::filesystem::path path;
-  std::size_t max_queue = 1'000'000;  // put() refuses beyond this (back-pressure, not loss)
+  // put() refuses beyond this (back-pressure, not loss: unacknowledged records stay at the
+  // edges). About 300 bytes a write: 200 000 is some 60 MB.
+  std::size_t max_queue = 200'000;
+  Duration full_retry = std::chrono::seconds(1);  // disk full: checkpoint and retry this often
   std::size_t max_batch = 20'000;     // writes per transaction
   RetentionPolicy retention;
 };

@@ -33,12 +33,13 @@ struct Rig {
   std::unique_ptr<test::Process> hub;
   std::map<std::string, std::unique_ptr<test::Process>> edges;
   int hub_starts = 0;
+  fs::path db_path;
 
-  Rig() {
+  explicit Rig(fs::path database = {}) : db_path(database.empty() ? dir / "hub.sqlite3" : std::move(database)) {
     std::ofstream cfg(dir / "hub.yaml");
     cfg << "id: hub-fault\nsite: {name: fault, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
         << "http: {bind_address: 127.0.0.1, port: " << port << "}\n"
-        << "database: {path: " << (dir / "hub.sqlite3").string() << "}\n"
+        << "database: {path: " << db_path.string() << "}\n"
         << "cameras: [{id: sim-0}, {id: sim-1}]\ndds: {domain_id: " << domain << "}\nlog_level: info\n";
   }
   void start_hub() {
@@ -87,7 +88,7 @@ struct Rig {
   void expect_exactly_once(const std::string& camera, std::pair<uint64_t, uint64_t> range) {
     const auto [first, last] = range;
     const int64_t n = last >= first && first > 0 ? static_cast<int64_t>(last - first + 1) : 0;
-    auto db = sql::Database::open(dir / "hub.sqlite3", true);
+    auto db = sql::Database::open(db_path, true);
     ASSERT_TRUE(db) << db.error().message;
     const std::string where = " FROM segment_observation WHERE camera_id = '" + camera + "'";
     EXPECT_GT(n, 0) << camera;
@@ -193,6 +194,84 @@ TEST(Fault, AWipedOutboxLosesNothingAndASecondProcessOnAnOutboxIsRefused) {
       << "both lives stored, none taken for a duplicate";
   EXPECT_EQ(*db->query_int("SELECT COUNT(DISTINCT seq) FROM segment_observation WHERE camera_id = 'sim-0'"), produced);
   EXPECT_EQ(*db->query_text("PRAGMA integrity_check"), "ok");
+}
+
+// A small filesystem of its own for the database; unmounted at the end.
+struct SmallDisk {
+  fs::path at;
+  bool mounted = false;
+  SmallDisk(const fs::path& dir, int megabytes) : at(dir / "disk") {
+    fs::create_directories(at);
+    const std::string cmd = "mount -t tmpfs -o size=" + std::to_string(megabytes) + "m livemap-test " + at.string() + " 2>/dev/null";
+    mounted = std::system(cmd.c_str()) == 0;
+  }
+  ~SmallDisk() {
+    if (mounted) (void)std::system(("umount -l " + at.string()).c_str());
+  }
+  // Fills the disk with `name` until writes fail.
+  void fill(const std::string& name) const {
+    std::ofstream out(at / name, std::ios::binary);
+    const std::string mb(1 << 20, 'x');
+    while (out.write(mb.data(), static_cast<std::streamsize>(mb.size())) && out.flush()) {
+    }
+  }
+};
+
+double metric(uint16_t port, const std::string& name) {
+  const std::string body = test::http_get(port, "/metrics").body;
+  const auto at = body.find("\n" + name + " ");
+  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + name.size() + 2);
+}
+
+std::size_t count_lines(const fs::path& log, const std::string& needle) {
+  std::ifstream in(log);
+  std::size_t n = 0;
+  for (std::string line; std::getline(in, line);) n += line.find(needle) != std::string::npos ? 1 : 0;
+  return n;
+}
+
+TEST(Fault, DiskFullIsReportedAndRecoversOnceSpaceReturnsLosingNothing) {
+  test::TempDir scratch;
+  SmallDisk disk(scratch.path(), 8);
+  if (!disk.mounted) GTEST_SKIP() << "mounting a tmpfs is not allowed here (needs root or CAP_SYS_ADMIN): disk-full test skipped";
+  Rig rig(disk.at / "hub.sqlite3");
+  rig.start_hub();
+  // 1 MB set aside to free later; the rest of the disk filled but for what the database holds.
+  { std::ofstream spare(disk.at / "spare-1m", std::ios::binary); spare << std::string(1 << 20, 's'); }
+  rig.start_edge("sim-0", 400);
+  std::this_thread::sleep_for(2s);
+  disk.fill("filler");
+  const auto t_filled = std::chrono::steady_clock::now();
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(rig.port, "/healthz").status == 503; }, 60s, 50ms))
+      << "/healthz never reported the full disk";
+  const auto t_reported = std::chrono::steady_clock::now();
+  const auto body = nlohmann::json::parse(test::http_get(rig.port, "/healthz").body);
+  EXPECT_EQ(body["status"], "degraded");
+  EXPECT_NE(body["store"]["fault"].get<std::string>().find("disk full"), std::string::npos);
+  EXPECT_EQ(metric(rig.port, "livemap_store_fault"), 1);
+  const fs::path hub_log = rig.dir / "hub-0.log";
+  const std::size_t lines_at_fault = count_lines(hub_log, "hub.store");
+  std::this_thread::sleep_for(10s);
+  const std::size_t store_lines = count_lines(hub_log, "hub.store") - lines_at_fault;
+  EXPECT_LE(store_lines, 10u) << "at most one store log line a second while the disk stays full";
+
+  // 1 MB comes back: the hub checkpoints, writes and acknowledges again within 10 s.
+  const double committed_before = metric(rig.port, "livemap_store_committed_total");
+  fs::remove(disk.at / "spare-1m");
+  const auto t_freed = std::chrono::steady_clock::now();
+  ASSERT_TRUE(test::eventually([&] { return metric(rig.port, "livemap_store_committed_total") > committed_before; }, 10s, 50ms))
+      << "no write committed within 10 s of freeing 1 MB";
+  const auto t_resumed = std::chrono::steady_clock::now();
+  std::printf("disk full: /healthz 503 %.2f s after the disk filled; %zu store log lines in 10 s full; first commit %.2f s after 1 MB was freed\n",
+              std::chrono::duration<double>(t_reported - t_filled).count(), store_lines,
+              std::chrono::duration<double>(t_resumed - t_freed).count());
+  // Room for the rest, then every record the edge made is in the database exactly once.
+  fs::remove(disk.at / "filler");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(rig.port, "/healthz").status == 200; }, 30s, 100ms));
+  const auto range = rig.finish_edge("sim-0");
+  rig.hub->signal(SIGTERM);
+  rig.hub->wait(30s);
+  rig.expect_exactly_once("sim-0", range);
 }
 
 }  // namespace

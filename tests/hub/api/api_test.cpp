@@ -265,6 +265,15 @@ TEST(Api, MetricsAndStaticFiles) {
   EXPECT_NE(m.body.find("livemap_ingest_rejected_total{reason=\"unknown_segment\"} 1"), std::string::npos);
   EXPECT_NE(m.body.find("livemap_http_request_duration_seconds_bucket"), std::string::npos);
   EXPECT_NE(m.body.find("livemap_store_commit_latency_seconds_bucket"), std::string::npos);
+  EXPECT_NE(m.body.find("livemap_store_fault 0"), std::string::npos);
+
+  // Invented methods share one label: 5 000 of them add one series, not 5 000.
+  const std::size_t before = api.get("/metrics").body.size();
+  for (int i = 0; i < 5000; ++i) api.metrics.observe_request("X" + std::to_string(i) + std::string(200, 'M'), "", 405, 0.001);
+  const std::string after = api.get("/metrics").body;
+  EXPECT_LT(after.size(), before + 4000) << "the method label is bounded";
+  EXPECT_NE(after.find("method=\"other\""), std::string::npos);
+  EXPECT_EQ(after.find("MMMM"), std::string::npos);
 
   auto index = api.get("/");
   EXPECT_EQ(index.status, 200);
@@ -281,6 +290,8 @@ TEST(Api, CamerasCarryPositionAndState) {
   ASSERT_EQ(cams.size(), 1u);
   EXPECT_EQ(cams[0]["online"], false);
   EXPECT_NEAR(cams[0]["position"][0].get<double>(), -0.942357172, 1e-6);
+  EXPECT_TRUE(cams[0]["clock"]["offset_s"].is_null()) << "no heartbeat yet";
+  EXPECT_EQ(cams[0]["clock"]["fault"], false);
   EXPECT_EQ(api.get("/api/v1/cameras?x=1").status, 400);
 }
 

@@ -1,3 +1,6 @@
+#include <sys/socket.h>
+#include <sys/time.h>
+
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/write.hpp>
@@ -24,6 +27,14 @@ TEST(ParseTarget, DecodesPathAndQuery) {
   EXPECT_FALSE(parse_target("/bad%zz", path, q));
   EXPECT_FALSE(parse_target("/truncated%2", path, q));
   EXPECT_FALSE(parse_target("/nul%00byte", path, q));
+  // Not UTF-8, raw or escaped, in the path or the query: refused by name (a 400, never a 500).
+  EXPECT_TRUE(parse_target("/caf%C3%A9?q=%E2%82%AC", path, q)) << "well-formed UTF-8 passes";
+  EXPECT_EQ(path, "/caf\xc3\xa9");
+  for (const char* bad : {"/bad%FF", "/over%C0%AF", "/x?q=%ED%A0%80", "/x?q=\xc3", "/trunc%E2%82"}) {
+    auto st = parse_target(bad, path, q);
+    ASSERT_FALSE(st) << bad;
+    EXPECT_NE(st.error().message.find("not valid UTF-8"), std::string::npos) << bad << ": " << st.error().message;
+  }
 }
 
 Router test_router() {
@@ -87,7 +98,43 @@ TEST_F(ServerTest, HostileRequestsGetClearErrorsAndTheServerKeepsServing) {
   const std::string boom = test::raw_exchange(port, "GET /boom HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
   EXPECT_NE(boom.find("500"), std::string::npos);
   EXPECT_EQ(boom.find("handler bug"), std::string::npos) << "internals are not leaked to clients";
+  const std::string latin1 = test::raw_exchange(port, "GET /caf\xe9?x=%FF HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(latin1.rfind("HTTP/1.1 400", 0), 0u) << latin1;
   EXPECT_EQ(test::http_get(port, "/hello").status, 200) << "still serving";
+}
+
+TEST(Stream, AWebSocketClientSendingAHugeFrameIsClosedBeforeItIsBuffered) {
+  auto channel = std::make_shared<Broadcaster>(100, 4);
+  Router router;
+  router.add_stream("/stream", channel);
+  auto server = Server::create({.port = 0, .threads = 2}, std::move(router));
+  ASSERT_TRUE(server);
+  ASSERT_TRUE((*server)->start());
+  boost::asio::io_context ioc;
+  boost::beast::websocket::stream<boost::asio::ip::tcp::socket> ws(ioc);
+  ws.next_layer().connect({boost::asio::ip::make_address("127.0.0.1"), (*server)->port()});
+  ws.handshake("127.0.0.1", "/stream");
+  ASSERT_TRUE(test::eventually([&] { return channel->subscribers() == 1; }, std::chrono::seconds(5)));
+  // The header of one 15 MiB masked text frame, and a little of its payload; never finished.
+  std::string frame = {static_cast<char>(0x81), static_cast<char>(0x80 | 127)};
+  const uint64_t len = 15ULL << 20;
+  for (int i = 7; i >= 0; --i) frame.push_back(static_cast<char>((len >> (8 * i)) & 0xff));
+  frame += std::string(4, '\x11') + std::string(1024, 'a');
+  boost::asio::write(ws.next_layer(), boost::asio::buffer(frame));
+  // The hub answers at the frame header (read_message_max) with a close frame, code 1009
+  // "message too big", instead of buffering the 15 MiB.
+  std::string reply;
+  std::array<char, 64> buf{};
+  boost::system::error_code ec;
+  const timeval five_s{5, 0};  // a hub that buffers instead fails the test rather than hanging it
+  ASSERT_EQ(setsockopt(ws.next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &five_s, sizeof five_s), 0);
+  while (reply.size() < 4 && !ec) reply.append(buf.data(), ws.next_layer().read_some(boost::asio::buffer(buf), ec));
+  ASSERT_GE(reply.size(), 4u) << ec.message();
+  EXPECT_EQ(static_cast<unsigned char>(reply[0]), 0x88) << "a close frame";
+  EXPECT_EQ((static_cast<unsigned char>(reply[2]) << 8) | static_cast<unsigned char>(reply[3]), 1009);
+  ws.next_layer().close();
+  EXPECT_TRUE(test::eventually([&] { return channel->subscribers() == 0; }, std::chrono::seconds(5)));
+  (*server)->stop();
 }
 
 TEST(Server, APortInUseIsAClearError) {

@@ -60,5 +60,25 @@ TEST(LiveMap, NewerWindowsReplaceOlderOnesAndChangesAreDrainedOnce) {
   EXPECT_TRUE(live.objects(t0 + std::chrono::seconds(3)).empty());
 }
 
+TEST(LiveMap, EachCameraHoldsAtMostItsBoundOfLiveObjects) {
+  FakeClock clock;
+  LiveMap live(std::chrono::seconds(2), 100);
+  auto obj = [&](const std::string& cam, uint64_t track) {
+    return ObjectState{.camera_id = cam, .track_id = track, .t_capture = clock.utc_now(), .confidence = 0.5};
+  };
+  // A flood of invented tracks from one camera.
+  std::size_t refused = 0;
+  for (uint64_t t = 1; t <= 5000; ++t) refused += live.on_object(obj("flood", t), 0, 0, clock.utc_now(), clock.mono_now()) ? 0 : 1;
+  EXPECT_EQ(refused, 4900u);
+  EXPECT_EQ(live.objects_refused(), 4900u);
+  EXPECT_TRUE(live.on_object(obj("quiet", 1), 0, 0, clock.utc_now(), clock.mono_now())) << "other cameras are untouched";
+  EXPECT_TRUE(live.on_object(obj("flood", 7), 0, 0, clock.utc_now(), clock.mono_now())) << "a known track still updates";
+  EXPECT_EQ(live.objects(clock.mono_now()).size(), 101u);
+  // Once the old ones expire, new tracks are taken again.
+  clock.advance(std::chrono::seconds(3));
+  (void)live.take_changes(clock.mono_now());
+  EXPECT_TRUE(live.on_object(obj("flood", 6000), 0, 0, clock.utc_now(), clock.mono_now()));
+}
+
 }  // namespace
 }  // namespace livemap::hub
