@@ -17,6 +17,7 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -421,8 +422,18 @@ class Schema final : public SchemaBase {
     }
     const std::size_t errors_before = ctx.errors().size();
     if (node.IsMap()) {
+      std::set<std::string> seen;
       for (const auto& kv : node) {
+        if (!kv.first.IsScalar()) {
+          ctx.error(kv.first, path.empty() ? name_ : path, "a key must be a plain name, got " + describe_value(kv.first));
+          continue;
+        }
         const std::string key = kv.first.as<std::string>();
+        // YAML forbids duplicate keys, and yaml-cpp keeps one silently: say which.
+        if (!seen.insert(key).second) {
+          ctx.error(kv.first, join(path, key), "appears twice in this mapping");
+          continue;
+        }
         if (!find(key)) {
           std::string known;
           for (const auto& f : fields_) known += (known.empty() ? "" : ", ") + f.doc.key;

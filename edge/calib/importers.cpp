@@ -1,3 +1,5 @@
+#include <unistd.h>
+
 #include <cmath>
 #include <fstream>
 #include <memory>
@@ -179,6 +181,11 @@ Result<DsmTileResult> make_dsm_tile(const std::filesystem::path& dsm_in, const g
                                     const Eigen::Vector3d& origin, const std::filesystem::path& tile_out,
                                     const DsmTileOptions& options) {
   gdal_init();
+  std::error_code ec;
+  if (std::filesystem::exists(tile_out, ec) && std::filesystem::equivalent(dsm_in, tile_out, ec)) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      fmt::format("-o {} is the input DSM: refusing to replace the DSM with its crop", tile_out.string()));
+  }
   GDALDatasetH src = GDALOpen(dsm_in.c_str(), GA_ReadOnly);
   if (!src) return make_error(ErrorCode::kCorrupt, fmt::format("{} cannot be read as a raster: {}", dsm_in.string(), CPLGetLastErrorMsg()));
   double gt[6];
@@ -224,17 +231,39 @@ Result<DsmTileResult> make_dsm_tile(const std::filesystem::path& dsm_in, const g
   argv.push_back(nullptr);
   GDALWarpAppOptions* wopts = GDALWarpAppOptionsNew(argv.data(), nullptr);
   int usage_error = 0;
-  GDALDatasetH out = GDALWarp(tile_out.c_str(), nullptr, 1, &src, wopts, &usage_error);
+  // Written beside the output and renamed over it once complete: a failed run leaves an
+  // existing tile as it was and no partial file behind.
+  const std::filesystem::path tmp =
+      tile_out.parent_path() / fmt::format(".{}.{}.partial.tif", tile_out.filename().string(), static_cast<long>(::getpid()));
+  auto discard = [&] {
+    std::filesystem::remove(tmp, ec);
+    std::filesystem::remove(tmp.string() + ".aux.xml", ec);
+  };
+  GDALDatasetH out = GDALWarp(tmp.c_str(), nullptr, 1, &src, wopts, &usage_error);
   GDALWarpAppOptionsFree(wopts);
   if (!out) {
     const std::string why = CPLGetLastErrorMsg();
     GDALClose(src);
+    discard();
     return make_error(ErrorCode::kIo, "warping " + dsm_in.string() + " to " + tile_out.string() + ": " + why);
   }
   DsmTileResult result{bounds, GDALGetRasterXSize(out), GDALGetRasterYSize(out)};
-  GDALClose(out);
+  CPLErrorReset();
+  GDALClose(out);  // writes the file out (GDAL 3.6's GDALClose reports failures only through CPLGetLastErrorType)
+  const bool flushed = CPLGetLastErrorType() < CE_Failure;
   GDALClose(src);
   (void)zmax;
+  if (!flushed) {
+    const std::string why = CPLGetLastErrorMsg();
+    discard();
+    return make_error(ErrorCode::kIo, "writing " + tile_out.string() + ": " + why);
+  }
+  std::filesystem::rename(tmp, tile_out, ec);
+  if (ec) {
+    discard();
+    return make_error(ErrorCode::kIo, fmt::format("moving the tile into place at {}: {}", tile_out.string(), ec.message()));
+  }
+  std::filesystem::remove(tmp.string() + ".aux.xml", ec);
   return result;
 }
 

@@ -536,6 +536,7 @@ Result<std::string> install_bundle(const fs::path& bundle, const InstallOptions&
   }
   own(outbox.parent_path());
   own(outbox);
+  own(outbox.string() + ".lock");  // the edge takes the outbox's lock as its own user
   json record = meta;
   record["installed"] = opt.now.iso8601();
   record["outbox_first_seq"] = static_cast<uint64_t>(start_ms) * 1000 + 1;

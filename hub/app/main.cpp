@@ -15,8 +15,10 @@
 #include "common/core/signals.hpp"
 #include "common/core/version.hpp"
 #include "hub/app/backtest_cli.hpp"
+#include "hub/app/backup_cli.hpp"
 #include "hub/app/graph_cli.hpp"
 #include "hub/app/hub_runner.hpp"
+#include "hub/graph/road_graph.hpp"
 
 int main(int argc, char** argv) {
   using namespace livemap;
@@ -27,13 +29,24 @@ int main(int argc, char** argv) {
   auto* backtest_cmd = hub::add_backtest_command(app, backtest);
   hub::GraphCliOptions graph;
   auto* graph_cmd = hub::add_graph_command(app, graph);
+  hub::BackupCliOptions backup;
+  auto* backup_cmd = hub::add_backup_command(app, backup);
   app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
   if (backtest_cmd->parsed()) return hub::run_backtest_command(backtest);
   if (graph_cmd->parsed()) return hub::run_graph_command(graph);
+  if (backup_cmd->parsed()) return hub::run_backup_command(backup);
   int exit_code = 0;
   auto cfg = cli::load_config<config::HubConfig>(
-      start, "livemap-hub", [](const std::string& p, const std::vector<std::string>& o) { return config::load_hub(p, o); },
+      start, "livemap-hub",
+      [&start](const std::string& p, const std::vector<std::string>& o) -> Result<config::HubConfig> {
+        auto c = config::load_hub(p, o);
+        // --check-config checks what the hub would load at start: the road graph too.
+        if (c && start.check_only && !c->road_graph.empty()) {
+          if (auto g = hub::RoadGraph::load(c->road_graph); !g) return std::move(g).error().with_context("road_graph");
+        }
+        return c;
+      },
       [](const config::HubConfig& c) { return "hub " + c.id + ", " + std::to_string(c.cameras.size()) + " cameras"; }, exit_code);
   if (!cfg) return exit_code;
   log::set_level(cfg->log_level);

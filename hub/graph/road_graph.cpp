@@ -33,7 +33,29 @@ Result<RoadGraph> RoadGraph::load_geojson(const std::filesystem::path& file) {
   return parse_geojson(ss.str(), file.string());
 }
 
+namespace {
+
+// A GeoJSON "type" member, or "" where it is missing or not a string (json::value() would
+// throw on a type that is not a string).
+std::string type_of(const json& j) {
+  if (!j.is_object()) return "";
+  const auto it = j.find("type");
+  return it != j.end() && it->is_string() ? it->get<std::string>() : "";
+}
+
+}  // namespace
+
 Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::string& origin) {
+  // Every member is checked for its type before it is read; the catch is a backstop so that
+  // no document, however built, can take the hub down (a crash loop under Restart=always).
+  try {
+    return parse_geojson_checked(text, origin);
+  } catch (const json::exception& e) {
+    return make_error(ErrorCode::kInvalidArgument, origin + ": " + e.what());
+  }
+}
+
+Result<RoadGraph> RoadGraph::parse_geojson_checked(const std::string& text, const std::string& origin) {
   auto bad = [&](const std::string& what) { return make_error(ErrorCode::kInvalidArgument, origin + ": " + what); };
   json doc;
   try {
@@ -41,7 +63,7 @@ Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::s
   } catch (const json::parse_error& e) {
     return bad(std::string("not JSON: ") + e.what());
   }
-  if (!doc.is_object() || doc.value("type", "") != "FeatureCollection" || !doc.contains("features") || !doc["features"].is_array()) {
+  if (type_of(doc) != "FeatureCollection" || !doc.contains("features") || !doc["features"].is_array()) {
     return bad("not a GeoJSON FeatureCollection");
   }
   RoadGraph g;
@@ -51,7 +73,7 @@ Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::s
     const std::string where = fmt::format("features[{}]", i);
     if (!f.is_object() || !f.contains("geometry") || !f["geometry"].is_object()) return bad(where + ": no geometry");
     const json& geom = f["geometry"];
-    if (geom.value("type", "") != "LineString") return bad(where + ".geometry: type must be LineString");
+    if (type_of(geom) != "LineString") return bad(where + ".geometry: type must be LineString");
     const json props = f.value("properties", json::object());
     if (!props.is_object()) return bad(where + ".properties: not an object");
     RoadSegment s;
@@ -95,10 +117,11 @@ Result<RoadGraph> RoadGraph::parse_geojson(const std::string& text, const std::s
       s.length_m = measured;
     }
     if (props.contains("lanes") && !props["lanes"].is_null()) {
-      if (!props["lanes"].is_number_integer() || props["lanes"].get<int>() < 1 || props["lanes"].get<int>() > 16) {
+      // Read as 64 bits: 4294967297 must not pass as 1.
+      if (!props["lanes"].is_number_integer() || props["lanes"].get<int64_t>() < 1 || props["lanes"].get<int64_t>() > 16) {
         return bad(where + ".properties.lanes: must be an integer from 1 to 16");
       }
-      s.lanes = props["lanes"].get<int>();
+      s.lanes = static_cast<int>(props["lanes"].get<int64_t>());
     }
     if (props.contains("oneway") && !props["oneway"].is_null()) {
       if (!props["oneway"].is_boolean()) return bad(where + ".properties.oneway: must be true or false");

@@ -70,6 +70,7 @@ class RoadGraph {
   std::string to_geojson() const;
 
  private:
+  static Result<RoadGraph> parse_geojson_checked(const std::string& text, const std::string& origin);
   // Checks a segment against the graph (id length and uniqueness, distinct ends, positive
   // length, lanes, geometry) and adds it; `where` names it in the error.
   Status insert(RoadSegment s, const std::string& where);

@@ -230,6 +230,123 @@ std::size_t count_lines(const fs::path& log, const std::string& needle) {
   return n;
 }
 
+// libfaketime (Debian's faketime) shifts an edge's wall clock; the monotonic clock stays real.
+const fs::path kFaketime = "/usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1";
+
+TEST(Fault, EdgeClocksAheadBehindAndSteppingLoseNothing) {
+  if (!fs::exists(kFaketime)) GTEST_SKIP() << kFaketime << " is missing (Debian package faketime): clock fault test skipped";
+  Rig rig;
+  rig.start_hub();
+  // sim-0 an hour ahead for its whole life; sim-1 right at first, then a step back of an hour.
+  test::write_file(rig.dir / "sim-1.faketime", "+0");
+  auto edge = [&](const std::string& camera, const std::string& faketime_env) {
+    return std::make_unique<test::Process>(
+        "/usr/bin/env",
+        std::vector<std::string>{"LD_PRELOAD=" + kFaketime.string(), faketime_env, "FAKETIME_DONT_FAKE_MONOTONIC=1", "FAKETIME_CACHE_DURATION=1",
+                                 (test::bin_dir() / "livemap-bench").string(), "edge-sim", "--camera", camera, "--domain", std::to_string(rig.domain),
+                                 "--outbox-dir", (rig.dir / "outbox").string(), "--rate", "100", "--segments", "20", "--resend-after", "2",
+                                 "--drain", "120"},
+        rig.dir / (camera + "-0.log"));
+  };
+  rig.edges["sim-0"] = edge("sim-0", "FAKETIME=+1h");
+  rig.edges["sim-1"] = edge("sim-1", "FAKETIME_TIMESTAMP_FILE=" + (rig.dir / "sim-1.faketime").string());
+  auto cameras = [&] {
+    std::map<std::string, nlohmann::json> out;
+    const auto r = test::http_get(rig.port, "/api/v1/cameras");
+    if (r.status != 200) return out;
+    const auto doc = nlohmann::json::parse(r.body);  // kept: a range-for over a temporary's member dangles
+    for (const auto& c : doc["cameras"]) out[c["id"].get<std::string>()] = c;
+    return out;
+  };
+  ASSERT_TRUE(test::eventually([&] { auto c = cameras(); return c["sim-0"]["online"] == true && c["sim-1"]["online"] == true; }, 20s))
+      << "a camera whose clock is an hour ahead is seen";
+  int offline_samples = 0, samples = 0;
+  auto watch = [&](std::chrono::seconds for_how_long) {
+    const auto until = std::chrono::steady_clock::now() + for_how_long;
+    while (std::chrono::steady_clock::now() < until) {
+      auto c = cameras();
+      ++samples;
+      offline_samples += (c["sim-0"]["online"] != true) + (c["sim-1"]["online"] != true);
+      std::this_thread::sleep_for(250ms);
+    }
+  };
+  watch(4s);
+  test::write_file(rig.dir / "sim-1.faketime", "-1h");  // the step back
+  watch(8s);
+  EXPECT_EQ(offline_samples, 0) << "of " << samples << " samples: a camera went offline for its clock";
+  auto c = cameras();
+  EXPECT_NEAR(c["sim-0"]["clock"]["offset_s"].get<double>(), 3600, 2);
+  EXPECT_EQ(c["sim-0"]["clock"]["fault"], true);
+  EXPECT_NEAR(c["sim-1"]["clock"]["offset_s"].get<double>(), -3600, 2) << "the step back was taken";
+  EXPECT_GE(c["sim-1"]["clock"]["steps"].get<int>(), 1);
+  const std::string metrics = test::http_get(rig.port, "/metrics").body;
+  EXPECT_NE(metrics.find("livemap_camera_clock_fault{camera=\"sim-0\"} 1"), std::string::npos);
+  const auto r0 = rig.finish_edge("sim-0");
+  const auto r1 = rig.finish_edge("sim-1");
+  rig.hub->signal(SIGTERM);
+  rig.hub->wait(30s);
+  rig.expect_exactly_once("sim-0", r0);
+  rig.expect_exactly_once("sim-1", r1);
+  auto db = sql::Database::open(rig.db_path, true);
+  ASSERT_TRUE(db);
+  const int64_t n0 = *db->query_int("SELECT COUNT(*) FROM segment_observation WHERE camera_id = 'sim-0'");
+  const int64_t corrected0 = *db->query_int(
+      "SELECT COUNT(*) FROM segment_observation WHERE camera_id = 'sim-0' AND clock_correction_ms BETWEEN 3598000 AND 3602000");
+  std::printf("clock +1 h: %lld of %lld records corrected by the camera's offset\n", static_cast<long long>(corrected0), static_cast<long long>(n0));
+  EXPECT_EQ(corrected0, n0) << "every record of the camera an hour ahead is corrected and flagged";
+  const int64_t late = *db->query_int(
+      "SELECT COUNT(*) FROM segment_observation WHERE camera_id = 'sim-1' AND ABS(window_start_ms - t_received_ms) > 120000");
+  std::printf("clock stepping back 1 h: %lld records stored more than 2 min from their receipt time\n", static_cast<long long>(late));
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM rejected_record"), 0) << "nothing refused for its clock";
+}
+
+TEST(Fault, ABackupOfARunningHubIsConsistentAndComplete) {
+  Rig rig;
+  rig.start_hub();
+  rig.start_edge("sim-0", 400);
+  std::this_thread::sleep_for(4s);
+  // A plain copy of the main file misses what is still in the WAL.
+  fs::copy_file(rig.db_path, rig.dir / "plain-copy.sqlite3");
+  const double committed = metric(rig.port, "livemap_store_committed_total");
+  const auto r = test::run_cli("livemap-hub", {"backup", "--config", (rig.dir / "hub.yaml").string(), "--to", (rig.dir / "backup.sqlite3").string(), "--json"},
+                               rig.dir);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const auto summary = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+  EXPECT_EQ(summary["integrity"], "ok");
+  std::printf("backup of a running hub: %s\n", summary.dump().c_str());
+  auto copy = sql::Database::open(rig.dir / "backup.sqlite3", true);
+  ASSERT_TRUE(copy) << copy.error().message;
+  const int64_t rows = *copy->query_int("SELECT COUNT(*) FROM segment_observation");
+  {
+    auto plain = sql::Database::open(rig.dir / "plain-copy.sqlite3", true);
+    auto n = plain ? plain->query_int("SELECT COUNT(*) FROM segment_observation") : Result<int64_t>(make_error(ErrorCode::kNotFound, ""));
+    std::printf("cp of the main file: %s segment rows; the online backup: %lld\n", n ? std::to_string(*n).c_str() : "no table,",
+                static_cast<long long>(rows));
+  }
+  EXPECT_GT(rows, 0);
+  EXPECT_GE(static_cast<double>(rows + *copy->query_int("SELECT COUNT(*) FROM edge_health")), committed * 0.9)
+      << "the backup holds what was committed when it started";
+  // Consistent: acknowledged seqs are all present in the copy.
+  const int64_t acked = *copy->query_int("SELECT acked_seq FROM camera_ack WHERE camera_id = 'sim-0'");
+  const int64_t first = *copy->query_int("SELECT MIN(seq) FROM segment_observation WHERE camera_id = 'sim-0'");
+  EXPECT_EQ(*copy->query_int("SELECT COUNT(*) FROM segment_observation WHERE camera_id = 'sim-0' AND seq <= " + std::to_string(acked)),
+            acked - first + 1);
+  // Refused: a backup onto the database itself.
+  const auto self = test::run_cli("livemap-hub", {"backup", "--database", rig.db_path.string(), "--to", rig.db_path.string()}, rig.dir);
+  EXPECT_EQ(self.rc, 2);
+  EXPECT_NE(self.out.find("is the database itself"), std::string::npos) << self.out;
+  const auto range = rig.finish_edge("sim-0");
+  rig.hub->signal(SIGTERM);
+  rig.hub->wait(30s);
+  rig.expect_exactly_once("sim-0", range);
+  // The restore is the copy put in place of the database while the hub is stopped.
+  fs::copy_file(rig.dir / "backup.sqlite3", rig.db_path, fs::copy_options::overwrite_existing);
+  fs::remove(rig.db_path.string() + "-wal");
+  fs::remove(rig.db_path.string() + "-shm");
+  rig.start_hub();
+  EXPECT_EQ(test::http_get(rig.port, "/healthz").status, 200) << "a hub starts on the restored copy";
+}
+
 TEST(Fault, DiskFullIsReportedAndRecoversOnceSpaceReturnsLosingNothing) {
   test::TempDir scratch;
   SmallDisk disk(scratch.path(), 8);

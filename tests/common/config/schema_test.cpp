@@ -99,6 +99,18 @@ TEST(CameraConfig, AllErrorsAreReportedAtOnceWithLineNumbers) {
   EXPECT_NE(m.find("cam.yaml:5:18: intrinsics.fx: value 0 is below the minimum 1 px"), std::string::npos) << m;
 }
 
+TEST(CameraConfig, DuplicateKeysAreRefusedWithTheirLine) {
+  TempDir dir;
+  write_file(dir / "cam.yaml", std::string(kMinimalCamera) + "log_level: info\nlog_level: debug\n");
+  auto c = load_camera(dir / "cam.yaml");
+  ASSERT_FALSE(c) << "yaml-cpp would keep one of them silently";
+  EXPECT_NE(c.error().message.find("log_level: appears twice in this mapping"), std::string::npos) << c.error().message;
+  write_file(dir / "nested.yaml", std::string(kMinimalCamera) + "health: {period_s: 1, period_s: 2}\n");
+  c = load_camera(dir / "nested.yaml");
+  ASSERT_FALSE(c);
+  EXPECT_NE(c.error().message.find("health.period_s: appears twice"), std::string::npos) << c.error().message;
+}
+
 TEST(CameraConfig, SyntaxErrorNamesTheLine) {
   TempDir dir;
   write_file(dir / "cam.yaml", "id: x\nsite: [unclosed\n");

@@ -132,6 +132,19 @@ TEST(CalibCli, DsmTileForACameraConfig) {
                          (dir / "t2.tif").string()}, dir);
   EXPECT_EQ(bad.rc, 1);
   EXPECT_NE(bad.out.find("cannot be read as a raster"), std::string::npos) << bad.out;
+  for (const auto& e : std::filesystem::directory_iterator(dir.path())) {
+    EXPECT_EQ(e.path().filename().string().find("partial"), std::string::npos) << "no partial output left: " << e.path();
+  }
+
+  // -o naming the input DSM (here through another spelling of its path) is refused and the
+  // DSM is left whole; before, the crop replaced it.
+  std::filesystem::copy_file(test::shared_data("dsm/athens/DSM.tif"), dir / "DSM.tif");
+  const auto size = std::filesystem::file_size(dir / "DSM.tif");
+  const CliRun self = calib({"dsm-tile", "--dsm", (dir / "DSM.tif").string(), "--camera", (dir / "cam.yaml").string(), "-o",
+                          (dir.path() / "." / "DSM.tif").string()}, dir);
+  EXPECT_EQ(self.rc, 1) << self.out;
+  EXPECT_NE(self.out.find("is the input DSM"), std::string::npos) << self.out;
+  EXPECT_EQ(std::filesystem::file_size(dir / "DSM.tif"), size);
 }
 
 TEST(CalibCli, IntrinsicsWriteIntoTheCameraConfig) {

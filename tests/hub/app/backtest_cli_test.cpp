@@ -116,5 +116,21 @@ TEST(BacktestCli, BadInputIsRefusedWithTheReason) {
   EXPECT_NE(no_adj.out.find("needs --adjacency"), std::string::npos) << no_adj.out;
 }
 
+TEST(HubCli, CheckConfigLoadsTheRoadGraphAndNamesItsFault) {
+  test::TempDir dir;
+  // "type" not a string: once an uncaught exception (exit 134, a crash loop under Restart=always).
+  test::write_file(dir / "roads.geojson", R"({"type": {"no": "string"}, "features": []})");
+  test::write_file(dir / "hub.yaml", "id: hub-x\nsite: {name: x, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
+                                     "road_graph: " + (dir / "roads.geojson").string() + "\ncameras: [{id: a}]\n");
+  auto r = hub({"--config", (dir / "hub.yaml").string(), "--check-config"}, dir);
+  EXPECT_EQ(r.rc, 2) << r.out;
+  EXPECT_NE(r.out.find("road_graph: " + (dir / "roads.geojson").string() + ": not a GeoJSON FeatureCollection"), std::string::npos) << r.out;
+  // And the hub itself refuses to start with the same message instead of aborting.
+  r = hub({"--config", (dir / "hub.yaml").string()}, dir);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("not a GeoJSON FeatureCollection"), std::string::npos) << r.out;
+}
+
 }  // namespace
 }  // namespace livemap

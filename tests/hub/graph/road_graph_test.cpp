@@ -44,6 +44,12 @@ TEST(RoadGraph, BadGraphsAreReportedWithTheFeatureAndProperty) {
       {graph(line(R"({"id": "x", "from": "a", "to": "b"})", "[[4.3, 52.0]]")), "at least two positions"},
       {graph(line(R"({"id": "x", "from": "a", "to": "b"})", "[[430000, 52.0], [4.3, 52.1]]")), "is not WGS84"},
       {graph(line(R"({"id": "an-id-that-is-far-too-long-for-the-wire", "from": "a", "to": "b"})")), "longer than 31"},
+      // Members of the wrong JSON type: refused by name, never an uncaught exception.
+      {R"({"type": 7, "features": []})", "not a GeoJSON FeatureCollection"},
+      {R"({"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": {"type": ["LineString"]}}]})", "features[0].geometry: type must be LineString"},
+      {graph(line(R"({"id": "x", "from": "a", "to": "b", "lanes": 4294967297})")), "features[0].properties.lanes: must be an integer from 1 to 16"},
+      {graph(line(R"({"id": "x", "from": "a", "to": "b"})", R"([[4.3, 52.0], "x"])")), "coordinates[1]: not a [lon, lat] position"},
+      {R"({"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": {"a": 1}}, "properties": {"id": "x", "from": "a", "to": "b"}}]})", "at least two positions"},
   };
   for (const auto& c : cases) {
     auto g = RoadGraph::parse_geojson(c.text, "roads.geojson");
