@@ -128,6 +128,10 @@ add_dependencies(test_edge_calib_calib_cli_test livemap-calib)
 livemap_test(NAME integration/fault_test SOURCES integration/fault_test.cpp
   DEPS livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 600)
 add_dependencies(test_integration_fault_test livemap-hub livemap-bench)
+livemap_test(NAME integration/hostile_peer_test SOURCES integration/hostile_peer_test.cpp
+  DEPS livemap_dds livemap_wire CycloneDDS::ddsc livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 300)
+target_include_directories(test_integration_hostile_peer_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})
+add_dependencies(test_integration_hostile_peer_test livemap-hub)
 add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_test --gtest_filter=Fault.HubDownForAWhile*)
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)

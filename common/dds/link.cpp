@@ -1,6 +1,10 @@
 #include "common/dds/link.hpp"
 
+#include <algorithm>
 #include <array>
+#include <chrono>
+#include <mutex>
+#include <unordered_map>
 #include <cstring>
 
 #include "common/dds/adapters.hpp"
@@ -55,6 +59,11 @@ Result<Entity> make_reader(dds_entity_t participant) {
     // The hub's reader holds what its store has not drained yet.
     dds_qset_resource_limits(qos.get(), 200'000, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
   }
+  if (TopicTraits<W>::qos == TopicQos::kLive) {
+    // One instance per live track; edges unregister ended tracks (EdgeLink), so this bounds
+    // only what a peer inventing track ids can make the hub hold (about 450 bytes each).
+    dds_qset_resource_limits(qos.get(), kMaxLiveInstances, kMaxLiveInstances, 1);
+  }
   auto r = check_entity(dds_create_reader(participant, *topic, qos.get(), nullptr),
                         std::string("creating reader for ") + TopicTraits<W>::name);
   if (!r) return std::move(r).error();
@@ -101,6 +110,11 @@ Status first_failure(std::initializer_list<Status> steps) {
 }  // namespace
 
 struct EdgeLink::Impl {
+  // Live tracks by id with the time of their last sample: a track silent for kRetireAfter is
+  // unregistered, so that the hub's reader can let its instance go.
+  std::mutex live_mu;
+  std::unordered_map<uint64_t, std::chrono::steady_clock::time_point> live_tracks;
+  std::chrono::steady_clock::time_point last_sweep{};
   std::string camera_id;
   std::function<void(const HubAck&)> on_ack;
   bool batch = false;
@@ -161,7 +175,29 @@ Status EdgeLink::publish(const ObjectState& r) {
   if (auto st = to_wire(r, w); !st) return st;
   Status st = write(impl_->objects.get(), w, kTopicObjectState);
   if (impl_->batch) dds_write_flush(impl_->objects.get());
+  retire_silent_tracks(r.track_id);
   return st;
+}
+
+void EdgeLink::retire_silent_tracks(uint64_t published) {
+  constexpr auto kRetireAfter = std::chrono::seconds(10);
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard lock(impl_->live_mu);
+  impl_->live_tracks[published] = now;
+  if (now - impl_->last_sweep < std::chrono::seconds(1)) return;
+  impl_->last_sweep = now;
+  for (auto it = impl_->live_tracks.begin(); it != impl_->live_tracks.end();) {
+    if (now - it->second < kRetireAfter) {
+      ++it;
+      continue;
+    }
+    livemap_wire_ObjectState key{};
+    std::memcpy(key.camera_id, impl_->camera_id.data(), std::min(impl_->camera_id.size(), sizeof key.camera_id - 1));
+    key.track_id = it->first;
+    key.schema_version = kRecordSchemaVersion;
+    (void)dds_unregister_instance(impl_->objects.get(), &key);
+    it = impl_->live_tracks.erase(it);
+  }
 }
 Status EdgeLink::publish(const SegmentObservation& r) {
   livemap_wire_SegmentObservation w;

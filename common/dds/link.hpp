@@ -28,6 +28,10 @@ inline constexpr const char* kTopicMovableObjectEvent = "livemap_MovableObjectEv
 inline constexpr const char* kTopicEdgeHealth = "livemap_EdgeHealth";
 inline constexpr const char* kTopicHubAck = "livemap_HubAck";
 
+// Live-object instances a hub's reader holds at most (all cameras): past it, samples of new
+// tracks are rejected by DDS until old instances go (edges unregister ended tracks).
+inline constexpr int kMaxLiveInstances = 50'000;
+
 // The edge's side: writers for every edge topic and a reader of the hub's acks for this
 // camera. Acks are delivered on the link's own thread after start().
 class EdgeLink final : public RecordPublisher {
@@ -50,6 +54,9 @@ class EdgeLink final : public RecordPublisher {
 
  private:
   explicit EdgeLink(std::unique_ptr<Impl> impl);
+  // Unregisters the ObjectState instances of tracks silent for 10 s (checked once a second),
+  // so that readers do not keep an instance for every track this edge ever published.
+  void retire_silent_tracks(uint64_t published);
   std::unique_ptr<Impl> impl_;
 };
 

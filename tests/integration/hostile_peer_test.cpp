@@ -1,0 +1,172 @@
+// A hostile DDS peer against a real hub process: a participant built on the generated wire
+// types (as anyone on the bus could build one) sends what no real edge sends. The hub must
+// settle what can never become valid, so one bad record cannot hold a camera's ack back; keep
+// its memory bounded under a flood of invented live objects; and count and rate-limit the
+// rejects of cameras it does not know.
+#include <unistd.h>
+
+#include <cstring>
+#include <fstream>
+#include <random>
+#include <thread>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "common/dds/adapters.hpp"
+#include "common/dds/cyclone.hpp"
+#include "common/dds/link.hpp"
+#include "common/sqlite/sqlite.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+double metric(uint16_t port, const std::string& series) {
+  const std::string body = test::http_get(port, "/metrics").body;
+  const auto at = body.find("\n" + series + " ");
+  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 2);
+}
+
+long rss_kib(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
+  }
+  return -1;
+}
+
+// A participant with raw writers on the livemap topics and a reader of the hub's acks.
+struct Peer {
+  std::unique_ptr<dds::Participant> participant;
+  dds_entity_t segments = 0, objects = 0, health = 0, acks = 0;
+
+  explicit Peer(int domain) {
+    auto p = dds::Participant::create(domain, {});
+    EXPECT_TRUE(p) << p.error().message;
+    participant = std::move(*p);
+    segments = writer(&livemap_wire_SegmentObservation_desc, dds::kTopicSegmentObservation, dds::TopicQos::kEvent);
+    objects = writer(&livemap_wire_ObjectState_desc, dds::kTopicObjectState, dds::TopicQos::kLive);
+    health = writer(&livemap_wire_EdgeHealth_desc, dds::kTopicEdgeHealth, dds::TopicQos::kState);
+    auto qos = dds::make_qos(dds::TopicQos::kState);
+    const dds_entity_t topic = dds_create_topic(participant->get(), &livemap_wire_HubAck_desc, dds::kTopicHubAck, qos.get(), nullptr);
+    acks = dds_create_reader(participant->get(), topic, qos.get(), nullptr);
+  }
+  dds_entity_t writer(const dds_topic_descriptor_t* desc, const char* name, dds::TopicQos kind) {
+    auto qos = dds::make_qos(kind);
+    const dds_entity_t topic = dds_create_topic(participant->get(), desc, name, qos.get(), nullptr);
+    EXPECT_GT(topic, 0) << name;
+    const dds_entity_t w = dds_create_writer(participant->get(), topic, qos.get(), nullptr);
+    EXPECT_GT(w, 0) << name;
+    return w;
+  }
+  // The highest ack the hub published for `camera` so far (0: none).
+  uint64_t acked(const std::string& camera) {
+    void* samples[16] = {};
+    dds_sample_info_t infos[16];
+    uint64_t best = 0;
+    const int n = dds_read(acks, samples, infos, 16, 16);
+    for (int i = 0; i < n; ++i) {
+      const auto* a = static_cast<const livemap_wire_HubAck*>(samples[i]);
+      if (infos[i].valid_data && camera == a->camera_id) best = std::max<uint64_t>(best, a->acked_seq);
+    }
+    if (n > 0) dds_return_loan(acks, samples, n);
+    return best;
+  }
+  bool wait_matched(dds_entity_t w) {
+    return test::eventually([&] {
+      dds_publication_matched_status_t st{};
+      return dds_get_publication_matched_status(w, &st) == 0 && st.current_count > 0;
+    }, 20s);
+  }
+};
+
+livemap_wire_SegmentObservation segment(const std::string& camera, uint64_t seq, int64_t t_ms) {
+  livemap_wire_SegmentObservation w{};
+  const SegmentObservation o{.camera_id = camera, .segment_id = "s1", .window_start = UtcTime::from_ms(t_ms), .seq = seq,
+                             .window = std::chrono::seconds(30), .count = 3, .flow_vph = 360, .speed_mean_mps = 10};
+  EXPECT_TRUE(dds::to_wire(o, w));
+  return w;
+}
+
+TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
+  test::TempDir dir;
+  const int domain = test::unique_domain_id();
+  const uint16_t port = test::free_port();
+  test::write_file(dir / "hub.yaml", "id: hub-h\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
+                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
+                                     "cameras: [{id: cam-h}]\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
+  test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
+  Peer peer(domain);
+  ASSERT_TRUE(peer.wait_matched(peer.segments));
+  ASSERT_TRUE(peer.wait_matched(peer.health));
+  const int64_t now_ms = SystemClock().utc_now().ms();
+  livemap_wire_EdgeHealth h{};
+  ASSERT_TRUE(dds::to_wire(EdgeHealth{.camera_id = "cam-h", .t_sent = UtcTime::from_ms(now_ms), .state = EdgeState::kRunning}, h));
+  ASSERT_EQ(dds_write(peer.health, &h), 0);
+
+  // 1 valid; 2 occupancy 5000 permille; 3 schema_version 0; 4 a window start in the year
+  // 2554; 5 valid. Before, seq 2 was never settled and the ack stayed at 1 for ever. (A sample
+  // Cyclone DDS cannot deserialize at all, such as an unterminated bounded string, never
+  // reaches the hub's code; only a peer impersonating the camera can send one.)
+  auto s1 = segment("cam-h", 1, now_ms);
+  auto s2 = segment("cam-h", 2, now_ms);
+  s2.occupancy_permille = 5000;
+  auto s3 = segment("cam-h", 3, now_ms);
+  s3.schema_version = 0;
+  auto s4 = segment("cam-h", 4, now_ms);
+  s4.window_start_ms = 18'446'744'073'709'551;
+  auto s5 = segment("cam-h", 5, now_ms);
+  for (auto* s : {&s1, &s2, &s3, &s4, &s5}) ASSERT_EQ(dds_write(peer.segments, s), 0);
+  EXPECT_TRUE(test::eventually([&] { return peer.acked("cam-h") >= 5; }, 15s)) << "the ack moved past every bad seq";
+  {
+    auto db = sql::Database::open(dir / "hub.sqlite3", true);
+    ASSERT_TRUE(db);
+    EXPECT_EQ(*db->query_text("SELECT group_concat(seq || ':' || reason, ' ') FROM (SELECT * FROM rejected_record ORDER BY seq)"),
+              "2:out_of_range 3:malformed 4:malformed");
+    EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation"), 2);
+  }
+
+  // A flood of invented live objects from the registered camera.
+  ASSERT_TRUE(peer.wait_matched(peer.objects));
+  const long rss_before = rss_kib(hub.pid());
+  std::mt19937_64 rng(7);
+  for (int i = 0; i < 150'000; ++i) {
+    livemap_wire_ObjectState o{};
+    ASSERT_TRUE(dds::to_wire(ObjectState{.camera_id = "cam-h", .track_id = rng(), .t_capture = SystemClock().utc_now(),
+                                         .object_class = ObjectClass::kCar, .position_in_site_m = {10, 20, 0}, .confidence = 0.5},
+                             o));
+    (void)dds_write(peer.objects, &o);
+  }
+  // Unknown cameras, each a new id.
+  for (int i = 0; i < 5000; ++i) {
+    livemap_wire_EdgeHealth u{};
+    ASSERT_TRUE(dds::to_wire(EdgeHealth{.camera_id = "intruder-" + std::to_string(i), .t_sent = UtcTime::from_ms(now_ms)}, u));
+    (void)dds_write(peer.health, &u);
+  }
+  std::this_thread::sleep_for(2s);
+  const long rss_after = rss_kib(hub.pid());
+  const double live = metric(port, "livemap_live_objects");
+  const double refused = metric(port, "livemap_live_objects_refused_total");
+  std::printf("object flood: 150000 invented tracks; live objects %.0f, refused %.0f; hub RSS %ld -> %ld KiB (+%ld)\n", live, refused,
+              rss_before, rss_after, rss_after - rss_before);
+  EXPECT_LE(live, 2000) << "at most ingest.max_objects_per_camera";
+  EXPECT_GT(refused, 1000) << "past its bound the camera's new tracks are refused";
+  EXPECT_LT(rss_after - rss_before, 48 * 1024) << "the flood grows the hub by less than 48 MiB (DDS holds at most 50 000 live instances)";
+  const std::string log = test::read_file(dir / "hub.log");
+  std::size_t lines = 0;
+  for (std::size_t at = log.find("[hub.ingest]"); at != std::string::npos; at = log.find("[hub.ingest]", at + 1)) ++lines;
+  std::printf("hub.ingest log lines after 5000 unknown camera ids and the flood: %zu\n", lines);
+  EXPECT_LE(lines, 1100u) << "rejects are logged once per camera and reason, with a bound on the pairs";
+  EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
+  hub.signal(SIGTERM);
+  EXPECT_TRUE(hub.wait(30s));
+}
+
+}  // namespace
+}  // namespace livemap
