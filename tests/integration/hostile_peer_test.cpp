@@ -6,10 +6,13 @@
 #include <unistd.h>
 
 #include <cstring>
+#include <iterator>
+#include <sstream>
 #include <fstream>
 #include <random>
 #include <thread>
 
+#include <boost/asio/ip/tcp.hpp>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -164,6 +167,58 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   std::printf("hub.ingest log lines after 5000 unknown camera ids and the flood: %zu\n", lines);
   EXPECT_LE(lines, 1100u) << "rejects are logged once per camera and reason, with a bound on the pairs";
   EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
+  hub.signal(SIGTERM);
+  EXPECT_TRUE(hub.wait(30s));
+}
+
+// /proc/<pid>/stat: user + system CPU time in clock ticks.
+long cpu_ticks(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::istringstream fields(stat.substr(stat.rfind(')') + 2));
+  std::string f;
+  long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14) utime = std::atol(f.c_str());
+    if (i == 15) stime = std::atol(f.c_str());
+  }
+  return utime + stime;
+}
+
+TEST(HostileHttp, OutOfDescriptorsTheHubPausesAcceptingInsteadOfSpinning) {
+  test::TempDir dir;
+  const uint16_t port = test::free_port();
+  test::write_file(dir / "hub.yaml", "id: hub-fd\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
+                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
+                                     "cameras: [{id: a}]\ndds: {domain_id: " + std::to_string(test::unique_domain_id()) + "}\nlog_level: info\n");
+  // 128 descriptors: the systemd default of 1024 scaled down, so a few hundred clients exhaust it.
+  test::Process hub("/usr/bin/prlimit", {"--nofile=128:128", (test::bin_dir() / "livemap-hub").string(), "--config", (dir / "hub.yaml").string()},
+                    dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
+  boost::asio::io_context ioc;
+  std::vector<std::unique_ptr<boost::asio::ip::tcp::socket>> clients;
+  for (int i = 0; i < 400; ++i) {
+    auto s = std::make_unique<boost::asio::ip::tcp::socket>(ioc);
+    boost::system::error_code ec;
+    s->connect({boost::asio::ip::make_address("127.0.0.1"), port}, ec);
+    if (!ec) clients.push_back(std::move(s));
+  }
+  std::this_thread::sleep_for(1s);
+  const long ticks0 = cpu_ticks(hub.pid());
+  std::this_thread::sleep_for(4s);
+  const long ticks = cpu_ticks(hub.pid()) - ticks0;
+  const double cpu = static_cast<double>(ticks) / static_cast<double>(sysconf(_SC_CLK_TCK)) / 4.0;
+  const std::string log = test::read_file(dir / "hub.log");
+  std::size_t accept_lines = 0;
+  for (std::size_t at = log.find("accept failed"); at != std::string::npos; at = log.find("accept failed", at + 1)) ++accept_lines;
+  std::printf("descriptors exhausted by %zu clients: hub CPU %.0f %% of a core over 4 s, %zu accept log lines\n", clients.size(), cpu * 100,
+              accept_lines);
+  EXPECT_GT(accept_lines, 0u) << "the limit was reached";
+  EXPECT_LT(cpu, 0.3) << "the hub does not spin on accept";
+  EXPECT_LE(accept_lines, 8u) << "at most one line a second";
+  clients.clear();
+  EXPECT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 10s)) << "serving again once clients leave";
   hub.signal(SIGTERM);
   EXPECT_TRUE(hub.wait(30s));
 }
