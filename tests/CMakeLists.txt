@@ -151,3 +151,8 @@ add_test(NAME integration/map_page_browser_test
           ${CMAKE_BINARY_DIR}/tests/browser)
 set_tests_properties(integration/map_page_browser_test PROPERTIES ENVIRONMENT "${LIVEMAP_TEST_ENV}"
   LABELS "integration;browser;slow" TIMEOUT 300)
+
+# libFuzzer harnesses: only in an instrumented clang build (-DLIVEMAP_FUZZ=ON; tests/fuzz).
+if(LIVEMAP_FUZZ)
+  add_subdirectory(fuzz)
+endif()

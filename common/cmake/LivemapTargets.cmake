@@ -19,6 +19,11 @@ if(LIVEMAP_ASAN)
   target_compile_options(livemap_build_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   target_link_options(livemap_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
+if(LIVEMAP_FUZZ)
+  target_compile_options(livemap_build_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                         -fno-sanitize-recover=undefined)
+  target_link_options(livemap_build_flags INTERFACE -fsanitize=address,undefined)
+endif()
 if(LIVEMAP_TSAN)
   # -Wno-tsan: GCC warns on atomic_thread_fence inside Asio, which TSan cannot model.
   target_compile_options(livemap_build_flags INTERFACE -fsanitize=thread -fno-omit-frame-pointer -Wno-tsan)

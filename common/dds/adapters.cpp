@@ -109,6 +109,14 @@ int64_t raw(const E& field) {
   return v;
 }
 
+// A wire boolean as the byte that arrived: any non-zero byte is true (reading a byte other
+// than 0 or 1 through bool would be undefined behaviour).
+bool flag(const bool& field) {
+  uint8_t v = 0;
+  std::memcpy(&v, &field, 1);
+  return v != 0;
+}
+
 }  // namespace
 
 Status to_wire(const ObjectState& in, livemap_wire_ObjectState& out) {
@@ -322,7 +330,7 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   out.drops_total = in.drops_total;
   out.uptime_s = in.uptime_s;
   if (static_cast<uint16_t>(in.temperature_dc) != kTemperatureUnknown) out.temperature_c = in.temperature_dc / 10.0;
-  out.tamper = in.tamper;
+  out.tamper = flag(in.tamper);
   out.outbox_depth = in.outbox_depth;
   out.source_reconnects = in.source_reconnects;
   out.last_seq = u.seq(in.last_seq, "last_seq");
@@ -331,7 +339,7 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   out.outbox_floor_seq = u.seq(in.outbox_floor_seq, "outbox_floor_seq");
   if (in.tamper_changed_ms != 0) out.tamper_changed = u.time(in.tamper_changed_ms, "tamper_changed_ms");
   out.tamper_events = in.tamper_events;
-  out.illuminator_on = in.illuminator_on;
+  out.illuminator_on = flag(in.illuminator_on);
   out.hub_outages = in.hub_outages;
   out.last_outage_s = in.last_outage_s;
   out.clock_sync = u.enumeration<ClockSync>(in.clock_sync, 3, "clock_sync");

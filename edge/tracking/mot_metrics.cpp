@@ -1,6 +1,7 @@
 #include "edge/tracking/mot_metrics.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -27,6 +28,16 @@ Result<std::vector<MotBox>> read_mot(const std::filesystem::path& file) {
     }
     if (!(b.box.width > 0 && b.box.height > 0)) {
       return make_error(ErrorCode::kInvalidArgument, file.string() + ":" + std::to_string(line_no) + ": box without area");
+    }
+    // Frame and id are integers (some writers print them as 1.0); anything else, or a box that
+    // is not finite, would reach integer conversions and IoU arithmetic as garbage.
+    constexpr double kMaxExact = 9'007'199'254'740'992.0;  // 2^53
+    auto whole = [&](double v) { return std::isfinite(v) && std::floor(v) == v && std::fabs(v) <= kMaxExact; };
+    if (!whole(frame) || !whole(id)) {
+      return make_error(ErrorCode::kInvalidArgument, file.string() + ":" + std::to_string(line_no) + ": frame and id must be integers");
+    }
+    if (!std::isfinite(b.box.left) || !std::isfinite(b.box.top) || !std::isfinite(b.box.width) || !std::isfinite(b.box.height)) {
+      return make_error(ErrorCode::kInvalidArgument, file.string() + ":" + std::to_string(line_no) + ": box is not finite");
     }
     b.frame = static_cast<int64_t>(frame);
     b.id = static_cast<int64_t>(id);

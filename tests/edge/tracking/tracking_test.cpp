@@ -343,6 +343,16 @@ TEST(MotMetrics, ReadsMotFilesAndRefusesBrokenOnes) {
   auto bad = read_mot(dir.path() / "b.txt");
   ASSERT_FALSE(bad);
   EXPECT_NE(bad.error().message.find("b.txt:2"), std::string::npos);
+  // Found by fuzz_mot (tests/fuzz/regressions/fuzz_mot): a frame number past int64 was
+  // converted with undefined behaviour; infinite boxes passed the area check.
+  for (const char* line : {"1,166666666666666666666,100.5,200,30,80,1,-1\n", "1e300,1,10,20,30,40\n", "nan,1,10,20,30,40\n",
+                           "1.5,1,10,20,30,40\n", "1,1,10,20,inf,40\n"}) {
+    test::write_file(dir.path() / "c.txt", line);
+    auto r2 = read_mot(dir.path() / "c.txt");
+    EXPECT_FALSE(r2) << line;
+  }
+  test::write_file(dir.path() / "d.txt", "1.0,2.0,10,20,30,40\n");
+  EXPECT_TRUE(read_mot(dir.path() / "d.txt")) << "integers written as 1.0 are fine";
 }
 
 }  // namespace
