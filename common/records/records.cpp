@@ -42,6 +42,13 @@ const char* to_string(ClockSync s) {
   return "unknown";
 }
 
+std::optional<ClockSync> clock_sync_from_string(std::string_view s) {
+  for (ClockSync c : {ClockSync::kUnknown, ClockSync::kUnsynchronised, ClockSync::kSynchronised}) {
+    if (s == to_string(c)) return c;
+  }
+  return std::nullopt;
+}
+
 std::optional<EdgeState> edge_state_from_string(std::string_view s) {
   for (const auto& [state, name] : kEdgeStates) {
     if (name == s) return state;

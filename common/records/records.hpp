@@ -22,6 +22,7 @@ const char* to_string(ObjectClass c);
 // The edge's clock as its kernel sees it (adjtimex): whether NTP/timesyncd keeps it in step.
 enum class ClockSync : uint8_t { kUnknown, kUnsynchronised, kSynchronised };
 const char* to_string(ClockSync s);
+std::optional<ClockSync> clock_sync_from_string(std::string_view s);
 
 enum class EdgeState : uint8_t { kBooting, kRunning, kDegraded, kNoSource, kFault, kStopping };
 const char* to_string(EdgeState s);

@@ -578,10 +578,7 @@ class SqliteStore final : public Store {
       h.tamper_events = static_cast<uint32_t>(s.column_int(17));
       h.illuminator_on = s.column_int(18) != 0;
       h.last_outage_s = static_cast<uint32_t>(s.column_int(19));
-      const std::string sync = s.column_text(20);
-      for (ClockSync c : {ClockSync::kUnsynchronised, ClockSync::kSynchronised}) {
-        if (sync == to_string(c)) h.clock_sync = c;
-      }
+      h.clock_sync = clock_sync_from_string(s.column_text(20)).value_or(ClockSync::kUnknown);
       h.clock_max_error_ms = static_cast<uint32_t>(s.column_int(21));
       rows.push_back(std::move(r));
     });

@@ -103,16 +103,27 @@ TEST_F(ServerTest, HostileRequestsGetClearErrorsAndTheServerKeepsServing) {
   EXPECT_EQ(test::http_get(port, "/hello").status, 200) << "still serving";
 }
 
+// A server with one live-stream route, started on a free port.
+struct StreamServer {
+  StreamServer() {
+    Router router;
+    router.add_stream("/stream", channel);
+    auto s = Server::create({.port = 0, .threads = 2}, std::move(router));
+    EXPECT_TRUE(s) << s.error().message;
+    server = std::move(*s);
+    EXPECT_TRUE(server->start());
+  }
+  ~StreamServer() { server->stop(); }
+  std::shared_ptr<Broadcaster> channel = std::make_shared<Broadcaster>(100, 4);
+  std::unique_ptr<Server> server;
+};
+
 TEST(Stream, AWebSocketClientSendingAHugeFrameIsClosedBeforeItIsBuffered) {
-  auto channel = std::make_shared<Broadcaster>(100, 4);
-  Router router;
-  router.add_stream("/stream", channel);
-  auto server = Server::create({.port = 0, .threads = 2}, std::move(router));
-  ASSERT_TRUE(server);
-  ASSERT_TRUE((*server)->start());
+  StreamServer srv;
+  const auto& channel = srv.channel;
   boost::asio::io_context ioc;
   boost::beast::websocket::stream<boost::asio::ip::tcp::socket> ws(ioc);
-  ws.next_layer().connect({boost::asio::ip::make_address("127.0.0.1"), (*server)->port()});
+  ws.next_layer().connect({boost::asio::ip::make_address("127.0.0.1"), srv.server->port()});
   ws.handshake("127.0.0.1", "/stream");
   ASSERT_TRUE(test::eventually([&] { return channel->subscribers() == 1; }, std::chrono::seconds(5)));
   // The header of one 15 MiB masked text frame, and a little of its payload; never finished.
@@ -134,7 +145,6 @@ TEST(Stream, AWebSocketClientSendingAHugeFrameIsClosedBeforeItIsBuffered) {
   EXPECT_EQ((static_cast<unsigned char>(reply[2]) << 8) | static_cast<unsigned char>(reply[3]), 1009);
   ws.next_layer().close();
   EXPECT_TRUE(test::eventually([&] { return channel->subscribers() == 0; }, std::chrono::seconds(5)));
-  (*server)->stop();
 }
 
 TEST(Server, APortInUseIsAClearError) {
@@ -149,13 +159,9 @@ TEST(Server, APortInUseIsAClearError) {
 }
 
 TEST(Stream, SseAndWebSocketClientsReceiveEveryMessageAndSlowOnesAreDropped) {
-  auto channel = std::make_shared<Broadcaster>(100, 4);
-  Router router;
-  router.add_stream("/stream", channel);
-  auto server = Server::create({.port = 0, .threads = 2}, std::move(router));
-  ASSERT_TRUE(server);
-  ASSERT_TRUE((*server)->start());
-  const uint16_t port = (*server)->port();
+  StreamServer srv;
+  const auto& channel = srv.channel;
+  const uint16_t port = srv.server->port();
 
   boost::asio::io_context ioc;
   // SSE: a raw socket reading the event stream.
@@ -195,7 +201,6 @@ TEST(Stream, SseAndWebSocketClientsReceiveEveryMessageAndSlowOnesAreDropped) {
   const std::string again = test::raw_exchange(port, "GET /stream HTTP/1.1\r\nHost: x\r\n\r\n");
   EXPECT_EQ(again.rfind("HTTP/1.1 200 OK", 0), 0u) << "the stream still takes clients: " << again;
   EXPECT_NE(test::raw_exchange(port, "POST /stream HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n\r\n").find("405"), std::string::npos);
-  (*server)->stop();
 }
 
 TEST(Router, AdminRoutesAndTheStreamPath) {

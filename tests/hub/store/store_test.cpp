@@ -64,7 +64,10 @@ TEST(SqliteStore, HeartbeatsAreStoredAndTheLatestStatusKept) {
   ASSERT_TRUE((*store)->put(heartbeat("cam-b", 7000, 3.5), UtcTime::from_ms(7005)));
   // The newest by the hub's receipt wins: an edge clock that stepped back (t_sent 500 ms)
   // still updates the status, and a heartbeat the hub received earlier does not.
-  ASSERT_TRUE((*store)->put(heartbeat("cam-a", 500, 50), UtcTime::from_ms(51'000)));
+  EdgeHealth stepped = heartbeat("cam-a", 500, 50);
+  stepped.clock_sync = ClockSync::kSynchronised;
+  stepped.clock_max_error_ms = 16;
+  ASSERT_TRUE((*store)->put(stepped, UtcTime::from_ms(51'000)));
   ASSERT_TRUE((*store)->put(heartbeat("cam-a", 99'000, 99), UtcTime::from_ms(40'000)));
   ASSERT_TRUE((*store)->flush());
 
@@ -78,6 +81,8 @@ TEST(SqliteStore, HeartbeatsAreStoredAndTheLatestStatusKept) {
   EXPECT_DOUBLE_EQ(*(*status)[0].health.temperature_c, 41.5);
   EXPECT_EQ((*status)[0].t_received.ms(), 51'000);
   EXPECT_EQ((*status)[0].health.t_sent.ms(), 500);
+  EXPECT_EQ((*status)[0].health.clock_sync, ClockSync::kSynchronised) << "the edge's clock state is kept";
+  EXPECT_EQ((*status)[0].health.clock_max_error_ms, 16u);
   EXPECT_DOUBLE_EQ((*status)[1].health.fps, 3.5);
 
   auto history = (*store)->health_history("cam-a", UtcTime::from_ms(10'000), UtcTime::from_ms(20'000), 100);
