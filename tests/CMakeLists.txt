@@ -131,7 +131,20 @@ add_dependencies(test_integration_fault_test livemap-hub livemap-bench)
 livemap_test(NAME integration/hostile_peer_test SOURCES integration/hostile_peer_test.cpp
   DEPS livemap_dds livemap_wire CycloneDDS::ddsc livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 300)
 target_include_directories(test_integration_hostile_peer_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})
-add_dependencies(test_integration_hostile_peer_test livemap-hub)
+add_dependencies(test_integration_hostile_peer_test livemap-hub livemap-test-foreign-peer)
+# The foreign peer's wire types: the real IDL with a wider id bound, so its writers never
+# match the hub's readers (integration/foreign_peer.cpp).
+file(READ ${PROJECT_SOURCE_DIR}/common/dds/livemap_records.idl LIVEMAP_IDL)
+string(REPLACE "typedef string<31> Id;" "typedef string<63> Id;" LIVEMAP_FOREIGN_IDL "${LIVEMAP_IDL}")
+if(LIVEMAP_FOREIGN_IDL STREQUAL LIVEMAP_IDL)
+  message(FATAL_ERROR "tests: the Id typedef in livemap_records.idl changed; update the foreign peer's IDL")
+endif()
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/foreign_records.idl "${LIVEMAP_FOREIGN_IDL}")
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/common/dds/livemap_records.idl)
+idlc_generate(TARGET livemap_foreign_wire FILES ${CMAKE_CURRENT_BINARY_DIR}/foreign_records.idl WARNINGS no-implicit-extensibility)
+add_executable(livemap-test-foreign-peer integration/foreign_peer.cpp)
+target_link_libraries(livemap-test-foreign-peer PRIVATE livemap_foreign_wire CycloneDDS::ddsc)
+target_include_directories(livemap-test-foreign-peer PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_test --gtest_filter=Fault.HubDownForAWhile*)
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)

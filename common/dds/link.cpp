@@ -4,8 +4,13 @@
 #include <array>
 #include <chrono>
 #include <mutex>
+#include <map>
+#include <set>
 #include <unordered_map>
+#include <vector>
 #include <cstring>
+
+#include <fmt/format.h>
 
 #include "common/dds/adapters.hpp"
 #include "common/dds/cyclone.hpp"
@@ -232,6 +237,7 @@ struct HubLink::Impl {
   RecordSink* sink = nullptr;
   std::unique_ptr<Participant> participant;
   Entity objects, segments, sky, movable, health, acks;
+  Entity publications;  // DDS's discovered writers (DCPSPublication)
   std::unique_ptr<ReaderLoop> loop;
 };
 
@@ -282,6 +288,9 @@ Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, Recor
       !st) {
     return std::move(st).error();
   }
+  auto publications = check_entity(dds_create_reader(pp, DDS_BUILTIN_TOPIC_DCPSPUBLICATION, nullptr, nullptr), "discovery reader");
+  if (!publications) return std::move(publications).error();
+  impl->publications = Entity(*publications);
   impl->loop = std::make_unique<ReaderLoop>(pp);
   ReaderLoop& loop = *impl->loop;
   if (auto st = first_failure({attach_reader<livemap_wire_ObjectState>(loop, impl->objects.get(), sink),
@@ -298,6 +307,56 @@ Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, Recor
 Status HubLink::start() { return impl_->loop->start(); }
 void HubLink::stop() {
   if (impl_ && impl_->loop) impl_->loop->stop();
+}
+
+namespace {
+
+std::string guid_hex(const dds_guid_t& g) {
+  std::string out;
+  for (std::size_t i = 0; i < sizeof g.v; ++i) {
+    out += fmt::format("{:02x}", g.v[i]);
+    if (i % 4 == 3 && i + 1 < sizeof g.v) out += ':';
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<UnmatchedWriter> HubLink::unmatched_writers() const {
+  const std::pair<const char*, dds_entity_t> readers[] = {
+      {kTopicObjectState, impl_->objects.get()},         {kTopicSegmentObservation, impl_->segments.get()},
+      {kTopicSkyObservation, impl_->sky.get()},          {kTopicMovableObjectEvent, impl_->movable.get()},
+      {kTopicEdgeHealth, impl_->health.get()}};
+  std::map<std::string, std::set<dds_instance_handle_t>> matched;
+  for (const auto& [topic, reader] : readers) {
+    std::vector<dds_instance_handle_t> handles(64);
+    for (;;) {
+      const dds_return_t n = dds_get_matched_publications(reader, handles.data(), handles.size());
+      if (n < 0) break;
+      if (static_cast<std::size_t>(n) <= handles.size()) {
+        matched[topic].insert(handles.begin(), handles.begin() + n);
+        break;
+      }
+      handles.resize(static_cast<std::size_t>(n));
+    }
+  }
+  std::vector<UnmatchedWriter> out;
+  // Read (not take): discovery keeps one sample per writer until it goes away. A hub sees
+  // five edge writers per camera; 8192 is far beyond any one hub's site.
+  constexpr std::size_t kMaxWriters = 8192;
+  std::vector<void*> samples(kMaxWriters, nullptr);
+  std::vector<dds_sample_info_t> infos(kMaxWriters);
+  const dds_return_t n = dds_read(impl_->publications.get(), samples.data(), infos.data(), kMaxWriters, kMaxWriters);
+  for (dds_return_t i = 0; i < n; ++i) {
+    if (!infos[i].valid_data || infos[i].instance_state != DDS_IST_ALIVE) continue;
+    const auto* ep = static_cast<const dds_builtintopic_endpoint_t*>(samples[i]);
+    const std::string topic = ep->topic_name ? ep->topic_name : "";
+    const auto m = matched.find(topic);
+    if (m == matched.end() || m->second.count(infos[i].instance_handle)) continue;
+    out.push_back({topic, ep->type_name ? ep->type_name : "", guid_hex(ep->key), guid_hex(ep->participant_key)});
+  }
+  if (n > 0) dds_return_loan(impl_->publications.get(), samples.data(), n);
+  return out;
 }
 
 Status HubLink::publish_ack(const HubAck& ack) {

@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/core/result.hpp"
 #include "common/records/ports.hpp"
@@ -60,6 +61,16 @@ class EdgeLink final : public RecordPublisher {
   std::unique_ptr<Impl> impl_;
 };
 
+// A writer on a livemap edge topic that the hub's reader has not matched: its type (an id
+// bound, a field) or its QoS differs from the hub's, so none of its samples reach the hub.
+// DDS drops them before any application code sees them; this is how they are counted.
+struct UnmatchedWriter {
+  std::string topic;
+  std::string type_name;
+  std::string writer_guid;       // hex, as in Cyclone's traces
+  std::string participant_guid;
+};
+
 // The hub's side: readers for every edge topic feeding a RecordSink, and the ack writer.
 class HubLink {
  public:
@@ -68,6 +79,10 @@ class HubLink {
   Status start();
   void stop();
   Status publish_ack(const HubAck& ack);
+  // Writers discovered on the edge topics that no hub reader matches (see UnmatchedWriter).
+  // Reads DDS's discovery data: call it every few seconds, not per record. A writer just
+  // discovered may be listed once before matching completes.
+  std::vector<UnmatchedWriter> unmatched_writers() const;
 
   struct Impl;
 

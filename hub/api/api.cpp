@@ -468,7 +468,8 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     r.content_type = "text/plain; version=0.0.4; charset=utf-8";
     r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), cams,
                                  ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size(),
-                                 ctx->live.objects_refused());
+                                 ctx->live.objects_refused(),
+                                 ctx->dds_unmatched_writers ? ctx->dds_unmatched_writers->load(std::memory_order_relaxed) : 0);
     return r;
   });
 
@@ -689,7 +690,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     json acks = json::object();
     for (const auto& [camera, seq] : ctx->store.acked_seqs()) acks[camera] = seq;
     return json_response(json{{"db_bytes", s.db_bytes}, {"queued", s.queued}, {"committed", s.committed}, {"failed", s.failed},
-                              {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"batches", s.batches},
+                              {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"floors_held", s.floors_held}, {"batches", s.batches},
                               {"queue_depth", s.queue_depth}, {"retention_deleted", s.retention_deleted}, {"acked_seq", acks}});
   }, {.admin = true});
 

@@ -2,6 +2,8 @@
 // the road graph and the store; they take `now` from the clock they are given.
 #pragma once
 
+#include <atomic>
+
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -46,6 +48,8 @@ struct ApiContext {
   config::SiteConfig site = {};                   // for the cloud grid's georeference
   ApiLimits limits = {};
   const TrafficService* traffic = nullptr;        // null: no traffic inference
+  // DDS writers on edge topics the hub's readers do not match (HubRunner's discovery check).
+  const std::atomic<std::size_t>* dds_unmatched_writers = nullptr;
 };
 
 nlohmann::json camera_json(const CameraView& v, const geometry::SiteProjection* projection = nullptr);

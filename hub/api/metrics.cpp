@@ -58,7 +58,8 @@ void add_value(pm::MetricFamily& f, double v, std::vector<pm::ClientMetric::Labe
 
 std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
                                const std::vector<CameraView>& cameras, std::size_t live_objects,
-                               std::size_t live_segments, uint64_t live_objects_refused) const {
+                               std::size_t live_segments, uint64_t live_objects_refused,
+                               std::size_t dds_unmatched_writers) const {
   std::vector<pm::MetricFamily> out = registry_->Collect();
   std::size_t cameras_online = 0;
   for (const auto& c : cameras) cameras_online += c.online ? 1 : 0;
@@ -96,6 +97,7 @@ std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& s
       {"livemap_store_failed_total", "Writes that could not be stored", pm::MetricType::Counter, static_cast<double>(store.failed)},
       {"livemap_store_duplicates_total", "Reliable records received again (same camera and seq)", pm::MetricType::Counter, static_cast<double>(store.duplicates)},
       {"livemap_store_lost_at_edge_total", "Sequence numbers below an edge's outbox floor never received", pm::MetricType::Counter, static_cast<double>(store.lost_at_edge)},
+      {"livemap_store_floors_held_total", "Heartbeat outbox floors past every seq received, held back to it", pm::MetricType::Counter, static_cast<double>(store.floors_held)},
       {"livemap_store_batches_total", "Write transactions", pm::MetricType::Counter, static_cast<double>(store.batches)},
       {"livemap_store_retention_deleted_total", "Rows deleted by retention", pm::MetricType::Counter, static_cast<double>(store.retention_deleted)},
       {"livemap_store_fault", "1 while the store cannot write (disk full)", pm::MetricType::Gauge, store.fault.empty() ? 0.0 : 1.0},
@@ -106,6 +108,7 @@ std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& s
       {"livemap_cameras_registered", "Cameras in the registry", pm::MetricType::Gauge, static_cast<double>(cameras_total)},
       {"livemap_live_objects", "Live objects on the map", pm::MetricType::Gauge, static_cast<double>(live_objects)},
       {"livemap_live_objects_refused_total", "New live objects refused because their camera was at ingest.max_objects_per_camera", pm::MetricType::Counter, static_cast<double>(live_objects_refused)},
+      {"livemap_dds_unmatched_writers", "DDS writers on edge topics whose type or QoS the hub's readers do not match (none of their samples are received)", pm::MetricType::Gauge, static_cast<double>(dds_unmatched_writers)},
       {"livemap_live_segments", "Segments with a live observation", pm::MetricType::Gauge, static_cast<double>(live_segments)},
       {"livemap_stream_clients", "Connected live-stream clients", pm::MetricType::Gauge, stream ? static_cast<double>(stream->subscribers()) : 0},
       {"livemap_stream_messages_total", "Live-stream messages published", pm::MetricType::Counter, stream ? static_cast<double>(stream->published()) : 0},

@@ -25,7 +25,8 @@ class HubMetrics {
   void observe_request(const std::string& method, const std::string& route, int status, double seconds);
   std::string render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
                      const std::vector<CameraView>& cameras, std::size_t live_objects,
-                     std::size_t live_segments, uint64_t live_objects_refused = 0) const;
+                     std::size_t live_segments, uint64_t live_objects_refused = 0,
+                     std::size_t dds_unmatched_writers = 0) const;
 
  private:
   std::shared_ptr<prometheus::Registry> registry_;

@@ -112,7 +112,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                  ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
                             .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
                             .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
-                            .traffic = h->traffic_.get()},
+                            .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_},
                  h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
@@ -127,9 +127,28 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   return h;
 }
 
+void HubRunner::check_unmatched_writers() {
+  constexpr std::size_t kMaxLogged = 1024;
+  std::set<std::string> now_seen;
+  std::size_t confirmed = 0;
+  for (const auto& w : link_->unmatched_writers()) {
+    now_seen.insert(w.writer_guid);
+    if (!unmatched_seen_.count(w.writer_guid)) continue;  // may still be matching
+    ++confirmed;
+    if (unmatched_logged_.size() < kMaxLogged && unmatched_logged_.insert(w.writer_guid).second) {
+      log_->warn("DDS writer {} (participant {}) on {} with type {} does not match this hub's reader: its type (an id "
+                 "bound, a field) or QoS differs, so none of its samples are received",
+                 w.writer_guid, w.participant_guid, w.topic, w.type_name);
+    }
+  }
+  unmatched_seen_ = std::move(now_seen);
+  unmatched_writers_.store(confirmed, std::memory_order_relaxed);
+}
+
 void HubRunner::stream_loop() {
   const auto period = from_seconds(config_.http.stream_period_s);
   MonoTime last_keepalive = clock_.mono_now();
+  MonoTime last_discovery_check = clock_.mono_now();
   for (;;) {
     {
       std::unique_lock lock(mu_);
@@ -137,6 +156,10 @@ void HubRunner::stream_loop() {
     }
     const MonoTime now = clock_.mono_now();
     stream_tick_ns_.store(now.time_since_epoch().count(), std::memory_order_relaxed);
+    if (now - last_discovery_check >= std::chrono::seconds(2)) {
+      last_discovery_check = now;
+      check_unmatched_writers();
+    }
     LiveChanges changes = live_->take_changes(now);
     const bool empty = changes.segments.empty() && changes.objects.empty() && changes.objects_gone.empty();
     if (empty && now - last_keepalive < std::chrono::seconds(15)) continue;

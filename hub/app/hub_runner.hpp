@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <memory>
 #include <optional>
+#include <set>
 #include <thread>
 
 #include "common/config/livemap_config.hpp"
@@ -46,6 +47,9 @@ class HubRunner {
  private:
   HubRunner(const config::HubConfig& config, const Clock& clock);
   void stream_loop();
+  // Logs each DDS writer on an edge topic that the hub's readers do not match (seen in two
+  // checks running), once, and keeps their number for /metrics.
+  void check_unmatched_writers();
 
   config::HubConfig config_;
   const Clock& clock_;
@@ -68,6 +72,9 @@ class HubRunner {
   bool stopping_ = false;
   std::atomic<bool> running_{false};
   std::atomic<int64_t> stream_tick_ns_{0};  // steady_clock time of the stream loop's last turn
+  std::atomic<std::size_t> unmatched_writers_{0};
+  std::set<std::string> unmatched_seen_;      // writer GUIDs unmatched at the last check
+  std::set<std::string> unmatched_logged_;    // logged already (bounded)
 };
 
 }  // namespace livemap::hub

@@ -75,10 +75,17 @@ struct SeqTracker {
     above.insert(seq);
     advance();
   }
-  // The edge can no longer send anything below `floor_seq`: stop waiting for it.
-  void floor(uint64_t floor_seq) {
-    if (floor_seq == 0 || floor_seq - 1 <= acked) return;
-    const uint64_t target = floor_seq - 1;
+  uint64_t highest() const { return above.empty() ? acked : std::max(acked, *above.rbegin()); }
+  // The edge can no longer send anything below `floor_seq`: stop waiting for it. The floor
+  // only skips gaps below a seq this hub has stored: a heartbeat's floor past everything
+  // received (one no real edge sends, or one racing its records) waits for the records, so
+  // a forged floor cannot make the hub acknowledge seqs it never held. Returns whether the
+  // floor was held back.
+  bool floor(uint64_t floor_seq) {
+    if (floor_seq == 0) return false;
+    const bool held = floor_seq - 1 > highest();
+    const uint64_t target = std::min(floor_seq - 1, highest());
+    if (target <= acked) return held;
     uint64_t present = 0;
     while (!above.empty() && *above.begin() <= target) {
       ++present;
@@ -90,6 +97,7 @@ struct SeqTracker {
     if (skipped < kSequenceRestartSkip) lost_at_edge += skipped;
     acked = target;
     advance();
+    return held;
   }
 };
 
@@ -611,6 +619,7 @@ class SqliteStore final : public Store {
     std::set<std::string> re_ack;                  // cameras that sent duplicates: tell them again
     std::unordered_map<RollupKey, RollupSums, RollupKeyHash> rollup[2];
     uint64_t duplicates = 0;
+    uint64_t floors_held = 0;
     std::string last_camera;
     SeqTracker* last_tracker = nullptr;
   };
@@ -640,7 +649,7 @@ class SqliteStore final : public Store {
   Status apply(BatchState& b, const HealthWrite& w) {
     if (auto st = bind_heartbeat(insert_health_, w).run(); !st) return st;
     const EdgeHealth& h = w.health;
-    if (h.outbox_floor_seq > 0) tracker(b, h.camera_id).floor(h.outbox_floor_seq);
+    if (h.outbox_floor_seq > 0 && tracker(b, h.camera_id).floor(h.outbox_floor_seq)) ++b.floors_held;
     bind_heartbeat(upsert_status_, w)
         .bind(13, int64_t{h.source_reconnects})
         .bind(14, static_cast<int64_t>(h.last_seq))
@@ -959,6 +968,7 @@ class SqliteStore final : public Store {
     {
       std::lock_guard lock(mu_);
       stats_.duplicates += b.duplicates;
+      stats_.floors_held += b.floors_held;
       stats_.lost_at_edge += lost_delta;
       for (const auto& [camera, seq] : acks) committed_acks_[camera] = seq;
     }

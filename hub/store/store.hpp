@@ -37,6 +37,7 @@ struct StoreStats {
   uint64_t failed = 0;       // writes that could not be stored (logged with the reason)
   uint64_t duplicates = 0;   // reliable records already stored (same camera and seq)
   uint64_t lost_at_edge = 0; // seqs an edge's outbox dropped by its bounds (never sent)
+  uint64_t floors_held = 0;  // heartbeat floors past every seq received, held back to it
   uint64_t batches = 0;
   uint64_t retention_deleted = 0;
   std::size_t queue_depth = 0;

@@ -13,6 +13,8 @@
 #include <thread>
 
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/write.hpp>
+#include <boost/beast/websocket.hpp>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -135,6 +137,25 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
     EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation"), 2);
   }
 
+  // A heartbeat no real edge sends: its outbox floor 5 million seqs past its records. Before,
+  // the hub moved its ack there and the camera's next records counted as duplicates.
+  livemap_wire_EdgeHealth forged{};
+  ASSERT_TRUE(dds::to_wire(EdgeHealth{.camera_id = "cam-h", .t_sent = UtcTime::from_ms(now_ms + 1000), .state = EdgeState::kRunning,
+                                      .last_seq = 5'000'000, .outbox_floor_seq = 5'000'000},
+                           forged));
+  ASSERT_EQ(dds_write(peer.health, &forged), 0);
+  EXPECT_TRUE(test::eventually([&] { return metric(port, "livemap_store_floors_held_total") >= 1; }, 10s));
+  auto s6 = segment("cam-h", 6, now_ms);
+  ASSERT_EQ(dds_write(peer.segments, &s6), 0);
+  EXPECT_TRUE(test::eventually([&] { return peer.acked("cam-h") >= 6; }, 10s));
+  EXPECT_EQ(peer.acked("cam-h"), 6u) << "the ack follows the records, not the forged floor";
+  {
+    auto db = sql::Database::open(dir / "hub.sqlite3", true);
+    ASSERT_TRUE(db);
+    EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation"), 3) << "seq 6 is stored, not taken for a duplicate";
+    EXPECT_EQ(*db->query_int("SELECT acked_seq FROM camera_ack WHERE camera_id = 'cam-h'"), 6);
+  }
+
   // A flood of invented live objects from the registered camera.
   ASSERT_TRUE(peer.wait_matched(peer.objects));
   const long rss_before = rss_kib(hub.pid());
@@ -167,6 +188,43 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   std::printf("hub.ingest log lines after 5000 unknown camera ids and the flood: %zu\n", lines);
   EXPECT_LE(lines, 1100u) << "rejects are logged once per camera and reason, with a bound on the pairs";
   EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
+  hub.signal(SIGTERM);
+  EXPECT_TRUE(hub.wait(30s));
+}
+
+TEST(HostilePeer, AWriterWhoseTypesDifferIsCountedAndNamed) {
+  // A peer whose ids may be 63 characters (the hub's are at most 31): DDS never matches its
+  // writer to the hub's reader, so its samples, here with a 32-character camera id, are
+  // dropped before any hub code sees them. Before, nothing counted them.
+  test::TempDir dir;
+  const int domain = test::unique_domain_id();
+  const uint16_t port = test::free_port();
+  test::write_file(dir / "hub.yaml", "id: hub-t\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
+                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
+                                     "cameras: [{id: cam-t}]\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
+  test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
+  EXPECT_EQ(metric(port, "livemap_dds_unmatched_writers"), 0);
+  const std::string long_id(32, 'c');
+  test::Process peer(test::bin_dir() / "livemap-test-foreign-peer", {std::to_string(domain), long_id, "100"}, dir / "peer.log");
+  ASSERT_TRUE(test::eventually([&] { return test::read_file(dir / "peer.log").find("written 100") != std::string::npos; }, 20s))
+      << test::read_file(dir / "peer.log");
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(test::eventually([&] { return metric(port, "livemap_dds_unmatched_writers") == 1; }, 15s));
+  std::printf("foreign writer counted %.1f s after its 100 records were written\n",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  const std::string log = test::read_file(dir / "hub.log");
+  EXPECT_NE(log.find("on livemap_SegmentObservation with type livemap::wire::SegmentObservation does not match this hub's reader"),
+            std::string::npos) << log;
+  {
+    auto db = sql::Database::open(dir / "hub.sqlite3", true);
+    ASSERT_TRUE(db);
+    EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation"), 0);
+  }
+  peer.signal(SIGTERM);
+  ASSERT_TRUE(peer.wait(10s));
+  EXPECT_TRUE(test::eventually([&] { return metric(port, "livemap_dds_unmatched_writers") == 0; }, 15s)) << "a writer gone is no longer counted";
   hub.signal(SIGTERM);
   EXPECT_TRUE(hub.wait(30s));
 }
@@ -219,6 +277,59 @@ TEST(HostileHttp, OutOfDescriptorsTheHubPausesAcceptingInsteadOfSpinning) {
   EXPECT_LE(accept_lines, 8u) << "at most one line a second";
   clients.clear();
   EXPECT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 10s)) << "serving again once clients leave";
+  hub.signal(SIGTERM);
+  EXPECT_TRUE(hub.wait(30s));
+}
+
+TEST(HostileHttp, UnfinishedHugeWebSocketFramesAreRefusedAtTheirHeader) {
+  // Ten live-stream clients each announce a 15 MiB frame and send part of it. Before, the hub
+  // buffered them (+154 MB for ten); now each is closed with 1009 at the frame header.
+  test::TempDir dir;
+  const uint16_t port = test::free_port();
+  test::write_file(dir / "hub.yaml", "id: hub-ws\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
+                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
+                                     "cameras: [{id: a}]\ndds: {domain_id: " + std::to_string(test::unique_domain_id()) + "}\nlog_level: info\n");
+  test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
+  const long rss_before = rss_kib(hub.pid());
+  boost::asio::io_context ioc;
+  using Ws = boost::beast::websocket::stream<boost::asio::ip::tcp::socket>;
+  std::vector<std::unique_ptr<Ws>> clients;
+  std::string frame = {static_cast<char>(0x81), static_cast<char>(0x80 | 127)};
+  const uint64_t len = 15ULL << 20;
+  for (int i = 7; i >= 0; --i) frame.push_back(static_cast<char>((len >> (8 * i)) & 0xff));
+  frame += std::string(4, '\x11') + std::string(256 << 10, 'a');
+  int closed_1009 = 0;
+  for (int i = 0; i < 10; ++i) {
+    auto ws = std::make_unique<Ws>(ioc);
+    ws->next_layer().connect({boost::asio::ip::make_address("127.0.0.1"), port});
+    ws->handshake("127.0.0.1", "/api/v1/stream");
+    const timeval five_s{5, 0};
+    ASSERT_EQ(setsockopt(ws->next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &five_s, sizeof five_s), 0);
+    boost::system::error_code ec;
+    boost::asio::write(ws->next_layer(), boost::asio::buffer(frame), ec);  // may fail once the hub closed
+    std::string reply;
+    std::array<char, 256> buf{};
+    boost::system::error_code rec;
+    while (!rec) {
+      const std::size_t n = ws->next_layer().read_some(boost::asio::buffer(buf), rec);
+      reply.append(buf.data(), n);
+      const auto close = reply.find('\x88');
+      if (close != std::string::npos && reply.size() >= close + 4) {
+        if (((static_cast<unsigned char>(reply[close + 2]) << 8) | static_cast<unsigned char>(reply[close + 3])) == 1009) ++closed_1009;
+        break;
+      }
+    }
+    clients.push_back(std::move(ws));  // kept open on the client's side
+  }
+  std::this_thread::sleep_for(1s);
+  const long rss_after = rss_kib(hub.pid());
+  std::printf("10 unfinished 15 MiB WebSocket frames: %d closed with 1009; hub RSS %ld -> %ld KiB (+%ld)\n", closed_1009, rss_before,
+              rss_after, rss_after - rss_before);
+  EXPECT_EQ(closed_1009, 10);
+  EXPECT_LT(rss_after - rss_before, 16 * 1024) << "the frames are not buffered (before: +154 MB)";
+  EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
   hub.signal(SIGTERM);
   EXPECT_TRUE(hub.wait(30s));
 }

@@ -255,6 +255,35 @@ TEST(SqliteStore, TheEdgesOutboxFloorLetsTheAckPassDroppedRecords) {
   (*store)->stop();
 }
 
+TEST(SqliteStore, AFloorPastEverythingReceivedIsHeldBackToTheRecordsStored) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  AckLog log;
+  (*store)->set_ack_listener([&](const std::string& c, uint64_t s) { std::lock_guard l(log.mu); log.acks.emplace_back(c, s); });
+  ASSERT_TRUE((*store)->start());
+  for (uint64_t seq : {1, 2, 3, 9}) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 1000, 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  ASSERT_EQ(log.last("cam-a"), 3u);
+  // A heartbeat no real edge sends: its floor is 5 million seqs past the last record.
+  EdgeHealth forged = heartbeat("cam-a", clock.utc_now().ms(), 7);
+  forged.outbox_floor_seq = forged.last_seq = 5'000'000;
+  ASSERT_TRUE((*store)->put(forged, clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 9u) << "the floor skips only the gap below a stored seq";
+  EXPECT_EQ((*store)->stats().floors_held, 1u);
+  EXPECT_EQ((*store)->stats().lost_at_edge, 5u);
+  // The edge's own records after 9 are still waited for and acknowledged in order.
+  for (uint64_t seq = 10; seq <= 12; ++seq) ASSERT_TRUE((*store)->put(segment("cam-a", seq, "s1", 1000, 1, 1, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  EXPECT_EQ(log.last("cam-a"), 12u);
+  EXPECT_EQ((*store)->acked_seqs().at("cam-a"), 12u);
+  auto db = sql::Database::open(dir / "hub.sqlite3", true);
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_observation"), 7);
+  (*store)->stop();
+}
+
 TEST(SqliteStore, AcksSurviveARestart) {
   test::TempDir dir;
   FakeClock clock;
