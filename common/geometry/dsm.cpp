@@ -57,6 +57,14 @@ Result<Dsm> Dsm::load(const std::filesystem::path& file, const config::SiteConfi
   d.width_ = ds->GetRasterXSize();
   d.height_ = ds->GetRasterYSize();
   if (d.width_ < 2 || d.height_ < 2) return make_error(ErrorCode::kCorrupt, "DSM " + file.string() + " is smaller than 2x2");
+  // The grid is held in memory as float: a header's claimed size is checked before anything
+  // is allocated for it.
+  if (static_cast<uint64_t>(d.width_) * static_cast<uint64_t>(d.height_) > Dsm::kMaxNodes) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      fmt::format("DSM {} is {} x {} nodes, more than the {} a unit holds in memory; crop it to the camera's view "
+                                  "with livemap-calib dsm-tile",
+                                  file.string(), d.width_, d.height_, Dsm::kMaxNodes));
+  }
   GDALRasterBand* band = ds->GetRasterBand(1);
   d.z_.resize(static_cast<std::size_t>(d.width_) * static_cast<std::size_t>(d.height_));
   if (band->RasterIO(GF_Read, 0, 0, d.width_, d.height_, d.z_.data(), d.width_, d.height_, GDT_Float32, 0, 0) != CE_None) {

@@ -19,6 +19,8 @@ namespace livemap::geo {
 
 class Dsm {
  public:
+  // The largest grid load() accepts: 64 Mi nodes (256 MiB of float), 8 km square at 1 m.
+  static constexpr uint64_t kMaxNodes = 64ULL << 20;
   // Reads band 1 of a north-up GeoTIFF whose CRS is the site's; elevations become site z.
   static Result<Dsm> load(const std::filesystem::path& file, const config::SiteConfig& site);
   // A grid given directly in the site frame: node (i, j) at (x0 + i·sx, y0 + j·sy); NaN = hole.

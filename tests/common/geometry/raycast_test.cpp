@@ -2,6 +2,7 @@
 #include <limits>
 #include <random>
 
+#include <gdal_priv.h>
 #include <gtest/gtest.h>
 
 #include "common/geometry/raycast.hpp"
@@ -56,6 +57,32 @@ TEST(Dsm, BadRastersAreRefusedWithTheReason) {
   EXPECT_NE(mismatch.error().message.find("EPSG:2100 but the site is in EPSG:3007"), std::string::npos) << mismatch.error().message;
   std::vector<float> all_holes(16, std::numeric_limits<float>::quiet_NaN());
   EXPECT_FALSE(Dsm::from_grid(4, 4, 0, 0, 1, 1, all_holes));
+}
+
+TEST(Dsm, AHeaderClaimingAHugeGridIsRefusedBeforeAnythingIsAllocated) {
+  // A sparse GeoTIFF of a few hundred bytes whose header claims 100 000 x 100 000 nodes
+  // (40 GB as float). Before, the loader allocated what the header said.
+  test::TempDir dir;
+  GDALAllRegister();
+  const std::string path = (dir / "huge.tif").string();
+  {
+    char** options = CSLSetNameValue(nullptr, "SPARSE_OK", "TRUE");
+    options = CSLSetNameValue(options, "TILED", "YES");
+    options = CSLSetNameValue(options, "BLOCKXSIZE", "1024");
+    options = CSLSetNameValue(options, "BLOCKYSIZE", "1024");
+    GDALDataset* ds = GetGDALDriverManager()->GetDriverByName("GTiff")->Create(path.c_str(), 100'000, 100'000, 1, GDT_Float32, options);
+    CSLDestroy(options);
+    ASSERT_NE(ds, nullptr);
+    double gt[6] = {476800, 1, 0, 4206650, 0, -1};
+    ds->SetGeoTransform(gt);
+    GDALClose(ds);
+  }
+  ASSERT_LT(std::filesystem::file_size(path), 1u << 20) << "the file itself is small";
+  auto huge = Dsm::load(path, testing::site_for(kAthens));
+  ASSERT_FALSE(huge);
+  EXPECT_EQ(huge.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_NE(huge.error().message.find("100000 x 100000 nodes"), std::string::npos) << huge.error().message;
+  EXPECT_NE(huge.error().message.find("huge.tif"), std::string::npos);
 }
 
 TEST(RayCaster, MatchesTheAnalyticIntersectionWithAPlane) {
