@@ -98,7 +98,7 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp
-  DEPS livemap_edge_app livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  DEPS livemap_edge_app livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif

@@ -29,6 +29,7 @@ struct SiteConfig {
 struct DdsConfig {
   int domain_id = 0;
   std::filesystem::path config;  // Cyclone DDS XML; empty: CYCLONEDDS_URI or Cyclone's default
+  std::filesystem::path security_dir;  // DDS Security identity and documents; empty: unsecured
 };
 
 enum class SourceKind { kFile, kUrl, kImages, kV4l2, kLibcamera };

@@ -14,6 +14,12 @@ const Schema<DdsConfig>& dds_schema() {
                                      .description = "DDS domain id; edges and their hub share it."});
     s.path(&DdsConfig::config, {.key = "config", .def = "", .must_exist = true,
                                 .description = "Cyclone DDS XML file. Empty: CYCLONEDDS_URI or Cyclone's built-in default."});
+    s.path(&DdsConfig::security_dir,
+           {.key = "security_dir", .def = "", .must_exist = true,
+            .description = "DDS Security: the directory `livemap-provision identity` writes (identity_ca.pem, permissions_ca.pem, "
+                           "governance.p7s, cert.pem, key.pem, permissions.p7s; on a hub also crl.pem). Every participant "
+                           "authenticates, discovery and every livemap topic are encrypted and signed, and each unit may "
+                           "publish only as its own camera. Empty: unsecured (the hub logs a warning)."});
     return s;
   }();
   return schema;

@@ -1,5 +1,7 @@
 #include "common/dds/cyclone.hpp"
 
+#include <dlfcn.h>
+
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -89,7 +91,59 @@ DomainRegistry& domains() {
 
 }  // namespace
 
-Result<std::unique_ptr<Participant>> Participant::create(int domain_id, const std::filesystem::path& config_xml) {
+std::filesystem::path security_plugin_dir() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&dds_create_participant), &info) == 0 || !info.dli_fname) return {};
+  const std::filesystem::path libdir = std::filesystem::path(info.dli_fname).parent_path();
+  for (const auto& candidate : {libdir / "libddsc0debian", libdir}) {
+    if (std::filesystem::exists(candidate / "libdds_security_auth.so")) return candidate;
+  }
+  return {};
+}
+
+namespace {
+
+Result<QosPtr> security_qos(const SecurityProperties& s) {
+  const std::filesystem::path dir = security_plugin_dir();
+  if (dir.empty()) {
+    return make_error(ErrorCode::kNotFound, "DDS Security is configured but Cyclone's plugins (libdds_security_auth.so) are not installed");
+  }
+  const std::pair<const char*, const std::string*> files[] = {
+      {"dds.sec.auth.identity_ca", &s.identity_ca},     {"dds.sec.auth.identity_certificate", &s.identity_certificate},
+      {"dds.sec.auth.private_key", &s.private_key},     {"dds.sec.access.permissions_ca", &s.permissions_ca},
+      {"dds.sec.access.governance", &s.governance},     {"dds.sec.access.permissions", &s.permissions}};
+  QosPtr q(dds_create_qos());
+  for (const auto& [name, path] : files) {
+    if (path->empty()) return make_error(ErrorCode::kInvalidArgument, std::string("DDS Security: no file for ") + name);
+    if (!std::filesystem::exists(*path)) return make_error(ErrorCode::kNotFound, std::string("DDS Security: ") + name + " " + *path + " does not exist");
+    dds_qset_prop(q.get(), name, ("file:" + *path).c_str());
+  }
+  if (!s.crl.empty()) {
+    if (!std::filesystem::exists(s.crl)) return make_error(ErrorCode::kNotFound, "DDS Security: revocation list " + s.crl + " does not exist");
+    dds_qset_prop(q.get(), "org.eclipse.cyclonedds.sec.auth.crl", ("file:" + s.crl).c_str());
+  }
+  const std::pair<const char*, const char*> plugins[] = {
+      {"auth", "authentication"}, {"access", "access_control"}, {"crypto", "crypto"}};
+  const char* libs[] = {"libdds_security_auth.so", "libdds_security_ac.so", "libdds_security_crypto.so"};
+  for (std::size_t i = 0; i < 3; ++i) {
+    const std::string base = std::string("dds.sec.") + plugins[i].first + ".library.";
+    dds_qset_prop(q.get(), (base + "path").c_str(), (dir / libs[i]).c_str());
+    dds_qset_prop(q.get(), (base + "init").c_str(), (std::string("init_") + plugins[i].second).c_str());
+    dds_qset_prop(q.get(), (base + "finalize").c_str(), (std::string("finalize_") + plugins[i].second).c_str());
+  }
+  return q;
+}
+
+}  // namespace
+
+Result<std::unique_ptr<Participant>> Participant::create(int domain_id, const std::filesystem::path& config_xml,
+                                                         const SecurityProperties* security) {
+  QosPtr qos;
+  if (security) {
+    auto q = security_qos(*security);
+    if (!q) return std::move(q).error();
+    qos = std::move(*q);
+  }
   std::string config;
   if (!config_xml.empty()) {
     std::ifstream in(config_xml);
@@ -114,10 +168,17 @@ Result<std::unique_ptr<Participant>> Participant::create(int domain_id, const st
     }
     ++slot.users;
   }
-  const dds_entity_t e = dds_create_participant(static_cast<dds_domainid_t>(domain_id), nullptr, nullptr);
+  const dds_entity_t e = dds_create_participant(static_cast<dds_domainid_t>(domain_id), qos.get(), nullptr);
   if (e < 0) {
     p.reset();
-    return check(e, "creating DDS participant on domain " + std::to_string(domain_id)).error();
+    // The security plugins say why (a certificate not from the CA, expired, a document whose
+    // signature fails) only in Cyclone's log; name the files to check.
+    return check(e, std::string("creating DDS participant on domain ") + std::to_string(domain_id) +
+                        (security ? " with identity " + security->identity_certificate + " (its CA " + security->identity_ca +
+                                        ", permissions " + security->permissions + ", governance " + security->governance +
+                                        "; Cyclone's log, Tracing/Category security, names the failing check)"
+                                  : std::string()))
+        .error();
   }
   p->participant_ = Entity(e);
   return p;

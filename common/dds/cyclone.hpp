@@ -58,11 +58,22 @@ struct QosDeleter {
 using QosPtr = std::unique_ptr<dds_qos_t, QosDeleter>;
 QosPtr make_qos(TopicQos kind);
 
+// DDS Security properties for one participant (see link.hpp's SecurityFiles); the plugin
+// libraries are found next to the loaded libddsc (Debian: <libdir>/libddsc0debian/).
+struct SecurityProperties {
+  std::string identity_ca, identity_certificate, private_key, permissions_ca, governance, permissions, crl;  // paths
+};
+// Where Cyclone's security plugins are on this machine (empty: not found).
+std::filesystem::path security_plugin_dir();
+
 // A participant on a domain configured from a Cyclone XML file (or CYCLONEDDS_URI when the
-// path is empty). Several participants in one process may share a domain id.
+// path is empty). Several participants in one process may share a domain id. With
+// `security`, the participant authenticates with that identity and enforces the site's
+// governance and its permissions.
 class Participant {
  public:
-  static Result<std::unique_ptr<Participant>> create(int domain_id, const std::filesystem::path& config_xml);
+  static Result<std::unique_ptr<Participant>> create(int domain_id, const std::filesystem::path& config_xml,
+                                                     const SecurityProperties* security = nullptr);
   ~Participant();
   dds_entity_t get() const { return participant_.get(); }
   int domain_id() const { return domain_id_; }

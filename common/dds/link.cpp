@@ -6,6 +6,7 @@
 #include <mutex>
 #include <map>
 #include <set>
+#include <type_traits>
 #include <unordered_map>
 #include <vector>
 #include <cstring>
@@ -44,19 +45,40 @@ Result<dds_entity_t> make_topic(dds_entity_t participant) {
                       std::string("creating topic ") + T::name);
 }
 
+// A publisher or subscriber in one DDS partition.
+Result<Entity> make_group(dds_entity_t participant, bool publisher, const std::string& partition) {
+  QosPtr qos(dds_create_qos());
+  dds_qset_partition1(qos.get(), partition.c_str());
+  auto e = check_entity(publisher ? dds_create_publisher(participant, qos.get(), nullptr) : dds_create_subscriber(participant, qos.get(), nullptr),
+                        (publisher ? "creating publisher in partition " : "creating subscriber in partition ") + partition);
+  if (!e) return std::move(e).error();
+  return Entity(*e);
+}
+
+SecurityProperties security_properties(const SecurityFiles& f) {
+  return {f.identity_ca.string(), f.identity_certificate.string(), f.private_key.string(), f.permissions_ca.string(),
+          f.governance.string(),  f.permissions.string(),          f.crl.string()};
+}
+
+Result<std::unique_ptr<Participant>> open_participant(const LinkOptions& options) {
+  if (!options.security.enabled()) return Participant::create(options.domain_id, options.config_xml);
+  const SecurityProperties props = security_properties(options.security);
+  return Participant::create(options.domain_id, options.config_xml, &props);
+}
+
 template <class W>
-Result<Entity> make_writer(dds_entity_t participant) {
+Result<Entity> make_writer(dds_entity_t participant, dds_entity_t publisher) {
   auto topic = make_topic<W>(participant);
   if (!topic) return std::move(topic).error();
   auto qos = make_qos(TopicTraits<W>::qos);
-  auto w = check_entity(dds_create_writer(participant, *topic, qos.get(), nullptr),
+  auto w = check_entity(dds_create_writer(publisher, *topic, qos.get(), nullptr),
                         std::string("creating writer for ") + TopicTraits<W>::name);
   if (!w) return std::move(w).error();
   return Entity(*w);
 }
 
 template <class W>
-Result<Entity> make_reader(dds_entity_t participant) {
+Result<Entity> make_reader(dds_entity_t participant, dds_entity_t subscriber) {
   auto topic = make_topic<W>(participant);
   if (!topic) return std::move(topic).error();
   auto qos = make_qos(TopicTraits<W>::qos);
@@ -69,7 +91,7 @@ Result<Entity> make_reader(dds_entity_t participant) {
     // only what a peer inventing track ids can make the hub hold (about 450 bytes each).
     dds_qset_resource_limits(qos.get(), kMaxLiveInstances, kMaxLiveInstances, 1);
   }
-  auto r = check_entity(dds_create_reader(participant, *topic, qos.get(), nullptr),
+  auto r = check_entity(dds_create_reader(subscriber, *topic, qos.get(), nullptr),
                         std::string("creating reader for ") + TopicTraits<W>::name);
   if (!r) return std::move(r).error();
   return Entity(*r);
@@ -86,7 +108,14 @@ void take_all(dds_entity_t reader, F&& f) {
     const dds_return_t n = dds_take(reader, samples.data(), infos.data(), kBatch, kBatch);
     if (n <= 0) return;
     for (dds_return_t i = 0; i < n; ++i) {
-      if (infos[static_cast<std::size_t>(i)].valid_data) f(*static_cast<const W*>(samples[static_cast<std::size_t>(i)]));
+      const auto k = static_cast<std::size_t>(i);
+      if (infos[k].valid_data) {
+        if constexpr (std::is_invocable_v<F, const W&, const dds_sample_info_t&>) {
+          f(*static_cast<const W*>(samples[k]), infos[k]);
+        } else {
+          f(*static_cast<const W*>(samples[k]));
+        }
+      }
     }
     dds_return_loan(reader, samples.data(), n);
     if (n < kBatch) return;
@@ -124,6 +153,7 @@ struct EdgeLink::Impl {
   std::function<void(const HubAck&)> on_ack;
   bool batch = false;
   std::unique_ptr<Participant> participant;
+  Entity publisher, subscriber;
   Entity objects, segments, sky, movable, health, acks;
   std::unique_ptr<ReaderLoop> loop;
 };
@@ -138,16 +168,22 @@ Result<std::unique_ptr<EdgeLink>> EdgeLink::open(const LinkOptions& options, std
   impl->on_ack = std::move(on_ack);
   impl->batch = options.write_batch;
   if (options.write_batch) dds_write_set_batch(true);
-  auto p = Participant::create(options.domain_id, options.config_xml);
+  auto p = open_participant(options);
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
   const dds_entity_t pp = impl->participant->get();
-  if (auto st = first_failure({assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp)),
-                               assign(impl->segments, make_writer<livemap_wire_SegmentObservation>(pp)),
-                               assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp)),
-                               assign(impl->movable, make_writer<livemap_wire_MovableObjectEvent>(pp)),
-                               assign(impl->health, make_writer<livemap_wire_EdgeHealth>(pp)),
-                               assign(impl->acks, make_reader<livemap_wire_HubAck>(pp))});
+  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, camera_partition(impl->camera_id))),
+                               assign(impl->subscriber, make_group(pp, false, kAckPartition))});
+      !st) {
+    return std::move(st).error();
+  }
+  const dds_entity_t pub = impl->publisher.get();
+  if (auto st = first_failure({assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp, pub)),
+                               assign(impl->segments, make_writer<livemap_wire_SegmentObservation>(pp, pub)),
+                               assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp, pub)),
+                               assign(impl->movable, make_writer<livemap_wire_MovableObjectEvent>(pp, pub)),
+                               assign(impl->health, make_writer<livemap_wire_EdgeHealth>(pp, pub)),
+                               assign(impl->acks, make_reader<livemap_wire_HubAck>(pp, impl->subscriber.get()))});
       !st) {
     return std::move(st).error();
   }
@@ -236,12 +272,45 @@ bool EdgeLink::hub_connected() const {
 struct HubLink::Impl {
   RecordSink* sink = nullptr;
   std::unique_ptr<Participant> participant;
+  Entity publisher, subscriber;
   Entity objects, segments, sky, movable, health, acks;
   Entity publications;  // DDS's discovered writers (DCPSPublication)
   std::unique_ptr<ReaderLoop> loop;
+  // The partition of each matched writer, by its publication handle (the reader loop's
+  // thread only): looked up once per writer, not per sample.
+  std::unordered_map<dds_instance_handle_t, std::string> writer_partition;
+  const std::string& partition_of(dds_entity_t reader, dds_instance_handle_t writer);
 };
 
+const std::string& HubLink::Impl::partition_of(dds_entity_t reader, dds_instance_handle_t writer) {
+  auto it = writer_partition.find(writer);
+  if (it != writer_partition.end()) return it->second;
+  if (writer_partition.size() >= 65'536) writer_partition.clear();  // writers come and go; re-learnt on use
+  std::string partition;
+  if (dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader, writer)) {
+    uint32_t n = 0;
+    char** names = nullptr;
+    // An edge writes in exactly one partition; more than one is not an edge's writer.
+    if (ep->qos && dds_qget_partition(ep->qos, &n, &names) && n == 1 && names) partition = names[0];
+    for (uint32_t i = 0; names && i < n; ++i) dds_free(names[i]);
+    dds_free(names);
+    dds_builtintopic_free_endpoint(ep);
+  }
+  return writer_partition.emplace(writer, std::move(partition)).first->second;
+}
+
 HubLink::HubLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+std::string camera_partition(const std::string& camera_id) { return "cam/" + camera_id; }
+
+SecurityFiles SecurityFiles::in_dir(const std::filesystem::path& dir) {
+  if (dir.empty()) return {};
+  SecurityFiles f{.identity_ca = dir / "identity_ca.pem", .identity_certificate = dir / "cert.pem", .private_key = dir / "key.pem",
+                  .permissions_ca = dir / "permissions_ca.pem", .governance = dir / "governance.p7s",
+                  .permissions = dir / "permissions.p7s"};
+  if (std::filesystem::exists(dir / "crl.pem")) f.crl = dir / "crl.pem";
+  return f;
+}
 HubLink::~HubLink() { stop(); }
 
 namespace {
@@ -257,9 +326,17 @@ SampleOrigin origin_of(const W& w) {
 }
 
 template <class W>
-Status attach_reader(ReaderLoop& loop, dds_entity_t reader, RecordSink& sink) {
-  return loop.attach(reader, [reader, &sink] {
-    take_all<W>(reader, [&sink](const W& w) {
+Status attach_reader(ReaderLoop& loop, HubLink::Impl& impl, dds_entity_t reader, RecordSink& sink) {
+  return loop.attach(reader, [reader, &sink, &impl] {
+    take_all<W>(reader, [&sink, &impl, reader](const W& w, const dds_sample_info_t& info) {
+      // A camera speaks only in its own partition: the id in the sample must be the one the
+      // partition names (with security, the partition its identity may publish in).
+      const std::string& partition = impl.partition_of(reader, info.publication_handle);
+      const std::size_t len = strnlen(w.camera_id, sizeof w.camera_id);
+      if (partition.size() != len + 4 || partition.compare(0, 4, "cam/") != 0 || partition.compare(4, len, w.camera_id, len) != 0) {
+        sink.on_impersonation(TopicTraits<W>::name, origin_of(w), partition);
+        return;
+      }
       auto r = from_wire(w);
       if (r) {
         sink.on_record(*r);
@@ -275,16 +352,22 @@ Status attach_reader(ReaderLoop& loop, dds_entity_t reader, RecordSink& sink) {
 Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, RecordSink& sink) {
   auto impl = std::make_unique<Impl>();
   impl->sink = &sink;
-  auto p = Participant::create(options.domain_id, options.config_xml);
+  auto p = open_participant(options);
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
   const dds_entity_t pp = impl->participant->get();
-  if (auto st = first_failure({assign(impl->objects, make_reader<livemap_wire_ObjectState>(pp)),
-                               assign(impl->segments, make_reader<livemap_wire_SegmentObservation>(pp)),
-                               assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp)),
-                               assign(impl->movable, make_reader<livemap_wire_MovableObjectEvent>(pp)),
-                               assign(impl->health, make_reader<livemap_wire_EdgeHealth>(pp)),
-                               assign(impl->acks, make_writer<livemap_wire_HubAck>(pp))});
+  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, kAckPartition)),
+                               assign(impl->subscriber, make_group(pp, false, camera_partition("*")))});
+      !st) {
+    return std::move(st).error();
+  }
+  const dds_entity_t sub = impl->subscriber.get();
+  if (auto st = first_failure({assign(impl->objects, make_reader<livemap_wire_ObjectState>(pp, sub)),
+                               assign(impl->segments, make_reader<livemap_wire_SegmentObservation>(pp, sub)),
+                               assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp, sub)),
+                               assign(impl->movable, make_reader<livemap_wire_MovableObjectEvent>(pp, sub)),
+                               assign(impl->health, make_reader<livemap_wire_EdgeHealth>(pp, sub)),
+                               assign(impl->acks, make_writer<livemap_wire_HubAck>(pp, impl->publisher.get()))});
       !st) {
     return std::move(st).error();
   }
@@ -293,11 +376,11 @@ Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, Recor
   impl->publications = Entity(*publications);
   impl->loop = std::make_unique<ReaderLoop>(pp);
   ReaderLoop& loop = *impl->loop;
-  if (auto st = first_failure({attach_reader<livemap_wire_ObjectState>(loop, impl->objects.get(), sink),
-                               attach_reader<livemap_wire_SegmentObservation>(loop, impl->segments.get(), sink),
-                               attach_reader<livemap_wire_SkyObservation>(loop, impl->sky.get(), sink),
-                               attach_reader<livemap_wire_MovableObjectEvent>(loop, impl->movable.get(), sink),
-                               attach_reader<livemap_wire_EdgeHealth>(loop, impl->health.get(), sink)});
+  if (auto st = first_failure({attach_reader<livemap_wire_ObjectState>(loop, *impl, impl->objects.get(), sink),
+                               attach_reader<livemap_wire_SegmentObservation>(loop, *impl, impl->segments.get(), sink),
+                               attach_reader<livemap_wire_SkyObservation>(loop, *impl, impl->sky.get(), sink),
+                               attach_reader<livemap_wire_MovableObjectEvent>(loop, *impl, impl->movable.get(), sink),
+                               attach_reader<livemap_wire_EdgeHealth>(loop, *impl, impl->health.get(), sink)});
       !st) {
     return std::move(st).error();
   }

@@ -13,12 +13,35 @@
 
 namespace livemap::dds {
 
+// DDS Security (OMG DDS Security 1.1 builtin plugins, as Cyclone ships them): this
+// participant's identity and the site's signed documents, all PEM / S/MIME files written by
+// `livemap-provision ca` and `identity`. Empty identity_certificate: no security.
+struct SecurityFiles {
+  std::filesystem::path identity_ca;           // the site CA that issued every identity
+  std::filesystem::path identity_certificate;  // this participant's (subject names the camera or hub)
+  std::filesystem::path private_key;
+  std::filesystem::path permissions_ca;        // signs governance and permissions
+  std::filesystem::path governance;            // signed governance document (.p7s)
+  std::filesystem::path permissions;           // this participant's signed permissions (.p7s)
+  std::filesystem::path crl;                   // revoked identities (PEM CRL); empty: none
+  bool enabled() const { return !identity_certificate.empty(); }
+  // The files as `livemap-provision identity` lays them out in `dir` (crl.pem only if present).
+  static SecurityFiles in_dir(const std::filesystem::path& dir);
+};
+
+// The DDS partition an edge's records travel in: "cam/<camera id>". With security on, a unit's
+// permissions allow it to publish in its own partition only, so the partition a sample
+// arrives in names the identity that sent it. Acks travel in kAckPartition.
+std::string camera_partition(const std::string& camera_id);
+inline constexpr const char* kAckPartition = "hub";
+
 struct LinkOptions {
   int domain_id = 0;
   std::filesystem::path config_xml;  // empty: CYCLONEDDS_URI / Cyclone default
   // Edge only: pack reliable records into fewer packets until flush() (Cyclone's write
   // batching, which is process-wide). Heartbeats and live objects are always sent at once.
   bool write_batch = false;
+  SecurityFiles security;
 };
 
 // Topic names on the wire.

@@ -44,6 +44,10 @@ class RecordSink {
   // carries them readably (empty id, seq 0: it does not), so a reliable record can be
   // settled rather than resent for ever.
   virtual void on_malformed(std::string_view topic, const SampleOrigin& origin, const Error& why) = 0;
+  // A sample whose camera_id is not the camera its sender may speak as: it arrived in
+  // another camera's DDS partition (with DDS Security, the one its identity is allowed).
+  // Never stored or settled: it is not that camera's record.
+  virtual void on_impersonation(std::string_view topic, const SampleOrigin& origin, std::string_view sender_partition) = 0;
 };
 
 }  // namespace livemap

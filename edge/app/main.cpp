@@ -74,7 +74,7 @@ int main(int argc, char** argv) {
   const edge::OutboxStats held = (*outbox)->stats();
   logger->info("outbox {}: {} records unacknowledged, last seq {}", outbox_path.string(), held.depth, held.last_seq);
   std::unique_ptr<edge::OutboxSender> sender;
-  auto link = dds::EdgeLink::open({cfg->dds.domain_id, cfg->dds.config, true}, cfg->id, [&sender](const HubAck& ack) {
+  auto link = dds::EdgeLink::open({cfg->dds.domain_id, cfg->dds.config, true, dds::SecurityFiles::in_dir(cfg->dds.security_dir)}, cfg->id, [&sender](const HubAck& ack) {
     if (sender) sender->on_ack(ack);
   });
   if (!link) {

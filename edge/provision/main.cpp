@@ -8,6 +8,7 @@
 #include "common/core/log.hpp"
 #include "common/core/version.hpp"
 #include "edge/provision/provision.hpp"
+#include "edge/provision/site_ca.hpp"
 
 int main(int argc, char** argv) {
   using namespace livemap;
@@ -49,6 +50,33 @@ int main(int argc, char** argv) {
   install->add_option("--root", install_opts.root, "File system root to install into (default /)");
   install->add_flag("--no-enable", no_enable, "Do not enable and start the camera's service");
 
+  // The site CA for DDS Security (edge/provision/site_ca.hpp).
+  provision::CaInit ca_init;
+  auto* ca = app.add_subcommand("ca", "The site's certificate authority for DDS Security (kept off the units)");
+  ca->require_subcommand(1);
+  auto* ca_init_cmd = ca->add_subcommand("init", "Create the identity and permissions CAs, the signed governance and an empty revocation list");
+  ca_init_cmd->add_option("--dir", ca_init.dir, "CA directory to create")->required();
+  ca_init_cmd->add_option("--site", ca_init.site, "Site name, in every subject's O=")->required();
+  ca_init_cmd->add_option("--days", ca_init.days, "Validity of the CAs in days (default 3650)")->check(CLI::Range(1, 36500));
+
+  provision::IdentityRequest ident;
+  auto* identity = app.add_subcommand("identity", "Issue a unit's (or the hub's) identity, permissions and the site documents");
+  identity->add_option("--ca", ident.ca, "CA directory")->required()->check(CLI::ExistingDirectory);
+  auto* cam_opt = identity->add_option("--camera", ident.camera_id, "The camera the unit may speak as");
+  auto* hub_opt = identity->add_option("--hub", ident.hub_id, "Issue the hub's identity under this hub id");
+  cam_opt->excludes(hub_opt);
+  identity->add_option("-o,--out", ident.out, "Directory to create (the unit's or hub's dds.security_dir)")->required();
+  identity->add_option("--days", ident.days, "Validity in days (default 825)")->check(CLI::Range(1, 36500));
+
+  fs::path revoke_ca;
+  std::string revoke_camera;
+  uint64_t revoke_serial = 0;
+  auto* revoke = app.add_subcommand("revoke", "Revoke a camera's identities (or one serial) and re-sign the CA's crl.pem");
+  revoke->add_option("--ca", revoke_ca, "CA directory")->required()->check(CLI::ExistingDirectory);
+  auto* rc_opt = revoke->add_option("--camera", revoke_camera, "Revoke every identity issued for this camera");
+  auto* rs_opt = revoke->add_option("--serial", revoke_serial, "Revoke the identity with this serial");
+  rc_opt->excludes(rs_opt);
+
   CLI11_PARSE(app, argc, argv);
   auto log = log::component("provision");
   auto fail = [](const Error& e) {
@@ -76,6 +104,31 @@ int main(int argc, char** argv) {
       std::printf(", table %.0f%% valid\n", 100 * r->lut_valid_fraction);
       if (!target.empty()) std::printf("written to %s and verified\n", target.c_str());
     }
+    return 0;
+  }
+  if (ca_init_cmd->parsed()) {
+    ca_init.now = SystemClock().utc_now();
+    if (auto st = provision::init_ca(ca_init); !st) return fail(st.error());
+    std::printf("CA for site \"%s\" in %s: keep it off the units; issue identities with livemap-provision identity --ca %s\n",
+                ca_init.site.c_str(), ca_init.dir.c_str(), ca_init.dir.c_str());
+    return 0;
+  }
+  if (identity->parsed()) {
+    if (ident.camera_id.empty() && ident.hub_id.empty()) return fail(make_error(ErrorCode::kInvalidArgument, "give --camera ID or --hub ID"));
+    ident.now = SystemClock().utc_now();
+    auto r = provision::issue_identity(ident);
+    if (!r) return fail(r.error());
+    std::printf("identity %s (serial %llu, valid %s .. %s) in %s\n", r->subject.c_str(), static_cast<unsigned long long>(r->serial),
+                r->not_before.iso8601().c_str(), r->not_after.iso8601().c_str(), ident.out.c_str());
+    return 0;
+  }
+  if (revoke->parsed()) {
+    if (revoke_camera.empty() && revoke_serial == 0) return fail(make_error(ErrorCode::kInvalidArgument, "give --camera ID or --serial N"));
+    auto r = provision::revoke_identity(revoke_ca, revoke_camera,
+                                        revoke_serial ? std::optional<uint64_t>(revoke_serial) : std::nullopt, SystemClock().utc_now());
+    if (!r) return fail(r.error());
+    std::printf("%zu identities revoked; copy %s to the hub's dds.security_dir (it reloads it)\n", r->size(),
+                (revoke_ca / "crl.pem").c_str());
     return 0;
   }
   if (verify->parsed()) {

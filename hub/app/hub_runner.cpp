@@ -87,8 +87,17 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
 
   h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
 
-  auto link = dds::HubLink::open({config.dds.domain_id, config.dds.config}, *h->ingest_);
+  auto link = dds::HubLink::open({config.dds.domain_id, config.dds.config, false, dds::SecurityFiles::in_dir(config.dds.security_dir)},
+                                 *h->ingest_);
   if (!link) return std::move(link).error().with_context("DDS");
+  if (config.dds.security_dir.empty()) {
+    h->log_->warn("DDS is UNSECURED (dds.security_dir is empty): any process on the network can join domain {}, publish as "
+                  "any camera and read every record; provision identities with livemap-provision ca/identity",
+                  config.dds.domain_id);
+  } else {
+    h->log_->info("DDS Security on: identities from {}, {}", config.dds.security_dir.string(),
+                  std::filesystem::exists(config.dds.security_dir / "crl.pem") ? "revocation list crl.pem" : "no revocation list");
+  }
   h->link_ = std::move(*link);
   HubRunner* raw = h.get();
   h->store_->set_ack_listener([raw](const std::string& camera, uint64_t seq) {

@@ -17,6 +17,7 @@ const char* to_string(RejectReason r) {
     case RejectReason::kOutOfRange: return "out_of_range";
     case RejectReason::kBadSequence: return "bad_sequence";
     case RejectReason::kStoreUnavailable: return "store_unavailable";
+    case RejectReason::kImpersonation: return "impersonation";
     case RejectReason::kCount_: break;
   }
   return "unknown";
@@ -306,6 +307,15 @@ void Ingest::on_malformed(std::string_view topic, const SampleOrigin& origin, co
     return;
   }
   reject(camera, RejectReason::kMalformed, fmt::format("{}: {}", topic, why.message));
+}
+
+void Ingest::on_impersonation(std::string_view topic, const SampleOrigin& origin, std::string_view sender_partition) {
+  // Counted and logged (once per claimed camera), never stored or settled: settling would let
+  // one camera move another's acknowledgement.
+  const std::string camera = origin.camera_id.empty() ? std::string("(unreadable id)") : origin.camera_id;
+  reject(camera, RejectReason::kImpersonation,
+         fmt::format("{} seq {} claims camera \"{}\" but was sent in partition \"{}\" (only \"cam/{}\" may speak as it)", topic,
+                     origin.seq, camera, sender_partition, camera));
 }
 
 IngestCounters Ingest::counters() const {

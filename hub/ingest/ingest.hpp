@@ -32,6 +32,7 @@ enum class RejectReason : uint8_t {
   kOutOfRange,
   kBadSequence,
   kStoreUnavailable,
+  kImpersonation,  // a camera_id its sender may not speak as (another camera's partition)
   kCount_
 };
 const char* to_string(RejectReason r);
@@ -68,6 +69,7 @@ class Ingest final : public RecordSink {
   void on_record(const SkyObservation& r) override;
   void on_record(const MovableObjectEvent& r) override;
   void on_malformed(std::string_view topic, const SampleOrigin& origin, const Error& why) override;
+  void on_impersonation(std::string_view topic, const SampleOrigin& origin, std::string_view sender_partition) override;
 
   IngestCounters counters() const;
   // Called with every stored SkyObservation (the cloud field); set before records flow.

@@ -39,6 +39,8 @@ struct IngestOptions {
   int domain = -1;        // -1: chosen from the process id
   bool write_batch = true;  // the edges' DDS write batching, flushed every 2 ms tick
   bool json = false;
+  bool security = false;          // DDS Security on the hub and every edge (a CA made for the run)
+  bool compare_security = false;  // run without, then with, and report both and their ratio
 };
 // Starts livemap-hub on a temporary database, publishes SegmentObservations from N simulated
 // edges over DDS, waits for the acks and checks the database.
@@ -56,6 +58,7 @@ struct EdgeSimOptions {
   double resend_after_s = 2;
   std::size_t max_records = 500'000;
   double drain_s = 0;      // after measuring stops, keep sending until acknowledged, at most this long
+  std::filesystem::path security_dir;  // DDS Security identity (livemap-provision identity); empty: none
 };
 // A simulated edge unit: the real outbox, sender and DDS link with synthetic measurements.
 // On exit prints {"camera", "last_seq", "acked_seq", "depth", "dropped"} as one JSON line.

@@ -21,6 +21,7 @@
 #include "common/core/version.hpp"
 #include "common/dds/link.hpp"
 #include "edge/outbox/sender.hpp"
+#include "edge/provision/site_ca.hpp"
 #include "tests/bench/bench.hpp"
 #include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
@@ -64,24 +65,45 @@ void ensure_loopback_dds() {
   }
 }
 
-int run_ingest(const IngestOptions& o) {
-  ensure_loopback_dds();
-  log::set_level("warn");
-  const int domain = o.domain >= 0 ? o.domain : 100 + static_cast<int>(getpid() % 100);
+namespace {
+
+// One pass of the ingest bench; fills `out` and returns whether every record arrived intact.
+bool ingest_pass(const IngestOptions& o, bool secure, int domain, json& out) {
   test::TempDir dir;
   const uint16_t port = test::free_port();
+  // With security: a site CA for the run, the hub's identity and one per simulated camera.
+  if (secure) {
+    const UtcTime now = SystemClock().utc_now();
+    if (auto st = provision::init_ca({.dir = dir / "ca", .site = "bench", .now = now}); !st) {
+      std::fprintf(stderr, "livemap-bench ingest: %s\n", st.error().message.c_str());
+      return false;
+    }
+    auto hub_id = provision::issue_identity({.ca = dir / "ca", .hub_id = "hub-bench", .out = dir / "sec-hub", .now = now});
+    if (!hub_id) {
+      std::fprintf(stderr, "livemap-bench ingest: %s\n", hub_id.error().message.c_str());
+      return false;
+    }
+    for (int c = 0; c < o.cameras; ++c) {
+      const std::string cam = "bench-" + std::to_string(c);
+      if (auto r = provision::issue_identity({.ca = dir / "ca", .camera_id = cam, .out = dir / ("sec-" + cam), .now = now}); !r) {
+        std::fprintf(stderr, "livemap-bench ingest: %s\n", r.error().message.c_str());
+        return false;
+      }
+    }
+  }
   {
     std::ofstream cfg(dir / "hub.yaml");
     cfg << "id: hub-bench\nsite: {name: bench, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
         << "http: {bind_address: 127.0.0.1, port: " << port << ", threads: 2}\n"
         << "database: {path: " << (dir / "hub.sqlite3").string() << "}\ncameras:\n";
     for (int c = 0; c < o.cameras; ++c) cfg << "  - {id: bench-" << c << "}\n";
-    cfg << "ingest: {max_clock_skew_s: 300}\ndds: {domain_id: " << domain << "}\nlog_level: warn\n";
+    cfg << "ingest: {max_clock_skew_s: 300}\ndds: {domain_id: " << domain
+        << (secure ? ", security_dir: " + (dir / "sec-hub").string() : std::string()) << "}\nlog_level: warn\n";
   }
   test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
     std::fprintf(stderr, "livemap-bench ingest: the hub did not start (log: %s)\n", test::read_file(dir / "hub.log").c_str());
-    return 1;
+    return false;
   }
 
   struct Camera {
@@ -103,7 +125,8 @@ int run_ingest(const IngestOptions& o) {
     cam->id = "bench-" + std::to_string(c);
     cam->sent_ns.assign(per_camera, 0);
     Camera* raw = cam.get();
-    auto link = dds::EdgeLink::open({domain, {}, o.write_batch}, cam->id, [raw, &ns_since, &last_ack_ns](const HubAck& ack) {
+    const dds::SecurityFiles security = secure ? dds::SecurityFiles::in_dir(dir / ("sec-" + cam->id)) : dds::SecurityFiles{};
+    auto link = dds::EdgeLink::open({domain, {}, o.write_batch, security}, cam->id, [raw, &ns_since, &last_ack_ns](const HubAck& ack) {
       const int64_t now = ns_since();
       std::lock_guard lock(raw->mu);
       const uint64_t upto = std::min<uint64_t>(ack.acked_seq, raw->sent.load());
@@ -115,17 +138,17 @@ int run_ingest(const IngestOptions& o) {
     });
     if (!link) {
       std::fprintf(stderr, "livemap-bench ingest: %s\n", link.error().message.c_str());
-      return 1;
+      return false;
     }
     cam->link = std::move(*link);
-    if (auto st = cam->link->start(); !st) return 1;
+    if (auto st = cam->link->start(); !st) return false;
     cams.push_back(std::move(cam));
   }
   // Wait until every link sees the hub, so the first records are not published to nobody.
   if (!test::eventually([&] { return std::all_of(cams.begin(), cams.end(), [](auto& c) { return c->link->hub_connected(); }); },
                         std::chrono::seconds(20), std::chrono::milliseconds(20))) {
-    std::fprintf(stderr, "livemap-bench ingest: the edges never matched the hub\n");
-    return 1;
+    std::fprintf(stderr, "livemap-bench ingest: the edges never matched the hub (hub log: %s)\n", test::read_file(dir / "hub.log").c_str());
+    return false;
   }
 
   std::atomic<uint64_t> publish_retries{0};
@@ -169,7 +192,7 @@ int run_ingest(const IngestOptions& o) {
     return std::all_of(cams.begin(), cams.end(), [](auto& c) { std::lock_guard l(c->mu); return c->acked == c->sent.load(); });
   }, std::chrono::seconds(120), std::chrono::milliseconds(10));
   const int64_t final_ack_ns = last_ack_ns.load();
-  const std::string metrics = test::http_get(port, "/metrics").body;
+  (void)test::http_get(port, "/metrics");  // the hub still answers after the load
   hub.signal(SIGTERM);
   hub.wait(std::chrono::seconds(30));
   for (auto& c : cams) c->link->stop();
@@ -197,7 +220,8 @@ int run_ingest(const IngestOptions& o) {
   for (auto& c : cams) lat.insert(lat.end(), c->latencies_ms.begin(), c->latencies_ms.end());
   const double send_s = (end_send_ns - start_ns) / 1e9;
   const double total_s = (std::max(final_ack_ns, end_send_ns) - start_ns) / 1e9;
-  json out{{"bench", "ingest"},
+  out = json{{"bench", "ingest"},
+           {"dds_security", secure},
            {"cameras", o.cameras},
            {"segments", o.segments},
            {"target_rate", o.rate},
@@ -217,13 +241,41 @@ int run_ingest(const IngestOptions& o) {
            {"publish_retries", publish_retries.load()},
            {"write_batch", o.write_batch},
            {"integrity_check", integrity}};
-  if (o.json) {
-    std::printf("%s\n", out.dump().c_str());
-  } else {
-    std::printf("%s\n", out.dump(2).c_str());
+  return all_acked && distinct == static_cast<int64_t>(sent) && integrity == "ok";
+}
+
+}  // namespace
+
+int run_ingest(const IngestOptions& o) {
+  ensure_loopback_dds();
+  log::set_level("warn");
+  if ((o.security || o.compare_security) && o.cameras > 1) {
+    // Cyclone 0.10's access-control plugin holds one local participant's permissions per
+    // process, and each camera's identity carries its own: one secured edge per process.
+    std::fprintf(stderr, "livemap-bench ingest: with DDS Security the simulated edges share one process, so --cameras must be 1\n");
+    return 2;
   }
-  (void)metrics;
-  return all_acked && distinct == static_cast<int64_t>(sent) && integrity == "ok" ? 0 : 1;
+  const int domain = o.domain >= 0 ? o.domain : 100 + static_cast<int>(getpid() % 100);
+  json out;
+  bool good = true;
+  if (o.compare_security) {
+    // The same load without and with DDS Security, one after the other in this run.
+    json plain, secured;
+    good = ingest_pass(o, false, domain, plain);
+    good = ingest_pass(o, true, domain, secured) && good;
+    const double base = plain.value("rows_per_s", 0.0);
+    out = {{"bench", "ingest"},
+           {"plain", plain},
+           {"secured", secured},
+           {"secured_vs_plain_rows_per_s", base > 0 ? secured.value("rows_per_s", 0.0) / base : 0.0},
+           {"secured_vs_plain_p99_latency", plain.value("p99_latency_ms", 0.0) > 0
+                                                ? secured.value("p99_latency_ms", 0.0) / plain.value("p99_latency_ms", 0.0)
+                                                : 0.0}};
+  } else {
+    good = ingest_pass(o, o.security, domain, out);
+  }
+  std::printf("%s\n", o.json ? out.dump().c_str() : out.dump(2).c_str());
+  return good ? 0 : 1;
 }
 
 int run_edge_sim(const EdgeSimOptions& o) {
@@ -237,7 +289,7 @@ int run_edge_sim(const EdgeSimOptions& o) {
     return 1;
   }
   std::unique_ptr<edge::OutboxSender> sender;
-  auto link = dds::EdgeLink::open({o.domain, {}, true}, o.camera, [&sender](const HubAck& ack) {
+  auto link = dds::EdgeLink::open({o.domain, {}, true, dds::SecurityFiles::in_dir(o.security_dir)}, o.camera, [&sender](const HubAck& ack) {
     if (sender) sender->on_ack(ack);
   });
   if (!link) {

@@ -27,6 +27,8 @@ int main(int argc, char** argv) {
   ingest->add_option("--domain", in.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
   ingest->add_flag("--json", in.json, "One JSON line");
   ingest->add_flag("--no-write-batch{false}", in.write_batch, "Send every record in its own packet");
+  ingest->add_flag("--security", in.security, "DDS Security on the hub and every edge (a site CA is made for the run)");
+  ingest->add_flag("--compare-security", in.compare_security, "Run without and with DDS Security; report both and the ratio");
 
   livemap::bench::EdgeSimOptions es;
   auto* sim = app.add_subcommand("edge-sim", "A simulated edge: real outbox and DDS link, synthetic measurements");
@@ -39,6 +41,7 @@ int main(int argc, char** argv) {
   sim->add_option("--seconds", es.seconds, "Stop after this long (0: at SIGTERM)")->check(CLI::Range(0.0, 1e6));
   sim->add_option("--resend-after", es.resend_after_s, "Replay from the last ack after this long without progress (s)");
   sim->add_option("--max-records", es.max_records, "Outbox bound");
+  sim->add_option("--security-dir", es.security_dir, "DDS Security identity directory (livemap-provision identity)")->check(CLI::ExistingDirectory);
   sim->add_option("--drain", es.drain_s, "After measuring stops, keep sending until acknowledged, at most this long (s)");
 
   livemap::bench::ApiOptions ap;

@@ -17,6 +17,10 @@ class RecordingSink final : public RecordSink {
   void on_record(const SkyObservation& r) override { std::lock_guard l(mu); sky.push_back(r); }
   void on_record(const MovableObjectEvent& r) override { std::lock_guard l(mu); movable.push_back(r); }
   void on_malformed(std::string_view, const SampleOrigin&, const Error&) override { std::lock_guard l(mu); ++malformed; }
+  void on_impersonation(std::string_view, const SampleOrigin& o, std::string_view partition) override {
+    std::lock_guard l(mu);
+    impersonations.emplace_back(o.camera_id, std::string(partition));
+  }
   template <class F>
   auto with(F f) { std::lock_guard l(mu); return f(*this); }
 
@@ -27,10 +31,38 @@ class RecordingSink final : public RecordSink {
   std::vector<SkyObservation> sky;
   std::vector<MovableObjectEvent> movable;
   int malformed = 0;
+  std::vector<std::pair<std::string, std::string>> impersonations;  // claimed camera, sender's partition
 };
 
 LinkOptions options() {
   return {test::unique_domain_id(), test::source_dir() / "config/dds/loopback.xml"};
+}
+
+TEST(Link, AnEdgeSpeaksOnlyAsItsOwnCamera) {
+  // An edge's writers are in its camera's partition; a record it sends for another camera
+  // reaches the hub as an impersonation, not as that camera's record.
+  const LinkOptions opts = options();
+  RecordingSink sink;
+  auto hub = HubLink::open(opts, sink);
+  ASSERT_TRUE(hub) << hub.error().message;
+  ASSERT_TRUE((*hub)->start());
+  auto edge = EdgeLink::open(opts, "cam-a", [](const HubAck&) {});
+  ASSERT_TRUE(edge) << edge.error().message;
+  ASSERT_TRUE((*edge)->start());
+  ASSERT_TRUE(test::eventually([&] { return (*edge)->hub_connected(); }, std::chrono::seconds(10)));
+  const auto t = UtcTime::from_ms(1'700'000'000'000);
+  ASSERT_TRUE((*edge)->publish(SegmentObservation{.camera_id = "cam-b", .segment_id = "s1", .window_start = t, .seq = 1,
+                                                  .window = std::chrono::seconds(1), .count = 3}));
+  ASSERT_TRUE((*edge)->publish(SegmentObservation{.camera_id = "cam-a", .segment_id = "s1", .window_start = t, .seq = 2,
+                                                  .window = std::chrono::seconds(1), .count = 3}));
+  ASSERT_TRUE(test::eventually([&] { return sink.with([](auto& s) { return s.segments.size() == 1 && s.impersonations.size() == 1; }); },
+                               std::chrono::seconds(10)));
+  sink.with([](auto& s) {
+    EXPECT_EQ(s.segments[0].camera_id, "cam-a");
+    EXPECT_EQ(s.impersonations[0].first, "cam-b");
+    EXPECT_EQ(s.impersonations[0].second, "cam/cam-a");
+    return 0;
+  });
 }
 
 TEST(Link, EveryEdgeTopicReachesTheHubAndAcksComeBack) {
