@@ -165,14 +165,29 @@ Result<std::vector<Gcp>> import_latlon_gcps(const std::filesystem::path& json_fi
   if (!cam.contains("pts") || !cam.contains("2dpts") || cam["pts"].size() != cam["2dpts"].size()) {
     return invalid(json_file.string() + ": camera \"" + key + "\" needs \"pts\" and \"2dpts\" of equal length");
   }
-  std::vector<Eigen::Vector2d> ll;
-  for (const auto& p : cam["pts"]) ll.emplace_back(p.at(0).get<double>(), p.at(1).get<double>());
+  // Every point is a pair of numbers; anything else is named, not thrown.
+  auto pair_at = [&](const char* list, std::size_t i) -> Result<Eigen::Vector2d> {
+    const auto& p = cam[list][i];
+    if (!p.is_array() || p.size() < 2 || !p[0].is_number() || !p[1].is_number()) {
+      return invalid(fmt::format("{}: camera \"{}\": \"{}\"[{}] is not a pair of numbers", json_file.string(), key, list, i));
+    }
+    return Eigen::Vector2d(p[0].get<double>(), p[1].get<double>());
+  };
+  if (!cam["pts"].is_array()) return invalid(json_file.string() + ": camera \"" + key + "\": \"pts\" is not a list");
+  std::vector<Eigen::Vector2d> ll, uv;
+  for (std::size_t i = 0; i < cam["pts"].size(); ++i) {
+    auto a = pair_at("pts", i);
+    if (!a) return std::move(a).error();
+    auto b = pair_at("2dpts", i);
+    if (!b) return std::move(b).error();
+    ll.push_back(*a);
+    uv.push_back(*b);
+  }
   auto xy = latlon_to_crs(ll, epsg);
   if (!xy) return std::move(xy).error();
   std::vector<Gcp> out;
   for (std::size_t i = 0; i < ll.size(); ++i) {
-    const auto& uv = cam["2dpts"][i];
-    out.push_back({"p" + std::to_string(i + 1), {uv.at(0).get<double>(), uv.at(1).get<double>()}, {(*xy)[i].x(), (*xy)[i].y(), 0}});
+    out.push_back({"p" + std::to_string(i + 1), uv[i], {(*xy)[i].x(), (*xy)[i].y(), 0}});
   }
   return out;
 }

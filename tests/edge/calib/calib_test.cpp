@@ -304,6 +304,17 @@ TEST(Importers, SeattleLatLonBecomeUtmPointsAtTheRightDistances) {
   EXPECT_FALSE(import_latlon_gcps(test::shared_data("calib-seattle/points.json"), "99", 32610));
   EXPECT_FALSE(latlon_to_crs({{47.6, -122.3}}, 999999));
   EXPECT_FALSE(latlon_to_crs({{147.6, -122.3}}, 32610)) << "latitude beyond 90°";
+  // A point that is not a pair of numbers is named (before: an uncaught JSON exception
+  // aborted livemap-calib; found by the fuzz_calib harness).
+  test::TempDir dir;
+  for (const char* bad : {R"({"points": {"1": {"pts": [[47.6]], "2dpts": [[100, 200]]}}})",
+                          R"({"points": {"1": {"pts": [[47.6, -122.3]], "2dpts": [["a", 200]]}}})",
+                          R"({"points": {"1": {"pts": {"x": 1}, "2dpts": {"y": 2}}}})"}) {
+    test::write_file(dir / "bad.json", bad);
+    auto r = import_latlon_gcps(dir / "bad.json", "1", 32610);
+    ASSERT_FALSE(r) << bad;
+    EXPECT_NE(r.error().message.find("bad.json"), std::string::npos) << r.error().message;
+  }
 }
 
 double raster_value(const std::filesystem::path& tif, double x, double y) {
