@@ -145,6 +145,10 @@ idlc_generate(TARGET livemap_foreign_wire FILES ${CMAKE_CURRENT_BINARY_DIR}/fore
 add_executable(livemap-test-foreign-peer integration/foreign_peer.cpp)
 target_link_libraries(livemap-test-foreign-peer PRIVATE livemap_foreign_wire CycloneDDS::ddsc)
 target_include_directories(livemap-test-foreign-peer PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+# DDS Security with Cyclone's real plugins (label security, in the default suite).
+livemap_test(NAME integration/security_test SOURCES integration/security_test.cpp
+  DEPS livemap_edge_provision livemap_sqlite LABELS integration dds security TIMEOUT 300)
+add_dependencies(test_integration_security_test livemap-hub livemap-bench)
 add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_test --gtest_filter=Fault.HubDownForAWhile*)
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)

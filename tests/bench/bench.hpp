@@ -59,6 +59,7 @@ struct EdgeSimOptions {
   std::size_t max_records = 500'000;
   double drain_s = 0;      // after measuring stops, keep sending until acknowledged, at most this long
   std::filesystem::path security_dir;  // DDS Security identity (livemap-provision identity); empty: none
+  std::string link_camera;             // the camera the DDS link speaks as; empty: `camera` (tests)
 };
 // A simulated edge unit: the real outbox, sender and DDS link with synthetic measurements.
 // On exit prints {"camera", "last_seq", "acked_seq", "depth", "dropped"} as one JSON line.

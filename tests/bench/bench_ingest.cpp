@@ -289,7 +289,10 @@ int run_edge_sim(const EdgeSimOptions& o) {
     return 1;
   }
   std::unique_ptr<edge::OutboxSender> sender;
-  auto link = dds::EdgeLink::open({o.domain, {}, true, dds::SecurityFiles::in_dir(o.security_dir)}, o.camera, [&sender](const HubAck& ack) {
+  // --link-camera: the link (its partition, its identity's camera) differs from the camera the
+  // records name, as a misbehaving unit speaking for another would.
+  auto link = dds::EdgeLink::open({o.domain, {}, true, dds::SecurityFiles::in_dir(o.security_dir)},
+                                  o.link_camera.empty() ? o.camera : o.link_camera, [&sender](const HubAck& ack) {
     if (sender) sender->on_ack(ack);
   });
   if (!link) {

@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
   sim->add_option("--seconds", es.seconds, "Stop after this long (0: at SIGTERM)")->check(CLI::Range(0.0, 1e6));
   sim->add_option("--resend-after", es.resend_after_s, "Replay from the last ack after this long without progress (s)");
   sim->add_option("--max-records", es.max_records, "Outbox bound");
+  sim->add_option("--link-camera", es.link_camera, "Open the DDS link as this camera while records name --camera (impersonation tests)");
   sim->add_option("--security-dir", es.security_dir, "DDS Security identity directory (livemap-provision identity)")->check(CLI::ExistingDirectory);
   sim->add_option("--drain", es.drain_s, "After measuring stops, keep sending until acknowledged, at most this long (s)");
 

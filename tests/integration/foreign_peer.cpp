@@ -47,7 +47,12 @@ int main(int argc, char** argv) {
   dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
   dds_qset_durability(qos, DDS_DURABILITY_VOLATILE);
   const dds_entity_t topic = dds_create_topic(participant, &livemap_wire_SegmentObservation_desc, "livemap_SegmentObservation", qos, nullptr);
-  const dds_entity_t writer = dds_create_writer(participant, topic, qos, nullptr);
+  // In the camera's partition, as an edge writes: only the type differs from the hub's.
+  dds_qos_t* pq = dds_create_qos();
+  dds_qset_partition1(pq, ("cam/" + camera).c_str());
+  const dds_entity_t publisher = dds_create_publisher(participant, pq, nullptr);
+  dds_delete_qos(pq);
+  const dds_entity_t writer = dds_create_writer(publisher, topic, qos, nullptr);
   dds_delete_qos(qos);
   if (writer < 0) {
     std::fprintf(stderr, "writer: %s\n", dds_strretcode(writer));

@@ -36,6 +36,12 @@ double metric(uint16_t port, const std::string& series) {
   return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 2);
 }
 
+double metric_labelled(uint16_t port, const std::string& series) {
+  const std::string body = test::http_get(port, "/metrics").body;
+  const auto at = body.find(series + " ");
+  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 1);
+}
+
 long rss_kib(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/status");
   for (std::string line; std::getline(in, line);) {
@@ -47,24 +53,31 @@ long rss_kib(pid_t pid) {
 // A participant with raw writers on the livemap topics and a reader of the hub's acks.
 struct Peer {
   std::unique_ptr<dds::Participant> participant;
-  dds_entity_t segments = 0, objects = 0, health = 0, acks = 0;
+  dds_entity_t publisher = 0, subscriber = 0, segments = 0, objects = 0, health = 0, acks = 0;
 
   explicit Peer(int domain) {
     auto p = dds::Participant::create(domain, {});
     EXPECT_TRUE(p) << p.error().message;
     participant = std::move(*p);
+    // In the camera's partition, as an edge publishes (no DDS Security here: anyone can).
+    dds_qos_t* pq = dds_create_qos();
+    dds_qset_partition1(pq, dds::camera_partition("cam-h").c_str());
+    publisher = dds_create_publisher(participant->get(), pq, nullptr);
+    dds_qset_partition1(pq, dds::kAckPartition);
+    subscriber = dds_create_subscriber(participant->get(), pq, nullptr);
+    dds_delete_qos(pq);
     segments = writer(&livemap_wire_SegmentObservation_desc, dds::kTopicSegmentObservation, dds::TopicQos::kEvent);
     objects = writer(&livemap_wire_ObjectState_desc, dds::kTopicObjectState, dds::TopicQos::kLive);
     health = writer(&livemap_wire_EdgeHealth_desc, dds::kTopicEdgeHealth, dds::TopicQos::kState);
     auto qos = dds::make_qos(dds::TopicQos::kState);
     const dds_entity_t topic = dds_create_topic(participant->get(), &livemap_wire_HubAck_desc, dds::kTopicHubAck, qos.get(), nullptr);
-    acks = dds_create_reader(participant->get(), topic, qos.get(), nullptr);
+    acks = dds_create_reader(subscriber, topic, qos.get(), nullptr);
   }
   dds_entity_t writer(const dds_topic_descriptor_t* desc, const char* name, dds::TopicQos kind) {
     auto qos = dds::make_qos(kind);
     const dds_entity_t topic = dds_create_topic(participant->get(), desc, name, qos.get(), nullptr);
     EXPECT_GT(topic, 0) << name;
-    const dds_entity_t w = dds_create_writer(participant->get(), topic, qos.get(), nullptr);
+    const dds_entity_t w = dds_create_writer(publisher, topic, qos.get(), nullptr);
     EXPECT_GT(w, 0) << name;
     return w;
   }
@@ -167,7 +180,8 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
                              o));
     (void)dds_write(peer.objects, &o);
   }
-  // Unknown cameras, each a new id.
+  // Records naming other cameras, each a new id, from cam-h's partition: refused as
+  // impersonation (and, were they in their own partitions, as unknown cameras).
   for (int i = 0; i < 5000; ++i) {
     livemap_wire_EdgeHealth u{};
     ASSERT_TRUE(dds::to_wire(EdgeHealth{.camera_id = "intruder-" + std::to_string(i), .t_sent = UtcTime::from_ms(now_ms)}, u));
@@ -185,7 +199,8 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   const std::string log = test::read_file(dir / "hub.log");
   std::size_t lines = 0;
   for (std::size_t at = log.find("[hub.ingest]"); at != std::string::npos; at = log.find("[hub.ingest]", at + 1)) ++lines;
-  std::printf("hub.ingest log lines after 5000 unknown camera ids and the flood: %zu\n", lines);
+  std::printf("hub.ingest log lines after 5000 invented camera ids and the flood: %zu\n", lines);
+  EXPECT_GE(metric_labelled(port, "livemap_ingest_rejected_total{reason=\"impersonation\"}"), 5000);
   EXPECT_LE(lines, 1100u) << "rejects are logged once per camera and reason, with a bound on the pairs";
   EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
   hub.signal(SIGTERM);
