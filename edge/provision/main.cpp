@@ -28,6 +28,9 @@ int main(int argc, char** argv) {
   bundle->add_option("--dds-identity", req.dds_identity, "Discovery tag of the site: the unit only meets participants with the same tag");
   bundle->add_option("--dds-domain", req.dds_domain, "DDS domain id (default: the camera config's)");
   bundle->add_option("--interface", req.network_interface, "The unit's network interface for DDS (default: auto)");
+  bundle->add_option("--identity", req.identity, "The camera's DDS Security identity (livemap-provision identity -o DIR)")
+      ->check(CLI::ExistingDirectory);
+  bundle->add_flag("--insecure", req.insecure, "No identity: the unit's DDS link is unsecured");
   bundle->add_option("--set", req.overrides, "key=value applied to the camera config (e.g. source.kind=v4l2)");
   bundle->add_option("-o,--out", req.out, "Bundle directory to create")->required();
   bundle->add_option("--target", target, "Then write it to a mounted boot partition (directory) or an image file");

@@ -1,4 +1,5 @@
 #include "edge/provision/provision.hpp"
+#include "edge/provision/site_ca.hpp"
 
 #include <grp.h>
 #include <pwd.h>
@@ -303,6 +304,26 @@ Result<BundleReport> make_bundle(const BundleRequest& req, const log::Logger& lo
   set_path("georef", "cache_dir", "var/lib/livemap/cache");
   set_path("outbox", "dir", "var/lib/livemap/outbox");
   set_path("dds", "config", fs::path("etc/livemap/dds") / (id + ".xml"));
+  // DDS Security: the unit's own identity, checked to be this camera's.
+  if (!req.identity.empty()) {
+    auto who = identity_camera(req.identity, SystemClock().utc_now());
+    if (!who) return cleanup(std::move(who).error());
+    if (*who != id) {
+      return cleanup(fail(ErrorCode::kInvalidArgument,
+                          fmt::format("--identity {} is camera \"{}\"'s, not \"{}\"'s", req.identity.string(), *who, id)));
+    }
+    const fs::path rel = fs::path("etc/livemap/security") / id;
+    fs::create_directories(out / rel, ec);
+    for (const char* f : kIdentityFiles) {
+      fs::copy_file(req.identity / f, out / rel / f, fs::copy_options::overwrite_existing, ec);
+      if (ec) return cleanup(fail(ErrorCode::kIo, fmt::format("copying the identity's {}: {}", f, ec.message())));
+    }
+    set_path("dds", "security_dir", rel);
+  } else if (!req.insecure) {
+    return cleanup(fail(ErrorCode::kInvalidArgument,
+                        "no --identity: give the camera's DDS Security identity (livemap-provision identity --ca CA --camera " + id +
+                            " -o DIR), or --insecure for an unsecured link"));
+  }
   set_path("appliance", "board_profile", "etc/livemap/board.yaml");
   if (req.dds_domain >= 0) staged["dds"]["domain_id"] = unit["dds"]["domain_id"] = req.dds_domain;
   // The board's defaults where the camera does not choose.
@@ -517,11 +538,14 @@ Result<std::string> install_bundle(const fs::path& bundle, const InstallOptions&
     fs::copy_file(bundle / f.path, dest, fs::copy_options::overwrite_existing, ec);
     if (ec) return fail(ErrorCode::kIo, "installing " + dest.string() + ": " + ec.message());
     const bool state = f.path.rfind("var/lib/livemap/", 0) == 0;
-    fs::permissions(dest, state ? fs::perms(0640) : fs::perms(0644), ec);
-    if (state) {
+    // The identity's private key: readable by the service's user alone.
+    const bool secret = f.path.rfind("etc/livemap/security/", 0) == 0 && dest.filename() == "key.pem";
+    fs::permissions(dest, secret ? fs::perms(0600) : state ? fs::perms(0640) : fs::perms(0644), ec);
+    if (state || secret) {
       own(dest);
-      for (fs::path d = dest.parent_path(); d != opt.root / "var/lib"; d = d.parent_path()) own(d);
+      for (fs::path d = dest.parent_path(); d != opt.root / (state ? "var/lib" : "etc/livemap/security"); d = d.parent_path()) own(d);
     }
+    if (secret) fs::permissions(dest.parent_path(), fs::perms(0750), ec);
   }
   // The outbox starts after any sequence number a unit this camera had before can have used.
   const int64_t created = meta.value("created_ms", int64_t{0});

@@ -9,6 +9,7 @@
 //     etc/livemap/cameras/<id>.yaml        the camera config, paths rewritten for the unit
 //     etc/livemap/board.yaml               the board profile
 //     etc/livemap/dds/<id>.xml             Cyclone DDS: the unit's interface, the hub as peer
+//     etc/livemap/security/<id>/           DDS Security: its identity (key.pem 0600, the livemap user's), CAs, documents
 //     etc/systemd/system/livemap-edge@<id>.service.d/board.conf   CPUQuota=, MemoryMax=
 //     var/lib/livemap/dsm/<id>.tif         the DSM tile the camera sees
 //     var/lib/livemap/cache/lut-<id>-*.bin the georeferencing table, built against that tile
@@ -35,6 +36,8 @@ struct BundleRequest {
   std::string dds_identity;               // Cyclone discovery tag shared by the site's units and hub
   int dds_domain = -1;                    // -1: the camera config's
   std::string network_interface = "auto"; // the unit's interface for DDS
+  std::filesystem::path identity;         // DDS Security identity of this camera (livemap-provision identity)
+  bool insecure = false;                  // no identity: the unit's link is unsecured (must be asked for)
   std::vector<std::string> overrides;     // key=value applied to the camera config first
   std::filesystem::path out;              // the bundle directory to create (must not exist)
 };

@@ -275,7 +275,7 @@ std::string governance_xml() {
           <enable_liveliness_protection>true</enable_liveliness_protection>
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
-          <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
+          <metadata_protection_kind>SIGN</metadata_protection_kind>
           <data_protection_kind>ENCRYPT</data_protection_kind>
         </topic_rule>
       </topic_access_rules>
@@ -419,6 +419,36 @@ Result<IssuedIdentity> issue_identity(const IdentityRequest& request) {
   fs::rename(tmp, request.out, ec);
   if (ec) return make_error(ErrorCode::kUnavailable, "cannot rename " + tmp.string() + ": " + ec.message());
   return IssuedIdentity{subject, serial, not_before, not_after};
+}
+
+Result<std::string> identity_camera(const fs::path& dir, UtcTime now) {
+  for (const char* f : kIdentityFiles) {
+    if (!fs::exists(dir / f)) return make_error(ErrorCode::kNotFound, "identity " + dir.string() + " has no " + f + " (livemap-provision identity writes it)");
+  }
+  auto cert = read_cert(dir / "cert.pem");
+  if (!cert) return std::move(cert).error();
+  auto ca = read_cert(dir / "identity_ca.pem");
+  if (!ca) return std::move(ca).error();
+  EVP_PKEY* ca_key = X509_get0_pubkey(ca->get());
+  if (!ca_key || X509_verify(cert->get(), ca_key) != 1) {
+    ERR_clear_error();
+    return make_error(ErrorCode::kInvalidArgument, "identity " + dir.string() + ": cert.pem is not issued by its identity_ca.pem");
+  }
+  const std::time_t t = static_cast<std::time_t>(now.ms() / 1000);
+  if (X509_cmp_time(X509_get0_notAfter(cert->get()), const_cast<std::time_t*>(&t)) <= 0) {
+    return make_error(ErrorCode::kInvalidArgument, "identity " + dir.string() + ": cert.pem has expired");
+  }
+  auto entry = [&](int nid) {
+    const X509_NAME* name = X509_get_subject_name(cert->get());
+    const int at = X509_NAME_get_index_by_NID(name, nid, -1);
+    if (at < 0) return std::string();
+    const ASN1_STRING* v = X509_NAME_ENTRY_get_data(X509_NAME_get_entry(name, at));
+    return std::string(reinterpret_cast<const char*>(ASN1_STRING_get0_data(v)), static_cast<std::size_t>(ASN1_STRING_length(v)));
+  };
+  if (entry(NID_organizationalUnitName) != "camera") {
+    return make_error(ErrorCode::kInvalidArgument, "identity " + dir.string() + " is not a camera's (OU=" + entry(NID_organizationalUnitName) + ")");
+  }
+  return entry(NID_commonName);
 }
 
 Result<std::vector<uint64_t>> revoke_identity(const fs::path& dir, const std::string& camera_id, std::optional<uint64_t> serial,

@@ -17,8 +17,10 @@
 //     crl.pem                                 (hub identities only: the hub refuses revoked units)
 //
 // Governance: unauthenticated participants refused, join access control on, discovery and
-// liveliness encrypted, every livemap topic's data and metadata encrypted with AES-GCM (which
-// also authenticates it), read and write access control on. Permissions: a unit may publish
+// liveliness encrypted, every livemap topic's payload encrypted with AES-GCM (which also
+// authenticates it) and its submessages signed (GMAC), read and write access control on.
+// Signing rather than also encrypting the submessages spares a second AES pass per sample;
+// the payload, the only place a record's values are, is encrypted either way. Permissions: a unit may publish
 // the edge topics only in its camera's partition ("cam/<id>") and subscribe only to HubAck in
 // the ack partition; the hub subscribes to the edge topics in "cam/*" and publishes HubAck.
 #pragma once
@@ -62,6 +64,13 @@ Result<IssuedIdentity> issue_identity(const IdentityRequest& request);
 // (the hub reloads it). Returns the serials revoked now.
 Result<std::vector<uint64_t>> revoke_identity(const std::filesystem::path& ca, const std::string& camera_id,
                                               std::optional<uint64_t> serial, UtcTime now);
+
+// Checks an identity directory as `issue_identity` wrote it (every file present, the
+// certificate issued by its identity_ca.pem and valid at `now`) and returns the camera it
+// speaks as; an error names what is wrong (a hub's identity is not a camera's).
+Result<std::string> identity_camera(const std::filesystem::path& dir, UtcTime now);
+inline constexpr const char* kIdentityFiles[] = {"cert.pem", "key.pem", "identity_ca.pem", "permissions_ca.pem", "governance.p7s",
+                                                 "permissions.p7s", "permissions.xml"};
 
 // The permissions a participant is granted (the XML before signing), for tests and review.
 std::string permissions_xml(const std::string& subject, bool hub, const std::string& camera_id, UtcTime not_before,

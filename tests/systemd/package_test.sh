@@ -69,7 +69,7 @@ if [ -f "$video" ] && [ -n "$models" ]; then
   cp -r /usr/share/livemap/examples/sites /usr/share/livemap/examples/dds "$work/"
   mkdir -p "$work/cameras" && mv "$work/cam.yaml" "$work/cameras/cam.yaml"
   /usr/bin/livemap-provision bundle --board /usr/share/livemap/boards/x86-generic/profile.yaml --camera "$work/cameras/cam.yaml" \
-    --hub 127.0.0.1 --interface lo --dds-identity pkg-test -o "$work/livemap-bundle" --set "source.uri=$work/vtest.avi" \
+    --hub 127.0.0.1 --interface lo --dds-identity pkg-test --insecure -o "$work/livemap-bundle" --set "source.uri=$work/vtest.avi" \
     --set dds.domain_id=7 --set "detector.model=$models/yolo-fastest-1.1_body.weights" \
     --set "detector.model_config=$models/yolo-fastest-1.1_body.cfg" --set "detector.class_names=$models/body.names" \
     > "$work/provision.log" 2>&1 || { cat "$work/provision.log"; fail "provision bundle"; }

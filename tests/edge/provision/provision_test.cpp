@@ -24,10 +24,16 @@ class ProvisionTest : public ::testing::Test {
     dsm = test::shared_data("dsm/athens/DSM.tif");
     if (!fs::exists(dsm)) GTEST_SKIP() << "no Athens DSM in ../shared";
     test::write_file(dir / "athens-1.yaml", test::athens_camera_yaml("board: rpi4\ngeoref: {max_range_m: 150}\n"));
+    // The site CA and this camera's DDS Security identity, as the provisioning machine has.
+    ASSERT_EQ(provision({"ca", "init", "--dir", (dir / "ca").string(), "--site", "athens"}).rc, 0);
+    const auto id = provision({"identity", "--ca", (dir / "ca").string(), "--camera", "athens-1", "-o", (dir / "id-athens-1").string()});
+    ASSERT_EQ(id.rc, 0) << id.out;
+    ASSERT_EQ(provision({"identity", "--ca", (dir / "ca").string(), "--camera", "athens-2", "-o", (dir / "id-athens-2").string()}).rc, 0);
   }
   std::vector<std::string> bundle_args(const std::string& out) const {
     return {"bundle", "--board", (test::source_dir() / "boards/rpi4/profile.yaml").string(), "--camera", (dir / "athens-1.yaml").string(),
-            "--dsm", dsm.string(), "--hub", "hub.example.org", "--dds-identity", "athens-centre", "-o", (dir / out).string(), "--json"};
+            "--dsm", dsm.string(), "--hub", "hub.example.org", "--dds-identity", "athens-centre", "--identity",
+            (dir / "id-athens-1").string(), "-o", (dir / out).string(), "--json"};
   }
   test::CliRun provision(const std::vector<std::string>& args) const { return test::run_cli("livemap-provision", args, dir); }
   static json last_json(const std::string& out) {
@@ -60,6 +66,11 @@ TEST_F(ProvisionTest, BundleHoldsTheTileTheTableAndTheUnitsConfig) {
   EXPECT_NE(cam.find("dsm: /var/lib/livemap/dsm/athens-1.tif"), std::string::npos) << cam;
   EXPECT_NE(cam.find("config: /etc/livemap/dds/athens-1.xml"), std::string::npos);
   EXPECT_NE(cam.find("board_profile: /etc/livemap/board.yaml"), std::string::npos);
+  EXPECT_NE(cam.find("security_dir: /etc/livemap/security/athens-1"), std::string::npos) << cam;
+  for (const char* f : {"cert.pem", "key.pem", "identity_ca.pem", "permissions_ca.pem", "governance.p7s", "permissions.p7s"}) {
+    EXPECT_TRUE(fs::exists(b / "etc/livemap/security/athens-1" / f)) << f;
+  }
+  EXPECT_FALSE(fs::exists(b / "etc/livemap/security/athens-1/identity_ca.key")) << "no CA key leaves the provisioning machine";
   EXPECT_NE(cam.find("working_width: 384"), std::string::npos) << "the board's default";
   EXPECT_NE(test::read_file(b / "etc/livemap/dds/athens-1.xml").find(R"(<Peer address="hub.example.org"/>)"), std::string::npos);
   EXPECT_NE(test::read_file(b / "etc/livemap/dds/athens-1.xml").find("<Tag>athens-centre</Tag>"), std::string::npos);
@@ -123,6 +134,9 @@ TEST_F(ProvisionTest, FirstBootInstallsOnceAndTheOutboxContinuesAfterThePredeces
   EXPECT_TRUE(fs::exists(root / "etc/livemap/cameras/athens-1.yaml"));
   EXPECT_TRUE(fs::exists(root / "var/lib/livemap/dsm/athens-1.tif"));
   EXPECT_TRUE(fs::exists(root / "etc/systemd/system/livemap-edge@athens-1.service.d/board.conf"));
+  EXPECT_EQ(fs::status(root / "etc/livemap/security/athens-1/key.pem").permissions() & fs::perms::all, fs::perms(0600))
+      << "the identity's key is readable by its owner (the livemap user) alone";
+  EXPECT_EQ(fs::status(root / "etc/livemap/security/athens-1/cert.pem").permissions() & fs::perms::all, fs::perms(0644));
   EXPECT_FALSE(fs::exists(dir / "boot/livemap-bundle")) << "renamed so the next boot does not install it again";
   EXPECT_TRUE(fs::exists(dir / "boot/livemap-bundle.installed/MANIFEST.sha256"));
   const json p = json::parse(test::read_file(root / "var/lib/livemap/provisioned.json"));
@@ -153,6 +167,8 @@ TEST_F(ProvisionTest, BadInputsAreRefusedNamingWhatIsWrongAndLeaveNoBundle) {
       {{{"--hub", "hub example;rm"}}, "--hub 'hub example;rm': not a host name"},
       {{{"--dds-identity", "bad identity"}}, "--dds-identity 'bad identity'"},
       {{{"--dsm", (dir / "missing.tif").string()}}, "no such file"},
+      {{{"--identity", (dir / "id-athens-2").string()}}, "is camera \"athens-2\"'s, not \"athens-1\"'s"},
+      {{{"--identity", (dir / "ca").string()}}, "has no cert.pem"},
   };
   for (const auto& c : cases) {
     auto args = bundle_args("bad");
@@ -165,6 +181,19 @@ TEST_F(ProvisionTest, BadInputsAreRefusedNamingWhatIsWrongAndLeaveNoBundle) {
     EXPECT_NE(r.rc, 0) << c.expect;
     EXPECT_NE(r.out.find(c.expect), std::string::npos) << r.out;
     EXPECT_FALSE(fs::exists(dir / "bad")) << c.expect;
+  }
+  // Security is the default: without an identity a bundle needs --insecure.
+  {
+    auto args = bundle_args("bad");
+    const auto it = std::find(args.begin(), args.end(), "--identity");
+    args.erase(it, it + 2);
+    auto r = provision(args);
+    EXPECT_NE(r.rc, 0);
+    EXPECT_NE(r.out.find("no --identity"), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(dir / "bad"));
+    args.push_back("--insecure");
+    EXPECT_EQ(provision(args).rc, 0) << "an unsecured unit, asked for";
+    fs::remove_all(dir / "bad");
   }
   // A corrupt DSM: the tile cannot be made, and the half-written bundle is removed.
   test::write_file(dir / "corrupt.tif", "II*\0not a tiff");
