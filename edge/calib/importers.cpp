@@ -77,6 +77,23 @@ Result<geo::CameraModel> import_tsai_xml(const std::filesystem::path& xml) {
   return geo::CameraModel(static_cast<int>(width), static_cast<int>(height), k, d, pose);
 }
 
+namespace {
+
+// A matrix node's claimed size, checked before OpenCV allocates it: its reader trusts `rows`
+// and `cols`, so a file claiming 10^5 x 10^5 would ask for 80 GB (found by fuzz_calib).
+Status small_matrix(const cv::FileNode& n, const char* what, const std::filesystem::path& file) {
+  if (n.empty() || n.isNone()) return ok();  // absent: the caller names it
+  const cv::FileNode rows = n["rows"], cols = n["cols"];
+  if (!n.isMap() || !rows.isInt() || !cols.isInt()) return invalid(fmt::format("{}: {} is not an opencv-matrix", file.string(), what));
+  const int r = static_cast<int>(rows), c = static_cast<int>(cols);
+  if (r < 0 || c < 0 || static_cast<int64_t>(r) * c > 64) {
+    return invalid(fmt::format("{}: {} claims {} x {} values; a calibration matrix has at most 64", file.string(), what, r, c));
+  }
+  return ok();
+}
+
+}  // namespace
+
 Result<geo::CameraModel> import_opencv_xml(const std::filesystem::path& intrinsics_xml, const std::filesystem::path& extrinsics_xml,
                                            int width, int height, double unit_m) {
   cv::Mat K, D;
@@ -84,6 +101,9 @@ Result<geo::CameraModel> import_opencv_xml(const std::filesystem::path& intrinsi
   try {
     cv::FileStorage fi(intrinsics_xml.string(), cv::FileStorage::READ);
     if (!fi.isOpened()) return make_error(ErrorCode::kNotFound, "cannot open " + intrinsics_xml.string());
+    for (const char* m : {"camera_matrix", "distortion_coefficients"}) {
+      if (auto st = small_matrix(fi[m], m, intrinsics_xml); !st) return std::move(st).error();
+    }
     fi["camera_matrix"] >> K;
     fi["distortion_coefficients"] >> D;
     cv::FileStorage fe(extrinsics_xml.string(), cv::FileStorage::READ);

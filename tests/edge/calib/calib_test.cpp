@@ -229,6 +229,17 @@ TEST(Importers, TsaiReproducesThePetsProjections) {
   EXPECT_NE(bad.error().message.find("missing Geometry.height"), std::string::npos) << bad.error().message;
 }
 
+TEST(Importers, AnOpencvMatrixClaimingAHugeSizeIsRefusedBeforeItIsAllocated) {
+  // Before, OpenCV's reader allocated what rows x cols claimed (48 GB here; found by fuzz_calib).
+  test::TempDir dir;
+  test::write_file(dir / "huge.xml", "<?xml version=\"1.0\"?>\n<opencv_storage>\n<camera_matrix type_id=\"opencv-matrix\">\n"
+                                     "  <rows>100000</rows><cols>80000</cols><dt>d</dt><data>1 2 3</data></camera_matrix>\n"
+                                     "</opencv_storage>\n");
+  auto r = import_opencv_xml(dir / "huge.xml", dir / "huge.xml", 1920, 1080, 0.01);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("camera_matrix claims 100000 x 80000 values"), std::string::npos) << r.error().message;
+}
+
 TEST(Importers, OpencvXmlReproducesCvProjectPoints) {
   const auto base = test::shared_data("calib-opentraj/Wildtrack/calibrations");
   for (const std::string cam_name : {"CVLab1", "CVLab3", "IDIAP2"}) {
