@@ -87,8 +87,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
 
   h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
 
-  auto link = dds::HubLink::open({config.dds.domain_id, config.dds.config, false, dds::SecurityFiles::in_dir(config.dds.security_dir)},
-                                 *h->ingest_);
+  h->crl_time_ = h->crl_time();
+  auto link = dds::HubLink::open(h->link_options(), *h->ingest_);
   if (!link) return std::move(link).error().with_context("DDS");
   if (config.dds.security_dir.empty()) {
     h->log_->warn("DDS is UNSECURED (dds.security_dir is empty): any process on the network can join domain {}, publish as "
@@ -101,6 +101,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   h->link_ = std::move(*link);
   HubRunner* raw = h.get();
   h->store_->set_ack_listener([raw](const std::string& camera, uint64_t seq) {
+    std::lock_guard lock(raw->link_mu_);
+    if (!raw->link_) return;  // reopening (a new revocation list): the edges' resends bring the ack back
     if (auto st = raw->link_->publish_ack(HubAck{.camera_id = camera, .acked_seq = seq, .t_ack = raw->clock_.utc_now(), .hub_id = raw->config_.id});
         !st) {
       raw->log_->warn("ack {} for camera {} not sent: {}", seq, camera, st.error().message);
@@ -136,11 +138,51 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   return h;
 }
 
+std::optional<std::filesystem::file_time_type> HubRunner::crl_time() const {
+  namespace fs = std::filesystem;
+  if (config_.dds.security_dir.empty()) return std::nullopt;
+  std::error_code ec;
+  const auto t = fs::last_write_time(config_.dds.security_dir / "crl.pem", ec);
+  if (ec) return std::nullopt;
+  return t;
+}
+
+void HubRunner::reload_revocations() {
+  const auto t = crl_time();
+  if (t == crl_time_) return;
+  // Cyclone reads the revocation list when a participant is created, and holds one secured
+  // participant's permissions per process: the link is closed, then opened again on the new
+  // list. Authenticated peers hand-shake again; a revoked one is refused. Records in flight
+  // stay in the edges' outboxes and are resent.
+  log_->warn("DDS Security: {} changed; reopening the DDS link so that revoked identities are refused",
+             (config_.dds.security_dir / "crl.pem").string());
+  std::lock_guard lock(link_mu_);
+  if (link_) link_->stop();
+  link_.reset();
+  auto link = dds::HubLink::open(link_options(), *ingest_);
+  if (!link) {
+    log_->error("DDS link not reopened: {} (retrying in 2 s)", link.error().message);
+    return;  // crl_time_ unchanged: tried again at the next check
+  }
+  if (auto st = (*link)->start(); !st) {
+    log_->error("DDS link not restarted: {} (retrying in 2 s)", st.error().message);
+    return;
+  }
+  link_ = std::move(*link);
+  crl_time_ = t;
+  log_->info("DDS link reopened with the new revocation list");
+}
+
 void HubRunner::check_unmatched_writers() {
   constexpr std::size_t kMaxLogged = 1024;
   std::set<std::string> now_seen;
   std::size_t confirmed = 0;
-  for (const auto& w : link_->unmatched_writers()) {
+  std::vector<dds::UnmatchedWriter> writers;
+  {
+    std::lock_guard lock(link_mu_);
+    if (link_) writers = link_->unmatched_writers();
+  }
+  for (const auto& w : writers) {
     now_seen.insert(w.writer_guid);
     if (!unmatched_seen_.count(w.writer_guid)) continue;  // may still be matching
     ++confirmed;
@@ -167,6 +209,7 @@ void HubRunner::stream_loop() {
     stream_tick_ns_.store(now.time_since_epoch().count(), std::memory_order_relaxed);
     if (now - last_discovery_check >= std::chrono::seconds(2)) {
       last_discovery_check = now;
+      reload_revocations();
       check_unmatched_writers();
     }
     LiveChanges changes = live_->take_changes(now);
@@ -178,6 +221,10 @@ void HubRunner::stream_loop() {
   }
 }
 
+dds::LinkOptions HubRunner::link_options() const {
+  return {config_.dds.domain_id, config_.dds.config, false, dds::SecurityFiles::in_dir(config_.dds.security_dir)};
+}
+
 bool HubRunner::alive(MonoTime now, Duration within) const {
   if (!running_) return false;
   const int64_t tick = stream_tick_ns_.load(std::memory_order_relaxed);
@@ -186,7 +233,10 @@ bool HubRunner::alive(MonoTime now, Duration within) const {
 
 Status HubRunner::start() {
   if (auto st = store_->start(); !st) return st;
-  if (auto st = link_->start(); !st) return st;
+  {
+    std::lock_guard lock(link_mu_);
+    if (auto st = link_->start(); !st) return st;
+  }
   if (auto st = server_->start(); !st) return st;
   {
     std::lock_guard lock(mu_);
@@ -213,7 +263,10 @@ void HubRunner::stop() {
   clouds_->stop();
   traffic_->stop();
   server_->stop();
-  link_->stop();
+  {
+    std::lock_guard lock(link_mu_);
+    if (link_) link_->stop();
+  }
   store_->stop();
   log_->info("stopped");
 }

@@ -5,6 +5,7 @@
 #include <atomic>
 
 #include <condition_variable>
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <set>
@@ -50,6 +51,10 @@ class HubRunner {
   // Logs each DDS writer on an edge topic that the hub's readers do not match (seen in two
   // checks running), once, and keeps their number for /metrics.
   void check_unmatched_writers();
+  // DDS Security: when dds.security_dir/crl.pem changes, reopens the link on it.
+  void reload_revocations();
+  std::optional<std::filesystem::file_time_type> crl_time() const;
+  dds::LinkOptions link_options() const;
 
   config::HubConfig config_;
   const Clock& clock_;
@@ -64,7 +69,9 @@ class HubRunner {
   std::unique_ptr<TrafficService> traffic_;
   std::unique_ptr<HubMetrics> metrics_;
   std::shared_ptr<http::Broadcaster> stream_;
+  std::mutex link_mu_;                   // link_ is replaced when the revocation list changes
   std::unique_ptr<dds::HubLink> link_;
+  std::optional<std::filesystem::file_time_type> crl_time_;
   std::unique_ptr<http::Server> server_;
   std::thread stream_thread_;
   std::mutex mu_;

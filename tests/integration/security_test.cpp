@@ -134,6 +134,33 @@ TEST(DdsSecurity, OnlyAProvisionedUnitSpeakingAsItsOwnCameraGetsRecordsIn) {
   EXPECT_TRUE(hub.wait(30s));
 }
 
+TEST(DdsSecurity, AUnitRevokedWhileConnectedIsCutOffWhenTheHubReloadsItsList) {
+  Site site;
+  site.ca("ca");
+  ASSERT_TRUE(provision::issue_identity({.ca = site.dir / "ca", .hub_id = "hub-s", .out = site.dir / "sec-hub", .now = site.now}));
+  const fs::path a = site.identity("ca", "cam-a", "sec-a");
+  site.hub_config(site.dir / "sec-hub", {"cam-a"});
+  test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (site.dir / "hub.yaml").string()}, site.dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(site.port, "/healthz").status == 200; }, 20s));
+  auto edge = site.edge("cam-a", a, 16);
+  ASSERT_TRUE(test::eventually([&] { return site.stored().at("cam-a") >= 40; }, 20s)) << "the unit is connected";
+  ASSERT_TRUE(provision::revoke_identity(site.dir / "ca", "cam-a", std::nullopt, SystemClock().utc_now()));
+  fs::copy_file(site.dir / "ca/crl.pem", site.dir / "sec-hub/crl.pem.new");
+  fs::rename(site.dir / "sec-hub/crl.pem.new", site.dir / "sec-hub/crl.pem");  // as an operator's copy should be: atomic
+  ASSERT_TRUE(test::eventually([&] { return test::read_file(site.dir / "hub.log").find("DDS link reopened") != std::string::npos; }, 15s))
+      << test::read_file(site.dir / "hub.log");
+  std::this_thread::sleep_for(2s);  // records the hub had already taken from DDS are committed
+  const int64_t at_reload = site.stored().at("cam-a");
+  ASSERT_TRUE(edge->wait(60s));
+  const int64_t at_end = site.stored().at("cam-a");
+  std::printf("revoked while connected: %lld records stored before the reload, %lld after\n", static_cast<long long>(at_reload),
+              static_cast<long long>(at_end - at_reload));
+  EXPECT_EQ(at_end, at_reload) << "nothing from the revoked unit after the hub reloaded its list";
+  EXPECT_EQ(test::http_get(site.port, "/healthz").status, 200);
+  hub.signal(SIGTERM);
+  EXPECT_TRUE(hub.wait(30s));
+}
+
 // The loopback traffic of one edge-hub exchange, captured with tcpdump: unsecured, the
 // segment ids the edge measures ("seg-0" ...) are on the wire in clear; secured, none is.
 std::string capture_exchange(Site& site, const fs::path& hub_security, const fs::path& edge_security, const std::string& tag) {
