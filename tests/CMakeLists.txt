@@ -111,6 +111,11 @@ set_tests_properties(bench/sky_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 
 add_test(NAME bench/edge_smoke COMMAND livemap-bench edge --config ${PROJECT_SOURCE_DIR}/config/cameras/pets-view001.yaml
          --video ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/vtest.avi --frames 200 --json)
 set_tests_properties(bench/edge_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"fps\"")
+add_test(NAME bench/ingest_smoke COMMAND livemap-bench ingest --seconds 1 --rate 2000 --cameras 2 --segments 50 --json)
+set_tests_properties(bench/ingest_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"lost\":0,")
+add_test(NAME bench/ingest_security_smoke COMMAND livemap-bench ingest --compare-security --seconds 1 --rate 1000 --cameras 1 --segments 50 --json)
+set_tests_properties(bench/ingest_security_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 180
+  PASS_REGULAR_EXPRESSION "\"dds_security\":true.*\"lost\":0,.*secured_vs_plain_rows_per_s")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt
          --tracks ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt --first-frame 1 --last-frame 300 --json)
 set_tests_properties(bench/mot_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"mota\":1[.,}]")
