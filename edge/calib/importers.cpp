@@ -13,7 +13,6 @@
 #include <opencv2/calib3d.hpp>
 
 #include "common/geometry/crs.hpp"
-#include <opencv2/core/persistence.hpp>
 #include <proj.h>
 
 #include "edge/calib/calib.hpp"
@@ -79,55 +78,90 @@ Result<geo::CameraModel> import_tsai_xml(const std::filesystem::path& xml) {
 
 namespace {
 
-// A matrix node's claimed size, checked before OpenCV allocates it: its reader trusts `rows`
-// and `cols`, so a file claiming 10^5 x 10^5 would ask for 80 GB (found by fuzz_calib).
-Status small_matrix(const cv::FileNode& n, const char* what, const std::filesystem::path& file) {
-  if (n.empty() || n.isNone()) return ok();  // absent: the caller names it
-  const cv::FileNode rows = n["rows"], cols = n["cols"];
-  if (!n.isMap() || !rows.isInt() || !cols.isInt()) return invalid(fmt::format("{}: {} is not an opencv-matrix", file.string(), what));
-  const int r = static_cast<int>(rows), c = static_cast<int>(cols);
-  if (r < 0 || c < 0 || static_cast<int64_t>(r) * c > 64) {
-    return invalid(fmt::format("{}: {} claims {} x {} values; a calibration matrix has at most 64", file.string(), what, r, c));
+// Whitespace-separated numbers, at most `max`.
+Result<std::vector<double>> numbers(const char* text, std::size_t max, const std::string& what) {
+  std::vector<double> out;
+  const char* p = text ? text : "";
+  for (;;) {
+    while (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r') ++p;
+    if (*p == '\0') return out;
+    char* end = nullptr;
+    const double v = std::strtod(p, &end);
+    if (end == p || !std::isfinite(v)) return invalid(fmt::format("{}: \"{:.20}\" is not a number", what, p));
+    if (out.size() == max) return invalid(fmt::format("{}: more than {} numbers", what, max));
+    out.push_back(v);
+    p = end;
   }
-  return ok();
+}
+
+// An OpenCV FileStorage value in XML: an opencv-matrix element (rows, cols, data) or a plain
+// list of numbers. Read with GDAL's XML parser rather than cv::FileStorage, whose 4.6 parser
+// crashes on malformed files (a NULL dereference, and allocations of what rows x cols claim;
+// both found by fuzz_calib) — a calibration file from elsewhere must not take the tool down.
+Result<std::vector<double>> opencv_values(CPLXMLNode* storage, const char* name, std::size_t max, const std::filesystem::path& file) {
+  CPLXMLNode* node = CPLGetXMLNode(storage, name);
+  const std::string what = fmt::format("{}: {}", file.string(), name);
+  if (!node) return std::vector<double>{};
+  if (!CPLGetXMLNode(node, "data")) return numbers(CPLGetXMLValue(node, nullptr, ""), max, what);
+  auto rows = numbers(CPLGetXMLValue(node, "rows", ""), 1, what + ".rows");
+  auto cols = numbers(CPLGetXMLValue(node, "cols", ""), 1, what + ".cols");
+  if (!rows || !cols || rows->size() != 1 || cols->size() != 1 || (*rows)[0] < 0 || (*cols)[0] < 0) {
+    return invalid(what + " is not an opencv-matrix (rows, cols, data)");
+  }
+  const double claimed = (*rows)[0] * (*cols)[0];
+  if (claimed > static_cast<double>(max)) {
+    return invalid(fmt::format("{} claims {} x {} values; at most {} are expected", what, (*rows)[0], (*cols)[0], max));
+  }
+  auto data = numbers(CPLGetXMLValue(node, "data", ""), max, what + ".data");
+  if (!data) return std::move(data).error();
+  if (static_cast<double>(data->size()) != claimed) {
+    return invalid(fmt::format("{} holds {} values for {} x {}", what, data->size(), (*rows)[0], (*cols)[0]));
+  }
+  return data;
+}
+
+Result<std::unique_ptr<CPLXMLNode, XmlDeleter>> opencv_storage(const std::filesystem::path& file) {
+  std::unique_ptr<CPLXMLNode, XmlDeleter> doc(CPLParseXMLFile(file.c_str()));
+  if (!doc) {
+    if (!std::filesystem::exists(file)) return make_error(ErrorCode::kNotFound, "cannot open " + file.string());
+    return invalid(file.string() + " is not readable XML");
+  }
+  if (!CPLGetXMLNode(doc.get(), "=opencv_storage")) return invalid(file.string() + ": no <opencv_storage> element (not an OpenCV file?)");
+  return doc;
 }
 
 }  // namespace
 
 Result<geo::CameraModel> import_opencv_xml(const std::filesystem::path& intrinsics_xml, const std::filesystem::path& extrinsics_xml,
                                            int width, int height, double unit_m) {
-  cv::Mat K, D;
-  std::vector<double> rvec, tvec;
-  try {
-    cv::FileStorage fi(intrinsics_xml.string(), cv::FileStorage::READ);
-    if (!fi.isOpened()) return make_error(ErrorCode::kNotFound, "cannot open " + intrinsics_xml.string());
-    for (const char* m : {"camera_matrix", "distortion_coefficients"}) {
-      if (auto st = small_matrix(fi[m], m, intrinsics_xml); !st) return std::move(st).error();
-    }
-    fi["camera_matrix"] >> K;
-    fi["distortion_coefficients"] >> D;
-    cv::FileStorage fe(extrinsics_xml.string(), cv::FileStorage::READ);
-    if (!fe.isOpened()) return make_error(ErrorCode::kNotFound, "cannot open " + extrinsics_xml.string());
-    fe["rvec"] >> rvec;
-    fe["tvec"] >> tvec;
-  } catch (const cv::Exception& e) {
-    return invalid(std::string("OpenCV XML: ") + e.what());
-  }
-  if (K.rows != 3 || K.cols != 3) return invalid(intrinsics_xml.string() + ": no 3x3 camera_matrix");
-  if (rvec.size() != 3 || tvec.size() != 3) return invalid(extrinsics_xml.string() + ": rvec and tvec must hold 3 numbers each");
+  gdal_init();
+  auto fi = opencv_storage(intrinsics_xml);
+  if (!fi) return std::move(fi).error();
+  auto fe = opencv_storage(extrinsics_xml);
+  if (!fe) return std::move(fe).error();
+  CPLXMLNode* si = CPLGetXMLNode(fi->get(), "=opencv_storage");
+  CPLXMLNode* se = CPLGetXMLNode(fe->get(), "=opencv_storage");
+  auto K = opencv_values(si, "camera_matrix", 9, intrinsics_xml);
+  if (!K) return std::move(K).error();
+  auto D = opencv_values(si, "distortion_coefficients", 14, intrinsics_xml);
+  if (!D) return std::move(D).error();
+  auto rvec = opencv_values(se, "rvec", 3, extrinsics_xml);
+  if (!rvec) return std::move(rvec).error();
+  auto tvec = opencv_values(se, "tvec", 3, extrinsics_xml);
+  if (!tvec) return std::move(tvec).error();
+  if (K->size() != 9) return invalid(intrinsics_xml.string() + ": no 3x3 camera_matrix");
+  if (rvec->size() != 3 || tvec->size() != 3) return invalid(extrinsics_xml.string() + ": rvec and tvec must hold 3 numbers each");
   if (!(unit_m > 0)) return invalid("--unit-m must be positive");
-  K.convertTo(K, CV_64F);
-  D.convertTo(D, CV_64F);
-  auto dc = [&](int i) { return D.total() > static_cast<std::size_t>(i) ? D.at<double>(i) : 0.0; };
+  auto dc = [&](std::size_t i) { return D->size() > i ? (*D)[i] : 0.0; };
   cv::Matx33d R;
-  cv::Rodrigues(cv::Vec3d(rvec[0], rvec[1], rvec[2]), R);
+  cv::Rodrigues(cv::Vec3d((*rvec)[0], (*rvec)[1], (*rvec)[2]), R);
   geo::Rigid3 pose;
   for (int r = 0; r < 3; ++r) {
     for (int c = 0; c < 3; ++c) pose.rotation(r, c) = R(r, c);
-    pose.translation(r) = tvec[static_cast<std::size_t>(r)] * unit_m;
+    pose.translation(r) = (*tvec)[static_cast<std::size_t>(r)] * unit_m;
   }
-  return geo::CameraModel(width, height, {K.at<double>(0, 0), K.at<double>(1, 1), K.at<double>(0, 2), K.at<double>(1, 2), K.at<double>(0, 1)},
-                          {dc(0), dc(1), dc(4), dc(2), dc(3)}, pose);
+  const auto& k = *K;  // row-major 3x3
+  return geo::CameraModel(width, height, {k[0], k[4], k[2], k[5], k[1]}, {dc(0), dc(1), dc(4), dc(2), dc(3)}, pose);
 }
 
 Result<Eigen::Matrix3d> import_homography_txt(const std::filesystem::path& txt) {
