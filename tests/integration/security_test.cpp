@@ -166,7 +166,12 @@ TEST(DdsSecurity, AUnitRevokedWhileConnectedIsCutOffWhenTheHubReloadsItsList) {
 std::string capture_exchange(Site& site, const fs::path& hub_security, const fs::path& edge_security, const std::string& tag) {
   site.hub_config(hub_security, {"cam-a"});
   const fs::path pcap = site.dir / (tag + ".pcap");
-  test::Process dump("/usr/bin/tcpdump", {"-i", "lo", "-U", "-s", "0", "-w", pcap.string(), "udp"}, site.dir / (tag + "-tcpdump.log"));
+  // Only this domain's ports (DDSI: 7400 + 250 x domain, 250 ports), so that tests running
+  // beside this one on loopback are not captured.
+  const int base = 7400 + 250 * site.domain;
+  test::Process dump("/usr/bin/tcpdump",
+                     {"-i", "lo", "-U", "-s", "0", "-w", pcap.string(), "udp", "portrange", std::to_string(base) + "-" + std::to_string(base + 249)},
+                     site.dir / (tag + "-tcpdump.log"));
   if (!test::eventually([&] { return test::read_file(site.dir / (tag + "-tcpdump.log")).find("listening") != std::string::npos; }, 10s)) {
     return "";
   }
