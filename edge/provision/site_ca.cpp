@@ -106,23 +106,18 @@ Result<std::string> pem(Write write) {
   return std::string(data, static_cast<std::size_t>(n));
 }
 
-Result<KeyPtr> read_key(const fs::path& p) {
+// Reads one PEM object with `read` (PEM_read_bio_PrivateKey, PEM_read_bio_X509).
+template <class Ptr, class Read>
+Result<Ptr> read_pem(const fs::path& p, Read read, const char* what) {
   auto text = read_text(p);
   if (!text) return std::move(text).error();
   BioPtr bio(BIO_new_mem_buf(text->data(), static_cast<int>(text->size())));
-  KeyPtr key(PEM_read_bio_PrivateKey(bio.get(), nullptr, nullptr, nullptr));
-  if (!key) return ssl_error("reading the key " + p.string());
-  return key;
+  Ptr obj(read(bio.get(), nullptr, nullptr, nullptr));
+  if (!obj) return ssl_error(std::string("reading the ") + what + " " + p.string());
+  return obj;
 }
-
-Result<CertPtr> read_cert(const fs::path& p) {
-  auto text = read_text(p);
-  if (!text) return std::move(text).error();
-  BioPtr bio(BIO_new_mem_buf(text->data(), static_cast<int>(text->size())));
-  CertPtr cert(PEM_read_bio_X509(bio.get(), nullptr, nullptr, nullptr));
-  if (!cert) return ssl_error("reading the certificate " + p.string());
-  return cert;
-}
+Result<KeyPtr> read_key(const fs::path& p) { return read_pem<KeyPtr>(p, PEM_read_bio_PrivateKey, "key"); }
+Result<CertPtr> read_cert(const fs::path& p) { return read_pem<CertPtr>(p, PEM_read_bio_X509, "certificate"); }
 
 uint64_t random_serial() {
   uint64_t v = 0;
@@ -287,21 +282,20 @@ std::string governance_xml() {
 
 std::string permissions_xml(const std::string& subject, bool hub, const std::string& camera_id, UtcTime not_before,
                             UtcTime not_after) {
-  auto topics = [](std::initializer_list<const char*> names) {
+  auto topics = [](const auto& names) {
     std::string out = "<topics>";
     for (const char* n : names) out += fmt::format("<topic>{}</topic>", n);
     return out + "</topics>";
   };
-  std::string edge_topics = "<topics>";
-  for (const char* t : kEdgeTopics) edge_topics += fmt::format("<topic>{}</topic>", t);
-  edge_topics += "</topics>";
+  const std::string edge_topics = topics(kEdgeTopics);
+  const std::string ack_topic = topics(std::initializer_list<const char*>{dds::kTopicHubAck});
   const std::string own = dds::camera_partition(camera_id);
   const std::string publish =
-      hub ? fmt::format("<publish>{}<partitions><partition>{}</partition></partitions></publish>", topics({dds::kTopicHubAck}), dds::kAckPartition)
+      hub ? fmt::format("<publish>{}<partitions><partition>{}</partition></partitions></publish>", ack_topic, dds::kAckPartition)
           : fmt::format("<publish>{}<partitions><partition>{}</partition></partitions></publish>", edge_topics, xml_escape(own));
   const std::string subscribe =
       hub ? fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", edge_topics, dds::camera_partition("*"))
-          : fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", topics({dds::kTopicHubAck}),
+          : fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", ack_topic,
                         dds::kAckPartition);
   return fmt::format(R"(<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"

@@ -217,12 +217,6 @@ struct SmallDisk {
   }
 };
 
-double metric(uint16_t port, const std::string& name) {
-  const std::string body = test::http_get(port, "/metrics").body;
-  const auto at = body.find("\n" + name + " ");
-  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + name.size() + 2);
-}
-
 std::size_t count_lines(const fs::path& log, const std::string& needle) {
   std::ifstream in(log);
   std::size_t n = 0;
@@ -307,7 +301,7 @@ TEST(Fault, ABackupOfARunningHubIsConsistentAndComplete) {
   std::this_thread::sleep_for(4s);
   // A plain copy of the main file misses what is still in the WAL.
   fs::copy_file(rig.db_path, rig.dir / "plain-copy.sqlite3");
-  const double committed = metric(rig.port, "livemap_store_committed_total");
+  const double committed = test::metric(rig.port, "livemap_store_committed_total");
   const auto r = test::run_cli("livemap-hub", {"backup", "--config", (rig.dir / "hub.yaml").string(), "--to", (rig.dir / "backup.sqlite3").string(), "--json"},
                                rig.dir);
   ASSERT_EQ(r.rc, 0) << r.out;
@@ -365,7 +359,7 @@ TEST(Fault, DiskFullIsReportedAndRecoversOnceSpaceReturnsLosingNothing) {
   const auto body = nlohmann::json::parse(test::http_get(rig.port, "/healthz").body);
   EXPECT_EQ(body["status"], "degraded");
   EXPECT_NE(body["store"]["fault"].get<std::string>().find("disk full"), std::string::npos);
-  EXPECT_EQ(metric(rig.port, "livemap_store_fault"), 1);
+  EXPECT_EQ(test::metric(rig.port, "livemap_store_fault"), 1);
   const fs::path hub_log = rig.dir / "hub-0.log";
   const std::size_t lines_at_fault = count_lines(hub_log, "hub.store");
   std::this_thread::sleep_for(10s);
@@ -373,10 +367,10 @@ TEST(Fault, DiskFullIsReportedAndRecoversOnceSpaceReturnsLosingNothing) {
   EXPECT_LE(store_lines, 10u) << "at most one store log line a second while the disk stays full";
 
   // 1 MB comes back: the hub checkpoints, writes and acknowledges again within 10 s.
-  const double committed_before = metric(rig.port, "livemap_store_committed_total");
+  const double committed_before = test::metric(rig.port, "livemap_store_committed_total");
   fs::remove(disk.at / "spare-1m");
   const auto t_freed = std::chrono::steady_clock::now();
-  ASSERT_TRUE(test::eventually([&] { return metric(rig.port, "livemap_store_committed_total") > committed_before; }, 10s, 50ms))
+  ASSERT_TRUE(test::eventually([&] { return test::metric(rig.port, "livemap_store_committed_total") > committed_before; }, 10s, 50ms))
       << "no write committed within 10 s of freeing 1 MB";
   const auto t_resumed = std::chrono::steady_clock::now();
   std::printf("disk full: /healthz 503 %.2f s after the disk filled; %zu store log lines in 10 s full; first commit %.2f s after 1 MB was freed\n",

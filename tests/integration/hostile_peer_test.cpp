@@ -30,16 +30,12 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-double metric(uint16_t port, const std::string& series) {
-  const std::string body = test::http_get(port, "/metrics").body;
-  const auto at = body.find("\n" + series + " ");
-  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 2);
-}
-
-double metric_labelled(uint16_t port, const std::string& series) {
-  const std::string body = test::http_get(port, "/metrics").body;
-  const auto at = body.find(series + " ");
-  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 1);
+// A hub config in `dir` (database beside it) with one registered camera.
+void write_hub_config(const test::TempDir& dir, const std::string& hub_id, const std::string& camera, uint16_t port, int domain) {
+  test::write_file(dir / "hub.yaml", "id: " + hub_id + "\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
+                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
+                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
+                                     "cameras: [{id: " + camera + "}]\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
 }
 
 long rss_kib(pid_t pid) {
@@ -114,10 +110,7 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   test::TempDir dir;
   const int domain = test::unique_domain_id();
   const uint16_t port = test::free_port();
-  test::write_file(dir / "hub.yaml", "id: hub-h\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
-                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
-                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
-                                     "cameras: [{id: cam-h}]\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
+  write_hub_config(dir, "hub-h", "cam-h", port, domain);
   test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
   Peer peer(domain);
@@ -157,7 +150,7 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
                                       .last_seq = 5'000'000, .outbox_floor_seq = 5'000'000},
                            forged));
   ASSERT_EQ(dds_write(peer.health, &forged), 0);
-  EXPECT_TRUE(test::eventually([&] { return metric(port, "livemap_store_floors_held_total") >= 1; }, 10s));
+  EXPECT_TRUE(test::eventually([&] { return test::metric(port, "livemap_store_floors_held_total") >= 1; }, 10s));
   auto s6 = segment("cam-h", 6, now_ms);
   ASSERT_EQ(dds_write(peer.segments, &s6), 0);
   EXPECT_TRUE(test::eventually([&] { return peer.acked("cam-h") >= 6; }, 10s));
@@ -189,8 +182,8 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   }
   std::this_thread::sleep_for(2s);
   const long rss_after = rss_kib(hub.pid());
-  const double live = metric(port, "livemap_live_objects");
-  const double refused = metric(port, "livemap_live_objects_refused_total");
+  const double live = test::metric(port, "livemap_live_objects");
+  const double refused = test::metric(port, "livemap_live_objects_refused_total");
   std::printf("object flood: 150000 invented tracks; live objects %.0f, refused %.0f; hub RSS %ld -> %ld KiB (+%ld)\n", live, refused,
               rss_before, rss_after, rss_after - rss_before);
   EXPECT_LE(live, 2000) << "at most ingest.max_objects_per_camera";
@@ -200,7 +193,7 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   std::size_t lines = 0;
   for (std::size_t at = log.find("[hub.ingest]"); at != std::string::npos; at = log.find("[hub.ingest]", at + 1)) ++lines;
   std::printf("hub.ingest log lines after 5000 invented camera ids and the flood: %zu\n", lines);
-  EXPECT_GE(metric_labelled(port, "livemap_ingest_rejected_total{reason=\"impersonation\"}"), 5000);
+  EXPECT_GE(test::metric(port, "livemap_ingest_rejected_total{reason=\"impersonation\"}"), 5000);
   EXPECT_LE(lines, 1100u) << "rejects are logged once per camera and reason, with a bound on the pairs";
   EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
   hub.signal(SIGTERM);
@@ -214,19 +207,16 @@ TEST(HostilePeer, AWriterWhoseTypesDifferIsCountedAndNamed) {
   test::TempDir dir;
   const int domain = test::unique_domain_id();
   const uint16_t port = test::free_port();
-  test::write_file(dir / "hub.yaml", "id: hub-t\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
-                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
-                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
-                                     "cameras: [{id: cam-t}]\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
+  write_hub_config(dir, "hub-t", "cam-t", port, domain);
   test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
-  EXPECT_EQ(metric(port, "livemap_dds_unmatched_writers"), 0);
+  EXPECT_EQ(test::metric(port, "livemap_dds_unmatched_writers"), 0);
   const std::string long_id(32, 'c');
   test::Process peer(test::bin_dir() / "livemap-test-foreign-peer", {std::to_string(domain), long_id, "100"}, dir / "peer.log");
   ASSERT_TRUE(test::eventually([&] { return test::read_file(dir / "peer.log").find("written 100") != std::string::npos; }, 20s))
       << test::read_file(dir / "peer.log");
   const auto t0 = std::chrono::steady_clock::now();
-  ASSERT_TRUE(test::eventually([&] { return metric(port, "livemap_dds_unmatched_writers") == 1; }, 15s));
+  ASSERT_TRUE(test::eventually([&] { return test::metric(port, "livemap_dds_unmatched_writers") == 1; }, 15s));
   std::printf("foreign writer counted %.1f s after its 100 records were written\n",
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   const std::string log = test::read_file(dir / "hub.log");
@@ -239,7 +229,7 @@ TEST(HostilePeer, AWriterWhoseTypesDifferIsCountedAndNamed) {
   }
   peer.signal(SIGTERM);
   ASSERT_TRUE(peer.wait(10s));
-  EXPECT_TRUE(test::eventually([&] { return metric(port, "livemap_dds_unmatched_writers") == 0; }, 15s)) << "a writer gone is no longer counted";
+  EXPECT_TRUE(test::eventually([&] { return test::metric(port, "livemap_dds_unmatched_writers") == 0; }, 15s)) << "a writer gone is no longer counted";
   hub.signal(SIGTERM);
   EXPECT_TRUE(hub.wait(30s));
 }
@@ -261,10 +251,7 @@ long cpu_ticks(pid_t pid) {
 TEST(HostileHttp, OutOfDescriptorsTheHubPausesAcceptingInsteadOfSpinning) {
   test::TempDir dir;
   const uint16_t port = test::free_port();
-  test::write_file(dir / "hub.yaml", "id: hub-fd\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
-                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
-                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
-                                     "cameras: [{id: a}]\ndds: {domain_id: " + std::to_string(test::unique_domain_id()) + "}\nlog_level: info\n");
+  write_hub_config(dir, "hub-fd", "a", port, test::unique_domain_id());
   // 128 descriptors: the systemd default of 1024 scaled down, so a few hundred clients exhaust it.
   test::Process hub("/usr/bin/prlimit", {"--nofile=128:128", (test::bin_dir() / "livemap-hub").string(), "--config", (dir / "hub.yaml").string()},
                     dir / "hub.log");
@@ -301,10 +288,7 @@ TEST(HostileHttp, UnfinishedHugeWebSocketFramesAreRefusedAtTheirHeader) {
   // buffered them (+154 MB for ten); now each is closed with 1009 at the frame header.
   test::TempDir dir;
   const uint16_t port = test::free_port();
-  test::write_file(dir / "hub.yaml", "id: hub-ws\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
-                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
-                                     "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
-                                     "cameras: [{id: a}]\ndds: {domain_id: " + std::to_string(test::unique_domain_id()) + "}\nlog_level: info\n");
+  write_hub_config(dir, "hub-ws", "a", port, test::unique_domain_id());
   test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
   const long rss_before = rss_kib(hub.pid());

@@ -20,12 +20,6 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-double metric(uint16_t port, const std::string& series) {
-  const std::string body = test::http_get(port, "/metrics").body;
-  const auto at = body.find("\n" + series + " ");
-  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 2);
-}
-
 struct Site {
   test::TempDir dir;
   UtcTime now = SystemClock().utc_now();
@@ -121,15 +115,10 @@ TEST(DdsSecurity, OnlyAProvisionedUnitSpeakingAsItsOwnCameraGetsRecordsIn) {
       << "the expired unit cannot create its participant and names its identity";
   EXPECT_NE(test::read_file(site.dir / "edge-cam-bcam-b.log").find("Not Allowed By Security"), std::string::npos)
       << test::read_file(site.dir / "edge-cam-bcam-b.log");
-  const double impersonations = [&] {
-    const std::string body = test::http_get(site.port, "/metrics").body;
-    const std::string key = "livemap_ingest_rejected_total{reason=\"impersonation\"} ";
-    const auto at = body.find(key);
-    return at == std::string::npos ? -1.0 : std::atof(body.c_str() + at + key.size());
-  }();
+  const double impersonations = test::metric(site.port, "livemap_ingest_rejected_total{reason=\"impersonation\"}");
   std::printf("impersonating records refused: %.0f\n", impersonations);
   EXPECT_GE(impersonations, 50) << "cam-a's records naming cam-b are counted as impersonation";
-  EXPECT_EQ(metric(site.port, "livemap_dds_unmatched_writers"), 0);
+  EXPECT_EQ(test::metric(site.port, "livemap_dds_unmatched_writers"), 0);
   hub.signal(SIGTERM);
   EXPECT_TRUE(hub.wait(30s));
 }

@@ -125,6 +125,12 @@ CliRun run_cli(const std::string& binary, const std::vector<std::string>& args, 
   return {rc ? *rc : -1, read_file(log)};
 }
 
+double metric(uint16_t port, const std::string& series) {
+  const std::string body = http_get(port, "/metrics").body;
+  const auto at = body.find("\n" + series + " ");
+  return at == std::string::npos ? -1 : std::atof(body.c_str() + at + series.size() + 2);
+}
+
 HttpResult http_get(uint16_t port, const std::string& target) {
   try {
     asio::io_context ioc;

@@ -65,6 +65,9 @@ struct HttpResult {
 };
 // GET http://127.0.0.1:port/target; status 0 when the connection failed.
 HttpResult http_get(uint16_t port, const std::string& target);
+// One sample of a hub's /metrics: `series` is a name with its labels as Prometheus prints them
+// (`livemap_store_fault`, `livemap_ingest_rejected_total{reason="impersonation"}`); -1 when absent.
+double metric(uint16_t port, const std::string& series);
 // Sends raw bytes and returns the raw reply (until the peer closes or 2 s pass).
 std::string raw_exchange(uint16_t port, const std::string& bytes);
 
