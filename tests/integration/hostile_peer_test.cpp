@@ -49,7 +49,7 @@ long rss_kib(pid_t pid) {
 // A participant with raw writers on the livemap topics and a reader of the hub's acks.
 struct Peer {
   std::unique_ptr<dds::Participant> participant;
-  dds_entity_t publisher = 0, subscriber = 0, segments = 0, objects = 0, health = 0, acks = 0;
+  dds_entity_t publisher = 0, subscriber = 0, segments = 0, objects = 0, health = 0, acks = 0, forged_acks = 0;
 
   explicit Peer(int domain) {
     auto p = dds::Participant::create(domain, {});
@@ -68,6 +68,12 @@ struct Peer {
     auto qos = dds::make_qos(dds::TopicQos::kState);
     const dds_entity_t topic = dds_create_topic(participant->get(), &livemap_wire_HubAck_desc, dds::kTopicHubAck, qos.get(), nullptr);
     acks = dds_create_reader(subscriber, topic, qos.get(), nullptr);
+    // A writer of acks as only a hub should have (in the ack partition).
+    dds_qos_t* aq = dds_create_qos();
+    dds_qset_partition1(aq, dds::kAckPartition);
+    const dds_entity_t ack_publisher = dds_create_publisher(participant->get(), aq, nullptr);
+    dds_delete_qos(aq);
+    forged_acks = dds_create_writer(ack_publisher, topic, qos.get(), nullptr);
   }
   dds_entity_t writer(const dds_topic_descriptor_t* desc, const char* name, dds::TopicQos kind) {
     auto qos = dds::make_qos(kind);
@@ -198,6 +204,40 @@ TEST(HostilePeer, CannotBlockAcksGrowTheHubOrFloodItsLog) {
   EXPECT_EQ(test::http_get(port, "/healthz").status, 200);
   hub.signal(SIGTERM);
   EXPECT_TRUE(hub.wait(30s));
+}
+
+TEST(HostilePeer, ForgedAcksDeleteNothingFromARealEdgesOutbox) {
+  // A real edge (livemap-bench edge-sim: the outbox, sender and link) with no hub on its
+  // domain, and a peer publishing acks for its camera far past anything it sent. Before, a
+  // forged HubAck made an edge delete 1 743 unacknowledged records.
+  test::TempDir dir;
+  const int domain = test::unique_domain_id();
+  Peer peer(domain);
+  test::Process edge(test::bin_dir() / "livemap-bench",
+                     {"edge-sim", "--camera", "cam-f", "--domain", std::to_string(domain), "--outbox-dir", (dir / "outbox").string(),
+                      "--rate", "100", "--seconds", "4"},
+                     dir / "edge.log");
+  ASSERT_TRUE(test::eventually([&] {
+    dds_publication_matched_status_t st{};
+    return dds_get_publication_matched_status(peer.forged_acks, &st) == 0 && st.current_count > 0;
+  }, 20s)) << "the edge's ack reader matched the forger";
+  livemap_wire_HubAck ack{};
+  ASSERT_TRUE(dds::to_wire(HubAck{.camera_id = "cam-f", .acked_seq = ~0ULL >> 2, .t_ack = SystemClock().utc_now(), .hub_id = "hub-x"}, ack));
+  int sent = 0;
+  while (edge.running() && sent < 200) {
+    sent += dds_write(peer.forged_acks, &ack) == 0 ? 1 : 0;
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_TRUE(edge.wait(30s));
+  const std::string out = test::read_file(dir / "edge.log");
+  const auto j = nlohmann::json::parse(out.substr(out.rfind("{\"")));
+  const uint64_t made = j["last_seq"].get<uint64_t>() - j["first_seq"].get<uint64_t>() + 1;
+  std::printf("forged acks: %d published; the edge made %llu records and holds %llu\n", sent, static_cast<unsigned long long>(made),
+              static_cast<unsigned long long>(j["depth"].get<uint64_t>()));
+  EXPECT_GT(sent, 50);
+  EXPECT_GE(made, 300u);
+  EXPECT_EQ(j["depth"].get<uint64_t>(), made) << "every record is still in the outbox";
+  EXPECT_EQ(j["acked_seq"].get<uint64_t>(), 0u);
 }
 
 TEST(HostilePeer, AWriterWhoseTypesDifferIsCountedAndNamed) {
