@@ -5,6 +5,10 @@ http:
   bind_address: 127.0.0.1
   port: 8080
   threads: 2
+  # The loopback demo's map shows people and vehicles to anyone on this machine. A hub on a
+  # network keeps the default (public: aggregates only) and gives readers of live positions
+  # a token with scope objects (http.token_file; `livemap-hub token new`).
+  anonymous_scope: objects
 database:
   path: /var/lib/livemap/hub.sqlite3
 cameras:

@@ -6,6 +6,9 @@ find_package(GTest REQUIRED)
 livemap_library(NAME livemap_test_support
   SOURCES support/support.cpp
   PUBLIC_DEPS Boost::boost Threads::Threads)
+livemap_library(NAME livemap_test_tls
+  SOURCES support/tls.cpp
+  PUBLIC_DEPS Boost::boost OpenSSL::SSL OpenSSL::Crypto)
 
 set(LIVEMAP_TEST_ENV
   "CYCLONEDDS_URI=file://${PROJECT_SOURCE_DIR}/config/dds/loopback.xml"
@@ -64,7 +67,7 @@ livemap_test(NAME hub/app/backtest_cli_test SOURCES hub/app/backtest_cli_test.cp
 add_dependencies(test_hub_app_backtest_cli_test livemap-hub)
 livemap_test(NAME hub/clouds/cloud_field_test SOURCES hub/clouds/cloud_field_test.cpp DEPS livemap_hub_clouds)
 livemap_test(NAME hub/api/api_test SOURCES hub/api/api_test.cpp DEPS livemap_hub_api opencv_imgcodecs)
-livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api Boost::boost)
+livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api livemap_test_tls Boost::boost)
 livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp
   DEPS livemap_hub_store LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_edge_hub_test livemap-edge livemap-hub)
@@ -98,7 +101,7 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp
-  DEPS livemap_edge_app livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  DEPS livemap_edge_app livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
@@ -116,6 +119,11 @@ set_tests_properties(bench/ingest_smoke PROPERTIES LABELS "unit;bench;dds" TIMEO
 add_test(NAME bench/ingest_security_smoke COMMAND livemap-bench ingest --compare-security --seconds 1 --rate 1000 --cameras 1 --segments 50 --json)
 set_tests_properties(bench/ingest_security_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 180
   PASS_REGULAR_EXPRESSION "\"dds_security\":true.*\"lost\":0,.*secured_vs_plain_rows_per_s")
+add_test(NAME bench/api_smoke COMMAND livemap-bench api --segments 40 --connections 4 --seconds 1 --stream-clients 5 --stream-updates 5 --json)
+set_tests_properties(bench/api_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"all_observed\":true")
+add_test(NAME bench/api_tls_smoke COMMAND livemap-bench api --tls --handshakes 20 --segments 40 --connections 4 --seconds 1 --json)
+set_tests_properties(bench/api_tls_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 120
+  PASS_REGULAR_EXPRESSION "\"tls\":true.*\"tls_handshake_failures\":0")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt
          --tracks ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt --first-frame 1 --last-frame 300 --json)
 set_tests_properties(bench/mot_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"mota\":1[.,}]")

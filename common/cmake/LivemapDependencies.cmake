@@ -9,6 +9,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)        # libeigen3-dev
 find_package(Boost 1.74 REQUIRED)                  # libboost-dev (Beast, Asio: header-only)
 find_package(yaml-cpp REQUIRED)                    # libyaml-cpp-dev
 find_package(nlohmann_json 3.11 REQUIRED)          # nlohmann-json3-dev
+find_package(OpenSSL 3 REQUIRED)                    # libssl-dev: site CA, token hashes, HTTPS
 find_package(CLI11 REQUIRED)                       # libcli11-dev
 find_package(spdlog REQUIRED)                      # libspdlog-dev
 find_package(prometheus-cpp REQUIRED)              # prometheus-cpp-dev

@@ -225,6 +225,12 @@ struct HttpConfig {
   int threads = 2;
   std::filesystem::path web_root;         // the built map page; empty: the one this build installed
   std::filesystem::path admin_token_file; // bearer token for admin endpoints; empty: they are off
+  std::filesystem::path token_file;       // scoped tokens (hub/http/access.hpp), reloaded; empty: none
+  std::string anonymous_scope;            // open | public | objects: what callers without a token read
+  std::filesystem::path tls_cert_file;    // PEM chain; with tls_key_file: HTTPS on the port
+  std::filesystem::path tls_key_file;
+  double rate_limit_per_s = 50;           // per client address; 0: off
+  double rate_limit_burst = 200;
   double stream_period_s = 0.1;           // live stream batching period
   int max_stream_clients = 5000;
 };

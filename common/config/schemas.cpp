@@ -469,11 +469,29 @@ const Schema<HttpConfig>& http_schema() {
     s.path(&HttpConfig::web_root, {.key = "web_root", .def = "", .must_exist = true,
                                    .description = "Directory of the built map page; empty: the one built or installed with this hub."});
     s.path(&HttpConfig::admin_token_file, {.key = "admin_token_file", .def = "", .must_exist = true,
-                                           .description = "File holding the bearer token of the admin endpoints; empty: admin endpoints answer 403."});
+                                           .description = "File holding a bearer token with scope admin (one line, at least 16 characters); empty: none."});
+    s.path(&HttpConfig::token_file, {.key = "token_file", .def = "", .must_exist = true,
+                                     .description = "Scoped bearer tokens (YAML: name, scope, sha256 of the token; `livemap-hub token new` adds one); reloaded when it changes. Empty: none."});
+    s.text(&HttpConfig::anonymous_scope, {.key = "anonymous_scope", .def = "public", .max_length = 16,
+                                          .description = "What a caller without a token may read: open (the map page and /healthz only), public (aggregates), objects (also individual live positions: loopback demos only)."});
+    s.path(&HttpConfig::tls_cert_file, {.key = "tls_cert_file", .def = "", .must_exist = true,
+                                        .description = "PEM certificate chain for HTTPS (TLS 1.2+) on the port; with tls_key_file. Empty: plain HTTP. Reloaded when it changes."});
+    s.path(&HttpConfig::tls_key_file, {.key = "tls_key_file", .def = "", .must_exist = true,
+                                       .description = "PEM private key of tls_cert_file."});
+    s.number(&HttpConfig::rate_limit_per_s, {.key = "rate_limit_per_s", .unit = "1/s", .min = 0, .max = 1e6, .def = 50,
+                                             .description = "Requests a second per client address (token bucket); over it: 429 with Retry-After. 0: no limit."});
+    s.number(&HttpConfig::rate_limit_burst, {.key = "rate_limit_burst", .min = 1, .max = 1e6, .def = 200,
+                                             .description = "Requests a client may send at once before the rate limit applies."});
     s.number(&HttpConfig::stream_period_s, {.key = "stream_period_s", .unit = "s", .min = 0.02, .max = 10, .def = 0.1,
                                             .description = "The live stream sends the changes of each period as one message."});
     s.number(&HttpConfig::max_stream_clients, {.key = "max_stream_clients", .min = 1, .max = 100'000, .def = 5000,
                                                .description = "Most concurrent live-stream clients (SSE and WebSocket)."});
+    s.check([](const HttpConfig& h, const std::string&, const auto& fail) {
+      if (h.anonymous_scope != "open" && h.anonymous_scope != "public" && h.anonymous_scope != "objects") {
+        fail("anonymous_scope", "\"" + h.anonymous_scope + "\" is not open, public or objects");
+      }
+      if (h.tls_cert_file.empty() != h.tls_key_file.empty()) fail("tls_cert_file", "tls_cert_file and tls_key_file go together");
+    });
     return s;
   }();
   return schema;

@@ -1,5 +1,3 @@
-find_package(OpenSSL REQUIRED)   # libssl-dev: SHA-256 of bundle files
-
 livemap_library(NAME livemap_edge_provision
   SOURCES provision.cpp site_ca.cpp
   PUBLIC_DEPS livemap_core livemap_config

@@ -460,7 +460,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
                                           {"time", ctx->clock.utc_now().iso8601()}});
     if (!s.fault.empty()) r.status = 503;
     return r;
-  });
+  }, {.scope = http::Scope::kOpen});
 
   router.add("GET", "/metrics", [ctx, stream](const http::Request&) {
     const auto cams = ctx->cameras.snapshot(ctx->clock.mono_now());
@@ -597,7 +597,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     http::Response r = json_response(json{{"type", "FeatureCollection"}, {"features", features}, {"generated", ctx->clock.utc_now().iso8601()}});
     r.content_type = "application/geo+json";
     return r;
-  });
+  }, {.scope = http::Scope::kObjects});
 
   router.add("GET", "/api/v1/movable-events", [ctx](const http::Request& req) {
     if (auto bad = unknown_params(req, {"from", "to", "limit"})) return *bad;
@@ -637,7 +637,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     http::Response r = json_response(json{{"type", "FeatureCollection"}, {"features", features}});
     r.content_type = "application/geo+json";
     return r;
-  });
+  }, {.scope = http::Scope::kObjects});
 
   router.add("GET", "/ngsi-ld/v1/entities", [ctx](const http::Request& req) {
     if (auto bad = unknown_params(req, {"type", "limit", "offset"})) return *bad;
@@ -683,7 +683,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     if (!log::set_level(level)) return http::error_response(400, "unknown log level \"" + level + "\"");
     log::component("hub.api")->warn("log level set to {} through the admin API", level);
     return json_response(json{{"level", level}});
-  }, {.admin = true});
+  }, {.scope = http::Scope::kAdmin});
 
   router.add("GET", "/api/v1/admin/database", [ctx](const http::Request&) {
     const StoreStats s = ctx->store.stats();
@@ -692,7 +692,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     return json_response(json{{"db_bytes", s.db_bytes}, {"queued", s.queued}, {"committed", s.committed}, {"failed", s.failed},
                               {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"floors_held", s.floors_held}, {"batches", s.batches},
                               {"queue_depth", s.queue_depth}, {"retention_deleted", s.retention_deleted}, {"acked_seq", acks}});
-  }, {.admin = true});
+  }, {.scope = http::Scope::kAdmin});
 
   // Inferred traffic of every road segment: the latest update, or the stored one at `at`.
   router.add("GET", "/api/v1/traffic", [ctx](const http::Request& req) {
@@ -785,8 +785,9 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
   if (stream) router.add_stream("/api/v1/stream", stream);
 
   const std::filesystem::path web = ctx->web_root;
-  router.add("GET", "/", [web](const http::Request&) { return static_file(web, "index.html"); });
-  router.add("GET", "/static/{*path}", [web](const http::Request& req) { return static_file(web, req.params.at("path")); });
+  router.add("GET", "/", [web](const http::Request&) { return static_file(web, "index.html"); }, {.scope = http::Scope::kOpen});
+  router.add("GET", "/static/{*path}", [web](const http::Request& req) { return static_file(web, req.params.at("path")); },
+             {.scope = http::Scope::kOpen});
 }
 
 }  // namespace livemap::hub

@@ -23,6 +23,21 @@ namespace {
 
 Duration days(double d) { return from_seconds(d * 86400); }
 
+std::optional<std::filesystem::file_time_type> mtime(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (file.empty()) return std::nullopt;
+  const auto t = std::filesystem::last_write_time(file, ec);
+  if (ec) return std::nullopt;
+  return t;
+}
+
+// The later of two files' times: a certificate and its key change together.
+std::optional<std::filesystem::file_time_type> mtime(const std::filesystem::path& a, const std::filesystem::path& b) {
+  const auto ta = mtime(a), tb = mtime(b);
+  if (!ta || !tb) return ta ? ta : tb;
+  return std::max(*ta, *tb);
+}
+
 Result<std::string> read_token(const std::filesystem::path& file) {
   std::ifstream in(file);
   if (!in) return make_error(ErrorCode::kNotFound, "http.admin_token_file " + file.string() + " cannot be read");
@@ -33,6 +48,26 @@ Result<std::string> read_token(const std::filesystem::path& file) {
     return make_error(ErrorCode::kInvalidArgument, "http.admin_token_file " + file.string() + " holds a token shorter than 16 characters");
   }
   return token;
+}
+
+// The token file's entries, and the admin token file's token as "admin".
+Result<http::TokenSet> load_tokens(const config::HttpConfig& http) {
+  http::TokenSet set;
+  if (!http.token_file.empty()) {
+    auto loaded = http::TokenSet::load(http.token_file);
+    if (!loaded) return std::move(loaded).error().with_context("http.token_file");
+    set = std::move(*loaded);
+  }
+  if (!http.admin_token_file.empty()) {
+    auto token = read_token(http.admin_token_file);
+    if (!token) return std::move(token).error();
+    if (auto st = set.add_plain("admin", http::Scope::kAdmin, *token); !st) return std::move(st).error().with_context("http.admin_token_file");
+  }
+  return set;
+}
+
+bool loopback(const std::string& address) {
+  return address.rfind("127.", 0) == 0 || address == "::1" || address == "localhost";
 }
 
 }  // namespace
@@ -112,10 +147,20 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   h->metrics_ = std::make_unique<HubMetrics>();
   h->stream_ = std::make_shared<http::Broadcaster>(static_cast<std::size_t>(config.http.max_stream_clients));
   http::Router router;
-  if (!config.http.admin_token_file.empty()) {
-    auto token = read_token(config.http.admin_token_file);
-    if (!token) return std::move(token).error();
-    router.set_admin_token(*token);
+  auto tokens = load_tokens(config.http);
+  if (!tokens) return std::move(tokens).error();
+  const auto anonymous = http::parse_scope(config.http.anonymous_scope).value_or(http::Scope::kPublic);
+  h->access_ = std::make_shared<http::Access>(anonymous, std::move(*tokens));
+  h->token_time_ = mtime(config.http.token_file);
+  router.set_access(h->access_);
+  if (anonymous >= http::Scope::kObjects) {
+    h->log_->warn("http.anonymous_scope is {}: anyone who reaches {}:{} reads every person's and vehicle's live position{}",
+                  config.http.anonymous_scope, config.http.bind_address, config.http.port,
+                  loopback(config.http.bind_address) ? " (loopback only)" : "; use it on loopback demos only");
+  }
+  if (config.http.tls_cert_file.empty() && !loopback(config.http.bind_address)) {
+    h->log_->warn("HTTP without TLS on {}: tokens and data cross the network in clear (set http.tls_cert_file and tls_key_file)",
+                  config.http.bind_address);
   }
   const auto web_root = config.http.web_root.empty() ? default_web_root() : config.http.web_root;
   if (web_root.empty()) h->log_->warn("no map page found (build hub/web or set http.web_root): / answers 404");
@@ -129,12 +174,17 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   auto server = http::Server::create({.bind_address = config.http.bind_address,
                                       .port = static_cast<uint16_t>(config.http.port),
                                       .threads = config.http.threads,
+                                      .tls_cert_file = config.http.tls_cert_file,
+                                      .tls_key_file = config.http.tls_key_file,
+                                      .rate_limit_per_s = config.http.rate_limit_per_s,
+                                      .rate_limit_burst = config.http.rate_limit_burst,
                                       .observer = [metrics](const std::string& m, const std::string& route, int status, double s) {
                                         metrics->observe_request(m, route, status, s);
                                       }},
                                      std::move(router));
   if (!server) return std::move(server).error();
   h->server_ = std::move(*server);
+  h->tls_time_ = mtime(config.http.tls_cert_file, config.http.tls_key_file);
   return h;
 }
 
@@ -171,6 +221,29 @@ void HubRunner::reload_revocations() {
   link_ = std::move(*link);
   crl_time_ = t;
   log_->info("DDS link reopened with the new revocation list");
+}
+
+void HubRunner::reload_http_files() {
+  if (const auto t = mtime(config_.http.token_file); t != token_time_) {
+    token_time_ = t;
+    auto tokens = load_tokens(config_.http);
+    if (!tokens) {
+      log_->error("tokens not reloaded, the previous ones stay: {}", tokens.error().message);
+    } else {
+      log_->info("tokens reloaded from {}: {} tokens", config_.http.token_file.string(), tokens->entries().size());
+      access_->set_tokens(std::move(*tokens));
+    }
+  }
+  if (!config_.http.tls_cert_file.empty()) {
+    if (const auto t = mtime(config_.http.tls_cert_file, config_.http.tls_key_file); t != tls_time_) {
+      tls_time_ = t;
+      if (auto st = server_->reload_tls(); !st) {
+        log_->error("TLS certificate not reloaded, the previous one stays: {}", st.error().message);
+      } else {
+        log_->info("TLS certificate reloaded from {}", config_.http.tls_cert_file.string());
+      }
+    }
+  }
 }
 
 void HubRunner::check_unmatched_writers() {
@@ -210,6 +283,7 @@ void HubRunner::stream_loop() {
     if (now - last_discovery_check >= std::chrono::seconds(2)) {
       last_discovery_check = now;
       reload_revocations();
+      reload_http_files();
       check_unmatched_writers();
     }
     LiveChanges changes = live_->take_changes(now);

@@ -55,6 +55,9 @@ class HubRunner {
   void reload_revocations();
   std::optional<std::filesystem::file_time_type> crl_time() const;
   dds::LinkOptions link_options() const;
+  // HTTP: a changed token file replaces the token set; a changed certificate or key, the TLS
+  // context of new connections. A file that does not load is logged and the old one kept.
+  void reload_http_files();
 
   config::HubConfig config_;
   const Clock& clock_;
@@ -73,6 +76,8 @@ class HubRunner {
   std::unique_ptr<dds::HubLink> link_;
   std::optional<std::filesystem::file_time_type> crl_time_;
   std::unique_ptr<http::Server> server_;
+  std::shared_ptr<http::Access> access_;
+  std::optional<std::filesystem::file_time_type> token_time_, tls_time_;
   std::thread stream_thread_;
   std::mutex mu_;
   std::condition_variable wake_;

@@ -63,12 +63,13 @@ int main(int argc, char** argv) {
     logger->critical("{}", st.error().message);
     return 1;
   }
-  std::printf("livemap-hub listening on http://%s:%u/\n", cfg->http.bind_address.c_str(), (*hub)->http_port());
+  const char* scheme = cfg->http.tls_cert_file.empty() ? "http" : "https";
+  std::printf("livemap-hub listening on %s://%s:%u/\n", scheme, cfg->http.bind_address.c_str(), (*hub)->http_port());
   std::fflush(stdout);
   // READY once the store, the DDS link and HTTP are up; the watchdog is pinged while the
   // hub's own loops keep turning (HubRunner::alive).
   auto notifier = make_service_notifier();
-  notifier->ready(fmt::format("serving http://{}:{}/, {} cameras", cfg->http.bind_address, (*hub)->http_port(), cfg->cameras.size()));
+  notifier->ready(fmt::format("serving {}://{}:{}/, {} cameras", scheme, cfg->http.bind_address, (*hub)->http_port(), cfg->cameras.size()));
   std::thread watchdog;
   std::mutex watchdog_mu;
   std::condition_variable watchdog_wake;

@@ -2,17 +2,22 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
+#include <cmath>
 #include <deque>
 #include <sstream>
 #include <thread>
 
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/ssl.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/http/span_body.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/version.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -143,13 +148,13 @@ void Router::add(std::string method, std::string pattern, Handler handler, Route
   routes_.push_back(Route{std::move(method), std::move(pattern), std::move(segments), std::move(handler), options});
 }
 
-void Router::add_stream(std::string pattern, std::shared_ptr<Broadcaster> channel) {
-  streams_.emplace_back(std::move(pattern), std::move(channel));
+void Router::add_stream(std::string pattern, std::shared_ptr<Broadcaster> channel, Scope scope) {
+  streams_.push_back(StreamRoute{std::move(pattern), std::move(channel), scope});
 }
 
 std::shared_ptr<Broadcaster> Router::stream_for(const std::string& path) const {
-  for (const auto& [pattern, channel] : streams_) {
-    if (pattern == path) return channel;
+  for (const auto& s : streams_) {
+    if (s.pattern == path) return s.channel;
   }
   return nullptr;
 }
@@ -174,27 +179,57 @@ bool Router::match(const Route& r, const std::vector<std::string>& segments, std
   return true;
 }
 
+std::vector<Router::RouteInfo> Router::routes() const {
+  std::vector<RouteInfo> out;
+  for (const Route& r : routes_) out.push_back({r.method, r.pattern, r.options.scope, false});
+  for (const auto& s : streams_) out.push_back({"GET", s.pattern, s.scope, true});
+  return out;
+}
+
 std::string Router::pattern_for(const std::string& path) const {
   const auto segments = split_path(path);
   for (const Route& r : routes_) {
     if (match(r, segments, nullptr)) return r.pattern;
   }
-  for (const auto& [pattern, channel] : streams_) {
-    if (pattern == path) return pattern;
+  for (const auto& s : streams_) {
+    if (s.pattern == path) return s.pattern;
   }
   return "";
 }
 
-namespace {
-
-// Compares without an early exit, so response times say nothing about the token.
-bool same_token(const std::string& a, const std::string& b) {
-  unsigned diff = a.size() == b.size() ? 0u : 1u;
-  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned>(a[i] ^ b[i % std::max<std::size_t>(b.size(), 1)]);
-  return diff == 0;
+std::optional<Response> Router::authorize(Request& request, Scope required) const {
+  request.caller = access_->identify(request);
+  request.query.erase("access_token");  // a credential, not a parameter of the route
+  if (required == Scope::kOpen) return std::nullopt;  // no data: served whatever the credentials
+  if (required <= request.caller.scope && request.caller.kind != Caller::Kind::kBadToken) return std::nullopt;
+  const std::string need(scope_name(required));
+  Response denied;
+  // RFC 6750 §3: what was wrong, and the scope that would do.
+  switch (request.caller.kind) {
+    case Caller::Kind::kBadToken:
+      denied = error_response(401, "the bearer token is not one this hub knows (or the Authorization header is not \"Bearer <token>\")");
+      denied.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"livemap-hub\", error=\"invalid_token\"");
+      break;
+    case Caller::Kind::kAnonymous:
+      denied = error_response(401, request.path + " needs a token with scope " + need + ": \"Authorization: Bearer <token>\"");
+      denied.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"livemap-hub\", scope=\"" + need + "\"");
+      break;
+    case Caller::Kind::kToken:
+      denied = error_response(403, "token \"" + request.caller.name + "\" has scope " + std::string(scope_name(request.caller.scope)) +
+                                       "; " + request.path + " needs " + need);
+      denied.headers.emplace_back("WWW-Authenticate",
+                                  "Bearer realm=\"livemap-hub\", error=\"insufficient_scope\", scope=\"" + need + "\"");
+      break;
+  }
+  return denied;
 }
 
-}  // namespace
+std::optional<Response> Router::authorize_stream(Request& request) const {
+  for (const auto& s : streams_) {
+    if (s.pattern == request.path) return authorize(request, s.scope);
+  }
+  return std::nullopt;
+}
 
 Response Router::dispatch(Request& request) const {
   const auto segments = split_path(request.path);
@@ -204,16 +239,7 @@ Response Router::dispatch(Request& request) const {
     if (!match(r, segments, &params)) continue;
     path_matched = true;
     if (r.method != request.method && !(r.method == "GET" && request.method == "HEAD")) continue;
-    if (r.options.admin) {
-      if (admin_token_.empty()) return error_response(403, "admin endpoints are disabled: set http.admin_token_file in the hub config");
-      const auto auth = request.header("authorization");
-      if (!auth || auth->rfind("Bearer ", 0) != 0) {
-        Response denied = error_response(401, "this endpoint needs \"Authorization: Bearer <token>\"");
-        denied.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"livemap-hub\"");
-        return denied;
-      }
-      if (!same_token(auth->substr(7), admin_token_)) return error_response(403, "the bearer token is not the hub's admin token");
-    }
+    if (auto denied = authorize(request, r.options.scope)) return std::move(*denied);
     request.params = std::move(params);
     return r.handler(request);
   }
@@ -345,17 +371,27 @@ class StreamSession : public Broadcaster::Subscriber, public std::enable_shared_
   bool closed_ = false;
 };
 
-class SseSession final : public StreamSession<SseSession> {
+// The lowest layer of a stream: the TCP socket under TLS, or the plain one.
+template <class Stream>
+void close_socket(Stream& stream) {
+  beast::error_code ec;
+  auto& socket = beast::get_lowest_layer(stream).socket();
+  socket.shutdown(tcp::socket::shutdown_both, ec);
+  socket.close(ec);
+}
+
+template <class Stream>
+class SseSession final : public StreamSession<SseSession<Stream>> {
  public:
-  SseSession(tcp::socket socket, std::shared_ptr<Broadcaster> channel)
-      : StreamSession(std::move(channel)), socket_(std::move(socket)) {}
-  auto executor() { return socket_.get_executor(); }
+  SseSession(Stream stream, std::shared_ptr<Broadcaster> channel)
+      : StreamSession<SseSession<Stream>>(std::move(channel)), stream_(std::move(stream)) {}
+  auto executor() { return stream_.get_executor(); }
 
   void run() {
     header_ = std::string("HTTP/1.1 200 OK\r\nServer: livemap-hub/") + kVersion +
               "\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\nConnection: close\r\n"
               "X-Accel-Buffering: no\r\n\r\n: livemap stream\n\n";
-    asio::async_write(socket_, asio::buffer(header_), [me = shared_from_this()](beast::error_code ec, std::size_t) {
+    asio::async_write(stream_, asio::buffer(header_), [me = this->shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return me->finish();
       me->begin();
       me->watch();
@@ -363,32 +399,29 @@ class SseSession final : public StreamSession<SseSession> {
   }
   template <class F>
   void write_message(const Broadcaster::Message& m, F&& done) {
-    asio::async_write(socket_, asio::buffer(m.sse_frame), std::forward<F>(done));
+    asio::async_write(stream_, asio::buffer(m.sse_frame), std::forward<F>(done));
   }
-  void close_transport() {
-    beast::error_code ec;
-    socket_.shutdown(tcp::socket::shutdown_both, ec);
-    socket_.close(ec);
-  }
+  void close_transport() { close_socket(stream_); }
 
  private:
   // The client sends nothing more; a read ending means it went away.
   void watch() {
-    socket_.async_read_some(asio::buffer(scratch_), [me = shared_from_this()](beast::error_code ec, std::size_t) {
+    stream_.async_read_some(asio::buffer(scratch_), [me = this->shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return me->finish();
       me->watch();
     });
   }
-  tcp::socket socket_;
+  Stream stream_;
   std::string header_;
   std::array<char, 512> scratch_{};
 };
 
-class WsSession final : public StreamSession<WsSession> {
+template <class Stream>
+class WsSession final : public StreamSession<WsSession<Stream>> {
  public:
   static constexpr std::size_t kMaxClientMessage = 4096;
-  WsSession(tcp::socket socket, std::shared_ptr<Broadcaster> channel)
-      : StreamSession(std::move(channel)), ws_(std::move(socket)) {}
+  WsSession(Stream stream, std::shared_ptr<Broadcaster> channel)
+      : StreamSession<WsSession<Stream>>(std::move(channel)), ws_(std::move(stream)) {}
   auto executor() { return ws_.get_executor(); }
 
   void run(bhttp::request<bhttp::string_body> req) {
@@ -400,7 +433,7 @@ class WsSession final : public StreamSession<WsSession> {
     // Clients only send pings and the close: a message over 4 KiB (or a frame announcing one)
     // ends the session before its payload is buffered.
     ws_.read_message_max(kMaxClientMessage);
-    ws_.async_accept(req, [me = shared_from_this()](beast::error_code ec) {
+    ws_.async_accept(req, [me = this->shared_from_this()](beast::error_code ec) {
       if (ec) return me->finish();
       me->begin();
       me->read();
@@ -410,50 +443,57 @@ class WsSession final : public StreamSession<WsSession> {
   void write_message(const Broadcaster::Message& m, F&& done) {
     ws_.async_write(asio::buffer(m.text), std::forward<F>(done));
   }
-  void close_transport() {
-    beast::error_code ec;
-    beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ec);
-    beast::get_lowest_layer(ws_).socket().close(ec);
-  }
+  void close_transport() { close_socket(ws_); }
 
  private:
   // Reads (and drops) what the client sends; this also answers pings and sees the close.
   void read() {
-    ws_.async_read(buffer_, [me = shared_from_this()](beast::error_code ec, std::size_t) {
+    ws_.async_read(buffer_, [me = this->shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return me->finish();
       me->buffer_.consume(me->buffer_.size());
       me->read();
     });
   }
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Stream> ws_;
   beast::flat_buffer buffer_;
 };
 
-}  // namespace
+// What every connection shares: the routes, the limits and the rate limiter.
+struct SessionEnv {
+  const Router& router;
+  const ServerOptions& options;
+  RateLimiter& limiter;
+  std::atomic<uint64_t>& tls_handshake_failures;
+};
 
-namespace {
+std::string client_address(const tcp::socket& socket) {
+  beast::error_code ec;
+  const auto ep = socket.remote_endpoint(ec);
+  return ec ? std::string("unknown") : ep.address().to_string();
+}
 
-class Session : public std::enable_shared_from_this<Session> {
+// One HTTP/1.1 connection, plain or over TLS (`Derived` owns the stream): reads requests,
+// answers them in order, and hands stream subscriptions over to an SSE or WebSocket session.
+template <class Derived>
+class HttpSession {
  public:
-  Session(tcp::socket socket, const Router& router, const ServerOptions& options)
-      : stream_(std::move(socket)), router_(router), options_(options) {}
+  HttpSession(const SessionEnv& env, std::string client) : env_(env), client_(std::move(client)) {}
 
-  void run() {
-    asio::dispatch(stream_.get_executor(), beast::bind_front_handler(&Session::read, shared_from_this()));
-  }
+ protected:
+  Derived& derived() { return static_cast<Derived&>(*this); }
 
- private:
   void read() {
     parser_.emplace();
-    parser_->header_limit(static_cast<uint32_t>(options_.max_header_bytes));
-    parser_->body_limit(options_.max_body_bytes);
-    stream_.expires_after(std::chrono::seconds(options_.idle_timeout_s));
-    bhttp::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&Session::on_read, shared_from_this()));
+    parser_->header_limit(static_cast<uint32_t>(env_.options.max_header_bytes));
+    parser_->body_limit(env_.options.max_body_bytes);
+    beast::get_lowest_layer(derived().stream()).expires_after(std::chrono::seconds(env_.options.idle_timeout_s));
+    bhttp::async_read(derived().stream(), buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, derived().shared_from_this()));
   }
 
   void on_read(beast::error_code ec, std::size_t) {
-    if (ec == bhttp::error::end_of_stream || ec == beast::error::timeout || ec == asio::error::connection_reset) {
-      return close();
+    if (ec == bhttp::error::end_of_stream || ec == beast::error::timeout || ec == asio::error::connection_reset ||
+        ec == asio::ssl::error::stream_truncated) {
+      return derived().close();
     }
     if (ec) {
       // Malformed or oversized requests get an answer, then the connection closes.
@@ -466,22 +506,6 @@ class Session : public std::enable_shared_from_this<Session> {
     }
     auto& req = parser_->get();
     const auto t_start = std::chrono::steady_clock::now();
-    if (req.method() == bhttp::verb::get) {
-      std::string path;
-      std::map<std::string, std::string> query;
-      if (parse_target(std::string(req.target()), path, query)) {
-        if (auto channel = router_.stream_for(path)) {
-          stream_.expires_never();
-          if (options_.observer) options_.observer("GET", path, websocket::is_upgrade(req) ? 101 : 200, 0.0);
-          if (websocket::is_upgrade(req)) {
-            std::make_shared<WsSession>(stream_.release_socket(), channel)->run(parser_->release());
-          } else {
-            std::make_shared<SseSession>(stream_.release_socket(), channel)->run();
-          }
-          return;
-        }
-      }
-    }
     Request request;
     request.method = std::string(req.method_string());
     request.target = std::string(req.target());
@@ -490,15 +514,35 @@ class Session : public std::enable_shared_from_this<Session> {
       std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
       request.headers[name] = std::string(field.value());
     }
-    request.body = std::move(req.body());
     const bool keep_alive = req.keep_alive();
     const unsigned version = req.version();
     Response response;
-    if (auto st = parse_target(request.target, request.path, request.query); !st) {
-      response = error_response(400, st.error().message);
+    const Status parsed = parse_target(request.target, request.path, request.query);
+    if (const double wait = env_.limiter.admit(client_, t_start); wait > 0) {
+      response = error_response(429, fmt::format("too many requests from {}: at most {:g} a second, bursts of {:g}", client_,
+                                                 env_.options.rate_limit_per_s, env_.options.rate_limit_burst));
+      response.headers.emplace_back("Retry-After", std::to_string(static_cast<long>(std::ceil(wait))));
+    } else if (!parsed) {
+      response = error_response(400, parsed.error().message);
+    } else if (auto channel = req.method() == bhttp::verb::get ? env_.router.stream_for(request.path) : nullptr) {
+      if (auto denied = env_.router.authorize_stream(request)) {
+        response = std::move(*denied);
+      } else {
+        beast::get_lowest_layer(derived().stream()).expires_never();
+        const bool upgrade = websocket::is_upgrade(req);
+        if (env_.options.observer) env_.options.observer("GET", request.path, upgrade ? 101 : 200, 0.0);
+        using Stream = std::remove_reference_t<decltype(derived().stream())>;
+        if (upgrade) {
+          std::make_shared<WsSession<Stream>>(derived().release_stream(), channel)->run(parser_->release());
+        } else {
+          std::make_shared<SseSession<Stream>>(derived().release_stream(), channel)->run();
+        }
+        return;
+      }
     } else {
+      request.body = std::move(req.body());
       try {
-        response = router_.dispatch(request);
+        response = env_.router.dispatch(request);
       } catch (const std::exception& e) {
         log::component("hub.http")->error("{} {}: handler failed: {}", request.method, request.target, e.what());
         response = error_response(500, "internal error");
@@ -508,9 +552,9 @@ class Session : public std::enable_shared_from_this<Session> {
       response.body.clear();
       response.shared_body.reset();
     }
-    if (options_.observer) {
-      options_.observer(request.method, router_.pattern_for(request.path), response.status,
-                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
+    if (env_.options.observer) {
+      env_.options.observer(request.method, env_.router.pattern_for(request.path), response.status,
+                            std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
     }
     write(std::move(response), keep_alive, version);
   }
@@ -528,7 +572,8 @@ class Session : public std::enable_shared_from_this<Session> {
     res->keep_alive(keep_alive);
     res->prepare_payload();
     response_ = res;
-    bhttp::async_write(stream_, *res, beast::bind_front_handler(&Session::on_write, shared_from_this(), keep_alive));
+    bhttp::async_write(derived().stream(), *res,
+                       beast::bind_front_handler(&HttpSession::on_write, derived().shared_from_this(), keep_alive));
   }
 
   void write(Response r, bool keep_alive, unsigned version) {
@@ -548,49 +593,121 @@ class Session : public std::enable_shared_from_this<Session> {
   void on_write(bool keep_alive, beast::error_code ec, std::size_t) {
     response_.reset();
     shared_body_.reset();
-    if (!ec && linger_) return drain();
-    if (ec || !keep_alive) return close();
+    if (!ec && linger_) return derived().linger();
+    if (ec || !keep_alive) return derived().close();
     read();
   }
 
+  const SessionEnv& env_;
+  std::string client_;
+  beast::flat_buffer buffer_;
+  std::optional<bhttp::request_parser<bhttp::string_body>> parser_;
+  std::shared_ptr<void> response_;
+  std::shared_ptr<const std::string> shared_body_;
+  bool linger_ = false;
+};
+
+class PlainSession final : public HttpSession<PlainSession>, public std::enable_shared_from_this<PlainSession> {
+ public:
+  PlainSession(tcp::socket socket, const SessionEnv& env) : HttpSession(env, client_address(socket)), stream_(std::move(socket)) {}
+  void run() { asio::dispatch(stream_.get_executor(), beast::bind_front_handler(&PlainSession::read, shared_from_this())); }
+  beast::tcp_stream& stream() { return stream_; }
+  beast::tcp_stream release_stream() { return std::move(stream_); }
+  void close() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  }
   // After refusing a request the client may still be sending it: closing at once would reset
   // the connection and could destroy the error reply before the client reads it. Stop
   // sending, then read and discard for up to 2 s until the client closes.
-  void drain() {
+  void linger() {
     beast::error_code ignored;
     stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
     stream_.expires_after(std::chrono::seconds(2));
-    stream_.async_read_some(asio::buffer(scratch_), [self = shared_from_this()](beast::error_code e, std::size_t) {
-      if (!e) self->drain_more();
-    });
+    drain_more();
   }
+
+ private:
   void drain_more() {
     stream_.async_read_some(asio::buffer(scratch_), [self = shared_from_this()](beast::error_code e, std::size_t) {
       if (!e) self->drain_more();
     });
   }
-
-  void close() {
-    beast::error_code ec;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
-  }
-
   beast::tcp_stream stream_;
-  beast::flat_buffer buffer_;
-  const Router& router_;
-  const ServerOptions& options_;
-  std::optional<bhttp::request_parser<bhttp::string_body>> parser_;
-  std::shared_ptr<void> response_;
-  std::shared_ptr<const std::string> shared_body_;
-  bool linger_ = false;
   std::array<char, 4096> scratch_{};
 };
+
+using TlsStream = beast::ssl_stream<beast::tcp_stream>;
+
+class TlsSession final : public HttpSession<TlsSession>, public std::enable_shared_from_this<TlsSession> {
+ public:
+  static constexpr auto kHandshakeTimeout = std::chrono::seconds(10);
+  TlsSession(tcp::socket socket, std::shared_ptr<asio::ssl::context> ctx, const SessionEnv& env)
+      : HttpSession(env, client_address(socket)), ctx_(std::move(ctx)), stream_(std::move(socket), *ctx_) {}
+  void run() {
+    asio::dispatch(stream_.get_executor(), [self = shared_from_this()] {
+      beast::get_lowest_layer(self->stream_).expires_after(kHandshakeTimeout);
+      self->stream_.async_handshake(asio::ssl::stream_base::server, [self](beast::error_code ec) {
+        if (ec) {
+          // Port scanners, plain-HTTP clients and untrusting clients end here: counted, logged at debug.
+          ++self->env_.tls_handshake_failures;
+          log::component("hub.http")->debug("TLS handshake with {} failed: {}", self->client_, ec.message());
+          return close_socket(self->stream_);
+        }
+        self->read();
+      });
+    });
+  }
+  TlsStream& stream() { return stream_; }
+  TlsStream release_stream() { return std::move(stream_); }
+  // Sends close_notify, waiting at most 5 s for the peer's.
+  void close() {
+    beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(5));
+    stream_.async_shutdown([self = shared_from_this()](beast::error_code) { close_socket(self->stream_); });
+  }
+  void linger() { close(); }
+
+ private:
+  std::shared_ptr<asio::ssl::context> ctx_;  // outlives the stream that refers to it
+  TlsStream stream_;
+};
+
+// TLS 1.2 and 1.3 only, with the forward-secret AEAD suites of Mozilla's "intermediate" profile.
+Result<std::shared_ptr<asio::ssl::context>> make_tls_context(const std::filesystem::path& cert, const std::filesystem::path& key) {
+  auto ctx = std::make_shared<asio::ssl::context>(asio::ssl::context::tls_server);
+  ctx->set_options(asio::ssl::context::default_workarounds | asio::ssl::context::no_sslv2 | asio::ssl::context::no_sslv3 |
+                   asio::ssl::context::no_tlsv1 | asio::ssl::context::no_tlsv1_1 | asio::ssl::context::single_dh_use);
+  SSL_CTX* native = ctx->native_handle();
+  SSL_CTX_set_min_proto_version(native, TLS1_2_VERSION);
+  SSL_CTX_set_options(native, SSL_OP_NO_RENEGOTIATION | SSL_OP_NO_COMPRESSION);
+  SSL_CTX_set_cipher_list(native,
+                          "ECDHE-ECDSA-AES128-GCM-SHA256:ECDHE-RSA-AES128-GCM-SHA256:ECDHE-ECDSA-AES256-GCM-SHA384:"
+                          "ECDHE-RSA-AES256-GCM-SHA384:ECDHE-ECDSA-CHACHA20-POLY1305:ECDHE-RSA-CHACHA20-POLY1305");
+  beast::error_code ec;
+  if (!std::filesystem::exists(cert)) return make_error(ErrorCode::kNotFound, "http.tls_cert_file " + cert.string() + " does not exist");
+  if (!std::filesystem::exists(key)) return make_error(ErrorCode::kNotFound, "http.tls_key_file " + key.string() + " does not exist");
+  ctx->use_certificate_chain_file(cert.string(), ec);
+  if (ec) return make_error(ErrorCode::kInvalidArgument, "http.tls_cert_file " + cert.string() + " is not a PEM certificate chain: " + ec.message());
+  ctx->use_private_key_file(key.string(), asio::ssl::context::pem, ec);
+  if (ec) return make_error(ErrorCode::kInvalidArgument, "http.tls_key_file " + key.string() + " is not a PEM private key: " + ec.message());
+  if (SSL_CTX_check_private_key(native) != 1) {
+    return make_error(ErrorCode::kInvalidArgument, "http.tls_key_file " + key.string() + " is not the key of " + cert.string());
+  }
+  return ctx;
+}
 
 }  // namespace
 
 struct Server::Impl {
+  Impl(const ServerOptions& o, Router r)
+      : options(o), router(std::move(r)), limiter(options.rate_limit_per_s, options.rate_limit_burst) {}
   ServerOptions options;
   Router router;
+  RateLimiter limiter;
+  std::atomic<uint64_t> tls_handshake_failures{0};
+  SessionEnv env{router, options, limiter, tls_handshake_failures};
+  std::mutex tls_mu;
+  std::shared_ptr<asio::ssl::context> tls;  // null: plain HTTP
   asio::io_context ioc;
   tcp::acceptor acceptor{ioc};
   std::vector<std::thread> threads;
@@ -607,7 +724,16 @@ struct Server::Impl {
       if (!ec) {
         beast::error_code nd;
         socket.set_option(tcp::no_delay(true), nd);
-        std::make_shared<Session>(std::move(socket), router, options)->run();
+        std::shared_ptr<asio::ssl::context> ctx;
+        {
+          std::lock_guard lock(tls_mu);
+          ctx = tls;
+        }
+        if (ctx) {
+          std::make_shared<TlsSession>(std::move(socket), std::move(ctx), env)->run();
+        } else {
+          std::make_shared<PlainSession>(std::move(socket), env)->run();
+        }
         accept();
         return;
       }
@@ -632,9 +758,15 @@ Server::Server(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Server::~Server() { stop(); }
 
 Result<std::unique_ptr<Server>> Server::create(const ServerOptions& options, Router router) {
-  auto impl = std::make_unique<Impl>();
-  impl->options = options;
-  impl->router = std::move(router);
+  auto impl = std::make_unique<Impl>(options, std::move(router));
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
+    return make_error(ErrorCode::kInvalidArgument, "http.tls_cert_file and http.tls_key_file go together: give both or neither");
+  }
+  if (!options.tls_cert_file.empty()) {
+    auto ctx = make_tls_context(options.tls_cert_file, options.tls_key_file);
+    if (!ctx) return std::move(ctx).error();
+    impl->tls = std::move(*ctx);
+  }
   beast::error_code ec;
   const auto address = asio::ip::make_address(options.bind_address, ec);
   if (ec) return make_error(ErrorCode::kInvalidArgument, "http.bind_address \"" + options.bind_address + "\" is not an IP address");
@@ -654,13 +786,28 @@ Result<std::unique_ptr<Server>> Server::create(const ServerOptions& options, Rou
 }
 
 uint16_t Server::port() const { return impl_->acceptor.local_endpoint().port(); }
+bool Server::tls() const {
+  std::lock_guard lock(impl_->tls_mu);
+  return impl_->tls != nullptr;
+}
+uint64_t Server::rate_limited() const { return impl_->limiter.limited(); }
+uint64_t Server::tls_handshake_failures() const { return impl_->tls_handshake_failures.load(); }
+
+Status Server::reload_tls() {
+  if (!tls()) return make_error(ErrorCode::kInvalidArgument, "the server runs without TLS");
+  auto ctx = make_tls_context(impl_->options.tls_cert_file, impl_->options.tls_key_file);
+  if (!ctx) return std::move(ctx).error();
+  std::lock_guard lock(impl_->tls_mu);
+  impl_->tls = std::move(*ctx);  // connections already open keep the context they started with
+  return ok();
+}
 
 Status Server::start() {
   if (impl_->running) return make_error(ErrorCode::kInternal, "HTTP server started twice");
   impl_->running = true;
   impl_->accept();
   for (int i = 0; i < impl_->options.threads; ++i) impl_->threads.emplace_back([this] { impl_->ioc.run(); });
-  impl_->log->info("serving http://{}:{}/", impl_->options.bind_address, port());
+  impl_->log->info("serving {}://{}:{}/", tls() ? "https" : "http", impl_->options.bind_address, port());
   return ok();
 }
 

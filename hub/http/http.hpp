@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "common/core/result.hpp"
+#include "hub/http/access.hpp"
 
 namespace livemap::hub::http {
 
@@ -24,6 +26,7 @@ struct Request {
   std::map<std::string, std::string> params;  // from {name} segments of the route
   std::map<std::string, std::string> headers; // lower-case names
   std::string body;
+  Caller caller;  // set by the router before the handler runs
 
   std::optional<std::string> header(const std::string& lower_name) const;
 };
@@ -79,7 +82,7 @@ Response error_response(int status, const std::string& message);
 using Handler = std::function<Response(const Request&)>;
 
 struct RouteOptions {
-  bool admin = false;  // requires "Authorization: Bearer <admin token>"
+  Scope scope = Scope::kPublic;  // what a caller needs (see access.hpp)
 };
 
 class Router {
@@ -88,12 +91,25 @@ class Router {
   // segment "{*name}" matches the rest of the path.
   void add(std::string method, std::string pattern, Handler handler, RouteOptions options = {});
   // GET on `pattern` subscribes to `channel` (SSE, or WebSocket on upgrade).
-  void add_stream(std::string pattern, std::shared_ptr<Broadcaster> channel);
-  // The admin token; empty: admin routes answer 403.
-  void set_admin_token(std::string token) { admin_token_ = std::move(token); }
+  void add_stream(std::string pattern, std::shared_ptr<Broadcaster> channel, Scope scope = Scope::kObjects);
+  // Who may call: the scope without a token and the token set (default: public, no tokens).
+  void set_access(std::shared_ptr<Access> access) { access_ = std::move(access); }
+  const std::shared_ptr<Access>& access() const { return access_; }
   Response dispatch(Request& request) const;
+  // Identifies the caller (request.caller) and answers 401 or 403 when it may not call a
+  // route needing `required`; nullopt: go ahead.
+  std::optional<Response> authorize(Request& request, Scope required) const;
+  // The same for the stream route at request.path.
+  std::optional<Response> authorize_stream(Request& request) const;
   // The stream channel for a path, if it is one.
   std::shared_ptr<Broadcaster> stream_for(const std::string& path) const;
+  // Every route, streams included: for documentation and the access tests.
+  struct RouteInfo {
+    std::string method, pattern;
+    Scope scope;
+    bool stream;
+  };
+  std::vector<RouteInfo> routes() const;
   // The route pattern a path matches ("" when none): bounded labels for metrics.
   std::string pattern_for(const std::string& path) const;
 
@@ -105,10 +121,15 @@ class Router {
     Handler handler;
     RouteOptions options;
   };
+  struct StreamRoute {
+    std::string pattern;
+    std::shared_ptr<Broadcaster> channel;
+    Scope scope;
+  };
   static bool match(const Route& r, const std::vector<std::string>& segments, std::map<std::string, std::string>* params);
   std::vector<Route> routes_;
-  std::vector<std::pair<std::string, std::shared_ptr<Broadcaster>>> streams_;
-  std::string admin_token_;
+  std::vector<StreamRoute> streams_;
+  std::shared_ptr<Access> access_ = std::make_shared<Access>();
 };
 
 // Splits and percent-decodes a target. Errors on malformed escapes.
@@ -124,6 +145,12 @@ struct ServerOptions {
   std::size_t max_header_bytes = 8 * 1024;
   std::size_t max_body_bytes = 1024 * 1024;
   int idle_timeout_s = 30;
+  // TLS (1.2 and 1.3) on the port when both are set: a PEM certificate chain and its key.
+  std::filesystem::path tls_cert_file, tls_key_file;
+  // Requests a second per client address (token bucket, bursts of `rate_limit_burst`);
+  // over it: 429 with Retry-After. 0: no limit.
+  double rate_limit_per_s = 0;
+  double rate_limit_burst = 0;
   RequestObserver observer;
 };
 
@@ -134,6 +161,12 @@ class Server {
   Status start();
   void stop();
   uint16_t port() const;  // the bound port
+  bool tls() const;
+  // Reads the certificate and key files again; new connections use them, open ones keep
+  // theirs. An error (the old pair stays) names the file.
+  Status reload_tls();
+  uint64_t rate_limited() const;           // requests answered 429
+  uint64_t tls_handshake_failures() const;
 
   struct Impl;
 

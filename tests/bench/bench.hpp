@@ -75,6 +75,8 @@ struct ApiOptions {
   double seconds = 10;
   int stream_clients = 1000;
   int stream_updates = 100;  // probe updates published, 10 per second
+  bool tls = false;          // HTTPS: wrk over TLS and the handshake's latency; no stream clients
+  int handshakes = 500;      // fresh TLS handshakes timed one after another (with tls)
   bool json = false;
 };
 // GET /api/v1/segments under wrk (with /healthz as the same-run baseline) on a hub whose road

@@ -21,6 +21,7 @@
 #include "tests/bench/bench.hpp"
 #include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
+#include "tests/support/tls.hpp"
 
 namespace livemap::bench {
 
@@ -31,29 +32,40 @@ using nlohmann::json;
 namespace {
 
 
-// A city-like grid of two-way streets near the site origin, one feature per direction.
+// A city-like grid of two-way streets near the site origin, one feature per direction. Streets
+// are added in both directions at once, row by row from one corner, so every prefix of the
+// grid is connected and the road-graph loader's check (no one-way trap) holds at any size; an
+// odd count gets one segment more than asked. The probe leads in and the exit out.
 void write_grid(const fs::path& file, int segments) {
   const int side = std::max(2, static_cast<int>(std::ceil(std::sqrt(segments / 4.0))) + 1);
   json features = json::array();
   const double lon0 = -0.9425, lat0 = 51.4388, d = 0.0012;
   int n = 0;
+  auto street = [&](int i, int j, int i2, int j2) {
+    features.push_back({{"type", "Feature"},
+                        {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 + i * d, lat0 + j * d}, {lon0 + i2 * d, lat0 + j2 * d}}}}},
+                        {"properties", {{"id", "seg-" + std::to_string(n)}, {"from", fmt::format("n{}_{}", i, j)},
+                                        {"to", fmt::format("n{}_{}", i2, j2)}, {"lanes", 1 + n % 2}, {"name", fmt::format("Street {}", n % 97)}}}});
+    ++n;
+  };
   for (int i = 0; i < side && n < segments; ++i) {
     for (int j = 0; j < side && n < segments; ++j) {
-      for (int dir = 0; dir < 4 && n < segments; ++dir) {
-        const int di = dir == 0 ? 1 : dir == 1 ? -1 : 0, dj = dir == 2 ? 1 : dir == 3 ? -1 : 0;
+      for (auto [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
         const int i2 = i + di, j2 = j + dj;
-        if (i2 < 0 || j2 < 0 || i2 >= side || j2 >= side) continue;
-        features.push_back({{"type", "Feature"},
-                            {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 + i * d, lat0 + j * d}, {lon0 + i2 * d, lat0 + j2 * d}}}}},
-                            {"properties", {{"id", "seg-" + std::to_string(n)}, {"from", fmt::format("n{}_{}", i, j)},
-                                            {"to", fmt::format("n{}_{}", i2, j2)}, {"lanes", 1 + n % 2}, {"name", fmt::format("Street {}", n % 97)}}}});
-        ++n;
+        if (n >= segments || i2 >= side || j2 >= side) continue;
+        street(i, j, i2, j2);
+        street(i2, j2, i, j);
       }
     }
   }
+  // The grid's way in (the probe the stream latency is timed on) and out: a city's streets
+  // cross the map's edge, and a closed island of one-way segments is refused by the loader.
   features.push_back({{"type", "Feature"},
-                      {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 - d, lat0}, {lon0 - 2 * d, lat0}}}}},
-                      {"properties", {{"id", "probe"}, {"from", "p0"}, {"to", "p1"}}}});
+                      {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 - d, lat0}, {lon0, lat0}}}}},
+                      {"properties", {{"id", "probe"}, {"from", "p0"}, {"to", "n0_0"}}}});
+  features.push_back({{"type", "Feature"},
+                      {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0, lat0}, {lon0 - d, lat0 - d}}}}},
+                      {"properties", {{"id", "exit"}, {"from", "n0_0"}, {"to", "p1"}}}});
   std::ofstream(file) << json{{"type", "FeatureCollection"}, {"features", features}}.dump();
 }
 
@@ -68,10 +80,11 @@ double to_ms(double v, const std::string& unit) {
   return v;
 }
 
-WrkResult run_wrk(uint16_t port, const std::string& path, int connections, double seconds, const fs::path& dir, bool gzip = true) {
+WrkResult run_wrk(uint16_t port, const std::string& path, int connections, double seconds, const fs::path& dir, bool gzip, bool tls) {
   const fs::path out = dir / "wrk.txt";
-  const std::string cmd = fmt::format("wrk -t2 -c{} -d{}s --latency {} http://127.0.0.1:{}{} > {} 2>&1", connections,
-                                      static_cast<int>(seconds), gzip ? "-H 'Accept-Encoding: gzip'" : "", port, path, out.string());
+  const std::string cmd = fmt::format("wrk -t2 -c{} -d{}s --latency {} {}://127.0.0.1:{}{} > {} 2>&1", connections,
+                                      static_cast<int>(seconds), gzip ? "-H 'Accept-Encoding: gzip'" : "", tls ? "https" : "http", port,
+                                      path, out.string());
   WrkResult r;
   if (std::system(cmd.c_str()) != 0) return r;
   r.raw = test::read_file(out);
@@ -178,15 +191,28 @@ int run_api(const ApiOptions& o) {
   const uint16_t port = test::free_port();
   const int domain = 100 + static_cast<int>(getpid() % 100);
   write_grid(dir / "roads.geojson", o.segments);
+  std::string tls_keys;
+  test::TestCertificate cert;
+  if (o.tls) {
+    cert = test::make_test_certificate(dir.path(), "hub");
+    tls_keys = ", tls_cert_file: " + cert.cert.string() + ", tls_key_file: " + cert.key.string();
+  }
+  // One client (this bench) sends every request: no rate limit; the stream clients read objects.
   {
     std::ofstream cfg(dir / "hub.yaml");
     cfg << "id: hub-bench\nsite: {name: bench, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
-        << "http: {bind_address: 127.0.0.1, port: " << port << ", threads: 2}\n"
+        << "http: {bind_address: 127.0.0.1, port: " << port << ", threads: 2, rate_limit_per_s: 0, anonymous_scope: objects"
+        << tls_keys << "}\n"
         << "database: {path: " << (dir / "hub.sqlite3").string() << "}\ncameras: [{id: bench-cam}]\n"
         << "road_graph: " << (dir / "roads.geojson").string() << "\ndds: {domain_id: " << domain << "}\nlog_level: warn\n";
   }
   test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
-  if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
+  auto get = [&](const std::string& target) {
+    if (!o.tls) return test::http_get(port, target);
+    const auto r = test::https_get(port, target);
+    return test::HttpResult{r.status, r.body};
+  };
+  if (!test::eventually([&] { return get("/healthz").status == 200; }, std::chrono::seconds(20))) {
     std::fprintf(stderr, "livemap-bench api: the hub did not start: %s\n", test::read_file(dir / "hub.log").c_str());
     return 1;
   }
@@ -198,7 +224,7 @@ int run_api(const ApiOptions& o) {
   for (int i = 0; i < o.segments; ++i) (void)(*link)->publish(observation("bench-cam", ++seq, "seg-" + std::to_string(i), t0));
   int observed_count = 0;
   const bool observed = test::eventually([&] {
-    const auto r = test::http_get(port, "/api/v1/segments");
+    const auto r = get("/api/v1/segments");
     if (r.status != 200) return false;
     int n = 0;
     const json fc = json::parse(r.body);
@@ -206,19 +232,34 @@ int run_api(const ApiOptions& o) {
     observed_count = n;
     return n == o.segments;
   }, std::chrono::seconds(30), std::chrono::milliseconds(200));
-  const std::size_t body_bytes = test::http_get(port, "/api/v1/segments").body.size();
+  const std::size_t body_bytes = get("/api/v1/segments").body.size();
 
+  // Fresh connections, one after another: each a full handshake (no session resumption).
+  std::vector<double> handshakes_ms;
+  std::size_t handshake_failures = 0;
+  if (o.tls) {
+    for (int i = 0; i < o.handshakes; ++i) {
+      const double s = test::tls_handshake_seconds(port);
+      if (s < 0) {
+        ++handshake_failures;
+      } else {
+        handshakes_ms.push_back(s * 1000);
+      }
+    }
+  }
 
-  const WrkResult base = run_wrk(port, "/healthz", o.connections, o.seconds, dir.path());
-  const WrkResult seg = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path());
-  const WrkResult identity = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), false);
+  const WrkResult base = run_wrk(port, "/healthz", o.connections, o.seconds, dir.path(), true, o.tls);
+  const WrkResult seg = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), true, o.tls);
+  const WrkResult identity = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), false, o.tls);
 
-  StreamClients clients(port, o.stream_clients);
+  // The stream clients speak plain HTTP: with --tls they are not run.
+  const int stream_clients = o.tls ? 0 : o.stream_clients;
+  StreamClients clients(port, stream_clients);
   clients.start();
-  test::eventually([&] { return clients.connected() == static_cast<std::size_t>(o.stream_clients); }, std::chrono::seconds(30));
+  test::eventually([&] { return clients.connected() == static_cast<std::size_t>(stream_clients); }, std::chrono::seconds(30));
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   std::vector<int64_t> probes;
-  for (int k = 0; k < o.stream_updates; ++k) {
+  for (int k = 0; k < (o.tls ? 0 : o.stream_updates); ++k) {
     const UtcTime t = SystemClock().utc_now();
     probes.push_back(t.ms());
     (void)(*link)->publish(observation("bench-cam", ++seq, "probe", t));
@@ -226,7 +267,7 @@ int run_api(const ApiOptions& o) {
     // sends each segment's latest state per period).
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
   }
-  std::this_thread::sleep_for(std::chrono::seconds(2));
+  if (!o.tls) std::this_thread::sleep_for(std::chrono::seconds(2));
   clients.stop();
   std::vector<double> delays;
   std::size_t complete_clients = 0, missing = 0;
@@ -242,12 +283,13 @@ int run_api(const ApiOptions& o) {
     missing += probes.size() - got;
     complete_clients += got == probes.size();
   }
-  const std::string metrics = test::http_get(port, "/metrics").body;
+  const std::string metrics = get("/metrics").body;
   hub.signal(SIGTERM);
   hub.wait(std::chrono::seconds(20));
   (*link)->stop();
 
   json out{{"bench", "api"},
+           {"tls", o.tls},
            {"segments", o.segments},
            {"all_observed", observed},
            {"observed", observed_count},
@@ -261,7 +303,11 @@ int run_api(const ApiOptions& o) {
            {"segments_vs_healthz_rps", base.rps > 0 ? seg.rps / base.rps : 0},
            {"segments_uncompressed_rps", identity.rps},
            {"segments_uncompressed_p99_ms", identity.p99_ms},
-           {"stream_clients", o.stream_clients},
+           {"tls_handshakes", handshakes_ms.size()},
+           {"tls_handshake_failures", handshake_failures},
+           {"tls_handshake_p50_ms", pct(handshakes_ms, 0.5)},
+           {"tls_handshake_p99_ms", pct(handshakes_ms, 0.99)},
+           {"stream_clients", stream_clients},
            {"stream_connected", clients.connected()},
            {"stream_updates", probes.size()},
            {"stream_clients_with_every_update", complete_clients},
@@ -271,7 +317,7 @@ int run_api(const ApiOptions& o) {
            {"stream_max_delay_ms", pct(delays, 1.0)}};
   std::printf("%s\n", o.json ? out.dump().c_str() : out.dump(2).c_str());
   if (seg.rps == 0) std::fprintf(stderr, "wrk failed:\n%s\n", seg.raw.c_str());
-  return observed && seg.rps > 0 && complete_clients == static_cast<std::size_t>(o.stream_clients) ? 0 : 1;
+  return observed && seg.rps > 0 && complete_clients == static_cast<std::size_t>(stream_clients) && handshake_failures == 0 ? 0 : 1;
 }
 
 }  // namespace livemap::bench

@@ -52,6 +52,8 @@ int main(int argc, char** argv) {
   api->add_option("--seconds", ap.seconds, "wrk duration per endpoint")->check(CLI::Range(1.0, 600.0));
   api->add_option("--stream-clients", ap.stream_clients, "Live-stream clients")->check(CLI::Range(1, 20'000));
   api->add_option("--stream-updates", ap.stream_updates, "Probe updates, one per 150 ms")->check(CLI::Range(1, 100'000));
+  api->add_flag("--tls", ap.tls, "HTTPS (a throw-away certificate): wrk over TLS and the TLS handshake's latency; the stream is not measured");
+  api->add_option("--handshakes", ap.handshakes, "With --tls: fresh handshakes timed")->check(CLI::Range(1, 100'000));
   api->add_flag("--json", ap.json, "One JSON line");
   livemap::bench::SkyOptions sk;
   auto* sky = app.add_subcommand("sky", "Sky-image analysis: images/s of the forest and the fixed threshold, F1 with annotations");

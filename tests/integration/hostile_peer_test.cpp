@@ -33,7 +33,7 @@ using namespace std::chrono_literals;
 // A hub config in `dir` (database beside it) with one registered camera.
 void write_hub_config(const test::TempDir& dir, const std::string& hub_id, const std::string& camera, uint16_t port, int domain) {
   test::write_file(dir / "hub.yaml", "id: " + hub_id + "\nsite: {name: h, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
-                                     "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
+                                     "http: {bind_address: 127.0.0.1, anonymous_scope: objects, port: " + std::to_string(port) + "}\n"
                                      "database: {path: " + (dir / "hub.sqlite3").string() + "}\n"
                                      "cameras: [{id: " + camera + "}]\ndds: {domain_id: " + std::to_string(domain) + "}\nlog_level: info\n");
 }

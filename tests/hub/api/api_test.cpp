@@ -23,7 +23,8 @@ SegmentObservation seg(uint64_t seq, const std::string& segment, UtcTime t, doub
 }
 
 struct Api {
-  Api() : registry({{.id = "cam-a", .name = "A", .position_in_site = {10, 20}}}, std::chrono::seconds(3)) {
+  // Features are tested with an anonymous caller that may read objects; access has its own tests.
+  explicit Api(http::Scope anonymous = http::Scope::kObjects) : registry({{.id = "cam-a", .name = "A", .position_in_site = {10, 20}}}, std::chrono::seconds(3)) {
     auto s = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
     EXPECT_TRUE(s);
     store = std::move(s).value();
@@ -37,7 +38,11 @@ struct Api {
     std::filesystem::create_directories(dir / "web");
     test::write_file(dir / "web/index.html", "<html>map</html>");
     test::write_file(dir / "secret.txt", "do not serve");
-    router.set_admin_token("0123456789abcdef-token");
+    http::TokenSet tokens;
+    EXPECT_TRUE(tokens.add_plain("admin", http::Scope::kAdmin, "0123456789abcdef-token"));
+    EXPECT_TRUE(tokens.add_plain("dashboard", http::Scope::kPublic, "public-token-0123456789"));
+    EXPECT_TRUE(tokens.add_plain("tracker", http::Scope::kObjects, "objects-token-0123456789"));
+    router.set_access(std::make_shared<http::Access>(anonymous, std::move(tokens)));
     // Two districts: the 1 km squares west and east of the site origin.
     std::vector<clouds::District> districts = {
         {"west", "West", {{-1000, 0}, {0, 0}, {0, 1000}, {-1000, 1000}, {-1000, 0}}},
@@ -247,7 +252,8 @@ TEST(Api, NgsiLdTrafficFlowObserved) {
 TEST(Api, AdminRoutesNeedTheBearerToken) {
   Api api;
   EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"debug"})").status, 401);
-  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"debug"})", {{"authorization", "Bearer wrong"}}).status, 403);
+  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"debug"})", {{"authorization", "Bearer wrong"}}).status, 401);
+  EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"debug"})", {{"authorization", "Bearer objects-token-0123456789"}}).status, 403);
   EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"loud"})", {{"authorization", "Bearer 0123456789abcdef-token"}}).status, 400);
   EXPECT_EQ(api.post("/api/v1/admin/log-level", R"({"level":"info"})", {{"authorization", "Bearer 0123456789abcdef-token"}}).status, 200);
   EXPECT_EQ(api.get("/api/v1/admin/database").status, 401);
@@ -317,6 +323,95 @@ TEST(StreamMessage, CarriesSegmentsObjectsAndExpiries) {
   EXPECT_EQ(m["segments"][0]["id"], "s1");
   EXPECT_DOUBLE_EQ(m["segments"][0]["speed_kmh"].get<double>(), 36.0);
   EXPECT_EQ(m["objects_gone"][0], "cam-a:00000000000000ff");
+}
+
+
+// Every route × every kind of caller. The table names the scope each route needs; a route the
+// hub serves that the table does not name fails the test, so a new route cannot go out
+// without a decision about who reads it.
+TEST(Api, EveryRouteAnswersEachScopeAsItsTableSays) {
+  Api api(http::Scope::kPublic);
+  const std::map<std::string, http::Scope> need = {
+      {"GET /healthz", http::Scope::kOpen},
+      {"GET /", http::Scope::kOpen},
+      {"GET /static/{*path}", http::Scope::kOpen},
+      {"GET /metrics", http::Scope::kPublic},
+      {"GET /api/v1/cameras", http::Scope::kPublic},
+      {"GET /api/v1/cameras/{id}", http::Scope::kPublic},
+      {"GET /api/v1/segments", http::Scope::kPublic},
+      {"GET /api/v1/segments/{id}", http::Scope::kPublic},
+      {"GET /api/v1/segments/{id}/history", http::Scope::kPublic},
+      {"GET /api/v1/traffic", http::Scope::kPublic},
+      {"GET /api/v1/clouds", http::Scope::kPublic},
+      {"GET /api/v1/clouds/districts", http::Scope::kPublic},
+      {"GET /ngsi-ld/v1/entities", http::Scope::kPublic},
+      {"GET /api/v1/objects", http::Scope::kObjects},
+      {"GET /api/v1/movable-events", http::Scope::kObjects},
+      {"GET /api/v1/stream", http::Scope::kObjects},
+      {"POST /api/v1/admin/log-level", http::Scope::kAdmin},
+      {"GET /api/v1/admin/database", http::Scope::kAdmin},
+  };
+  struct CallerCase {
+    const char* what;
+    std::optional<std::string> authorization;
+    http::Scope scope;   // what it may read
+    int denied_status;   // when it may not
+  };
+  const std::vector<CallerCase> callers = {
+      {"no token", std::nullopt, http::Scope::kPublic, 401},
+      {"unknown token", "Bearer not-a-token-of-this-hub", http::Scope::kOpen, 401},
+      {"Basic credentials", "Basic dXNlcjpwYXNz", http::Scope::kOpen, 401},
+      {"public token", "Bearer public-token-0123456789", http::Scope::kPublic, 403},
+      {"objects token", "Bearer objects-token-0123456789", http::Scope::kObjects, 403},
+      {"admin token", "Bearer 0123456789abcdef-token", http::Scope::kAdmin, 403},
+  };
+  std::size_t routes = 0;
+  for (const auto& route : api.router.routes()) {
+    const std::string key = route.method + " " + route.pattern;
+    auto it = need.find(key);
+    ASSERT_NE(it, need.end()) << key << " is served but has no row in this table";
+    EXPECT_EQ(route.scope, it->second) << key;
+    ++routes;
+    std::string path = route.pattern;
+    for (auto [from, to] : {std::pair{"{id}", "s1"}, std::pair{"{*path}", "app.js"}}) {
+      if (auto p = path.find(from); p != std::string::npos) path.replace(p, std::string(from).size(), to);
+    }
+    for (const auto& c : callers) {
+      http::Request r{.method = route.method, .target = path, .path = path};
+      if (c.authorization) r.headers["authorization"] = *c.authorization;
+      if (route.method == "POST") r.body = R"({"level":"info"})";
+      // An unknown or malformed credential is refused wherever data is served, even data an
+      // anonymous caller may read (RFC 6750 §3.1); the open routes hold none.
+      const bool bad = c.scope == http::Scope::kOpen && c.authorization;
+      const bool allowed = it->second == http::Scope::kOpen || (!bad && it->second <= c.scope);
+      int status = 0;
+      if (route.stream) {
+        auto denied = api.router.authorize_stream(r);
+        status = denied ? denied->status : 200;
+      } else {
+        status = api.router.dispatch(r).status;
+      }
+      if (allowed) {
+        EXPECT_NE(status, 401) << key << " with " << c.what;
+        EXPECT_NE(status, 403) << key << " with " << c.what;
+      } else {
+        EXPECT_EQ(status, c.denied_status) << key << " with " << c.what;
+      }
+    }
+  }
+  EXPECT_EQ(routes, need.size()) << "a row of the table names a route the hub does not serve";
+}
+
+TEST(Api, TheAccessTokenQueryParameterServesClientsThatCannotSetHeaders) {
+  Api api(http::Scope::kOpen);
+  EXPECT_EQ(api.get("/api/v1/segments").status, 401) << "anonymous_scope open: aggregates need a token too";
+  EXPECT_EQ(api.get("/healthz").status, 200);
+  EXPECT_EQ(api.get("/api/v1/objects?access_token=objects-token-0123456789").status, 200);
+  EXPECT_EQ(api.get("/api/v1/objects?access_token=public-token-0123456789").status, 403);
+  http::Request stream{.method = "GET", .target = "/api/v1/stream?access_token=objects-token-0123456789"};
+  ASSERT_TRUE(http::parse_target(stream.target, stream.path, stream.query));
+  EXPECT_FALSE(api.router.authorize_stream(stream)) << "an EventSource passes its token in the query";
+  EXPECT_EQ(stream.caller.name, "tracker");
 }
 
 }  // namespace

@@ -11,6 +11,11 @@
 
 #include "hub/http/http.hpp"
 #include "tests/support/support.hpp"
+#include "tests/support/tls.hpp"
+
+#include <openssl/ssl.h>
+#include <atomic>
+#include <thread>
 
 namespace livemap::hub::http {
 namespace {
@@ -107,7 +112,7 @@ TEST_F(ServerTest, HostileRequestsGetClearErrorsAndTheServerKeepsServing) {
 struct StreamServer {
   StreamServer() {
     Router router;
-    router.add_stream("/stream", channel);
+    router.add_stream("/stream", channel, Scope::kPublic);
     auto s = Server::create({.port = 0, .threads = 2}, std::move(router));
     EXPECT_TRUE(s) << s.error().message;
     server = std::move(*s);
@@ -203,20 +208,208 @@ TEST(Stream, SseAndWebSocketClientsReceiveEveryMessageAndSlowOnesAreDropped) {
   EXPECT_NE(test::raw_exchange(port, "POST /stream HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n\r\n").find("405"), std::string::npos);
 }
 
-TEST(Router, AdminRoutesAndTheStreamPath) {
+std::shared_ptr<Access> test_access(Scope anonymous) {
+  TokenSet tokens;
+  EXPECT_TRUE(tokens.add_plain("ops", Scope::kAdmin, "admin-token-0123456789"));
+  EXPECT_TRUE(tokens.add_plain("tracker", Scope::kObjects, "objects-token-0123456789"));
+  EXPECT_TRUE(tokens.add_plain("dashboard", Scope::kPublic, "public-token-0123456789"));
+  return std::make_shared<Access>(anonymous, std::move(tokens));
+}
+
+std::string www_authenticate(const Response& r) {
+  for (const auto& [k, v] : r.headers) {
+    if (k == "WWW-Authenticate") return v;
+  }
+  return "";
+}
+
+TEST(Router, ScopedRoutesAnswer401Or403AsRfc6750Says) {
   Router r;
-  r.add("POST", "/admin", [](const Request&) { return Response{.body = "{}"}; }, {.admin = true});
-  Request a{.method = "POST", .path = "/admin"};
-  EXPECT_EQ(r.dispatch(a).status, 403) << "no token configured: admin routes are off";
-  r.set_admin_token("a-long-enough-token");
-  Request b{.method = "POST", .path = "/admin", .headers = {{"authorization", "Bearer a-long-enough-token"}}};
-  EXPECT_EQ(r.dispatch(b).status, 200);
-  Request c{.method = "POST", .path = "/admin", .headers = {{"authorization", "Bearer a-long-enough-tokeN"}}};
-  EXPECT_EQ(r.dispatch(c).status, 403);
-  Request d{.method = "POST", .path = "/admin", .headers = {{"authorization", "Basic abc"}}};
-  EXPECT_EQ(r.dispatch(d).status, 401);
+  r.add("POST", "/admin", [](const Request&) { return Response{.body = "{}"}; }, {.scope = Scope::kAdmin});
+  r.add("GET", "/objects", [](const Request& q) { return Response{.body = nlohmann::json{{"caller", q.caller.name}}.dump()}; },
+        {.scope = Scope::kObjects});
+  r.add("GET", "/page", [](const Request&) { return Response{.body = "{}"}; }, {.scope = Scope::kOpen});
+  r.set_access(test_access(Scope::kPublic));
+  auto call = [&](const std::string& method, const std::string& path, std::optional<std::string> auth) {
+    Request q{.method = method, .path = path};
+    if (auth) q.headers["authorization"] = *auth;
+    return r.dispatch(q);
+  };
+  const Response none = call("POST", "/admin", std::nullopt);
+  EXPECT_EQ(none.status, 401);
+  EXPECT_EQ(www_authenticate(none), R"(Bearer realm="livemap-hub", scope="admin")");
+  const Response wrong = call("POST", "/admin", "Bearer admin-token-012345678X");
+  EXPECT_EQ(wrong.status, 401);
+  EXPECT_NE(www_authenticate(wrong).find(R"(error="invalid_token")"), std::string::npos);
+  EXPECT_EQ(call("POST", "/admin", "Basic YWRtaW46YWRtaW4=").status, 401);
+  const Response low = call("POST", "/admin", "Bearer objects-token-0123456789");
+  EXPECT_EQ(low.status, 403);
+  EXPECT_NE(www_authenticate(low).find(R"(error="insufficient_scope", scope="admin")"), std::string::npos);
+  EXPECT_NE(nlohmann::json::parse(low.body)["error"].get<std::string>().find("token \"tracker\" has scope objects"), std::string::npos);
+  EXPECT_EQ(call("POST", "/admin", "Bearer admin-token-0123456789").status, 200);
+  EXPECT_EQ(call("POST", "/admin", "bearer admin-token-0123456789").status, 200) << "the scheme is case-insensitive";
+  // Scopes include the ones below: an admin token reads objects.
+  const Response as_admin = call("GET", "/objects", "Bearer admin-token-0123456789");
+  EXPECT_EQ(as_admin.status, 200);
+  EXPECT_EQ(nlohmann::json::parse(as_admin.body)["caller"], "ops");
+  EXPECT_EQ(call("GET", "/objects", "Bearer public-token-0123456789").status, 403);
+  EXPECT_EQ(call("GET", "/objects", std::nullopt).status, 401);
+  EXPECT_EQ(call("GET", "/page", "Bearer stale-token").status, 200) << "the open routes carry no data";
   EXPECT_EQ(r.pattern_for("/admin"), "/admin");
   EXPECT_EQ(r.pattern_for("/elsewhere"), "");
+}
+
+TEST(Tokens, TheTokenFileIsReadStrictlyAndHoldsOnlyHashes) {
+  auto token = new_token();
+  ASSERT_TRUE(token);
+  EXPECT_EQ(token->size(), 43u) << "32 random bytes, base64url";
+  EXPECT_NE(*token, *new_token());
+  EXPECT_EQ(token->find_first_of("+/="), std::string::npos);
+  const std::string yaml = "tokens:\n  - name: dashboard\n    scope: public\n    sha256: " + sha256_hex(*token) + "\n";
+  auto set = TokenSet::parse(yaml, "tokens.yaml");
+  ASSERT_TRUE(set) << set.error().message;
+  ASSERT_NE(set->find(*token), nullptr);
+  EXPECT_EQ(set->find(*token)->name, "dashboard");
+  EXPECT_EQ(set->find(sha256_hex(*token)), nullptr) << "the hash itself is not a token";
+  EXPECT_EQ(set->find(""), nullptr);
+  auto again = TokenSet::parse(set->to_yaml(), "round trip");
+  ASSERT_TRUE(again) << again.error().message;
+  EXPECT_NE(again->find(*token), nullptr);
+  EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad") << "FIPS 180-2 test vector";
+  const std::string h = sha256_hex("x");
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"tokens: {a: 1}", "`tokens` must be a list"},
+      {"- a", "expected a map with a `tokens` list"},
+      {"tokens:\n  - {name: a, scope: root, sha256: " + h + "}", "\"root\" is not public, objects or admin"},
+      {"tokens:\n  - {name: a, scope: public, sha256: abc}", "sha256 must be 64 lower-case hex digits"},
+      {"tokens:\n  - {name: a, scope: public, sha256: " + h + ", token: x}", "unknown key \"token\""},
+      {"tokens:\n  - {name: a, scope: public}", "needs name, scope and sha256"},
+      {"tokens:\n  - {name: a, scope: public, sha256: " + h + "}\n  - {name: a, scope: admin, sha256: " + sha256_hex("y") + "}",
+       "token name \"a\" appears twice"},
+      {"tokens:\n  - {name: a, scope: public, sha256: " + h + "}\n  - {name: b, scope: admin, sha256: " + h + "}",
+       "has the same token as \"a\""},
+      {"tokens: [", "not YAML"},
+  };
+  for (const auto& [text, why] : bad) {
+    auto r = TokenSet::parse(text, "tokens.yaml");
+    ASSERT_FALSE(r) << text;
+    EXPECT_NE(r.error().message.find(why), std::string::npos) << text << ": " << r.error().message;
+    EXPECT_NE(r.error().message.find("tokens.yaml"), std::string::npos) << "names the file: " << r.error().message;
+  }
+  EXPECT_TRUE(TokenSet::parse("", "empty")) << "an empty file: no tokens";
+  EXPECT_FALSE(TokenSet::load("/nonexistent/tokens.yaml"));
+}
+
+TEST(RateLimiter, ATokenBucketPerClient) {
+  RateLimiter limiter(2, 3, 4);
+  const auto t0 = std::chrono::steady_clock::time_point{} + std::chrono::hours(1);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(limiter.admit("10.0.0.1", t0), 0) << "the burst: " << i;
+  const double wait = limiter.admit("10.0.0.1", t0);
+  EXPECT_NEAR(wait, 0.5, 1e-9) << "one token comes back every 1/2 s";
+  EXPECT_EQ(limiter.admit("10.0.0.2", t0), 0) << "another client has its own bucket";
+  EXPECT_GT(limiter.admit("10.0.0.1", t0 + std::chrono::milliseconds(400)), 0);
+  EXPECT_EQ(limiter.admit("10.0.0.1", t0 + std::chrono::milliseconds(900)), 0);
+  EXPECT_EQ(limiter.limited(), 2u);
+  // The table holds 4 clients; more forget the ones whose buckets refilled, not the busy one.
+  for (int i = 3; i < 10; ++i) EXPECT_EQ(limiter.admit("10.0.0." + std::to_string(i), t0 + std::chrono::seconds(10)), 0);
+  RateLimiter off(0, 1);
+  for (int i = 0; i < 1000; ++i) ASSERT_EQ(off.admit("x", t0), 0);
+}
+
+TEST(Server, OverTheLimitAClientGets429WithRetryAfterAndOthersAreServed) {
+  auto s = Server::create({.bind_address = "127.0.0.1", .port = 0, .threads = 2, .rate_limit_per_s = 0.5, .rate_limit_burst = 3},
+                          test_router());
+  ASSERT_TRUE(s) << s.error().message;
+  ASSERT_TRUE((*s)->start());
+  const uint16_t port = (*s)->port();
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(test::http_get(port, "/hello").status, 200) << i;
+  const std::string reply = test::raw_exchange(port, "GET /hello HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(reply.rfind("HTTP/1.1 429", 0), 0u) << reply;
+  EXPECT_NE(reply.find("Retry-After: 2\r\n"), std::string::npos) << "a token every 2 s: " << reply;
+  EXPECT_NE(reply.find("too many requests from 127.0.0.1"), std::string::npos) << reply;
+  EXPECT_EQ((*s)->rate_limited(), 1u);
+}
+
+class TlsServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cert = test::make_test_certificate(dir.path(), "hub");
+    Router r = test_router();
+    stream = std::make_shared<Broadcaster>();
+    r.add_stream("/stream", stream, Scope::kPublic);
+    auto s = Server::create({.bind_address = "127.0.0.1", .port = 0, .threads = 2, .tls_cert_file = cert.cert, .tls_key_file = cert.key},
+                            std::move(r));
+    ASSERT_TRUE(s) << s.error().message;
+    server = std::move(*s);
+    ASSERT_TRUE(server->start());
+  }
+  test::TempDir dir;
+  test::TestCertificate cert;
+  std::shared_ptr<Broadcaster> stream;
+  std::unique_ptr<Server> server;
+};
+
+TEST_F(TlsServerTest, ServesHttpsWithTls12AndUpOnly) {
+  EXPECT_TRUE(server->tls());
+  const auto r = test::https_get(server->port(), "/hello", {.trust = cert.cert});
+  ASSERT_EQ(r.status, 200) << r.error;
+  EXPECT_EQ(nlohmann::json::parse(r.body)["hello"], "world");
+  EXPECT_EQ(r.protocol, "TLSv1.3");
+  const auto v12 = test::https_get(server->port(), "/hello", {.trust = cert.cert, .max_version = TLS1_2_VERSION});
+  EXPECT_EQ(v12.status, 200) << v12.error;
+  EXPECT_EQ(v12.protocol, "TLSv1.2");
+  for (int old : {TLS1_VERSION, TLS1_1_VERSION}) {
+    const auto r_old = test::https_get(server->port(), "/hello", {.max_version = old});
+    EXPECT_EQ(r_old.status, 0) << "TLS " << std::hex << old << " is refused";
+    EXPECT_FALSE(r_old.error.empty());
+  }
+  const auto other = test::make_test_certificate(dir.path(), "stranger");
+  const auto untrusted = test::https_get(server->port(), "/hello", {.trust = other.cert});
+  EXPECT_EQ(untrusted.status, 0) << "a client trusting another certificate refuses the hub";
+  // Plain HTTP on the TLS port gets no HTTP answer; the server counts the failed handshake.
+  const std::string plain = test::raw_exchange(server->port(), "GET /hello HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(plain.find("world"), std::string::npos) << plain;
+  EXPECT_TRUE(test::eventually([&] { return server->tls_handshake_failures() >= 1; }, std::chrono::seconds(5)));
+  EXPECT_EQ(test::https_get(server->port(), "/hello").status, 200) << "and keeps serving";
+}
+
+TEST_F(TlsServerTest, StreamsGoOverTlsAsSseAndWebSocket) {
+  std::atomic<bool> done{false};
+  std::thread publisher([&] {
+    while (!done) {
+      stream->publish("update", R"({"n":"over-tls"})");
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  });
+  const std::string sse = test::tls_exchange(server->port(), "GET /stream HTTP/1.1\r\nHost: x\r\n\r\n", "over-tls");
+  EXPECT_EQ(sse.rfind("HTTP/1.1 200 OK", 0), 0u) << sse;
+  EXPECT_NE(sse.find("text/event-stream"), std::string::npos);
+  EXPECT_NE(sse.find("data: {\"n\":\"over-tls\"}"), std::string::npos) << sse;
+  const std::string ws = test::tls_exchange(server->port(),
+                                            "GET /stream HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                                            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n",
+                                            "over-tls");
+  EXPECT_EQ(ws.rfind("HTTP/1.1 101", 0), 0u) << ws;
+  EXPECT_NE(ws.find("s3pPLMBiTxaQ9kYGzzhZRbK+xOo="), std::string::npos) << "RFC 6455's accept key: " << ws;
+  EXPECT_NE(ws.find(R"({"n":"over-tls"})"), std::string::npos) << "a text frame arrived";
+  done = true;
+  publisher.join();
+}
+
+TEST_F(TlsServerTest, ANewCertificateIsTakenOnReloadAndABrokenOneIsRefused) {
+  const auto next = test::make_test_certificate(dir.path(), "next");
+  std::filesystem::copy_file(next.cert, cert.cert, std::filesystem::copy_options::overwrite_existing);
+  std::filesystem::copy_file(next.key, cert.key, std::filesystem::copy_options::overwrite_existing);
+  ASSERT_TRUE(server->reload_tls());
+  EXPECT_EQ(test::https_get(server->port(), "/hello", {.trust = next.cert}).status, 200);
+  test::write_file(cert.key, "not a key");
+  auto st = server->reload_tls();
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("http.tls_key_file"), std::string::npos) << st.error().message;
+  EXPECT_EQ(test::https_get(server->port(), "/hello", {.trust = next.cert}).status, 200) << "the previous pair stays";
+  auto bad = Server::create({.bind_address = "127.0.0.1", .port = 0, .tls_cert_file = cert.cert, .tls_key_file = cert.key}, test_router());
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("is not a PEM private key"), std::string::npos) << bad.error().message;
 }
 
 }  // namespace
