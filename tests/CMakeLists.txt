@@ -141,6 +141,9 @@ add_dependencies(test_edge_calib_calib_cli_test livemap-calib)
 livemap_test(NAME integration/fault_test SOURCES integration/fault_test.cpp
   DEPS livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 600)
 add_dependencies(test_integration_fault_test livemap-hub livemap-bench)
+livemap_test(NAME integration/https_access_test SOURCES integration/https_access_test.cpp
+  DEPS livemap_test_tls nlohmann_json::nlohmann_json LABELS integration security TIMEOUT 120)
+add_dependencies(test_integration_https_access_test livemap-hub)
 livemap_test(NAME integration/hostile_peer_test SOURCES integration/hostile_peer_test.cpp
   DEPS livemap_dds livemap_wire CycloneDDS::ddsc livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 300)
 target_include_directories(test_integration_hostile_peer_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})

@@ -18,6 +18,7 @@
 #include "hub/app/backup_cli.hpp"
 #include "hub/app/graph_cli.hpp"
 #include "hub/app/hub_runner.hpp"
+#include "hub/app/token_cli.hpp"
 #include "hub/graph/road_graph.hpp"
 
 int main(int argc, char** argv) {
@@ -31,11 +32,14 @@ int main(int argc, char** argv) {
   auto* graph_cmd = hub::add_graph_command(app, graph);
   hub::BackupCliOptions backup;
   auto* backup_cmd = hub::add_backup_command(app, backup);
+  hub::TokenCliOptions token;
+  auto* token_cmd = hub::add_token_command(app, token);
   app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
   if (backtest_cmd->parsed()) return hub::run_backtest_command(backtest);
   if (graph_cmd->parsed()) return hub::run_graph_command(graph);
   if (backup_cmd->parsed()) return hub::run_backup_command(backup);
+  if (token_cmd->parsed()) return hub::run_token_command(token);
   int exit_code = 0;
   auto cfg = cli::load_config<config::HubConfig>(
       start, "livemap-hub",
