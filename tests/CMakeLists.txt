@@ -51,6 +51,7 @@ livemap_test(NAME edge/tracking/tracking_test SOURCES edge/tracking/tracking_tes
 livemap_test(NAME edge/perception/size_prior_test SOURCES edge/perception/size_prior_test.cpp DEPS livemap_edge_perception)
 livemap_test(NAME edge/perception/appearance_test SOURCES edge/perception/appearance_test.cpp DEPS livemap_edge_perception livemap_edge_tracking opencv_videoio)
 livemap_test(NAME edge/app/mot_writer_test SOURCES edge/app/mot_writer_test.cpp DEPS livemap_edge_app)
+livemap_test(NAME edge/app/track_id_rotation_test SOURCES edge/app/track_id_rotation_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME edge/measure/measure_test SOURCES edge/measure/measure_test.cpp DEPS livemap_edge_measure)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME edge/appliance/appliance_test SOURCES edge/appliance/appliance_test.cpp DEPS livemap_edge_appliance)

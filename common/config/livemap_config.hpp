@@ -179,6 +179,12 @@ struct MeasureConfig {
   double count_lag_s = 2.0;            // counts are decided this long after an object's last crossing
 };
 
+// Privacy by design (PRIVACY.md). The edge rotates track ids; the hub also floors small counts.
+struct PrivacyConfig {
+  double max_track_id_age_s = 60;      // one id per object on the wire at most this long
+  int min_count = 5;                   // hub: public windows counting fewer are "fewer than k"
+};
+
 // The unit on its pole (edge/appliance): board profile, GPIO, watchdog and hub link.
 struct ApplianceConfig {
   std::filesystem::path board_profile;   // empty: the installed boards/<board>/profile.yaml
@@ -211,6 +217,7 @@ struct CameraConfig {
   DetectorConfig detector;
   TrackingConfig tracking;
   MeasureConfig measure;
+  PrivacyConfig privacy;
   SkyConfig sky;
   HealthConfig health;
   OutboxConfig outbox;
@@ -302,6 +309,7 @@ struct HubConfig {
   CloudsConfig clouds;
   TrafficConfig traffic;
   IngestConfig ingest;
+  PrivacyConfig privacy;
   DdsConfig dds;
   std::string log_level;
 };

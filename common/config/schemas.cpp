@@ -333,6 +333,28 @@ const Schema<TrackingConfig>& tracking_schema() {
   return schema;
 }
 
+const Schema<PrivacyConfig>& edge_privacy_schema() {
+  static const Schema<PrivacyConfig> schema = [] {
+    Schema<PrivacyConfig> s("privacy", "What leaves the unit about each object (PRIVACY.md).");
+    s.number(&PrivacyConfig::max_track_id_age_s, {.key = "max_track_id_age_s", .unit = "s", .min = 1, .max = 600, .def = 60,
+                                                  .description = "An object keeps one track id on the wire at most this long, then gets a new random one: no stored or served trajectory is longer. Counts and speeds use the tracker's own ids and are unaffected."});
+    return s;
+  }();
+  return schema;
+}
+
+const Schema<PrivacyConfig>& hub_privacy_schema() {
+  static const Schema<PrivacyConfig> schema = [] {
+    Schema<PrivacyConfig> s("hub_privacy", "What the hub serves about individuals and small groups (PRIVACY.md).");
+    s.number(&PrivacyConfig::max_track_id_age_s, {.key = "max_track_id_age_s", .unit = "s", .min = 1, .max = 600, .def = 60,
+                                                  .description = "A live object whose track id has been seen longer than this (an edge that does not rotate its ids) leaves the map and is counted (livemap_privacy_overage_objects_total)."});
+    s.number(&PrivacyConfig::min_count, {.key = "min_count", .min = 1, .max = 1000, .def = 5,
+                                         .description = "Aggregation floor k: on public routes a segment window counting fewer than k objects shows as \"fewer than k\" with its speed withheld; admin callers and the database keep the exact values."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<MeasureConfig>& measure_schema() {
   static const Schema<MeasureConfig> schema = [] {
     Schema<MeasureConfig> s("measure", "Segment measurement and the live object stream.");
@@ -616,6 +638,7 @@ const Schema<CameraConfig>& camera_schema() {
     s.object(&CameraConfig::detector, detector_schema(), {.key = "detector", .description = "Detector (street cameras)."});
     s.object(&CameraConfig::tracking, tracking_schema(), {.key = "tracking", .description = "Tracker (street cameras)."});
     s.object(&CameraConfig::measure, measure_schema(), {.key = "measure", .description = "Measurement (street cameras)."});
+    s.object(&CameraConfig::privacy, edge_privacy_schema(), {.key = "privacy", .description = "Track-id rotation."});
     s.object(&CameraConfig::sky, sky_schema(), {.key = "sky", .description = "Sky analysis (role: sky)."});
     s.object(&CameraConfig::health, health_schema(), {.key = "health", .description = "Heartbeat."});
     s.object(&CameraConfig::outbox, outbox_schema(), {.key = "outbox", .description = "Outbox of reliable records."});
@@ -747,6 +770,7 @@ const Schema<HubConfig>& hub_schema() {
     s.object(&HubConfig::clouds, clouds_schema(), {.key = "clouds", .description = "Cloud field."});
     s.object(&HubConfig::traffic, traffic_schema(), {.key = "traffic", .description = "Traffic inference (needs road_graph)."});
     s.object(&HubConfig::ingest, ingest_schema(), {.key = "ingest", .description = "Ingest validation."});
+    s.object(&HubConfig::privacy, hub_privacy_schema(), {.key = "privacy", .description = "Aggregation floor and track-id age."});
     s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const HubConfig& h, const std::string&, const auto& fail) {

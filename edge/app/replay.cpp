@@ -51,7 +51,7 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
   source.kind = config::SourceKind::kFile;
   source.uri = o.video.string();
   source.fps_override = o.fps > 0 ? o.fps : cfg->source.fps_override;
-  source.loop = false;
+  source.loop = o.loop;
   source.real_time = false;
   SystemClock clock;
   VideoFileSource video(source, clock);
@@ -164,6 +164,7 @@ void add_replay_command(CLI::App& app, ReplayCommand& c) {
   c.command->add_option("--video", o.video, "Video file")->required();
   c.command->add_option("--fps", o.fps, "Frame rate of the file (overrides its header)")->check(CLI::Range(0.1, 1000.0));
   c.command->add_option("--frames", o.frames, "Stop after N frames")->check(CLI::Range(int64_t{1}, int64_t{100'000'000}));
+  c.command->add_flag("--loop", o.loop, "Start the video again at its end (give --frames)");
   c.command->add_option("--detector", o.detector, "Detector (overrides detector.kind)")->check(CLI::IsMember({"motion", "hog", "dnn"}));
   c.command->add_option("--mot-out", o.mot_out, "Tracks in MOTChallenge form: frame,id,left,top,width,height,conf,-1,-1,-1");
   c.command->add_option("--mot-class", o.mot_class, "Only tracks of this class in --mot-out (as for a pedestrian benchmark)")

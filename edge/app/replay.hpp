@@ -27,6 +27,7 @@ struct ReplayOptions {
   std::filesystem::path mot_out, records_out;
   std::filesystem::path frames_out;  // annotated frames (tracks drawn), for a person checking the set-up
   int frames_out_every = 25;
+  bool loop = false;            // start the file again at its end (with frames: a long replay)
   double mot_fill_gaps_s = -1;  // fill gaps up to this long in --mot-out; < 0: tracking.max_coast_s
   std::string mot_class;  // only tracks of this class (and of none yet) in --mot-out; empty: all
   bool json = false;

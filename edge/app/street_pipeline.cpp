@@ -43,7 +43,8 @@ StreetPipeline::StreetPipeline(const config::CameraConfig& camera, const Georefe
       background_(camera.background, cv::Size(camera.image.width, camera.image.height), fps),
       size_prior_(georef.has_pose ? &georef.camera : nullptr, georef.lut, cv::Size(camera.image.width, camera.image.height)),
       tracker_(camera.tracking, georef.lut, georef.has_pose ? &georef.camera : nullptr, fps),
-      meter_(camera) {}
+      meter_(camera),
+      wire_ids_(camera.privacy.max_track_id_age_s) {}
 
 Result<std::unique_ptr<StreetPipeline>> StreetPipeline::create(const config::CameraConfig& camera, const Georeferencing& georef,
                                                                double fps) {
@@ -163,14 +164,19 @@ FrameOutput StreetPipeline::process(const Frame& frame) {
       auto [it, fresh] = last_sent_.try_emplace(t.id, -1e300);
       if (!fresh && t_s - it->second < period - 1e-6) continue;
       it->second = t_s;
-      out.objects.push_back(to_object_state(t, camera_.id, frame.t_capture, meter_.segment_at(t.position())));
+      ObjectState o = to_object_state(t, camera_.id, frame.t_capture, meter_.segment_at(t.position()));
+      o.track_id = wire_ids_.wire_id(t.id, t_s);  // the tracker's id stays on the unit
+      out.objects.push_back(std::move(o));
     }
     if (last_sent_.size() > tracker_.tracks().size() * 2 + 64) {
       std::unordered_map<uint64_t, double> keep;
+      std::unordered_set<uint64_t> live;
       for (const auto& t : tracker_.tracks()) {
+        live.insert(t.id);
         if (auto it = last_sent_.find(t.id); it != last_sent_.end()) keep.insert(*it);
       }
       last_sent_.swap(keep);
+      wire_ids_.retain(live);
     }
   }
   times_.measure = ms_since(t0);

@@ -7,11 +7,13 @@
 
 #include <memory>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "common/config/livemap_config.hpp"
 #include "common/records/records.hpp"
 #include "edge/app/georeferencing.hpp"
+#include "edge/app/track_id_rotation.hpp"
 #include "edge/capture/frame_source.hpp"
 #include "edge/measure/segment_meter.hpp"
 #include "edge/outbox/outbox.hpp"
@@ -67,6 +69,7 @@ class StreetPipeline {
   std::vector<Detection> detections_;
   uint64_t frames_ = 0;
   std::optional<double> last_t_;
+  TrackIdRotation wire_ids_;
   std::unordered_map<uint64_t, double> last_sent_;  // track id → time of its last ObjectState
 };
 

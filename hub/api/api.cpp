@@ -161,7 +161,27 @@ json camera_json(const CameraView& v, const geometry::SiteProjection* projection
   return j;
 }
 
-json segment_state_json(const SegmentState& s, UtcTime now) {
+json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
+  if (below_floor(s.count, floor_k)) {
+    // "Fewer than k": every figure a count could be read back from is withheld.
+    return json{{"status", "observed"},
+                {"count", nullptr},
+                {"count_below", floor_k},
+                {"flow_vph", nullptr},
+                {"flow_sd_vph", nullptr},
+                {"speed_mps", nullptr},
+                {"speed_kmh", nullptr},
+                {"speed_sd_mps", nullptr},
+                {"density_vpkm", nullptr},
+                {"occupancy", nullptr},
+                {"samples", nullptr},
+                {"cameras", s.cameras},
+                {"window_start", s.window_start.iso8601()},
+                {"window_start_ms", s.window_start.ms()},
+                {"window_s", std::chrono::duration<double>(s.window).count()},
+                {"updated", s.t_updated.iso8601()},
+                {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
+  }
   return json{{"status", "observed"},
               {"flow_vph", round_to(s.flow_vph, 0.1)},
               {"flow_sd_vph", round_to(s.flow_sd_vph, 0.1)},
@@ -180,24 +200,29 @@ json segment_state_json(const SegmentState& s, UtcTime now) {
               {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
 }
 
-json traffic_json(const infer::SegmentEstimate& e, UtcTime t) {
+json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floor_k) {
+  // A flow under k objects a minute could be a count of one or two: withheld like one.
+  if (floor_k > 0 && e.flow_vph > 0 && e.flow_vph < 60.0 * floor_k) {
+    return json{{"flow_vph", nullptr}, {"flow_below_vph", 60 * floor_k}, {"flow_sd_vph", nullptr}, {"speed_mps", nullptr},
+                {"speed_sd_mps", nullptr}, {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
+  }
   return json{{"flow_vph", round_to(e.flow_vph, 0.1)},   {"flow_sd_vph", round_to(e.flow_sd_vph, 0.1)},
               {"speed_mps", round_to(e.speed_mps, 0.01)}, {"speed_sd_mps", round_to(e.speed_sd_mps, 0.01)},
               {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
 }
 
 json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now, const infer::SegmentEstimate* estimate,
-                     UtcTime estimate_t) {
+                     UtcTime estimate_t, int floor_k) {
   json coords = json::array();
   for (const auto& p : seg.geometry) coords.push_back(json::array({p.lon, p.lat}));
   json props{{"id", seg.id}, {"name", seg.name}, {"from", seg.from_node}, {"to", seg.to_node},
              {"length_m", round_to(seg.length_m, 0.1)}, {"lanes", seg.lanes}, {"oneway", seg.oneway}};
   if (state) {
-    props.update(segment_state_json(*state, now));
+    props.update(segment_state_json(*state, now, floor_k));
   } else {
     props["status"] = estimate ? "inferred" : "unobserved";
   }
-  if (estimate) props["traffic"] = traffic_json(*estimate, estimate_t);
+  if (estimate) props["traffic"] = traffic_json(*estimate, estimate_t, floor_k);
   return json{{"type", "Feature"}, {"id", seg.id}, {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}, {"properties", props}};
 }
 
@@ -220,8 +245,9 @@ json object_feature(const LiveObject& o) {
                 {"t_capture", s.t_capture.iso8601()}}}};
 }
 
-json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s) {
+json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s, int floor_k) {
   auto prop = [](json v) { return json{{"type", "Property"}, {"value", std::move(v)}}; };
+  const bool floored = below_floor(s.count, floor_k);
   json e{{"id", "urn:ngsi-ld:TrafficFlowObserved:" + s.segment_id},
          {"type", "TrafficFlowObserved"},
          {"dateObserved", prop(s.window_start.iso8601())},
@@ -233,6 +259,11 @@ json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s) {
          {"averageHeadwayTime", prop(s.flow_vph > 0 ? round_to(3600.0 / s.flow_vph, 0.01) : 0.0)},
          {"refRoadSegment", {{"type", "Relationship"}, {"object", "urn:ngsi-ld:RoadSegment:" + s.segment_id}}},
          {"dataProvider", prop("livemap")}};
+  if (floored) {
+    // NGSI-LD leaves out what is not known; the floor says why.
+    for (const char* a : {"intensity", "averageVehicleSpeed", "occupancy", "averageHeadwayTime"}) e.erase(a);
+    e["intensityBelow"] = prop(floor_k);
+  }
   if (seg) {
     json coords = json::array();
     for (const auto& p : seg->geometry) coords.push_back(json::array({p.lon, p.lat}));
@@ -265,7 +296,8 @@ class SegmentsCache {
  public:
   explicit SegmentsCache(const ApiContext& ctx) : ctx_(ctx) {}
 
-  std::pair<std::shared_ptr<const std::string>, std::shared_ptr<const std::string>> get() {
+  // The exact representation, or the one with the aggregation floor applied.
+  std::pair<std::shared_ptr<const std::string>, std::shared_ptr<const std::string>> get(bool floored) {
     std::lock_guard lock(mu_);
     // Rebuilt when the live map or the traffic snapshot changed.
     const uint64_t version = ctx_.live.version();
@@ -278,7 +310,7 @@ class SegmentsCache {
       traffic_ = std::move(snapshot);
       built_ = now;
     }
-    return {plain_, gz_};
+    return floored ? std::pair{floored_plain_, floored_gz_} : std::pair{plain_, gz_};
   }
 
  private:
@@ -286,23 +318,29 @@ class SegmentsCache {
     const UtcTime now = ctx_.clock.utc_now();
     std::map<std::string, SegmentState> states;
     for (auto& s : ctx_.live.segments()) states.emplace(s.segment_id, std::move(s));
-    json features = json::array();
-    for (const RoadSegment& seg : ctx_.graph.segments()) {
-      auto it = states.find(seg.id);
-      features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now,
-                                         traffic ? traffic->find(seg.id) : nullptr, traffic ? traffic->t : UtcTime{}));
-      if (it != states.end()) states.erase(it);
-    }
-    // Observed segments the graph does not know (no graph configured): no geometry.
-    for (const auto& [id, s] : states) {
-      json props = segment_state_json(s, now);
-      props["id"] = id;
-      features.push_back(json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr}, {"properties", props}});
-    }
-    auto text = std::make_shared<std::string>(
-        json{{"type", "FeatureCollection"}, {"features", features}, {"generated", now.iso8601()}}.dump());
-    gz_ = std::make_shared<const std::string>(gzip(*text));
-    plain_ = std::move(text);
+    auto build = [&](int floor_k) {
+      json features = json::array();
+      std::set<std::string> in_graph;
+      for (const RoadSegment& seg : ctx_.graph.segments()) {
+        auto it = states.find(seg.id);
+        features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now, traffic ? traffic->find(seg.id) : nullptr,
+                                           traffic ? traffic->t : UtcTime{}, floor_k));
+        in_graph.insert(seg.id);
+      }
+      // Observed segments the graph does not know (no graph configured): no geometry.
+      for (const auto& [id, s] : states) {
+        if (in_graph.count(id)) continue;
+        json props = segment_state_json(s, now, floor_k);
+        props["id"] = id;
+        features.push_back(json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr}, {"properties", props}});
+      }
+      return std::make_shared<const std::string>(
+          json{{"type", "FeatureCollection"}, {"features", features}, {"generated", now.iso8601()}}.dump());
+    };
+    plain_ = build(0);
+    gz_ = std::make_shared<const std::string>(gzip(*plain_));
+    floored_plain_ = ctx_.min_count > 0 ? build(ctx_.min_count) : plain_;
+    floored_gz_ = ctx_.min_count > 0 ? std::make_shared<const std::string>(gzip(*floored_plain_)) : gz_;
   }
 
   const ApiContext& ctx_;
@@ -310,8 +348,11 @@ class SegmentsCache {
   uint64_t version_ = 0;
   std::shared_ptr<const TrafficSnapshot> traffic_;
   MonoTime built_{};
-  std::shared_ptr<const std::string> plain_, gz_;
+  std::shared_ptr<const std::string> plain_, gz_, floored_plain_, floored_gz_;
 };
+
+// The floor for this caller: readers of individual objects see the exact windows anyway.
+int floor_for(const ApiContext& ctx, const http::Request& req) { return req.caller.scope >= http::Scope::kObjects ? 0 : ctx.min_count; }
 
 const char* content_type_for(const std::filesystem::path& p) {
   const std::string ext = p.extension().string();
@@ -469,7 +510,8 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), cams,
                                  ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size(),
                                  ctx->live.objects_refused(),
-                                 ctx->dds_unmatched_writers ? ctx->dds_unmatched_writers->load(std::memory_order_relaxed) : 0);
+                                 ctx->dds_unmatched_writers ? ctx->dds_unmatched_writers->load(std::memory_order_relaxed) : 0,
+                                 ctx->live.objects_over_age());
     return r;
   });
 
@@ -490,7 +532,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
 
   router.add("GET", "/api/v1/segments", [ctx, segments_cache](const http::Request& req) {
     if (!req.query.empty()) return http::error_response(400, "/api/v1/segments takes no query parameters");
-    auto [plain, gz] = segments_cache->get();
+    auto [plain, gz] = segments_cache->get(floor_for(*ctx, req) > 0);
     http::Response r;
     r.content_type = "application/geo+json";
     r.headers.emplace_back("Vary", "Accept-Encoding");
@@ -509,9 +551,10 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     const RoadSegment* seg = ctx->graph.find(id);
     auto state = ctx->live.segment(id);
     if (!seg && !state) return http::error_response(404, "no segment \"" + id + "\"");
-    http::Response r = json_response(seg ? segment_feature(*seg, state ? &*state : nullptr, ctx->clock.utc_now())
+    const int floor_k = floor_for(*ctx, req);
+    http::Response r = json_response(seg ? segment_feature(*seg, state ? &*state : nullptr, ctx->clock.utc_now(), nullptr, {}, floor_k)
                                           : json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr},
-                                                 {"properties", segment_state_json(*state, ctx->clock.utc_now())}});
+                                                 {"properties", segment_state_json(*state, ctx->clock.utc_now(), floor_k)}});
     r.content_type = "application/geo+json";
     return r;
   });
@@ -563,12 +606,18 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     const bool truncated = points->size() > ctx->limits.max_points;
     if (truncated) points->resize(ctx->limits.max_points);
     json rows = json::array();
+    const int floor_k = floor_for(*ctx, req);
     for (const auto& p : *points) {
-      rows.push_back({{"t", p.t.iso8601()}, {"t_ms", p.t.ms()}, {"span_s", std::chrono::duration<double>(p.span).count()},
-                      {"observations", p.observations}, {"count", p.count}, {"flow_vph", round_to(p.flow_vph, 0.1)},
-                      {"speed_mps", round_to(p.speed_mean_mps, 0.01)}, {"speed_sd_mps", round_to(p.speed_sd_mps, 0.01)},
-                      {"density_vpkm", round_to(p.density_vpkm, 0.01)}, {"occupancy", round_to(p.occupancy, 0.001)},
-                      {"samples", p.samples}});
+      json row{{"t", p.t.iso8601()}, {"t_ms", p.t.ms()}, {"span_s", std::chrono::duration<double>(p.span).count()},
+               {"observations", p.observations}, {"count", p.count}, {"flow_vph", round_to(p.flow_vph, 0.1)},
+               {"speed_mps", round_to(p.speed_mean_mps, 0.01)}, {"speed_sd_mps", round_to(p.speed_sd_mps, 0.01)},
+               {"density_vpkm", round_to(p.density_vpkm, 0.01)}, {"occupancy", round_to(p.occupancy, 0.001)},
+               {"samples", p.samples}};
+      if (below_floor(static_cast<uint32_t>(p.count), floor_k)) {
+        for (const char* k : {"count", "flow_vph", "speed_mps", "speed_sd_mps", "density_vpkm", "occupancy", "samples"}) row[k] = nullptr;
+        row["count_below"] = floor_k;
+      }
+      rows.push_back(std::move(row));
     }
     return json_response(json{{"segment", id}, {"from", from.iso8601()}, {"to", to.iso8601()}, {"source", to_string(source)},
                               {"step_s", source == SeriesSource::kRaw ? json("raw") : json(std::chrono::duration_cast<std::chrono::seconds>(step).count())},
@@ -653,7 +702,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     for (const auto& s : ctx->live.segments()) {
       if (i++ < *offset) continue;
       if (out.size() >= *limit) break;
-      out.push_back(traffic_flow_observed(ctx->graph.find(s.segment_id), s));
+      out.push_back(traffic_flow_observed(ctx->graph.find(s.segment_id), s, floor_for(*ctx, req)));
     }
     http::Response r;
     const auto accept = req.header("accept");
@@ -709,7 +758,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
       if (!*stored) return http::error_response(404, "no traffic state stored at or before " + at->iso8601());
       t = (*stored)->t;
       for (const auto& r : (*stored)->segments) {
-        json j = traffic_json({r.flow_vph, r.flow_sd_vph, r.speed_mps, r.speed_sd_mps, r.observed}, t);
+        json j = traffic_json({r.flow_vph, r.flow_sd_vph, r.speed_mps, r.speed_sd_mps, r.observed}, t, floor_for(*ctx, req));
         j["id"] = r.segment_id;
         segs.push_back(std::move(j));
       }
@@ -718,7 +767,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
       if (!snap) return http::error_response(404, "no traffic update yet");
       t = snap->t;
       for (std::size_t i = 0; i < snap->ids.size(); ++i) {
-        json j = traffic_json(snap->segments[i], t);
+        json j = traffic_json(snap->segments[i], t, floor_for(*ctx, req));
         j["id"] = snap->ids[i];
         segs.push_back(std::move(j));
       }

@@ -50,18 +50,24 @@ struct ApiContext {
   const TrafficService* traffic = nullptr;        // null: no traffic inference
   // DDS writers on edge topics the hub's readers do not match (HubRunner's discovery check).
   const std::atomic<std::size_t>* dds_unmatched_writers = nullptr;
+  // privacy.min_count: callers below scope objects see windows counting 1..k-1 objects (and
+  // flows under k a minute) as "fewer than k", their speeds withheld. 0: no floor.
+  int min_count = 0;
 };
 
 nlohmann::json camera_json(const CameraView& v, const geometry::SiteProjection* projection = nullptr);
 // A GeoJSON Feature of a road segment with its live state (null properties when unobserved).
+// `floor_k` > 0: the aggregation floor applies (see ApiContext::min_count).
 nlohmann::json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now,
-                               const infer::SegmentEstimate* estimate = nullptr, UtcTime estimate_t = {});
+                               const infer::SegmentEstimate* estimate = nullptr, UtcTime estimate_t = {}, int floor_k = 0);
 // A segment's inferred traffic: flow and speed with their sd, and whether a camera saw it.
-nlohmann::json traffic_json(const infer::SegmentEstimate& e, UtcTime t);
-nlohmann::json segment_state_json(const SegmentState& s, UtcTime now);
+nlohmann::json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floor_k = 0);
+nlohmann::json segment_state_json(const SegmentState& s, UtcTime now, int floor_k = 0);
+// Whether a window's count is under the floor: 1..k-1 (an empty street is no one's secret).
+inline bool below_floor(uint32_t count, int floor_k) { return floor_k > 0 && count > 0 && count < static_cast<uint32_t>(floor_k); }
 nlohmann::json object_feature(const LiveObject& o);
 // FIWARE TrafficFlowObserved (NGSI-LD, normalised representation).
-nlohmann::json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s);
+nlohmann::json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s, int floor_k = 0);
 
 // The cloud field as JSON (grid, georeference, density and sd), and as a PNG overlay.
 nlohmann::json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& projection, const config::SiteConfig& site);

@@ -59,7 +59,7 @@ void add_value(pm::MetricFamily& f, double v, std::vector<pm::ClientMetric::Labe
 std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
                                const std::vector<CameraView>& cameras, std::size_t live_objects,
                                std::size_t live_segments, uint64_t live_objects_refused,
-                               std::size_t dds_unmatched_writers) const {
+                               std::size_t dds_unmatched_writers, uint64_t privacy_overage_objects) const {
   std::vector<pm::MetricFamily> out = registry_->Collect();
   std::size_t cameras_online = 0;
   for (const auto& c : cameras) cameras_online += c.online ? 1 : 0;
@@ -108,6 +108,7 @@ std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& s
       {"livemap_cameras_registered", "Cameras in the registry", pm::MetricType::Gauge, static_cast<double>(cameras_total)},
       {"livemap_live_objects", "Live objects on the map", pm::MetricType::Gauge, static_cast<double>(live_objects)},
       {"livemap_live_objects_refused_total", "New live objects refused because their camera was at ingest.max_objects_per_camera", pm::MetricType::Counter, static_cast<double>(live_objects_refused)},
+      {"livemap_privacy_overage_objects_total", "Live objects dropped because their track id outlived privacy.max_track_id_age_s (an edge that does not rotate its ids)", pm::MetricType::Counter, static_cast<double>(privacy_overage_objects)},
       {"livemap_dds_unmatched_writers", "DDS writers on edge topics whose type or QoS the hub's readers do not match (none of their samples are received)", pm::MetricType::Gauge, static_cast<double>(dds_unmatched_writers)},
       {"livemap_live_segments", "Segments with a live observation", pm::MetricType::Gauge, static_cast<double>(live_segments)},
       {"livemap_stream_clients", "Connected live-stream clients", pm::MetricType::Gauge, stream ? static_cast<double>(stream->subscribers()) : 0},

@@ -102,7 +102,9 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (!rows) return std::move(rows).error().with_context("reading camera_status");
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
-  h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera);
+  // One second over the edge's limit: its rotation happens on the frame after the limit.
+  h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera,
+                                       from_seconds(config.privacy.max_track_id_age_s + 1.0));
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);
@@ -168,7 +170,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                  ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
                             .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
                             .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
-                            .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_},
+                            .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_,
+                            .min_count = config.privacy.min_count},
                  h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,

@@ -52,8 +52,8 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
   return s;
 }
 
-LiveMap::LiveMap(Duration object_ttl, std::size_t max_objects_per_camera)
-    : object_ttl_(object_ttl), max_objects_per_camera_(max_objects_per_camera) {}
+LiveMap::LiveMap(Duration object_ttl, std::size_t max_objects_per_camera, Duration max_track_id_age)
+    : object_ttl_(object_ttl), max_objects_per_camera_(max_objects_per_camera), max_track_id_age_(max_track_id_age) {}
 
 bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
   std::lock_guard lock(mu_);
@@ -69,10 +69,26 @@ bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
 bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono) {
   std::lock_guard lock(mu_);
   const ObjectKey key{s.camera_id, s.track_id};
+  if (max_track_id_age_ > Duration::zero() && retired_.count(key)) return false;
   auto it = objects_.find(key);
   if (it != objects_.end()) {
     if (it->second.state.t_capture > s.t_capture) return true;  // out of order
-    it->second = LiveObject{s, lon, lat, received, received_mono};
+    const UtcTime first = it->second.t_first;
+    if (max_track_id_age_ > Duration::zero() && s.t_capture - first > max_track_id_age_) {
+      // Kept no longer: the map and the stream drop it at the next expiry pass.
+      constexpr std::size_t kMaxRetired = 100'000;
+      ++objects_over_age_;
+      retired_.insert(key);
+      retired_order_.push_back(key);
+      if (retired_order_.size() > kMaxRetired) {
+        retired_.erase(retired_order_.front());
+        retired_order_.pop_front();
+      }
+      it->second.received_mono = MonoTime{};  // expired
+      ++version_;
+      return false;
+    }
+    it->second = LiveObject{s, lon, lat, received, received_mono, first};
   } else {
     std::size_t& n = objects_per_camera_[s.camera_id];
     if (n >= max_objects_per_camera_) {
@@ -80,11 +96,16 @@ bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime re
       return false;
     }
     ++n;
-    objects_.emplace(key, LiveObject{s, lon, lat, received, received_mono});
+    objects_.emplace(key, LiveObject{s, lon, lat, received, received_mono, s.t_capture});
   }
   dirty_objects_.insert(key);
   ++version_;
   return true;
+}
+
+uint64_t LiveMap::objects_over_age() const {
+  std::lock_guard lock(mu_);
+  return objects_over_age_;
 }
 
 uint64_t LiveMap::objects_refused() const {

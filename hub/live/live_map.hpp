@@ -4,6 +4,7 @@
 // and drained by the stream.
 #pragma once
 
+#include <deque>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -43,6 +44,7 @@ struct LiveObject {
   double lon = 0, lat = 0;
   UtcTime t_received;
   MonoTime received_mono{};
+  UtcTime t_first;  // capture time of the first sample under this track id
 };
 
 struct LiveChanges {
@@ -56,7 +58,10 @@ class LiveMap {
   // At most `max_objects_per_camera` live objects per camera: past it a camera's new tracks
   // are refused (counted) until its old ones expire, so no sender can grow the map without
   // bound, and one camera's flood leaves the others' objects alone.
-  explicit LiveMap(Duration object_ttl = std::chrono::seconds(3), std::size_t max_objects_per_camera = 2000);
+  // A track id seen for longer than `max_track_id_age` (an edge that does not rotate its ids,
+  // privacy.max_track_id_age_s) leaves the map and is not taken again (counted); 0: no limit.
+  explicit LiveMap(Duration object_ttl = std::chrono::seconds(3), std::size_t max_objects_per_camera = 2000,
+                   Duration max_track_id_age = Duration::zero());
 
   // An observation newer than the camera's current one for that segment replaces it; an
   // older one (a replay) is ignored. Returns whether it changed the live state.
@@ -64,6 +69,7 @@ class LiveMap {
   // Returns false when the camera is at its bound and the track is new (refused).
   bool on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono);
   uint64_t objects_refused() const;
+  uint64_t objects_over_age() const;  // track ids retired for their age
 
   std::vector<SegmentState> segments() const;
   std::optional<SegmentState> segment(const std::string& id) const;
@@ -84,6 +90,10 @@ class LiveMap {
   uint64_t objects_refused_ = 0;
   std::map<std::string, std::map<std::string, std::pair<SegmentObservation, UtcTime>>> segments_;  // segment → camera →
   std::map<ObjectKey, LiveObject> objects_;
+  Duration max_track_id_age_;
+  std::set<ObjectKey> retired_;          // ids past their age; oldest forgotten past kMaxRetired
+  std::deque<ObjectKey> retired_order_;
+  uint64_t objects_over_age_ = 0;
   std::set<std::string> dirty_segments_;
   std::set<ObjectKey> dirty_objects_;
   uint64_t version_ = 0;

@@ -51,7 +51,8 @@ struct Api {
     add_api_routes(router,
                    ApiContext{.hub_id = "hub-t", .cameras = registry, .store = *store, .ingest = *ingest, .live = live, .graph = graph,
                               .projection = *projection, .clock = clock, .metrics = metrics, .web_root = dir / "web",
-                              .clouds = clouds.get(), .site = {.name = "t", .crs_epsg = 27700, .origin_in_crs = {473600, 171600, 0}}},
+                              .clouds = clouds.get(), .site = {.name = "t", .crs_epsg = 27700, .origin_in_crs = {473600, 171600, 0}},
+                              .min_count = 5},
                    stream);
   }
   ~Api() { store->stop(); }
@@ -412,6 +413,45 @@ TEST(Api, TheAccessTokenQueryParameterServesClientsThatCannotSetHeaders) {
   ASSERT_TRUE(http::parse_target(stream.target, stream.path, stream.query));
   EXPECT_FALSE(api.router.authorize_stream(stream)) << "an EventSource passes its token in the query";
   EXPECT_EQ(stream.caller.name, "tracker");
+}
+
+
+// The aggregation floor: a public caller sees a window of 1..k-1 objects as "fewer than k";
+// readers of objects, and the database, keep the exact figures.
+TEST(Api, WindowsBelowTheFloorShowAsFewerThanKOnPublicRoutes) {
+  Api api(http::Scope::kPublic);
+  const UtcTime t = api.clock.utc_now();
+  api.ingest->on_record(test::segment_observation("cam-a", 1, "s1", t, {.flow_vph = 120, .speed_mps = 1.4, .count = 2}));
+  const http::Response pub = api.get("/api/v1/segments/s1");
+  ASSERT_EQ(pub.status, 200) << pub.body;
+  const json p = Api::body(pub)["properties"];
+  EXPECT_TRUE(p["count"].is_null()) << p.dump();
+  EXPECT_EQ(p["count_below"], 5);
+  EXPECT_TRUE(p["speed_mps"].is_null());
+  EXPECT_TRUE(p["flow_vph"].is_null());
+  EXPECT_TRUE(p["occupancy"].is_null());
+  EXPECT_EQ(p["status"], "observed");
+  const std::string list = *api.get("/api/v1/segments").shared_body;
+  EXPECT_NE(list.find("\"count_below\":5"), std::string::npos);
+  EXPECT_EQ(list.find("\"speed_mps\":1.4"), std::string::npos) << "the cached list is floored too";
+  const json ngsi = Api::body(api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved"));
+  ASSERT_EQ(ngsi.size(), 1u);
+  EXPECT_FALSE(ngsi[0].contains("intensity"));
+  EXPECT_FALSE(ngsi[0].contains("averageVehicleSpeed"));
+  EXPECT_EQ(ngsi[0]["intensityBelow"]["value"], 5);
+  // An objects reader and an admin get the exact window.
+  for (const char* token : {"Bearer objects-token-0123456789", "Bearer 0123456789abcdef-token"}) {
+    const json exact = Api::body(api.get("/api/v1/segments/s1", {{"authorization", token}}))["properties"];
+    EXPECT_EQ(exact["count"], 2) << token;
+    EXPECT_DOUBLE_EQ(exact["speed_mps"].get<double>(), 1.4);
+    const std::string exact_list = *api.get("/api/v1/segments", {{"authorization", token}}).shared_body;
+    EXPECT_NE(exact_list.find("\"speed_mps\":1.4"), std::string::npos);
+  }
+  // At k and above, and an empty street, are shown as they are.
+  api.ingest->on_record(test::segment_observation("cam-a", 2, "s1", t + std::chrono::seconds(60), {.speed_mps = 9, .count = 5}));
+  EXPECT_EQ(Api::body(api.get("/api/v1/segments/s1"))["properties"]["count"], 5);
+  api.ingest->on_record(test::segment_observation("cam-a", 3, "s1", t + std::chrono::seconds(120), {.speed_mps = 0, .count = 0}));
+  EXPECT_EQ(Api::body(api.get("/api/v1/segments/s1"))["properties"]["count"], 0);
 }
 
 }  // namespace

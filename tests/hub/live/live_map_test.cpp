@@ -80,5 +80,30 @@ TEST(LiveMap, EachCameraHoldsAtMostItsBoundOfLiveObjects) {
   EXPECT_TRUE(live.on_object(obj("flood", 6000), 0, 0, clock.utc_now(), clock.mono_now()));
 }
 
+
+TEST(LiveMap, ATrackIdOlderThanTheLimitLeavesTheMapForGood) {
+  FakeClock clock;
+  LiveMap live(std::chrono::seconds(3), 100, std::chrono::seconds(61));
+  auto obj = [&](uint64_t track) {
+    return ObjectState{.camera_id = "old-edge", .track_id = track, .t_capture = clock.utc_now(), .confidence = 0.5};
+  };
+  for (int i = 0; i <= 61 * 5; ++i) {
+    ASSERT_TRUE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "within the limit, at " << i / 5.0 << " s";
+    EXPECT_TRUE(live.on_object(obj(2), 0, 0, clock.utc_now(), clock.mono_now()));
+    clock.advance(std::chrono::milliseconds(200));
+  }
+  EXPECT_FALSE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "61.2 s: retired";
+  EXPECT_EQ(live.objects_over_age(), 1u);
+  const auto now = live.objects(clock.mono_now());
+  ASSERT_EQ(now.size(), 1u) << "it is gone from the map at once";
+  const auto changes = live.take_changes(clock.mono_now());
+  ASSERT_EQ(changes.objects_gone.size(), 1u);
+  EXPECT_EQ(changes.objects_gone[0].second, 1u) << "and the stream says so";
+  clock.advance(std::chrono::seconds(10));
+  (void)live.take_changes(clock.mono_now());
+  EXPECT_FALSE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "the id is not taken again after it expired";
+  EXPECT_TRUE(live.on_object(obj(3), 0, 0, clock.utc_now(), clock.mono_now())) << "a new id is";
+}
+
 }  // namespace
 }  // namespace livemap::hub
