@@ -41,6 +41,11 @@ livemap_test(NAME common/config/schema_test SOURCES common/config/schema_test.cp
 livemap_test(NAME common/dds/records_test SOURCES common/dds/records_test.cpp
   DEPS livemap_dds livemap_wire CycloneDDS::ddsc)
 target_include_directories(test_common_dds_records_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})
+# The compiled record types against the privacy rules; leaky_records.idl is what they refuse.
+idlc_generate(TARGET livemap_leaky_wire FILES ${CMAKE_CURRENT_SOURCE_DIR}/common/dds/leaky_records.idl WARNINGS no-implicit-extensibility)
+livemap_test(NAME common/dds/record_privacy_test SOURCES common/dds/record_privacy_test.cpp
+  DEPS livemap_wire livemap_leaky_wire CycloneDDS::ddsc LABELS unit dds)
+target_include_directories(test_common_dds_record_privacy_test PRIVATE ${LIVEMAP_WIRE_INCLUDE} ${CMAKE_CURRENT_BINARY_DIR})
 livemap_test(NAME common/dds/link_test SOURCES common/dds/link_test.cpp DEPS livemap_dds LABELS unit dds)
 livemap_test(NAME edge/capture/capture_test SOURCES edge/capture/capture_test.cpp DEPS livemap_edge_capture)
 livemap_test(NAME edge/outbox/outbox_test SOURCES edge/outbox/outbox_test.cpp DEPS livemap_edge_outbox)
