@@ -111,20 +111,33 @@ function removeObject(id) {
   if (m) { map.removeLayer(m); objectMarkers.delete(id); }
 }
 
+// A token given as #token=… (the fragment never reaches the server) reads what its scope
+// allows; without one the page shows what the hub serves anonymously (by default aggregates:
+// the segments and clouds, no live positions).
+const token = new URLSearchParams(location.hash.slice(1)).get('token') || sessionStorage.getItem('livemap-token');
+if (token) sessionStorage.setItem('livemap-token', token);
+const authorised = token ? { headers: { Authorization: `Bearer ${token}` } } : {};
+let objectsAllowed = true;
+
 async function loadSegments() {
-  const r = await fetch('/api/v1/segments');
+  const r = await fetch('/api/v1/segments', authorised);
   const fc = await r.json();
   for (const f of fc.features) upsertSegment(f.id, f.geometry, f.properties);
 }
 
 async function loadObjects() {
-  const r = await fetch('/api/v1/objects');
+  const r = await fetch('/api/v1/objects', authorised);
+  if (r.status === 401 || r.status === 403) {
+    objectsAllowed = false;
+    document.body.dataset.objects = 'hidden';
+    return;
+  }
   const fc = await r.json();
   for (const f of fc.features) upsertObject(f);
 }
 
 async function loadCameras() {
-  const r = await fetch('/api/v1/cameras');
+  const r = await fetch('/api/v1/cameras', authorised);
   const body = await r.json();
   const list = document.getElementById('cameras');
   list.textContent = '';
@@ -145,7 +158,7 @@ async function loadCameras() {
 }
 
 async function loadClouds() {
-  const r = await fetch('/api/v1/clouds');
+  const r = await fetch('/api/v1/clouds', authorised);
   if (r.status === 404) { document.getElementById('clouds').textContent = 'no sky camera has reported'; return; }
   const f = await r.json();
   const [w, s, e, n] = f.grid.bbox_wgs84;
@@ -163,7 +176,7 @@ async function loadClouds() {
     `cloud cover ${Math.round(f.cloud_cover * 100)}% from ${f.cameras} sky camera${f.cameras === 1 ? '' : 's'}` +
     (speed > 0 ? `, moving ${speed.toFixed(1)} m/s` : '') + ` · ${f.t}`;
   document.body.dataset.clouds = String(f.cloud_cover);
-  const d = await fetch('/api/v1/clouds/districts');
+  const d = await fetch('/api/v1/clouds/districts', authorised);
   if (d.ok) {
     districtLayer.clearLayers();
     const fc = await d.json();
@@ -177,7 +190,8 @@ async function loadClouds() {
 }
 
 function connectStream() {
-  const es = new EventSource('/api/v1/stream');
+  // EventSource cannot send headers: the token goes as access_token (RFC 6750 §2.3).
+  const es = new EventSource(token ? `/api/v1/stream?access_token=${encodeURIComponent(token)}` : '/api/v1/stream');
   es.addEventListener('update', ev => {
     const u = JSON.parse(ev.data);
     for (const s of u.segments) upsertSegment(s.id, null, Object.assign({}, segmentProps.get(s.id) || {}, s));
@@ -201,10 +215,15 @@ function connectStream() {
   } catch (e) {
     document.getElementById('status').textContent = 'cannot reach the hub: ' + e;
   }
-  connectStream();
+  if (objectsAllowed) {
+    connectStream();
+  } else {
+    document.getElementById('status').textContent = 'aggregates only: live positions need a token with scope objects (#token=…)';
+  }
   setInterval(() => loadCameras().then(report).catch(() => {}), 5000);
   setInterval(() => loadClouds().catch(() => {}), 30000);
-  setInterval(() => loadSegments().then(report).catch(() => {}), 15000);  // inferred segments change every traffic window
+  // Inferred segments change every traffic window; without the stream, observed ones too.
+  setInterval(() => loadSegments().then(report).catch(() => {}), objectsAllowed ? 15000 : 5000);
 })();
 
 // Read-only views for tests and for operators poking at the page from the console.
