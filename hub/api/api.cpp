@@ -162,42 +162,30 @@ json camera_json(const CameraView& v, const geometry::SiteProjection* projection
 }
 
 json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
+  json j{{"status", "observed"},
+         {"flow_vph", round_to(s.flow_vph, 0.1)},
+         {"flow_sd_vph", round_to(s.flow_sd_vph, 0.1)},
+         {"speed_mps", round_to(s.speed_mps, 0.01)},
+         {"speed_kmh", round_to(s.speed_mps * 3.6, 0.1)},
+         {"speed_sd_mps", round_to(s.speed_sd_mps, 0.01)},
+         {"density_vpkm", round_to(s.density_vpkm, 0.01)},
+         {"occupancy", round_to(s.occupancy, 0.001)},
+         {"count", s.count},
+         {"samples", s.samples},
+         {"cameras", s.cameras},
+         {"window_start", s.window_start.iso8601()},
+         {"window_start_ms", s.window_start.ms()},
+         {"window_s", std::chrono::duration<double>(s.window).count()},
+         {"updated", s.t_updated.iso8601()},
+         {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
   if (below_floor(s.count, floor_k)) {
     // "Fewer than k": every figure a count could be read back from is withheld.
-    return json{{"status", "observed"},
-                {"count", nullptr},
-                {"count_below", floor_k},
-                {"flow_vph", nullptr},
-                {"flow_sd_vph", nullptr},
-                {"speed_mps", nullptr},
-                {"speed_kmh", nullptr},
-                {"speed_sd_mps", nullptr},
-                {"density_vpkm", nullptr},
-                {"occupancy", nullptr},
-                {"samples", nullptr},
-                {"cameras", s.cameras},
-                {"window_start", s.window_start.iso8601()},
-                {"window_start_ms", s.window_start.ms()},
-                {"window_s", std::chrono::duration<double>(s.window).count()},
-                {"updated", s.t_updated.iso8601()},
-                {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
+    for (const char* k : {"count", "flow_vph", "flow_sd_vph", "speed_mps", "speed_kmh", "speed_sd_mps", "density_vpkm", "occupancy", "samples"}) {
+      j[k] = nullptr;
+    }
+    j["count_below"] = floor_k;
   }
-  return json{{"status", "observed"},
-              {"flow_vph", round_to(s.flow_vph, 0.1)},
-              {"flow_sd_vph", round_to(s.flow_sd_vph, 0.1)},
-              {"speed_mps", round_to(s.speed_mps, 0.01)},
-              {"speed_kmh", round_to(s.speed_mps * 3.6, 0.1)},
-              {"speed_sd_mps", round_to(s.speed_sd_mps, 0.01)},
-              {"density_vpkm", round_to(s.density_vpkm, 0.01)},
-              {"occupancy", round_to(s.occupancy, 0.001)},
-              {"count", s.count},
-              {"samples", s.samples},
-              {"cameras", s.cameras},
-              {"window_start", s.window_start.iso8601()},
-              {"window_start_ms", s.window_start.ms()},
-              {"window_s", std::chrono::duration<double>(s.window).count()},
-              {"updated", s.t_updated.iso8601()},
-              {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
+  return j;
 }
 
 json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floor_k) {
