@@ -121,7 +121,7 @@ add_test(NAME bench/edge_smoke COMMAND livemap-bench edge --config ${PROJECT_SOU
          --video ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/vtest.avi --frames 200 --json)
 set_tests_properties(bench/edge_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"fps\"")
 add_test(NAME bench/ingest_smoke COMMAND livemap-bench ingest --seconds 1 --rate 2000 --cameras 2 --segments 50 --json)
-set_tests_properties(bench/ingest_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"lost\":0,")
+set_tests_properties(bench/ingest_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 150 PASS_REGULAR_EXPRESSION "\"lost\":0,")
 add_test(NAME bench/ingest_security_smoke COMMAND livemap-bench ingest --compare-security --seconds 1 --rate 1000 --cameras 1 --segments 50 --json)
 set_tests_properties(bench/ingest_security_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 180
   PASS_REGULAR_EXPRESSION "\"dds_security\":true.*\"lost\":0,.*secured_vs_plain_rows_per_s")

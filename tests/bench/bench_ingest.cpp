@@ -188,9 +188,18 @@ bool ingest_pass(const IngestOptions& o, bool secure, int domain, json& out) {
   const int64_t end_send_ns = ns_since();
   uint64_t sent = 0;
   for (auto& c : cams) sent += c->sent;
+  // Bounded well inside the smoke test's timeout, so a missing ack is reported, not waited out.
   const bool all_acked = test::eventually([&] {
     return std::all_of(cams.begin(), cams.end(), [](auto& c) { std::lock_guard l(c->mu); return c->acked == c->sent.load(); });
-  }, std::chrono::seconds(120), std::chrono::milliseconds(10));
+  }, std::chrono::seconds(60), std::chrono::milliseconds(10));
+  if (!all_acked) {
+    for (auto& c : cams) {
+      std::lock_guard l(c->mu);
+      std::fprintf(stderr, "livemap-bench ingest: camera %s sent %llu, acked %llu (hub connected: %d)\n", c->id.c_str(),
+                   static_cast<unsigned long long>(c->sent.load()), static_cast<unsigned long long>(c->acked), c->link->hub_connected() ? 1 : 0);
+    }
+    std::fprintf(stderr, "livemap-bench ingest: metrics after the wait:\n%s\n", test::http_get(port, "/metrics").body.c_str());
+  }
   const int64_t final_ack_ns = last_ack_ns.load();
   (void)test::http_get(port, "/metrics");  // the hub still answers after the load
   hub.signal(SIGTERM);

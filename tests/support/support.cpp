@@ -9,6 +9,8 @@
 
 #include <fcntl.h>
 #include <spawn.h>
+#include <sys/socket.h>
+#include <sys/time.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -137,6 +139,10 @@ HttpResult http_get(uint16_t port, const std::string& target) {
     beast::tcp_stream stream(ioc);
     stream.expires_after(std::chrono::seconds(5));
     stream.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+    // Synchronous reads ignore the stream's expiry: a socket timeout bounds them.
+    timeval tv{5, 0};
+    setsockopt(stream.socket().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    setsockopt(stream.socket().native_handle(), SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
     bhttp::request<bhttp::string_body> req{bhttp::verb::get, target, 11};
     req.set(bhttp::field::host, "127.0.0.1");
     bhttp::write(stream, req);
