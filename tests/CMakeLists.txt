@@ -130,6 +130,10 @@ set_tests_properties(bench/api_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 
 add_test(NAME bench/api_tls_smoke COMMAND livemap-bench api --tls --handshakes 20 --segments 40 --connections 4 --seconds 1 --json)
 set_tests_properties(bench/api_tls_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"tls\":true.*\"tls_handshake_failures\":0")
+add_test(NAME bench/infer_smoke COMMAND livemap-bench infer --segments 1000 --repeats 2 --json)
+set_tests_properties(bench/infer_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"one_update_flow_and_speed\":\\[\\{\"bp_converged\"")
+add_test(NAME bench/clouds_smoke COMMAND livemap-bench clouds --cameras 4 --grid 50 --json)
+set_tests_properties(bench/clouds_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"cells\":2500,\"samples\":68,\"update_ms\"")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt
          --tracks ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt --first-frame 1 --last-frame 300 --json)
 set_tests_properties(bench/mot_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"mota\":1[.,}]")
