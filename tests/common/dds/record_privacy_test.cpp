@@ -19,6 +19,7 @@
 
 #include "common/dds/livemap_records.h"
 #include "leaky_records.h"
+#include "tests/common/dds/wire_types.hpp"
 #include "tests/support/support.hpp"
 
 // From Cyclone's ddsi_typelib.h and ddsi_xt_impl.h, whose other declarations need its build's
@@ -129,7 +130,6 @@ class TypeWalker {
         if (scalar(e._d)) return finding(where, "a sequence of numbers or bytes could carry imagery or a descriptor");
         if (depth > 0) return finding(where, "a sequence inside a sequence");
         // Elements must be small structs of numbers (points, samples).
-        const auto before = findings.size();
         const DDS_XTypes_CompleteTypeObject* t = resolve(e, where);
         if (!t) return;
         if (t->_d != DDS_XTypes_TK_STRUCTURE) return finding(where, "a sequence of something other than a struct of numbers");
@@ -141,7 +141,6 @@ class TypeWalker {
           if (std::regex_search(n, kForbiddenName)) finding(where + "[]." + n, "its name says it holds what a record must not");
           members.push_back(where + "[]." + n + ": scalar");
         }
-        (void)before;
         return;
       }
       case DDS_XTypes_EK_COMPLETE: {
@@ -172,17 +171,6 @@ class TypeWalker {
   }
 };
 
-struct WireType {
-  const char* name;
-  const dds_topic_descriptor_t* desc;
-};
-const WireType kTopics[] = {{"ObjectState", &livemap_wire_ObjectState_desc},
-                            {"SegmentObservation", &livemap_wire_SegmentObservation_desc},
-                            {"SkyObservation", &livemap_wire_SkyObservation_desc},
-                            {"MovableObjectEvent", &livemap_wire_MovableObjectEvent_desc},
-                            {"EdgeHealth", &livemap_wire_EdgeHealth_desc},
-                            {"HubAck", &livemap_wire_HubAck_desc}};
-
 // The topic types the IDL declares (structs with a @key member): each must be checked here.
 std::set<std::string> idl_topic_types() {
   std::ifstream in(test::source_dir() / "common/dds/livemap_records.idl");
@@ -199,13 +187,13 @@ std::set<std::string> idl_topic_types() {
 
 TEST(RecordPrivacy, NoRecordTypeCanCarryImageryAppearanceOrFreeText) {
   std::set<std::string> checked;
-  for (const auto& t : kTopics) checked.insert(t.name);
+  for (const auto& t : test::kWireTypes) checked.insert(t.name);
   EXPECT_EQ(idl_topic_types(), checked) << "every topic type of livemap_records.idl is checked here";
 
   const dds_entity_t participant = dds_create_participant(static_cast<dds_domainid_t>(test::unique_domain_id()), nullptr, nullptr);
   ASSERT_GT(participant, 0);
   TypeWalker walker(participant);
-  for (const auto& t : kTopics) {
+  for (const auto& t : test::kWireTypes) {
     const dds_entity_t topic = dds_create_topic(participant, t.desc, (std::string("privacy_check_") + t.name).c_str(), nullptr, nullptr);
     ASSERT_GT(topic, 0) << t.name;
     dds_typeinfo_t* info = nullptr;

@@ -12,6 +12,7 @@
 #include "common/dds/adapters.hpp"
 #include "common/dds/cyclone.hpp"
 #include "common/dds/livemap_records.h"
+#include "tests/common/dds/wire_types.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::dds {
@@ -176,21 +177,8 @@ uint32_t serialized_size(const dds_topic_descriptor_t& desc, const W& sample) {
   return size;
 }
 
-struct TypeCase {
-  const char* name;
-  const dds_topic_descriptor_t* desc;
-};
-
-// Every record type on the wire.
-const TypeCase kWireTypes[] = {{"ObjectState", &livemap_wire_ObjectState_desc},
-                               {"SegmentObservation", &livemap_wire_SegmentObservation_desc},
-                               {"SkyObservation", &livemap_wire_SkyObservation_desc},
-                               {"MovableObjectEvent", &livemap_wire_MovableObjectEvent_desc},
-                               {"EdgeHealth", &livemap_wire_EdgeHealth_desc},
-                               {"HubAck", &livemap_wire_HubAck_desc}};
-
 TEST(WireTypes, NoTypeCanCarryImageryOrAppearanceData) {
-  for (const auto& t : kWireTypes) {
+  for (const auto& t : test::kWireTypes) {
     const SizeBound b = bound_of(*t.desc);
     EXPECT_TRUE(b.ok) << t.name << ": " << b.why;
     // A 32x32 grey thumbnail alone is 1 KiB; the largest record (64 cloud samples) stays
@@ -234,7 +222,7 @@ TEST(WireTypes, NoRecordCanCarryAnAppearanceDescriptor) {
   const SizeBound object = bound_of(livemap_wire_ObjectState_desc);
   ASSERT_TRUE(object.ok) << object.why;
   EXPECT_EQ(object.collections, 0) << "ObjectState, the one record per track, holds no sequence or array";
-  for (const auto& t : kWireTypes) {
+  for (const auto& t : test::kWireTypes) {
     const SizeBound b = bound_of(*t.desc);
     EXPECT_EQ(b.numeric_sequences, 0) << t.name << " has a sequence of numbers";
     for (const uint64_t n : b.numeric_arrays) {
