@@ -51,7 +51,9 @@ int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eige
 }
 
 SegmentMeter::SegmentMeter(const config::CameraConfig& camera)
-    : camera_id_(camera.id), window_s_(camera.measure.window_s), lag_s_(camera.measure.count_lag_s) {
+    : camera_id_(camera.id),
+      window_s_(camera.measure.window_s),
+      lag_s_(camera.measure.count_lag_s) {
   for (const auto& s : camera.segments) {
     Segment seg;
     seg.id = s.id;
@@ -71,6 +73,17 @@ SegmentMeter::SegmentMeter(const config::CameraConfig& camera)
     line_totals_.push_back({l.id});
   }
   pending_.resize(lines_.size());
+}
+
+bool SegmentMeter::shadows_a_seen_track(const Track& t, const std::vector<Track>& tracks) {
+  constexpr double kChi2_99 = 9.21;  // χ² of 2 degrees of freedom at 99 %
+  for (const auto& u : tracks) {
+    if (&u == &t || !u.matched_this_frame || u.root() == t.root()) continue;
+    const Eigen::Vector2d d = u.position() - t.position();
+    const Eigen::Matrix2d s = t.p.topLeftCorner<2, 2>() + u.p.topLeftCorner<2, 2>();
+    if (d.dot(s.ldlt().solve(d)) <= kChi2_99) return true;
+  }
+  return false;
 }
 
 std::string SegmentMeter::segment_at(const Eigen::Vector2d& p) const {
@@ -112,6 +125,11 @@ void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double
   }
   for (const auto& t : tracks) {
     if (!t.reportable()) continue;
+    // A lost track coasts on its prediction, and counts over a line on it (a vehicle that drove
+    // out of view or behind a lorry goes on), unless its prediction sits on an object another
+    // track sees now: then it is a stale fragment of that object, and it waits to be found again
+    // (the path from its last fix to the new one is then tested).
+    if (!t.matched_this_frame && shadows_a_seen_track(t, tracks)) continue;
     // The path of the object, whichever fragment of its track carries it now.
     const Eigen::Vector2d now = t.position();
     auto it = last_position_.find(t.root());
@@ -155,6 +173,7 @@ void SegmentMeter::decide(UtcTime now, int64_t through_window) {
       } else {
         ++totals.negative, ++totals.negative_by_class[cls];
       }
+      if (log_crossings_) crossing_log_.push_back({l, kv.first, c.net > 0 ? 1 : -1, c.first, c.object_class});
       if (lines_[l].segment >= 0) {
         // The window of its first crossing, or the oldest still open.
         auto w = windows_.find(window_of(c.first, window_s_));

@@ -4,7 +4,8 @@
 //   density k = TT / (L·T), flow q = D / (L·T), space-mean speed v = D / TT = q / k,
 // which is the seed's N = n·d/v with N the mean number present. L is the polygon's long axis
 // (or measure.segment_length_m), T the time the camera actually observed in the window.
-// Count lines count tracks whose foot path crosses them (sign by direction); a line with a
+// Count lines count tracks whose foot path crosses them (sign by direction; a coasting track's
+// prediction counts unless it lies on an object another track sees); a line with a
 // `segment` replaces that segment's count and flow with its crossings (both directions),
 // a direct count being better than N·v/d. Windows are aligned to UTC multiples of
 // measure.window_s so that windows of different cameras and the hub's rollups line up.
@@ -20,6 +21,7 @@
 #include <optional>
 #include <string>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -37,6 +39,15 @@ struct CountLineTotals {
   std::array<uint64_t, kObjectClassCount> positive_by_class{}, negative_by_class{};
 };
 
+// One object's decided crossing of a count line, for an audit log (`replay --crossings-out`).
+struct DecidedCrossing {
+  std::size_t line = 0;  // index into count_line_totals()
+  uint64_t root = 0;
+  int direction = 0;     // +1 the line's direction, -1 against
+  UtcTime first;         // its first crossing
+  ObjectClass object_class = ObjectClass::kUnknown;
+};
+
 class SegmentMeter {
  public:
   explicit SegmentMeter(const config::CameraConfig& camera);
@@ -52,6 +63,9 @@ class SegmentMeter {
   std::string segment_at(const Eigen::Vector2d& p) const;
   double segment_length_m(std::size_t i) const { return segments_[i].length_m; }
   const std::vector<CountLineTotals>& count_line_totals() const { return line_totals_; }
+  // Keep every decided crossing until taken (off by default: a unit on a pole has no use for it).
+  void keep_crossing_log(bool on) { log_crossings_ = on; }
+  std::vector<DecidedCrossing> take_crossing_log() { return std::exchange(crossing_log_, {}); }
 
  private:
   struct TrackWindow {
@@ -82,6 +96,8 @@ class SegmentMeter {
     ObjectClass object_class = ObjectClass::kUnknown;
   };
   std::vector<Accumulator>& window(int64_t index);
+  // An unmatched track whose position lies within the 99 % ellipse of a track matched now.
+  static bool shadows_a_seen_track(const Track& t, const std::vector<Track>& tracks);
   // Decides the crossings whose lag has passed, and all of those first made in a window up to
   // `through_window`.
   void decide(UtcTime now, int64_t through_window);
@@ -95,6 +111,8 @@ class SegmentMeter {
   std::map<int64_t, std::vector<Accumulator>> windows_;  // open windows, by floor(utc / window)
   std::vector<std::unordered_map<uint64_t, Crossing>> pending_;  // per line, by root
   std::unordered_map<uint64_t, Eigen::Vector2d> last_position_;  // by root
+  bool log_crossings_ = false;
+  std::vector<DecidedCrossing> crossing_log_;
 };
 
 // +1 when the path a→b crosses the line p→q from its left to its right, −1 the other way, 0 none.

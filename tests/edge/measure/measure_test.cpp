@@ -1,5 +1,7 @@
 // Segment windows from tracks: Edie's definitions against hand-computed values, count lines
 // with direction, UTC-aligned windows.
+#include <set>
+
 #include <gtest/gtest.h>
 
 #include "common/geometry/polygon.hpp"
@@ -123,6 +125,44 @@ TEST(SegmentMeter, AnObjectCountsOnceWhateverItsTrackDoesAtTheLine) {
   ASSERT_EQ(out.size(), 1u);
   EXPECT_EQ(out[0].count, 2u);
   EXPECT_EQ(out[0].samples, 2u) << "two objects, the car's two fragments one";
+}
+
+TEST(SegmentMeter, ACoastingFragmentOnASeenCarIsNotCountedAgainButACarThatLeftIs) {
+  // Car 1 is seen (matched) every frame as it crosses x = 5; a lost fragment of it (track 2,
+  // another root) coasts 0.4 m behind it. Car 3 is lost on the other lane with nobody near:
+  // it drove out of view, and its prediction carries it over the line.
+  auto cam = camera_with_segment(true);
+  SegmentMeter m(cam);
+  m.keep_crossing_log(true);
+  const double dt = 0.1;
+  for (int f = 0; f < 100; ++f) {
+    const double t = f * dt;
+    Track seen = moving(1, {3 + 0.5 * t, -1.5}, {0.5, 0});
+    seen.matched_this_frame = true;
+    seen.p.topLeftCorner<2, 2>() = Eigen::Matrix2d::Identity() * 0.05;
+    Track fragment = moving(2, {2.6 + 0.5 * t, -1.5}, {0.5, 0});
+    fragment.status = TrackStatus::kLost;
+    fragment.p.topLeftCorner<2, 2>() = Eigen::Matrix2d::Identity() * 0.3;
+    Track gone = moving(3, {3 + 0.5 * t, 1.5}, {0.5, 0});  // the next lane, 3 m away
+    gone.status = TrackStatus::kLost;
+    gone.p.topLeftCorner<2, 2>() = Eigen::Matrix2d::Identity() * 0.2;
+    m.observe({seen, fragment, gone}, at(t), dt);
+  }
+  m.take_windows(at(20), true);
+  const auto& totals = m.count_line_totals();
+  EXPECT_EQ(totals[0].negative, 2u) << "the seen car and the one that left; not the fragment";
+  const auto log = m.take_crossing_log();
+  ASSERT_EQ(log.size(), 2u);
+  std::set<uint64_t> roots;
+  for (const auto& c : log) {
+    roots.insert(c.root);
+    EXPECT_EQ(c.line, 0u);
+    EXPECT_EQ(c.direction, -1);
+    EXPECT_EQ(c.object_class, ObjectClass::kCar);
+    EXPECT_NEAR(std::chrono::duration<double>(c.first - at(0)).count(), 4.0, 0.15) << "x = 5 at t = 4 s";
+  }
+  EXPECT_EQ(roots, (std::set<uint64_t>{1, 3}));
+  EXPECT_TRUE(m.take_crossing_log().empty()) << "taken once";
 }
 
 TEST(SegmentMeter, FlushDecidesWhatIsPending) {
