@@ -61,7 +61,7 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
   if (!pipeline) return std::move(pipeline).error();
   StreetPipeline& p = **pipeline;
 
-  std::ofstream mot, records;
+  std::ofstream mot, records, crossings;
   if (!o.mot_out.empty()) {
     mot.open(o.mot_out);
     if (!mot) return make_error(ErrorCode::kUnavailable, "--mot-out: cannot write " + o.mot_out.string());
@@ -70,6 +70,27 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
     records.open(o.records_out);
     if (!records) return make_error(ErrorCode::kUnavailable, "--records-out: cannot write " + o.records_out.string());
   }
+
+  // Crossings as frames: an object's crossing is logged under the frame of its first crossing.
+  std::map<int64_t, int64_t> frame_of_utc;  // t_capture ns → 1-based frame
+  std::map<uint64_t, int> object_number;    // track roots as 1, 2, … in order of their first decided crossing
+  if (!o.crossings_out.empty()) {
+    crossings.open(o.crossings_out);
+    if (!crossings) return make_error(ErrorCode::kUnavailable, "--crossings-out: cannot write " + o.crossings_out.string());
+    crossings << "line,frame,direction,class,object\n";
+    p.meter().keep_crossing_log(true);
+  }
+  auto write_crossings = [&]() {
+    if (!crossings.is_open()) return;
+    const auto& lines = p.meter().count_line_totals();
+    for (const auto& c : p.meter().take_crossing_log()) {
+      auto it = frame_of_utc.upper_bound(c.first.ns());
+      const int64_t frame = it == frame_of_utc.begin() ? 0 : std::prev(it)->second;
+      crossings << lines[c.line].id << ',' << frame << ',' << (c.direction > 0 ? "positive" : "negative") << ','
+                << to_string(c.object_class) << ',' << object_number.try_emplace(c.root, static_cast<int>(object_number.size()) + 1).first->second
+                << '\n';
+    }
+  };
 
   ReplayReport report;
   report.pipeline = p.describe();
@@ -104,7 +125,9 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
       return make_error(ErrorCode::kInvalidArgument, fmt::format("--video {} is {}x{}, the camera is calibrated at {}x{}", o.video.string(),
                                                                  frame->image.cols, frame->image.rows, cfg->image.width, cfg->image.height));
     }
+    if (crossings.is_open()) frame_of_utc.emplace(frame->t_capture.ns(), static_cast<int64_t>(frame->index) + 1);
     auto out = p.process(*frame);
+    write_crossings();
     last_utc = frame->t_capture;
     ++report.frames;
     const auto& times = p.times();
@@ -119,6 +142,16 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
     });
     if (!o.frames_out.empty() && frame->index % static_cast<uint64_t>(o.frames_out_every) == 0) {
       cv::Mat shown = frame->image.clone();
+      // Count lines as the camera sees them (sampled: a straight ground line need not be straight in a distorted image).
+      for (const auto& l : cfg->count_lines) {
+        const Eigen::Vector2d a(l.line_in_site[0][0], l.line_in_site[0][1]), b(l.line_in_site[1][0], l.line_in_site[1][1]);
+        std::optional<Eigen::Vector2d> prev;
+        for (int k = 0; k <= 16; ++k) {
+          auto px = (**georef).pixel_of(a + (b - a) * (k / 16.0));
+          if (px && prev) cv::line(shown, cv::Point2d(prev->x(), prev->y()), cv::Point2d(px->x(), px->y()), cv::Scalar(255, 0, 255), 1);
+          prev = px;
+        }
+      }
       for (const auto& d : p.detections()) {
         cv::rectangle(shown, cv::Rect2d(d.box.left, d.box.top, d.box.width, d.box.height), cv::Scalar(160, 160, 160), 1);
       }
@@ -134,6 +167,7 @@ Result<ReplayReport> replay(const ReplayOptions& o) {
     }
   }
   write_records(p.finish(last_utc));
+  write_crossings();
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   report.fps = report.seconds > 0 ? static_cast<double>(report.frames) / report.seconds : 0;
   report.decode_ms = median(decode);
@@ -173,6 +207,8 @@ void add_replay_command(CLI::App& app, ReplayCommand& c) {
                         "Fill a track's missed frames in --mot-out by interpolation when it is found again within this many seconds (default: tracking.max_coast_s; 0: off)")
       ->check(CLI::Range(0.0, 60.0));
   c.command->add_option("--records-out", o.records_out, "Records it would publish, one JSON object per line");
+  c.command->add_option("--crossings-out", o.crossings_out,
+                        "Every count-line crossing as it is decided, CSV: line,frame (of its first crossing),direction,class,object (a number per object)");
   c.command->add_option("--frames-out", o.frames_out, "Write every n-th frame with its tracks drawn into this directory")->check(CLI::ExistingDirectory);
   c.command->add_option("--frames-out-every", o.frames_out_every, "n for --frames-out")->check(CLI::Range(1, 100000));
   c.command->add_flag("--json", o.json, "Print the summary as one JSON line");
@@ -180,8 +216,8 @@ void add_replay_command(CLI::App& app, ReplayCommand& c) {
 
 int run_replay_command(const ReplayCommand& c) {
   if (!c.command || !c.command->parsed()) return -1;
-  if (c.options.mot_out.empty() && c.options.records_out.empty() && !c.options.json) {
-    std::fprintf(stderr, "livemap-edge replay: give --mot-out, --records-out or --json\n");
+  if (c.options.mot_out.empty() && c.options.records_out.empty() && c.options.crossings_out.empty() && !c.options.json) {
+    std::fprintf(stderr, "livemap-edge replay: give --mot-out, --records-out, --crossings-out or --json\n");
     return 2;
   }
   auto r = replay(c.options);

@@ -25,6 +25,7 @@ struct ReplayOptions {
   int64_t frames = 0;      // 0: all
   std::string detector;    // empty: the config's
   std::filesystem::path mot_out, records_out;
+  std::filesystem::path crossings_out;  // every decided count-line crossing, CSV
   std::filesystem::path frames_out;  // annotated frames (tracks drawn), for a person checking the set-up
   int frames_out_every = 25;
   bool loop = false;            // start the file again at its end (with frames: a long replay)

@@ -46,6 +46,7 @@ class StreetPipeline {
   const Tracker& tracker() const { return tracker_; }
   const BackgroundModel& background() const { return background_; }
   const SegmentMeter& meter() const { return meter_; }
+  SegmentMeter& meter() { return meter_; }
   const StageTimes& times() const { return times_; }
   const std::vector<Detection>& detections() const { return detections_; }
   // Detections dropped by the size check so far, by SizeVerdict.
