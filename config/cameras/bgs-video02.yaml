@@ -47,9 +47,12 @@ count_lines:
   - id: right-carriageway
     segment: highway-right
     line: [[4.11, 86.48], [-4.17, 85.40]]       # image (290, 120) to (140, 120)
+  # Row 120 carried past the image's left side (to image column -50) to the carriageway's outer
+  # edge: the near lane leaves the view there, and its vehicles are counted on their tracks'
+  # prediction as they drive on out of the picture.
   - id: left-carriageway
     segment: highway-left
-    line: [[-11.89, 84.38], [-6.37, 85.11]]     # image (0, 120) to (100, 120)
+    line: [[-14.64, 84.03], [-6.37, 85.11]]     # image (-50, 120) to (100, 120)
 # Yolo-Fastest 1.1 XL (COCO) at 416x320: cars here are 20-40 px; at 320x256 it misses close
 # pairs, motion blobs merge vehicles side by side and fragment lorries (see edge/tracking/README.md).
 detector:

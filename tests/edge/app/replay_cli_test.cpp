@@ -135,12 +135,15 @@ TEST(ReplayCli, ThePetsDefaultKeepsItsScoreOnTheDevFrames) {
 }
 
 // Vehicles on the divided highway of bgslibrary's video02: each carriageway's count line, in
-// its traffic's direction, against the counts made by hand from the frames (24 vehicles cross
-// image row 120 on the right carriageway, 8 in full view on the left; edge/tracking/README.md).
+// its traffic's direction, against the counts made by hand from the frames (23 motor vehicles
+// cross image row 120 on the right carriageway, and a cyclist on its hard shoulder; 13 on the
+// left, 5 of them in the near lane as they leave through the image's left side; see
+// edge/tracking/README.md). --crossings-out logs each decided crossing.
 TEST(ReplayCli, HighwayCountLinesCountEachCarriagewayInItsDirection) {
   test::TempDir dir;
+  const auto log = dir.path() / "crossings.csv";
   auto r = edge({"replay", "--config", (test::source_dir() / "config/cameras/bgs-video02.yaml").string(), "--video",
-                 test::shared_data("video/traffic-bgslibrary/video02.avi").string(), "--json"},
+                 test::shared_data("video/traffic-bgslibrary/video02.avi").string(), "--json", "--crossings-out", log.string()},
                 dir);
   ASSERT_EQ(r.rc, 0) << r.out;
   const json summary = last_json_line(r.out);
@@ -148,12 +151,33 @@ TEST(ReplayCli, HighwayCountLinesCountEachCarriagewayInItsDirection) {
   std::map<std::string, json> lines;
   for (const auto& l : summary["count_lines"]) lines[l["id"].get<std::string>()] = l;
   const json right = lines.at("right-carriageway"), left = lines.at("left-carriageway");
-  EXPECT_GE(right["positive"].get<int>(), 20) << right.dump();
-  EXPECT_LE(right["positive"].get<int>(), 28) << right.dump();
+  EXPECT_GE(right["positive"].get<int>(), 22) << right.dump();
+  EXPECT_LE(right["positive"].get<int>(), 25) << right.dump();
   EXPECT_LE(right["negative"].get<int>(), 1) << "nothing drives against the traffic: " << right.dump();
-  EXPECT_GE(left["positive"].get<int>(), 5) << left.dump();
-  EXPECT_LE(left["positive"].get<int>(), 11) << left.dump();
+  EXPECT_GE(left["positive"].get<int>(), 12) << left.dump();
+  EXPECT_LE(left["positive"].get<int>(), 14) << left.dump();
   EXPECT_LE(left["negative"].get<int>(), 1) << left.dump();
+  // The log: a header, then one row per counted object and line, adding up to the totals.
+  std::ifstream in(log);
+  std::string row;
+  ASSERT_TRUE(std::getline(in, row));
+  EXPECT_EQ(row, "line,frame,direction,class,object");
+  std::map<std::string, int> logged;
+  int rows = 0;
+  while (std::getline(in, row)) {
+    ++rows;
+    std::vector<std::string> f;
+    std::stringstream ss(row);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    ASSERT_EQ(f.size(), 5u) << row;
+    const int frame = std::stoi(f[1]);
+    EXPECT_GE(frame, 1) << row;
+    EXPECT_LE(frame, summary["frames"].get<int>()) << row;
+    ++logged[f[0] + "/" + f[2]];
+  }
+  EXPECT_EQ(logged["right-carriageway/positive"], right["positive"].get<int>());
+  EXPECT_EQ(logged["left-carriageway/positive"], left["positive"].get<int>());
+  EXPECT_EQ(rows, right["positive"].get<int>() + right["negative"].get<int>() + left["positive"].get<int>() + left["negative"].get<int>());
   // By class: vehicles only, and the classes add up to the line's totals.
   int by_class = 0;
   for (const auto& [cls, n] : right["by_class"].items()) {
