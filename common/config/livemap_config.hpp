@@ -151,6 +151,8 @@ struct DetectorConfig {
   std::vector<std::array<double, 2>> roi_polygon;  // image pixels; objects count where their foot point is inside
   double min_box_area_px = 300;        // motion: smallest blob (original pixels)
   bool check_size = true;              // drop boxes of impossible metric size for their class
+  bool fuse_motion = false;            // dnn: add moving blobs no network box covers
+  double motion_score = 0.5;           // dnn with fuse_motion: the score of such a blob
   double hog_scale = 1.05;
   int hog_upscale = 2;                 // hog: upscale factor for people smaller than its 64x128 window
 };

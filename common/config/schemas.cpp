@@ -276,6 +276,10 @@ const Schema<DetectorConfig>& detector_schema() {
                                                 .description = "motion: smallest blob, in pixels of the original image."});
     s.flag(&DetectorConfig::check_size, {.key = "check_size", .def = true,
                                          .description = "Drop boxes whose size through the calibration is impossible for their class (a person 1.0-2.4 m tall and 0.25-1.4 m wide as boxed), and boxes cut by the image's side that are narrower than a whole object."});
+    s.flag(&DetectorConfig::fuse_motion, {.key = "fuse_motion", .def = false,
+                                          .description = "dnn: also report moving blobs of the background model that no network box covers (an object the network missed), with score motion_score and no class; the size check and the tracker judge them."});
+    s.number(&DetectorConfig::motion_score, {.key = "motion_score", .min = 0, .max = 1, .def = 0.5,
+                                             .description = "dnn with fuse_motion: the score of a blob the network missed (at or above tracking.high_score it may start a track)."});
     s.number(&DetectorConfig::hog_scale, {.key = "hog_scale", .min = 1.01, .max = 2, .def = 1.05, .description = "hog: pyramid scale step."});
     s.number(&DetectorConfig::hog_upscale, {.key = "hog_upscale", .min = 1, .max = 4, .def = 2,
                                             .description = "hog: upscale factor, for people smaller than the 64x128 window."});

@@ -192,6 +192,49 @@ class DnnDetector final : public Detector {
   cv::Mat blob_;
 };
 
+// A network's boxes with the motion foreground's help: a moving blob that no box of the
+// network covers (a cyclist or a half-hidden walker it missed) is added as a detection of no
+// class with score detector.motion_score (the size check and the tracker's size classes judge
+// it then). Blobs that overlap a box are left to the box: a blob often merges neighbours or
+// holds a shadow, the network's box does not.
+class MotionFusedDetector final : public Detector {
+ public:
+  MotionFusedDetector(const config::DetectorConfig& c, std::unique_ptr<Detector> network)
+      : config_(c), network_(std::move(network)), motion_(c) {}
+  std::string describe() const override {
+    return fmt::format("{} + motion blobs it misses (score {})", network_->describe(), config_.motion_score);
+  }
+  Result<std::vector<Detection>> detect(const DetectionInput& in) override {
+    auto found = network_->detect(in);
+    if (!found || in.foreground.empty()) return found;
+    auto blobs = motion_.detect(in);
+    if (!blobs) return found;
+    const std::size_t from_network = found->size();
+    for (auto& b : *blobs) {
+      const double area = b.box.width * b.box.height;
+      bool covered = false;
+      for (std::size_t i = 0; i < from_network && !covered; ++i) {
+        const auto& n = (*found)[i].box;
+        const double x0 = std::max(b.box.left, n.left), y0 = std::max(b.box.top, n.top);
+        const double x1 = std::min(b.box.left + b.box.width, n.left + n.width), y1 = std::min(b.box.top + b.box.height, n.top + n.height);
+        const double inter = std::max(0.0, x1 - x0) * std::max(0.0, y1 - y0);
+        covered = inter >= kCoveredShare * std::min(area, n.width * n.height);
+      }
+      if (covered) continue;
+      b.object_class = ObjectClass::kUnknown;
+      b.confidence = config_.motion_score;
+      found->push_back(b);
+    }
+    return found;
+  }
+
+ private:
+  static constexpr double kCoveredShare = 0.2;  // of the smaller box's area
+  config::DetectorConfig config_;
+  std::unique_ptr<Detector> network_;
+  MotionDetector motion_;
+};
+
 // Wraps a detector with the ROI mask: detections whose foot point lies outside are dropped.
 class MaskedDetector final : public Detector {
  public:
@@ -346,6 +389,7 @@ Result<std::unique_ptr<Detector>> make_detector(const config::DetectorConfig& co
       auto first = dnn->detect({probe, none});
       if (!first) return std::move(first).error().with_context("detector.model " + config.model.string());
       detector = std::move(dnn);
+      if (config.fuse_motion) detector = std::make_unique<MotionFusedDetector>(config, std::move(detector));
       break;
     }
   }

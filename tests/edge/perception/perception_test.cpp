@@ -213,6 +213,53 @@ TEST(DnnDetector, FastestDetAndYoloFastestFindThePeopleInAPetsFrame) {
   EXPECT_GE(people(*found), 5) << "the person-only model's class 'body' maps to person";
 }
 
+// detector.fuse_motion: a moving blob the network's boxes cover is left to them; one no box
+// covers is added, of no class, with detector.motion_score.
+TEST(DnnDetector, FusedMotionAddsOnlyTheBlobsTheNetworkMissed) {
+  const cv::Mat frame = pets_frame(200);
+  ASSERT_FALSE(frame.empty());
+  config::DetectorConfig c;
+  c.kind = config::DetectorKind::kDnn;
+  c.model = test::shared_data("models/yolo-fastest/yolo-fastest-1.1_body.weights");
+  c.model_config = test::shared_data("models/yolo-fastest/yolo-fastest-1.1_body.cfg");
+  c.class_names = test::shared_data("models/yolo-fastest/body.names");
+  c.input_width = 640, c.input_height = 480;
+  c.min_box_area_px = 100;
+  auto plain = make_detector(c, frame.size());
+  ASSERT_TRUE(plain) << plain.error().message;
+  const cv::Mat none;
+  auto walkers = (*plain)->detect({frame, none});
+  ASSERT_TRUE(walkers);
+  ASSERT_FALSE(walkers->empty());
+  // A foreground at half the image's size: one blob on the first walker the network found, one
+  // on the lawn at the top left, where nobody is.
+  cv::Mat fg(frame.rows / 2, frame.cols / 2, CV_8U, cv::Scalar(0));
+  const geo::BoxPx w = walkers->front().box;
+  cv::rectangle(fg, cv::Rect(static_cast<int>(w.left / 2), static_cast<int>(w.top / 2), static_cast<int>(w.width / 2), static_cast<int>(w.height / 2)),
+                255, cv::FILLED);
+  const cv::Rect lawn(10, 10, 12, 30);
+  for (const auto& d : *walkers) ASSERT_LT(intersection_over_union(d.box, {20, 20, 24, 60}), 0.01) << "the lawn blob must be free of walkers";
+  cv::rectangle(fg, lawn, 255, cv::FILLED);
+
+  c.fuse_motion = true;
+  c.motion_score = 0.3;
+  auto fused = make_detector(c, frame.size());
+  ASSERT_TRUE(fused) << fused.error().message;
+  EXPECT_NE((*fused)->describe().find("motion blobs it misses"), std::string::npos) << (*fused)->describe();
+  auto found = (*fused)->detect({frame, fg});
+  ASSERT_TRUE(found);
+  ASSERT_EQ(found->size(), walkers->size() + 1) << "only the lawn blob is added";
+  const Detection& added = found->back();
+  EXPECT_EQ(added.object_class, ObjectClass::kUnknown);
+  EXPECT_DOUBLE_EQ(added.confidence, 0.3);
+  EXPECT_NEAR(added.box.left, 20, 2);
+  EXPECT_NEAR(added.box.width, 24, 2);
+  // Without a foreground (the background model has none yet) the network's boxes alone.
+  auto alone = (*fused)->detect({frame, none});
+  ASSERT_TRUE(alone);
+  EXPECT_EQ(alone->size(), walkers->size());
+}
+
 TEST(HogDetector, FindsWalkersInAPetsFrame) {
   const cv::Mat frame = pets_frame(200);
   config::DetectorConfig c;
