@@ -816,7 +816,9 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
                                           {"sd", std::round(c.sd * 1000) / 1000}, {"cells", c.cells},
                                           {"t", field->t.iso8601()}}}});
     }
-    return json_response({{"type", "FeatureCollection"}, {"features", features}});
+    http::Response r = json_response({{"type", "FeatureCollection"}, {"features", features}});
+    r.content_type = "application/geo+json";
+    return r;
   });
 
   if (stream) router.add_stream("/api/v1/stream", stream);

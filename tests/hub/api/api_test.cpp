@@ -136,6 +136,7 @@ TEST(Api, CloudsServeTheFieldAsJsonAndPngAndCoverPerDistrict) {
 
   auto d = api.get("/api/v1/clouds/districts");
   ASSERT_EQ(d.status, 200);
+  EXPECT_EQ(d.content_type, "application/geo+json") << "a FeatureCollection, as the other GeoJSON routes";
   const json fc = Api::body(d);
   ASSERT_EQ(fc["features"].size(), 2u);
   EXPECT_EQ(fc["features"][0]["id"], "west");
