@@ -154,6 +154,9 @@ add_dependencies(test_integration_fault_test livemap-hub livemap-bench)
 livemap_test(NAME integration/https_access_test SOURCES integration/https_access_test.cpp
   DEPS livemap_test_tls nlohmann_json::nlohmann_json LABELS integration security TIMEOUT 120)
 add_dependencies(test_integration_https_access_test livemap-hub)
+livemap_test(NAME integration/gis_clients_test SOURCES integration/gis_clients_test.cpp
+  DEPS nlohmann_json::nlohmann_json LABELS integration http TIMEOUT 180)
+add_dependencies(test_integration_gis_clients_test livemap-hub)
 livemap_test(NAME integration/hostile_peer_test SOURCES integration/hostile_peer_test.cpp
   DEPS livemap_dds livemap_wire CycloneDDS::ddsc livemap_sqlite nlohmann_json::nlohmann_json LABELS integration dds fault TIMEOUT 300)
 target_include_directories(test_integration_hostile_peer_test PRIVATE ${LIVEMAP_WIRE_INCLUDE})

@@ -240,6 +240,7 @@ struct HttpConfig {
   std::filesystem::path tls_key_file;
   double rate_limit_per_s = 50;           // per client address; 0: off
   double rate_limit_burst = 200;
+  std::string cors_allow_origins = "*";   // origins (space-separated) whose pages may read the API; "*" any; "": no CORS
   double stream_period_s = 0.1;           // live stream batching period
   int max_stream_clients = 5000;
 };

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <sstream>
 
 #include <fmt/format.h>
 
@@ -508,6 +509,8 @@ const Schema<HttpConfig>& http_schema() {
                                              .description = "Requests a second per client address (token bucket); over it: 429 with Retry-After. 0: no limit."});
     s.number(&HttpConfig::rate_limit_burst, {.key = "rate_limit_burst", .min = 1, .max = 1e6, .def = 200,
                                              .description = "Requests a client may send at once before the rate limit applies."});
+    s.text(&HttpConfig::cors_allow_origins, {.key = "cors_allow_origins", .def = "*", .max_length = 4096,
+                                             .description = "Cross-origin reads from browsers (CORS): the origins, space-separated (https://dashboard.example), whose pages may read the API, or * for any; they get Access-Control-Allow-Origin and preflights (OPTIONS) answered. Empty: no CORS headers. Tokens still decide what a caller sees."});
     s.number(&HttpConfig::stream_period_s, {.key = "stream_period_s", .unit = "s", .min = 0.02, .max = 10, .def = 0.1,
                                             .description = "The live stream sends the changes of each period as one message."});
     s.number(&HttpConfig::max_stream_clients, {.key = "max_stream_clients", .min = 1, .max = 100'000, .def = 5000,
@@ -517,6 +520,15 @@ const Schema<HttpConfig>& http_schema() {
         fail("anonymous_scope", "\"" + h.anonymous_scope + "\" is not open, public or objects");
       }
       if (h.tls_cert_file.empty() != h.tls_key_file.empty()) fail("tls_cert_file", "tls_cert_file and tls_key_file go together");
+      // An origin is scheme://host[:port], as a browser sends it in Origin: no path, no slash at the end.
+      std::istringstream origins(h.cors_allow_origins);
+      for (std::string o; origins >> o;) {
+        const auto scheme = o.find("://");
+        const bool web = o.rfind("http://", 0) == 0 || o.rfind("https://", 0) == 0;
+        if (o != "*" && (!web || o.find('/', scheme + 3) != std::string::npos || o.size() == scheme + 3)) {
+          fail("cors_allow_origins", "\"" + o + "\" is neither * nor an origin such as https://dashboard.example (scheme and host, no path)");
+        }
+      }
     });
     return s;
   }();

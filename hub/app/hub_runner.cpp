@@ -1,6 +1,7 @@
 #include "hub/app/hub_runner.hpp"
 
 #include <fstream>
+#include <sstream>
 
 #include "common/core/paths.hpp"
 #include "hub/api/api.hpp"
@@ -22,6 +23,13 @@ HubRunner::~HubRunner() { stop(); }
 namespace {
 
 Duration days(double d) { return from_seconds(d * 86400); }
+
+std::vector<std::string> split_words(const std::string& text) {
+  std::istringstream in(text);
+  std::vector<std::string> out;
+  for (std::string w; in >> w;) out.push_back(w);
+  return out;
+}
 
 std::optional<std::filesystem::file_time_type> mtime(const std::filesystem::path& file) {
   std::error_code ec;
@@ -181,6 +189,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                                       .tls_key_file = config.http.tls_key_file,
                                       .rate_limit_per_s = config.http.rate_limit_per_s,
                                       .rate_limit_burst = config.http.rate_limit_burst,
+                                      .cors_allow_origins = split_words(config.http.cors_allow_origins),
                                       .observer = [metrics](const std::string& m, const std::string& route, int status, double s) {
                                         metrics->observe_request(m, route, status, s);
                                       }},

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <deque>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -231,7 +232,31 @@ std::optional<Response> Router::authorize_stream(Request& request) const {
   return std::nullopt;
 }
 
+std::string Router::allowed_methods(const std::string& path) const {
+  const auto segments = split_path(path);
+  std::set<std::string> methods;
+  for (const Route& r : routes_) {
+    if (!match(r, segments, nullptr)) continue;
+    methods.insert(r.method);
+    if (r.method == "GET") methods.insert("HEAD");
+  }
+  if (stream_for(path)) methods.insert("GET");
+  if (methods.empty()) return "";
+  std::string out;
+  for (const auto& m : methods) out += m + ", ";
+  return out + "OPTIONS";
+}
+
 Response Router::dispatch(Request& request) const {
+  if (request.method == "OPTIONS") {
+    // RFC 9110 §9.3.7: what the resource allows; no data, so no scope is needed.
+    const std::string allow = allowed_methods(request.path);
+    if (allow.empty()) return error_response(404, "no such resource: " + request.path);
+    Response r;
+    r.status = 204;
+    r.headers.emplace_back("Allow", allow);
+    return r;
+  }
   const auto segments = split_path(request.path);
   bool path_matched = false;
   for (const Route& r : routes_) {
@@ -243,8 +268,11 @@ Response Router::dispatch(Request& request) const {
     request.params = std::move(params);
     return r.handler(request);
   }
-  if (path_matched) return error_response(405, "method " + request.method + " is not allowed on " + request.path);
-  if (stream_for(request.path)) return error_response(405, "method " + request.method + " is not allowed on " + request.path);
+  if (path_matched || stream_for(request.path)) {
+    Response r = error_response(405, "method " + request.method + " is not allowed on " + request.path);
+    r.headers.emplace_back("Allow", allowed_methods(request.path));
+    return r;
+  }
   return error_response(404, "no such resource: " + request.path);
 }
 
@@ -549,14 +577,39 @@ class HttpSession {
       }
     }
     if (request.method == "HEAD") {
+      // RFC 9110 §9.3.2: the header GET would send, Content-Length included, without the body.
+      head_length_ = response.shared_body ? response.shared_body->size() : response.body.size();
       response.body.clear();
       response.shared_body.reset();
     }
+    add_cors(request, response);
     if (env_.options.observer) {
       env_.options.observer(request.method, env_.router.pattern_for(request.path), response.status,
                             std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
     }
     write(std::move(response), keep_alive, version);
+  }
+
+  // CORS (Fetch standard): an allowed Origin may read the response; a preflight learns what
+  // the route allows, that Authorization may be sent, and how long to remember it.
+  void add_cors(const Request& request, Response& response) const {
+    const auto origin = request.header("origin");
+    const auto& allowed = env_.options.cors_allow_origins;
+    if (!origin || allowed.empty()) return;
+    const bool any = std::find(allowed.begin(), allowed.end(), "*") != allowed.end();
+    if (!any && std::find(allowed.begin(), allowed.end(), *origin) == allowed.end()) return;
+    response.headers.emplace_back("Access-Control-Allow-Origin", any ? "*" : *origin);
+    if (!any) response.headers.emplace_back("Vary", "Origin");
+    if (request.method == "OPTIONS" && request.header("access-control-request-method")) {
+      for (const auto& [k, v] : response.headers) {
+        if (k == "Allow") response.headers.emplace_back("Access-Control-Allow-Methods", v);
+        if (k == "Allow") break;
+      }
+      response.headers.emplace_back("Access-Control-Allow-Headers", "Authorization, Accept, Content-Type, Last-Event-ID");
+      response.headers.emplace_back("Access-Control-Max-Age", "600");
+    } else {
+      response.headers.emplace_back("Access-Control-Expose-Headers", "Link, Retry-After, WWW-Authenticate, NGSILD-Results-Count");
+    }
   }
 
   template <class Body>
@@ -571,6 +624,7 @@ class HttpSession {
     if (!cache_set) res->set(bhttp::field::cache_control, "no-store");
     res->keep_alive(keep_alive);
     res->prepare_payload();
+    if (head_length_) res->content_length(*std::exchange(head_length_, std::nullopt));
     response_ = res;
     bhttp::async_write(derived().stream(), *res,
                        beast::bind_front_handler(&HttpSession::on_write, derived().shared_from_this(), keep_alive));
@@ -605,6 +659,7 @@ class HttpSession {
   std::shared_ptr<void> response_;
   std::shared_ptr<const std::string> shared_body_;
   bool linger_ = false;
+  std::optional<std::size_t> head_length_;  // a HEAD request: the length GET's body has
 };
 
 class PlainSession final : public HttpSession<PlainSession>, public std::enable_shared_from_this<PlainSession> {

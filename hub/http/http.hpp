@@ -112,6 +112,8 @@ class Router {
   std::vector<RouteInfo> routes() const;
   // The route pattern a path matches ("" when none): bounded labels for metrics.
   std::string pattern_for(const std::string& path) const;
+  // The methods a path allows ("GET, HEAD, OPTIONS"), for Allow; empty when no route matches.
+  std::string allowed_methods(const std::string& path) const;
 
  private:
   struct Route {
@@ -151,6 +153,9 @@ struct ServerOptions {
   // over it: 429 with Retry-After. 0: no limit.
   double rate_limit_per_s = 0;
   double rate_limit_burst = 0;
+  // Cross-origin reads from browsers (CORS): origins whose pages may read the responses,
+  // "*" any; empty: no CORS headers. A preflight (OPTIONS) on a route gets its methods.
+  std::vector<std::string> cors_allow_origins;
   RequestObserver observer;
 };
 

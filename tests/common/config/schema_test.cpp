@@ -167,6 +167,13 @@ TEST(HubConfig, ExampleLoadsAndDuplicateCamerasAreRefused) {
   EXPECT_EQ(h->http.port, 8080);
   EXPECT_EQ(h->http.bind_address, "127.0.0.1");
   EXPECT_TRUE(h->dds.config.is_absolute());
+  EXPECT_EQ(h->http.cors_allow_origins, "*") << "the API's data is public by default; tokens guard the rest";
+  EXPECT_TRUE(load_hub(test::source_dir() / "config/hub.yaml", {"http.cors_allow_origins=https://a.example http://b.example:8000"}));
+  for (const std::string bad : {"https://a.example/", "ftp://a.example", "a.example", "https://"}) {
+    auto c = load_hub(test::source_dir() / "config/hub.yaml", {"http.cors_allow_origins=" + bad});
+    ASSERT_FALSE(c) << bad;
+    EXPECT_NE(c.error().message.find("http.cors_allow_origins"), std::string::npos) << c.error().message;
+  }
   auto dup = load_hub(test::source_dir() / "config/hub.yaml", {"cameras=[{id: a}, {id: a}]"});
   ASSERT_FALSE(dup);
   EXPECT_NE(dup.error().message.find("cameras[1].id: duplicates cameras[0].id \"a\""), std::string::npos);

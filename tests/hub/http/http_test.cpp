@@ -14,7 +14,9 @@
 #include "tests/support/tls.hpp"
 
 #include <openssl/ssl.h>
+#include <algorithm>
 #include <atomic>
+#include <sstream>
 #include <thread>
 
 namespace livemap::hub::http {
@@ -83,6 +85,90 @@ TEST_F(ServerTest, ServesJsonOverRealSockets) {
   EXPECT_EQ(r.status, 200);
   EXPECT_EQ(nlohmann::json::parse(r.body)["hello"], "world");
   EXPECT_EQ(test::http_get(server->port(), "/missing").status, 404);
+}
+
+// The value of a header in a raw reply (case-insensitive name), "" when absent.
+std::string header_of(const std::string& reply, std::string name) {
+  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::istringstream in(reply);
+  for (std::string line; std::getline(in, line) && line != "\r";) {
+    const auto colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    std::string key = line.substr(0, colon);
+    std::transform(key.begin(), key.end(), key.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (key != name) continue;
+    std::string value = line.substr(colon + 1);
+    while (!value.empty() && (value.front() == ' ')) value.erase(value.begin());
+    while (!value.empty() && (value.back() == '\r' || value.back() == ' ')) value.pop_back();
+    return value;
+  }
+  return "";
+}
+
+// RFC 9110 §9.3.2: HEAD answers with GET's header, Content-Length included, and no body.
+TEST_F(ServerTest, HeadSendsTheLengthGetWouldSendAndNoBody) {
+  const std::string get = test::raw_exchange(server->port(), "GET /items/12345 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  const std::string head = test::raw_exchange(server->port(), "HEAD /items/12345 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  const std::string body = R"({"id":"12345"})";
+  EXPECT_EQ(header_of(get, "content-length"), std::to_string(body.size())) << get;
+  EXPECT_EQ(header_of(head, "content-length"), std::to_string(body.size())) << head;
+  EXPECT_EQ(header_of(head, "content-type"), header_of(get, "content-type"));
+  EXPECT_EQ(head.substr(head.find("\r\n\r\n") + 4), "") << "no body after HEAD's header";
+  // Keep-alive after a HEAD: the next response on the connection is read whole, so nothing of
+  // a body was sent in between.
+  const std::string both = test::raw_exchange(server->port(),
+                                              "HEAD /hello HTTP/1.1\r\nHost: x\r\n\r\nGET /items/7 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(both.find(R"({"hello")"), std::string::npos) << both;
+  EXPECT_NE(both.find("HTTP/1.1 200 OK\r\n", both.find("\r\n\r\n")), std::string::npos) << both;
+  EXPECT_NE(both.find(R"({"id":"7"})"), std::string::npos) << both;
+}
+
+// OPTIONS names what a path allows; a method it does not allow gets 405 with Allow too.
+TEST_F(ServerTest, OptionsAndRefusedMethodsNameTheAllowedOnes) {
+  const std::string opt = test::raw_exchange(server->port(), "OPTIONS /items/3 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(opt.substr(0, 12), "HTTP/1.1 204") << opt;
+  EXPECT_EQ(header_of(opt, "allow"), "GET, HEAD, OPTIONS") << opt;
+  const std::string put = test::raw_exchange(server->port(), "PUT /hello HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(put.substr(0, 12), "HTTP/1.1 405") << put;
+  EXPECT_EQ(header_of(put, "allow"), "GET, HEAD, OPTIONS") << put;
+  const std::string none = test::raw_exchange(server->port(), "OPTIONS /nothing HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(none.substr(0, 12), "HTTP/1.1 404") << none;
+  EXPECT_EQ(header_of(opt, "access-control-allow-origin"), "") << "no CORS unless configured";
+}
+
+// CORS: an allowed origin's page may read responses (also errors, so it can show them) and a
+// preflight learns the methods and that Authorization may be sent; another origin gets
+// nothing; "*" allows any.
+TEST(Server, CorsHeadersGoToAllowedOriginsAndPreflightsAreAnswered) {
+  auto s = Server::create({.bind_address = "127.0.0.1", .port = 0, .cors_allow_origins = {"https://dash.example"}}, test_router());
+  ASSERT_TRUE(s) << s.error().message;
+  ASSERT_TRUE((*s)->start());
+  const uint16_t port = (*s)->port();
+  const std::string get = test::raw_exchange(port, "GET /hello HTTP/1.1\r\nHost: x\r\nOrigin: https://dash.example\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(header_of(get, "access-control-allow-origin"), "https://dash.example") << get;
+  EXPECT_EQ(header_of(get, "vary"), "Origin") << get;
+  EXPECT_NE(header_of(get, "access-control-expose-headers").find("Retry-After"), std::string::npos) << get;
+  const std::string missing = test::raw_exchange(port, "GET /gone HTTP/1.1\r\nHost: x\r\nOrigin: https://dash.example\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(missing.substr(0, 12), "HTTP/1.1 404");
+  EXPECT_EQ(header_of(missing, "access-control-allow-origin"), "https://dash.example");
+  const std::string pre = test::raw_exchange(port,
+                                             "OPTIONS /items/9 HTTP/1.1\r\nHost: x\r\nOrigin: https://dash.example\r\n"
+                                             "Access-Control-Request-Method: GET\r\nAccess-Control-Request-Headers: authorization\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(pre.substr(0, 12), "HTTP/1.1 204") << pre;
+  EXPECT_EQ(header_of(pre, "access-control-allow-origin"), "https://dash.example") << pre;
+  EXPECT_EQ(header_of(pre, "access-control-allow-methods"), "GET, HEAD, OPTIONS") << pre;
+  EXPECT_NE(header_of(pre, "access-control-allow-headers").find("Authorization"), std::string::npos) << pre;
+  EXPECT_EQ(header_of(pre, "access-control-max-age"), "600") << pre;
+  const std::string other = test::raw_exchange(port, "GET /hello HTTP/1.1\r\nHost: x\r\nOrigin: https://evil.example\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(other.substr(0, 12), "HTTP/1.1 200") << "served, but its page may not read it";
+  EXPECT_EQ(header_of(other, "access-control-allow-origin"), "") << other;
+
+  auto any = Server::create({.bind_address = "127.0.0.1", .port = 0, .cors_allow_origins = {"*"}}, test_router());
+  ASSERT_TRUE(any) << any.error().message;
+  ASSERT_TRUE((*any)->start());
+  const std::string star = test::raw_exchange((*any)->port(), "GET /hello HTTP/1.1\r\nHost: x\r\nOrigin: http://localhost:3000\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(header_of(star, "access-control-allow-origin"), "*") << star;
+  EXPECT_EQ(header_of(star, "vary"), "");
 }
 
 TEST_F(ServerTest, KeepAliveServesSeveralRequestsOnOneConnection) {
