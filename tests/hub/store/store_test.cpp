@@ -1,5 +1,7 @@
 #include <cmath>
 #include <mutex>
+#include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -29,6 +31,44 @@ TEST(Migrations, FreshDatabaseGetsTheWholeSchemaInWalMode) {
   // Running again changes nothing.
   ASSERT_TRUE(migrate(*db, 2000));
   EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM schema_migrations"), static_cast<int64_t>(migrations().size()));
+}
+
+// The README's schema table lists the status and health tables' columns in the database's
+// order (people write `SELECT *` against it): every column, none extra, in order.
+TEST(Migrations, TheReadmeListsTheStatusColumnsInTheDatabasesOrder) {
+  test::TempDir dir;
+  auto db = sql::Database::open(dir / "hub.sqlite3");
+  ASSERT_TRUE(db) << db.error().message;
+  ASSERT_TRUE(migrate(*db, 1000));
+  const std::string readme = test::read_file(test::source_dir() / "README.md");
+  for (const std::string table : {"camera_status", "edge_health"}) {
+    std::vector<std::string> actual;
+    auto st = db->prepare("SELECT name FROM pragma_table_info('" + table + "') ORDER BY cid");
+    ASSERT_TRUE(st) << st.error().message;
+    for (;;) {
+      auto more = st->step();
+      ASSERT_TRUE(more);
+      if (!*more) break;
+      actual.push_back(st->column_text(0));
+    }
+    // The row "| `table` | what | columns | …": the backticked names of its third cell, up to
+    // its indexes.
+    const auto row_at = readme.find("\n| `" + table + "` |");
+    ASSERT_NE(row_at, std::string::npos) << table;
+    const std::string row = readme.substr(row_at + 1, readme.find('\n', row_at + 1) - row_at - 1) + " ";
+    std::vector<std::string> cells;
+    for (std::size_t a = 1, b; (b = row.find(" | ", a)) != std::string::npos; a = b + 3) cells.push_back(row.substr(a, b - a));
+    ASSERT_GE(cells.size(), 3u) << row;
+    std::string columns = cells[2];
+    columns = columns.substr(0, columns.find("; index"));
+    std::vector<std::string> documented;
+    for (std::size_t a = 0; (a = columns.find('`', a)) != std::string::npos;) {
+      const std::size_t b = columns.find('`', a + 1);
+      documented.push_back(columns.substr(a + 1, b - a - 1));
+      a = b + 1;
+    }
+    EXPECT_EQ(documented, actual) << table << ": " << row;
+  }
 }
 
 TEST(Migrations, ADatabaseFromANewerHubIsRefused) {
