@@ -229,7 +229,7 @@ json object_feature(const LiveObject& o) {
                 {"width_m", round_to(s.width_m, 0.01)},
                 {"height_m", round_to(s.height_m, 0.01)},
                 {"confidence", round_to(s.confidence, 0.01)},
-                {"segment", s.segment_id},
+                {"segment", s.segment_id.empty() ? json(nullptr) : json(s.segment_id)},
                 {"t_capture", s.t_capture.iso8601()}}}};
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <charconv>
 #include <cmath>
 #include <deque>
 #include <set>
@@ -278,12 +279,15 @@ Response Router::dispatch(Request& request) const {
 
 void Broadcaster::publish(const std::string& event_type, std::string json_text) {
   auto m = std::make_shared<Message>();
-  m->sse_frame = "event: " + event_type + "\ndata: " + json_text + "\n\n";
   m->text = std::move(json_text);
   std::vector<std::shared_ptr<Subscriber>> live;
   {
     std::lock_guard lock(mu_);
     ++published_;
+    m->id = published_;
+    m->sse_frame = "id: " + std::to_string(m->id) + "\nevent: " + event_type + "\ndata: " + m->text + "\n\n";
+    recent_.push_back(m);
+    if (recent_.size() > kReplay) recent_.pop_front();
     live.reserve(subs_.size());
     for (auto it = subs_.begin(); it != subs_.end();) {
       if (auto sp = it->lock()) {
@@ -297,11 +301,27 @@ void Broadcaster::publish(const std::string& event_type, std::string json_text) 
   for (auto& sub : live) sub->deliver(m);
 }
 
-bool Broadcaster::subscribe(const std::shared_ptr<Subscriber>& s) {
+bool Broadcaster::subscribe(const std::shared_ptr<Subscriber>& s, std::optional<uint64_t> after, bool* resumed) {
   std::lock_guard lock(mu_);
   std::erase_if(subs_, [](const auto& w) { return w.expired(); });
   if (subs_.size() >= max_subscribers_) return false;
   subs_.push_back(s);
+  if (after) {
+    // Held: ids recent_.front()->id … published_; resumable from front − 1 on, and at most
+    // half a subscriber's queue at once (more would drop the client it is meant to help).
+    uint64_t oldest = recent_.empty() ? published_ + 1 : recent_.front()->id;
+    const uint64_t room = std::max<uint64_t>(1, max_queued_ / 2);
+    if (published_ >= room) oldest = std::max(oldest, published_ - room + 1);
+    const bool ok = *after <= published_ && *after + 1 >= oldest;
+    if (resumed) *resumed = ok;
+    // Delivered under the lock: a message published from now on reaches this subscriber
+    // only after these (publish takes the lock before it delivers).
+    if (ok) {
+      for (const auto& m : recent_) {
+        if (m->id > *after) s->deliver(m);
+      }
+    }
+  }
   return true;
 }
 
@@ -359,11 +379,15 @@ class StreamSession : public Broadcaster::Subscriber, public std::enable_shared_
 
  protected:
   Derived& self() { return static_cast<Derived&>(*this); }
-  void begin() {
-    if (!channel_->subscribe(this->shared_from_this())) {
+  // `after`: the client's Last-Event-ID; false when it asked to resume and cannot.
+  bool begin(std::optional<uint64_t> after = std::nullopt) {
+    bool resumed = true;
+    if (!channel_->subscribe(this->shared_from_this(), after, &resumed)) {
       log::component("hub.http")->warn("stream refused a client: subscriber limit reached");
-      return finish();
+      finish();
+      return true;
     }
+    return resumed;
   }
   void write_next() {
     if (queue_.empty() || closed_) {
@@ -415,13 +439,33 @@ class SseSession final : public StreamSession<SseSession<Stream>> {
       : StreamSession<SseSession<Stream>>(std::move(channel)), stream_(std::move(stream)) {}
   auto executor() { return stream_.get_executor(); }
 
-  void run() {
+  // `last_event_id`: the Last-Event-ID header of a reconnecting EventSource. The messages
+  // since it follow at once; when they are gone, a `reset` event first tells the client to
+  // load the state again (GET /api/v1/objects) before it applies updates.
+  void run(std::optional<std::string> last_event_id = std::nullopt) {
+    std::optional<uint64_t> after;
+    bool unreadable = false;
+    if (last_event_id) {
+      uint64_t v = 0;
+      const auto* end = last_event_id->data() + last_event_id->size();
+      const auto [p, ec] = std::from_chars(last_event_id->data(), end, v);
+      if (ec == std::errc() && p == end) {
+        after = v;
+      } else {
+        unreadable = true;
+      }
+    }
     header_ = std::string("HTTP/1.1 200 OK\r\nServer: livemap-hub/") + kVersion +
               "\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\nConnection: close\r\n"
-              "X-Accel-Buffering: no\r\n\r\n: livemap stream\n\n";
-    asio::async_write(stream_, asio::buffer(header_), [me = this->shared_from_this()](beast::error_code ec, std::size_t) {
+              "X-Accel-Buffering: no\r\n\r\n: livemap stream\nretry: 2000\n\n";
+    asio::async_write(stream_, asio::buffer(header_), [me = this->shared_from_this(), after, unreadable](beast::error_code ec, std::size_t) {
       if (ec) return me->finish();
-      me->begin();
+      if (!me->begin(after) || unreadable) {
+        auto reset = std::make_shared<Broadcaster::Message>();
+        reset->sse_frame = "event: reset\ndata: {\"reason\":\"the messages after Last-Event-ID are no longer held: load the state again\"}\n\n";
+        me->queue_.push_front(std::move(reset));
+        if (!me->writing_) me->write_next();
+      }
       me->watch();
     });
   }
@@ -563,7 +607,7 @@ class HttpSession {
         if (upgrade) {
           std::make_shared<WsSession<Stream>>(derived().release_stream(), channel)->run(parser_->release());
         } else {
-          std::make_shared<SseSession<Stream>>(derived().release_stream(), channel)->run();
+          std::make_shared<SseSession<Stream>>(derived().release_stream(), channel)->run(request.header("last-event-id"));
         }
         return;
       }

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -46,8 +47,9 @@ struct Response {
 class Broadcaster {
  public:
   struct Message {
+    uint64_t id = 0;        // 1, 2, … in the order published
     std::string text;       // the JSON payload (WebSocket text frame)
-    std::string sse_frame;  // "event: <type>\ndata: <text>\n\n"
+    std::string sse_frame;  // "id: <id>\nevent: <type>\ndata: <text>\n\n"
   };
   class Subscriber {
    public:
@@ -62,8 +64,13 @@ class Broadcaster {
   uint64_t dropped_clients() const;
   std::size_t max_queued() const { return max_queued_; }
 
-  // For the server's sessions.
-  bool subscribe(const std::shared_ptr<Subscriber>& s);
+  // For the server's sessions. With `after` (an SSE client's Last-Event-ID), the messages
+  // published since that id are delivered first, in order and without a gap before the live
+  // ones; when they are no longer held (the last `kReplay`, and at most half of
+  // `max_queued`), or the id is not one this channel gave, `*resumed` is set false (the
+  // client must reload the state).
+  static constexpr std::size_t kReplay = 256;
+  bool subscribe(const std::shared_ptr<Subscriber>& s, std::optional<uint64_t> after = std::nullopt, bool* resumed = nullptr);
   void unsubscribe(const Subscriber* s);
   void count_dropped();
 
@@ -72,6 +79,7 @@ class Broadcaster {
   std::size_t max_queued_;
   mutable std::mutex mu_;
   std::vector<std::weak_ptr<Subscriber>> subs_;
+  std::deque<std::shared_ptr<const Message>> recent_;  // the last kReplay messages
   uint64_t published_ = 0;
   uint64_t dropped_ = 0;
 };

@@ -202,6 +202,13 @@ function connectStream() {
     report();
     fitOnce();
   });
+  // The browser reconnects with Last-Event-ID and the hub sends what it missed; when that is
+  // no longer held the hub says reset: the objects are loaded again from scratch.
+  es.addEventListener('reset', () => {
+    for (const id of [...objectMarkers.keys()]) removeObject(id);
+    loadObjects().then(report).catch(() => {});
+    document.body.dataset.resets = String(Number(document.body.dataset.resets || 0) + 1);
+  });
   es.onerror = () => { document.getElementById('status').textContent = 'stream interrupted; reconnecting…'; };
 }
 

@@ -223,6 +223,7 @@ TEST(Api, ObjectsByBboxWithLimits) {
   ASSERT_EQ(all["features"].size(), 1u);
   EXPECT_EQ(all["features"][0]["properties"]["track"], "abcdef0123456789") << "64-bit ids as hex strings (JSON numbers lose bits)";
   EXPECT_EQ(all["features"][0]["properties"]["class"], "car");
+  EXPECT_TRUE(all["features"][0]["properties"]["segment"].is_null()) << "off every segment: null, not \"\"";
   EXPECT_EQ(Api::body(api.get("/api/v1/objects?bbox=-0.95,51.43,-0.93,51.45"))["features"].size(), 1u);
   EXPECT_EQ(Api::body(api.get("/api/v1/objects?bbox=0,0,0.1,0.1"))["features"].size(), 0u);
   EXPECT_EQ(api.get("/api/v1/objects?bbox=-10,40,10,60").status, 400) << "too large an area";

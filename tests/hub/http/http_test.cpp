@@ -209,6 +209,53 @@ struct StreamServer {
   std::unique_ptr<Server> server;
 };
 
+// SSE frames carry ids; an EventSource reconnecting with Last-Event-ID gets what it missed,
+// in order, or a reset event when that is no longer held (or the id is not one given).
+TEST(Stream, SseClientsResumeAfterLastEventIdOrAreToldToReload) {
+  StreamServer srv;  // max_queued 4: at most 2 messages are replayed
+  for (int i = 1; i <= 3; ++i) srv.channel->publish("update", "{\"n\":" + std::to_string(i) + "}");
+  const uint16_t port = srv.server->port();
+  auto connect = [&](const std::string& last_id) {
+    std::string req = "GET /stream HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\n";
+    if (!last_id.empty()) req += "Last-Event-ID: " + last_id + "\r\n";
+    // An EventSource keeps its side open (the server takes a closed one for a client gone):
+    // what arrives within a second.
+    boost::asio::io_context ioc;
+    boost::asio::ip::tcp::socket sock(ioc);
+    sock.connect({boost::asio::ip::make_address("127.0.0.1"), port});
+    timeval tv{.tv_sec = 1, .tv_usec = 0};
+    ::setsockopt(sock.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    boost::asio::write(sock, boost::asio::buffer(req + "\r\n"));
+    std::string out;
+    std::array<char, 4096> buf{};
+    for (;;) {
+      const ssize_t n = ::recv(sock.native_handle(), buf.data(), buf.size(), 0);
+      if (n <= 0) break;
+      out.append(buf.data(), static_cast<std::size_t>(n));
+    }
+    return out;
+  };
+  const std::string resumed = connect("1");
+  EXPECT_NE(resumed.find("retry: 2000\n"), std::string::npos) << resumed;
+  const auto two = resumed.find("id: 2\nevent: update\ndata: {\"n\":2}\n\n"), three = resumed.find("id: 3\nevent: update\ndata: {\"n\":3}\n\n");
+  ASSERT_NE(two, std::string::npos) << resumed;
+  ASSERT_NE(three, std::string::npos) << resumed;
+  EXPECT_LT(two, three);
+  EXPECT_EQ(resumed.find("id: 1\n"), std::string::npos) << "the client had it";
+  EXPECT_EQ(resumed.find("event: reset"), std::string::npos);
+  const std::string current = connect("3");
+  EXPECT_EQ(current.find("id: "), std::string::npos) << "nothing missed: " << current;
+  EXPECT_EQ(current.find("event: reset"), std::string::npos);
+  for (const std::string gone : {"0", "99", "yesterday"}) {
+    const std::string r = connect(gone);
+    EXPECT_NE(r.find("event: reset\n"), std::string::npos) << gone << ": " << r;
+    EXPECT_EQ(r.find("id: "), std::string::npos) << gone << ": nothing replayed after a reset: " << r;
+  }
+  const std::string fresh = connect("");
+  EXPECT_EQ(fresh.find("event: reset"), std::string::npos) << "a first connection needs no reset";
+  EXPECT_EQ(fresh.find("id: "), std::string::npos) << "and gets only what is published from now on";
+}
+
 TEST(Stream, AWebSocketClientSendingAHugeFrameIsClosedBeforeItIsBuffered) {
   StreamServer srv;
   const auto& channel = srv.channel;
