@@ -6,6 +6,7 @@
 #include <charconv>
 #include <cmath>
 #include <deque>
+#include <random>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -277,6 +278,23 @@ Response Router::dispatch(Request& request) const {
   return error_response(404, "no such resource: " + request.path);
 }
 
+Broadcaster::Broadcaster(std::size_t max_subscribers, std::size_t max_queued)
+    : max_subscribers_(max_subscribers), max_queued_(max_queued) {
+  std::random_device rd;
+  epoch_ = fmt::format("{:08x}", rd());
+}
+
+std::optional<uint64_t> Broadcaster::sequence_of(std::string_view event_id) const {
+  if (event_id.size() <= epoch_.size() + 1 || event_id.substr(0, epoch_.size()) != epoch_ || event_id[epoch_.size()] != '-') {
+    return std::nullopt;
+  }
+  const std::string_view digits = event_id.substr(epoch_.size() + 1);
+  uint64_t n = 0;
+  const auto [p, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), n);
+  if (ec != std::errc() || p != digits.data() + digits.size()) return std::nullopt;
+  return n;
+}
+
 void Broadcaster::publish(const std::string& event_type, std::string json_text) {
   auto m = std::make_shared<Message>();
   m->text = std::move(json_text);
@@ -285,7 +303,7 @@ void Broadcaster::publish(const std::string& event_type, std::string json_text) 
     std::lock_guard lock(mu_);
     ++published_;
     m->id = published_;
-    m->sse_frame = "id: " + std::to_string(m->id) + "\nevent: " + event_type + "\ndata: " + m->text + "\n\n";
+    m->sse_frame = "id: " + epoch_ + "-" + std::to_string(m->id) + "\nevent: " + event_type + "\ndata: " + m->text + "\n\n";
     recent_.push_back(m);
     if (recent_.size() > kReplay) recent_.pop_front();
     live.reserve(subs_.size());
@@ -446,14 +464,8 @@ class SseSession final : public StreamSession<SseSession<Stream>> {
     std::optional<uint64_t> after;
     bool unreadable = false;
     if (last_event_id) {
-      uint64_t v = 0;
-      const auto* end = last_event_id->data() + last_event_id->size();
-      const auto [p, ec] = std::from_chars(last_event_id->data(), end, v);
-      if (ec == std::errc() && p == end) {
-        after = v;
-      } else {
-        unreadable = true;
-      }
+      after = this->channel_->sequence_of(*last_event_id);
+      unreadable = !after;  // another hub process's id, or none this hub gives
     }
     header_ = std::string("HTTP/1.1 200 OK\r\nServer: livemap-hub/") + kVersion +
               "\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\nConnection: close\r\n"

@@ -12,6 +12,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "common/core/result.hpp"
@@ -49,20 +50,24 @@ class Broadcaster {
   struct Message {
     uint64_t id = 0;        // 1, 2, … in the order published
     std::string text;       // the JSON payload (WebSocket text frame)
-    std::string sse_frame;  // "id: <id>\nevent: <type>\ndata: <text>\n\n"
+    std::string sse_frame;  // "id: <epoch>-<id>\nevent: <type>\ndata: <text>\n\n"
   };
   class Subscriber {
    public:
     virtual ~Subscriber() = default;
     virtual void deliver(std::shared_ptr<const Message> m) = 0;
   };
-  explicit Broadcaster(std::size_t max_subscribers = 10'000, std::size_t max_queued = 256)
-      : max_subscribers_(max_subscribers), max_queued_(max_queued) {}
+  explicit Broadcaster(std::size_t max_subscribers = 10'000, std::size_t max_queued = 256);
   void publish(const std::string& event_type, std::string json_text);
   std::size_t subscribers() const;
   uint64_t published() const;
   uint64_t dropped_clients() const;
   std::size_t max_queued() const { return max_queued_; }
+  // SSE ids are "<epoch>-<n>", the epoch random per channel (per hub process), so an id
+  // given by an earlier process is never taken for one of this one's.
+  const std::string& epoch() const { return epoch_; }
+  // n of an SSE id this channel gave; nullopt for another epoch or an unreadable id.
+  std::optional<uint64_t> sequence_of(std::string_view event_id) const;
 
   // For the server's sessions. With `after` (an SSE client's Last-Event-ID), the messages
   // published since that id are delivered first, in order and without a gap before the live
@@ -77,6 +82,7 @@ class Broadcaster {
  private:
   std::size_t max_subscribers_;
   std::size_t max_queued_;
+  std::string epoch_;
   mutable std::mutex mu_;
   std::vector<std::weak_ptr<Subscriber>> subs_;
   std::deque<std::shared_ptr<const Message>> recent_;  // the last kReplay messages

@@ -235,18 +235,24 @@ TEST(Stream, SseClientsResumeAfterLastEventIdOrAreToldToReload) {
     }
     return out;
   };
-  const std::string resumed = connect("1");
+  const std::string e = srv.channel->epoch();
+  ASSERT_EQ(e.size(), 8u);
+  const std::string resumed = connect(e + "-1");
   EXPECT_NE(resumed.find("retry: 2000\n"), std::string::npos) << resumed;
-  const auto two = resumed.find("id: 2\nevent: update\ndata: {\"n\":2}\n\n"), three = resumed.find("id: 3\nevent: update\ndata: {\"n\":3}\n\n");
+  const auto two = resumed.find("id: " + e + "-2\nevent: update\ndata: {\"n\":2}\n\n"),
+             three = resumed.find("id: " + e + "-3\nevent: update\ndata: {\"n\":3}\n\n");
   ASSERT_NE(two, std::string::npos) << resumed;
   ASSERT_NE(three, std::string::npos) << resumed;
   EXPECT_LT(two, three);
-  EXPECT_EQ(resumed.find("id: 1\n"), std::string::npos) << "the client had it";
+  EXPECT_EQ(resumed.find("id: " + e + "-1\n"), std::string::npos) << "the client had it";
   EXPECT_EQ(resumed.find("event: reset"), std::string::npos);
-  const std::string current = connect("3");
+  const std::string current = connect(e + "-3");
   EXPECT_EQ(current.find("id: "), std::string::npos) << "nothing missed: " << current;
   EXPECT_EQ(current.find("event: reset"), std::string::npos);
-  for (const std::string gone : {"0", "99", "yesterday"}) {
+  // Too old to replay (0: three missed, two are replayed at most), never given, an earlier
+  // hub process's epoch, unreadable.
+  const std::string other_epoch = e == "00000000" ? "00000001" : "00000000";
+  for (const std::string& gone : {e + "-0", e + "-99", other_epoch + "-2", std::string("2"), std::string("yesterday")}) {
     const std::string r = connect(gone);
     EXPECT_NE(r.find("event: reset\n"), std::string::npos) << gone << ": " << r;
     EXPECT_EQ(r.find("id: "), std::string::npos) << gone << ": nothing replayed after a reset: " << r;
