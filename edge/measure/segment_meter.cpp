@@ -51,9 +51,7 @@ int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eige
 }
 
 SegmentMeter::SegmentMeter(const config::CameraConfig& camera)
-    : camera_id_(camera.id),
-      window_s_(camera.measure.window_s),
-      lag_s_(camera.measure.count_lag_s) {
+    : camera_id_(camera.id), window_s_(camera.measure.window_s), lag_s_(camera.measure.count_lag_s) {
   for (const auto& s : camera.segments) {
     Segment seg;
     seg.id = s.id;

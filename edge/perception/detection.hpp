@@ -65,6 +65,7 @@ std::vector<Detection> suppress_overlaps(std::vector<Detection> detections, doub
 // An empty mask keeps all.
 void apply_roi(const cv::Mat& mask, std::vector<Detection>& detections);
 
+double intersection_area(const geo::BoxPx& a, const geo::BoxPx& b);  // pixels², 0 when apart
 double intersection_over_union(const geo::BoxPx& a, const geo::BoxPx& b);
 
 }  // namespace livemap::edge

@@ -215,10 +215,7 @@ class MotionFusedDetector final : public Detector {
       bool covered = false;
       for (std::size_t i = 0; i < from_network && !covered; ++i) {
         const auto& n = (*found)[i].box;
-        const double x0 = std::max(b.box.left, n.left), y0 = std::max(b.box.top, n.top);
-        const double x1 = std::min(b.box.left + b.box.width, n.left + n.width), y1 = std::min(b.box.top + b.box.height, n.top + n.height);
-        const double inter = std::max(0.0, x1 - x0) * std::max(0.0, y1 - y0);
-        covered = inter >= kCoveredShare * std::min(area, n.width * n.height);
+        covered = intersection_area(b.box, n) >= kCoveredShare * std::min(area, n.width * n.height);
       }
       if (covered) continue;
       b.object_class = ObjectClass::kUnknown;
@@ -288,10 +285,14 @@ std::optional<ObjectClass> object_class_from_name(std::string_view name) {
   return std::nullopt;
 }
 
-double intersection_over_union(const geo::BoxPx& a, const geo::BoxPx& b) {
+double intersection_area(const geo::BoxPx& a, const geo::BoxPx& b) {
   const double x0 = std::max(a.left, b.left), y0 = std::max(a.top, b.top);
   const double x1 = std::min(a.left + a.width, b.left + b.width), y1 = std::min(a.top + a.height, b.top + b.height);
-  const double inter = std::max(0.0, x1 - x0) * std::max(0.0, y1 - y0);
+  return std::max(0.0, x1 - x0) * std::max(0.0, y1 - y0);
+}
+
+double intersection_over_union(const geo::BoxPx& a, const geo::BoxPx& b) {
+  const double inter = intersection_area(a, b);
   const double uni = a.width * a.height + b.width * b.height - inter;
   return uni > 0 ? inter / uni : 0;
 }
