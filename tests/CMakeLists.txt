@@ -102,6 +102,7 @@ add_dependencies(test_integration_clouds_test livemap-edge livemap-hub)
 
 livemap_test(NAME common/geometry/camera_test SOURCES common/geometry/camera_test.cpp DEPS livemap_geometry)
 livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_test.cpp DEPS livemap_geometry GDAL::GDAL TIMEOUT 900)
+livemap_test(NAME common/pointcloud/las_test SOURCES common/pointcloud/las_test.cpp DEPS livemap_pointcloud)
 livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp DEPS livemap_geometry TIMEOUT 900)
 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.

@@ -8,6 +8,7 @@
 #include "common/config/livemap_config.hpp"
 #include "edge/calib/calib.hpp"
 #include "edge/calib/camera_yaml.hpp"
+#include "edge/calib/surfaces.hpp"
 
 namespace {
 
@@ -106,6 +107,37 @@ int main(int argc, char** argv) {
   tile->add_option("--camera", camera_yaml_path)->required();
   tile->add_option("-o,--output", tile_out)->required();
   tile->add_option("--max-range", max_range, "How far the tile reaches from the camera (m)");
+
+  // Surfaces from point clouds
+  auto* dfp = app.add_subcommand("dsm-from-points", "A DSM (and DEM) GeoTIFF in metres from a LAS point cloud");
+  calib::DsmFromPointsOptions dp;
+  std::vector<int> dsm_classes;
+  bool all_returns = false;
+  dfp->add_option("--points", dp.points, "LAS 1.0-1.4 file (LAZ must be decompressed first)")->required();
+  dfp->add_option("-o,--output", dp.dsm_out, "DSM GeoTIFF to write")->required();
+  dfp->add_option("--dem-out", dp.dem_out, "Also write the DEM (ground, class 2, interpolated)");
+  dfp->add_option("--cell", dp.raster.cell_m, "Cell size (m)")->check(CLI::Range(0.01, 1000.0));
+  dfp->add_option("--classes", dsm_classes, "ASPRS classes that make the DSM (default: all but noise 7, 18)")->delimiter(',');
+  dfp->add_flag("--all-returns", all_returns, "Use every return for the DSM, not only first returns");
+  dfp->add_option("--fill-radius", dp.raster.fill_radius_m, "DSM holes filled up to this far (m; default 3 cells)");
+  dfp->add_option("--dem-radius", dp.raster.dem_radius_m, "DEM holes (under buildings) filled up to this far (m)");
+  dfp->add_option("--srs", dp.srs, "The file's CRS, replacing what it declares (EPSG:N, WKT or PROJ)");
+  dfp->add_option("--t-srs", dp.t_srs, "Output CRS (projected, metres); default: the file's projection in metres");
+
+  auto* cmp = app.add_subcommand("compare-surfaces", "Register two surfaces (LAS or DSM) and report how far they disagree");
+  calib::CompareOptions co;
+  cmp->add_option("--reference", co.reference, "Reference surface: LAS or DSM GeoTIFF")->required();
+  cmp->add_option("--test", co.test, "Surface to register onto it: LAS or DSM GeoTIFF")->required();
+  cmp->add_option("--srs-reference", co.srs_reference, "CRS of the reference, replacing what it declares");
+  cmp->add_option("--srs-test", co.srs_test, "CRS of the test, replacing what it declares");
+  cmp->add_option("--voxel", co.registration.voxel_m, "Coarse scale (m; default from the extent)");
+  cmp->add_flag("!--no-coarse", co.registration.coarse, "Start ICP from no motion, without the feature search");
+  cmp->add_flag("!--no-register", co.registration.align, "Measure the distances as the surfaces stand, without registering them");
+  cmp->add_option("--plot", co.plot_out, "PNG of the distance histogram");
+  cmp->add_option("--changes", co.changes_out, "GeoTIFF of where the aligned surfaces differ by more than --threshold");
+  cmp->add_option("--threshold", co.change_threshold_m, "Height difference that counts as a change (m)")->check(CLI::PositiveNumber);
+  cmp->add_option("--change-cell", co.change_cell_m, "Cell of the change raster (m)")->check(CLI::PositiveNumber);
+  for (auto* sub : {dfp, cmp}) sub->add_flag("--json", as_json, "One JSON object");
 
   CLI11_PARSE(app, argc, argv);
 
@@ -237,6 +269,83 @@ int main(int argc, char** argv) {
     if (!r) return fail(r.error());
     std::printf("%s: %dx%d cells, EPSG:%d bounds %.1f %.1f %.1f %.1f\n", tile_out.c_str(), r->width, r->height, c->site.crs_epsg,
                 r->bounds_in_crs[0], r->bounds_in_crs[1], r->bounds_in_crs[2], r->bounds_in_crs[3]);
+    return 0;
+  }
+  if (dfp->parsed()) {
+    dp.raster.dsm_classes = dsm_classes;
+    dp.raster.first_returns_only = !all_returns;
+    auto r = calib::dsm_from_points(dp);
+    if (!r) return fail(r.error());
+    const auto& g = r->grid;
+    const double mpts = r->seconds > 0 ? static_cast<double>(g.points_read) / r->seconds : 0;
+    if (as_json) {
+      json j{{"dsm", dp.dsm_out.string()}, {"width", g.width}, {"height", g.height}, {"cell_m", g.cell},
+             {"bounds", {g.x0, g.y_top - g.height * g.cell, g.x0 + g.width * g.cell, g.y_top}}, {"epsg", g.epsg},
+             {"units", "metre"}, {"crs", r->crs_note}, {"points_read", g.points_read}, {"points_dsm", g.points_used_dsm},
+             {"points_withheld", g.points_withheld}, {"dsm_cells_measured", g.dsm_cells_measured},
+             {"dsm_cells_filled", g.dsm_cells_filled}, {"dsm_cells_nodata", g.dsm_cells_nodata}, {"seconds", r->seconds},
+             {"points_per_s", mpts}};
+      if (!dp.dem_out.empty()) {
+        j["dem"] = dp.dem_out.string();
+        j["points_ground"] = g.points_ground;
+        j["dem_cells_measured"] = g.dem_cells_measured;
+        j["dem_cells_filled"] = g.dem_cells_filled;
+        j["dem_cells_nodata"] = g.dem_cells_nodata;
+      }
+      std::printf("%s\n", j.dump().c_str());
+    } else {
+      std::printf("%s: %dx%d cells of %g m, %s, x, y and z in metres\n", dp.dsm_out.c_str(), g.width, g.height, g.cell,
+                  g.epsg ? ("EPSG:" + std::to_string(g.epsg)).c_str() : "a CRS without EPSG code");
+      std::printf("  %s\n", r->crs_note.c_str());
+      std::printf("  %llu points read, %llu in the DSM; cells measured %llu, filled %llu, nodata %llu\n",
+                  static_cast<unsigned long long>(g.points_read), static_cast<unsigned long long>(g.points_used_dsm),
+                  static_cast<unsigned long long>(g.dsm_cells_measured), static_cast<unsigned long long>(g.dsm_cells_filled),
+                  static_cast<unsigned long long>(g.dsm_cells_nodata));
+      if (!dp.dem_out.empty()) {
+        std::printf("%s: DEM from %llu ground points; cells measured %llu, filled %llu, nodata %llu\n", dp.dem_out.c_str(),
+                    static_cast<unsigned long long>(g.points_ground), static_cast<unsigned long long>(g.dem_cells_measured),
+                    static_cast<unsigned long long>(g.dem_cells_filled), static_cast<unsigned long long>(g.dem_cells_nodata));
+      }
+    }
+    return 0;
+  }
+  if (cmp->parsed()) {
+    auto r = calib::compare_surfaces(co);
+    if (!r) return fail(r.error());
+    const auto& g = r->registration;
+    const Eigen::Vector3d t = g.translation();
+    json m = json::array();
+    for (int i = 0; i < 4; ++i) m.push_back({g.test_to_reference(i, 0), g.test_to_reference(i, 1), g.test_to_reference(i, 2), g.test_to_reference(i, 3)});
+    const auto& d = r->distances;
+    json j{{"reference", co.reference.string()}, {"test", co.test.string()}, {"reference_kind", r->reference_kind},
+           {"test_kind", r->test_kind}, {"crs", r->crs_name}, {"reference_points", r->reference_points},
+           {"test_points", r->test_points}, {"coarse", g.coarse}, {"test_to_reference", m},
+           {"rotation_deg", g.rotation_deg()}, {"translation_m", {t.x(), t.y(), t.z()}}, {"rmse_m", g.rmse_m},
+           {"fitness", g.fitness}, {"compared_points", d.compared}, {"within_5cm", d.within_5cm},
+           {"within_10cm", d.within_10cm}, {"within_20cm", d.within_20cm}, {"mean_m", d.mean_m}, {"median_m", d.median_m},
+           {"p95_m", d.p95_m}, {"plane_within_5cm", d.plane_within_5cm}, {"plane_within_10cm", d.plane_within_10cm},
+           {"plane_within_20cm", d.plane_within_20cm}, {"plane_median_m", d.plane_median_m}, {"histogram_bin_m", d.bin_m}, {"histogram", d.histogram},
+           {"seconds", {{"normals", g.seconds_normals}, {"coarse", g.seconds_coarse}, {"icp", g.seconds_icp}}}};
+    if (!co.changes_out.empty()) {
+      j["changes"] = {{"file", co.changes_out.string()}, {"threshold_m", co.change_threshold_m}, {"cells_compared", r->cells_compared},
+                      {"cells_changed", r->cells_changed}, {"changed_area_m2", r->changed_area_m2}};
+    }
+    if (as_json) {
+      std::printf("%s\n", j.dump().c_str());
+    } else {
+      std::printf("test %s (%s, %zu points) onto reference %s (%s, %zu points), %s\n", co.test.c_str(), r->test_kind.c_str(),
+                  r->test_points, co.reference.c_str(), r->reference_kind.c_str(), r->reference_points, r->crs_name.c_str());
+      std::printf("  rotation %.4f deg, translation %.4f %.4f %.4f m (coarse start: %s)\n", g.rotation_deg(), t.x(), t.y(), t.z(), g.coarse.c_str());
+      std::printf("  ICP inlier RMSE %.4f m, fitness %.3f\n", g.rmse_m, g.fitness);
+      std::printf("  %zu test points over the reference: within 5 cm %.1f %%, 10 cm %.1f %%, 20 cm %.1f %%; median %.3f m, p95 %.3f m\n",
+                  d.compared, 100 * d.within_5cm, 100 * d.within_10cm, 100 * d.within_20cm, d.median_m, d.p95_m);
+      std::printf("  to the reference's local plane: within 5 cm %.1f %%, 10 cm %.1f %%, 20 cm %.1f %%; median %.3f m\n",
+                  100 * d.plane_within_5cm, 100 * d.plane_within_10cm, 100 * d.plane_within_20cm, d.plane_median_m);
+      if (!co.changes_out.empty()) {
+        std::printf("  %s: %zu of %zu cells differ by more than %g m (%.0f m²)\n", co.changes_out.c_str(), r->cells_changed,
+                    r->cells_compared, co.change_threshold_m, r->changed_area_m2);
+      }
+    }
     return 0;
   }
   return 2;
