@@ -107,8 +107,8 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
-  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp
-  DEPS livemap_edge_app livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
+  DEPS livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
@@ -133,6 +133,10 @@ set_tests_properties(bench/api_tls_smoke PROPERTIES LABELS "unit;bench;dds;secur
   PASS_REGULAR_EXPRESSION "\"tls\":true.*\"tls_handshake_failures\":0")
 add_test(NAME bench/infer_smoke COMMAND livemap-bench infer --segments 1000 --repeats 2 --json)
 set_tests_properties(bench/infer_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"one_update_flow_and_speed\":\\[\\{\"bp_converged\"")
+add_test(NAME bench/surfaces_smoke COMMAND livemap-bench surfaces --las ${PROJECT_SOURCE_DIR}/../shared/data/dsm/autzen/autzen_trim.las
+         --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif --raster-points 300000 --repeats 1 --trials 1 --icp-points 100000 --json)
+set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
+  PASS_REGULAR_EXPRESSION "\"icp_million\":\\{.*\"known_motion\":\\{.*\"worst_error_deg\".*\"rasterize\":\\{.*\"rasterize_points_per_s\"")
 add_test(NAME bench/clouds_smoke COMMAND livemap-bench clouds --cameras 4 --grid 50 --json)
 set_tests_properties(bench/clouds_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"cells\":2500,\"samples\":68,\"update_ms\"")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt
@@ -143,6 +147,7 @@ find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)   # 
 livemap_test(NAME edge/calib/calib_test SOURCES edge/calib/calib_test.cpp
   DEPS livemap_edge_calib opencv_calib3d GDAL::GDAL ${GEOGRAPHICLIB_LIBRARY} TIMEOUT 300)
 livemap_test(NAME edge/app/georeferencing_test SOURCES edge/app/georeferencing_test.cpp DEPS livemap_edge_app)
+livemap_test(NAME edge/calib/surfaces_test SOURCES edge/calib/surfaces_test.cpp DEPS livemap_edge_calib livemap_geometry TIMEOUT 300)
 livemap_test(NAME edge/calib/calib_cli_test SOURCES edge/calib/calib_cli_test.cpp
   DEPS livemap_edge_calib nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
 add_dependencies(test_edge_calib_calib_cli_test livemap-calib)

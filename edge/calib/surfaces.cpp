@@ -74,8 +74,14 @@ std::shared_ptr<open3d::geometry::PointCloud> make_cloud(const std::vector<Eigen
   return c;
 }
 
+// Normals from the 20 nearest neighbours, within `radius` when one is given (a radius search
+// on a dense cloud visits every point inside it before keeping 20: dense clouds use k only).
 void add_normals(open3d::geometry::PointCloud& c, double radius) {
-  c.EstimateNormals(open3d::geometry::KDTreeSearchParamHybrid(radius, 20));
+  if (radius > 0) {
+    c.EstimateNormals(open3d::geometry::KDTreeSearchParamHybrid(radius, 20));
+  } else {
+    c.EstimateNormals(open3d::geometry::KDTreeSearchParamKNN(20));
+  }
   c.OrientNormalsToAlignWithDirection(Eigen::Vector3d::UnitZ());
 }
 
@@ -124,16 +130,38 @@ Result<Registration> register_clouds(const std::vector<Eigen::Vector3d>& referen
   }
   const Eigen::Vector3d extent = ref->GetMaxBound() - ref->GetMinBound();
   const double diag = extent.head<2>().norm();
-  const double v = o.voxel_m > 0 ? o.voxel_m : std::clamp(diag / 100.0, 0.5, 10.0);
+  const double v = o.voxel_m > 0 ? o.voxel_m : std::clamp(diag / 60.0, 0.5, 15.0);
 
-  // Coarse: FPFH on voxel-downsampled clouds, matched in RANSAC; kept only when it explains
-  // more of the test cloud than no motion at all (clouds already close need no search).
+  // Every scale below works on clouds of at most max_fine_points, drawn at random: the last
+  // ICP scale uses them as they are (a plane through 20 neighbours is as good a target at
+  // 0.5 m spacing as at 0.3 m, and normals and k-d trees cost in proportion), and the voxel
+  // grids of the coarser scales are built from them, each from the next finer one.
   auto t = Clock::now();
-  auto ref_v = ref->VoxelDownSample(v);
-  auto tst_v = tst->VoxelDownSample(v);
-  add_normals(*ref_v, 2.5 * v);
-  add_normals(*tst_v, 2.5 * v);
+  auto thin = [&](const std::shared_ptr<open3d::geometry::PointCloud>& c) {
+    if (c->points_.size() <= o.max_fine_points) return c;
+    std::vector<std::size_t> idx(c->points_.size());
+    std::iota(idx.begin(), idx.end(), std::size_t{0});
+    std::mt19937_64 rng(static_cast<uint64_t>(o.seed));
+    std::shuffle(idx.begin(), idx.end(), rng);
+    idx.resize(o.max_fine_points);
+    return c->SelectByIndex(idx);
+  };
+  ref = thin(ref);
+  tst = thin(tst);
+  const double scales[3] = {0.25, 0.5, 1.0};
+  std::shared_ptr<open3d::geometry::PointCloud> ref_s[3], tst_s[3];
+  for (int k = 0; k < 3; ++k) {
+    ref_s[k] = (k == 0 ? ref : ref_s[k - 1])->VoxelDownSample(v * scales[k]);
+    tst_s[k] = (k == 0 ? tst : tst_s[k - 1])->VoxelDownSample(v * scales[k]);
+    add_normals(*ref_s[k], 2.5 * v * scales[k]);
+  }
+  add_normals(*tst_s[2], 2.5 * v);  // FPFH needs the test's normals too
   out.seconds_normals += seconds_since(t);
+
+  // Coarse: FPFH on the coarsest grids, matched in RANSAC; kept only when it explains more of
+  // the test cloud than no motion at all (clouds already close need no search).
+  const auto& ref_v = ref_s[2];
+  const auto& tst_v = tst_s[2];
   Eigen::Matrix4d init = Eigen::Matrix4d::Identity();
   out.coarse = "none";
   if (o.coarse) {
@@ -145,7 +173,7 @@ Result<Registration> register_clouds(const std::vector<Eigen::Vector3d>& referen
     const auto ransac = reg::RegistrationRANSACBasedOnFeatureMatching(
         *tst_v, *ref_v, *f_tst, *f_ref, true, 1.5 * v, reg::TransformationEstimationPointToPoint(false), 3,
         {std::cref<reg::CorrespondenceChecker>(edge), std::cref<reg::CorrespondenceChecker>(dist)},
-        reg::RANSACConvergenceCriteria(200000, 0.9999));
+        reg::RANSACConvergenceCriteria(o.ransac_iterations, 0.999));
     const auto still = reg::EvaluateRegistration(*tst_v, *ref_v, 1.5 * v, Eigen::Matrix4d::Identity());
     const double ransac_deg = Eigen::AngleAxisd(Eigen::Matrix3d(ransac.transformation_.block<3, 3>(0, 0))).angle() * 180.0 / M_PI;
     if (ransac.fitness_ > still.fitness_ && ransac_deg <= o.max_coarse_rotation_deg) {
@@ -158,36 +186,18 @@ Result<Registration> register_clouds(const std::vector<Eigen::Vector3d>& referen
   }
 
   // Point-to-plane ICP from coarse to fine: voxel v, v/2, v/4 with correspondences up to twice
-  // the voxel, then the full reference against (a subsample of) the test cloud.
+  // the voxel, then the thinned clouds themselves.
   t = Clock::now();
   Eigen::Matrix4d T = init;
-  const reg::ICPConvergenceCriteria crit(1e-7, 1e-7, o.icp_iterations);
-  for (double s : {1.0, 0.5, 0.25}) {
-    const double vs = v * s;
-    std::shared_ptr<open3d::geometry::PointCloud> r_s = ref_v, t_s = tst_v;
-    if (s != 1.0) {
-      r_s = ref->VoxelDownSample(vs);
-      t_s = tst->VoxelDownSample(vs);
-      const auto tn = Clock::now();
-      add_normals(*r_s, 2.5 * vs);
-      out.seconds_normals += seconds_since(tn);
-    }
-    T = reg::RegistrationICP(*t_s, *r_s, 2 * vs, T, reg::TransformationEstimationPointToPlane(), crit).transformation_;
+  const reg::ICPConvergenceCriteria crit(1e-6, 1e-6, o.icp_iterations);
+  for (int k = 2; k >= 0; --k) {
+    T = reg::RegistrationICP(*tst_s[k], *ref_s[k], 2 * v * scales[k], T, reg::TransformationEstimationPointToPlane(), crit).transformation_;
   }
   out.seconds_icp = seconds_since(t);
   t = Clock::now();
-  // The full-resolution reference's normals from its 20 nearest neighbours.
-  add_normals(*ref, std::max(1.0, v));
+  add_normals(*ref, 0);
   out.seconds_normals += seconds_since(t);
-  std::shared_ptr<open3d::geometry::PointCloud> tst_fine = tst;
-  if (tst->points_.size() > o.max_fine_points) {
-    std::vector<std::size_t> idx(tst->points_.size());
-    std::iota(idx.begin(), idx.end(), std::size_t{0});
-    std::mt19937_64 rng(static_cast<uint64_t>(o.seed));
-    std::shuffle(idx.begin(), idx.end(), rng);
-    idx.resize(o.max_fine_points);
-    tst_fine = tst->SelectByIndex(idx);
-  }
+  const auto& tst_fine = tst;
   t = Clock::now();
   const double fine = o.fine_max_distance_m > 0 ? o.fine_max_distance_m : std::max(0.25, v / 8);
   auto last = reg::RegistrationICP(*tst_fine, *ref, 2 * fine, T, reg::TransformationEstimationPointToPlane(), crit);

@@ -38,8 +38,9 @@ struct RegisterOptions {
   bool coarse = true;          // FPFH + RANSAC before ICP (else start from identity)
   bool align = true;           // false: no registration at all, distances as the files stand
   int icp_iterations = 60;     // per scale
+  int ransac_iterations = 30'000;
   double fine_max_distance_m = 0;  // correspondence distance of the last ICP scale; 0: auto
-  std::size_t max_fine_points = 400'000;  // the test cloud is subsampled to this for the last scale
+  std::size_t max_fine_points = 200'000;  // each cloud is thinned to about this for the last scale
   int seed = 1;
   // Surfaces in one CRS differ by datum shifts and small tilts, not by turning round: a
   // coarse pose rotated by more than this is refused (ICP then starts from no motion).

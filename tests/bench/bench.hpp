@@ -143,3 +143,22 @@ struct MotOptions {
 int run_mot(const MotOptions& o);
 
 }  // namespace livemap::bench
+
+namespace livemap::bench {
+
+struct SurfacesOptions {
+  std::filesystem::path las;   // the cloud for rasterising and the known-motion trials
+  std::filesystem::path dsm;   // a DSM sampled to icp_points for the ICP timing (empty: skipped)
+  uint64_t raster_points = 10'000'000;
+  int repeats = 3;
+  int trials = 20;
+  double max_deg = 5, max_m = 5, noise_m = 0.02;
+  std::size_t icp_points = 1'000'000;
+  uint64_t seed = 7;
+  bool json = false;
+};
+// Rasterising points/s (against decoding alone), known rigid motions registered back (worst
+// case), and ICP on a million points of a real DSM.
+int run_surfaces(const SurfacesOptions& o);
+
+}  // namespace livemap::bench

@@ -90,7 +90,22 @@ int main(int argc, char** argv) {
   mot->add_option("--first-frame", mo.first_frame, "First frame scored");
   mot->add_option("--last-frame", mo.last_frame, "Last frame scored");
   mot->add_flag("--json", mo.json, "One JSON line");
+  livemap::bench::SurfacesOptions su;
+  auto* surfaces = app.add_subcommand("surfaces", "LAS rasterising points/s, known motions registered back, ICP on 1M points");
+  surfaces->add_option("--las", su.las, "LAS cloud (tiled to --raster-points; moved in the trials)")->required()->check(CLI::ExistingFile);
+  surfaces->add_option("--dsm", su.dsm, "DSM sampled to --icp-points for the ICP timing")->check(CLI::ExistingFile);
+  surfaces->add_option("--raster-points", su.raster_points, "Points rasterised")->check(CLI::Range(1000, 1'000'000'000));
+  surfaces->add_option("--repeats", su.repeats, "Timing repeats (the best is reported)")->check(CLI::Range(1, 100));
+  surfaces->add_option("--trials", su.trials, "Known-motion trials")->check(CLI::Range(0, 1000));
+  surfaces->add_option("--max-deg", su.max_deg, "Largest rotation of a trial (degrees)");
+  surfaces->add_option("--max-m", su.max_m, "Largest translation of a trial (m)");
+  surfaces->add_option("--noise", su.noise_m, "Gaussian noise on every coordinate (m)");
+  surfaces->add_option("--icp-points", su.icp_points, "Points of the ICP timing")->check(CLI::Range(0, 100'000'000));
+  surfaces->add_option("--seed", su.seed, "Random seed");
+  surfaces->add_flag("--json", su.json, "One JSON line");
+
   CLI11_PARSE(app, argc, argv);
+  if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
   if (edge->parsed()) return livemap::bench::run_edge(eo);
   if (mot->parsed()) return livemap::bench::run_mot(mo);
   if (infer->parsed()) return livemap::bench::run_infer(inf);

@@ -176,5 +176,49 @@ cam_from_site: {rotation: [1,0,0, 0,1,0, 0,0,1], translation_m: [0, 0, 1]}
   EXPECT_NE(bad_board.out.find("--board must look like 9x6"), std::string::npos);
 }
 
+
+TEST(CalibCli, DsmFromPointsAndCompareSurfacesSpeakJson) {
+  test::TempDir dir;
+  const std::string las = test::shared_data("dsm/autzen/autzen_trim.las").string();
+  const CliRun dsm = calib({"dsm-from-points", "--points", las, "-o", (dir / "dsm.tif").string(), "--dem-out",
+                            (dir / "dem.tif").string(), "--cell", "2", "--json"}, dir);
+  ASSERT_EQ(dsm.rc, 0) << dsm.out;
+  const json d = last_json_line(dsm.out);
+  EXPECT_EQ(d["epsg"], 2993);
+  EXPECT_EQ(d["units"], "metre");
+  EXPECT_EQ(d["width"], 181);  // 359 m from a cell edge on a multiple of 2 m
+  EXPECT_EQ(d["points_read"], 110000);
+  EXPECT_NE(d["crs"].get<std::string>().find("foot"), std::string::npos);
+  EXPECT_GT(d["dem_cells_measured"].get<int>(), 1000);
+
+  const CliRun cmp = calib({"compare-surfaces", "--reference", las, "--test", (dir / "dsm.tif").string(), "--plot",
+                            (dir / "h.png").string(), "--changes", (dir / "c.tif").string(), "--json"}, dir);
+  ASSERT_EQ(cmp.rc, 0) << cmp.out;
+  const json c = last_json_line(cmp.out);
+  for (const char* k : {"rotation_deg", "translation_m", "rmse_m", "within_5cm", "within_10cm", "within_20cm", "histogram", "changes"}) {
+    EXPECT_TRUE(c.contains(k)) << k;
+  }
+  EXPECT_LE(c["within_5cm"].get<double>(), c["within_10cm"].get<double>());
+  EXPECT_LE(c["within_10cm"].get<double>(), c["within_20cm"].get<double>());
+  EXPECT_LT(c["rotation_deg"].get<double>(), 0.5);
+  EXPECT_EQ(c["test_kind"], "DSM raster");
+  EXPECT_TRUE(std::filesystem::exists(dir / "h.png"));
+
+  // Bad input: exit 1, a message naming the file, and nothing written.
+  const auto empty = dir / "bad";
+  std::filesystem::create_directory(empty);
+  const CliRun laz = calib({"dsm-from-points", "--points", test::shared_data("dsm/autzen/autzen_trim.laz").string(), "-o",
+                            (empty / "x.tif").string()}, dir);
+  EXPECT_EQ(laz.rc, 1);
+  EXPECT_NE(laz.out.find("LAZ"), std::string::npos) << laz.out;
+  const CliRun crs = calib({"compare-surfaces", "--reference", las, "--test", test::shared_data("dsm/autzen/warsaw_small.las").string(),
+                            "--srs-test", "EPSG:2180", "--changes", (empty / "c.tif").string()}, dir);
+  EXPECT_EQ(crs.rc, 1);
+  EXPECT_NE(crs.out.find("one CRS"), std::string::npos) << crs.out;
+  int files = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(empty)) ++files;
+  EXPECT_EQ(files, 0);
+}
+
 }  // namespace
 }  // namespace livemap::calib
