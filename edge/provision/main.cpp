@@ -23,7 +23,9 @@ int main(int argc, char** argv) {
   auto* bundle = app.add_subcommand("bundle", "Validate a board, camera, DSM and hub address and write a bundle");
   bundle->add_option("--board", req.board_profile, "Board profile (boards/<board>/profile.yaml)")->required()->check(CLI::ExistingFile);
   bundle->add_option("--camera", req.camera, "Camera config with its calibration")->required()->check(CLI::ExistingFile);
-  bundle->add_option("--dsm", req.dsm, "City DSM (GeoTIFF); cropped to what the camera sees. Default: the camera's dsm, else none");
+  bundle->add_option("--dsm", req.dsm, "City DSM (GeoTIFF) or LiDAR (LAS, rasterised); cropped to what the camera sees. Default: the camera's dsm, else none");
+  bundle->add_option("--dsm-srs", req.dsm_srs, "CRS of a LAS --dsm that declares none (EPSG:N)");
+  bundle->add_option("--dsm-cell", req.dsm_cell_m, "Cell of the DSM rasterised from a LAS (m)")->check(CLI::Range(0.05, 100.0));
   bundle->add_option("--hub", req.hub_address, "Hub host name or IP address (the unit's DDS peer)")->required();
   bundle->add_option("--dds-identity", req.dds_identity, "Discovery tag of the site: the unit only meets participants with the same tag");
   bundle->add_option("--dds-domain", req.dds_domain, "DDS domain id (default: the camera config's)");
@@ -97,7 +99,7 @@ int main(int argc, char** argv) {
     for (const auto& f : r->files) bytes += f.bytes;
     if (json_out) {
       nlohmann::json j = {{"camera_id", r->camera_id}, {"board", r->board},     {"bundle", fs::absolute(req.out).string()},
-                          {"files", r->files.size()},  {"bytes", bytes},        {"dsm_tile", {r->dsm_width, r->dsm_height}},
+                          {"files", r->files.size()},  {"bytes", bytes},        {"dsm_tile", {r->dsm_width, r->dsm_height}}, {"dsm_points", r->dsm_points},
                           {"lut_ms", r->lut_ms},       {"lut_valid", r->lut_valid_fraction}, {"target", target.string()}};
       std::printf("%s\n", j.dump().c_str());
     } else {

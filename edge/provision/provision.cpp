@@ -23,7 +23,9 @@
 #include "common/core/version.hpp"
 #include "common/geometry/camera.hpp"
 #include "edge/app/georeferencing.hpp"
+#include "common/pointcloud/surface.hpp"
 #include "edge/calib/calib.hpp"
+#include "edge/calib/surfaces.hpp"
 #include "edge/outbox/outbox.hpp"
 
 extern char** environ;
@@ -358,7 +360,27 @@ Result<BundleReport> make_bundle(const BundleRequest& req, const log::Logger& lo
     const fs::path rel = fs::path("var/lib/livemap/dsm") / (id + ".tif");
     fs::create_directories((out / rel).parent_path(), ec);
     const Eigen::Vector3d origin(ground->site.origin_in_crs[0], ground->site.origin_in_crs[1], ground->site.origin_in_crs[2]);
-    auto tile = calib::make_dsm_tile(dsm_in, *cam, ground->site.crs_epsg, origin, out / rel, {.max_range_m = ground->georef.max_range_m});
+    // A LAS is rasterised first, straight into the site's CRS, and then cropped like a DSM.
+    fs::path raster_in = dsm_in;
+    if (pointcloud::is_las_file(dsm_in) || dsm_in.extension() == ".las" || dsm_in.extension() == ".laz") {
+      calib::DsmFromPointsOptions dp;
+      dp.points = dsm_in;
+      dp.dsm_out = out / ".staging" / (id + "-points-dsm.tif");
+      dp.srs = req.dsm_srs;
+      dp.t_srs = "EPSG:" + std::to_string(ground->site.crs_epsg);
+      dp.raster.cell_m = req.dsm_cell_m;
+      auto rasterised = calib::dsm_from_points(dp);
+      if (!rasterised) {
+        Error e = std::move(rasterised).error();
+        if (e.message.find("--srs") != std::string::npos) e.message += " (here: livemap-provision bundle --dsm-srs)";
+        return cleanup(std::move(e).with_context("DSM from the point cloud " + dsm_in.string()));
+      }
+      report.dsm_points = rasterised->grid.points_read;
+      log->info("{} rasterised: {} points to {}x{} cells of {} m ({})", dsm_in.string(), rasterised->grid.points_read,
+               rasterised->grid.width, rasterised->grid.height, req.dsm_cell_m, rasterised->crs_note);
+      raster_in = dp.dsm_out;
+    }
+    auto tile = calib::make_dsm_tile(raster_in, *cam, ground->site.crs_epsg, origin, out / rel, {.max_range_m = ground->georef.max_range_m});
     if (!tile) return cleanup(std::move(tile).error().with_context("DSM tile from " + dsm_in.string()));
     report.dsm_width = tile->width;
     report.dsm_height = tile->height;

@@ -31,7 +31,9 @@ inline constexpr const char* kBundleDirName = "livemap-bundle";
 struct BundleRequest {
   std::filesystem::path board_profile;
   std::filesystem::path camera;           // camera YAML, with its calibration
-  std::filesystem::path dsm;              // city DSM (GeoTIFF); empty: the ground plane
+  std::filesystem::path dsm;              // city DSM (GeoTIFF) or LiDAR (LAS); empty: the ground plane
+  std::string dsm_srs;                    // CRS of a LAS that declares none (or a wrong one)
+  double dsm_cell_m = 1.0;                // cell of the DSM rasterised from a LAS
   std::string hub_address;                // host name or IP literal of the hub
   std::string dds_identity;               // Cyclone discovery tag shared by the site's units and hub
   int dds_domain = -1;                    // -1: the camera config's
@@ -52,6 +54,7 @@ struct BundleReport {
   std::string camera_id, board;
   std::vector<BundleFile> files;
   int dsm_width = 0, dsm_height = 0;
+  uint64_t dsm_points = 0;                // points rasterised when the DSM came from a LAS
   double lut_ms = 0;
   double lut_valid_fraction = 0;
 };

@@ -209,5 +209,45 @@ TEST_F(ProvisionTest, BadInputsAreRefusedNamingWhatIsWrongAndLeaveNoBundle) {
   EXPECT_NE(e.out.find("exists; choose a new bundle directory"), std::string::npos) << e.out;
 }
 
+
+// A LiDAR point cloud as the unit's DSM: the Autzen LAS (international feet) is rasterised into
+// the site's CRS in metres and cropped to what the camera sees, and the table is cast on it.
+TEST_F(ProvisionTest, ALasBecomesTheCamerasDsmTile) {
+  const fs::path las = test::shared_data("dsm/autzen/autzen_trim.las");
+  if (!fs::exists(las)) GTEST_SKIP() << "no Autzen LAS in ../shared";
+  // 35 m above the stadium's ground (about 125 m), 60 m south of the site origin, looking north 30° down.
+  test::write_file(dir / "autzen-1.yaml", R"(
+id: autzen-1
+board: rpi4
+site: {name: autzen, crs_epsg: 2993, origin: [194033, 258841, 0]}
+source: {uri: /dev/null}
+image: {width: 640, height: 360}
+intrinsics: {fx: 500, fy: 500, cx: 319.5, cy: 179.5}
+cam_from_site:
+  rotation: [1, 0, 0,  0, -0.5, -0.8660254037844386,  0, 0.8660254037844386, -0.5]
+  translation_m: [0, 108.5641, 131.9615]
+georef: {max_range_m: 200}
+)");
+  auto args = [&](const fs::path& points, const std::string& out) {
+    return std::vector<std::string>{"bundle", "--board", (test::source_dir() / "boards/rpi4/profile.yaml").string(), "--camera",
+                                    (dir / "autzen-1.yaml").string(), "--dsm", points.string(), "--hub", "hub.example.org",
+                                    "--dds-identity", "autzen", "--insecure", "-o", (dir / out).string(), "--json"};
+  };
+  auto r = provision(args(las, "b"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const json j = last_json(r.out);
+  EXPECT_EQ(j["dsm_points"], 110000);
+  EXPECT_GT(j["dsm_tile"][0].get<int>(), 50);
+  EXPECT_GT(j["lut_valid"].get<double>(), 0.5) << "the camera looks down onto the LiDAR surface";
+  EXPECT_TRUE(fs::exists(dir / "b/var/lib/livemap/dsm/autzen-1.tif"));
+  EXPECT_FALSE(fs::exists(dir / "b/.staging")) << "the rasterised intermediate is not shipped";
+  EXPECT_EQ(test::run_cli("livemap-provision", {"verify", (dir / "b").string()}, dir).rc, 0);
+  // A LAS without a CRS needs --dsm-srs, and the refusal leaves no bundle behind.
+  auto none = provision(args(test::shared_data("dsm/autzen/warsaw_small.las"), "c"));
+  EXPECT_NE(none.rc, 0);
+  EXPECT_NE(none.out.find("--dsm-srs"), std::string::npos) << none.out;
+  EXPECT_FALSE(fs::exists(dir / "c"));
+}
+
 }  // namespace
 }  // namespace livemap
