@@ -275,7 +275,7 @@ DistanceStats cloud_distances(const std::vector<Eigen::Vector3d>& reference, con
 namespace {
 
 Status plot_histogram(const DistanceStats& s, const std::string& title, const std::filesystem::path& file) {
-  const int W = 900, H = 520, left = 80, right = 30, top = 60, bottom = 70;
+  const int W = 900, H = 540, left = 80, right = 30, top = 84, bottom = 70;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
   const std::size_t peak = std::max<std::size_t>(1, *std::max_element(s.histogram.begin(), s.histogram.end()));
   const double bw = static_cast<double>(W - left - right) / static_cast<double>(s.histogram.size());
@@ -294,9 +294,9 @@ Status plot_histogram(const DistanceStats& s, const std::string& title, const st
     cv::putText(img, fmt::format("{:.0f}", static_cast<double>(b) * s.bin_m * 100), {x - 8, H - bottom + 22}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
                 cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   }
-  cv::putText(img, fmt::format("cloud-to-cloud distance (cm; last bin: {:.0f} cm and more)", static_cast<double>(s.histogram.size() - 1) * s.bin_m * 100),
+  cv::putText(img, fmt::format("cloud-to-cloud distance (cm; the last bin holds all from {:.0f} cm)", static_cast<double>(s.histogram.size() - 1) * s.bin_m * 100),
               {left, H - 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  cv::putText(img, fmt::format("points (peak {})", peak), {8, top - 12}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(img, fmt::format("points (peak {})", peak), {8, top - 8}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   cv::putText(img, title, {left, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   cv::putText(img, fmt::format("n = {}   within 5 cm {:.1f} %   10 cm {:.1f} %   20 cm {:.1f} %   median {:.3f} m", s.compared, 100 * s.within_5cm,
                                100 * s.within_10cm, 100 * s.within_20cm, s.median_m),
