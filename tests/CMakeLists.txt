@@ -73,6 +73,7 @@ livemap_test(NAME hub/app/backtest_cli_test SOURCES hub/app/backtest_cli_test.cp
 add_dependencies(test_hub_app_backtest_cli_test livemap-hub)
 livemap_test(NAME hub/clouds/cloud_field_test SOURCES hub/clouds/cloud_field_test.cpp DEPS livemap_hub_clouds)
 livemap_test(NAME hub/api/api_test SOURCES hub/api/api_test.cpp DEPS livemap_hub_api opencv_imgcodecs)
+livemap_test(NAME hub/api/ngsi_ld_test SOURCES hub/api/ngsi_ld_test.cpp DEPS livemap_hub_api)
 livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api livemap_test_tls Boost::boost)
 livemap_test(NAME integration/edge_hub_test SOURCES integration/edge_hub_test.cpp
   DEPS livemap_hub_store LABELS integration dds TIMEOUT 300)

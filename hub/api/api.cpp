@@ -1,4 +1,5 @@
 #include "hub/api/api.hpp"
+#include "hub/api/ngsi_ld.hpp"
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -233,35 +234,6 @@ json object_feature(const LiveObject& o) {
                 {"t_capture", s.t_capture.iso8601()}}}};
 }
 
-json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s, int floor_k) {
-  auto prop = [](json v) { return json{{"type", "Property"}, {"value", std::move(v)}}; };
-  const bool floored = below_floor(s.count, floor_k);
-  json e{{"id", "urn:ngsi-ld:TrafficFlowObserved:" + s.segment_id},
-         {"type", "TrafficFlowObserved"},
-         {"dateObserved", prop(s.window_start.iso8601())},
-         {"dateObservedFrom", prop(s.window_start.iso8601())},
-         {"dateObservedTo", prop((s.window_start + s.window).iso8601())},
-         {"intensity", prop(s.count)},
-         {"averageVehicleSpeed", prop(round_to(s.speed_mps * 3.6, 0.1))},  // km/h, as the data model says
-         {"occupancy", prop(round_to(s.occupancy, 0.001))},
-         {"averageHeadwayTime", prop(s.flow_vph > 0 ? round_to(3600.0 / s.flow_vph, 0.01) : 0.0)},
-         {"refRoadSegment", {{"type", "Relationship"}, {"object", "urn:ngsi-ld:RoadSegment:" + s.segment_id}}},
-         {"dataProvider", prop("livemap")}};
-  if (floored) {
-    // NGSI-LD leaves out what is not known; the floor says why.
-    for (const char* a : {"intensity", "averageVehicleSpeed", "occupancy", "averageHeadwayTime"}) e.erase(a);
-    e["intensityBelow"] = prop(floor_k);
-  }
-  if (seg) {
-    json coords = json::array();
-    for (const auto& p : seg->geometry) coords.push_back(json::array({p.lon, p.lat}));
-    e["location"] = {{"type", "GeoProperty"}, {"value", {{"type", "LineString"}, {"coordinates", coords}}}};
-    e["laneDirection"] = prop(seg->oneway ? "forward" : "bidirectional");
-    if (!seg->name.empty()) e["name"] = prop(seg->name);
-  }
-  return e;
-}
-
 std::string stream_message(const LiveChanges& changes, UtcTime now) {
   json segs = json::array();
   for (const auto& s : changes.segments) {
@@ -468,6 +440,77 @@ std::string cloud_field_png(const clouds::Field& f, bool uncertainty) {
   cv::imencode(".png", rgba, png);
   return std::string(png.begin(), png.end());
 }
+
+namespace {
+
+http::Response ngsi_problem(const ngsi::Problem& p) {
+  http::Response r;
+  r.status = p.status;
+  r.content_type = "application/problem+json";
+  r.body = p.body().dump();
+  return r;
+}
+
+// Every TrafficFlowObserved entity, in the road graph's order: a segment with a live window
+// is observed (the camera's numbers), one with only an estimate is inferred.
+std::vector<json> ngsi_entities(const ApiContext& ctx, int floor_k) {
+  std::map<std::string, SegmentState> states;
+  for (auto& s : ctx.live.segments()) states.emplace(s.segment_id, std::move(s));
+  const auto snapshot = ctx.traffic ? ctx.traffic->latest() : nullptr;
+  std::vector<json> out;
+  std::set<std::string> done;
+  for (const RoadSegment& seg : ctx.graph.segments()) {
+    ngsi::SegmentTraffic t{.segment = &seg, .segment_id = seg.id};
+    if (auto it = states.find(seg.id); it != states.end()) t.observed = &it->second;
+    if (snapshot) {
+      t.estimate = snapshot->find(seg.id);
+      t.estimate_t = snapshot->t;
+      t.estimate_period = snapshot->period;
+    }
+    done.insert(seg.id);
+    if (!t.observed && !t.estimate) continue;
+    out.push_back(ngsi::entity(t, floor_k));
+  }
+  for (const auto& [id, s] : states) {
+    if (done.count(id)) continue;
+    out.push_back(ngsi::entity({.segment = nullptr, .segment_id = id, .observed = &s}, floor_k));
+  }
+  return out;
+}
+
+http::Response ngsi_response(std::vector<json> entities, const ngsi::Query& q, const std::string& media, bool single = false) {
+  for (auto& e : entities) {
+    e = ngsi::project(e, q.attrs);
+    if (q.key_values) e = ngsi::key_values(e);
+  }
+  http::Response r;
+  r.content_type = media;
+  const json contexts = json::array({ngsi::kSdmContext, ngsi::kCoreContext});
+  if (media == "application/geo+json") {
+    // NGSI-LD's GeoJSON representation (§4.5.16): each entity a Feature of its location.
+    json features = json::array();
+    for (auto& e : entities) {
+      json geometry = nullptr;
+      if (e.contains("location")) geometry = q.key_values ? e["location"] : e["location"]["value"];
+      const std::string id = e["id"];
+      e.erase("id");
+      features.push_back({{"id", id}, {"type", "Feature"}, {"geometry", geometry}, {"properties", std::move(e)}});
+    }
+    json body = single ? features.at(0) : json{{"type", "FeatureCollection"}, {"features", features}};
+    body["@context"] = contexts;
+    r.body = body.dump();
+    return r;
+  }
+  if (media == "application/ld+json") {
+    for (auto& e : entities) e["@context"] = contexts;
+  } else {
+    r.headers.emplace_back("Link", fmt::format("<{}>; rel=\"http://www.w3.org/ns/json-ld#context\"; type=\"application/ld+json\"", ngsi::kSdmContext));
+  }
+  r.body = single ? entities.at(0).dump() : json(entities).dump();
+  return r;
+}
+
+}  // namespace
 
 void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_ptr<http::Broadcaster> stream) {
   auto ctx = std::make_shared<ApiContext>(ctx_in);
@@ -676,33 +719,53 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     return r;
   }, {.scope = http::Scope::kObjects});
 
+  // NGSI-LD: TrafficFlowObserved entities of every segment observed or inferred (ngsi_ld.hpp).
   router.add("GET", "/ngsi-ld/v1/entities", [ctx](const http::Request& req) {
-    if (auto bad = unknown_params(req, {"type", "limit", "offset"})) return *bad;
-    auto it = req.query.find("type");
-    if (it == req.query.end()) return http::error_response(400, "type is required (this hub serves type=TrafficFlowObserved)");
-    if (it->second != "TrafficFlowObserved") return http::error_response(400, "type \"" + it->second + "\" is not served; use TrafficFlowObserved");
-    auto limit = parse_count(req, "limit", 20, ctx->limits.max_ngsi_limit);
-    if (!limit) return http::error_response(400, limit.error().message);
-    auto offset = parse_count(req, "offset", 0, 100'000'000);
-    if (!offset) return http::error_response(400, offset.error().message);
-    json out = json::array();
-    std::size_t i = 0;
-    for (const auto& s : ctx->live.segments()) {
-      if (i++ < *offset) continue;
-      if (out.size() >= *limit) break;
-      out.push_back(traffic_flow_observed(ctx->graph.find(s.segment_id), s, floor_for(*ctx, req)));
+    const auto media = ngsi::negotiate(req.header("accept"));
+    if (!media) return ngsi_problem({406, "about:blank", "Not Acceptable", "this provider answers application/json, application/ld+json or application/geo+json"});
+    ngsi::Problem problem;
+    auto q = ngsi::parse_query(req.query, ctx->limits.max_ngsi_limit, &problem);
+    if (!q) return ngsi_problem(problem);
+    // Other types are not held here: an empty result, as the standard says.
+    const bool our_type = q->types.empty() || std::find(q->types.begin(), q->types.end(), ngsi::kType) != q->types.end() ||
+                          std::find(q->types.begin(), q->types.end(), "https://uri.fiware.org/ns/data-models#TrafficFlowObserved") != q->types.end();
+    std::vector<json> hits;
+    std::size_t total = 0;
+    if (our_type) {
+      for (auto& e : ngsi_entities(*ctx, floor_for(*ctx, req))) {
+        if (!ngsi::matches(*q, e)) continue;
+        if (total++ < q->offset || hits.size() >= q->limit) continue;
+        hits.push_back(std::move(e));
+      }
     }
-    http::Response r;
-    const auto accept = req.header("accept");
-    static const char* kContexts[] = {"https://raw.githubusercontent.com/smart-data-models/dataModel.Transportation/master/context.jsonld",
-                                      "https://uri.etsi.org/ngsi-ld/v1/ngsi-ld-core-context-v1.6.jsonld"};
-    if (accept && accept->find("application/ld+json") != std::string::npos) {
-      for (auto& e : out) e["@context"] = json::array({kContexts[0], kContexts[1]});
-      r.content_type = "application/ld+json";
-    } else {
-      r.headers.emplace_back("Link", fmt::format("<{}>; rel=\"http://www.w3.org/ns/json-ld#context\"; type=\"application/ld+json\"", kContexts[0]));
+    http::Response r = ngsi_response(hits, *q, *media);
+    if (q->count) r.headers.emplace_back("NGSILD-Results-Count", std::to_string(total));
+    return r;
+  });
+  router.add("GET", "/ngsi-ld/v1/entities/{id}", [ctx](const http::Request& req) {
+    const auto media = ngsi::negotiate(req.header("accept"));
+    if (!media) return ngsi_problem({406, "about:blank", "Not Acceptable", "this provider answers application/json, application/ld+json or application/geo+json"});
+    for (const auto& [k, v] : req.query) {
+      if (k != "attrs" && k != "options" && k != "geoproperty" && k != "lang") return ngsi_problem(ngsi::bad_request("unknown query parameter \"" + k + "\""));
     }
-    r.body = out.dump();
+    const std::string& id = req.params.at("id");
+    if (id.rfind("urn:", 0) != 0) return ngsi_problem(ngsi::bad_request("\"" + id + "\" is not a URI (entity ids look like " + ngsi::kIdPrefix + "<segment>)"));
+    std::map<std::string, std::string> params = req.query;
+    params["id"] = id;
+    ngsi::Problem problem;
+    auto q = ngsi::parse_query(params, ctx->limits.max_ngsi_limit, &problem);
+    if (!q) return ngsi_problem(problem);
+    for (auto& e : ngsi_entities(*ctx, floor_for(*ctx, req))) {
+      if (e["id"] != id) continue;
+      if (!q->attrs.empty() && std::none_of(q->attrs.begin(), q->attrs.end(), [&](const std::string& a) { return e.contains(a); })) {
+        return ngsi_problem(ngsi::not_found(id + " has none of the attributes asked for"));
+      }
+      return ngsi_response({std::move(e)}, *q, *media, true);
+    }
+    return ngsi_problem(ngsi::not_found("no entity " + id + " (ids are " + ngsi::kIdPrefix + "<segment id>)"));
+  });
+  router.add("GET", "/ngsi-ld/v1/types", [](const http::Request&) {
+    http::Response r = json_response(json::array({ngsi::kType}));
     return r;
   });
 

@@ -66,8 +66,6 @@ nlohmann::json segment_state_json(const SegmentState& s, UtcTime now, int floor_
 // Whether a window's count is under the floor: 1..k-1 (an empty street is no one's secret).
 inline bool below_floor(uint32_t count, int floor_k) { return floor_k > 0 && count > 0 && count < static_cast<uint32_t>(floor_k); }
 nlohmann::json object_feature(const LiveObject& o);
-// FIWARE TrafficFlowObserved (NGSI-LD, normalised representation).
-nlohmann::json traffic_flow_observed(const RoadSegment* seg, const SegmentState& s, int floor_k = 0);
 
 // The cloud field as JSON (grid, georeference, density and sd), and as a PNG overlay.
 nlohmann::json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& projection, const config::SiteConfig& site);

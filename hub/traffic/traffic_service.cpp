@@ -72,6 +72,7 @@ Status TrafficService::update(UtcTime now) {
   auto snap = std::make_shared<TrafficSnapshot>();
   snap->update_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   snap->t = now;
+  snap->period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.update_period_s));
   snap->solver = method == infer::SolveMethod::kExact ? "exact" : (u->used_bp ? "bp" : "bp→exact");
   StoredTrafficState stored;
   stored.t = now;

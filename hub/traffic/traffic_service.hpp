@@ -21,6 +21,7 @@ namespace livemap::hub {
 
 struct TrafficSnapshot {
   UtcTime t;
+  Duration period{};  // the update period: each estimate is the traffic over [t − period, t]
   std::vector<std::string> ids;
   std::vector<infer::SegmentEstimate> segments;  // in ids' order
   int observed = 0;

@@ -247,9 +247,53 @@ TEST(Api, NgsiLdTrafficFlowObserved) {
   EXPECT_EQ(e["location"]["type"], "GeoProperty");
   EXPECT_EQ(e["refRoadSegment"]["object"], "urn:ngsi-ld:RoadSegment:s1");
   EXPECT_TRUE(e.contains("@context"));
-  EXPECT_EQ(api.get("/ngsi-ld/v1/entities").status, 400);
-  EXPECT_EQ(api.get("/ngsi-ld/v1/entities?type=Vehicle").status, 400);
-  EXPECT_EQ(api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved&limit=5000").status, 400);
+  EXPECT_EQ(e["dateObserved"]["value"]["@type"], "DateTime");
+  EXPECT_EQ(e["source"]["value"], "observed");
+  // Errors are ProblemDetails with NGSI-LD error types.
+  auto none = api.get("/ngsi-ld/v1/entities");
+  EXPECT_EQ(none.status, 400);
+  EXPECT_EQ(none.content_type, "application/problem+json");
+  EXPECT_EQ(json::parse(none.body)["type"], "https://uri.etsi.org/ngsi-ld/errors/BadRequestData");
+  // A type this provider does not hold: an empty result, not an error.
+  auto other = api.get("/ngsi-ld/v1/entities?type=Vehicle");
+  EXPECT_EQ(other.status, 200);
+  EXPECT_EQ(other.body, "[]");
+  EXPECT_EQ(api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved&limit=5000").status, 403);
+  EXPECT_EQ(api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved", {{"accept", "text/html"}}).status, 406);
+
+  // One entity by id; an unknown one is ResourceNotFound.
+  auto one = api.get("/ngsi-ld/v1/entities/urn:ngsi-ld:TrafficFlowObserved:s1?options=keyValues&attrs=intensity,location");
+  ASSERT_EQ(one.status, 200) << one.body;
+  const json kv = json::parse(one.body);
+  EXPECT_EQ(kv["intensity"], 10);
+  EXPECT_EQ(kv["location"]["type"], "LineString");
+  EXPECT_FALSE(kv.contains("averageVehicleSpeed"));
+  auto missing = api.get("/ngsi-ld/v1/entities/urn:ngsi-ld:TrafficFlowObserved:nope");
+  EXPECT_EQ(missing.status, 404);
+  EXPECT_EQ(json::parse(missing.body)["type"], "https://uri.etsi.org/ngsi-ld/errors/ResourceNotFound");
+  EXPECT_EQ(api.get("/ngsi-ld/v1/entities/s1").status, 400);  // not a URI
+
+  // q, count and a geo-query over HTTP; the GeoJSON representation.
+  api.ingest->on_record(seg(2, "s2", api.clock.utc_now(), 3.0));
+  auto slow = api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved&q=averageVehicleSpeed%3C20&count=true");
+  ASSERT_EQ(slow.status, 200) << slow.body;
+  ASSERT_EQ(json::parse(slow.body).size(), 1u);
+  EXPECT_EQ(json::parse(slow.body)[0]["id"], "urn:ngsi-ld:TrafficFlowObserved:s2");
+  bool counted = false;
+  for (const auto& [k, v] : slow.headers) counted = counted || (k == "NGSILD-Results-Count" && v == "1");
+  EXPECT_TRUE(counted);
+  auto near = api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved&georel=near%3BmaxDistance%3D%3D30&geometry=Point&coordinates=%5B-0.9425,51.4389%5D");
+  ASSERT_EQ(near.status, 200) << near.body;
+  ASSERT_EQ(json::parse(near.body).size(), 1u);
+  EXPECT_EQ(json::parse(near.body)[0]["id"], "urn:ngsi-ld:TrafficFlowObserved:s1");
+  auto geo = api.get("/ngsi-ld/v1/entities?type=TrafficFlowObserved&limit=1&offset=1", {{"accept", "application/geo+json"}});
+  ASSERT_EQ(geo.status, 200);
+  EXPECT_EQ(geo.content_type, "application/geo+json");
+  const json fc = json::parse(geo.body);
+  EXPECT_EQ(fc["type"], "FeatureCollection");
+  ASSERT_EQ(fc["features"].size(), 1u);
+  EXPECT_EQ(fc["features"][0]["geometry"]["type"], "LineString");
+  EXPECT_EQ(fc["features"][0]["properties"]["type"], "TrafficFlowObserved");
 }
 
 TEST(Api, AdminRoutesNeedTheBearerToken) {
@@ -348,6 +392,8 @@ TEST(Api, EveryRouteAnswersEachScopeAsItsTableSays) {
       {"GET /api/v1/clouds", http::Scope::kPublic},
       {"GET /api/v1/clouds/districts", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/entities", http::Scope::kPublic},
+      {"GET /ngsi-ld/v1/entities/{id}", http::Scope::kPublic},
+      {"GET /ngsi-ld/v1/types", http::Scope::kPublic},
       {"GET /api/v1/objects", http::Scope::kObjects},
       {"GET /api/v1/movable-events", http::Scope::kObjects},
       {"GET /api/v1/stream", http::Scope::kObjects},
