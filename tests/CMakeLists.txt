@@ -65,6 +65,7 @@ livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)
 livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
 livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)
+livemap_test(NAME hub/traffic/traffic_service_test SOURCES hub/traffic/traffic_service_test.cpp DEPS livemap_hub_traffic)
 livemap_test(NAME integration/traffic_test SOURCES integration/traffic_test.cpp
   DEPS livemap_hub_store nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_traffic_test livemap-hub livemap-bench)

@@ -273,6 +273,7 @@ enum class TrafficSolver { kExact, kBeliefPropagation };
 // Traffic inference on the road graph (hub/infer, hub/traffic).
 struct TrafficConfig {
   double update_period_s = 60;          // one inference window
+  double update_grace_s = 5;            // updates run this long after each window end
   double store_period_s = 60;           // how often a state is written to segment_state
   TrafficSolver solver = TrafficSolver::kExact;
   double max_observation_age_s = 600;   // older camera windows do not count as observed

@@ -466,6 +466,8 @@ const Schema<TrafficConfig>& traffic_schema() {
     Schema<TrafficConfig> s("traffic", "Traffic inference on every road-graph segment, served in /api/v1/segments and /api/v1/traffic.");
     s.number(&TrafficConfig::update_period_s, {.key = "update_period_s", .unit = "s", .min = 1, .max = 3600, .def = 60,
                                                .description = "Inference window: how often the state of every segment is updated and stored."});
+    s.number(&TrafficConfig::update_grace_s, {.key = "update_grace_s", .unit = "s", .min = 0, .max = 3600, .def = 5,
+                                              .description = "Updates run this long after each multiple of update_period_s (UTC), once the camera windows that ended there have arrived; at most 0.9 of the period."});
     s.number(&TrafficConfig::store_period_s, {.key = "store_period_s", .unit = "s", .min = 1, .max = 86400, .def = 60,
                                               .description = "How often the state of every segment is written to segment_state (at most once per update)."});
     s.choice(&TrafficConfig::solver,

@@ -1,6 +1,7 @@
 #include "hub/infer/graph_filter.hpp"
 
 #include <cmath>
+#include <limits>
 
 namespace livemap::hub::infer {
 
@@ -23,29 +24,65 @@ GraphFilter::GraphFilter(int nodes, std::vector<Relation> relations, double q_pe
   for (int i = 0; i < n_; ++i) diagonal_slot_[static_cast<std::size_t>(i)] = &relations_J_.coeffRef(i, i) - relations_J_.valuePtr();
 }
 
-void GraphFilter::reset() { state_.reset(); }
+void GraphFilter::reset() {
+  state_.reset();
+  evidence_.reset();
+}
 
 Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>& observations,
                                      const std::vector<double>& background_mean, const std::vector<double>& background_var,
                                      SolveMethod method, bool variances) {
   GaussianModel model(n_);  // the window's unary factors
-  if (state_ && std::isfinite(q_per_h_)) {
-    const double q = q_per_h_ * std::max(0.0, dt_h);
-    for (int i = 0; i < carried_; ++i) {
-      const double p = state_->variance[i] + q;
-      if (p > 0 && std::isfinite(p) && std::isfinite(state_->mean[i])) model.add_unary(i, state_->mean[i], 1.0 / p);
+  // What a carried node knows by itself — its background and its own observations, filtered
+  // over time — is kept apart from what the relations add. Each window predicts that
+  // evidence forward, folds in the window's observations, and only then joins it with the
+  // relations. Carrying the posterior instead would apply every relation (and every
+  // background) once more per window: over an hour of windows the network grows certain of
+  // the prior and no camera can move it.
+  //
+  // The prediction reverts towards the background as an Ornstein–Uhlenbeck process whose
+  // stationary variance is the background's and whose diffusion is q; without a background
+  // it is the plain random walk.
+  std::vector<double> ev_m(static_cast<std::size_t>(n_), 0.0), ev_p(static_cast<std::size_t>(n_), 0.0);  // mean, precision
+  auto has_bg = [&](int i) {
+    return i < static_cast<int>(background_var.size()) && background_var[i] > 0 && std::isfinite(background_var[i]) &&
+           std::isfinite(background_mean[i]);
+  };
+  for (int i = 0; i < n_; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    if (i < carried_ && evidence_ && std::isfinite(q_per_h_) && evidence_->variance[i] > 0 && std::isfinite(evidence_->variance[i])) {
+      const double dt = std::max(0.0, dt_h);
+      double m = evidence_->mean[i], p = evidence_->variance[i] + q_per_h_ * dt;
+      if (has_bg(i) && q_per_h_ > 0) {
+        const double a = std::exp(-dt / (2.0 * background_var[i] / q_per_h_));
+        m = a * evidence_->mean[i] + (1 - a) * background_mean[i];
+        p = a * a * evidence_->variance[i] + (1 - a * a) * background_var[i];
+      }
+      if (p > 0 && std::isfinite(p) && std::isfinite(m)) ev_m[k] = m, ev_p[k] = 1.0 / p;
+    } else if (has_bg(i)) {
+      ev_m[k] = background_mean[i];
+      ev_p[k] = 1.0 / background_var[i];
     }
-  }
-  for (int i = 0; i < n_ && i < static_cast<int>(background_var.size()); ++i) {
-    const double v = background_var[i];
-    if (v > 0 && std::isfinite(v) && std::isfinite(background_mean[i])) model.add_unary(i, background_mean[i], 1.0 / v);
   }
   FilterStep out;
   out.observed.assign(static_cast<std::size_t>(n_), false);
   for (const Observation& o : observations) {
     if (o.var < 0 || o.var >= n_ || !std::isfinite(o.value) || !(o.variance > 0)) continue;
-    model.add_unary(o.var, o.value, 1.0 / o.variance);
-    out.observed[static_cast<std::size_t>(o.var)] = true;
+    const auto k = static_cast<std::size_t>(o.var);
+    const double w = 1.0 / o.variance;
+    ev_m[k] = (ev_m[k] * ev_p[k] + o.value * w) / (ev_p[k] + w);
+    ev_p[k] += w;
+    out.observed[k] = true;
+  }
+  Marginals evidence;
+  evidence.mean = Eigen::VectorXd::Zero(n_);
+  evidence.variance = Eigen::VectorXd::Constant(n_, std::numeric_limits<double>::infinity());
+  for (int i = 0; i < n_; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    if (ev_p[k] <= 0) continue;
+    model.add_unary(i, ev_m[k], ev_p[k]);
+    evidence.mean[i] = ev_m[k];
+    evidence.variance[i] = 1.0 / ev_p[k];
   }
   const Eigen::VectorXd& unary = model.diagonal();
   const auto& h = model.information_vector();
@@ -74,6 +111,7 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
     out.state.variance = v;
   }
   state_ = out.state;
+  evidence_ = std::move(evidence);
   return out;
 }
 

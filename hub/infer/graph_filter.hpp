@@ -60,6 +60,7 @@ class GraphFilter {
   std::vector<Relation> relations_;
   double q_per_h_;
   std::optional<Marginals> state_;
+  std::optional<Marginals> evidence_;  // per node: its own background and observations, filtered (see step)
   ExactSolver exact_;
   Eigen::SparseMatrix<double> relations_J_;
   std::vector<std::ptrdiff_t> diagonal_slot_;

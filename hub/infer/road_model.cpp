@@ -112,8 +112,13 @@ Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMea
       v = prior_sd * prior_sd;
     }
   };
+  // A profile holds 15-minute means; the state is one window's flow, which also carries the
+  // count's Poisson noise at that rate (variance flow / window length): without it a
+  // profile's few-vehicle spread would outweigh every camera's window.
+  const double window_h = dt_h > 0 ? dt_h : 1.0 / 60.0;
   for (int s = 0; s < n; ++s) {
     background(params_.flow_profile, s, params_.prior_flow_vph, params_.prior_flow_sd_vph, fm[s], fv[s]);
+    if (params_.flow_profile.count(s)) fv[s] += std::max(fm[s], 0.0) / window_h;
     background(params_.speed_profile, s, params_.prior_speed_mps, params_.prior_speed_sd_mps, sm[s], sv[s]);
   }
   std::vector<Observation> fo, so;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <map>
 
 namespace livemap::hub {
 
@@ -57,12 +58,22 @@ Status TrafficService::update(UtcTime now) {
   }
   const auto max_age = from_seconds(config_.max_observation_age_s);
   std::vector<infer::SegmentMeasurement> meas;
-  for (const SegmentState& s : live_.segments()) {
+  std::map<int, SegmentState> seen;  // the observed segments' own numbers
+  for (SegmentState& s : live_.segments()) {
     const int idx = topo_.find(s.segment_id);
     if (idx < 0 || now - (s.window_start + s.window) > max_age) continue;
-    infer::SegmentMeasurement m{idx, s.flow_vph, std::max(s.flow_sd_vph, 1.0), std::nullopt, std::max(s.speed_sd_mps, 0.1)};
-    if (s.samples > 0) m.speed_mps = s.speed_mps;
-    meas.push_back(m);
+    // A window enters the filter once: later updates that still see it as the newest add
+    // nothing new (the filter carries it), counting it again would shrink its uncertainty.
+    const UtcTime window_end = s.window_start + s.window;
+    auto used = used_window_end_.find(idx);
+    if (used == used_window_end_.end() || used->second < window_end || s.t_updated > used_updated_[idx]) {
+      infer::SegmentMeasurement m{idx, s.flow_vph, std::max(s.flow_sd_vph, 1.0), std::nullopt, std::max(s.speed_sd_mps, 0.1)};
+      if (s.samples > 0) m.speed_mps = s.speed_mps;
+      meas.push_back(m);
+      used_window_end_[idx] = window_end;
+      used_updated_[idx] = s.t_updated;
+    }
+    seen.emplace(idx, std::move(s));
   }
   const auto method = config_.solver == config::TrafficSolver::kBeliefPropagation ? infer::SolveMethod::kBeliefPropagation
                                                                                   : infer::SolveMethod::kExact;
@@ -79,7 +90,21 @@ Status TrafficService::update(UtcTime now) {
   snap->ids.reserve(by_id_.size());
   snap->segments.reserve(by_id_.size());
   for (int i : by_id_) {
-    const auto& e = u->segments[static_cast<std::size_t>(i)];
+    auto e = u->segments[static_cast<std::size_t>(i)];
+    // One truth per segment: a segment a camera sees carries the camera's numbers (and their
+    // standard errors) here as everywhere else. The inference used them as measurements for
+    // the segments around it; its posterior for the seen segment itself is shrunk towards the
+    // model's prior and would be a second, different flow for the same street.
+    if (auto it = seen.find(i); it != seen.end()) {
+      const SegmentState& o = it->second;
+      e.flow_vph = o.flow_vph;
+      e.flow_sd_vph = o.flow_sd_vph;
+      if (o.samples > 0) {
+        e.speed_mps = o.speed_mps;
+        e.speed_sd_mps = o.speed_sd_mps;
+      }
+      e.observed = true;
+    }
     snap->ids.push_back(topo_.ids[static_cast<std::size_t>(i)]);
     snap->segments.push_back(e);
     snap->observed += e.observed;
@@ -110,8 +135,18 @@ void TrafficService::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
+UtcTime next_traffic_update(UtcTime now, Duration period, Duration grace) {
+  // Windows end on multiples of the period (edges cut them on the minute); an update runs
+  // `grace` after each end, once the windows that closed there have arrived.
+  const int64_t p = period.count(), g = grace.count();
+  const int64_t t = now.ns() - g;
+  const int64_t floor_k = t >= 0 ? t / p : -((-t + p - 1) / p);
+  return UtcTime::from_ns((floor_k + 1) * p + g);
+}
+
 void TrafficService::loop() {
   const auto period = from_seconds(config_.update_period_s);
+  const auto grace = from_seconds(std::min(config_.update_grace_s, config_.update_period_s * 0.9));
   std::string last_error;
   for (;;) {
     if (auto st = update(clock_.utc_now()); !st) {
@@ -120,8 +155,10 @@ void TrafficService::loop() {
     } else {
       last_error.clear();
     }
+    const UtcTime now = clock_.utc_now();
+    const auto wait = std::chrono::duration_cast<std::chrono::nanoseconds>(next_traffic_update(now, period, grace) - now);
     std::unique_lock lock(mu_);
-    if (wake_.wait_for(lock, period, [this] { return stopping_; })) return;
+    if (wake_.wait_for(lock, std::max(wait, std::chrono::nanoseconds(std::chrono::milliseconds(1))), [this] { return stopping_; })) return;
   }
 }
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <condition_variable>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <thread>
@@ -29,6 +30,9 @@ struct TrafficSnapshot {
   double update_ms = 0;
   const infer::SegmentEstimate* find(const std::string& id) const;
 };
+
+// When the update after `now` runs: `grace` after the next multiple of `period` (UTC).
+UtcTime next_traffic_update(UtcTime now, Duration period, Duration grace);
 
 class TrafficService {
  public:
@@ -58,6 +62,7 @@ class TrafficService {
   std::shared_ptr<const TrafficSnapshot> snapshot_;
   infer::FitReport fit_report_;
   std::optional<UtcTime> last_fit_, last_stored_;
+  std::map<int, UtcTime> used_window_end_, used_updated_;  // per segment: the live state last given to the filter
   std::condition_variable wake_;
   bool stopping_ = false;
   std::thread thread_;

@@ -61,10 +61,14 @@ TEST(TrafficLive, HubInfersUnobservedSegmentsFromASimulatedEdgeAndStoresThem) {
   EXPECT_EQ(by_id["seg-0"]["source"], "observed");
   EXPECT_EQ(by_id["seg-1"]["source"], "observed");
   for (const char* id : {"seg-2", "seg-3", "seg-4", "seg-5", "seg-6"}) EXPECT_EQ(by_id[id]["source"], "inferred") << id;
-  // seg-2 continues seg-1 straight on and carries about its flow; seg-6 also takes seg-5,
-  // which no camera sees, so it is the least certain.
+  // seg-2 continues seg-1 straight on: the camera's flow draws it from the prior (300 veh/h,
+  // no history) towards seg-1's (the model's split at d and the priors of the segments after
+  // it pull the other way); seg-6 also takes seg-5, which no camera sees, so it is the least
+  // certain.
   const double f1 = by_id["seg-1"]["flow_vph"].get<double>(), f2 = by_id["seg-2"]["flow_vph"].get<double>();
-  EXPECT_NEAR(f2, f1, 3 * by_id["seg-2"]["flow_sd_vph"].get<double>());
+  EXPECT_GT(f1, 360.0);  // 1..8 cars in 10 s
+  EXPECT_LT(std::fabs(f2 - f1), std::fabs(300.0 - f1)) << body.dump();
+  EXPECT_GT(f2, 300.0) << body.dump();
   EXPECT_GT(by_id["seg-6"]["flow_sd_vph"].get<double>(), by_id["seg-2"]["flow_sd_vph"].get<double>());
   EXPECT_EQ(body["solver"], "exact");
 

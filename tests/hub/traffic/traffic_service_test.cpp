@@ -1,0 +1,106 @@
+// The hub's traffic service on a small road graph: an observed segment's state is the camera's
+// numbers (one truth), the others are inferred, and updates wait for a window's end.
+#include <gtest/gtest.h>
+
+#include "hub/traffic/traffic_service.hpp"
+#include "tests/support/records.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap::hub {
+namespace {
+
+// s1 → s2 → s3, a straight street of three blocks.
+const char* kGraph = R"({"type": "FeatureCollection", "features": [
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9425, 51.4388], [-0.9413, 51.4388]]}, "properties": {"id": "s1", "from": "a", "to": "b"}},
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9413, 51.4388], [-0.9401, 51.4388]]}, "properties": {"id": "s2", "from": "b", "to": "c"}},
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9401, 51.4388], [-0.9389, 51.4388]]}, "properties": {"id": "s3", "from": "c", "to": "d"}}]})";
+
+TEST(TrafficService, AnObservedSegmentCarriesTheCamerasNumbersAndTheOthersAreInferred) {
+  test::TempDir dir;
+  FakeClock clock(UtcTime::from_ms(1'800'000'000'000));
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  ASSERT_TRUE((*store)->start());
+  auto graph = RoadGraph::parse_geojson(kGraph, "test");
+  ASSERT_TRUE(graph) << graph.error().message;
+  LiveMap live;
+  TrafficService traffic({}, *graph, **store, live, clock);
+  // Nine vehicles in a minute: 540 veh/h, with a Poisson standard error of 180 veh/h. With no
+  // history the model's prior is far from it, so its posterior for s1 would be another number.
+  const UtcTime start = clock.utc_now() - std::chrono::seconds(60);
+  auto o = test::segment_observation("cam-a", 1, "s1", start, {.flow_vph = 540, .speed_mps = 11.0, .speed_sd_mps = 2.0, .count = 9});
+  o.window = std::chrono::seconds(60);
+  ASSERT_TRUE(live.on_segment(o, clock.utc_now()));
+  const SegmentState seen = *live.segment("s1");
+  ASSERT_TRUE(traffic.update(clock.utc_now()));
+  const auto snap = traffic.latest();
+  ASSERT_TRUE(snap);
+  const infer::SegmentEstimate* s1 = snap->find("s1");
+  ASSERT_NE(s1, nullptr);
+  EXPECT_TRUE(s1->observed);
+  EXPECT_DOUBLE_EQ(s1->flow_vph, seen.flow_vph);
+  EXPECT_DOUBLE_EQ(s1->flow_sd_vph, seen.flow_sd_vph);
+  EXPECT_DOUBLE_EQ(s1->speed_mps, seen.speed_mps);
+  EXPECT_EQ(snap->observed, 1);
+  EXPECT_EQ(snap->period, std::chrono::seconds(60));
+  // The street carries s1's flow on: the blocks after it are inferred near it.
+  for (const char* id : {"s2", "s3"}) {
+    const infer::SegmentEstimate* e = snap->find(id);
+    ASSERT_NE(e, nullptr);
+    EXPECT_FALSE(e->observed) << id;
+    EXPECT_NEAR(e->flow_vph, seen.flow_vph, 3 * std::max(e->flow_sd_vph, seen.flow_sd_vph)) << id;
+  }
+  (*store)->stop();
+}
+
+TEST(TrafficService, UpdatesRunAGraceAfterEachWindowEnd) {
+  const Duration minute = std::chrono::seconds(60), grace = std::chrono::seconds(5);
+  const UtcTime m = UtcTime::from_ms(1'800'000'040'000 - 1'800'000'040'000 % 60'000);  // on a minute
+  EXPECT_EQ(next_traffic_update(m - std::chrono::seconds(2), minute, grace), m + grace);  // :58 → :05
+  EXPECT_EQ(next_traffic_update(m + std::chrono::seconds(4), minute, grace), m + grace);
+  EXPECT_EQ(next_traffic_update(m + grace, minute, grace), m + minute + grace);
+  EXPECT_EQ(next_traffic_update(m + std::chrono::seconds(30), minute, grace), m + minute + grace);
+  EXPECT_EQ(next_traffic_update(m, std::chrono::seconds(1), Duration::zero()), m + std::chrono::seconds(1));
+}
+
+
+// The filter over many windows, with a learned time-of-day profile of 227 ± 20 veh/h (the
+// spread of 15-minute means) on every segment: a camera that reports 540 ± 180 veh/h every
+// minute for two hours keeps its segment's inferred flow on its number, and the street after
+// it follows. (When the profile entered again every window as a fresh observation, with its
+// 15-minute spread standing for a one-minute flow, the inference stayed on the profile,
+// about 230 veh/h, however long the camera said otherwise: two flows for one street.)
+TEST(TrafficService, TwoHoursOfWindowsKeepTheInferenceOnTheCamerasFlow) {
+  auto graph = RoadGraph::parse_geojson(kGraph, "test");
+  ASSERT_TRUE(graph);
+  const auto topo = infer::RoadTopology::from_graph(*graph);
+  infer::RoadModelParams params;
+  infer::Profile profile;
+  profile.mean.fill(227);
+  profile.sd.fill(20);
+  profile.n.fill(30);
+  for (int s = 0; s < topo.size(); ++s) params.flow_profile[s] = profile;
+  infer::RoadEstimator est(topo, params);
+  const int s1 = topo.find("s1"), s2 = topo.find("s2"), s3 = topo.find("s3");
+  UtcTime t = UtcTime::from_ms(1'800'000'000'000);
+  infer::RoadUpdate last;
+  for (int w = 0; w < 120; ++w, t = t + std::chrono::seconds(60)) {
+    auto u = est.update(t, {{s1, 540, 180, 11.0, 2.0}}, infer::SolveMethod::kExact);
+    ASSERT_TRUE(u) << u.error().message;
+    last = *u;
+  }
+  // The seen segment's inferred flow is its observation within the observation's uncertainty.
+  const auto& e1 = last.segments[static_cast<std::size_t>(s1)];
+  EXPECT_NEAR(e1.flow_vph, 540, 180) << "the filtered flow of the seen segment";
+  EXPECT_LT(e1.flow_sd_vph, 180) << "two hours of windows know more than one";
+  // The blocks after it, which only their profiles speak for, are drawn well off the profile
+  // towards the camera's flow.
+  for (int s : {s2, s3}) {
+    const auto& e = last.segments[static_cast<std::size_t>(s)];
+    EXPECT_GT(e.flow_vph, 300) << s;
+    EXPECT_LT(e.flow_vph, 540) << s;
+  }
+}
+
+}  // namespace
+}  // namespace livemap::hub
