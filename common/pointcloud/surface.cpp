@@ -10,6 +10,8 @@
 
 #include <fmt/format.h>
 #include <gdal_priv.h>
+#include <tiffio.h>
+#include <unistd.h>
 #include <ogr_spatialref.h>
 
 namespace livemap::pointcloud {
@@ -98,6 +100,82 @@ int identify_epsg(OGRSpatialReference& s, const Eigen::Vector2d& inside) {
   return epsg;
 }
 
+// GDAL reads GeoTIFF keys only from a TIFF. The file's key directory, double and ASCII
+// parameters are written as those tags into a 1×1 TIFF (libtiff, with the three tags
+// registered), which GDAL's GTiff driver then interprets with libgeotiff — user-defined
+// projections included — into an SRS.
+void register_geotiff_tags(TIFF* tif) {
+  static const TIFFFieldInfo kInfo[] = {
+      {34735, -1, -1, TIFF_SHORT, FIELD_CUSTOM, 1, 1, const_cast<char*>("GeoKeyDirectoryTag")},
+      {34736, -1, -1, TIFF_DOUBLE, FIELD_CUSTOM, 1, 1, const_cast<char*>("GeoDoubleParamsTag")},
+      {34737, -1, -1, TIFF_ASCII, FIELD_CUSTOM, 1, 0, const_cast<char*>("GeoAsciiParamsTag")},
+  };
+  TIFFMergeFieldInfo(tif, kInfo, 3);
+}
+TIFFExtendProc previous_extender = nullptr;
+void geotiff_tag_extender(TIFF* tif) {
+  register_geotiff_tags(tif);
+  if (previous_extender) previous_extender(tif);
+}
+
+Result<std::string> wkt_from_geokeys(const LasHeader& h, const std::string& file) {
+  const LasVlr *keys = nullptr, *doubles = nullptr, *ascii = nullptr;
+  for (const auto& v : h.vlrs) {
+    if (v.user_id != "LASF_Projection") continue;
+    if (v.record_id == 34735) keys = &v;
+    if (v.record_id == 34736) doubles = &v;
+    if (v.record_id == 34737) ascii = &v;
+  }
+  if (!keys || keys->data.size() < 8 || keys->data.size() % 2 != 0) {
+    return make_error(ErrorCode::kCorrupt, fmt::format("LAS {}: its GeoKeyDirectory (LASF_Projection 34735) is empty or broken", file));
+  }
+  static std::once_flag once;
+  std::call_once(once, [] { previous_extender = TIFFSetTagExtender(geotiff_tag_extender); });
+  char name[] = "/tmp/livemap-geokeys-XXXXXX";
+  const int fd = ::mkstemp(name);
+  if (fd < 0) return make_error(ErrorCode::kIo, "cannot create a temporary file for the GeoTIFF keys");
+  ::close(fd);
+  struct Remove {
+    const char* path;
+    ~Remove() { ::unlink(path); }
+  } remove_file{name};
+  TIFF* tif = TIFFOpen(name, "w");
+  if (!tif) return make_error(ErrorCode::kIo, "libtiff cannot write the GeoTIFF keys");
+  TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, 1);
+  TIFFSetField(tif, TIFFTAG_IMAGELENGTH, 1);
+  TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, 8);
+  TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, 1);
+  TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
+  TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
+  std::vector<uint16_t> k(keys->data.size() / 2);
+  std::memcpy(k.data(), keys->data.data(), keys->data.size());
+  TIFFSetField(tif, 34735, static_cast<uint32_t>(k.size()), k.data());
+  std::vector<double> d;
+  if (doubles && doubles->data.size() >= 8) {
+    d.resize(doubles->data.size() / 8);
+    std::memcpy(d.data(), doubles->data.data(), d.size() * 8);
+    TIFFSetField(tif, 34736, static_cast<uint32_t>(d.size()), d.data());
+  }
+  std::string a;
+  if (ascii && !ascii->data.empty()) {
+    a.assign(ascii->data.begin(), ascii->data.end());
+    while (!a.empty() && a.back() == '\0') a.pop_back();
+    TIFFSetField(tif, 34737, a.c_str());
+  }
+  uint8_t pixel = 0;
+  TIFFWriteScanline(tif, &pixel, 0, 0);
+  TIFFClose(tif);
+  CPLErrorReset();
+  std::unique_ptr<GDALDataset, void (*)(GDALDataset*)> ds(static_cast<GDALDataset*>(GDALOpen(name, GA_ReadOnly)),
+                                                          [](GDALDataset* x) { if (x) GDALClose(x); });
+  const OGRSpatialReference* srs = ds ? ds->GetSpatialRef() : nullptr;
+  if (!srs) {
+    return make_error(ErrorCode::kCorrupt, fmt::format("LAS {}: GDAL finds no CRS in its GeoTIFF keys (LASF_Projection 34735): {}", file,
+                                                       CPLGetLastErrorMsg()));
+  }
+  return srs_wkt(*srs);
+}
+
 }  // namespace
 
 struct PointTransform::Impl {
@@ -132,21 +210,15 @@ Result<PointTransform> PointTransform::create(const LasReader& reader, const std
     }
     from = crs.wkt_source;
   } else if (crs.has_geokeys) {
-    const int code = crs.geokey_projected > 0 && crs.geokey_projected < 32767 ? crs.geokey_projected
-                     : crs.geokey_projected == 0 && crs.geokey_geographic > 0 && crs.geokey_geographic < 32767
-                         ? crs.geokey_geographic
-                         : 0;
-    if (code == 0) {
-      return make_error(ErrorCode::kInvalidArgument,
-                        fmt::format("LAS {}: its GeoTIFF keys (LASF_Projection 34735) declare a user-defined CRS "
-                                    "(ProjectedCSTypeGeoKey {}) and the file has no WKT record; give the CRS with --srs",
-                                    file, crs.geokey_projected));
+    // GDAL (libgeotiff) interprets the keys, EPSG codes and user-defined projections alike.
+    auto wkt = wkt_from_geokeys(reader.header(), file);
+    if (!wkt) return wkt.error();
+    if (src.importFromWkt(wkt->c_str()) != OGRERR_NONE || (!src.IsProjected() && !src.IsGeographic())) {
+      return make_error(ErrorCode::kCorrupt, fmt::format("LAS {}: the CRS of its GeoTIFF keys (LASF_Projection 34735) cannot be "
+                                                         "read; give the CRS with --srs", file));
     }
-    if (src.importFromEPSG(code) != OGRERR_NONE) {
-      return make_error(ErrorCode::kCorrupt,
-                        fmt::format("LAS {}: GeoTIFF key CRS EPSG:{} (LASF_Projection 34735) is unknown to PROJ", file, code));
-    }
-    from = fmt::format("GeoTIFF keys (EPSG:{})", code);
+    from = crs.geokey_projected > 0 && crs.geokey_projected < 32767 ? fmt::format("GeoTIFF keys (EPSG:{})", crs.geokey_projected)
+                                                                    : std::string("GeoTIFF keys (user-defined projection)");
     if (crs.geokey_vertical_units != 0) {
       vertical_unit = epsg_unit_metres(crs.geokey_vertical_units);
       if (vertical_unit == 0) {

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <random>
 
@@ -347,6 +348,53 @@ TEST(Rasterize, PointsOutsideTheHeaderBoundsMeanAWrongHeader) {
   auto g = rasterize(*r, *t, {});
   ASSERT_FALSE(g);
   EXPECT_NE(g.error().message.find("header's bounds"), std::string::npos);
+}
+
+
+// The Autzen file with its WKT records renamed away: its GeoTIFF keys alone (a user-defined
+// Lambert projection in feet, ProjectedCSTypeGeoKey 32767) are read through GDAL and give the
+// same CRS as the WKT did.
+TEST(Las, UserDefinedGeoTiffKeysAloneGiveTheCrs) {
+  test::TempDir dir;
+  auto bytes = read_bytes(test::shared_data("dsm/autzen/autzen_trim.las"));
+  ASSERT_GT(bytes.size(), 2038u);
+  uint16_t header_size = 0;
+  uint32_t n_vlr = 0;
+  std::memcpy(&header_size, bytes.data() + 94, 2);
+  std::memcpy(&n_vlr, bytes.data() + 100, 4);
+  std::size_t at = header_size;
+  int renamed = 0;
+  for (uint32_t v = 0; v < n_vlr; ++v) {
+    uint16_t id = 0, len = 0;
+    std::memcpy(&id, bytes.data() + at + 18, 2);
+    std::memcpy(&len, bytes.data() + at + 20, 2);
+    if (id == 2112) {
+      const uint16_t other = 9999;
+      std::memcpy(bytes.data() + at + 18, &other, 2);
+      ++renamed;
+    }
+    at += 54 + len;
+  }
+  ASSERT_EQ(renamed, 2);
+  write_bytes(dir / "keys-only.las", bytes);
+  auto r = LasReader::open(dir / "keys-only.las");
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_TRUE(r->crs().wkt.empty());
+  auto t = PointTransform::create(*r);
+  ASSERT_TRUE(t) << t.error().message;
+  EXPECT_EQ(t->output_epsg(), 2993);
+  EXPECT_DOUBLE_EQ(t->horizontal_factor(), 0.3048);
+  EXPECT_NE(t->units_note().find("user-defined"), std::string::npos) << t->units_note();
+  // A key directory cut short is refused by name.
+  auto broken = bytes;
+  const uint16_t one = 1;
+  std::memcpy(broken.data() + header_size + 20, &one, 2);  // the directory's length: 1 byte
+  write_bytes(dir / "broken-keys.las", broken);
+  auto b = LasReader::open(dir / "broken-keys.las");
+  if (b) {
+    auto tb = PointTransform::create(*b);
+    EXPECT_FALSE(tb);
+  }
 }
 
 }  // namespace
