@@ -151,31 +151,20 @@ class QParser {
     if (i_ < s_.size() && s_[i_] == c) return ++i_, true;
     return false;
   }
-  Result<std::shared_ptr<const Query::Term>> expr() {  // and ('|' and)*
-    auto first = conj();
+  // expr := conj ('|' conj)*; conj := factor (';' factor)*: ';' binds tighter.
+  Result<std::shared_ptr<const Query::Term>> expr() { return chain('|', Query::Term::kOr, &QParser::conj); }
+  Result<std::shared_ptr<const Query::Term>> conj() { return chain(';', Query::Term::kAnd, &QParser::factor); }
+  Result<std::shared_ptr<const Query::Term>> chain(char sep, Query::Term::Kind kind, Result<std::shared_ptr<const Query::Term>> (QParser::*next)()) {
+    auto first = (this->*next)();
     if (!first) return first;
-    if (i_ >= s_.size() || s_[i_] != '|') return first;
+    if (i_ >= s_.size() || s_[i_] != sep) return first;
     auto node = std::make_shared<Query::Term>();
-    node->kind = Query::Term::kOr;
+    node->kind = kind;
     node->children.push_back(*first);
-    while (eat('|')) {
-      auto next = conj();
-      if (!next) return next;
-      node->children.push_back(*next);
-    }
-    return std::shared_ptr<const Query::Term>(node);
-  }
-  Result<std::shared_ptr<const Query::Term>> conj() {  // factor (';' factor)*
-    auto first = factor();
-    if (!first) return first;
-    if (i_ >= s_.size() || s_[i_] != ';') return first;
-    auto node = std::make_shared<Query::Term>();
-    node->kind = Query::Term::kAnd;
-    node->children.push_back(*first);
-    while (eat(';')) {
-      auto next = factor();
-      if (!next) return next;
-      node->children.push_back(*next);
+    while (eat(sep)) {
+      auto more = (this->*next)();
+      if (!more) return more;
+      node->children.push_back(*more);
     }
     return std::shared_ptr<const Query::Term>(node);
   }
