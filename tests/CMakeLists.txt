@@ -129,7 +129,7 @@ add_test(NAME bench/ingest_security_smoke COMMAND livemap-bench ingest --compare
 set_tests_properties(bench/ingest_security_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 180
   PASS_REGULAR_EXPRESSION "\"dds_security\":true.*\"lost\":0,.*secured_vs_plain_rows_per_s")
 add_test(NAME bench/api_smoke COMMAND livemap-bench api --segments 40 --connections 4 --seconds 1 --stream-clients 5 --stream-updates 5 --json)
-set_tests_properties(bench/api_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"all_observed\":true")
+set_tests_properties(bench/api_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120 PASS_REGULAR_EXPRESSION "\"all_observed\":true.*\"cors_header_seen\":true")
 add_test(NAME bench/api_tls_smoke COMMAND livemap-bench api --tls --handshakes 20 --segments 40 --connections 4 --seconds 1 --json)
 set_tests_properties(bench/api_tls_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"tls\":true.*\"tls_handshake_failures\":0")

@@ -80,10 +80,12 @@ double to_ms(double v, const std::string& unit) {
   return v;
 }
 
-WrkResult run_wrk(uint16_t port, const std::string& path, int connections, double seconds, const fs::path& dir, bool gzip, bool tls) {
+WrkResult run_wrk(uint16_t port, const std::string& path, int connections, double seconds, const fs::path& dir, bool gzip, bool tls,
+                  const std::string& origin = {}) {
   const fs::path out = dir / "wrk.txt";
-  const std::string cmd = fmt::format("wrk -t2 -c{} -d{}s --latency {} {}://127.0.0.1:{}{} > {} 2>&1", connections,
-                                      static_cast<int>(seconds), gzip ? "-H 'Accept-Encoding: gzip'" : "", tls ? "https" : "http", port,
+  const std::string cmd = fmt::format("wrk -t2 -c{} -d{}s --latency {} {} {}://127.0.0.1:{}{} > {} 2>&1", connections,
+                                      static_cast<int>(seconds), gzip ? "-H 'Accept-Encoding: gzip'" : "",
+                                      origin.empty() ? std::string() : "-H 'Origin: " + origin + "'", tls ? "https" : "http", port,
                                       path, out.string());
   WrkResult r;
   if (std::system(cmd.c_str()) != 0) return r;
@@ -251,6 +253,14 @@ int run_api(const ApiOptions& o) {
   const WrkResult base = run_wrk(port, "/healthz", o.connections, o.seconds, dir.path(), true, o.tls);
   const WrkResult seg = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), true, o.tls);
   const WrkResult identity = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), false, o.tls);
+  // A browser dashboard on another origin: every request carries Origin and every answer
+  // Access-Control-Allow-Origin (the hub's default http.cors_allow_origins is "*").
+  const std::string origin = "https://dashboard.example";
+  const WrkResult cors = run_wrk(port, "/api/v1/segments", o.connections, o.seconds, dir.path(), true, o.tls, origin);
+  const bool cors_header = std::system(fmt::format("curl -sk -o /dev/null -D - -H 'Origin: {}' {}://127.0.0.1:{}/api/v1/segments | "
+                                                   "grep -qi '^access-control-allow-origin:'",
+                                                   origin, o.tls ? "https" : "http", port)
+                                           .c_str()) == 0;
 
   // The stream clients speak plain HTTP: with --tls they are not run.
   const int stream_clients = o.tls ? 0 : o.stream_clients;
@@ -302,6 +312,10 @@ int run_api(const ApiOptions& o) {
            {"segments_p99_ms", seg.p99_ms},
            {"segments_vs_healthz_rps", base.rps > 0 ? seg.rps / base.rps : 0},
            {"segments_uncompressed_rps", identity.rps},
+           {"segments_cors_rps", cors.rps},
+           {"segments_cors_p99_ms", cors.p99_ms},
+           {"segments_cors_vs_plain_rps", seg.rps > 0 ? cors.rps / seg.rps : 0},
+           {"cors_header_seen", cors_header},
            {"segments_uncompressed_p99_ms", identity.p99_ms},
            {"tls_handshakes", handshakes_ms.size()},
            {"tls_handshake_failures", handshake_failures},
