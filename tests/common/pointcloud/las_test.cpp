@@ -166,7 +166,7 @@ TEST(Las, BadFilesAreRefusedNamingTheFileAndTheField) {
   std::vector<char> cut(bytes.begin(), bytes.end() - 100);
   EXPECT_NE(open_error("truncated.las", cut).find("point count 1000"), std::string::npos);
   // Truncated inside the header.
-  EXPECT_NE(open_error("stub.las", std::vector<char>(bytes.begin(), bytes.begin() + 100)).find("227-byte public header"), std::string::npos);
+  EXPECT_NE(open_error("header-cut.las", std::vector<char>(bytes.begin(), bytes.begin() + 100)).find("227-byte public header"), std::string::npos);
   // A header whose count disagrees with the file's size.
   auto more = bytes;
   const uint32_t n = 1001;

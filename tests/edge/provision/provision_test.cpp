@@ -216,18 +216,9 @@ TEST_F(ProvisionTest, ALasBecomesTheCamerasDsmTile) {
   const fs::path las = test::shared_data("dsm/autzen/autzen_trim.las");
   if (!fs::exists(las)) GTEST_SKIP() << "no Autzen LAS in ../shared";
   // 35 m above the stadium's ground (about 125 m), 60 m south of the site origin, looking north 30° down.
-  test::write_file(dir / "autzen-1.yaml", R"(
-id: autzen-1
-board: rpi4
-site: {name: autzen, crs_epsg: 2993, origin: [194033, 258841, 0]}
-source: {uri: /dev/null}
-image: {width: 640, height: 360}
-intrinsics: {fx: 500, fy: 500, cx: 319.5, cy: 179.5}
-cam_from_site:
-  rotation: [1, 0, 0,  0, -0.5, -0.8660254037844386,  0, 0.8660254037844386, -0.5]
-  translation_m: [0, 108.5641, 131.9615]
-georef: {max_range_m: 200}
-)");
+  test::write_file(dir / "autzen-1.yaml",
+                   test::north_looking_camera_yaml("autzen-1", "{name: autzen, crs_epsg: 2993, origin: [194033, 258841, 0]}",
+                                                   "[0, 108.5641, 131.9615]", "board: rpi4\ngeoref: {max_range_m: 200}\n"));
   auto args = [&](const fs::path& points, const std::string& out) {
     return std::vector<std::string>{"bundle", "--board", (test::source_dir() / "boards/rpi4/profile.yaml").string(), "--camera",
                                     (dir / "autzen-1.yaml").string(), "--dsm", points.string(), "--hub", "hub.example.org",
