@@ -6,6 +6,11 @@ find_package(GTest REQUIRED)
 livemap_library(NAME livemap_test_support
   SOURCES support/support.cpp
   PUBLIC_DEPS Boost::boost Threads::Threads)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(TEST_MOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
+livemap_library(NAME livemap_test_mqtt
+  SOURCES support/mqtt.cpp
+  PUBLIC_DEPS livemap_test_support PRIVATE_DEPS PkgConfig::TEST_MOSQUITTO)
 livemap_library(NAME livemap_test_tls
   SOURCES support/tls.cpp
   PUBLIC_DEPS Boost::boost OpenSSL::SSL OpenSSL::Crypto)
@@ -65,6 +70,8 @@ livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)
 livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
 livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)
+livemap_test(NAME hub/mqtt/mqtt_publisher_test SOURCES hub/mqtt/mqtt_publisher_test.cpp
+  DEPS livemap_hub_mqtt livemap_test_mqtt LABELS unit mqtt)
 livemap_test(NAME hub/traffic/traffic_service_test SOURCES hub/traffic/traffic_service_test.cpp DEPS livemap_hub_traffic)
 livemap_test(NAME integration/traffic_test SOURCES integration/traffic_test.cpp
   DEPS livemap_hub_store nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)

@@ -15,6 +15,8 @@ namespace livemap::config {
 
 // Characters allowed in ids that travel on the wire (camera, segment, hub ids).
 inline constexpr const char* kIdChars = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.";
+// Host names and address literals (IPv4, IPv6 without brackets).
+inline constexpr const char* kHostChars = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.:";
 inline constexpr std::size_t kMaxIdLength = 31;  // wire ids are string<32>
 
 // The deployment's projected CRS and the origin of the site frame in it. Site coordinates
@@ -281,6 +283,22 @@ struct TrafficConfig {
   double refit_period_h = 24;
 };
 
+// Publishing the live state to an MQTT broker (hub/mqtt).
+struct MqttConfig {
+  std::string host;                        // broker host; empty: MQTT off
+  int port = 1883;
+  std::string topic_prefix;                // empty: livemap/<site name as a slug>
+  std::string client_id;                   // empty: livemap-<hub id>
+  std::string username;
+  std::filesystem::path password_file;     // one line; with username
+  std::filesystem::path tls_ca_file;       // set: TLS to the broker, verified against this CA
+  int qos = 1;
+  double period_s = 5;                     // how often changed topics are published
+  double keepalive_s = 30;
+  double reconnect_max_s = 5;              // back-off ceiling between reconnects
+  int max_queued = 10'000;                 // unacknowledged messages before publishing pauses
+};
+
 struct DatabaseConfig {
   std::filesystem::path path;
   RetentionConfig retention;
@@ -315,6 +333,7 @@ struct HubConfig {
   IngestConfig ingest;
   PrivacyConfig privacy;
   DdsConfig dds;
+  MqttConfig mqtt;
   std::string log_level;
 };
 

@@ -763,6 +763,42 @@ const Schema<BoardProfile>& board_schema() {
   return schema;
 }
 
+const Schema<MqttConfig>& mqtt_schema() {
+  static const Schema<MqttConfig> schema = [] {
+    Schema<MqttConfig> s("mqtt", "Segment states, traffic, cloud cover and camera status published to an MQTT broker as retained messages (topic tree in the README).");
+    s.text(&MqttConfig::host, {.key = "host", .def = "", .max_length = 253, .allowed_chars = kHostChars,
+                               .description = "Broker host name or address; empty: MQTT off."});
+    s.number(&MqttConfig::port, {.key = "port", .min = 1, .max = 65535, .def = 1883, .description = "Broker port (1883; 8883 with TLS)."});
+    s.text(&MqttConfig::topic_prefix, {.key = "topic_prefix", .def = "", .max_length = 128,
+                                       .description = "First levels of every topic; empty: livemap/<site>, the site's name in lower case with every run of other characters a hyphen (livemap/pets-2009-s2-reading-whiteknights)."});
+    s.text(&MqttConfig::client_id, {.key = "client_id", .def = "", .max_length = 64, .allowed_chars = kIdChars,
+                                    .description = "MQTT client id; empty: livemap-<hub id>."});
+    s.text(&MqttConfig::username, {.key = "username", .def = "", .max_length = 128, .description = "Broker user name; empty: anonymous."});
+    s.path(&MqttConfig::password_file, {.key = "password_file", .def = "", .must_exist = true,
+                                        .description = "File holding the broker password (first line), with username."});
+    s.path(&MqttConfig::tls_ca_file, {.key = "tls_ca_file", .def = "", .must_exist = true,
+                                      .description = "PEM CA certificates: the broker is reached over TLS and its certificate checked against them. Empty: plain TCP."});
+    s.number(&MqttConfig::qos, {.key = "qos", .min = 0, .max = 2, .def = 1, .description = "QoS of every message."});
+    s.number(&MqttConfig::period_s, {.key = "period_s", .unit = "s", .min = 0.2, .max = 3600, .def = 5,
+                                     .description = "Topics whose payload changed are published this often; after a (re)connect every topic is."});
+    s.number(&MqttConfig::keepalive_s, {.key = "keepalive_s", .unit = "s", .min = 5, .max = 3600, .def = 30,
+                                        .description = "MQTT keep-alive: a silent broker is taken as gone after 1.5 of it."});
+    s.number(&MqttConfig::reconnect_max_s, {.key = "reconnect_max_s", .unit = "s", .min = 1, .max = 3600, .def = 5,
+                                            .description = "Reconnects back off exponentially from 1 s up to this; at most period_s keeps the retained topics current within one period of the broker's return."});
+    s.number(&MqttConfig::max_queued, {.key = "max_queued", .min = 100, .max = 10'000'000, .def = 10'000,
+                                       .description = "Messages the broker has not yet acknowledged before publishing pauses (bounds the hub's memory; later states replace them)."});
+    s.check([](const MqttConfig& m, const std::string&, const auto& fail) {
+      if (m.password_file.empty() == false && m.username.empty()) fail("password_file", "give username with password_file");
+      if (m.topic_prefix.find_first_of("+#") != std::string::npos) fail("topic_prefix", "\"" + m.topic_prefix + "\" holds a wildcard (+ or #)");
+      if (!m.topic_prefix.empty() && (m.topic_prefix.front() == '/' || m.topic_prefix.back() == '/')) {
+        fail("topic_prefix", "\"" + m.topic_prefix + "\" starts or ends with /");
+      }
+    });
+    return s;
+  }();
+  return schema;
+}
+
 Result<BoardProfile> load_board(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
   auto b = load_file(board_schema(), file, overrides);
   if (!b) return b;
@@ -790,6 +826,7 @@ const Schema<HubConfig>& hub_schema() {
     s.object(&HubConfig::ingest, ingest_schema(), {.key = "ingest", .description = "Ingest validation."});
     s.object(&HubConfig::privacy, hub_privacy_schema(), {.key = "privacy", .description = "Aggregation floor and track-id age."});
     s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
+    s.object(&HubConfig::mqtt, mqtt_schema(), {.key = "mqtt", .description = "MQTT publishing (off unless mqtt.host is set)."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const HubConfig& h, const std::string&, const auto& fail) {
       check_log_level(h.log_level, fail);

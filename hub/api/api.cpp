@@ -423,6 +423,16 @@ json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& pr
           {"sd", rounded(f.sd)}};
 }
 
+json district_cover_json(const clouds::Field& field, const clouds::District& d) {
+  const clouds::DistrictCover c = clouds::district_cover(field, d);
+  return json{{"name", d.name},
+              {"cloud_cover", std::round(c.cover * 1000) / 1000},
+              {"okta", std::clamp(static_cast<int>(std::lround(c.cover * 8)), 0, 8)},
+              {"sd", std::round(c.sd * 1000) / 1000},
+              {"cells", c.cells},
+              {"t", field.t.iso8601()}};
+}
+
 std::string cloud_field_png(const clouds::Field& f, bool uncertainty) {
   // Slate-grey clouds whose opacity is the density (the map page has no satellite base to
   // show white clouds on), or, for the uncertainty layer, magenta whose opacity is the
@@ -542,7 +552,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
                                  ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size(),
                                  ctx->live.objects_refused(),
                                  ctx->dds_unmatched_writers ? ctx->dds_unmatched_writers->load(std::memory_order_relaxed) : 0,
-                                 ctx->live.objects_over_age());
+                                 ctx->live.objects_over_age(), ctx->extra_metrics ? ctx->extra_metrics() : std::vector<MetricSample>{});
     return r;
   });
 
@@ -868,16 +878,12 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     if (!field) return http::error_response(404, "no cloud field yet: no sky camera has reported");
     json features = json::array();
     for (const auto& d : ctx->clouds->districts()) {
-      const clouds::DistrictCover c = clouds::district_cover(*field, d);
       json ring = json::array();
       for (const auto& p : d.ring) {
         if (auto ll = ctx->projection.to_lonlat(p)) ring.push_back(lonlat_json(*ll));
       }
       features.push_back({{"type", "Feature"}, {"id", d.id}, {"geometry", {{"type", "Polygon"}, {"coordinates", json::array({ring})}}},
-                          {"properties", {{"name", d.name}, {"cloud_cover", std::round(c.cover * 1000) / 1000},
-                                          {"okta", std::clamp(static_cast<int>(std::lround(c.cover * 8)), 0, 8)},
-                                          {"sd", std::round(c.sd * 1000) / 1000}, {"cells", c.cells},
-                                          {"t", field->t.iso8601()}}}});
+                          {"properties", district_cover_json(*field, d)}});
     }
     http::Response r = json_response({{"type", "FeatureCollection"}, {"features", features}});
     r.content_type = "application/geo+json";

@@ -5,6 +5,7 @@
 #include <atomic>
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <mutex>
 
@@ -53,6 +54,8 @@ struct ApiContext {
   // privacy.min_count: callers below scope objects see windows counting 1..k-1 objects (and
   // flows under k a minute) as "fewer than k", their speeds withheld. 0: no floor.
   int min_count = 0;
+  // Metrics of parts outside the API (MQTT), rendered in /metrics; empty: none.
+  std::function<std::vector<MetricSample>()> extra_metrics;
 };
 
 nlohmann::json camera_json(const CameraView& v, const geometry::SiteProjection* projection = nullptr);
@@ -70,6 +73,8 @@ nlohmann::json object_feature(const LiveObject& o);
 // The cloud field as JSON (grid, georeference, density and sd), and as a PNG overlay.
 nlohmann::json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& projection, const config::SiteConfig& site);
 std::string cloud_field_png(const clouds::Field& f, bool uncertainty);
+// A district's cloud cover: name, cloud_cover (mean density), okta, sd, cells, t.
+nlohmann::json district_cover_json(const clouds::Field& field, const clouds::District& district);
 
 // Parses an RFC 3339 UTC time ("2026-12-13T20:00:00Z", fractions allowed) or epoch ms.
 Result<UtcTime> parse_time(const std::string& text);

@@ -59,7 +59,8 @@ void add_value(pm::MetricFamily& f, double v, std::vector<pm::ClientMetric::Labe
 std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
                                const std::vector<CameraView>& cameras, std::size_t live_objects,
                                std::size_t live_segments, uint64_t live_objects_refused,
-                               std::size_t dds_unmatched_writers, uint64_t privacy_overage_objects) const {
+                               std::size_t dds_unmatched_writers, uint64_t privacy_overage_objects,
+                               const std::vector<MetricSample>& extra) const {
   std::vector<pm::MetricFamily> out = registry_->Collect();
   std::size_t cameras_online = 0;
   for (const auto& c : cameras) cameras_online += c.online ? 1 : 0;
@@ -117,6 +118,12 @@ std::string HubMetrics::render(const IngestCounters& ingest, const StoreStats& s
   };
   for (const auto& m : simple) {
     auto f = family(m.name, m.help, m.type);
+    add_value(f, m.value);
+    out.push_back(std::move(f));
+  }
+
+  for (const auto& m : extra) {
+    auto f = family(m.name, m.help, m.counter ? pm::MetricType::Counter : pm::MetricType::Gauge);
     add_value(f, m.value);
     out.push_back(std::move(f));
   }

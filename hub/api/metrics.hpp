@@ -18,6 +18,14 @@
 
 namespace livemap::hub {
 
+// A gauge or counter of another part of the hub (MQTT), read when /metrics is scraped.
+struct MetricSample {
+  std::string name;
+  std::string help;
+  bool counter = false;
+  double value = 0;
+};
+
 class HubMetrics {
  public:
   HubMetrics();
@@ -26,7 +34,8 @@ class HubMetrics {
   std::string render(const IngestCounters& ingest, const StoreStats& store, const http::Broadcaster* stream,
                      const std::vector<CameraView>& cameras, std::size_t live_objects,
                      std::size_t live_segments, uint64_t live_objects_refused = 0,
-                     std::size_t dds_unmatched_writers = 0, uint64_t privacy_overage_objects = 0) const;
+                     std::size_t dds_unmatched_writers = 0, uint64_t privacy_overage_objects = 0,
+                     const std::vector<MetricSample>& extra = {}) const;
 
  private:
   std::shared_ptr<prometheus::Registry> registry_;

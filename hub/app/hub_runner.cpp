@@ -5,6 +5,7 @@
 
 #include "common/core/paths.hpp"
 #include "hub/api/api.hpp"
+#include "hub/mqtt/topics.hpp"
 
 namespace livemap::hub {
 
@@ -72,6 +73,17 @@ Result<http::TokenSet> load_tokens(const config::HttpConfig& http) {
     if (auto st = set.add_plain("admin", http::Scope::kAdmin, *token); !st) return std::move(st).error().with_context("http.admin_token_file");
   }
   return set;
+}
+
+std::vector<MetricSample> mqtt_metrics(const mqtt::Stats& s) {
+  auto n = [](uint64_t v) { return static_cast<double>(v); };
+  return {{"livemap_mqtt_connected", "1 while the hub is connected to its MQTT broker", false, s.connected ? 1.0 : 0.0},
+          {"livemap_mqtt_connects_total", "Connections made to the MQTT broker", true, n(s.connects)},
+          {"livemap_mqtt_disconnects_total", "MQTT connections lost or refused", true, n(s.disconnects)},
+          {"livemap_mqtt_published_total", "MQTT messages published", true, n(s.published)},
+          {"livemap_mqtt_acknowledged_total", "MQTT messages the broker confirmed", true, n(s.acknowledged)},
+          {"livemap_mqtt_deferred_total", "MQTT updates held back while mqtt.max_queued messages were unconfirmed", true, n(s.deferred)},
+          {"livemap_mqtt_full_publishes_total", "Times every MQTT topic was published (after each connect)", true, n(s.full_publishes)}};
 }
 
 bool loopback(const std::string& address) {
@@ -174,13 +186,19 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   }
   const auto web_root = config.http.web_root.empty() ? default_web_root() : config.http.web_root;
   if (web_root.empty()) h->log_->warn("no map page found (build hub/web or set http.web_root): / answers 404");
-  add_api_routes(router,
-                 ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
-                            .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
-                            .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
-                            .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_,
-                            .min_count = config.privacy.min_count},
-                 h->stream_);
+  h->api_.reset(new ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
+                               .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
+                               .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
+                               .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_,
+                               .min_count = config.privacy.min_count});
+  if (!config.mqtt.host.empty()) {
+    auto publisher = mqtt::Publisher::create(config.mqtt, mqtt::topic_prefix(config), mqtt::client_id(config),
+                                             [ctx = h->api_.get()] { return mqtt::state_messages(*ctx); });
+    if (!publisher) return std::move(publisher).error().with_context("mqtt");
+    h->mqtt_ = std::move(*publisher);
+    h->api_->extra_metrics = [p = h->mqtt_.get()] { return mqtt_metrics(p->stats()); };
+  }
+  add_api_routes(router, *h->api_, h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
                                       .port = static_cast<uint16_t>(config.http.port),
@@ -331,6 +349,9 @@ Status HubRunner::start() {
   stream_thread_ = std::thread([this] { stream_loop(); });
   clouds_->start();
   traffic_->start();
+  if (mqtt_) {
+    if (auto st = mqtt_->start(); !st) return st;
+  }
   running_ = true;
   log_->info("hub {} running: {} cameras registered, {} road segments, database {}", config_.id, config_.cameras.size(),
              graph_.segments().size(), config_.database.path.string());
@@ -346,6 +367,7 @@ void HubRunner::stop() {
   }
   wake_.notify_all();
   if (stream_thread_.joinable()) stream_thread_.join();
+  if (mqtt_) mqtt_->stop();
   clouds_->stop();
   traffic_->stop();
   server_->stop();

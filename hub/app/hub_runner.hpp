@@ -16,7 +16,9 @@
 #include "common/core/time.hpp"
 #include "common/dds/link.hpp"
 #include "common/geometry/crs.hpp"
+#include "hub/api/api.hpp"
 #include "hub/api/metrics.hpp"
+#include "hub/mqtt/mqtt_publisher.hpp"
 #include "hub/clouds/cloud_service.hpp"
 #include "hub/traffic/traffic_service.hpp"
 #include "hub/graph/road_graph.hpp"
@@ -87,6 +89,9 @@ class HubRunner {
   std::atomic<std::size_t> unmatched_writers_{0};
   std::set<std::string> unmatched_seen_;      // writer GUIDs unmatched at the last check
   std::set<std::string> unmatched_logged_;    // logged already (bounded)
+  // Last, so they go first: the MQTT publisher reads everything above through api_.
+  std::unique_ptr<ApiContext> api_;
+  std::unique_ptr<mqtt::Publisher> mqtt_;
 };
 
 }  // namespace livemap::hub
