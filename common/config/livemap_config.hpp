@@ -123,6 +123,7 @@ struct SkyConfig {
   int sectors = 8;
   double sample_max_zenith_deg = 70;
   double motion_max_zenith_deg = 60;
+  bool motion = true;                  // false: frames are not a time sequence (unrelated stills)
 };
 
 // Street cameras: what finds objects in a frame (edge/perception).

@@ -162,6 +162,17 @@ json camera_json(const CameraView& v, const geometry::SiteProjection* projection
   return j;
 }
 
+// The window's flow split by the classes counted (per hour): persons and vehicles apart.
+json flow_by_class(const SegmentState& s) {
+  json j = json::object();
+  if (s.count == 0) return j;
+  for (std::size_t c = 0; c < kObjectClassCount; ++c) {
+    if (s.counts_by_class[c] == 0) continue;
+    j[to_string(static_cast<ObjectClass>(c))] = round_to(s.flow_vph * static_cast<double>(s.counts_by_class[c]) / static_cast<double>(s.count), 0.1);
+  }
+  return j;
+}
+
 json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
   json j{{"status", "observed"},
          {"flow_vph", round_to(s.flow_vph, 0.1)},
@@ -172,6 +183,7 @@ json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
          {"density_vpkm", round_to(s.density_vpkm, 0.01)},
          {"occupancy", round_to(s.occupancy, 0.001)},
          {"count", s.count},
+         {"flow_by_class", flow_by_class(s)},
          {"samples", s.samples},
          {"cameras", s.cameras},
          {"window_start", s.window_start.iso8601()},
@@ -181,7 +193,7 @@ json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
          {"age_s", round_to(std::chrono::duration<double>(now - s.t_updated).count(), 0.1)}};
   if (below_floor(s.count, floor_k)) {
     // "Fewer than k": every figure a count could be read back from is withheld.
-    for (const char* k : {"count", "flow_vph", "flow_sd_vph", "speed_mps", "speed_kmh", "speed_sd_mps", "density_vpkm", "occupancy", "samples"}) {
+    for (const char* k : {"count", "flow_by_class", "flow_vph", "flow_sd_vph", "speed_mps", "speed_kmh", "speed_sd_mps", "density_vpkm", "occupancy", "samples"}) {
       j[k] = nullptr;
     }
     j["count_below"] = floor_k;
@@ -205,7 +217,8 @@ json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime 
   json coords = json::array();
   for (const auto& p : seg.geometry) coords.push_back(json::array({p.lon, p.lat}));
   json props{{"id", seg.id}, {"name", seg.name}, {"from", seg.from_node}, {"to", seg.to_node},
-             {"length_m", round_to(seg.length_m, 0.1)}, {"lanes", seg.lanes}, {"oneway", seg.oneway}};
+             {"length_m", round_to(seg.length_m, 0.1)}, {"lanes", seg.lanes}, {"oneway", seg.oneway},
+             {"mode", to_string(seg.mode)}, {"flow_unit", flow_unit(seg.mode)}};
   if (state) {
     props.update(segment_state_json(*state, now, floor_k));
   } else {
@@ -413,7 +426,8 @@ json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& pr
                     {"corners_wgs84", corners}, {"bbox_wgs84", {west, south, east, north}}}},
           {"cameras", f.cameras},
           {"samples", f.samples},
-          {"velocity_mps", {f.velocity_mps.x(), f.velocity_mps.y()}},
+          // null: no sky camera measured cloud motion (zero is what the field holds then).
+          {"velocity_mps", f.velocity_mps.isZero() ? json(nullptr) : json::array({f.velocity_mps.x(), f.velocity_mps.y()})},
           {"cloud_cover", [&] {
              double sum = 0;
              for (float v : f.density) sum += v;

@@ -17,7 +17,9 @@ namespace livemap::hub {
 
 namespace {
 
-// Highways motor traffic uses (OSM wiki "Key:highway"); footways, paths, tracks are left out.
+// Highways motor traffic uses (OSM wiki "Key:highway"); footways, paths, tracks are left out
+// (flow conservation between roads and footways would mix vehicles and walkers). A
+// living_street, where people walk on the carriageway, is a mixed segment.
 const std::set<std::string> kDrivable = {"motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
                                          "motorway_link", "trunk_link", "primary_link", "secondary_link", "tertiary_link",
                                          "living_street", "service", "road"};
@@ -28,6 +30,7 @@ struct OsmWay {
   std::string name;
   int oneway = 0;  // 0 both ways, 1 forward, -1 backward
   int lanes = 0, lanes_forward = 0, lanes_backward = 0;
+  SegmentMode mode = SegmentMode::kRoad;
   std::size_t missing_nodes = 0;
 };
 
@@ -51,6 +54,7 @@ class WayCollector : public osmium::handler::Handler {
     OsmWay o;
     o.id = w.id();
     if (const char* n = w.tags()["name"]) o.name = n;
+    if (std::string(hw) == "living_street") o.mode = SegmentMode::kMixed;
     const std::string ow = w.tags()["oneway"] ? w.tags()["oneway"] : "";
     const std::string junction = w.tags()["junction"] ? w.tags()["junction"] : "";
     if (ow == "yes" || ow == "true" || ow == "1") o.oneway = 1;
@@ -122,7 +126,7 @@ Result<RoadGraph> RoadGraph::load_osm(const std::filesystem::path& file, OsmLoad
       Status added = ok();
       auto add = [&](const std::string& id, const std::string& a, const std::string& b, std::vector<LonLat> geom, int lanes, bool oneway) {
         if (!added) return;
-        added = g.insert({id, a, b, length, std::clamp(lanes, 1, 16), oneway, w.name, std::move(geom)}, fmt::format("way {}", w.id));
+        added = g.insert({id, a, b, length, std::clamp(lanes, 1, 16), oneway, w.name, std::move(geom), w.mode}, fmt::format("way {}", w.id));
       };
       const std::string base = fmt::format("w{}-{}", w.id, piece++);
       if (w.oneway != 0) {

@@ -127,9 +127,41 @@ Result<RoadGraph> RoadGraph::parse_geojson_checked(const std::string& text, cons
       if (!props["oneway"].is_boolean()) return bad(where + ".properties.oneway: must be true or false");
       s.oneway = props["oneway"].get<bool>();
     }
+    if (props.contains("mode") && !props["mode"].is_null()) {
+      const auto mode = props["mode"].is_string() ? segment_mode_from_string(props["mode"].get<std::string>()) : std::nullopt;
+      if (!mode) return bad(where + ".properties.mode: must be \"road\", \"footway\", \"cycleway\" or \"mixed\", not " + props["mode"].dump());
+      s.mode = *mode;
+    }
     if (auto st = g.insert(std::move(s), where); !st) return bad(st.error().message);
   }
   return g;
+}
+
+const char* to_string(SegmentMode m) {
+  switch (m) {
+    case SegmentMode::kRoad: return "road";
+    case SegmentMode::kFootway: return "footway";
+    case SegmentMode::kCycleway: return "cycleway";
+    case SegmentMode::kMixed: return "mixed";
+  }
+  return "road";
+}
+
+std::optional<SegmentMode> segment_mode_from_string(const std::string& s) {
+  for (SegmentMode m : {SegmentMode::kRoad, SegmentMode::kFootway, SegmentMode::kCycleway, SegmentMode::kMixed}) {
+    if (s == to_string(m)) return m;
+  }
+  return std::nullopt;
+}
+
+const char* flow_unit(SegmentMode m) {
+  switch (m) {
+    case SegmentMode::kRoad: return "veh/h";
+    case SegmentMode::kFootway: return "persons/h";
+    case SegmentMode::kCycleway: return "bicycles/h";
+    case SegmentMode::kMixed: return "objects/h";
+  }
+  return "veh/h";
 }
 
 Status RoadGraph::insert(RoadSegment s, const std::string& where) {
@@ -156,7 +188,7 @@ std::string RoadGraph::to_geojson() const {
     for (const auto& p : seg.geometry) coords.push_back({p.lon, p.lat});
     features.push_back({{"type", "Feature"},
                         {"properties", {{"id", seg.id}, {"from", seg.from_node}, {"to", seg.to_node}, {"length_m", seg.length_m},
-                                        {"lanes", seg.lanes}, {"oneway", seg.oneway}, {"name", seg.name}}},
+                                        {"lanes", seg.lanes}, {"oneway", seg.oneway}, {"name", seg.name}, {"mode", to_string(seg.mode)}}},
                         {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}});
   }
   return json{{"type", "FeatureCollection"}, {"features", features}}.dump();

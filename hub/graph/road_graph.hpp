@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,15 @@ struct LonLat {
   double lon = 0, lat = 0;
 };
 
+// Who a segment carries: motor traffic (road), people on foot (footway), cyclists (cycleway),
+// or people and vehicles sharing it (mixed: a campus road, a living street). Counts and flows
+// are reported in the mode's unit (veh/h, persons/h, bicycles/h, objects/h).
+enum class SegmentMode : uint8_t { kRoad, kFootway, kCycleway, kMixed };
+const char* to_string(SegmentMode m);
+std::optional<SegmentMode> segment_mode_from_string(const std::string& s);
+// "veh/h", "persons/h", "bicycles/h" or "objects/h".
+const char* flow_unit(SegmentMode m);
+
 struct RoadSegment {
   std::string id;
   std::string from_node, to_node;
@@ -24,6 +34,7 @@ struct RoadSegment {
   bool oneway = true;
   std::string name;
   std::vector<LonLat> geometry;  // at least two points, from → to
+  SegmentMode mode = SegmentMode::kRoad;
 };
 
 // What reading an OpenStreetMap extract skipped, and the problems found.

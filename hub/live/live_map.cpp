@@ -25,6 +25,7 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
     }
     s.t_updated = std::max(s.t_updated, t);
     s.count += o.count;
+    for (std::size_t c = 0; c < kObjectClassCount; ++c) s.counts_by_class[c] += o.counts_by_class[c];
     w_sum += w;
     flow_w += o.flow_vph * w;
     density_w += o.density_vpkm * w;

@@ -4,6 +4,7 @@
 // and drained by the stream.
 #pragma once
 
+#include <array>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -25,6 +26,7 @@ struct SegmentState {
   Duration window{};
   UtcTime t_updated;                 // when the newest contribution arrived
   uint64_t count = 0;
+  std::array<uint64_t, kObjectClassCount> counts_by_class{};
   double flow_vph = 0;
   double flow_sd_vph = 0;      // standard error (Poisson count over the window)
   double speed_mps = 0;

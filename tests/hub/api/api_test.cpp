@@ -16,7 +16,7 @@ const char* kGraph = R"({"type": "FeatureCollection", "features": [
   {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9425, 51.4388], [-0.9413, 51.4388]]},
    "properties": {"id": "s1", "from": "a", "to": "b", "lanes": 2, "name": "High Street"}},
   {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9413, 51.4388], [-0.9401, 51.4388]]},
-   "properties": {"id": "s2", "from": "b", "to": "c"}}]})";
+   "properties": {"id": "s2", "from": "b", "to": "c", "mode": "footway"}}]})";
 
 SegmentObservation seg(uint64_t seq, const std::string& segment, UtcTime t, double speed) {
   return test::segment_observation("cam-a", seq, segment, t, {.speed_mps = speed, .occupancy = 0.12});
@@ -172,6 +172,12 @@ TEST(Api, SegmentsAreGeoJsonWithTheirLiveStateAndFollowUpdates) {
   EXPECT_EQ(p["cameras"], json::array({"cam-a"}));
   EXPECT_EQ(p["length_m"], 83.4) << "measured on the ellipsoid and rounded to 0.1 m";
   EXPECT_EQ(fc["features"][1]["properties"]["status"], "unobserved");
+  // Counts follow the mode: a road in vehicles, a footway in persons; the flow split by class.
+  EXPECT_EQ(p["mode"], "road");
+  EXPECT_EQ(p["flow_unit"], "veh/h");
+  EXPECT_EQ(p["flow_by_class"], json({{"car", 600.0}})) << p.dump();
+  EXPECT_EQ(fc["features"][1]["properties"]["mode"], "footway");
+  EXPECT_EQ(fc["features"][1]["properties"]["flow_unit"], "persons/h");
 
   // The same document gzipped for clients that accept it.
   auto gz = api.get("/api/v1/segments", {{"accept-encoding", "gzip, deflate"}});
@@ -478,6 +484,7 @@ TEST(Api, WindowsBelowTheFloorShowAsFewerThanKOnPublicRoutes) {
   EXPECT_TRUE(p["speed_mps"].is_null());
   EXPECT_TRUE(p["flow_vph"].is_null());
   EXPECT_TRUE(p["occupancy"].is_null());
+  EXPECT_TRUE(p["flow_by_class"].is_null()) << "a class split would give the count back";
   EXPECT_EQ(p["status"], "observed");
   const std::string list = *api.get("/api/v1/segments").shared_body;
   EXPECT_NE(list.find("\"count_below\":5"), std::string::npos);

@@ -14,7 +14,7 @@ std::string line(const std::string& props, const std::string& coords = "[[4.30, 
 TEST(RoadGraph, LoadsSegmentsWithTopologyAndMeasuredLengths) {
   auto g = RoadGraph::parse_geojson(graph(line(R"({"id": "a", "from": "n1", "to": "n2", "lanes": 2})") + "," +
                                           line(R"({"id": "b", "from": "n2", "to": "n3", "length_m": 120.5, "oneway": false})") + "," +
-                                          line(R"({"id": "c", "from": "n2", "to": "n4", "name": "Spui"})")),
+                                          line(R"({"id": "c", "from": "n2", "to": "n4", "name": "Spui", "mode": "footway"})")),
                                     "g");
   ASSERT_TRUE(g) << g.error().message;
   ASSERT_EQ(g->segments().size(), 3u);
@@ -24,6 +24,11 @@ TEST(RoadGraph, LoadsSegmentsWithTopologyAndMeasuredLengths) {
   EXPECT_DOUBLE_EQ(g->find("b")->length_m, 120.5);
   EXPECT_FALSE(g->find("b")->oneway);
   EXPECT_EQ(g->find("c")->name, "Spui");
+  // The mode: road unless the graph says otherwise; written back out with the graph.
+  EXPECT_EQ(g->find("a")->mode, SegmentMode::kRoad);
+  EXPECT_EQ(g->find("c")->mode, SegmentMode::kFootway);
+  EXPECT_STREQ(flow_unit(g->find("c")->mode), "persons/h");
+  EXPECT_NE(g->to_geojson().find(R"("mode":"footway")"), std::string::npos);
   EXPECT_EQ(g->out_of("n2").size(), 2u) << "a split at n2";
   EXPECT_EQ(g->into("n2").size(), 1u);
   EXPECT_EQ(g->find("zzz"), nullptr);
@@ -49,6 +54,8 @@ TEST(RoadGraph, BadGraphsAreReportedWithTheFeatureAndProperty) {
       {R"({"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": {"type": ["LineString"]}}]})", "features[0].geometry: type must be LineString"},
       {graph(line(R"({"id": "x", "from": "a", "to": "b", "lanes": 4294967297})")), "features[0].properties.lanes: must be an integer from 1 to 16"},
       {graph(line(R"({"id": "x", "from": "a", "to": "b"})", R"([[4.3, 52.0], "x"])")), "coordinates[1]: not a [lon, lat] position"},
+      {graph(line(R"({"id": "x", "from": "a", "to": "b", "mode": "tram"})")), "features[0].properties.mode: must be \"road\", \"footway\", \"cycleway\" or \"mixed\", not \"tram\""},
+      {graph(line(R"({"id": "x", "from": "a", "to": "b", "mode": 3})")), "features[0].properties.mode: must be"},
       {R"({"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": {"a": 1}}, "properties": {"id": "x", "from": "a", "to": "b"}}]})", "at least two positions"},
   };
   for (const auto& c : cases) {

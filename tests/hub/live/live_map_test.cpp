@@ -19,6 +19,8 @@ SegmentObservation obs(const std::string& cam, int64_t t_s, double flow, double 
   o.speed_sd_mps = sd;
   o.density_vpkm = flow / (speed * 3.6);
   o.samples = n;
+  // Camera a counts cars, camera b people.
+  o.counts_by_class[static_cast<int>(cam == "a" ? ObjectClass::kCar : ObjectClass::kPerson)] = n;
   return o;
 }
 
@@ -34,6 +36,8 @@ TEST(Fuse, OverlappingCamerasAreCombinedAndStaleOnesLeftOut) {
   EXPECT_NEAR(s.speed_sd_mps, s.speed_spread_mps / std::sqrt(40.0), 1e-12);
   EXPECT_EQ(s.count, 40u);
   EXPECT_GT(s.flow_sd_vph, 0);
+  EXPECT_EQ(s.counts_by_class[static_cast<int>(ObjectClass::kPerson)], 30u);
+  EXPECT_EQ(s.counts_by_class[static_cast<int>(ObjectClass::kCar)], 10u);
   // A camera whose last window is two windows old no longer counts.
   SegmentState t2 = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1180, 900, 14, 2, 30), t}});
   EXPECT_EQ(t2.cameras, (std::vector<std::string>{"b"}));
