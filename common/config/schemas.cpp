@@ -421,6 +421,8 @@ const Schema<SkyConfig>& sky_schema() {
                                                  .description = "Sectors reach this far from the zenith."});
     s.number(&SkyConfig::motion_max_zenith_deg, {.key = "motion_max_zenith_deg", .unit = "deg", .min = 10, .max = 85, .def = 60,
                                                  .description = "Cloud motion uses flow this close to the zenith."});
+    s.flag(&SkyConfig::motion, {.key = "motion", .def = true,
+                                .description = "Measure cloud motion between consecutive frames. false for a source whose frames are not one time sequence (a directory of unrelated stills): flow between them is no motion."});
     s.check([](const SkyConfig& k, const std::string&, const auto& fail) {
       if (k.centre_px.empty() != k.radius_px.empty()) fail("radius_px", "give centre_px and radius_px together (or neither, to fit them to valid_mask)");
     });

@@ -29,6 +29,9 @@ sky:
   cloud_base_m: 1500
   analysis_period_s: 5
   window_s: 60
+  # The demo replays WSISEG stills: separate skies, not a time sequence, so no cloud motion
+  # is measured between them (a real camera keeps the default, true).
+  motion: false
 health:
   period_s: 1.0
 outbox:

@@ -84,7 +84,8 @@ SkyStage::SkyStage(const config::CameraConfig& c, std::unique_ptr<sky::SkyAnalyz
       motion_(analyzer_->geometry(), sky::MotionOptions{.max_zenith_deg = c.sky.motion_max_zenith_deg}),
       observer_(std::move(options)),
       period_(from_seconds(c.sky.analysis_period_s)),
-      cloud_base_m_(c.sky.cloud_base_m) {}
+      cloud_base_m_(c.sky.cloud_base_m),
+      motion_on_(c.sky.motion) {}
 
 Result<std::optional<SkyObservation>> SkyStage::on_frame(const Frame& frame) {
   // Frames may arrive far faster than the sky changes: analyse one per period.
@@ -93,7 +94,8 @@ Result<std::optional<SkyObservation>> SkyStage::on_frame(const Frame& frame) {
   auto analysis = analyzer_->analyze(frame.image);
   if (!analysis) return analysis.error();
   last_fraction_ = analysis->cloud_fraction;
-  const auto velocity = motion_.update(frame.image, analysis->cloud_mask, frame.t_capture_mono, cloud_base_m_);
+  const auto velocity = motion_on_ ? motion_.update(frame.image, analysis->cloud_mask, frame.t_capture_mono, cloud_base_m_)
+                                   : std::optional<sky::CloudVelocity>{};
   return observer_.add(*analysis, velocity, frame.t_capture);
 }
 

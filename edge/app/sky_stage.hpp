@@ -37,6 +37,7 @@ class SkyStage {
   sky::SkyObserver observer_;
   Duration period_;
   double cloud_base_m_;
+  bool motion_on_ = true;
   std::optional<MonoTime> last_analysis_;
   std::optional<double> last_fraction_;
 };

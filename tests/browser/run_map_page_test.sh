@@ -22,11 +22,11 @@ pts = [(0, 0), (1, 0), (2, 0), (2, 1), (1, 1)]
 feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[lon0 + a[0] * d, lat0 + a[1] * d], [lon0 + b[0] * d, lat0 + b[1] * d]]},
           "properties": {"id": f"seg-{i}", "from": f"n{i}", "to": f"n{i + 1}", "name": f"Road {i}"}} for i, (a, b) in enumerate(zip(pts, pts[1:]))]
 feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[lon0, lat0 + d], [lon0, lat0 + 2 * d]]},
-              "properties": {"id": "quiet", "from": "q0", "to": "q1"}})
+              "properties": {"id": "quiet", "from": "q0", "to": "q1", "mode": "footway"}})
 json.dump({"type": "FeatureCollection", "features": feats}, open(f"{tmp}/roads.geojson", "w"))
 open(f"{tmp}/hub.yaml", "w").write(f"""id: hub-browser
 site: {{name: browser test, crs_epsg: 27700, origin: [473600, 171600, 0]}}
-http: {{bind_address: 127.0.0.1, port: {port}}}
+http: {{bind_address: 127.0.0.1, port: {port}, anonymous_scope: objects}}
 database: {{path: {tmp}/hub.sqlite3}}
 cameras: [{{id: sim-0, name: Simulated camera, position: [5, 5]}}, {{id: sky-0, role: sky, position: [40, 60]}}]
 road_graph: {tmp}/roads.geojson

@@ -1,5 +1,6 @@
-// The livemap page: road segments coloured by speed (observed solid, inferred dashed, no data
-// grey), live anonymous objects, and camera markers with their state. Data: GET /api/v1/segments,
+// The livemap page: road segments coloured by speed, footways and shared (mixed) segments by
+// the people on them (observed solid, inferred dashed, no data grey), live anonymous objects,
+// and labelled street and sky camera markers with their state. Data: GET /api/v1/segments,
 // /api/v1/cameras, /api/v1/objects, then the live stream (/api/v1/stream, Server-Sent Events);
 // the cloud layer (GET /api/v1/clouds as a PNG overlay, cover per district) refreshes every 30 s.
 // No tile server is needed: the map works offline on the hub's own data. The page reports what
@@ -9,6 +10,21 @@
 const map = L.map('map', { preferCanvas: true, zoomControl: true });
 map.setView([0, 0], 2);
 L.control.scale({ metric: true, imperial: false }).addTo(map);
+// Clouds and districts lie under the roads and objects and take no pointer events, so every
+// road, object and camera keeps its tooltip with all layers on. Roads, then objects, share one
+// canvas (what is drawn last is hit first); cameras are DOM markers above it.
+map.createPane('clouds').style.zIndex = 350;
+map.getPane('clouds').style.pointerEvents = 'none';
+
+// Local time with its UTC offset: "18/12/2026, 04:05:12 (UTC+01:00)".
+function localTime(iso) {
+  if (!iso) return '';
+  const d = new Date(iso);
+  if (Number.isNaN(d.getTime())) return String(iso);
+  const off = -d.getTimezoneOffset();
+  const hh = String(Math.floor(Math.abs(off) / 60)).padStart(2, '0'), mm = String(Math.abs(off) % 60).padStart(2, '0');
+  return `${d.toLocaleString()} (UTC${off < 0 ? '−' : '+'}${hh}:${mm})`;
+}
 
 const segmentLayers = new Map();   // segment id -> polyline
 const segmentProps = new Map();    // segment id -> properties
@@ -24,6 +40,18 @@ const districtLayer = L.layerGroup().addTo(map);
 L.control.layers(null, { 'Clouds': cloudLayer, 'Cloud uncertainty': cloudSdLayer, 'Districts (cloud cover)': districtLayer },
                  { collapsed: false }).addTo(map);
 let cloudOverlay = null, cloudSdOverlay = null;
+
+// Footways and mixed segments carry people: coloured by how many pass, not by a speed that
+// would read walking as a jam.
+const peopleMode = p => p && (p.mode === 'footway' || p.mode === 'mixed');
+function flowColour(perHour) {
+  if (perHour === undefined || perHour === null) return '#bbbbbb';
+  if (perHour >= 600) return '#3f007d';
+  if (perHour >= 200) return '#6a51a3';
+  if (perHour >= 50) return '#9e9ac8';
+  return '#cbc9e2';
+}
+function unitOf(p) { return (p && p.flow_unit) || 'veh/h'; }
 
 function speedColour(kmh) {
   if (kmh === undefined || kmh === null) return '#bbbbbb';
@@ -42,20 +70,37 @@ function segmentStyle(p) {
   if (p.status === 'inferred') {
     const t = p.traffic || {};
     const rel = t.speed_mps > 0 ? Math.min(1, (t.speed_sd_mps || 0) / t.speed_mps) : 1;
-    return { color: speedColour(inferredSpeedKmh(p)), weight: 5, opacity: Math.max(0.25, 0.9 - 0.65 * rel), dashArray: '8 6' };
+    const colour = peopleMode(p) ? flowColour(t.flow_vph) : speedColour(inferredSpeedKmh(p));
+    return { color: colour, weight: 5, opacity: Math.max(0.25, 0.9 - 0.65 * rel), dashArray: '8 6' };
   }
-  return { color: speedColour(p.speed_kmh), weight: 6, opacity: 0.95, dashArray: null };
+  return { color: peopleMode(p) ? flowColour(p.flow_vph) : speedColour(p.speed_kmh), weight: 6, opacity: 0.95, dashArray: null };
 }
 
+// Rebinding a tooltip closes it: live updates change its text in place, so a tooltip stays
+// open under the pointer while its object moves and its numbers change.
+function tip(layer, html, options) {
+  if (layer.getTooltip()) layer.setTooltipContent(html);
+  else layer.bindTooltip(html, options);
+}
+
+const fixed = (v, digits) => (v === null || v === undefined ? '–' : Number(v).toFixed(digits));
+const modeName = { road: 'road', footway: 'footway', cycleway: 'cycleway', mixed: 'shared by people and vehicles' };
+
 function segmentTooltip(id, p) {
-  if (!p || p.status === 'unobserved') return `${id}: no data`;
+  const title = `<b>${(p && p.name) || id}</b>${p && p.mode ? ' · ' + (modeName[p.mode] || p.mode) : ''}`;
+  if (!p || !p.status || p.status === 'unobserved') return `${title}<br>no data`;
+  const unit = unitOf(p);
   if (p.status === 'inferred' && p.traffic) {
     const t = p.traffic;
-    return `${p.name || id} (inferred, no camera)<br>${(t.speed_mps * 3.6).toFixed(1)} ± ${(t.speed_sd_mps * 3.6).toFixed(1)} km/h, ` +
-           `${Math.round(t.flow_vph)} ± ${Math.round(t.flow_sd_vph)} veh/h<br>at ${t.t}`;
+    const flow = t.flow_vph === null ? `fewer than ${t.flow_below_vph} ${unit}` : `${fixed(t.flow_vph, 0)} ± ${fixed(t.flow_sd_vph, 0)} ${unit}`;
+    return `${title}<br>inferred (no camera): ${flow}, ${fixed(t.speed_mps * 3.6, 1)} ± ${fixed(t.speed_sd_mps * 3.6, 1)} km/h` +
+           `<br>at ${localTime(t.t)}`;
   }
-  return `${p.name || id} (${p.status})<br>${p.speed_kmh} km/h, ${Math.round(p.flow_vph)} veh/h, ` +
-         `${p.density_vpkm} veh/km<br>updated ${p.updated || ''}`;
+  const flow = p.count_below ? `fewer than ${p.count_below} counted` : `${fixed(p.flow_vph, 0)} ${unit}`;
+  const classes = p.flow_by_class ? Object.entries(p.flow_by_class).map(([c, f]) => `${c} ${fixed(f, 0)}/h`).join(', ') : '';
+  const density = peopleMode(p) ? '' : `, ${fixed(p.density_vpkm, 1)} veh/km`;
+  return `${title}<br>observed: ${flow}, ${fixed(p.speed_kmh, 1)} km/h${density}` + (classes ? `<br>${classes}` : '') +
+         `<br>updated ${localTime(p.updated)}`;
 }
 
 const classColour = { person: '#6a3d9a', bicycle: '#1f78b4', car: '#e31a1c', motorcycle: '#ff7f00',
@@ -89,7 +134,7 @@ function upsertSegment(id, geometry, props) {
   }
   if (layer) {
     layer.setStyle(segmentStyle(props));
-    layer.bindTooltip(segmentTooltip(id, props));
+    tip(layer, segmentTooltip(id, props), { sticky: true });
   }
 }
 
@@ -103,7 +148,8 @@ function upsertObject(f) {
   } else {
     m.setLatLng([lat, lon]);
   }
-  m.bindTooltip(`${f.properties.class}, ${(f.properties.speed_mps * 3.6).toFixed(0)} km/h`);
+  tip(m, `${f.properties.class}, ${(f.properties.speed_mps * 3.6).toFixed(1)} km/h` +
+                (f.properties.segment ? ` on ${f.properties.segment}` : '') + `<br>seen ${localTime(f.properties.t_capture)}`);
 }
 
 function removeObject(id) {
@@ -148,11 +194,19 @@ async function loadCameras() {
                      (c.fps ? `, ${c.fps.toFixed(1)} fps` : '') + (c.outbox_depth ? `, outbox ${c.outbox_depth}` : '');
     list.appendChild(li);
     if (c.position) {
+      // Street cameras a square, sky cameras a circle; green online, grey offline; labelled.
+      const icon = L.divIcon({
+        className: `cam-marker cam-${c.role} ${c.online ? 'on' : 'off'}`,
+        html: `<span class="cam-symbol"></span><span class="cam-label">${c.id}</span>`,
+        iconSize: [16, 16], iconAnchor: [8, 8],
+      });
       let m = cameraMarkers.get(c.id);
-      const style = { radius: 7, color: '#000', weight: 2, fillColor: c.online ? '#2ca25f' : '#999', fillOpacity: 1 };
-      if (!m) { m = L.circleMarker([c.position[1], c.position[0]], style).addTo(map); cameraMarkers.set(c.id, m); }
-      m.setStyle(style);
-      m.bindTooltip(`camera ${c.name || c.id}: ${c.online ? 'online' : 'offline'}${c.state ? ' (' + c.state + ')' : ''}`);
+      if (!m) { m = L.marker([c.position[1], c.position[0]], { icon, keyboard: false }).addTo(map); cameraMarkers.set(c.id, m); }
+      // A new icon is a new element (the pointer would leave it): only when the state changed.
+      if (m.livemapIconClass !== icon.options.className) { m.setIcon(icon); m.livemapIconClass = icon.options.className; }
+      tip(m, `<b>${c.name || c.id}</b><br>${c.role} camera, ${c.online ? 'online' : 'offline'}` +
+                    (c.state ? ` (${c.state})` : '') + (c.fps ? `, ${c.fps.toFixed(1)} fps` : '') +
+                    (c.last_heartbeat ? `<br>last heard ${localTime(c.last_heartbeat)}` : ''), { direction: 'top', offset: [0, -8] });
     }
   }
 }
@@ -165,26 +219,36 @@ async function loadClouds() {
   const bounds = [[s, w], [n, e]];
   const stamp = encodeURIComponent(f.t);
   if (!cloudOverlay) {
-    cloudOverlay = L.imageOverlay(`/api/v1/clouds?format=png&at=${stamp}`, bounds, { opacity: 0.9, interactive: false }).addTo(cloudLayer);
-    cloudSdOverlay = L.imageOverlay(`/api/v1/clouds?format=png&layer=sd&at=${stamp}`, bounds, { opacity: 0.7 }).addTo(cloudSdLayer);
+    cloudOverlay = L.imageOverlay(`/api/v1/clouds?format=png&at=${stamp}`, bounds, { opacity: 0.9, interactive: false, pane: 'clouds' }).addTo(cloudLayer);
+    cloudSdOverlay = L.imageOverlay(`/api/v1/clouds?format=png&layer=sd&at=${stamp}`, bounds, { opacity: 0.7, interactive: false, pane: 'clouds' }).addTo(cloudSdLayer);
   } else {
     cloudOverlay.setUrl(`/api/v1/clouds?format=png&at=${stamp}`).setBounds(L.latLngBounds(bounds));
     cloudSdOverlay.setUrl(`/api/v1/clouds?format=png&layer=sd&at=${stamp}`).setBounds(L.latLngBounds(bounds));
   }
-  const speed = Math.hypot(f.velocity_mps[0], f.velocity_mps[1]);
+  // Motion only when a sky camera measured one (velocity_mps is null otherwise).
+  const speed = f.velocity_mps ? Math.hypot(f.velocity_mps[0], f.velocity_mps[1]) : null;
   document.getElementById('clouds').textContent =
     `cloud cover ${Math.round(f.cloud_cover * 100)}% from ${f.cameras} sky camera${f.cameras === 1 ? '' : 's'}` +
-    (speed > 0 ? `, moving ${speed.toFixed(1)} m/s` : '') + ` · ${f.t}`;
+    (speed !== null ? `, moving ${speed.toFixed(1)} m/s` : '') + ` · ${localTime(f.t)}`;
+  document.body.dataset.cloudMotion = speed === null ? 'none' : String(speed);
   document.body.dataset.clouds = String(f.cloud_cover);
   const d = await fetch('/api/v1/clouds/districts', authorised);
   if (d.ok) {
     districtLayer.clearLayers();
     const fc = await d.json();
+    // Outlines only, under everything and not interactive; their cover is listed in the panel.
     L.geoJSON(fc, {
-      style: () => ({ color: '#4a5a78', weight: 1, fill: false, dashArray: '4 4' }),
-      onEachFeature: (feat, layer) => layer.bindTooltip(
-        `${feat.properties.name}: ${Math.round(feat.properties.cloud_cover * 100)}% cloud (${feat.properties.okta} okta, ± ${Math.round(feat.properties.sd * 100)}%)`),
+      pane: 'clouds', interactive: false,
+      style: () => ({ color: '#4a5a78', weight: 1, fill: false, dashArray: '4 4', interactive: false }),
     }).addTo(districtLayer);
+    const list = document.getElementById('districts');
+    list.textContent = '';
+    for (const feat of fc.features) {
+      const li = document.createElement('li');
+      li.textContent = `${feat.properties.name}: ${Math.round(feat.properties.cloud_cover * 100)}% ` +
+                       `(${feat.properties.okta} okta, ± ${Math.round(feat.properties.sd * 100)}%)`;
+      list.appendChild(li);
+    }
     document.body.dataset.districts = String(fc.features.length);
   }
 }
@@ -197,7 +261,7 @@ function connectStream() {
     for (const s of u.segments) upsertSegment(s.id, null, Object.assign({}, segmentProps.get(s.id) || {}, s));
     for (const f of u.objects) upsertObject(f);
     for (const id of u.objects_gone) removeObject(id);
-    document.getElementById('status').textContent = `live · ${u.t}`;
+    document.getElementById('status').textContent = `live · ${localTime(u.t)}`;
     document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
     report();
     fitOnce();
@@ -238,4 +302,16 @@ window.livemapDebug = {
   objectPositions: () => Object.fromEntries([...objectMarkers].map(([id, m]) => [id, [m.getLatLng().lat, m.getLatLng().lng]])),
   segmentColours: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.color])),
   segmentDashes: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.dashArray])),
+  segmentModes: () => Object.fromEntries([...segmentProps].map(([id, p]) => [id, p && p.mode])),
+  // Container pixels: of points along each segment, of each camera, of each object.
+  segmentPoints: () => Object.fromEntries([...segmentLayers].map(([id, l]) => {
+    const pts = l.getLatLngs().map(ll => map.latLngToContainerPoint(ll));
+    const out = [];
+    for (let i = 0; i + 1 < pts.length; ++i) {
+      for (const t of [0.2, 0.35, 0.5, 0.65, 0.8]) out.push([pts[i].x + t * (pts[i + 1].x - pts[i].x), pts[i].y + t * (pts[i + 1].y - pts[i].y)]);
+    }
+    return [id, out];
+  })),
+  cameraPoints: () => Object.fromEntries([...cameraMarkers].map(([id, m]) => { const p = map.latLngToContainerPoint(m.getLatLng()); return [id, [p.x, p.y]]; })),
+  objectPoints: () => Object.fromEntries([...objectMarkers].map(([id, m]) => { const p = map.latLngToContainerPoint(m.getLatLng()); return [id, [p.x, p.y]]; })),
 };
