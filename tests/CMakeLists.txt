@@ -73,6 +73,9 @@ livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS liv
 livemap_test(NAME hub/mqtt/mqtt_publisher_test SOURCES hub/mqtt/mqtt_publisher_test.cpp
   DEPS livemap_hub_mqtt livemap_test_mqtt LABELS unit mqtt)
 livemap_test(NAME hub/traffic/traffic_service_test SOURCES hub/traffic/traffic_service_test.cpp DEPS livemap_hub_traffic)
+livemap_test(NAME integration/mqtt_test SOURCES integration/mqtt_test.cpp
+  DEPS livemap_test_mqtt nlohmann_json::nlohmann_json LABELS integration dds mqtt TIMEOUT 300)
+add_dependencies(test_integration_mqtt_test livemap-hub livemap-edge)
 livemap_test(NAME integration/traffic_test SOURCES integration/traffic_test.cpp
   DEPS livemap_hub_store nlohmann_json::nlohmann_json LABELS integration dds TIMEOUT 300)
 add_dependencies(test_integration_traffic_test livemap-hub livemap-bench)
