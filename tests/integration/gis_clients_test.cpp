@@ -1,7 +1,8 @@
 // The hub's GeoJSON routes as GIS users meet them: GDAL's ogrinfo reads /api/v1/segments
 // through /vsicurl/ (which QGIS and ogr2ogr go through: it sends HEAD first and trusts its
 // Content-Length) and over plain HTTP, and curl sees HEAD answer with GET's length and a
-// browser's cross-origin request and preflight answered with CORS headers.
+// browser's cross-origin request and preflight answered with CORS headers; promtool lints
+// /metrics as Prometheus' own tooling would.
 #include <cstdio>
 #include <regex>
 
@@ -87,6 +88,16 @@ TEST_F(GisClients, CurlSeesHeadWithGetsLengthAndCorsForAnAllowedOrigin) {
   EXPECT_NE(pre.find("Access-Control-Allow-Headers: Authorization"), std::string::npos) << pre;
   const auto [rc_other, other] = shell("curl -s -D - -o /dev/null -H 'Origin: https://elsewhere.example' " + url("/api/v1/segments"));
   EXPECT_EQ(other.find("Access-Control-Allow-Origin"), std::string::npos) << other;
+}
+
+TEST_F(GisClients, PromtoolFindsNothingToLintInTheMetrics) {
+  // After some requests, so the latency histograms have samples.
+  for (const char* path : {"/api/v1/segments", "/api/v1/cameras", "/nope"}) (void)test::http_get(port, path);
+  const auto [rc, out] = shell("curl -sf " + url("/metrics") + " | promtool check metrics");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_EQ(out, "") << "promtool's lint findings";
+  const auto [rc_count, count] = shell("curl -sf " + url("/metrics") + " | grep -c '^# TYPE livemap_'");
+  EXPECT_GT(std::stoi(count), 20) << count;
 }
 
 }  // namespace
