@@ -2,7 +2,9 @@
 // through /vsicurl/ (which QGIS and ogr2ogr go through: it sends HEAD first and trusts its
 // Content-Length) and over plain HTTP, and curl sees HEAD answer with GET's length and a
 // browser's cross-origin request and preflight answered with CORS headers; promtool lints
-// /metrics as Prometheus' own tooling would.
+// /metrics as Prometheus' own tooling would; QGIS (PyQGIS, headless) loads the segments as a
+// vector layer.
+#include <algorithm>
 #include <cstdio>
 #include <regex>
 
@@ -88,6 +90,31 @@ TEST_F(GisClients, CurlSeesHeadWithGetsLengthAndCorsForAnAllowedOrigin) {
   EXPECT_NE(pre.find("Access-Control-Allow-Headers: Authorization"), std::string::npos) << pre;
   const auto [rc_other, other] = shell("curl -s -D - -o /dev/null -H 'Origin: https://elsewhere.example' " + url("/api/v1/segments"));
   EXPECT_EQ(other.find("Access-Control-Allow-Origin"), std::string::npos) << other;
+}
+
+TEST_F(GisClients, QgisLoadsTheSegmentsAsAVectorLayerOverHttpAndVsicurl) {
+  const auto hub_fc = nlohmann::json::parse(test::http_get(port, "/api/v1/segments").body);
+  for (const std::string& source : {url("/api/v1/segments"), "/vsicurl/" + url("/api/v1/segments")}) {
+    const auto [rc, out] = shell("QT_QPA_PLATFORM=offscreen XDG_RUNTIME_DIR=" + dir.path().string() + " CPL_VSIL_CURL_NON_CACHED=" + url("/") +
+                                 " timeout 120 /usr/bin/python3 " + (test::source_dir() / "tests/integration/qgis_read_layer.py").string() +
+                                 " '" + source + "'");
+    ASSERT_EQ(rc, 0) << out;
+    const auto line = out.substr(out.rfind("{\"valid\""));  // after QGIS' own messages
+    const auto layer = nlohmann::json::parse(line.substr(0, line.find('\n')));
+    ASSERT_TRUE(layer["valid"].get<bool>()) << source << "\n" << out;
+    EXPECT_EQ(layer["count"].get<std::size_t>(), features) << source;
+    EXPECT_EQ(layer["geometry"], "LineString");
+    for (const char* field : {"id", "name", "mode", "flow_unit", "status", "length_m"}) {
+      EXPECT_NE(std::find(layer["fields"].begin(), layer["fields"].end(), field), layer["fields"].end()) << field << " " << layer["fields"];
+    }
+    ASSERT_EQ(layer["features"].size(), features);
+    for (std::size_t i = 0; i < features; ++i) {
+      const auto& f = hub_fc["features"][i];
+      EXPECT_EQ(layer["features"][i]["id"], f["id"]);
+      EXPECT_EQ(layer["features"][i]["mode"], f["properties"]["mode"]);
+      EXPECT_EQ(layer["features"][i]["vertices"].get<std::size_t>(), f["geometry"]["coordinates"].size());
+    }
+  }
 }
 
 TEST_F(GisClients, PromtoolFindsNothingToLintInTheMetrics) {
