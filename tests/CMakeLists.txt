@@ -72,6 +72,7 @@ livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cp
 livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)
 livemap_test(NAME hub/mqtt/mqtt_publisher_test SOURCES hub/mqtt/mqtt_publisher_test.cpp
   DEPS livemap_hub_mqtt livemap_test_mqtt LABELS unit mqtt)
+livemap_test(NAME hub/ngsi/ngsi_push_test SOURCES hub/ngsi/ngsi_push_test.cpp DEPS livemap_hub_ngsi livemap_hub_http)
 livemap_test(NAME hub/traffic/traffic_service_test SOURCES hub/traffic/traffic_service_test.cpp DEPS livemap_hub_traffic)
 livemap_test(NAME integration/mqtt_test SOURCES integration/mqtt_test.cpp
   DEPS livemap_test_mqtt nlohmann_json::nlohmann_json LABELS integration dds mqtt TIMEOUT 300)

@@ -300,6 +300,15 @@ struct MqttConfig {
   int max_queued = 10'000;                 // unacknowledged messages before publishing pauses
 };
 
+// Pushing NGSI-LD entities to a context broker (hub/ngsi).
+struct NgsiLdConfig {
+  std::string broker_url;                  // http[s]://host:port[/path]; empty: no push
+  std::string tenant;                      // NGSILD-Tenant header; empty: the default tenant
+  int batch_size = 100;                    // entities per upsert request
+  double period_s = 60;                    // at least this often while the live state changes
+  double timeout_s = 10;                   // per request
+};
+
 struct DatabaseConfig {
   std::filesystem::path path;
   RetentionConfig retention;
@@ -335,6 +344,7 @@ struct HubConfig {
   PrivacyConfig privacy;
   DdsConfig dds;
   MqttConfig mqtt;
+  NgsiLdConfig ngsi_ld;
   std::string log_level;
 };
 

@@ -801,6 +801,27 @@ const Schema<MqttConfig>& mqtt_schema() {
   return schema;
 }
 
+const Schema<NgsiLdConfig>& ngsi_ld_schema() {
+  static const Schema<NgsiLdConfig> schema = [] {
+    Schema<NgsiLdConfig> s("ngsi_ld", "The TrafficFlowObserved entities pushed to an NGSI-LD context broker (entityOperations/upsert).");
+    s.text(&NgsiLdConfig::broker_url, {.key = "broker_url", .def = "", .max_length = 512,
+                                       .description = "The broker: http[s]://host[:port][/path], under which /ngsi-ld/v1 lives; empty: no push (the hub still serves /ngsi-ld/v1 itself)."});
+    s.text(&NgsiLdConfig::tenant, {.key = "tenant", .def = "", .max_length = 64, .allowed_chars = kIdChars,
+                                   .description = "Sent as NGSILD-Tenant; empty: the broker's default tenant."});
+    s.number(&NgsiLdConfig::batch_size, {.key = "batch_size", .min = 1, .max = 10'000, .def = 100, .description = "Entities per upsert request."});
+    s.number(&NgsiLdConfig::period_s, {.key = "period_s", .unit = "s", .min = 1, .max = 86'400, .def = 60,
+                                       .description = "Entities are pushed after each traffic update, and at least this often while camera windows change them."});
+    s.number(&NgsiLdConfig::timeout_s, {.key = "timeout_s", .unit = "s", .min = 0.5, .max = 600, .def = 10, .description = "Per request: connect, send and answer."});
+    s.check([](const NgsiLdConfig& n, const std::string&, const auto& fail) {
+      if (!n.broker_url.empty() && n.broker_url.rfind("http://", 0) != 0 && n.broker_url.rfind("https://", 0) != 0) {
+        fail("broker_url", "\"" + n.broker_url + "\" is not an http:// or https:// URL");
+      }
+    });
+    return s;
+  }();
+  return schema;
+}
+
 Result<BoardProfile> load_board(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
   auto b = load_file(board_schema(), file, overrides);
   if (!b) return b;
@@ -829,6 +850,7 @@ const Schema<HubConfig>& hub_schema() {
     s.object(&HubConfig::privacy, hub_privacy_schema(), {.key = "privacy", .description = "Aggregation floor and track-id age."});
     s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.object(&HubConfig::mqtt, mqtt_schema(), {.key = "mqtt", .description = "MQTT publishing (off unless mqtt.host is set)."});
+    s.object(&HubConfig::ngsi_ld, ngsi_ld_schema(), {.key = "ngsi_ld", .description = "NGSI-LD broker push (off unless ngsi_ld.broker_url is set)."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const HubConfig& h, const std::string&, const auto& fail) {
       check_log_level(h.log_level, fail);

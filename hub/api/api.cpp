@@ -465,18 +465,6 @@ std::string cloud_field_png(const clouds::Field& f, bool uncertainty) {
   return std::string(png.begin(), png.end());
 }
 
-namespace {
-
-http::Response ngsi_problem(const ngsi::Problem& p) {
-  http::Response r;
-  r.status = p.status;
-  r.content_type = "application/problem+json";
-  r.body = p.body().dump();
-  return r;
-}
-
-// Every TrafficFlowObserved entity, in the road graph's order: a segment with a live window
-// is observed (the camera's numbers), one with only an estimate is inferred.
 std::vector<json> ngsi_entities(const ApiContext& ctx, int floor_k) {
   std::map<std::string, SegmentState> states;
   for (auto& s : ctx.live.segments()) states.emplace(s.segment_id, std::move(s));
@@ -500,6 +488,16 @@ std::vector<json> ngsi_entities(const ApiContext& ctx, int floor_k) {
     out.push_back(ngsi::entity({.segment = nullptr, .segment_id = id, .observed = &s}, floor_k));
   }
   return out;
+}
+
+namespace {
+
+http::Response ngsi_problem(const ngsi::Problem& p) {
+  http::Response r;
+  r.status = p.status;
+  r.content_type = "application/problem+json";
+  r.body = p.body().dump();
+  return r;
 }
 
 http::Response ngsi_response(std::vector<json> entities, const ngsi::Query& q, const std::string& media, bool single = false) {

@@ -81,6 +81,11 @@ Result<UtcTime> parse_time(const std::string& text);
 // gzip of `data` (zlib), for cached representations.
 std::string gzip(const std::string& data);
 
+// Every TrafficFlowObserved entity (normalised NGSI-LD, no @context), in the road graph's
+// order: a segment with a live window is observed (the camera's numbers), one with only an
+// estimate is inferred. `floor_k` as in segment_feature.
+std::vector<nlohmann::json> ngsi_entities(const ApiContext& ctx, int floor_k);
+
 // Adds every route; `stream` is the live channel served at /api/v1/stream.
 void add_api_routes(http::Router& router, const ApiContext& ctx, std::shared_ptr<http::Broadcaster> stream);
 

@@ -6,6 +6,7 @@
 #include "common/core/paths.hpp"
 #include "hub/api/api.hpp"
 #include "hub/mqtt/topics.hpp"
+#include "hub/ngsi/ngsi_push.hpp"
 
 namespace livemap::hub {
 
@@ -198,6 +199,33 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     h->mqtt_ = std::move(*publisher);
     h->api_->extra_metrics = [p = h->mqtt_.get()] { return mqtt_metrics(p->stats()); };
   }
+  if (!config.ngsi_ld.broker_url.empty()) {
+    // Brokers are read by city systems: the aggregation floor applies, as on public routes.
+    auto pusher = ngsi::Pusher::create(
+        config.ngsi_ld,
+        {.entities = [ctx = h->api_.get(), k = config.privacy.min_count] { return ngsi_entities(*ctx, k); },
+         .traffic_version = [t = h->traffic_.get()] {
+           const auto snap = t->latest();
+           return snap ? static_cast<uint64_t>(snap->t.ms()) : uint64_t{0};
+         },
+         .live_version = [l = h->live_.get()] { return l->version(); }});
+    if (!pusher) return std::move(pusher).error().with_context("ngsi_ld");
+    h->ngsi_ = std::move(*pusher);
+  }
+  auto extra = h->api_->extra_metrics;
+  h->api_->extra_metrics = [extra, n = h->ngsi_.get()] {
+    std::vector<MetricSample> out = extra ? extra() : std::vector<MetricSample>{};
+    if (n) {
+      const auto s = n->stats();
+      auto d = [](uint64_t v) { return static_cast<double>(v); };
+      out.push_back({"livemap_ngsi_push_total", "Complete pushes of every entity to the NGSI-LD broker", true, d(s.pushes)});
+      out.push_back({"livemap_ngsi_push_batches_total", "Upsert requests the NGSI-LD broker accepted", true, d(s.batches)});
+      out.push_back({"livemap_ngsi_push_entities_total", "Entities upserted to the NGSI-LD broker", true, d(s.entities)});
+      out.push_back({"livemap_ngsi_push_failures_total", "Upsert requests that failed (connection, timeout, non-2xx)", true, d(s.failures)});
+      out.push_back({"livemap_ngsi_push_entity_errors_total", "Entities the broker reported as not upserted (207)", true, d(s.entity_errors)});
+    }
+    return out;
+  };
   add_api_routes(router, *h->api_, h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
@@ -352,6 +380,7 @@ Status HubRunner::start() {
   if (mqtt_) {
     if (auto st = mqtt_->start(); !st) return st;
   }
+  if (ngsi_) ngsi_->start();
   running_ = true;
   log_->info("hub {} running: {} cameras registered, {} road segments, database {}", config_.id, config_.cameras.size(),
              graph_.segments().size(), config_.database.path.string());
@@ -368,6 +397,7 @@ void HubRunner::stop() {
   wake_.notify_all();
   if (stream_thread_.joinable()) stream_thread_.join();
   if (mqtt_) mqtt_->stop();
+  if (ngsi_) ngsi_->stop();
   clouds_->stop();
   traffic_->stop();
   server_->stop();

@@ -19,6 +19,7 @@
 #include "hub/api/api.hpp"
 #include "hub/api/metrics.hpp"
 #include "hub/mqtt/mqtt_publisher.hpp"
+#include "hub/ngsi/ngsi_push.hpp"
 #include "hub/clouds/cloud_service.hpp"
 #include "hub/traffic/traffic_service.hpp"
 #include "hub/graph/road_graph.hpp"
@@ -92,6 +93,7 @@ class HubRunner {
   // Last, so they go first: the MQTT publisher reads everything above through api_.
   std::unique_ptr<ApiContext> api_;
   std::unique_ptr<mqtt::Publisher> mqtt_;
+  std::unique_ptr<ngsi::Pusher> ngsi_;
 };
 
 }  // namespace livemap::hub
