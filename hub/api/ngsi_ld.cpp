@@ -27,6 +27,31 @@ json measured(json v, UtcTime observed_at, const char* unit = nullptr) {
 
 }  // namespace
 
+namespace {
+
+// The SDM vehicleType of a window whose counted objects were all of one vehicle class; null
+// for a mix, for persons and for unknown objects.
+const char* sole_vehicle_type(const SegmentState& s) {
+  int only = -1;
+  for (std::size_t c = 0; c < kObjectClassCount; ++c) {
+    if (s.counts_by_class[c] == 0) continue;
+    if (only >= 0) return nullptr;
+    only = static_cast<int>(c);
+  }
+  switch (only < 0 ? ObjectClass::kUnknown : static_cast<ObjectClass>(only)) {
+    case ObjectClass::kCar: return "car";
+    case ObjectClass::kBicycle: return "bicycle";
+    case ObjectClass::kMotorcycle: return "motorcycle";
+    case ObjectClass::kBus: return "bus";
+    case ObjectClass::kTruck: return "lorry";
+    case ObjectClass::kPerson:
+    case ObjectClass::kUnknown: return nullptr;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
 json entity(const SegmentTraffic& t, int floor_k) {
   json e{{"id", kIdPrefix + t.segment_id}, {"type", kType}};
   UtcTime from, to;
@@ -76,6 +101,9 @@ json entity(const SegmentTraffic& t, int floor_k) {
       e["averageVehicleSpeed"] = std::move(sp);
     }
     if (observed) {
+      // The data model keeps one entity per vehicle type: a window whose objects were all of
+      // one vehicle class says which (truck is the model's lorry; persons are no vehicle type).
+      if (const char* type = sole_vehicle_type(*t.observed)) e["vehicleType"] = prop(type);
       e["occupancy"] = measured(round_to(t.observed->occupancy, 0.001), to, "C62");
       if (t.observed->flow_vph > 0) e["averageHeadwayTime"] = measured(round_to(3600.0 / t.observed->flow_vph, 0.01), to, "SEC");
     }

@@ -53,7 +53,13 @@ TEST(TrafficLive, HubInfersUnobservedSegmentsFromASimulatedEdgeAndStoresThem) {
     auto r = test::http_get(port, "/api/v1/traffic");
     if (r.status != 200) return false;
     body = json::parse(r.body);
-    return body["observed"].get<int>() == 2;
+    if (body["observed"].get<int>() != 2) return false;
+    // A window of one car in 10 s (360 veh/h, one in eight of edge-sim's) is too close to the
+    // prior to tell what pulls where: the next window is taken.
+    for (const auto& s : body["segments"]) {
+      if (s["id"] == "seg-1") return s["flow_vph"].get<double>() >= 720.0;
+    }
+    return false;
   }, 30s)) << test::read_file(dir / "hub.log") << test::read_file(dir / "edge.log");
   std::map<std::string, json> by_id;
   for (const auto& s : body["segments"]) by_id[s["id"].get<std::string>()] = s;
@@ -66,7 +72,7 @@ TEST(TrafficLive, HubInfersUnobservedSegmentsFromASimulatedEdgeAndStoresThem) {
   // it pull the other way); seg-6 also takes seg-5, which no camera sees, so it is the least
   // certain.
   const double f1 = by_id["seg-1"]["flow_vph"].get<double>(), f2 = by_id["seg-2"]["flow_vph"].get<double>();
-  EXPECT_GT(f1, 360.0);  // 1..8 cars in 10 s
+  EXPECT_GE(f1, 720.0);  // 2..8 cars in 10 s
   EXPECT_LT(std::fabs(f2 - f1), std::fabs(300.0 - f1)) << body.dump();
   EXPECT_GT(f2, 300.0) << body.dump();
   EXPECT_GT(by_id["seg-6"]["flow_sd_vph"].get<double>(), by_id["seg-2"]["flow_sd_vph"].get<double>());

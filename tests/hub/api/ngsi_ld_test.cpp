@@ -71,6 +71,17 @@ TEST(NgsiLd, AnObservedEntityHasDateTimesUnitsObservedAtAndTheCamerasNumbers) {
   EXPECT_FALSE(j.contains("laneDirection"));
   EXPECT_FALSE(j.contains("laneId"));
   EXPECT_EQ(j["congested"]["value"], true);
+  // vehicleType where the window knows it: all its objects of one vehicle class.
+  EXPECT_FALSE(e.contains("vehicleType")) << "no class split";
+  SegmentState lorries = observed_state("s2", 6, 8, 5);
+  lorries.counts_by_class[static_cast<int>(ObjectClass::kTruck)] = 6;
+  EXPECT_EQ(entity({.segment = &two, .segment_id = "s2", .observed = &lorries})["vehicleType"]["value"], "lorry");
+  SegmentState mix = lorries;
+  mix.counts_by_class[static_cast<int>(ObjectClass::kCar)] = 2;
+  EXPECT_FALSE(entity({.segment = &two, .segment_id = "s2", .observed = &mix}).contains("vehicleType"));
+  SegmentState walkers = observed_state("s2", 6, 1.4, 5);
+  walkers.counts_by_class[static_cast<int>(ObjectClass::kPerson)] = 6;
+  EXPECT_FALSE(entity({.segment = &two, .segment_id = "s2", .observed = &walkers}).contains("vehicleType")) << "persons are no vehicle type";
   // Below the privacy floor: the numbers go, the floor says why.
   const SegmentState few = observed_state("s1", 3, 10, 2);
   const json f = entity({.segment = &seg, .segment_id = "s1", .observed = &few}, 5);
@@ -205,6 +216,8 @@ TEST(NgsiLd, EntitiesPassTheSmartDataModelSchema) {
   const SegmentState st = observed_state("s1", 12, 12.5, 10);
   const SegmentState jam = observed_state("s2", 40, 1.5, 70);
   const SegmentState few = observed_state("s1", 2, 10, 1);
+  SegmentState buses = observed_state("s2", 8, 9, 4);
+  buses.counts_by_class[static_cast<int>(ObjectClass::kBus)] = 8;
   const infer::SegmentEstimate est{.flow_vph = 360, .flow_sd_vph = 120, .speed_mps = 10, .speed_sd_mps = 2, .observed = false};
   const UtcTime t = UtcTime::from_ms(1'800'000'060'000);
   const std::vector<json> entities = {
@@ -212,7 +225,8 @@ TEST(NgsiLd, EntitiesPassTheSmartDataModelSchema) {
       key_values(entity({.segment = &two, .segment_id = "s2", .observed = &jam})),
       key_values(entity({.segment = &one, .segment_id = "s1", .observed = &few}, 5)),
       key_values(entity({.segment = &two, .segment_id = "s2", .estimate = &est, .estimate_t = t, .estimate_period = std::chrono::seconds(60)})),
-      key_values(entity({.segment = nullptr, .segment_id = "far", .observed = &st}))};
+      key_values(entity({.segment = nullptr, .segment_id = "far", .observed = &st})),
+      key_values(entity({.segment = &two, .segment_id = "s2", .observed = &buses}))};
   test::TempDir dir;
   const auto schema = test::source_dir() / "tests/hub/api/sdm/TrafficFlowObserved.keyValues.schema.json";
   auto validate = [&](const json& e, const std::string& name) {
