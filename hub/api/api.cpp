@@ -247,6 +247,30 @@ json object_feature(const LiveObject& o) {
                 {"t_capture", s.t_capture.iso8601()}}}};
 }
 
+std::map<std::string, SegmentState> segment_states(const LiveMap& live) {
+  std::map<std::string, SegmentState> states;
+  for (auto& s : live.segments()) states.emplace(s.segment_id, std::move(s));
+  return states;
+}
+
+json segment_features(const RoadGraph& graph, const std::map<std::string, SegmentState>& states, const TrafficSnapshot* traffic, UtcTime now,
+                      int floor_k) {
+  json features = json::array();
+  for (const RoadSegment& seg : graph.segments()) {
+    auto it = states.find(seg.id);
+    features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now, traffic ? traffic->find(seg.id) : nullptr,
+                                       traffic ? traffic->t : UtcTime{}, floor_k));
+  }
+  // Observed segments the graph does not know (no graph configured): no geometry.
+  for (const auto& [id, s] : states) {
+    if (graph.find(id)) continue;
+    json props = segment_state_json(s, now, floor_k);
+    props["id"] = id;
+    features.push_back(json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr}, {"properties", props}});
+  }
+  return features;
+}
+
 std::string stream_message(const LiveChanges& changes, UtcTime now) {
   json segs = json::array();
   for (const auto& s : changes.segments) {
@@ -289,26 +313,12 @@ class SegmentsCache {
  private:
   void rebuild(const std::shared_ptr<const TrafficSnapshot>& traffic) {
     const UtcTime now = ctx_.clock.utc_now();
-    std::map<std::string, SegmentState> states;
-    for (auto& s : ctx_.live.segments()) states.emplace(s.segment_id, std::move(s));
+    const auto states = segment_states(ctx_.live);
     auto build = [&](int floor_k) {
-      json features = json::array();
-      std::set<std::string> in_graph;
-      for (const RoadSegment& seg : ctx_.graph.segments()) {
-        auto it = states.find(seg.id);
-        features.push_back(segment_feature(seg, it == states.end() ? nullptr : &it->second, now, traffic ? traffic->find(seg.id) : nullptr,
-                                           traffic ? traffic->t : UtcTime{}, floor_k));
-        in_graph.insert(seg.id);
-      }
-      // Observed segments the graph does not know (no graph configured): no geometry.
-      for (const auto& [id, s] : states) {
-        if (in_graph.count(id)) continue;
-        json props = segment_state_json(s, now, floor_k);
-        props["id"] = id;
-        features.push_back(json{{"type", "Feature"}, {"id", id}, {"geometry", nullptr}, {"properties", props}});
-      }
       return std::make_shared<const std::string>(
-          json{{"type", "FeatureCollection"}, {"features", features}, {"generated", now.iso8601()}}.dump());
+          json{{"type", "FeatureCollection"}, {"features", segment_features(ctx_.graph, states, traffic.get(), now, floor_k)},
+               {"generated", now.iso8601()}}
+              .dump());
     };
     plain_ = build(0);
     gz_ = std::make_shared<const std::string>(gzip(*plain_));
@@ -466,8 +476,7 @@ std::string cloud_field_png(const clouds::Field& f, bool uncertainty) {
 }
 
 std::vector<json> ngsi_entities(const ApiContext& ctx, int floor_k) {
-  std::map<std::string, SegmentState> states;
-  for (auto& s : ctx.live.segments()) states.emplace(s.segment_id, std::move(s));
+  const auto states = segment_states(ctx.live);
   const auto snapshot = ctx.traffic ? ctx.traffic->latest() : nullptr;
   std::vector<json> out;
   std::set<std::string> done;

@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 
@@ -63,6 +64,12 @@ nlohmann::json camera_json(const CameraView& v, const geometry::SiteProjection* 
 // `floor_k` > 0: the aggregation floor applies (see ApiContext::min_count).
 nlohmann::json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now,
                                const infer::SegmentEstimate* estimate = nullptr, UtcTime estimate_t = {}, int floor_k = 0);
+// The live map's segment states by id.
+std::map<std::string, SegmentState> segment_states(const LiveMap& live);
+// Every road-graph segment as a Feature (segment_feature), then the observed segments the graph
+// does not know, without geometry. `traffic` may be null.
+nlohmann::json segment_features(const RoadGraph& graph, const std::map<std::string, SegmentState>& states,
+                                const TrafficSnapshot* traffic, UtcTime now, int floor_k);
 // A segment's inferred traffic: flow and speed with their sd, and whether a camera saw it.
 nlohmann::json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floor_k = 0);
 nlohmann::json segment_state_json(const SegmentState& s, UtcTime now, int floor_k = 0);

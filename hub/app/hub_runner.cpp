@@ -87,6 +87,15 @@ std::vector<MetricSample> mqtt_metrics(const mqtt::Stats& s) {
           {"livemap_mqtt_full_publishes_total", "Times every MQTT topic was published (after each connect)", true, n(s.full_publishes)}};
 }
 
+std::vector<MetricSample> ngsi_metrics(const ngsi::PushStats& s) {
+  auto n = [](uint64_t v) { return static_cast<double>(v); };
+  return {{"livemap_ngsi_push_total", "Complete pushes of every entity to the NGSI-LD broker", true, n(s.pushes)},
+          {"livemap_ngsi_push_batches_total", "Upsert requests the NGSI-LD broker accepted", true, n(s.batches)},
+          {"livemap_ngsi_push_entities_total", "Entities upserted to the NGSI-LD broker", true, n(s.entities)},
+          {"livemap_ngsi_push_failures_total", "Upsert requests that failed (connection, timeout, non-2xx)", true, n(s.failures)},
+          {"livemap_ngsi_push_entity_errors_total", "Entities the broker reported as not upserted (207)", true, n(s.entity_errors)}};
+}
+
 bool loopback(const std::string& address) {
   return address.rfind("127.", 0) == 0 || address == "::1" || address == "localhost";
 }
@@ -197,7 +206,6 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                                              [ctx = h->api_.get()] { return mqtt::state_messages(*ctx); });
     if (!publisher) return std::move(publisher).error().with_context("mqtt");
     h->mqtt_ = std::move(*publisher);
-    h->api_->extra_metrics = [p = h->mqtt_.get()] { return mqtt_metrics(p->stats()); };
   }
   if (!config.ngsi_ld.broker_url.empty()) {
     // Brokers are read by city systems: the aggregation floor applies, as on public routes.
@@ -212,17 +220,12 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     if (!pusher) return std::move(pusher).error().with_context("ngsi_ld");
     h->ngsi_ = std::move(*pusher);
   }
-  auto extra = h->api_->extra_metrics;
-  h->api_->extra_metrics = [extra, n = h->ngsi_.get()] {
-    std::vector<MetricSample> out = extra ? extra() : std::vector<MetricSample>{};
+  h->api_->extra_metrics = [m = h->mqtt_.get(), n = h->ngsi_.get()] {
+    std::vector<MetricSample> out;
+    if (m) out = mqtt_metrics(m->stats());
     if (n) {
-      const auto s = n->stats();
-      auto d = [](uint64_t v) { return static_cast<double>(v); };
-      out.push_back({"livemap_ngsi_push_total", "Complete pushes of every entity to the NGSI-LD broker", true, d(s.pushes)});
-      out.push_back({"livemap_ngsi_push_batches_total", "Upsert requests the NGSI-LD broker accepted", true, d(s.batches)});
-      out.push_back({"livemap_ngsi_push_entities_total", "Entities upserted to the NGSI-LD broker", true, d(s.entities)});
-      out.push_back({"livemap_ngsi_push_failures_total", "Upsert requests that failed (connection, timeout, non-2xx)", true, d(s.failures)});
-      out.push_back({"livemap_ngsi_push_entity_errors_total", "Entities the broker reported as not upserted (207)", true, d(s.entity_errors)});
+      const auto more = ngsi_metrics(n->stats());
+      out.insert(out.end(), more.begin(), more.end());
     }
     return out;
   };

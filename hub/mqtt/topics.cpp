@@ -38,24 +38,11 @@ std::vector<Message> state_messages(const ApiContext& ctx) {
   // MQTT subscribers read what public callers read: the aggregation floor applies.
   const int floor_k = ctx.min_count;
 
-  std::map<std::string, SegmentState> states;
-  for (auto& s : ctx.live.segments()) states.emplace(s.segment_id, std::move(s));
   const auto traffic = ctx.traffic ? ctx.traffic->latest() : nullptr;
-  auto segment_message = [&](const std::string& id, json props) {
+  for (auto& f : segment_features(ctx.graph, segment_states(ctx.live), traffic.get(), now, floor_k)) {
+    json& props = f["properties"];
     props.erase("age_s");  // changes every second; the window and `updated` say how fresh it is
-    out.push_back({"segments/" + topic_level(id), props.dump()});
-  };
-  for (const RoadSegment& seg : ctx.graph.segments()) {
-    auto it = states.find(seg.id);
-    json f = segment_feature(seg, it == states.end() ? nullptr : &it->second, now, traffic ? traffic->find(seg.id) : nullptr,
-                             traffic ? traffic->t : UtcTime{}, floor_k);
-    segment_message(seg.id, std::move(f["properties"]));
-    if (it != states.end()) states.erase(it);
-  }
-  for (const auto& [id, s] : states) {  // observed, but not in the road graph
-    json props = segment_state_json(s, now, floor_k);
-    props["id"] = id;
-    segment_message(id, std::move(props));
+    out.push_back({"segments/" + topic_level(f["id"].get<std::string>()), props.dump()});
   }
 
   if (traffic) {
