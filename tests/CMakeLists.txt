@@ -193,6 +193,20 @@ idlc_generate(TARGET livemap_foreign_wire FILES ${CMAKE_CURRENT_BINARY_DIR}/fore
 add_executable(livemap-test-foreign-peer integration/foreign_peer.cpp)
 target_link_libraries(livemap-test-foreign-peer PRIVATE livemap_foreign_wire CycloneDDS::ddsc)
 target_include_directories(livemap-test-foreign-peer PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+# The previous version's wire types: the real IDL without the fields appended to ObjectState
+# (integration/v1_peer.cpp, integration/wire_compat_test.cpp).
+string(REGEX REPLACE "  // Appended: the 1-sigma ellipse[^}]*" "" LIVEMAP_V1_IDL "${LIVEMAP_IDL}")
+if(LIVEMAP_V1_IDL STREQUAL LIVEMAP_IDL)
+  message(FATAL_ERROR "tests: ObjectState's appended fields moved in livemap_records.idl; update the v1 peer's IDL")
+endif()
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/v1_records.idl "${LIVEMAP_V1_IDL}")
+idlc_generate(TARGET livemap_v1_wire FILES ${CMAKE_CURRENT_BINARY_DIR}/v1_records.idl WARNINGS no-implicit-extensibility)
+add_executable(livemap-test-v1-peer integration/v1_peer.cpp)
+target_link_libraries(livemap-test-v1-peer PRIVATE livemap_v1_wire CycloneDDS::ddsc)
+target_include_directories(livemap-test-v1-peer PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+livemap_test(NAME integration/wire_compat_test SOURCES integration/wire_compat_test.cpp
+  DEPS livemap_dds LABELS integration dds TIMEOUT 120)
+add_dependencies(test_integration_wire_compat_test livemap-test-v1-peer)
 # DDS Security with Cyclone's real plugins (label security, in the default suite).
 livemap_test(NAME integration/security_test SOURCES integration/security_test.cpp
   DEPS livemap_edge_provision livemap_sqlite LABELS integration dds security TIMEOUT 300)

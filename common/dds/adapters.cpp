@@ -42,6 +42,9 @@ class Pack {
     std::memcpy(out, in.data(), in.size());
     out[in.size()] = '\0';
   }
+  void fail(std::string message) {
+    if (error_.empty()) error_ = std::move(message);
+  }
   Status status() const {
     if (error_.empty()) return ok();
     return make_error(ErrorCode::kOutOfRange, error_);
@@ -139,6 +142,16 @@ Status to_wire(const ObjectState& in, livemap_wire_ObjectState& out) {
   out.height_cm = p.fix<uint16_t>(in.height_m, 100, "height");
   out.confidence_pct = p.fix<uint8_t>(std::clamp(in.confidence, 0.0, 1.0), 100, "confidence");
   p.id(in.segment_id, out.segment_id, "segment_id");
+  if (in.position_sd) {
+    const ErrorEllipse& e = *in.position_sd;
+    if (!(e.sd_major_m >= e.sd_minor_m && e.sd_minor_m >= 0)) p.fail("position_sd: the minor axis is longer than the major");
+    // At least 1 cm: 0 on the wire means "not known". Past 655 m a fix says nothing anyway.
+    constexpr double kMaxSd = 655.35;
+    out.pos_sd_major_cm = p.fix<uint16_t>(std::clamp(e.sd_major_m, 0.01, kMaxSd), 100, "position_sd.major");
+    out.pos_sd_minor_cm = p.fix<uint16_t>(std::clamp(e.sd_minor_m, 0.01, kMaxSd), 100, "position_sd.minor");
+    const double bearing = std::fmod(std::fmod(e.bearing_deg, 180.0) + 180.0, 180.0);
+    out.pos_sd_bearing_cdeg = static_cast<uint16_t>(p.fix<uint16_t>(bearing, 100, "position_sd.bearing") % 18000);
+  }
   return p.status();
 }
 
@@ -160,6 +173,12 @@ Result<ObjectState> from_wire(const livemap_wire_ObjectState& in) {
   if (in.confidence_pct > 100) u.fail(fmt::format("confidence {}% is above 100", in.confidence_pct));
   out.confidence = in.confidence_pct / 100.0;
   out.segment_id = u.id(in.segment_id, "segment_id");
+  if (in.pos_sd_major_cm != 0 || in.pos_sd_minor_cm != 0) {
+    if (in.pos_sd_minor_cm == 0 || in.pos_sd_minor_cm > in.pos_sd_major_cm)
+      u.fail(fmt::format("position sd {} x {} cm: the minor axis is 0 or longer than the major", in.pos_sd_major_cm, in.pos_sd_minor_cm));
+    if (in.pos_sd_bearing_cdeg >= 18000) u.fail(fmt::format("position sd bearing {} cdeg is out of range", in.pos_sd_bearing_cdeg));
+    out.position_sd = ErrorEllipse{in.pos_sd_major_cm / 100.0, in.pos_sd_minor_cm / 100.0, in.pos_sd_bearing_cdeg / 100.0};
+  }
   return u.done(std::move(out));
 }
 

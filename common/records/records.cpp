@@ -1,6 +1,29 @@
 #include "common/records/records.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 namespace livemap {
+
+ErrorEllipse error_ellipse(double cxx, double cxy, double cyy) {
+  // Eigen decomposition of the symmetric 2x2 matrix in closed form.
+  const double mean = 0.5 * (cxx + cyy);
+  const double half_diff = 0.5 * (cxx - cyy);
+  const double r = std::hypot(half_diff, cxy);
+  const double l1 = std::max(0.0, mean + r), l2 = std::max(0.0, mean - r);
+  // The major axis' angle from east, counter-clockwise; as a bearing from north, clockwise.
+  const double angle = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
+  double bearing = 90.0 - angle * 180.0 / M_PI;
+  bearing = std::fmod(std::fmod(bearing, 180.0) + 180.0, 180.0);
+  return {std::sqrt(l1), std::sqrt(l2), bearing};
+}
+
+std::array<double, 3> covariance(const ErrorEllipse& e) {
+  const double angle = (90.0 - e.bearing_deg) * M_PI / 180.0;  // from east, counter-clockwise
+  const double c = std::cos(angle), s = std::sin(angle);
+  const double a = e.sd_major_m * e.sd_major_m, b = e.sd_minor_m * e.sd_minor_m;
+  return {a * c * c + b * s * s, (a - b) * c * s, a * s * s + b * c * c};
+}
 
 const char* to_string(ObjectClass c) {
   switch (c) {

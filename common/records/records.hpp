@@ -35,6 +35,15 @@ struct Vec3 {
   double x = 0, y = 0, z = 0;
 };
 
+// The 1-sigma ellipse of a ground position: standard deviations along its major axis and
+// across it, and the major axis' bearing (degrees clockwise from north, 0..180).
+struct ErrorEllipse {
+  double sd_major_m = 0, sd_minor_m = 0, bearing_deg = 0;
+};
+// From and to the covariance [[xx, xy], [xy, yy]] of (east, north).
+ErrorEllipse error_ellipse(double cxx, double cxy, double cyy);
+std::array<double, 3> covariance(const ErrorEllipse& e);  // xx, xy, yy
+
 struct ObjectState {
   std::string camera_id;
   uint64_t track_id = 0;
@@ -46,6 +55,7 @@ struct ObjectState {
   double length_m = 0, width_m = 0, height_m = 0;
   double confidence = 0;   // 0..1
   std::string segment_id;
+  std::optional<ErrorEllipse> position_sd;  // nullopt: not sent (an edge from before the field)
 };
 
 struct SegmentObservation {

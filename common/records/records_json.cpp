@@ -8,7 +8,7 @@ double seconds(Duration d) { return std::chrono::duration<double>(d).count(); }
 }  // namespace
 
 nlohmann::json to_json(const ObjectState& r) {
-  return {{"type", "ObjectState"},
+  nlohmann::json j = {{"type", "ObjectState"},
           {"camera_id", r.camera_id},
           {"track_id", r.track_id},
           {"t_capture", r.t_capture.iso8601()},
@@ -21,6 +21,10 @@ nlohmann::json to_json(const ObjectState& r) {
           {"height_m", r.height_m},
           {"confidence", r.confidence},
           {"segment_id", r.segment_id}};
+  if (r.position_sd) {
+    j["position_sd_m"] = {{"major", r.position_sd->sd_major_m}, {"minor", r.position_sd->sd_minor_m}, {"bearing_deg", r.position_sd->bearing_deg}};
+  }
+  return j;
 }
 
 nlohmann::json to_json(const SegmentObservation& r) {

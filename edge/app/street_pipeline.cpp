@@ -31,6 +31,7 @@ ObjectState to_object_state(const Track& t, const std::string& camera_id, UtcTim
   o.length_m = o.width_m;  // one camera cannot see depth; the footprint is taken as square
   o.confidence = std::clamp(t.confidence, 0.0, 1.0);
   o.segment_id = segment_id;
+  o.position_sd = error_ellipse(t.p(0, 0), t.p(0, 1), t.p(1, 1));
   return o;
 }
 

@@ -268,7 +268,8 @@ TEST(WireTypes, TypicalSerializedSizes) {
   EXPECT_GT(hs, 0u);
   EXPECT_LT(hs, bound_of(livemap_wire_EdgeHealth_desc).bytes);
   EXPECT_GT(os, 0u);
-  EXPECT_LE(os, 96u) << "a live object state should stay under 96 bytes";
+  // 96 bytes before the position's uncertainty was appended (3 x 2 bytes and padding).
+  EXPECT_LE(os, 104u) << "a live object state should stay under 104 bytes";
   EXPECT_GT(ss, 0u);
   EXPECT_LT(ss, bound_of(livemap_wire_SegmentObservation_desc).bytes);
 }
@@ -314,6 +315,32 @@ TEST(Adapters, RoundTripEveryRecord) {
   EXPECT_NEAR(ob->velocity_in_site_mps.y, -4.56, 0.005);
   EXPECT_DOUBLE_EQ(ob->heading_deg, 0.0) << "359.999° rounds to 0 cdeg, not 36000";
   EXPECT_DOUBLE_EQ(ob->confidence, 0.87);
+  EXPECT_FALSE(ob->position_sd) << "no uncertainty given, none on the wire";
+  EXPECT_EQ(wo.pos_sd_major_cm, 0);
+
+  // The position's uncertainty: an ellipse 1.2 m along a bearing of 30°, 0.25 m across.
+  os.position_sd = ErrorEllipse{1.2, 0.25, 30.0};
+  ASSERT_TRUE(to_wire(os, wo));
+  ob = from_wire(wo);
+  ASSERT_TRUE(ob);
+  ASSERT_TRUE(ob->position_sd);
+  EXPECT_DOUBLE_EQ(ob->position_sd->sd_major_m, 1.2);
+  EXPECT_DOUBLE_EQ(ob->position_sd->sd_minor_m, 0.25);
+  EXPECT_DOUBLE_EQ(ob->position_sd->bearing_deg, 30.0);
+  // A bearing of 210° is the same axis as 30°.
+  os.position_sd->bearing_deg = 210.0;
+  ASSERT_TRUE(to_wire(os, wo));
+  EXPECT_EQ(wo.pos_sd_bearing_cdeg, 3000);
+  // What an older edge sends (the appended fields all 0) reads as unknown; a half-filled
+  // ellipse is refused.
+  wo.pos_sd_major_cm = wo.pos_sd_minor_cm = wo.pos_sd_bearing_cdeg = 0;
+  EXPECT_FALSE(from_wire(wo)->position_sd);
+  wo.pos_sd_major_cm = 50;
+  auto half = from_wire(wo);
+  ASSERT_FALSE(half);
+  EXPECT_NE(half.error().message.find("minor axis is 0"), std::string::npos) << half.error().message;
+  os.position_sd = ErrorEllipse{0.2, 0.5, 0};
+  EXPECT_FALSE(to_wire(os, wo)) << "a minor axis longer than the major";
 
   EdgeHealth h{.camera_id = "c", .t_sent = UtcTime::from_ms(99), .state = EdgeState::kNoSource, .fps = 6.998,
                .temperature_c = -12.3, .tamper = true, .outbox_depth = 17, .last_seq = 1234};
@@ -346,6 +373,27 @@ TEST(Adapters, RoundTripEveryRecord) {
   EXPECT_TRUE(pb->illuminator_on);
   EXPECT_EQ(pb->hub_outages, 2u);
   EXPECT_EQ(pb->last_outage_s, 4711u);
+}
+
+TEST(Records, ErrorEllipseAndCovarianceAreOneAnother) {
+  // Longer east-west than north-south: the major axis bears 90°.
+  ErrorEllipse e = error_ellipse(4.0, 0.0, 1.0);
+  EXPECT_DOUBLE_EQ(e.sd_major_m, 2.0);
+  EXPECT_DOUBLE_EQ(e.sd_minor_m, 1.0);
+  EXPECT_NEAR(e.bearing_deg, 90.0, 1e-9);
+  EXPECT_NEAR(error_ellipse(1.0, 0.0, 4.0).bearing_deg, 0.0, 1e-9);
+  // Elongated towards the north-east (x and y grow together): bearing 45°.
+  EXPECT_NEAR(error_ellipse(2.0, 1.5, 2.0).bearing_deg, 45.0, 1e-9);
+  EXPECT_NEAR(error_ellipse(2.0, -1.5, 2.0).bearing_deg, 135.0, 1e-9);
+  for (const ErrorEllipse& in : {ErrorEllipse{3.0, 0.4, 17.0}, ErrorEllipse{0.5, 0.5, 0.0}, ErrorEllipse{2.0, 0.1, 179.0}}) {
+    const auto c = covariance(in);
+    const ErrorEllipse back = error_ellipse(c[0], c[1], c[2]);
+    EXPECT_NEAR(back.sd_major_m, in.sd_major_m, 1e-9);
+    EXPECT_NEAR(back.sd_minor_m, in.sd_minor_m, 1e-9);
+    if (in.sd_major_m > in.sd_minor_m) {
+      EXPECT_NEAR(back.bearing_deg, in.bearing_deg, 1e-6);
+    }
+  }
 }
 
 TEST(Adapters, ToWireRefusesWhatDoesNotFit) {

@@ -1,0 +1,77 @@
+// The ObjectState of this version (with the position's uncertainty appended) against a peer
+// of the previous version, both ways, as separate processes over loopback DDS: what an old
+// edge sends reaches this hub's link without an uncertainty; what this edge sends reaches an
+// old hub's reader, which ignores the appended fields.
+#include <csignal>
+#include <mutex>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "common/dds/link.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap::dds {
+namespace {
+
+using namespace std::chrono_literals;
+
+class ObjectSink final : public RecordSink {
+ public:
+  void on_record(const EdgeHealth&) override {}
+  void on_record(const ObjectState& r) override { std::lock_guard l(mu); objects.push_back(r); }
+  void on_record(const SegmentObservation&) override {}
+  void on_record(const SkyObservation&) override {}
+  void on_record(const MovableObjectEvent&) override {}
+  void on_malformed(std::string_view, const SampleOrigin&, const Error& e) override { std::lock_guard l(mu); malformed.push_back(e.message); }
+  void on_impersonation(std::string_view, const SampleOrigin&, std::string_view) override {}
+  std::mutex mu;
+  std::vector<ObjectState> objects;
+  std::vector<std::string> malformed;
+};
+
+const std::filesystem::path kPeer = test::bin_dir() / "livemap-test-v1-peer";
+
+TEST(WireCompat, AnOldEdgesObjectsReachThisHubWithoutUncertainty) {
+  const int domain = test::unique_domain_id();
+  ObjectSink sink;
+  auto hub = HubLink::open({domain, test::source_dir() / "config/dds/loopback.xml"}, sink);
+  ASSERT_TRUE(hub) << hub.error().message;
+  ASSERT_TRUE((*hub)->start());
+  test::TempDir dir;
+  test::Process peer(kPeer, {"write", std::to_string(domain), "old-cam", "100"}, dir / "peer.log");
+  ASSERT_TRUE(test::eventually([&] { std::lock_guard l(sink.mu); return sink.objects.size() >= 5; }, 20s)) << test::read_file(dir / "peer.log");
+  std::lock_guard l(sink.mu);
+  EXPECT_TRUE(sink.malformed.empty()) << sink.malformed.front();
+  for (const ObjectState& o : sink.objects) {
+    EXPECT_EQ(o.camera_id, "old-cam");
+    EXPECT_EQ(o.object_class, ObjectClass::kPerson);
+    EXPECT_DOUBLE_EQ(o.position_in_site_m.y, 2.0);
+    EXPECT_GE(o.position_in_site_m.x, 1.0);
+    EXPECT_FALSE(o.position_sd) << "the old type has no uncertainty; it reads as unknown";
+  }
+}
+
+TEST(WireCompat, ThisEdgesObjectsReachAnOldHub) {
+  const int domain = test::unique_domain_id();
+  test::TempDir dir;
+  test::Process peer(kPeer, {"read", std::to_string(domain), "new-cam", "15"}, dir / "peer.log");
+  auto edge = EdgeLink::open({domain, test::source_dir() / "config/dds/loopback.xml"}, "new-cam", [](const HubAck&) {});
+  ASSERT_TRUE(edge) << edge.error().message;
+  ASSERT_TRUE((*edge)->start());
+  // Live objects are best effort: written until the old reader has taken some.
+  ObjectState o{.camera_id = "new-cam", .track_id = 0xabcdef, .t_capture = SystemClock().utc_now(), .object_class = ObjectClass::kCar,
+                .position_in_site_m = {12.345, -6.789, 0}, .length_m = 4.2, .width_m = 1.8, .height_m = 1.5, .confidence = 0.9,
+                .position_sd = ErrorEllipse{1.5, 0.3, 45.0}};
+  ASSERT_TRUE(test::eventually([&] {
+    o.t_capture = SystemClock().utc_now();
+    EXPECT_TRUE((*edge)->publish(o));
+    return test::read_file(dir / "peer.log").find("object new-cam abcdef 12345 -6789") != std::string::npos;
+  }, 15s)) << test::read_file(dir / "peer.log");
+  (*edge)->stop();
+  peer.signal(SIGTERM);
+  EXPECT_EQ(peer.wait(10s).value_or(-1), 0);
+}
+
+}  // namespace
+}  // namespace livemap::dds
