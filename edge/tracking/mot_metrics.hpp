@@ -12,6 +12,7 @@
 
 #include "common/core/result.hpp"
 #include "common/geometry/object_geometry.hpp"
+#include "common/tracking/clear_mot.hpp"
 
 namespace livemap::edge {
 
@@ -23,13 +24,8 @@ struct MotBox {
 
 Result<std::vector<MotBox>> read_mot(const std::filesystem::path& file);
 
-struct MotScore {
-  int64_t reference_boxes = 0, track_boxes = 0;
-  int64_t matches = 0, misses = 0, false_positives = 0, id_switches = 0;
-  double mota = 0, motp = 0;  // motp: mean IoU of matches
-  double idf1 = 0, idp = 0, idr = 0;
-  int64_t reference_ids = 0, track_ids = 0;
-};
+// motp: the mean IoU of the matches.
+using MotScore = track::MotScore;
 
 // Only frames in [first_frame, last_frame] count (0: no bound).
 MotScore score_mot(const std::vector<MotBox>& reference, const std::vector<MotBox>& tracks, double iou_threshold = 0.5,

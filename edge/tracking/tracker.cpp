@@ -6,7 +6,7 @@
 
 #include <Eigen/Dense>
 
-#include "edge/tracking/assignment.hpp"
+#include "common/tracking/assignment.hpp"
 
 namespace livemap::edge {
 namespace {
@@ -217,7 +217,7 @@ void Tracker::associate(const std::vector<Track*>& candidates, const std::vector
           cost(*candidates[i], measurements[static_cast<std::size_t>(free[jj])], round, t_s);
     }
   }
-  for (const auto& [i, jj] : solve_assignment(c)) {
+  for (const auto& [i, jj] : track::solve_assignment(c)) {
     Track& t = *candidates[static_cast<std::size_t>(i)];
     const std::size_t j = static_cast<std::size_t>(free[static_cast<std::size_t>(jj)]);
     const Measurement& m = measurements[j];

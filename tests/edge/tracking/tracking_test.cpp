@@ -9,7 +9,7 @@
 
 #include "common/config/livemap_config.hpp"
 #include "common/geometry/raycast.hpp"
-#include "edge/tracking/assignment.hpp"
+#include "common/tracking/assignment.hpp"
 #include "edge/tracking/mot_metrics.hpp"
 #include "edge/tracking/tracker.hpp"
 #include "tests/support/support.hpp"
@@ -50,7 +50,7 @@ TEST(Assignment, MatchesBruteForceWithForbiddenPairs) {
     }
     int expected_pairs = 0;
     const double expected = brute_force(c, std::numeric_limits<double>::infinity(), &expected_pairs);
-    const auto got = solve_assignment(c);
+    const auto got = track::solve_assignment(c);
     double total = 0;
     std::set<int> rows, cols;
     for (const auto& [i, j] : got) {

@@ -1,9 +1,9 @@
-#include "edge/tracking/assignment.hpp"
+#include "common/tracking/assignment.hpp"
 
 #include <algorithm>
 #include <cmath>
 
-namespace livemap::edge {
+namespace livemap::track {
 namespace {
 
 // Rows ≤ columns; every row is assigned (forbidden pairs carry a large finite cost here and
@@ -88,4 +88,4 @@ std::vector<std::pair<int, int>> solve_assignment(const Eigen::MatrixXd& cost, d
   return out;
 }
 
-}  // namespace livemap::edge
+}  // namespace livemap::track

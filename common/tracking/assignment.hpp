@@ -10,7 +10,7 @@
 
 #include <Eigen/Core>
 
-namespace livemap::edge {
+namespace livemap::track {
 
 // Costs at or above `forbidden` (for example +inf, or a gate) are never assigned. Returns the
 // pairs (row, column) of a minimum-cost assignment among the allowed pairs; a row or column
@@ -18,4 +18,4 @@ namespace livemap::edge {
 std::vector<std::pair<int, int>> solve_assignment(const Eigen::MatrixXd& cost,
                                                   double forbidden = std::numeric_limits<double>::infinity());
 
-}  // namespace livemap::edge
+}  // namespace livemap::track
