@@ -1,6 +1,7 @@
 add_subdirectory(store)
 add_subdirectory(graph)
 add_subdirectory(infer)
+add_subdirectory(fusion)
 add_subdirectory(live)
 add_subdirectory(ingest)
 add_subdirectory(clouds)

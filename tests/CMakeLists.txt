@@ -67,6 +67,7 @@ livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS liv
 livemap_test(NAME edge/appliance/appliance_test SOURCES edge/appliance/appliance_test.cpp DEPS livemap_edge_appliance)
 livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
+livemap_test(NAME hub/fusion/fusion_test SOURCES hub/fusion/fusion_test.cpp DEPS livemap_hub_fusion)
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)
 livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
 livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)

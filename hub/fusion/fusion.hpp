@@ -1,0 +1,189 @@
+// Multi-camera fusion: the cameras' tracks of one person or vehicle become one fused object
+// in the site frame (seed 000 §5.2, seed 004). Pure: no I/O, no clock of its own; every call
+// is given the hub's time.
+//
+// Each camera's track is a local track. It is bound to at most one fused object, and a fused
+// object holds at most one track per camera. Once per update:
+//   1. Local tracks not heard from for `local_ttl` end.
+//   2. A bound track that disagrees with the rest of its object (Mahalanobis distance of the
+//      positions beyond the gate) for `unbind_after` updates is released.
+//   3. Unbound tracks are associated, camera by camera, to the fused objects that have no
+//      live track of that camera: a minimum-cost assignment (not greedy) on the squared
+//      Mahalanobis distance of position and velocity plus log det of the innovation,
+//      gated by χ² with 4 degrees of freedom and by class. A track left over starts an object.
+//   4. Two objects with disjoint cameras that agree within the gate for `merge_after` updates
+//      are one: the younger is merged into the older.
+//   5. An object no camera has seen for `object_ttl` dies; until then it coasts on its
+//      velocity, so a track of the next camera takes it over (a hand-over).
+//   6. Camera clock offsets and position biases are estimated from co-observed objects.
+//
+// The estimate: each track's last sample is predicted to the update's time (its capture time
+// corrected by its camera's estimated clock offset) and the tracks are combined by covariance
+// intersection (Julier & Uhlmann 1997) with the fast, non-iterative weights of Niehsen (2002),
+// ω_i ∝ 1/tr P_i. Not the independent-errors (information-sum) combination: the cameras'
+// errors are correlated (they share the DSM and the site survey behind their poses, walkers'
+// heights bias every view's foot point the same way, and each tracker's smoothing carries
+// the same motion), and summing correlated information makes the fused covariance too small
+// to gate on. Covariance intersection is consistent for any correlation; with one camera it
+// is that camera's estimate.
+//
+// Clock offset δ_c (a camera's stamps later than the site's by δ_c) and position bias b_c
+// (its positions displaced by b_c): a camera's sample at stamped time t is p(t − δ_c) + b_c
+// ≈ p(t) − v δ_c + b_c. Every pair of cameras seeing one object gives, at a common stamped
+// time, r = p_i − p_j = (b_i − b_j) − v (δ_i − δ_j): linear in the unknowns, which are solved
+// for all cameras at once by weighted least squares on exponentially forgotten normal
+// equations (horizon `check_horizon`). Only differences are observable: the solution is
+// centred on the median camera, so one faulty camera among several reads as that camera's
+// fault; between two cameras alone it cannot be told which is off.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "common/core/time.hpp"
+#include "common/records/records.hpp"
+
+namespace livemap::hub::fusion {
+
+struct FusionConfig {
+  double gate_chi2 = 18.47;              // 4 degrees of freedom (position, velocity), p = 0.999
+  double position_gate_chi2 = 13.82;     // 2 degrees of freedom, p = 0.999
+  double velocity_sd_mps = 0.5;          // of a camera's velocity estimate (not on the wire)
+  double unknown_position_sd_m = 1.0;    // for samples sent without an uncertainty
+  double process_accel_mps2 = 1.0;       // white acceleration, for predictions
+  Duration stale_after = std::chrono::milliseconds(700);  // a track this quiet no longer holds its camera's place
+  Duration local_ttl = std::chrono::seconds(2);           // ... and this quiet has ended
+  Duration object_ttl = std::chrono::seconds(3);          // an object no camera saw for this long dies
+  int unbind_after = 4;                  // updates of disagreement before a track is released
+  int merge_after = 3;                   // updates of agreement before two objects are merged
+  bool correct_clock_offsets = true;
+  Duration check_horizon = std::chrono::seconds(60);      // memory of the clock and bias estimates
+  double offset_flag_ms = 100;           // a camera is flagged past these
+  double bias_flag_m = 0.3;
+  int min_check_pairs = 50;              // co-observations before a camera's check is reported
+};
+
+struct FusedObject {
+  uint64_t id = 0;                       // random; carries no camera id
+  ObjectClass object_class = ObjectClass::kUnknown;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();  // site frame, m
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Identity();
+  Eigen::Vector2d velocity = Eigen::Vector2d::Zero();
+  double z = 0, length_m = 0, width_m = 0, height_m = 0, heading_deg = 0, confidence = 0;
+  std::string segment_id;                // of the camera with the tightest view
+  UtcTime t;                             // of the estimate (the update's time)
+  UtcTime t_first;                       // first seen
+  std::vector<std::string> cameras;      // whose tracks are behind it now
+};
+
+struct CameraCheck {
+  std::string camera_id;
+  uint64_t pairs = 0;                    // co-observations behind the estimates
+  bool estimated = false;                // at least min_check_pairs
+  double clock_offset_ms = 0;            // positive: the camera's clock runs ahead
+  double clock_offset_sd_ms = 0;
+  Eigen::Vector2d bias_m = Eigen::Vector2d::Zero();
+  double bias_sd_m = 0;
+  bool offset_flagged = false, bias_flagged = false;
+};
+
+// Per camera: what fusion refused or noticed.
+struct CameraInputStats {
+  uint64_t samples = 0;
+  uint64_t backwards = 0;                // older than the track's previous sample: refused
+  uint64_t duplicate_track_ids = 0;      // one track id at one time in two places: refused
+};
+
+struct FusionStats {
+  uint64_t born = 0, died = 0, merged = 0, handovers = 0, released = 0;
+};
+
+class Fusion {
+ public:
+  explicit Fusion(FusionConfig config = {}, std::optional<uint64_t> id_seed = std::nullopt);
+
+  // One sample of a camera's track. Refused (false, counted for the camera) when it goes back
+  // in time for its track or repeats its track's last time at another place.
+  bool observe(const ObjectState& s, UtcTime now);
+  // Association, fusion, expiry and the camera checks, at the hub's time `now`.
+  void update(UtcTime now);
+
+  // The live fused objects (a track heard from within stale_after), estimated at the last update.
+  const std::vector<FusedObject>& objects() const { return output_; }
+  std::vector<CameraCheck> camera_checks() const;
+  std::map<std::string, CameraInputStats> input_stats() const { return input_; }
+  const FusionStats& stats() const { return stats_; }
+  std::size_t local_tracks() const { return locals_.size(); }
+  // The current clock offset applied to a camera's stamps (0 until estimated).
+  double clock_offset_ms(const std::string& camera) const;
+
+ private:
+  struct Local {
+    std::string camera;
+    uint64_t track = 0;
+    ObjectState last;
+    Eigen::Vector2d p, v;
+    Eigen::Matrix2d P;
+    UtcTime t_raw;                       // capture time as the camera stamped it
+    UtcTime heard;                       // hub time of the last sample
+    uint64_t object = 0;                 // bound fused object; 0: none
+    int disagree = 0;
+  };
+  struct Object {
+    uint64_t id = 0;
+    std::vector<std::size_t> members;    // indices into locals_ (rebuilt every update)
+    Eigen::Vector2d p = Eigen::Vector2d::Zero(), v = Eigen::Vector2d::Zero();
+    Eigen::Matrix2d P = Eigen::Matrix2d::Identity();
+    UtcTime t, t_first, t_seen;
+    ObjectClass object_class = ObjectClass::kUnknown;
+    std::vector<std::string> last_cameras;
+  };
+  using LocalKey = std::pair<std::string, uint64_t>;
+  struct KeyHash {
+    std::size_t operator()(const LocalKey& k) const { return std::hash<std::string>()(k.first) ^ (k.second * 0x9e3779b97f4a7c15ULL); }
+  };
+
+  // A local track's position and covariance predicted to site time `t`.
+  void predict(const Local& l, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P) const;
+  UtcTime corrected(const Local& l) const;
+  // Covariance intersection of the given members at time t; false when there are none.
+  bool combine(const std::vector<std::size_t>& members, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P, Eigen::Vector2d& v,
+               std::optional<std::size_t> skip = std::nullopt) const;
+  void estimate(Object& o, UtcTime now);
+  void release_disagreeing(UtcTime now);
+  void associate(UtcTime now);
+  void merge(UtcTime now);
+  void accumulate_checks(UtcTime now);
+  void solve_checks();
+  uint64_t new_id();
+
+  FusionConfig config_;
+  std::vector<Local> locals_;
+  std::unordered_map<LocalKey, std::size_t, KeyHash> index_;
+  std::map<uint64_t, Object> objects_;
+  std::map<std::pair<uint64_t, uint64_t>, int> agree_;  // object pairs agreeing, for merging
+  std::vector<FusedObject> output_;
+  std::map<std::string, CameraInputStats> input_;
+  FusionStats stats_;
+  uint64_t id_key_ = 0, id_counter_ = 0;
+  UtcTime last_update_;
+
+  // Clock and bias: per camera three unknowns (b_x, b_y, δ in s) in the normal equations.
+  std::map<std::string, int> check_index_;
+  std::vector<std::string> check_cameras_;
+  std::vector<uint64_t> check_pairs_;
+  Eigen::MatrixXd check_h_;
+  Eigen::VectorXd check_g_;
+  Eigen::VectorXd check_x_;              // the last solution
+  Eigen::VectorXd check_sd_;
+  UtcTime check_t_, check_solved_;
+};
+
+}  // namespace livemap::hub::fusion

@@ -1,0 +1,176 @@
+// The fusion stage on synthetic scenes: walkers on straight lines seen by cameras that add
+// their own noise, clock offset and bias.
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "hub/fusion/fusion.hpp"
+
+namespace livemap::hub::fusion {
+namespace {
+
+using namespace std::chrono_literals;
+
+const UtcTime kT0 = UtcTime::from_ms(1'800'000'000'000);
+
+struct Walker {
+  Eigen::Vector2d start, velocity;
+  double t_from = 0, t_to = 1e9;  // seconds it walks
+  Eigen::Vector2d at(double t) const { return start + velocity * t; }
+};
+
+struct Camera {
+  std::string id;
+  double sd_m = 0.2;
+  double offset_s = 0;                       // its clock runs ahead by this
+  Eigen::Vector2d bias = Eigen::Vector2d::Zero();
+  // Which walkers it sees when: (walker index) → [from, to) seconds.
+  std::map<std::size_t, std::pair<double, double>> sees;
+};
+
+// Runs the scene at 5 Hz for `seconds`, calling `each` after every update.
+template <class F>
+void run(Fusion& f, const std::vector<Walker>& walkers, const std::vector<Camera>& cameras, double seconds, F each, uint32_t seed = 1) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n01(0, 1);
+  for (int k = 0; k <= static_cast<int>(seconds * 5); ++k) {
+    const double t = k * 0.2;
+    const UtcTime now = kT0 + from_seconds(t);
+    for (const Camera& c : cameras) {
+      for (const auto& [w, span] : c.sees) {
+        if (t < span.first || t >= span.second || t < walkers[w].t_from || t >= walkers[w].t_to) continue;
+        const Eigen::Vector2d p = walkers[w].at(t) + c.bias + Eigen::Vector2d(n01(rng), n01(rng)) * c.sd_m;
+        ObjectState s{.camera_id = c.id, .track_id = 1000 + w, .t_capture = now + from_seconds(c.offset_s),
+                      .object_class = ObjectClass::kPerson, .position_in_site_m = {p.x(), p.y(), 0},
+                      .velocity_in_site_mps = {walkers[w].velocity.x(), walkers[w].velocity.y()}, .confidence = 0.8,
+                      .position_sd = ErrorEllipse{c.sd_m, c.sd_m, 0}};
+        f.observe(s, now);
+      }
+    }
+    f.update(now);
+    each(t);
+  }
+}
+
+TEST(Fusion, TwoCamerasOnOneWalkerGiveOneObjectCloserThanEither) {
+  Fusion f({}, 7);
+  const std::vector<Walker> walkers = {{{0, 0}, {1.2, 0.3}}};
+  const std::vector<Camera> cameras = {{.id = "a", .sd_m = 0.3, .sees = {{0, {0, 100}}}}, {.id = "b", .sd_m = 0.3, .sees = {{0, {0, 100}}}}};
+  double se = 0;
+  int n = 0;
+  std::set<uint64_t> ids;
+  run(f, walkers, cameras, 30, [&](double t) {
+    ASSERT_EQ(f.objects().size(), 1u) << "t = " << t;
+    const FusedObject& o = f.objects()[0];
+    ids.insert(o.id);
+    EXPECT_EQ(o.cameras, (std::vector<std::string>{"a", "b"}));
+    EXPECT_EQ(o.object_class, ObjectClass::kPerson);
+    se += (o.position - walkers[0].at(t)).squaredNorm() / 2;
+    ++n;
+  });
+  EXPECT_EQ(ids.size(), 1u);
+  EXPECT_NE(*ids.begin(), 1000u) << "fused ids are not the cameras' track ids";
+  // Each camera alone: 0.3 m per axis. Two independent views averaged: about 0.21 m.
+  EXPECT_LT(std::sqrt(se / n), 0.8 * 0.3);
+}
+
+TEST(Fusion, AnObjectSurvivesAHandOverAndDiesWhenNoCameraSeesIt) {
+  Fusion f({}, 7);
+  const std::vector<Walker> walkers = {{{0, 0}, {1.0, 0}, 0, 25}};
+  // a sees it for 10 s; b from 11 s on (a gap of a second between the views).
+  const std::vector<Camera> cameras = {{.id = "a", .sees = {{0, {0, 10}}}}, {.id = "b", .sees = {{0, {11, 100}}}}};
+  std::set<uint64_t> ids;
+  std::optional<double> gone_at;
+  run(f, walkers, cameras, 32, [&](double t) {
+    for (const auto& o : f.objects()) ids.insert(o.id);
+    if (t > 25 && f.objects().empty() && !gone_at) gone_at = t;
+  });
+  EXPECT_EQ(ids.size(), 1u) << "one object from a's view into b's";
+  EXPECT_EQ(f.stats().handovers, 1u);
+  EXPECT_EQ(f.stats().born, 1u);
+  ASSERT_TRUE(gone_at);
+  EXPECT_LE(*gone_at, 25.0 + 1.0) << "not shown once its last track is quiet";
+  EXPECT_EQ(f.stats().died, 1u) << "and gone after object_ttl";
+}
+
+TEST(Fusion, CrossingWalkersKeepTheirIdentities) {
+  Fusion f({}, 7);
+  // Two walkers crossing at (10, 0) at t = 10 s, at right angles.
+  const std::vector<Walker> walkers = {{{0, 0}, {1.0, 0}}, {{10, -10}, {0, 1.0}}};
+  const std::vector<Camera> cameras = {{.id = "a", .sd_m = 0.15, .sees = {{0, {0, 100}}, {1, {0, 100}}}},
+                                       {.id = "b", .sd_m = 0.15, .sees = {{0, {0, 100}}, {1, {0, 100}}}}};
+  std::map<uint64_t, std::set<int>> walker_of;  // fused id → walkers it was nearest
+  run(f, walkers, cameras, 20, [&](double t) {
+    ASSERT_EQ(f.objects().size(), 2u) << "t = " << t;
+    for (const auto& o : f.objects()) {
+      const int w = (o.position - walkers[0].at(t)).norm() < (o.position - walkers[1].at(t)).norm() ? 0 : 1;
+      if (std::fabs(t - 10) > 1) walker_of[o.id].insert(w);
+    }
+  });
+  ASSERT_EQ(walker_of.size(), 2u);
+  for (const auto& [id, ws] : walker_of) EXPECT_EQ(ws.size(), 1u) << "an identity changed walker";
+}
+
+TEST(Fusion, EstimatesAClockOffsetAndABias) {
+  FusionConfig cfg;
+  Fusion f(cfg, 7);
+  // Twelve walkers in every direction through the common view of four cameras.
+  std::vector<Walker> walkers;
+  for (int i = 0; i < 12; ++i) {
+    const double a = i * M_PI / 6;
+    walkers.push_back({{-8 * std::cos(a) + (i % 3), -8 * std::sin(a) - (i % 2)}, {1.3 * std::cos(a), 1.3 * std::sin(a)}});
+  }
+  std::vector<Camera> cameras = {{.id = "a"}, {.id = "b", .offset_s = 0.2}, {.id = "c", .bias = {0.4, -0.3}}, {.id = "d"}};
+  for (auto& c : cameras) {
+    for (std::size_t w = 0; w < walkers.size(); ++w) c.sees[w] = {0, 1e9};
+  }
+  // Walkers turn back every 12 s so they stay in view.
+  for (int leg = 0; leg < 10; ++leg) {
+    run(f, walkers, cameras, 12, [](double) {}, static_cast<uint32_t>(leg + 1));
+    for (auto& w : walkers) {
+      w.start = w.at(12);
+      w.velocity = -w.velocity;
+    }
+  }
+  std::map<std::string, CameraCheck> by;
+  for (const auto& c : f.camera_checks()) by[c.camera_id] = c;
+  ASSERT_EQ(by.size(), 4u);
+  EXPECT_TRUE(by["b"].estimated);
+  EXPECT_NEAR(by["b"].clock_offset_ms, 200, 30);
+  EXPECT_TRUE(by["b"].offset_flagged);
+  EXPECT_NEAR(by["c"].bias_m.x(), 0.4, 0.1);
+  EXPECT_NEAR(by["c"].bias_m.y(), -0.3, 0.1);
+  EXPECT_TRUE(by["c"].bias_flagged);
+  for (const char* ok : {"a", "d"}) {
+    EXPECT_FALSE(by[ok].offset_flagged) << ok << " " << by[ok].clock_offset_ms;
+    EXPECT_FALSE(by[ok].bias_flagged) << ok;
+  }
+  EXPECT_NEAR(f.clock_offset_ms("b"), by["b"].clock_offset_ms, 1e-9) << "fusion corrects b's stamps by its estimate";
+}
+
+TEST(Fusion, BadInputIsCountedPerCameraAndLeavesOthersAlone) {
+  Fusion f({}, 7);
+  const UtcTime t = kT0;
+  ObjectState good{.camera_id = "good", .track_id = 1, .t_capture = t, .object_class = ObjectClass::kCar, .position_in_site_m = {50, 0, 0}};
+  ObjectState bad{.camera_id = "bad", .track_id = 9, .t_capture = t + 1s, .object_class = ObjectClass::kPerson, .position_in_site_m = {0, 0, 0}};
+  EXPECT_TRUE(f.observe(good, t));
+  EXPECT_TRUE(f.observe(bad, t));
+  bad.t_capture = t;  // backwards
+  EXPECT_FALSE(f.observe(bad, t));
+  bad.t_capture = t + 1s;
+  bad.position_in_site_m.x = 20;  // the same id and time, elsewhere
+  EXPECT_FALSE(f.observe(bad, t));
+  f.update(t);
+  const auto in = f.input_stats();
+  EXPECT_EQ(in.at("bad").backwards, 1u);
+  EXPECT_EQ(in.at("bad").duplicate_track_ids, 1u);
+  EXPECT_EQ(in.at("good").backwards + in.at("good").duplicate_track_ids, 0u);
+  ASSERT_EQ(f.objects().size(), 2u);
+  for (const auto& o : f.objects()) {
+    const double expected = o.cameras == std::vector<std::string>{"good"} ? 50 : 0;  // bad's first fix stands
+    EXPECT_NEAR(o.position.x(), expected, 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace livemap::hub::fusion
