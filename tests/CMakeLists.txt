@@ -119,10 +119,16 @@ livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_t
 livemap_test(NAME common/pointcloud/las_test SOURCES common/pointcloud/las_test.cpp DEPS livemap_pointcloud)
 livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp DEPS livemap_geometry TIMEOUT 900)
 
+# The scenario simulator (tests/sim): real trajectories through real calibrated cameras.
+livemap_library(NAME livemap_sim
+  SOURCES sim/scene.cpp
+  PUBLIC_DEPS livemap_core livemap_geometry livemap_edge_perception Eigen3::Eigen)
+
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
-  DEPS livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+    bench/bench_fusion.cpp
+  DEPS livemap_sim livemap_hub_fusion livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
@@ -151,6 +157,12 @@ add_test(NAME bench/surfaces_smoke COMMAND livemap-bench surfaces --las ${PROJEC
          --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif --raster-points 300000 --repeats 1 --trials 1 --icp-points 100000 --json)
 set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"icp_million\":\\{.*\"known_motion\":\\{.*\"worst_error_deg\".*\"rasterize\":\\{.*\"rasterize_points_per_s\"")
+livemap_test(NAME hub/fusion/fusion_scene_test SOURCES hub/fusion/fusion_scene_test.cpp
+  DEPS nlohmann_json::nlohmann_json LABELS integration bench TIMEOUT 180)
+add_dependencies(test_hub_fusion_fusion_scene_test livemap-bench)
+add_test(NAME bench/fusion_smoke COMMAND livemap-bench fusion --seconds 10 --check-seconds 10 --json)
+set_tests_properties(bench/fusion_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
+  PASS_REGULAR_EXPRESSION "\"bias_error_m\":[0-9.]+.*\"duplicate_fraction\":[0-9.e-]+.*\"fused_idf1\":[0-9.]+,\"fused_mota\":[0-9.e-]+")
 add_test(NAME bench/clouds_smoke COMMAND livemap-bench clouds --cameras 4 --grid 50 --json)
 set_tests_properties(bench/clouds_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"cells\":2500,\"samples\":68,\"update_ms\"")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt

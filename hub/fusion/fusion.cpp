@@ -75,7 +75,7 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
   } else {
     P = Eigen::Matrix2d::Identity() * config_.unknown_position_sd_m * config_.unknown_position_sd_m;
   }
-  P += Eigen::Matrix2d::Identity() * 0.05 * 0.05;  // no fix is better than 5 cm
+  P = P * config_.covariance_scale + Eigen::Matrix2d::Identity() * 0.05 * 0.05;  // no fix is better than 5 cm
   const Eigen::Vector2d p(s.position_in_site_m.x, s.position_in_site_m.y);
   auto it = index_.find(key);
   if (it != index_.end()) {
@@ -231,9 +231,12 @@ void Fusion::associate(UtcTime now) {
           for (uint64_t id : g->second) {
             if (!seen.insert(id).second) continue;
             const Object& o = objects_.at(id);
+            // Its place for this camera is free when the camera's track there is quiet, or
+            // disagrees with the other cameras (a track that swapped people gives way).
             bool has_camera = false;
             for (std::size_t m : o.members) {
-              has_camera |= locals_[m].camera == camera && now - locals_[m].heard <= config_.stale_after;
+              const Local& lm = locals_[m];
+              has_camera |= lm.camera == camera && now - lm.heard <= config_.stale_after && lm.disagree == 0;
             }
             if (!has_camera) cols.push_back(id);
           }
@@ -517,6 +520,12 @@ void Fusion::update(UtcTime now) {
       } else {
         ++it;
       }
+      continue;
+    }
+    bool several = false;
+    for (std::size_t m : live) several |= locals_[m].camera != locals_[live.front()].camera;
+    if (!several && now - o.t_first < config_.confirm_single) {
+      ++it;
       continue;
     }
     FusedObject f;

@@ -57,12 +57,18 @@ struct FusionConfig {
   double position_gate_chi2 = 13.82;     // 2 degrees of freedom, p = 0.999
   double velocity_sd_mps = 0.5;          // of a camera's velocity estimate (not on the wire)
   double unknown_position_sd_m = 1.0;    // for samples sent without an uncertainty
+  // Cameras' covariances are multiplied by this: trackers' own covariances are optimistic
+  // (livemap-bench fusion measured NEES 1.9-6.7 against 2 for the edge tracker).
+  double covariance_scale = 3.0;
   double process_accel_mps2 = 1.0;       // white acceleration, for predictions
-  Duration stale_after = std::chrono::milliseconds(700);  // a track this quiet no longer holds its camera's place
+  Duration stale_after = std::chrono::milliseconds(450);  // a track this quiet no longer holds its camera's place
   Duration local_ttl = std::chrono::seconds(2);           // ... and this quiet has ended
   Duration object_ttl = std::chrono::seconds(3);          // an object no camera saw for this long dies
   int unbind_after = 4;                  // updates of disagreement before a track is released
   int merge_after = 3;                   // updates of agreement before two objects are merged
+  // An object only one camera sees is shown once it has lasted this long: most such young
+  // objects are a camera's track that has not been associated yet, or a false track.
+  Duration confirm_single = std::chrono::milliseconds(500);
   bool correct_clock_offsets = true;
   Duration check_horizon = std::chrono::seconds(60);      // memory of the clock and bias estimates
   double offset_flag_ms = 100;           // a camera is flagged past these

@@ -162,3 +162,20 @@ struct SurfacesOptions {
 int run_surfaces(const SurfacesOptions& o);
 
 }  // namespace livemap::bench
+
+namespace livemap::bench {
+
+// livemap-bench fusion: Wildtrack's seven calibrations, ETH and Hotel walkers, the real edge
+// tracker per camera and hub/fusion; ground-plane MOTA/IDF1 at 1 m, duplicates, position
+// error in the overlaps, and the clock and bias checks.
+struct FusionOptions {
+  std::filesystem::path data;  // ../shared/data
+  double seconds = 300;        // the clean scene
+  double check_seconds = 120;  // the scene with a clock offset and a bias injected
+  double start_s = 0;          // into the trajectories
+  uint64_t seed = 1;
+  bool json = false;
+};
+int run_fusion(const FusionOptions& o);
+
+}  // namespace livemap::bench

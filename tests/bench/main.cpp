@@ -90,6 +90,15 @@ int main(int argc, char** argv) {
   mot->add_option("--first-frame", mo.first_frame, "First frame scored");
   mot->add_option("--last-frame", mo.last_frame, "Last frame scored");
   mot->add_flag("--json", mo.json, "One JSON line");
+  livemap::bench::FusionOptions fu;
+  fu.data = std::filesystem::path(LIVEMAP_SOURCE_DIR) / "../shared/data";
+  auto* fusion = app.add_subcommand("fusion", "Multi-camera fusion on Wildtrack's cameras and real walkers: MOTA/IDF1 at 1 m vs single cameras, checks");
+  fusion->add_option("--data", fu.data, "The shared data directory")->check(CLI::ExistingDirectory);
+  fusion->add_option("--seconds", fu.seconds, "Scene time of the clean scene (s)")->check(CLI::Range(5.0, 3600.0));
+  fusion->add_option("--check-seconds", fu.check_seconds, "Scene time with a clock offset and a bias injected (s)")->check(CLI::Range(5.0, 3600.0));
+  fusion->add_option("--start", fu.start_s, "Start this far into the trajectories (s)")->check(CLI::Range(0.0, 3600.0));
+  fusion->add_option("--seed", fu.seed, "Random seed of the detections");
+  fusion->add_flag("--json", fu.json, "One JSON line");
   livemap::bench::SurfacesOptions su;
   auto* surfaces = app.add_subcommand("surfaces", "LAS rasterising points/s, known motions registered back, ICP on 1M points");
   surfaces->add_option("--las", su.las, "LAS cloud (tiled to --raster-points; moved in the trials)")->required()->check(CLI::ExistingFile);
@@ -106,6 +115,7 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
+  if (fusion->parsed()) return livemap::bench::run_fusion(fu);
   if (edge->parsed()) return livemap::bench::run_edge(eo);
   if (mot->parsed()) return livemap::bench::run_mot(mo);
   if (infer->parsed()) return livemap::bench::run_infer(inf);

@@ -93,6 +93,19 @@ TEST(Fusion, AnObjectSurvivesAHandOverAndDiesWhenNoCameraSeesIt) {
   EXPECT_EQ(f.stats().died, 1u) << "and gone after object_ttl";
 }
 
+TEST(Fusion, AnObjectOnlyOneCameraSeesIsShownOnceItHasLasted) {
+  Fusion f({}, 7);
+  const UtcTime t = kT0;
+  for (int k = 0; k <= 5; ++k) {
+    const UtcTime now = t + std::chrono::milliseconds(100 * k);
+    f.observe(ObjectState{.camera_id = "a", .track_id = 1, .t_capture = now, .object_class = ObjectClass::kPerson,
+                          .position_in_site_m = {0.1 * k, 0, 0}, .velocity_in_site_mps = {1, 0}},
+              now);
+    f.update(now);
+    EXPECT_EQ(f.objects().size(), k >= 5 ? 1u : 0u) << "after " << 100 * k << " ms";
+  }
+}
+
 TEST(Fusion, CrossingWalkersKeepTheirIdentities) {
   Fusion f({}, 7);
   // Two walkers crossing at (10, 0) at t = 10 s, at right angles.
@@ -149,7 +162,9 @@ TEST(Fusion, EstimatesAClockOffsetAndABias) {
 }
 
 TEST(Fusion, BadInputIsCountedPerCameraAndLeavesOthersAlone) {
-  Fusion f({}, 7);
+  FusionConfig cfg;
+  cfg.confirm_single = Duration::zero();  // shown at once
+  Fusion f(cfg, 7);
   const UtcTime t = kT0;
   ObjectState good{.camera_id = "good", .track_id = 1, .t_capture = t, .object_class = ObjectClass::kCar, .position_in_site_m = {50, 0, 0}};
   ObjectState bad{.camera_id = "bad", .track_id = 9, .t_capture = t + 1s, .object_class = ObjectClass::kPerson, .position_in_site_m = {0, 0, 0}};

@@ -1,0 +1,168 @@
+#include "tests/sim/scene.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+namespace livemap::sim {
+namespace {
+
+std::size_t segment_at(const std::vector<double>& t, double at) {
+  auto it = std::upper_bound(t.begin(), t.end(), at);
+  std::size_t i = it == t.begin() ? 0 : static_cast<std::size_t>(it - t.begin()) - 1;
+  return std::min(i, t.size() >= 2 ? t.size() - 2 : 0);
+}
+
+double area_of(const geo::BoxPx& b) { return std::max(0.0, b.width) * std::max(0.0, b.height); }
+double intersection(const geo::BoxPx& a, const geo::BoxPx& b) {
+  const double w = std::min(a.left + a.width, b.left + b.width) - std::max(a.left, b.left);
+  const double h = std::min(a.top + a.height, b.top + b.height) - std::max(a.top, b.top);
+  return w > 0 && h > 0 ? w * h : 0;
+}
+
+}  // namespace
+
+Eigen::Vector2d Walker::position(double at) const {
+  if (t.size() == 1) return xy[0];
+  const std::size_t i = segment_at(t, at);
+  const double f = std::clamp((at - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0);
+  return xy[i] + (xy[i + 1] - xy[i]) * f;
+}
+
+Eigen::Vector2d Walker::velocity(double at) const {
+  if (t.size() < 2) return Eigen::Vector2d::Zero();
+  const std::size_t i = segment_at(t, at);
+  return (xy[i + 1] - xy[i]) / (t[i + 1] - t[i]);
+}
+
+Result<std::vector<Walker>> load_obsmat(const std::filesystem::path& file, int64_t id_base, double annotation_period_s) {
+  std::ifstream in(file);
+  if (!in) return make_error(ErrorCode::kNotFound, "cannot read " + file.string());
+  std::map<int64_t, std::vector<std::pair<double, Eigen::Vector2d>>> by_id;
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    std::istringstream s(line);
+    double frame = 0, id = 0, x = 0, z = 0, y = 0;
+    if (!(s >> frame >> id >> x >> z >> y)) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      return make_error(ErrorCode::kInvalidArgument, file.string() + ":" + std::to_string(line_no) + ": expected frame id x z y ...");
+    }
+    if (!std::isfinite(frame) || !std::isfinite(x) || !std::isfinite(y) || !std::isfinite(id)) {
+      return make_error(ErrorCode::kInvalidArgument, file.string() + ":" + std::to_string(line_no) + ": not finite");
+    }
+    by_id[static_cast<int64_t>(id)].emplace_back(frame, Eigen::Vector2d(x, y));
+  }
+  // The files number video frames (ETH at 15 fps, Hotel at 25 fps) and annotate every n-th:
+  // the smallest step between a walker's samples is one annotation period.
+  double step = 0;
+  for (auto& [id, samples] : by_id) {
+    std::sort(samples.begin(), samples.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (std::size_t i = 1; i < samples.size(); ++i) {
+      const double d = samples[i].first - samples[i - 1].first;
+      if (d > 0 && (step == 0 || d < step)) step = d;
+    }
+  }
+  if (step == 0) return make_error(ErrorCode::kInvalidArgument, file.string() + ": no trajectory of two samples or more");
+  std::vector<Walker> out;
+  for (const auto& [id, samples] : by_id) {
+    Walker w;
+    w.id = id_base + id;
+    for (const auto& [frame, p] : samples) {
+      const double t = frame / step * annotation_period_s;
+      if (!w.t.empty() && t <= w.t.back()) continue;  // a repeated frame: the first sample stands
+      w.t.push_back(t);
+      w.xy.push_back(p);
+    }
+    if (w.t.size() >= 2) out.push_back(std::move(w));
+  }
+  return out;
+}
+
+void place(std::vector<Walker>& walkers, const Eigen::Vector2d& centre) {
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(1e18), hi = Eigen::Vector2d::Constant(-1e18);
+  double t0 = 1e18;
+  for (const auto& w : walkers) {
+    for (const auto& p : w.xy) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+    t0 = std::min(t0, w.t.front());
+  }
+  const Eigen::Vector2d shift = centre - 0.5 * (lo + hi);
+  for (auto& w : walkers) {
+    for (auto& p : w.xy) p += shift;
+    for (auto& t : w.t) t -= t0;
+    std::mt19937_64 rng(static_cast<uint64_t>(w.id) * 0x9e3779b97f4a7c15ULL + 1);
+    w.height_m = std::clamp(std::normal_distribution<double>(1.72, 0.08)(rng), 1.5, 1.95);
+  }
+}
+
+View::View(std::string id, geo::CameraModel camera, ViewOptions options)
+    : id_(std::move(id)), camera_(std::move(camera)), options_(options) {}
+
+std::optional<geo::BoxPx> View::box_of(const Eigen::Vector2d& foot, double height_m) const {
+  const auto f = camera_.project({foot.x(), foot.y(), 0.0});
+  const auto h = camera_.project({foot.x(), foot.y(), height_m});
+  if (!f || !h) return std::nullopt;
+  const double height_px = f->y() - h->y();
+  if (height_px < 8) return std::nullopt;  // too small or seen from above the head
+  const double width_px = height_px * options_.box_width_ratio;
+  return geo::BoxPx{f->x() - width_px / 2, h->y(), width_px, height_px};
+}
+
+std::vector<Sighting> View::sightings(const std::vector<Walker>& walkers, double t) const {
+  std::vector<Sighting> out;
+  const Eigen::Vector3d c = camera_.centre_in_site();
+  for (const auto& w : walkers) {
+    if (!w.active(t)) continue;
+    const Eigen::Vector2d p = w.position(t);
+    auto box = box_of(p, w.height_m);
+    if (!box) continue;
+    const double foot_u = box->left + box->width / 2, foot_v = box->top + box->height;
+    if (foot_u < 0 || foot_v < 0 || foot_u >= camera_.width() || foot_v >= camera_.height()) continue;
+    out.push_back({w.id, *box, (Eigen::Vector2d(c.x(), c.y()) - p).norm(), 0});
+  }
+  std::sort(out.begin(), out.end(), [](const Sighting& a, const Sighting& b) { return a.range_m < b.range_m; });
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    double hidden = 0;
+    for (std::size_t j = 0; j < i; ++j) hidden = std::max(hidden, intersection(out[i].box, out[j].box) / area_of(out[i].box));
+    out[i].hidden = hidden;
+  }
+  return out;
+}
+
+std::vector<edge::Detection> View::detect(const std::vector<Sighting>& seen, const Area& area, std::mt19937_64& rng) const {
+  std::uniform_real_distribution<double> u01(0, 1);
+  std::normal_distribution<double> n01(0, 1);
+  std::vector<edge::Detection> out;
+  auto noisy = [&](const geo::BoxPx& b) {
+    const double sd = options_.pixel_noise_px + options_.pixel_noise_share * b.height;
+    const double l = b.left + n01(rng) * sd, r = b.left + b.width + n01(rng) * sd;
+    const double top = b.top + n01(rng) * sd, bottom = b.top + b.height + n01(rng) * sd;
+    return geo::BoxPx{l, top, std::max(2.0, r - l), std::max(4.0, bottom - top)};
+  };
+  for (const auto& s : seen) {
+    if (s.hidden > options_.occluded_miss) continue;
+    const double p_miss = options_.miss_rate + (1 - options_.miss_rate) * s.hidden / options_.occluded_miss * 0.5;
+    if (u01(rng) < p_miss) continue;
+    edge::Detection d;
+    d.box = noisy(s.box);
+    d.object_class = ObjectClass::kPerson;
+    d.confidence = std::clamp(0.95 - 0.6 * s.hidden - 0.1 * u01(rng), 0.2, 0.99);
+    out.push_back(std::move(d));
+  }
+  std::poisson_distribution<int> alarms(options_.false_alarms_per_frame);
+  for (int k = alarms(rng); k > 0; --k) {
+    const Eigen::Vector2d p(area.min.x() + u01(rng) * (area.max.x() - area.min.x()), area.min.y() + u01(rng) * (area.max.y() - area.min.y()));
+    auto box = box_of(p, 1.6 + 0.3 * u01(rng));
+    if (!box) continue;
+    edge::Detection d;
+    d.box = noisy(*box);
+    d.object_class = ObjectClass::kPerson;
+    d.confidence = 0.3 + 0.4 * u01(rng);
+    out.push_back(std::move(d));
+  }
+  return out;
+}
+
+}  // namespace livemap::sim
