@@ -331,6 +331,17 @@ struct IngestConfig {
   std::size_t max_objects_per_camera = 2000;  // live objects held per camera
 };
 
+// Multi-camera fusion (hub/fusion): the map's objects, one per person or vehicle.
+struct HubFusionConfig {
+  double object_ttl_s = 3.0;          // an object no camera saw for this long dies (coasts until then)
+  double confirm_single_s = 0.5;      // an object only one camera sees is shown once it has lasted this
+  double covariance_scale = 3.0;      // cameras' position covariances are multiplied by this
+  bool correct_clock_offsets = true;
+  double offset_flag_ms = 100;
+  double bias_flag_m = 0.3;
+  double check_horizon_s = 60;
+};
+
 struct HubConfig {
   std::string id;
   SiteConfig site;
@@ -345,6 +356,7 @@ struct HubConfig {
   DdsConfig dds;
   MqttConfig mqtt;
   NgsiLdConfig ngsi_ld;
+  HubFusionConfig fusion;
   std::string log_level;
 };
 

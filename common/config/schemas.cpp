@@ -801,6 +801,28 @@ const Schema<MqttConfig>& mqtt_schema() {
   return schema;
 }
 
+const Schema<HubFusionConfig>& hub_fusion_schema() {
+  static const Schema<HubFusionConfig> schema = [] {
+    Schema<HubFusionConfig> s("fusion", "Multi-camera fusion: the cameras' tracks of one person or vehicle become one object on the map (hub/fusion/README.md).");
+    s.number(&HubFusionConfig::object_ttl_s, {.key = "object_ttl_s", .unit = "s", .min = 0.5, .max = 60, .def = 3.0,
+                                              .description = "A fused object no camera has seen for this long dies; until then it coasts on its velocity, so the next camera's track takes it over (a hand-over keeps its id)."});
+    s.number(&HubFusionConfig::confirm_single_s, {.key = "confirm_single_s", .unit = "s", .min = 0, .max = 10, .def = 0.5,
+                                                  .description = "An object only one camera sees is shown once it has lasted this long (most younger ones are a track not yet associated, or a false track)."});
+    s.number(&HubFusionConfig::covariance_scale, {.key = "covariance_scale", .min = 1, .max = 100, .def = 3.0,
+                                                  .description = "Cameras' position covariances are multiplied by this before gating and fusing: trackers' own covariances are optimistic (livemap-bench fusion measured a normalised error of 1.9-6.7 against 2)."});
+    s.flag(&HubFusionConfig::correct_clock_offsets, {.key = "correct_clock_offsets", .def = true,
+                                                     .description = "Correct each camera's stamps by the clock offset estimated from co-observed objects."});
+    s.number(&HubFusionConfig::offset_flag_ms, {.key = "offset_flag_ms", .unit = "ms", .min = 1, .max = 100'000, .def = 100,
+                                                .description = "A camera whose estimated clock offset exceeds this is flagged in /api/v1/cameras."});
+    s.number(&HubFusionConfig::bias_flag_m, {.key = "bias_flag_m", .unit = "m", .min = 0.01, .max = 100, .def = 0.3,
+                                             .description = "A camera whose estimated position bias exceeds this is flagged in /api/v1/cameras (its calibration is off)."});
+    s.number(&HubFusionConfig::check_horizon_s, {.key = "check_horizon_s", .unit = "s", .min = 5, .max = 86'400, .def = 60,
+                                                 .description = "Memory of the clock-offset and bias estimates (exponential forgetting)."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<NgsiLdConfig>& ngsi_ld_schema() {
   static const Schema<NgsiLdConfig> schema = [] {
     Schema<NgsiLdConfig> s("ngsi_ld", "The TrafficFlowObserved entities pushed to an NGSI-LD context broker (entityOperations/upsert).");
@@ -851,6 +873,7 @@ const Schema<HubConfig>& hub_schema() {
     s.object(&HubConfig::dds, dds_schema(), {.key = "dds", .description = "DDS."});
     s.object(&HubConfig::mqtt, mqtt_schema(), {.key = "mqtt", .description = "MQTT publishing (off unless mqtt.host is set)."});
     s.object(&HubConfig::ngsi_ld, ngsi_ld_schema(), {.key = "ngsi_ld", .description = "NGSI-LD broker push (off unless ngsi_ld.broker_url is set)."});
+    s.object(&HubConfig::fusion, hub_fusion_schema(), {.key = "fusion", .description = "Multi-camera fusion of live objects."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const HubConfig& h, const std::string&, const auto& fail) {
       check_log_level(h.log_level, fail);

@@ -228,23 +228,37 @@ json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime 
   return json{{"type", "Feature"}, {"id", seg.id}, {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}, {"properties", props}};
 }
 
-json object_feature(const LiveObject& o) {
-  const ObjectState& s = o.state;
+json object_feature(const LiveFused& f) {
+  const fusion::FusedObject& o = f.object;
+  const ErrorEllipse sd = error_ellipse(o.covariance(0, 0), o.covariance(0, 1), o.covariance(1, 1));
   return json{{"type", "Feature"},
-              {"id", s.camera_id + ":" + hex64(s.track_id)},
-              {"geometry", {{"type", "Point"}, {"coordinates", lonlat_json({o.lon, o.lat})}}},
+              {"id", hex64(o.id)},
+              {"geometry", {{"type", "Point"}, {"coordinates", lonlat_json({f.lon, f.lat})}}},
               {"properties",
-               {{"camera", s.camera_id},
-                {"track", hex64(s.track_id)},
-                {"class", to_string(s.object_class)},
-                {"speed_mps", round_to(std::hypot(s.velocity_in_site_mps.x, s.velocity_in_site_mps.y), 0.01)},
-                {"heading_deg", round_to(s.heading_deg, 0.1)},
-                {"length_m", round_to(s.length_m, 0.01)},
-                {"width_m", round_to(s.width_m, 0.01)},
-                {"height_m", round_to(s.height_m, 0.01)},
-                {"confidence", round_to(s.confidence, 0.01)},
-                {"segment", s.segment_id.empty() ? json(nullptr) : json(s.segment_id)},
-                {"t_capture", s.t_capture.iso8601()}}}};
+               {{"cameras", o.cameras},
+                {"class", to_string(o.object_class)},
+                {"speed_mps", round_to(o.velocity.norm(), 0.01)},
+                {"heading_deg", round_to(o.heading_deg, 0.1)},
+                {"length_m", round_to(o.length_m, 0.01)},
+                {"width_m", round_to(o.width_m, 0.01)},
+                {"height_m", round_to(o.height_m, 0.01)},
+                {"confidence", round_to(o.confidence, 0.01)},
+                {"position_sd_m", {{"major", round_to(sd.sd_major_m, 0.01)}, {"minor", round_to(sd.sd_minor_m, 0.01)},
+                                   {"bearing_deg", round_to(sd.bearing_deg, 0.1)}}},
+                {"segment", o.segment_id.empty() ? json(nullptr) : json(o.segment_id)},
+                {"t", o.t.iso8601()},
+                {"first_seen", o.t_first.iso8601()}}}};
+}
+
+json camera_check_json(const fusion::CameraCheck& c) {
+  return json{{"co_observations", c.pairs},
+              {"estimated", c.estimated},
+              {"clock_offset_ms", round_to(c.clock_offset_ms, 0.1)},
+              {"clock_offset_sd_ms", round_to(c.clock_offset_sd_ms, 0.1)},
+              {"bias_m", {round_to(c.bias_m.x(), 0.001), round_to(c.bias_m.y(), 0.001)}},
+              {"bias_sd_m", round_to(c.bias_sd_m, 0.001)},
+              {"offset_flagged", c.offset_flagged},
+              {"bias_flagged", c.bias_flagged}};
 }
 
 std::map<std::string, SegmentState> segment_states(const LiveMap& live) {
@@ -281,7 +295,7 @@ std::string stream_message(const LiveChanges& changes, UtcTime now) {
   json objs = json::array();
   for (const auto& o : changes.objects) objs.push_back(object_feature(o));
   json gone = json::array();
-  for (const auto& [camera, track] : changes.objects_gone) gone.push_back(camera + ":" + hex64(track));
+  for (uint64_t id : changes.objects_gone) gone.push_back(hex64(id));
   return json{{"type", "update"}, {"t", now.iso8601()}, {"t_ms", now.ms()}, {"segments", segs}, {"objects", objs}, {"objects_gone", gone}}.dump();
 }
 
@@ -570,24 +584,43 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     http::Response r;
     r.content_type = "text/plain; version=0.0.4; charset=utf-8";
     r.body = ctx->metrics.render(ctx->ingest.counters(), ctx->store.stats(), stream.get(), cams,
-                                 ctx->live.objects(ctx->clock.mono_now()).size(), ctx->live.segments().size(),
+                                 ctx->live.fused_objects().size(), ctx->live.segments().size(),
                                  ctx->live.objects_refused(),
                                  ctx->dds_unmatched_writers ? ctx->dds_unmatched_writers->load(std::memory_order_relaxed) : 0,
                                  ctx->live.objects_over_age(), ctx->extra_metrics ? ctx->extra_metrics() : std::vector<MetricSample>{});
     return r;
   });
 
-  router.add("GET", "/api/v1/cameras", [ctx](const http::Request& req) {
+  // A camera with its fusion checks (clock offset and position bias against the others).
+  auto camera_with_checks = [ctx](const CameraView& v, const std::map<std::string, fusion::CameraCheck>& checks,
+                                  const std::map<std::string, fusion::CameraInputStats>& input) {
+    json j = camera_json(v, &ctx->projection);
+    auto c = checks.find(v.camera.id);
+    j["fusion"] = c != checks.end() ? camera_check_json(c->second) : json(nullptr);
+    if (auto in = input.find(v.camera.id); in != input.end() && j["fusion"].is_object()) {
+      j["fusion"]["refused_backwards"] = in->second.backwards;
+      j["fusion"]["refused_duplicate_track_ids"] = in->second.duplicate_track_ids;
+    }
+    return j;
+  };
+  auto checks_by_camera = [ctx] {
+    std::map<std::string, fusion::CameraCheck> m;
+    for (auto& c : ctx->live.camera_checks()) m.emplace(c.camera_id, std::move(c));
+    return m;
+  };
+  router.add("GET", "/api/v1/cameras", [ctx, camera_with_checks, checks_by_camera](const http::Request& req) {
     if (!req.query.empty()) return http::error_response(400, "/api/v1/cameras takes no query parameters");
+    const auto checks = checks_by_camera();
+    const auto input = ctx->live.fusion_input_stats();
     json cams = json::array();
-    for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) cams.push_back(camera_json(v, &ctx->projection));
+    for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) cams.push_back(camera_with_checks(v, checks, input));
     return json_response(json{{"cameras", cams}, {"time", ctx->clock.utc_now().iso8601()}});
   });
 
-  router.add("GET", "/api/v1/cameras/{id}", [ctx](const http::Request& req) {
+  router.add("GET", "/api/v1/cameras/{id}", [ctx, camera_with_checks, checks_by_camera](const http::Request& req) {
     const std::string& id = req.params.at("id");
     for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) {
-      if (v.camera.id == id) return json_response(camera_json(v, &ctx->projection));
+      if (v.camera.id == id) return json_response(camera_with_checks(v, checks_by_camera(), ctx->live.fusion_input_stats()));
     }
     return http::error_response(404, "no camera \"" + id + "\" in the registry");
   });
@@ -700,7 +733,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     auto limit = parse_count(req, "limit", ctx->limits.max_objects, ctx->limits.max_objects);
     if (!limit) return http::error_response(400, limit.error().message);
     json features = json::array();
-    for (const LiveObject& o : ctx->live.objects(ctx->clock.mono_now())) {
+    for (const LiveFused& o : ctx->live.fused_objects()) {
       if (bbox && (o.lon < (*bbox)[0] || o.lon > (*bbox)[2] || o.lat < (*bbox)[1] || o.lat > (*bbox)[3])) continue;
       if (features.size() >= *limit) break;
       features.push_back(object_feature(o));

@@ -75,7 +75,8 @@ nlohmann::json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floo
 nlohmann::json segment_state_json(const SegmentState& s, UtcTime now, int floor_k = 0);
 // Whether a window's count is under the floor: 1..k-1 (an empty street is no one's secret).
 inline bool below_floor(uint32_t count, int floor_k) { return floor_k > 0 && count > 0 && count < static_cast<uint32_t>(floor_k); }
-nlohmann::json object_feature(const LiveObject& o);
+nlohmann::json object_feature(const LiveFused& o);
+nlohmann::json camera_check_json(const fusion::CameraCheck& c);
 
 // The cloud field as JSON (grid, georeference, density and sd), and as a PNG overlay.
 nlohmann::json cloud_field_json(const clouds::Field& f, const geometry::SiteProjection& projection, const config::SiteConfig& site);

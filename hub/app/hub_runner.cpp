@@ -133,8 +133,17 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
   // One second over the edge's limit: its rotation happens on the frame after the limit.
+  fusion::FusionConfig fusion;
+  fusion.object_ttl = from_seconds(config.fusion.object_ttl_s);
+  fusion.confirm_single = from_seconds(config.fusion.confirm_single_s);
+  fusion.covariance_scale = config.fusion.covariance_scale;
+  fusion.correct_clock_offsets = config.fusion.correct_clock_offsets;
+  fusion.offset_flag_ms = config.fusion.offset_flag_ms;
+  fusion.bias_flag_m = config.fusion.bias_flag_m;
+  fusion.check_horizon = from_seconds(config.fusion.check_horizon_s);
+  fusion.max_id_age = from_seconds(config.privacy.max_track_id_age_s);
   h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera,
-                                       from_seconds(config.privacy.max_track_id_age_s + 1.0));
+                                       from_seconds(config.privacy.max_track_id_age_s + 1.0), fusion);
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);
@@ -347,6 +356,11 @@ void HubRunner::stream_loop() {
       reload_http_files();
       check_unmatched_writers();
     }
+    live_->fuse(clock_.utc_now(), [this](double x, double y) -> std::optional<std::pair<double, double>> {
+      auto ll = projection_->to_lonlat({x, y});
+      if (!ll) return std::nullopt;
+      return std::pair{ll->x(), ll->y()};
+    });
     LiveChanges changes = live_->take_changes(now);
     const bool empty = changes.segments.empty() && changes.objects.empty() && changes.objects_gone.empty();
     if (empty && now - last_keepalive < std::chrono::seconds(15)) continue;

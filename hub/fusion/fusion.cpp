@@ -110,6 +110,15 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
   return true;
 }
 
+void Fusion::forget(const std::string& camera, uint64_t track) {
+  auto it = index_.find({camera, track});
+  if (it == index_.end()) return;
+  Local& l = locals_[it->second];
+  l.heard = UtcTime{};  // long quiet: neither live nor kept at the next update
+  l.object = 0;
+  index_.erase(it);
+}
+
 double Fusion::clock_offset_ms(const std::string& camera) const {
   auto it = check_index_.find(camera);
   if (it == check_index_.end() || check_x_.size() == 0) return 0;
@@ -285,7 +294,7 @@ void Fusion::associate(UtcTime now) {
       Object o;
       o.id = new_id();
       o.members = {rows[r]};
-      o.t = o.t_first = o.t_seen = now;
+      o.t = o.t_first = o.t_seen = o.id_since = now;
       o.object_class = l.last.object_class;
       l.object = o.id;
       estimate(o, now);
@@ -353,6 +362,31 @@ void Fusion::merge(UtcTime now) {
     objects_.erase(drop.id);
     estimate(keep, now);
     ++stats_.merged;
+  }
+}
+
+void Fusion::rotate_ids(UtcTime now) {
+  if (config_.max_id_age <= Duration::zero()) return;
+  std::vector<uint64_t> old;
+  for (const auto& [id, o] : objects_) {
+    if (now - o.id_since >= config_.max_id_age) old.push_back(id);
+  }
+  for (uint64_t id : old) {
+    auto node = objects_.extract(id);
+    Object& o = node.mapped();
+    o.id = new_id();
+    o.id_since = now;
+    for (std::size_t m : o.members) locals_[m].object = o.id;
+    node.key() = o.id;
+    objects_.insert(std::move(node));
+    ++stats_.ids_rotated;
+  }
+  if (!old.empty()) {
+    for (auto it = agree_.begin(); it != agree_.end();) {
+      const bool stale = std::find(old.begin(), old.end(), it->first.first) != old.end() ||
+                         std::find(old.begin(), old.end(), it->first.second) != old.end();
+      it = stale ? agree_.erase(it) : std::next(it);
+    }
   }
 }
 
@@ -498,6 +532,7 @@ void Fusion::update(UtcTime now) {
   release_disagreeing(now);
   associate(now);
   merge(now);
+  rotate_ids(now);
   accumulate_checks(now);
   if (now - check_solved_ >= std::chrono::seconds(1)) {
     solve_checks();

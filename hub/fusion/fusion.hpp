@@ -70,6 +70,9 @@ struct FusionConfig {
   // objects are a camera's track that has not been associated yet, or a false track.
   Duration confirm_single = std::chrono::milliseconds(500);
   bool correct_clock_offsets = true;
+  // A fused id is replaced after this long (privacy.max_track_id_age_s: the hub links tracks
+  // across cameras and across the edges' own id rotation, so it rotates its ids too); 0: never.
+  Duration max_id_age = Duration::zero();
   Duration check_horizon = std::chrono::seconds(60);      // memory of the clock and bias estimates
   double offset_flag_ms = 100;           // a camera is flagged past these
   double bias_flag_m = 0.3;
@@ -109,6 +112,7 @@ struct CameraInputStats {
 
 struct FusionStats {
   uint64_t born = 0, died = 0, merged = 0, handovers = 0, released = 0;
+  uint64_t ids_rotated = 0;
 };
 
 class Fusion {
@@ -118,6 +122,8 @@ class Fusion {
   // One sample of a camera's track. Refused (false, counted for the camera) when it goes back
   // in time for its track or repeats its track's last time at another place.
   bool observe(const ObjectState& s, UtcTime now);
+  // Forgets a camera's track at once (the hub retired its id: privacy.max_track_id_age_s).
+  void forget(const std::string& camera, uint64_t track);
   // Association, fusion, expiry and the camera checks, at the hub's time `now`.
   void update(UtcTime now);
 
@@ -148,6 +154,7 @@ class Fusion {
     Eigen::Vector2d p = Eigen::Vector2d::Zero(), v = Eigen::Vector2d::Zero();
     Eigen::Matrix2d P = Eigen::Matrix2d::Identity();
     UtcTime t, t_first, t_seen;
+    UtcTime id_since;                    // when it took its current id
     ObjectClass object_class = ObjectClass::kUnknown;
     std::vector<std::string> last_cameras;
   };
@@ -168,6 +175,7 @@ class Fusion {
   void merge(UtcTime now);
   void accumulate_checks(UtcTime now);
   void solve_checks();
+  void rotate_ids(UtcTime now);
   uint64_t new_id();
 
   FusionConfig config_;

@@ -53,8 +53,8 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
   return s;
 }
 
-LiveMap::LiveMap(Duration object_ttl, std::size_t max_objects_per_camera, Duration max_track_id_age)
-    : object_ttl_(object_ttl), max_objects_per_camera_(max_objects_per_camera), max_track_id_age_(max_track_id_age) {}
+LiveMap::LiveMap(Duration object_ttl, std::size_t max_objects_per_camera, Duration max_track_id_age, fusion::FusionConfig fusion)
+    : object_ttl_(object_ttl), max_objects_per_camera_(max_objects_per_camera), max_track_id_age_(max_track_id_age), fusion_(fusion) {}
 
 bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
   std::lock_guard lock(mu_);
@@ -86,10 +86,12 @@ bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime re
         retired_order_.pop_front();
       }
       it->second.received_mono = MonoTime{};  // expired
+      fusion_.forget(key.first, key.second);
       ++version_;
       return false;
     }
     it->second = LiveObject{s, lon, lat, received, received_mono, first};
+    fusion_.observe(s, received);
   } else {
     std::size_t& n = objects_per_camera_[s.camera_id];
     if (n >= max_objects_per_camera_) {
@@ -98,8 +100,8 @@ bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime re
     }
     ++n;
     objects_.emplace(key, LiveObject{s, lon, lat, received, received_mono, s.t_capture});
+    fusion_.observe(s, received);
   }
-  dirty_objects_.insert(key);
   ++version_;
   return true;
 }
@@ -117,7 +119,7 @@ uint64_t LiveMap::objects_refused() const {
 SegmentState LiveMap::fused_locked(const std::string& id) const {
   std::vector<std::pair<SegmentObservation, UtcTime>> obs;
   for (const auto& [camera, entry] : segments_.at(id)) obs.push_back(entry);
-  return fuse(id, obs);
+  return hub::fuse(id, obs);  // the segment fusion, not the member
 }
 
 std::vector<SegmentState> LiveMap::segments() const {
@@ -148,14 +150,15 @@ LiveChanges LiveMap::take_changes(MonoTime now) {
   LiveChanges c;
   for (const auto& id : dirty_segments_) c.segments.push_back(fused_locked(id));
   dirty_segments_.clear();
-  for (const auto& key : dirty_objects_) {
-    auto it = objects_.find(key);
-    if (it != objects_.end()) c.objects.push_back(it->second);
+  for (uint64_t id : dirty_fused_) {
+    auto it = fused_.find(id);
+    if (it != fused_.end()) c.objects.push_back(it->second);
   }
-  dirty_objects_.clear();
+  dirty_fused_.clear();
+  c.objects_gone.assign(gone_fused_.begin(), gone_fused_.end());
+  gone_fused_.clear();
   for (auto it = objects_.begin(); it != objects_.end();) {
     if (now - it->second.received_mono > object_ttl_) {
-      c.objects_gone.push_back(it->first);
       if (auto n = objects_per_camera_.find(it->first.first); n != objects_per_camera_.end() && --n->second == 0) objects_per_camera_.erase(n);
       it = objects_.erase(it);
       ++version_;
@@ -164,6 +167,50 @@ LiveChanges LiveMap::take_changes(MonoTime now) {
     }
   }
   return c;
+}
+
+void LiveMap::fuse(UtcTime now, const LonLatFn& lonlat) {
+  std::lock_guard lock(mu_);
+  fusion_.update(now);
+  std::map<uint64_t, LiveFused> next;
+  for (const auto& o : fusion_.objects()) {
+    const auto ll = lonlat(o.position.x(), o.position.y());
+    if (!ll) continue;
+    next.emplace(o.id, LiveFused{o, ll->first, ll->second});
+    dirty_fused_.insert(o.id);
+    gone_fused_.erase(o.id);
+  }
+  for (const auto& [id, f] : fused_) {
+    if (!next.count(id)) {
+      gone_fused_.insert(id);
+      dirty_fused_.erase(id);
+    }
+  }
+  if (!next.empty() || !fused_.empty()) ++version_;
+  fused_ = std::move(next);
+}
+
+std::vector<LiveFused> LiveMap::fused_objects() const {
+  std::lock_guard lock(mu_);
+  std::vector<LiveFused> out;
+  out.reserve(fused_.size());
+  for (const auto& [id, f] : fused_) out.push_back(f);
+  return out;
+}
+
+std::vector<fusion::CameraCheck> LiveMap::camera_checks() const {
+  std::lock_guard lock(mu_);
+  return fusion_.camera_checks();
+}
+
+std::map<std::string, fusion::CameraInputStats> LiveMap::fusion_input_stats() const {
+  std::lock_guard lock(mu_);
+  return fusion_.input_stats();
+}
+
+fusion::FusionStats LiveMap::fusion_stats() const {
+  std::lock_guard lock(mu_);
+  return fusion_.stats();
 }
 
 uint64_t LiveMap::version() const {

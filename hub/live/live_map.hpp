@@ -6,6 +6,7 @@
 
 #include <array>
 #include <deque>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -15,6 +16,7 @@
 
 #include "common/core/time.hpp"
 #include "common/records/records.hpp"
+#include "hub/fusion/fusion.hpp"
 
 namespace livemap::hub {
 
@@ -49,11 +51,20 @@ struct LiveObject {
   UtcTime t_first;  // capture time of the first sample under this track id
 };
 
+// One object on the map: the cameras' tracks of one person or vehicle, fused (hub/fusion).
+struct LiveFused {
+  fusion::FusedObject object;
+  double lon = 0, lat = 0;
+};
+
 struct LiveChanges {
   std::vector<SegmentState> segments;   // changed since the last take
-  std::vector<LiveObject> objects;      // updated since the last take
-  std::vector<std::pair<std::string, uint64_t>> objects_gone;  // (camera, track) expired
+  std::vector<LiveFused> objects;       // fused objects updated since the last take
+  std::vector<uint64_t> objects_gone;   // fused ids gone since the last take
 };
+
+// Site (x, y) → (lon, lat); nullopt when the projection fails.
+using LonLatFn = std::function<std::optional<std::pair<double, double>>(double x, double y)>;
 
 class LiveMap {
  public:
@@ -63,7 +74,7 @@ class LiveMap {
   // A track id seen for longer than `max_track_id_age` (an edge that does not rotate its ids,
   // privacy.max_track_id_age_s) leaves the map and is not taken again (counted); 0: no limit.
   explicit LiveMap(Duration object_ttl = std::chrono::seconds(3), std::size_t max_objects_per_camera = 2000,
-                   Duration max_track_id_age = Duration::zero());
+                   Duration max_track_id_age = Duration::zero(), fusion::FusionConfig fusion = {});
 
   // An observation newer than the camera's current one for that segment replaces it; an
   // older one (a replay) is ignored. Returns whether it changed the live state.
@@ -75,7 +86,14 @@ class LiveMap {
 
   std::vector<SegmentState> segments() const;
   std::optional<SegmentState> segment(const std::string& id) const;
-  std::vector<LiveObject> objects(MonoTime now) const;  // live ones only
+  std::vector<LiveObject> objects(MonoTime now) const;  // the cameras' live tracks
+  // Runs the fusion stage at `now` over the tracks received since the last call: the map's
+  // objects (fused_objects(), the stream's changes) follow.
+  void fuse(UtcTime now, const LonLatFn& lonlat);
+  std::vector<LiveFused> fused_objects() const;
+  std::vector<fusion::CameraCheck> camera_checks() const;
+  std::map<std::string, fusion::CameraInputStats> fusion_input_stats() const;
+  fusion::FusionStats fusion_stats() const;
   // Changes since the previous call (for the stream); expires objects.
   LiveChanges take_changes(MonoTime now);
   // Increments on every change; lets readers cache what they render.
@@ -97,7 +115,9 @@ class LiveMap {
   std::deque<ObjectKey> retired_order_;
   uint64_t objects_over_age_ = 0;
   std::set<std::string> dirty_segments_;
-  std::set<ObjectKey> dirty_objects_;
+  fusion::Fusion fusion_;
+  std::map<uint64_t, LiveFused> fused_;
+  std::set<uint64_t> dirty_fused_, gone_fused_;
   uint64_t version_ = 0;
 };
 

@@ -166,7 +166,7 @@ TEST_F(EdgeHubTest, PeopleInTheVideoReachTheMapAndTheSegmentsGetWindows) {
     const json body = json::parse(r.body);
     people = 0;
     for (const auto& f : body["features"]) {
-      if (f["properties"]["camera"] != "pets-view001") continue;
+      if (f["properties"]["cameras"] != json::array({"pets-view001"})) continue;
       if (f["properties"]["class"] == "person") ++people;
       max_speed = std::max(max_speed, f["properties"]["speed_mps"].get<double>());
       const double h = f["properties"]["height_m"].get<double>();

@@ -28,7 +28,7 @@ function localTime(iso) {
 
 const segmentLayers = new Map();   // segment id -> polyline
 const segmentProps = new Map();    // segment id -> properties
-const objectMarkers = new Map();   // "camera:track" -> circle marker
+const objectMarkers = new Map();   // fused object id -> circle marker
 const cameraMarkers = new Map();
 let fitted = false;
 
@@ -148,8 +148,11 @@ function upsertObject(f) {
   } else {
     m.setLatLng([lat, lon]);
   }
-  tip(m, `${f.properties.class}, ${(f.properties.speed_mps * 3.6).toFixed(1)} km/h` +
-                (f.properties.segment ? ` on ${f.properties.segment}` : '') + `<br>seen ${localTime(f.properties.t_capture)}`);
+  const p = f.properties;
+  const cams = p.cameras || [];
+  tip(m, `${p.class}, ${(p.speed_mps * 3.6).toFixed(1)} km/h` + (p.segment ? ` on ${p.segment}` : '') +
+         `<br>seen by ${cams.length === 1 ? cams[0] : cams.length + ' cameras: ' + cams.join(', ')}` +
+         (p.position_sd_m ? ` ±${fixed(p.position_sd_m.major, 1)} m` : '') + `<br>at ${localTime(p.t)}`);
 }
 
 function removeObject(id) {

@@ -72,7 +72,19 @@ struct Api {
   FakeClock clock{UtcTime::from_ms(1'800'000'000'000)};
   CameraRegistry registry;
   std::unique_ptr<Store> store;
-  LiveMap live;
+  // Fused objects are shown at once here (not after confirm_single), so one sample is enough.
+  LiveMap live{std::chrono::seconds(3), 2000, Duration::zero(), [] {
+    fusion::FusionConfig c;
+    c.confirm_single = Duration::zero();
+    return c;
+  }()};
+  void fuse() {
+    live.fuse(clock.utc_now(), [this](double x, double y) -> std::optional<std::pair<double, double>> {
+      auto ll = projection->to_lonlat({x, y});
+      if (!ll) return std::nullopt;
+      return std::pair{ll->x(), ll->y()};
+    });
+  }
   RoadGraph graph;
   std::optional<geometry::SiteProjection> projection;
   std::optional<Ingest> ingest;
@@ -224,10 +236,20 @@ TEST(Api, HistoryComesFromRawRowsOrRollupsAndBadParametersAre400) {
 TEST(Api, ObjectsByBboxWithLimits) {
   Api api;
   api.ingest->on_record(ObjectState{.camera_id = "cam-a", .track_id = 0xabcdef0123456789ULL, .t_capture = api.clock.utc_now(),
-                                    .object_class = ObjectClass::kCar, .position_in_site_m = {10, 20, 0}, .confidence = 0.8});
+                                    .object_class = ObjectClass::kCar, .position_in_site_m = {10, 20, 0}, .confidence = 0.8,
+                                    .position_sd = ErrorEllipse{0.8, 0.2, 90}});
+  api.fuse();
   json all = Api::body(api.get("/api/v1/objects"));
   ASSERT_EQ(all["features"].size(), 1u);
-  EXPECT_EQ(all["features"][0]["properties"]["track"], "abcdef0123456789") << "64-bit ids as hex strings (JSON numbers lose bits)";
+  const json& f = all["features"][0];
+  ASSERT_TRUE(f["id"].is_string());
+  EXPECT_EQ(f["id"].get<std::string>().size(), 16u) << "64-bit fused ids as hex strings (JSON numbers lose bits)";
+  EXPECT_NE(f["id"], "abcdef0123456789") << "the fused id is not the camera's track id";
+  EXPECT_EQ(f["properties"]["cameras"], json::array({"cam-a"}));
+  EXPECT_FALSE(f["properties"].contains("track")) << "no camera track id leaves the hub";
+  // The camera's 0.8 x 0.2 m ellipse, scaled by fusion.covariance_scale (3) and its 5 cm floor.
+  EXPECT_NEAR(f["properties"]["position_sd_m"]["major"].get<double>(), std::sqrt(3 * 0.64 + 0.0025), 0.01);
+  EXPECT_NEAR(f["properties"]["position_sd_m"]["bearing_deg"].get<double>(), 90.0, 0.5);
   EXPECT_EQ(all["features"][0]["properties"]["class"], "car");
   EXPECT_TRUE(all["features"][0]["properties"]["segment"].is_null()) << "off every segment: null, not \"\"";
   EXPECT_EQ(Api::body(api.get("/api/v1/objects?bbox=-0.95,51.43,-0.93,51.45"))["features"].size(), 1u);
@@ -370,12 +392,12 @@ TEST(StreamMessage, CarriesSegmentsObjectsAndExpiries) {
   s.segment_id = "s1";
   s.speed_mps = 10;
   c.segments.push_back(s);
-  c.objects_gone.emplace_back("cam-a", 255);
+  c.objects_gone.push_back(255);
   json m = json::parse(stream_message(c, UtcTime::from_ms(1'800'000'000'000)));
   EXPECT_EQ(m["type"], "update");
   EXPECT_EQ(m["segments"][0]["id"], "s1");
   EXPECT_DOUBLE_EQ(m["segments"][0]["speed_kmh"].get<double>(), 36.0);
-  EXPECT_EQ(m["objects_gone"][0], "cam-a:00000000000000ff");
+  EXPECT_EQ(m["objects_gone"][0], "00000000000000ff") << "fused ids, which carry no camera";
 }
 
 

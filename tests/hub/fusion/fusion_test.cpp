@@ -106,6 +106,21 @@ TEST(Fusion, AnObjectOnlyOneCameraSeesIsShownOnceItHasLasted) {
   }
 }
 
+TEST(Fusion, FusedIdsAreReplacedAfterTheirMaximumAge) {
+  FusionConfig cfg;
+  cfg.max_id_age = std::chrono::seconds(10);
+  Fusion f(cfg, 7);
+  const std::vector<Walker> walkers = {{{0, 0}, {1.0, 0}}};
+  const std::vector<Camera> cameras = {{.id = "a", .sees = {{0, {0, 100}}}}, {.id = "b", .sees = {{0, {0, 100}}}}};
+  std::vector<uint64_t> ids;
+  run(f, walkers, cameras, 25, [&](double) {
+    ASSERT_EQ(f.objects().size(), 1u);
+    if (ids.empty() || ids.back() != f.objects()[0].id) ids.push_back(f.objects()[0].id);
+  });
+  EXPECT_EQ(ids.size(), 3u) << "a new id at 10 s and at 20 s";
+  EXPECT_EQ(f.stats().ids_rotated, 2u);
+}
+
 TEST(Fusion, CrossingWalkersKeepTheirIdentities) {
   Fusion f({}, 7);
   // Two walkers crossing at (10, 0) at t = 10 s, at right angles.

@@ -44,24 +44,37 @@ TEST(Fuse, OverlappingCamerasAreCombinedAndStaleOnesLeftOut) {
   EXPECT_DOUBLE_EQ(t2.flow_vph, 900);
 }
 
+const LonLatFn kLonLat = [](double x, double y) { return std::optional<std::pair<double, double>>({x / 1000, y / 1000}); };
+
+fusion::FusionConfig shown_at_once() {
+  fusion::FusionConfig c;
+  c.confirm_single = Duration::zero();
+  return c;
+}
+
 TEST(LiveMap, NewerWindowsReplaceOlderOnesAndChangesAreDrainedOnce) {
-  LiveMap live(std::chrono::seconds(2));
+  LiveMap live(std::chrono::seconds(2), 2000, Duration::zero(), shown_at_once());
   EXPECT_TRUE(live.on_segment(obs("a", 1000, 600, 10, 1, 10), UtcTime::from_ms(1)));
   EXPECT_FALSE(live.on_segment(obs("a", 940, 100, 3, 1, 10), UtcTime::from_ms(2))) << "a replayed older window is ignored";
   EXPECT_DOUBLE_EQ(live.segment("s1")->flow_vph, 600);
   const MonoTime t0{};
   ObjectState o{.camera_id = "a", .track_id = 5, .t_capture = UtcTime::from_ms(10)};
   live.on_object(o, -1, 51, UtcTime::from_ms(10), t0);
+  live.fuse(UtcTime::from_ms(10), kLonLat);
   LiveChanges c = live.take_changes(t0);
   EXPECT_EQ(c.segments.size(), 1u);
-  EXPECT_EQ(c.objects.size(), 1u);
+  ASSERT_EQ(c.objects.size(), 1u) << "the camera's track is on the map as a fused object";
+  EXPECT_EQ(c.objects[0].object.cameras, std::vector<std::string>{"a"});
+  EXPECT_NE(c.objects[0].object.id, 5u) << "under an id of its own";
   EXPECT_TRUE(live.take_changes(t0).segments.empty()) << "drained";
   const uint64_t v = live.version();
+  live.fuse(UtcTime::from_ms(3010), kLonLat);  // no camera has seen it for 3 s
   LiveChanges later = live.take_changes(t0 + std::chrono::seconds(3));
   ASSERT_EQ(later.objects_gone.size(), 1u);
-  EXPECT_EQ(later.objects_gone[0].second, 5u);
+  EXPECT_EQ(later.objects_gone[0], c.objects[0].object.id);
   EXPECT_GT(live.version(), v);
   EXPECT_TRUE(live.objects(t0 + std::chrono::seconds(3)).empty());
+  EXPECT_TRUE(live.fused_objects().empty());
 }
 
 TEST(LiveMap, EachCameraHoldsAtMostItsBoundOfLiveObjects) {
@@ -87,7 +100,7 @@ TEST(LiveMap, EachCameraHoldsAtMostItsBoundOfLiveObjects) {
 
 TEST(LiveMap, ATrackIdOlderThanTheLimitLeavesTheMapForGood) {
   FakeClock clock;
-  LiveMap live(std::chrono::seconds(3), 100, std::chrono::seconds(61));
+  LiveMap live(std::chrono::seconds(3), 100, std::chrono::seconds(61), shown_at_once());
   auto obj = [&](uint64_t track) {
     return ObjectState{.camera_id = "old-edge", .track_id = track, .t_capture = clock.utc_now(), .confidence = 0.5};
   };
@@ -100,9 +113,8 @@ TEST(LiveMap, ATrackIdOlderThanTheLimitLeavesTheMapForGood) {
   EXPECT_EQ(live.objects_over_age(), 1u);
   const auto now = live.objects(clock.mono_now());
   ASSERT_EQ(now.size(), 1u) << "it is gone from the map at once";
-  const auto changes = live.take_changes(clock.mono_now());
-  ASSERT_EQ(changes.objects_gone.size(), 1u);
-  EXPECT_EQ(changes.objects_gone[0].second, 1u) << "and the stream says so";
+  live.fuse(clock.utc_now(), kLonLat);
+  ASSERT_EQ(live.fused_objects().size(), 1u) << "nor does the map fuse it any longer";
   clock.advance(std::chrono::seconds(10));
   (void)live.take_changes(clock.mono_now());
   EXPECT_FALSE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "the id is not taken again after it expired";
