@@ -186,6 +186,7 @@ json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
          {"flow_by_class", flow_by_class(s)},
          {"samples", s.samples},
          {"cameras", s.cameras},
+         {"count_camera", s.count_camera.empty() ? json(nullptr) : json(s.count_camera)},
          {"window_start", s.window_start.iso8601()},
          {"window_start_ms", s.window_start.ms()},
          {"window_s", std::chrono::duration<double>(s.window).count()},

@@ -13,35 +13,39 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
   // reporting must not drag the state back.
   UtcTime newest_end;
   for (const auto& [o, t] : obs) newest_end = std::max(newest_end, o.window_start + o.window);
-  double w_sum = 0, flow_w = 0, density_w = 0, occupancy_w = 0, speed_n = 0, speed2_n = 0, count_rate_var = 0;
+  const SegmentObservation* best = nullptr;
+  double speed_n = 0, speed2_n = 0;
   for (const auto& [o, t] : obs) {
     const UtcTime end = o.window_start + o.window;
     if (end + o.window < newest_end) continue;  // more than one window behind the newest
-    const double w = std::chrono::duration<double>(o.window).count();
     s.cameras.push_back(o.camera_id);
     if (o.window_start >= s.window_start) {
       s.window_start = o.window_start;
       s.window = o.window;
     }
     s.t_updated = std::max(s.t_updated, t);
-    s.count += o.count;
-    for (std::size_t c = 0; c < kObjectClassCount; ++c) s.counts_by_class[c] += o.counts_by_class[c];
-    w_sum += w;
-    flow_w += o.flow_vph * w;
-    density_w += o.density_vpkm * w;
-    occupancy_w += o.occupancy * w;
+    // Counts once: two cameras on one segment see the same vehicles, so the count (and the
+    // flow, density and occupancy made from it) is the best view's, never a sum: the camera
+    // that measured the most objects in its window (then the larger count, then the id).
+    if (!best || o.samples > best->samples || (o.samples == best->samples && o.count > best->count) ||
+        (o.samples == best->samples && o.count == best->count && o.camera_id < best->camera_id)) {
+      best = &o;
+    }
+    // Speeds of the same vehicles from two views are samples of one mean: pooled.
     s.samples += o.samples;
     speed_n += o.speed_mean_mps * o.samples;
     speed2_n += (o.speed_sd_mps * o.speed_sd_mps + o.speed_mean_mps * o.speed_mean_mps) * o.samples;
-    // Poisson: a count n over w seconds gives a flow sd of sqrt(n) * 3600 / w.
-    const double sd = std::sqrt(std::max<double>(o.count, 1.0)) * 3600.0 / w;
-    count_rate_var += sd * sd * w * w;
   }
-  if (w_sum > 0) {
-    s.flow_vph = flow_w / w_sum;
-    s.density_vpkm = density_w / w_sum;
-    s.occupancy = occupancy_w / w_sum;
-    s.flow_sd_vph = std::sqrt(count_rate_var) / w_sum;
+  if (best) {
+    s.count_camera = best->camera_id;
+    s.count = best->count;
+    for (std::size_t c = 0; c < kObjectClassCount; ++c) s.counts_by_class[c] = best->counts_by_class[c];
+    s.flow_vph = best->flow_vph;
+    s.density_vpkm = best->density_vpkm;
+    s.occupancy = best->occupancy;
+    // Poisson: a count n over w seconds gives a flow sd of sqrt(n) * 3600 / w.
+    const double w = std::chrono::duration<double>(best->window).count();
+    if (w > 0) s.flow_sd_vph = std::sqrt(std::max<double>(best->count, 1.0)) * 3600.0 / w;
   }
   if (s.samples > 0) {
     const double n = static_cast<double>(s.samples);

@@ -24,6 +24,7 @@ namespace livemap::hub {
 struct SegmentState {
   std::string segment_id;
   std::vector<std::string> cameras;  // that contributed
+  std::string count_camera;          // whose window the count, flow, density and occupancy are (the best view)
   UtcTime window_start;              // of the newest contributing window
   Duration window{};
   UtcTime t_updated;                 // when the newest contribution arrived
@@ -39,8 +40,9 @@ struct SegmentState {
   uint64_t samples = 0;
 };
 
-// Fuses observations of one segment: time-weighted means of flow, density and occupancy;
-// sample-weighted mean speed with a pooled spread. Pure, for tests.
+// Fuses observations of one segment: the count, the flow, density and occupancy of the best
+// view (the camera that measured the most objects), never a sum over cameras; a
+// sample-weighted mean speed with a pooled spread over all of them. Pure, for tests.
 SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs);
 
 struct LiveObject {

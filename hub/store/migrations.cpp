@@ -26,6 +26,39 @@ std::string rollup_table(const char* name) {
 )sql", name);
 }
 
+// Version 7's rollups: one row per camera, so that a segment two cameras see counts once.
+std::string camera_rollup(const char* name, int64_t bucket_ms) {
+  return fmt::format(R"sql(
+CREATE TABLE {0}_v7 (
+  segment_id   TEXT    NOT NULL,
+  bucket_ms    INTEGER NOT NULL,
+  camera_id    TEXT    NOT NULL,  -- '' for buckets summed over cameras before version 7
+  observations INTEGER NOT NULL,
+  count        INTEGER NOT NULL,
+  window_ms    INTEGER NOT NULL,
+  flow_w       REAL    NOT NULL,
+  density_w    REAL    NOT NULL,
+  occupancy_w  REAL    NOT NULL,
+  samples      INTEGER NOT NULL,
+  speed_n      REAL    NOT NULL,
+  speed2_n     REAL    NOT NULL,
+  PRIMARY KEY (segment_id, bucket_ms, camera_id)
+) STRICT, WITHOUT ROWID;
+-- Rebuilt per camera from the windows still stored ...
+INSERT INTO {0}_v7 SELECT segment_id, window_start_ms - window_start_ms % {1}, camera_id, COUNT(*), SUM(count),
+  SUM(window_ms), SUM(flow_vph * window_ms), SUM(density_vpkm * window_ms), SUM(occupancy * window_ms), SUM(samples),
+  SUM(speed_mean_mps * samples), SUM((speed_sd_mps * speed_sd_mps + speed_mean_mps * speed_mean_mps) * samples)
+  FROM segment_observation GROUP BY 1, 2, 3;
+-- ... and older buckets kept as they were, their cameras no longer told apart.
+INSERT INTO {0}_v7 SELECT segment_id, bucket_ms, '', observations, count, window_ms, flow_w, density_w, occupancy_w,
+  samples, speed_n, speed2_n FROM {0} o
+  WHERE NOT EXISTS (SELECT 1 FROM {0}_v7 n WHERE n.segment_id = o.segment_id AND n.bucket_ms = o.bucket_ms);
+DROP TABLE {0};
+ALTER TABLE {0}_v7 RENAME TO {0};
+CREATE INDEX {0}_bucket ON {0} (bucket_ms);
+)sql", name, bucket_ms);
+}
+
 }  // namespace
 
 const std::vector<Migration>& migrations() {
@@ -209,6 +242,7 @@ ALTER TABLE movable_event       ADD COLUMN clock_correction_ms INTEGER NOT NULL 
 -- Health history is read by the hub's receipt time, which a wrong edge clock cannot move.
 CREATE INDEX edge_health_camera_received ON edge_health (camera_id, t_received_ms);
 )sql"},
+      {7, "rollups per camera: a segment seen by several cameras counts once", camera_rollup("segment_1m", 60'000) + camera_rollup("segment_15m", 900'000)},
   };
   return all;
 }

@@ -4,6 +4,7 @@
 #include <deque>
 #include <mutex>
 #include <set>
+#include <tuple>
 #include <unordered_map>
 #include <thread>
 #include <variant>
@@ -118,10 +119,12 @@ struct RollupSums {
   }
 };
 
-using RollupKey = std::pair<std::string, int64_t>;
+// (segment, bucket start, camera): per camera, so that reading can take one camera's count.
+using RollupKey = std::tuple<std::string, int64_t, std::string>;
 struct RollupKeyHash {
   std::size_t operator()(const RollupKey& k) const noexcept {
-    return std::hash<std::string>()(k.first) ^ (std::hash<int64_t>()(k.second) * 0x9e3779b97f4a7c15ULL);
+    return std::hash<std::string>()(std::get<0>(k)) ^ (std::hash<int64_t>()(std::get<1>(k)) * 0x9e3779b97f4a7c15ULL) ^
+           (std::hash<std::string>()(std::get<2>(k)) * 0xc2b2ae3d27d4eb4fULL);
   }
 };
 
@@ -197,9 +200,9 @@ class SqliteStore final : public Store {
     }
     for (int i = 0; i < 2; ++i) {
       auto st = writer_.prepare(fmt::format(
-          "INSERT INTO {} (segment_id, bucket_ms, observations, count, window_ms, flow_w, density_w, occupancy_w,"
-          " samples, speed_n, speed2_n) VALUES (?,?,?,?,?,?,?,?,?,?,?)"
-          " ON CONFLICT (segment_id, bucket_ms) DO UPDATE SET observations=observations+excluded.observations,"
+          "INSERT INTO {} (segment_id, bucket_ms, camera_id, observations, count, window_ms, flow_w, density_w, occupancy_w,"
+          " samples, speed_n, speed2_n) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)"
+          " ON CONFLICT (segment_id, bucket_ms, camera_id) DO UPDATE SET observations=observations+excluded.observations,"
           " count=count+excluded.count, window_ms=window_ms+excluded.window_ms, flow_w=flow_w+excluded.flow_w,"
           " density_w=density_w+excluded.density_w, occupancy_w=occupancy_w+excluded.occupancy_w,"
           " samples=samples+excluded.samples, speed_n=speed_n+excluded.speed_n, speed2_n=speed2_n+excluded.speed2_n",
@@ -337,9 +340,14 @@ class SqliteStore final : public Store {
     }
     const int64_t step_ms = std::chrono::duration_cast<std::chrono::milliseconds>(step).count();
     auto s = reader_.prepare(fmt::format(
-        "SELECT (bucket_ms / ?1) * ?1 AS b, SUM(observations), SUM(count), SUM(window_ms), SUM(flow_w),"
-        " SUM(density_w), SUM(occupancy_w), SUM(samples), SUM(speed_n), SUM(speed2_n) FROM {}"
-        " WHERE segment_id = ?2 AND bucket_ms >= ?3 AND bucket_ms < ?4 GROUP BY b ORDER BY b LIMIT ?5",
+        // Per step and camera first, then one camera per step: the best view (the most
+        // objects measured; SQLite takes the other columns from the row with the MAX), so a
+        // segment seen by two cameras counts once.
+        "WITH per_camera AS (SELECT (bucket_ms / ?1) * ?1 AS b, camera_id, SUM(observations) AS o, SUM(count) AS c,"
+        " SUM(window_ms) AS w, SUM(flow_w) AS fw, SUM(density_w) AS dw, SUM(occupancy_w) AS ow, SUM(samples) AS n,"
+        " SUM(speed_n) AS sn, SUM(speed2_n) AS s2 FROM {}"
+        " WHERE segment_id = ?2 AND bucket_ms >= ?3 AND bucket_ms < ?4 GROUP BY b, camera_id)"
+        " SELECT b, o, c, w, fw, dw, ow, n, sn, s2, MAX(n * 1000000 + c) FROM per_camera GROUP BY b ORDER BY b LIMIT ?5",
         source == SeriesSource::kRollup1m ? "segment_1m" : "segment_15m"));
     if (!s) return std::move(s).error();
     s->bind(1, step_ms).bind(2, segment_id).bind(3, from.ms()).bind(4, to.ms()).bind(5, static_cast<int64_t>(limit));
@@ -688,8 +696,8 @@ class SqliteStore final : public Store {
         .bind(21, w.clock_correction_ms);
     if (auto st = insert_segment_.run(); !st) return st;
     if (note_reliable(b, o.camera_id, o.seq)) {
-      b.rollup[0][{o.segment_id, floor_to(o.window_start.ms(), 60'000)}].add(o);
-      b.rollup[1][{o.segment_id, floor_to(o.window_start.ms(), 900'000)}].add(o);
+      b.rollup[0][{o.segment_id, floor_to(o.window_start.ms(), 60'000), o.camera_id}].add(o);
+      b.rollup[1][{o.segment_id, floor_to(o.window_start.ms(), 900'000), o.camera_id}].add(o);
     }
     return ok();
   }
@@ -791,17 +799,18 @@ class SqliteStore final : public Store {
     for (int i = 0; i < 2; ++i) {
       for (const auto& [key, v] : b.rollup[i]) {
         if (auto st = upsert_rollup_[i]
-                          .bind(1, key.first)
-                          .bind(2, key.second)
-                          .bind(3, v.observations)
-                          .bind(4, v.count)
-                          .bind(5, v.window_ms)
-                          .bind(6, v.flow_w)
-                          .bind(7, v.density_w)
-                          .bind(8, v.occupancy_w)
-                          .bind(9, v.samples)
-                          .bind(10, v.speed_n)
-                          .bind(11, v.speed2_n)
+                          .bind(1, std::get<0>(key))
+                          .bind(2, std::get<1>(key))
+                          .bind(3, std::get<2>(key))
+                          .bind(4, v.observations)
+                          .bind(5, v.count)
+                          .bind(6, v.window_ms)
+                          .bind(7, v.flow_w)
+                          .bind(8, v.density_w)
+                          .bind(9, v.occupancy_w)
+                          .bind(10, v.samples)
+                          .bind(11, v.speed_n)
+                          .bind(12, v.speed2_n)
                           .run();
             !st) {
           return st;

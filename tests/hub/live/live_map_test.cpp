@@ -24,20 +24,26 @@ SegmentObservation obs(const std::string& cam, int64_t t_s, double flow, double 
   return o;
 }
 
-TEST(Fuse, OverlappingCamerasAreCombinedAndStaleOnesLeftOut) {
+TEST(Fuse, OverlappingCamerasCountOnceAndStaleOnesAreLeftOut) {
   const UtcTime t = UtcTime::from_ms(1'000'000);
-  // Two cameras over the same minute: flow averaged, speed weighted by samples, spread pooled.
+  // Two cameras over the same minute: the count is the best view's (b measured 30 objects, a 10),
+  // never the sum; speeds are pooled, weighted by samples.
   SegmentState s = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1000, 900, 14, 2, 30), t}});
   EXPECT_EQ(s.cameras, (std::vector<std::string>{"a", "b"}));
-  EXPECT_DOUBLE_EQ(s.flow_vph, 750);
+  EXPECT_EQ(s.count_camera, "b");
+  EXPECT_EQ(s.count, 30u) << "not 40: the two cameras see the same vehicles";
+  EXPECT_DOUBLE_EQ(s.flow_vph, 900);
   EXPECT_DOUBLE_EQ(s.speed_mps, (10 * 10 + 14 * 30) / 40.0);
   const double m2 = (10 * (1 + 100) + 30 * (4 + 196)) / 40.0;
   EXPECT_NEAR(s.speed_spread_mps, std::sqrt(m2 - s.speed_mps * s.speed_mps), 1e-12);
   EXPECT_NEAR(s.speed_sd_mps, s.speed_spread_mps / std::sqrt(40.0), 1e-12);
-  EXPECT_EQ(s.count, 40u);
-  EXPECT_GT(s.flow_sd_vph, 0);
+  EXPECT_NEAR(s.flow_sd_vph, std::sqrt(30.0) * 60, 1e-9);
   EXPECT_EQ(s.counts_by_class[static_cast<int>(ObjectClass::kPerson)], 30u);
-  EXPECT_EQ(s.counts_by_class[static_cast<int>(ObjectClass::kCar)], 10u);
+  EXPECT_EQ(s.counts_by_class[static_cast<int>(ObjectClass::kCar)], 0u) << "a's classes are not added to b's";
+  // The same vehicles through two equal views: the count stays the one camera's.
+  SegmentState same = fuse("s1", {{obs("a", 1000, 600, 10, 1, 12), t}, {obs("c", 1000, 600, 10, 1, 12), t}});
+  EXPECT_EQ(same.count, 12u);
+  EXPECT_EQ(same.count_camera, "a") << "ties go to the first id, so the choice is stable";
   // A camera whose last window is two windows old no longer counts.
   SegmentState t2 = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1180, 900, 14, 2, 30), t}});
   EXPECT_EQ(t2.cameras, (std::vector<std::string>{"b"}));

@@ -71,6 +71,34 @@ TEST(Migrations, TheReadmeListsTheStatusColumnsInTheDatabasesOrder) {
   }
 }
 
+TEST(Migrations, Version7SplitsTheRollupsByCameraAndKeepsWhatItCannotSplit) {
+  test::TempDir dir;
+  auto db = sql::Database::open(dir / "hub.sqlite3");
+  ASSERT_TRUE(db) << db.error().message;
+  // A database of version 6: two cameras' windows of one minute summed into one rollup row,
+  // and an older bucket whose windows retention already deleted.
+  std::vector<Migration> up_to_6(migrations().begin(), migrations().begin() + 6);
+  ASSERT_EQ(up_to_6.back().version, 6);
+  for (const Migration& m : up_to_6) {
+    ASSERT_TRUE(db->exec(m.sql)) << m.name;
+  }
+  ASSERT_TRUE(db->exec("CREATE TABLE schema_migrations (version INTEGER PRIMARY KEY, name TEXT NOT NULL, applied_ms INTEGER NOT NULL) STRICT"));
+  ASSERT_TRUE(db->exec("INSERT INTO schema_migrations VALUES (1, 'v', 0), (2, 'v', 0), (3, 'v', 0), (4, 'v', 0), (5, 'v', 0), (6, 'v', 0)"));
+  const char* window = "INSERT INTO segment_observation (camera_id, seq, segment_id, window_start_ms, window_ms, count, n_unknown,"
+                       " n_person, n_bicycle, n_car, n_motorcycle, n_bus, n_truck, flow_vph, speed_mean_mps, speed_sd_mps,"
+                       " density_vpkm, occupancy, samples, t_received_ms) VALUES ";
+  ASSERT_TRUE(db->exec(std::string(window) + "('a', 1, 's1', 1800000060000, 60000, 12, 0, 0, 0, 12, 0, 0, 0, 720, 10, 1, 20, 0.1, 12, 0),"
+                                             "('b', 1, 's1', 1800000060000, 60000, 10, 0, 0, 0, 10, 0, 0, 0, 600, 10, 1, 17, 0.1, 10, 0)"));
+  ASSERT_TRUE(db->exec("INSERT INTO segment_1m VALUES ('s1', 1800000060000, 2, 22, 120000, 79200000, 2220000, 12000, 22, 220, 2222),"
+                       " ('s1', 1799999940000, 1, 7, 60000, 25200000, 0, 0, 7, 70, 707)"));
+  ASSERT_TRUE(migrate(*db, 1000));
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_1m WHERE bucket_ms = 1800000060000"), 2) << "one row per camera";
+  EXPECT_EQ(*db->query_int("SELECT count FROM segment_1m WHERE bucket_ms = 1800000060000 AND camera_id = 'a'"), 12);
+  EXPECT_EQ(*db->query_int("SELECT count FROM segment_1m WHERE bucket_ms = 1799999940000 AND camera_id = ''"), 7)
+      << "a bucket without its windows is kept as it was";
+  EXPECT_EQ(*db->query_int("SELECT COUNT(*) FROM segment_15m WHERE bucket_ms = 1800000000000"), 2) << "the 15-min table, rebuilt per camera";
+}
+
 TEST(Migrations, ADatabaseFromANewerHubIsRefused) {
   test::TempDir dir;
   auto db = sql::Database::open(dir / "hub.sqlite3");
@@ -348,25 +376,27 @@ TEST(SqliteStore, AcksSurviveARestart) {
   (*store)->stop();
 }
 
-TEST(SqliteStore, RollupsMergeCamerasAndWindowsExactly) {
+TEST(SqliteStore, RollupsMergeWindowsExactlyAndCountASegmentOnce) {
   test::TempDir dir;
   FakeClock clock;
   auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
   ASSERT_TRUE(store);
   ASSERT_TRUE((*store)->start());
   const int64_t t0 = 1'700'000'100'000 - 1'700'000'100'000 % 900'000;  // a 15-min boundary
-  // Three 20 s windows in the first minute, from two cameras; one window in the next minute.
+  // Three 20 s windows of cam-a in the first minute; cam-b sees the same vehicles, worse (2
+  // objects measured). In the next minute cam-b has the better view (9 against 8).
   ASSERT_TRUE((*store)->put(segment("cam-a", 1, "s1", t0, 600, 10, 1, 4), clock.utc_now()));
   ASSERT_TRUE((*store)->put(segment("cam-a", 2, "s1", t0 + 20'000, 900, 12, 2, 6), clock.utc_now()));
-  ASSERT_TRUE((*store)->put(segment("cam-b", 1, "s1", t0 + 40'000, 300, 8, 0, 2), clock.utc_now()));
-  ASSERT_TRUE((*store)->put(segment("cam-a", 3, "s1", t0 + 60'000, 1200, 14, 1, 8), clock.utc_now()));
-  ASSERT_TRUE((*store)->put(segment("cam-a", 4, "other", t0, 50, 5, 1, 1), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 3, "s1", t0 + 40'000, 300, 8, 0, 2), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-b", 1, "s1", t0, 500, 9, 1, 2), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 4, "s1", t0 + 60'000, 1200, 14, 1, 8), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-b", 2, "s1", t0 + 60'000, 1100, 13, 1, 9), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-a", 5, "other", t0, 50, 5, 1, 1), clock.utc_now()));
   ASSERT_TRUE((*store)->flush());
 
   auto raw = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRaw, {}, 100);
   ASSERT_TRUE(raw) << raw.error().message;
-  ASSERT_EQ(raw->size(), 4u);
-  EXPECT_DOUBLE_EQ((*raw)[1].flow_vph, 900);
+  ASSERT_EQ(raw->size(), 6u) << "raw: every camera's window";
 
   auto m1 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
                                      std::chrono::minutes(1), 100);
@@ -374,16 +404,19 @@ TEST(SqliteStore, RollupsMergeCamerasAndWindowsExactly) {
   ASSERT_EQ(m1->size(), 2u);
   const SegmentPoint& p = (*m1)[0];
   EXPECT_EQ(p.t.ms(), t0);
-  EXPECT_EQ(p.observations, 3u);
-  EXPECT_EQ(p.count, 15u);
+  EXPECT_EQ(p.observations, 3u) << "cam-a's three windows, not cam-b's as well";
+  EXPECT_EQ(p.count, 15u) << "counted once: not 20";
   EXPECT_NEAR(p.flow_vph, (600 + 900 + 300) / 3.0, 1e-9);  // equal windows: the mean
   EXPECT_EQ(p.samples, 12u);
   const double mean = (10 * 4 + 12 * 6 + 8 * 2) / 12.0;
   EXPECT_NEAR(p.speed_mean_mps, mean, 1e-9);
   const double m2 = (4 * (1 + 100) + 6 * (4 + 144) + 2 * (0 + 64)) / 12.0;
   EXPECT_NEAR(p.speed_sd_mps, std::sqrt(m2 - mean * mean), 1e-9) << "pooled sd of the three windows";
+  EXPECT_EQ((*m1)[1].count, 5u);
+  EXPECT_DOUBLE_EQ((*m1)[1].flow_vph, 1100) << "the second minute is cam-b's, the better view";
 
-  // The 15-min table merged all four windows; a 15-min step over the 1-min table agrees.
+  // Over 15 min cam-a measured more (20 objects against 11): its four windows; a 15-min step
+  // over the 1-min table agrees with the 15-min table.
   auto m15 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup15m,
                                       std::chrono::minutes(15), 100);
   auto m1as15 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
@@ -393,7 +426,9 @@ TEST(SqliteStore, RollupsMergeCamerasAndWindowsExactly) {
   ASSERT_EQ(m15->size(), 1u);
   ASSERT_EQ(m1as15->size(), 1u);
   EXPECT_EQ((*m15)[0].observations, 4u);
+  EXPECT_EQ((*m15)[0].count, 20u);
   EXPECT_NEAR((*m15)[0].flow_vph, 750, 1e-9);
+  EXPECT_EQ((*m1as15)[0].count, 20u);
   EXPECT_NEAR((*m15)[0].speed_mean_mps, (*m1as15)[0].speed_mean_mps, 1e-12);
 
   auto latest = (*store)->latest_segment_observations(UtcTime::from_ms(t0));
