@@ -539,6 +539,14 @@ void Fusion::update(UtcTime now) {
     check_solved_ = now;
   }
 
+  // The younger of two objects that agree (a merge pending) is not shown: most are one
+  // person that two cameras' tracks have not yet been joined on.
+  std::set<uint64_t> pending;
+  for (const auto& [pair, n] : agree_) {
+    auto a = objects_.find(pair.first), b = objects_.find(pair.second);
+    if (a == objects_.end() || b == objects_.end()) continue;
+    pending.insert(a->second.t_first <= b->second.t_first ? b->first : a->first);
+  }
   output_.clear();
   for (auto it = objects_.begin(); it != objects_.end();) {
     Object& o = it->second;
@@ -559,7 +567,7 @@ void Fusion::update(UtcTime now) {
     }
     bool several = false;
     for (std::size_t m : live) several |= locals_[m].camera != locals_[live.front()].camera;
-    if (!several && now - o.t_first < config_.confirm_single) {
+    if ((!several && now - o.t_first < config_.confirm_single) || pending.count(o.id)) {
       ++it;
       continue;
     }
