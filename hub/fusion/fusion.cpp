@@ -78,8 +78,13 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
   P = P * config_.covariance_scale + Eigen::Matrix2d::Identity() * 0.05 * 0.05;  // no fix is better than 5 cm
   const Eigen::Vector2d p(s.position_in_site_m.x, s.position_in_site_m.y);
   auto it = index_.find(key);
-  if (it != index_.end()) {
-    Local& l = locals_[it->second];
+  if (it == index_.end()) {
+    it = index_.emplace(key, locals_.size()).first;
+    Local& l = locals_.emplace_back();
+    l.camera = s.camera_id;
+    l.track = s.track_id;
+  } else {
+    const Local& l = locals_[it->second];
     if (s.t_capture < l.t_raw) {
       ++in.backwards;
       return false;
@@ -88,25 +93,14 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
       if ((p - l.p).norm() > 0.5) ++in.duplicate_track_ids;
       return false;  // a repeat, or a second object under one id: either way not a new fix
     }
-    l.last = s;
-    l.p = p;
-    l.v = {s.velocity_in_site_mps.x, s.velocity_in_site_mps.y};
-    l.P = P;
-    l.t_raw = s.t_capture;
-    l.heard = now;
-    return true;
   }
-  Local l;
-  l.camera = s.camera_id;
-  l.track = s.track_id;
+  Local& l = locals_[it->second];
   l.last = s;
   l.p = p;
   l.v = {s.velocity_in_site_mps.x, s.velocity_in_site_mps.y};
   l.P = P;
   l.t_raw = s.t_capture;
   l.heard = now;
-  index_.emplace(key, locals_.size());
-  locals_.push_back(std::move(l));
   return true;
 }
 
