@@ -132,7 +132,6 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (!rows) return std::move(rows).error().with_context("reading camera_status");
   for (const auto& row : *rows) h->registry_->restore(row.health, row.t_received);
 
-  // One second over the edge's limit: its rotation happens on the frame after the limit.
   fusion::FusionConfig fusion;
   fusion.object_ttl = from_seconds(config.fusion.object_ttl_s);
   fusion.confirm_single = from_seconds(config.fusion.confirm_single_s);
@@ -142,6 +141,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   fusion.bias_flag_m = config.fusion.bias_flag_m;
   fusion.check_horizon = from_seconds(config.fusion.check_horizon_s);
   fusion.max_id_age = from_seconds(config.privacy.max_track_id_age_s);
+  // One second over the edge's limit: its rotation happens on the frame after the limit.
   h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera,
                                        from_seconds(config.privacy.max_track_id_age_s + 1.0), fusion);
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
