@@ -8,11 +8,8 @@ namespace {
 
 // The 1-minute and 15-minute rollups share one layout: sums, so that buckets merge exactly.
 // flow_vph = flow_w / window_ms, speed = speed_n / samples, sd from speed2_n, etc.
-std::string rollup_table(const char* name) {
-  return fmt::format(R"sql(CREATE TABLE {} (
-  segment_id   TEXT    NOT NULL,
-  bucket_ms    INTEGER NOT NULL,
-  observations INTEGER NOT NULL,
+// The sums every rollup row holds, in this order.
+constexpr const char* kRollupSums = R"sql(  observations INTEGER NOT NULL,
   count        INTEGER NOT NULL,
   window_ms    INTEGER NOT NULL,
   flow_w       REAL    NOT NULL,
@@ -21,9 +18,16 @@ std::string rollup_table(const char* name) {
   samples      INTEGER NOT NULL,
   speed_n      REAL    NOT NULL,
   speed2_n     REAL    NOT NULL,
-  PRIMARY KEY (segment_id, bucket_ms)
+)sql";
+
+// Version 2's rollups: one row per segment and bucket, summed over the cameras.
+std::string rollup_table(const char* name) {
+  return fmt::format(R"sql(CREATE TABLE {} (
+  segment_id   TEXT    NOT NULL,
+  bucket_ms    INTEGER NOT NULL,
+{}  PRIMARY KEY (segment_id, bucket_ms)
 ) STRICT, WITHOUT ROWID;
-)sql", name);
+)sql", name, kRollupSums);
 }
 
 // Version 7's rollups: one row per camera, so that a segment two cameras see counts once.
@@ -33,16 +37,7 @@ CREATE TABLE {0}_v7 (
   segment_id   TEXT    NOT NULL,
   bucket_ms    INTEGER NOT NULL,
   camera_id    TEXT    NOT NULL,  -- '' for buckets summed over cameras before version 7
-  observations INTEGER NOT NULL,
-  count        INTEGER NOT NULL,
-  window_ms    INTEGER NOT NULL,
-  flow_w       REAL    NOT NULL,
-  density_w    REAL    NOT NULL,
-  occupancy_w  REAL    NOT NULL,
-  samples      INTEGER NOT NULL,
-  speed_n      REAL    NOT NULL,
-  speed2_n     REAL    NOT NULL,
-  PRIMARY KEY (segment_id, bucket_ms, camera_id)
+{2}  PRIMARY KEY (segment_id, bucket_ms, camera_id)
 ) STRICT, WITHOUT ROWID;
 -- Rebuilt per camera from the windows still stored ...
 INSERT INTO {0}_v7 SELECT segment_id, window_start_ms - window_start_ms % {1}, camera_id, COUNT(*), SUM(count),
@@ -56,7 +51,7 @@ INSERT INTO {0}_v7 SELECT segment_id, bucket_ms, '', observations, count, window
 DROP TABLE {0};
 ALTER TABLE {0}_v7 RENAME TO {0};
 CREATE INDEX {0}_bucket ON {0} (bucket_ms);
-)sql", name, bucket_ms);
+)sql", name, bucket_ms, kRollupSums);
 }
 
 }  // namespace
