@@ -40,6 +40,10 @@ uint64_t mix64(uint64_t x) {  // splitmix64's finaliser: a bijection
 }
 
 constexpr double kCell = 6.0;  // m, the spatial hash of objects for candidate search
+// More objects than this in one 6 m cell (5.5 per m², past the densest crowd) is a flood of
+// invented tracks, not people: such a cell is not searched for associations or merges (its
+// tracks start objects of their own), so one sender cannot make an update quadratic.
+constexpr std::size_t kMaxPerCell = 200;
 std::pair<int64_t, int64_t> cell_of(const Eigen::Vector2d& p) {
   return {static_cast<int64_t>(std::floor(p.x() / kCell)), static_cast<int64_t>(std::floor(p.y() / kCell))};
 }
@@ -230,7 +234,7 @@ void Fusion::associate(UtcTime now) {
       for (int64_t dx = -1; dx <= 1; ++dx) {
         for (int64_t dy = -1; dy <= 1; ++dy) {
           auto g = grid.find({cx + dx, cy + dy});
-          if (g == grid.end()) continue;
+          if (g == grid.end() || g->second.size() > kMaxPerCell) continue;
           for (uint64_t id : g->second) {
             if (!seen.insert(id).second) continue;
             const Object& o = objects_.at(id);
@@ -313,12 +317,13 @@ void Fusion::merge(UtcTime now) {
   std::map<std::pair<uint64_t, uint64_t>, int> agree;
   std::vector<std::pair<uint64_t, uint64_t>> to_merge;
   for (const auto& [cell, ids] : grid) {
+    if (ids.size() > kMaxPerCell) continue;
     for (uint64_t a : ids) {
       const Object& oa = objects_.at(a);
       for (int64_t dx = -1; dx <= 1; ++dx) {
         for (int64_t dy = -1; dy <= 1; ++dy) {
           auto g = grid.find({cell.first + dx, cell.second + dy});
-          if (g == grid.end()) continue;
+          if (g == grid.end() || g->second.size() > kMaxPerCell) continue;
           for (uint64_t b : g->second) {
             if (b <= a) continue;
             const Object& ob = objects_.at(b);
