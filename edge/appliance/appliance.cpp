@@ -53,6 +53,17 @@ bool led_level(LedPattern p, Duration since) {
   return false;
 }
 
+Duration led_next_change(LedPattern p, Duration since) {
+  using std::chrono::milliseconds;
+  const auto ms = std::max<int64_t>(0, std::chrono::duration_cast<milliseconds>(since).count());
+  const bool now = led_level(p, milliseconds(ms));
+  constexpr int64_t kLongestCycleMs = 3000;
+  for (int64_t t = ms + 1; t <= ms + kLongestCycleMs; ++t) {
+    if (led_level(p, milliseconds(t)) != now) return milliseconds(t) - since;
+  }
+  return milliseconds(kLongestCycleMs);
+}
+
 LedPattern led_pattern_for(EdgeState state, bool hub_link, bool tamper) {
   if (state == EdgeState::kStopping) return LedPattern::kOff;
   if (state == EdgeState::kNoSource || state == EdgeState::kFault) return LedPattern::kFault;
@@ -245,15 +256,24 @@ void Appliance::stop() {
 }
 
 void Appliance::loop() {
-  constexpr auto kTick = std::chrono::milliseconds(20);
+  constexpr Duration kTick = std::chrono::milliseconds(20);
   for (;;) {
+    Duration wait = kTick;
     {
       std::unique_lock lock(mu_);
       if (stopping_) return;
+      // Woken for the LED's next edge when it comes before the next tick; at once when an
+      // edge fell due since the last tick wrote the line (the next edge from here would be
+      // the one after it).
+      if (led_) {
+        const Duration since = clock_.mono_now() - pattern_since_;
+        wait = led_written_ != led_level(snap_.pattern, since) ? Duration{0}
+                                                               : std::clamp(led_next_change(snap_.pattern, since), Duration{0}, kTick);
+      }
       // With a tamper input the wait happens inside read_edges (woken by an edge at once).
-      if (!tamper_in_ && wake_.wait_for(lock, kTick, [this] { return stopping_; })) return;
+      if (!tamper_in_ && wake_.wait_for(lock, wait, [this] { return stopping_; })) return;
     }
-    tick(clock_.mono_now(), kTick);
+    tick(clock_.mono_now(), wait);
   }
 }
 

@@ -32,6 +32,12 @@ const char* to_string(LedPattern p);
 //   off         dark (stopping)
 bool led_level(LedPattern p, Duration since);
 
+// How long after `since` the pattern's level next changes (led_level's edges, to the
+// millisecond); one full cycle (3 s at most) for a pattern that stays as it is. The
+// appliance's thread sleeps until then, so each edge is written when it is due, not at the
+// next fixed tick.
+Duration led_next_change(LedPattern p, Duration since);
+
 // The pattern for a state: fault (no source / fault) before tamper before no hub link.
 LedPattern led_pattern_for(EdgeState state, bool hub_link, bool tamper);
 

@@ -38,6 +38,31 @@ TEST(LedPattern, EachStateHasItsOwnSignature) {
   EXPECT_EQ(led_level(LedPattern::kNoHubLink, milliseconds(2100)), led_level(LedPattern::kNoHubLink, milliseconds(100)));
 }
 
+TEST(LedPattern, NextChangeIsTheNextEdgeOfTheLevel) {
+  using std::chrono::microseconds;
+  // Booting: edges every 250 ms; from inside a millisecond, the rest of it counts.
+  EXPECT_EQ(led_next_change(LedPattern::kBooting, milliseconds(0)), milliseconds(250));
+  EXPECT_EQ(led_next_change(LedPattern::kBooting, microseconds(249'700)), microseconds(300));
+  EXPECT_EQ(led_next_change(LedPattern::kBooting, milliseconds(250)), milliseconds(250));
+  // Running: dark from 2900 ms to 3000 ms of each cycle.
+  EXPECT_EQ(led_next_change(LedPattern::kRunning, milliseconds(100)), milliseconds(2800));
+  EXPECT_EQ(led_next_change(LedPattern::kRunning, milliseconds(2950)), milliseconds(50));
+  // Tamper: the third flash ends at 750 ms, the cycle starts again at 2000 ms.
+  EXPECT_EQ(led_next_change(LedPattern::kTamper, milliseconds(700)), milliseconds(50));
+  EXPECT_EQ(led_next_change(LedPattern::kTamper, milliseconds(750)), milliseconds(1250));
+  // Off never changes: a whole cycle.
+  EXPECT_EQ(led_next_change(LedPattern::kOff, milliseconds(10)), milliseconds(3000));
+  // Every edge found is an edge, and nothing changes before it.
+  for (const auto p : {LedPattern::kBooting, LedPattern::kRunning, LedPattern::kNoHubLink, LedPattern::kTamper, LedPattern::kFault}) {
+    for (int t = 0; t < 4000; t += 37) {
+      const auto d = led_next_change(p, milliseconds(t));
+      ASSERT_GT(d, Duration{0});
+      EXPECT_NE(led_level(p, milliseconds(t) + d), led_level(p, milliseconds(t))) << to_string(p) << " at " << t;
+      EXPECT_EQ(led_level(p, milliseconds(t) + d - milliseconds(1)), led_level(p, milliseconds(t))) << to_string(p) << " at " << t;
+    }
+  }
+}
+
 TEST(LedPattern, FaultBeforeTamperBeforeNoHubLink) {
   EXPECT_EQ(led_pattern_for(EdgeState::kRunning, true, false), LedPattern::kRunning);
   EXPECT_EQ(led_pattern_for(EdgeState::kRunning, false, false), LedPattern::kNoHubLink);
