@@ -4,6 +4,7 @@
 #include "edge/appliance/gpio.hpp"
 
 #include "common/core/features.hpp"
+#include "common/core/log.hpp"
 
 #if LIVEMAP_HAVE_LIBGPIOD
 #include <gpiod.h>
@@ -121,9 +122,13 @@ class GpiodProvider final : public GpioProvider {
     if (pull_up) flags |= GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP;
     if (gpiod_line_request_both_edges_events_flags(line, consumer_.c_str(), flags) < 0) {
       // Some chips refuse bias settings; the switch then needs its external pull-up.
+      const std::string refused = errno_text();
       if (!pull_up || gpiod_line_request_both_edges_events_flags(line, consumer_.c_str(), flags & ~GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP) < 0) {
         return make_error(ErrorCode::kUnavailable, fmt::format("line '{}': cannot be requested for edge events ({})", cfg.line, errno_text()));
       }
+      log::component("edge.gpio")
+          ->warn("line '{}' on chip '{}': the chip refuses the pull-up bias ({}); requested without it, the switch needs an external pull-up",
+                 cfg.line, gpiod_chip_name(f->chip.get()), refused);
     }
     return std::unique_ptr<GpioInput>(std::make_unique<GpiodInput>(Requested(std::move(f->chip), line)));
   }
