@@ -1,12 +1,34 @@
 #include "edge/capture/libcamera_source.hpp"
 
+#include <fcntl.h>
+#include <linux/media.h>
+#include <sys/ioctl.h>
 #include <sys/mman.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <filesystem>
 
 #include <fmt/format.h>
 #include <libcamera/libcamera.h>
 #include <opencv2/imgproc.hpp>
 
+#include "common/core/log.hpp"
+
 namespace livemap::edge {
+
+namespace {
+
+// libcamera runs a signed IPA module (vimc's, the Raspberry Pi's) on a thread of this process
+// by default. That thread is stopped only by stopping the camera, which cannot be done once
+// its device is gone (see close()), and destroying a running IPA proxy ends the process
+// (std::terminate on the joinable thread). Isolated in libcamera's proxy worker process, the
+// IPA goes with its pipeline. Set before main(), while the process has one thread (setenv is
+// not thread-safe); a value the environment already gives is kept.
+[[maybe_unused]] const bool kIpaIsolated = [] { return ::setenv("LIBCAMERA_IPA_FORCE_ISOLATION", "1", 0) == 0; }();
+
+}  // namespace
 
 LibcameraSource::LibcameraSource(config::SourceConfig source, const Clock& clock) : source_(std::move(source)), clock_(clock) {}
 
@@ -15,6 +37,23 @@ LibcameraSource::~LibcameraSource() { close(); }
 std::string LibcameraSource::describe() const {
   return camera_ ? fmt::format("libcamera {} ({}x{} {})", source_.uri, width_, height_, bgr_ ? "BGR888" : "YUYV")
                  : "libcamera " + source_.uri;
+}
+
+void LibcameraSource::watch_media_devices() {
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/dev", ec)) {
+    if (e.path().filename().string().rfind("media", 0) != 0) continue;
+    const int fd = ::open(e.path().c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd >= 0) media_fds_.push_back(fd);
+  }
+}
+
+bool LibcameraSource::media_device_lost() const {
+  for (const int fd : media_fds_) {
+    media_device_info info{};
+    if (::ioctl(fd, MEDIA_IOC_DEVICE_INFO, &info) < 0 && (errno == ENODEV || errno == EIO)) return true;
+  }
+  return false;
 }
 
 Status LibcameraSource::open() {
@@ -35,6 +74,7 @@ Status LibcameraSource::open() {
     close();
     return make_error(ErrorCode::kUnavailable, "libcamera " + source_.uri + ": in use by another process");
   }
+  watch_media_devices();
   auto cfg = camera_->generateConfiguration({libcamera::StreamRole::VideoRecording});
   if (!cfg || cfg->empty()) {
     close();
@@ -92,7 +132,14 @@ Status LibcameraSource::open() {
     requests_.push_back(std::move(request));
   }
   if (source_.fps_override > 0) fps_ = source_.fps_override;
+  last_sequence_.reset();
+  failed_buffers_ = 0;
+  {
+    std::lock_guard lock(mu_);
+    disconnected_ = false;
+  }
   camera_->requestCompleted.connect(this, &LibcameraSource::on_complete);
+  camera_->disconnected.connect(this, &LibcameraSource::on_disconnected);
   libcamera::ControlList controls;
   if (source_.fps_override > 0) {
     const int64_t us = static_cast<int64_t>(1e6 / source_.fps_override);
@@ -116,19 +163,48 @@ void LibcameraSource::on_complete(libcamera::Request* request) {
   ready_.notify_one();
 }
 
+void LibcameraSource::on_disconnected() {
+  {
+    std::lock_guard lock(mu_);
+    disconnected_ = true;
+  }
+  ready_.notify_one();
+}
+
 Result<Frame> LibcameraSource::read() {
   if (!started_) return make_error(ErrorCode::kUnavailable, describe() + " is not open");
   libcamera::Request* request = nullptr;
-  {
-    std::unique_lock lock(mu_);
-    if (!ready_.wait_for(lock, std::chrono::seconds(2), [&] { return !completed_.empty(); })) {
-      return make_error(ErrorCode::kUnavailable, describe() + ": no frame for 2 s");
+  libcamera::FrameBuffer* buffer = nullptr;
+  for (;;) {
+    {
+      // Waiting in slices, to notice a device that went away without libcamera saying so.
+      std::unique_lock lock(mu_);
+      const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+      while (completed_.empty() && !disconnected_) {
+        if (std::chrono::steady_clock::now() >= until) return make_error(ErrorCode::kUnavailable, describe() + ": no frame for 2 s");
+        ready_.wait_for(lock, std::chrono::milliseconds(200), [&] { return !completed_.empty() || disconnected_; });
+        if (completed_.empty() && !disconnected_ && media_device_lost()) {
+          device_lost_ = true;
+          return make_error(ErrorCode::kUnavailable, describe() + ": the camera's media device went away");
+        }
+      }
+      if (disconnected_) return make_error(ErrorCode::kUnavailable, describe() + ": the camera was disconnected");
+      request = completed_.front();
+      completed_.pop_front();
     }
-    request = completed_.front();
-    completed_.pop_front();
+    buffer = request->findBuffer(stream_);
+    if (buffer && buffer->metadata().status == libcamera::FrameMetadata::FrameSuccess) break;
+    // A buffer the pipeline could not fill: a drop, and the request goes back at once.
+    ++failed_buffers_;
+    request->reuse(libcamera::Request::ReuseBuffers);
+    camera_->queueRequest(request);
   }
   Frame frame;
-  libcamera::FrameBuffer* buffer = request->findBuffer(stream_);
+  const uint32_t sequence = buffer->metadata().sequence;
+  if (last_sequence_ && sequence > *last_sequence_ + 1) frame.dropped_before = sequence - *last_sequence_ - 1;
+  frame.dropped_before = std::max(frame.dropped_before, failed_buffers_);
+  failed_buffers_ = 0;
+  last_sequence_ = sequence;
   const auto& plane = buffer->planes()[0];
   const auto& [base, length] = mapped_.at(plane.fd.get());
   auto* data = static_cast<uint8_t*>(base) + plane.offset;
@@ -149,10 +225,20 @@ Result<Frame> LibcameraSource::read() {
 }
 
 void LibcameraSource::close() {
+  // Stopping a camera whose device is gone aborts the process in libcamera 0.0.3: the
+  // pipeline cannot stop streaming (ENODEV), so its queued requests never complete and
+  // PipelineHandler::stop() asserts. Pipelines without hotplug (vimc, the CSI pipelines)
+  // never tell the camera it was disconnected, so the source checks the media devices itself
+  // and leaves such a camera to be torn down with its manager.
+  const bool gone = started_ && (device_lost_ || media_device_lost());
+  if (gone) {
+    log::component("edge.capture")->warn("libcamera {}: the camera's device went away while streaming; not stopping its pipeline", source_.uri);
+  }
   if (camera_) {
-    if (started_) camera_->stop();
+    if (started_ && !gone) camera_->stop();
     started_ = false;
     camera_->requestCompleted.disconnect(this);
+    camera_->disconnected.disconnect(this);
   }
   {
     std::lock_guard lock(mu_);
@@ -164,10 +250,13 @@ void LibcameraSource::close() {
   if (allocator_ && stream_) allocator_->free(stream_);
   allocator_.reset();
   stream_ = nullptr;
-  if (camera_) camera_->release();
+  if (camera_ && !gone) camera_->release();
   camera_.reset();
   if (manager_) manager_->stop();
   manager_.reset();
+  for (const int fd : media_fds_) ::close(fd);
+  media_fds_.clear();
+  device_lost_ = false;
 }
 
 }  // namespace livemap::edge
