@@ -236,6 +236,27 @@ add_test(NAME edge/capture/v4l2_vivid_test
   COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_vivid_test.sh $<TARGET_FILE:v4l2_probe> ${CMAKE_BINARY_DIR}/tests/vivid)
 set_tests_properties(edge/capture/v4l2_vivid_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1200)
 
+# Opt-in (labels device;slow): the libcamera backend on the kernel's vimc pipeline, the driver
+# built out of tree from Debian's kernel source (tests/device/guest-lib.sh), in the same guest.
+if(LIBCAMERA_FOUND)
+  livemap_executable(NAME libcamera_probe SOURCES device/libcamera_probe.cpp
+    DEPS livemap_edge_app PkgConfig::LIBCAMERA nlohmann_json::nlohmann_json)
+  set_target_properties(libcamera_probe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  add_test(NAME edge/capture/libcamera_vimc_test
+    COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_vimc_test.sh $<TARGET_FILE:libcamera_probe> ${CMAKE_BINARY_DIR}/tests/vimc)
+  set_tests_properties(edge/capture/libcamera_vimc_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1800)
+endif()
+
+# Opt-in (labels device;slow): the appliance on gpio-sim lines through the libgpiod backend.
+if(LIVEMAP_HAVE_LIBGPIOD)
+  livemap_executable(NAME gpio_probe SOURCES device/gpio_probe.cpp
+    DEPS livemap_edge_appliance PkgConfig::LIBGPIOD nlohmann_json::nlohmann_json)
+  set_target_properties(gpio_probe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  add_test(NAME edge/appliance/gpiosim_test
+    COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_gpiosim_test.sh $<TARGET_FILE:gpio_probe> ${CMAKE_BINARY_DIR}/tests/gpiosim)
+  set_tests_properties(edge/appliance/gpiosim_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1200)
+endif()
+
 # Opt-in: the map page in headless Chromium (ctest -L browser; needs LIVEMAP_WITH_BROWSER=1
 # boards/common/install-deps.sh for Debian's chromium, and the npm registry for playwright-core).
 add_test(NAME integration/map_page_browser_test
