@@ -57,10 +57,12 @@ if [ -z "$line" ]; then
   exit 1
 fi
 echo "$line"
-python3 - "${line#GPIO-PROBE }" "$changes" "$named" <<'PY'
+warned="$(grep -ac "line 'DOOR' on chip '.*': the chip refuses the pull-up bias" "$log" || true)"
+python3 - "${line#GPIO-PROBE }" "$changes" "$named" "$warned" <<'PY'
 import json, sys
-r = json.loads(sys.argv[1]); changes = int(sys.argv[2]); named = int(sys.argv[3])
+r = json.loads(sys.argv[1]); changes = int(sys.argv[2]); named = int(sys.argv[3]); warned = int(sys.argv[4])
 problems = []
+if warned < 1: problems.append("no warning in the log that the no-pull chip refused the pull-up")
 if named != 4: problems.append(f"gpioinfo shows {named} of the 4 named lines")
 lines = r.get("lines", {})
 if not (lines.get("led") and lines.get("tamper") and lines.get("illuminator")) or lines.get("problems"):
