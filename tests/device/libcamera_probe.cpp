@@ -85,6 +85,7 @@ json capture(edge::LibcameraSource& src, double seconds, int width, int height) 
   uint64_t dropped = 0;
   double first_sum = -1;
   MonoTime first{}, previous{};
+  std::vector<double> intervals_ms;
   const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
   while (std::chrono::steady_clock::now() < until) {
     auto f = src.read();
@@ -97,8 +98,9 @@ json capture(edge::LibcameraSource& src, double seconds, int width, int height) 
       first = f->t_capture_mono;
       const auto m = cv::mean(f->image);
       first_sum = m[0] + m[1] + m[2];
-    } else if (f->t_capture_mono > previous) {
-      ++increasing;
+    } else {
+      if (f->t_capture_mono > previous) ++increasing;
+      intervals_ms.push_back(std::chrono::duration<double, std::milli>(f->t_capture_mono - previous).count());
     }
     previous = f->t_capture_mono;
     dropped += f->dropped_before;
@@ -108,6 +110,16 @@ json capture(edge::LibcameraSource& src, double seconds, int width, int height) 
   r["right_size"] = right_size;
   r["stamps_increasing"] = increasing;  // of frames - 1
   r["dropped"] = dropped;
+  // vimc numbers only the frames it could hand over, so a frame made while no buffer was
+  // queued leaves no sequence gap: the sensor stamps' spacing shows it instead.
+  if (!intervals_ms.empty()) {
+    std::vector<double> sorted = intervals_ms;
+    std::sort(sorted.begin(), sorted.end());
+    const double median = sorted[sorted.size() / 2];
+    r["interval_median_ms"] = median;
+    r["interval_max_ms"] = sorted.back();
+    r["intervals_over_1_5_median"] = std::count_if(sorted.begin(), sorted.end(), [&](double v) { return v > 1.5 * median; });
+  }
   r["first_frame_nonblack"] = first_sum > 30;
   r["span_s"] = std::chrono::duration<double>(previous - first).count();
   r["fps"] = frames > 1 ? (frames - 1) / std::chrono::duration<double>(previous - first).count() : 0.0;

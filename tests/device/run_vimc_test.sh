@@ -56,7 +56,10 @@ if "read_error" in c: problems.append("capture: " + c["read_error"])
 if c.get("frames", 0) < 100: problems.append(f"{c.get('frames', 0)} frames in {seconds:.0f} s (at least 100)")
 if c.get("right_size") != c.get("frames"): problems.append(f"{c.get('right_size')} of {c.get('frames')} frames are {r.get('size')} BGR")
 if c.get("stamps_increasing") != c.get("frames", 0) - 1: problems.append(f"sensor stamps increase {c.get('stamps_increasing')} times in {c.get('frames')} frames")
-if c.get("dropped", 1) != 0: problems.append(f"{c.get('dropped')} frames lost")
+if c.get("dropped", 1) != 0: problems.append(f"{c.get('dropped')} frames lost (sequence gaps or failed buffers)")
+# vimc numbers only the frames it hands over: a frame made with no buffer queued shows as a
+# gap in the sensor stamps (about twice the usual spacing).
+if c.get("intervals_over_1_5_median", 1) != 0: problems.append(f"{c.get('intervals_over_1_5_median')} gaps in the sensor stamps over 1.5x their median spacing")
 if not c.get("first_frame_nonblack"): problems.append("the first frame is black")
 s = r.get("restart", {})
 if "open_error" in s or "read_error" in s or s.get("frames", 0) < 10: problems.append(f"restart: {s}")
@@ -68,6 +71,6 @@ if v.get("recovered_ms", -1) < 0: problems.append("the runner did not capture ag
 elif v["recovered_ms"] > v.get("backoff_delay_ms", 0) + 1000: problems.append(f"recovered {v['recovered_ms']:.0f} ms after the rebind, the back-off was {v['backoff_delay_ms']} ms")
 if problems:
     print("vimc test FAILED: " + "; ".join(problems)); sys.exit(1)
-print(f"vimc test passed: {c['frames']} frames in {c['span_s']:.1f} s ({c['fps']:.1f} fps), none lost; restart {s['frames']} frames; "
+print(f"vimc test passed: {c['frames']} frames in {c['span_s']:.1f} s ({c['fps']:.1f} fps), none lost (stamp spacing median {c['interval_median_ms']:.1f} ms, max {c['interval_max_ms']:.1f} ms); restart {s['frames']} frames; "
       f"loss seen after {v['loss_seen_ms']:.0f} ms, captured again {v['recovered_ms']:.0f} ms after the rebind (back-off {v['backoff_delay_ms']} ms)")
 PY
