@@ -228,33 +228,27 @@ add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)
 
-# Opt-in (labels device;slow): the V4L2 backend against the kernel's vivid driver, booted under
-# qemu-system-x86_64 -accel tcg (ctest -L device).
-livemap_executable(NAME v4l2_probe SOURCES device/v4l2_probe.cpp DEPS livemap_edge_capture nlohmann_json::nlohmann_json)
-set_target_properties(v4l2_probe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-add_test(NAME edge/capture/v4l2_vivid_test
-  COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_vivid_test.sh $<TARGET_FILE:v4l2_probe> ${CMAKE_BINARY_DIR}/tests/vivid)
-set_tests_properties(edge/capture/v4l2_vivid_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1200)
-
-# Opt-in (labels device;slow): the libcamera backend on the kernel's vimc pipeline, the driver
-# built out of tree from Debian's kernel source (tests/device/guest-lib.sh), in the same guest.
+# Opt-in (labels device;slow): livemap's backends on real kernel drivers in a QEMU guest on
+# Debian's kernel (tests/device/guest-lib.sh; ctest -L device). Each is a probe run inside the
+# guest by its script: V4L2 on vivid; libcamera on vimc and the appliance on gpio-sim, both
+# drivers built out of tree from Debian's kernel source.
+function(livemap_device_test NAME PROBE SCRIPT TIMEOUT)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  livemap_executable(NAME ${PROBE} SOURCES ${ARG_SOURCES} DEPS ${ARG_DEPS} nlohmann_json::nlohmann_json)
+  set_target_properties(${PROBE} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  get_filename_component(work ${NAME} NAME)
+  add_test(NAME ${NAME} COMMAND ${PROJECT_SOURCE_DIR}/tests/device/${SCRIPT} $<TARGET_FILE:${PROBE}> ${CMAKE_BINARY_DIR}/tests/${work})
+  set_tests_properties(${NAME} PROPERTIES LABELS "integration;device;slow" TIMEOUT ${TIMEOUT})
+endfunction()
+livemap_device_test(edge/capture/v4l2_vivid_test v4l2_probe run_vivid_test.sh 1200
+  SOURCES device/v4l2_probe.cpp DEPS livemap_edge_capture)
 if(LIBCAMERA_FOUND)
-  livemap_executable(NAME libcamera_probe SOURCES device/libcamera_probe.cpp
-    DEPS livemap_edge_app PkgConfig::LIBCAMERA nlohmann_json::nlohmann_json)
-  set_target_properties(libcamera_probe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  add_test(NAME edge/capture/libcamera_vimc_test
-    COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_vimc_test.sh $<TARGET_FILE:libcamera_probe> ${CMAKE_BINARY_DIR}/tests/vimc)
-  set_tests_properties(edge/capture/libcamera_vimc_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1800)
+  livemap_device_test(edge/capture/libcamera_vimc_test libcamera_probe run_vimc_test.sh 1800
+    SOURCES device/libcamera_probe.cpp DEPS livemap_edge_app PkgConfig::LIBCAMERA)
 endif()
-
-# Opt-in (labels device;slow): the appliance on gpio-sim lines through the libgpiod backend.
 if(LIVEMAP_HAVE_LIBGPIOD)
-  livemap_executable(NAME gpio_probe SOURCES device/gpio_probe.cpp
-    DEPS livemap_edge_appliance PkgConfig::LIBGPIOD nlohmann_json::nlohmann_json)
-  set_target_properties(gpio_probe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  add_test(NAME edge/appliance/gpiosim_test
-    COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_gpiosim_test.sh $<TARGET_FILE:gpio_probe> ${CMAKE_BINARY_DIR}/tests/gpiosim)
-  set_tests_properties(edge/appliance/gpiosim_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 1200)
+  livemap_device_test(edge/appliance/gpiosim_test gpio_probe run_gpiosim_test.sh 1200
+    SOURCES device/gpio_probe.cpp DEPS livemap_edge_appliance PkgConfig::LIBGPIOD)
 endif()
 
 # Opt-in: the map page in headless Chromium (ctest -L browser; needs LIVEMAP_WITH_BROWSER=1

@@ -6,6 +6,8 @@
 #   guest_kernel WORK              sets GUEST_KERNEL, GUEST_MODDIR, GUEST_KVER
 #   guest_oot_module NAME WORK     builds vimc, gpio-sim or this tree's refuse_bias test module
 #                                  (tests/device/kmod) out of tree (cached); prints the .ko
+#   guest_result LOG TAG           prints the JSON of the probe's last "TAG {json}" line, or
+#                                  fails showing the end of the console
 #   guest_boot WORK SCRIPT LOG MODULE[=PARAMS]...
 #       boots with the modules loaded in order (dependencies first), runs SCRIPT (a file on
 #       this machine) with /bin/sh inside the shared root, and powers off. MODULE is a module
@@ -172,4 +174,15 @@ guest_boot() {
   GUEST_SECONDS=$((SECONDS - started))
   grep -aq 'GUEST-INSMOD-FAILED\|GUEST-NO-HOST-ROOT' "$log" && { grep -a 'GUEST-' "$log" >&2; tail -n 30 "$log" >&2; guest_die "the guest could not load its drivers or mount the shared root"; }
   return 0
+}
+
+guest_result() {
+  local log="$1" tag="$2" line
+  line="$(grep -ao "$tag {.*}" "$log" | tail -n 1 || true)"
+  if [ -z "$line" ]; then
+    echo "device test: the probe printed no $tag line; console:" >&2
+    tail -n 60 "$log" >&2
+    exit 1
+  fi
+  echo "${line#"$tag "}"
 }

@@ -50,15 +50,10 @@ echo "gpio-sim test: the guest ran ${GUEST_SECONDS} s"
 grep -aq 'GPIOSIM-NOT-LIVE\|GPIOSIM-NO-REFUSE-MODULE' "$log" && { tail -n 40 "$log" >&2; guest_die "the gpio-sim chips could not be made"; }
 sed -n '/GPIOINFO-BEGIN/,/GPIOINFO-END/p' "$log" | tr -d '\r' | grep -v 'GPIOINFO-' || true
 named="$(sed -n '/GPIOINFO-BEGIN/,/GPIOINFO-END/p' "$log" | grep -cE '"(GPIO17|GPIO22|GPIO27|DOOR)"' || true)"
-line="$(grep -ao 'GPIO-PROBE {.*}' "$log" | tail -n 1 || true)"
-if [ -z "$line" ]; then
-  echo "gpio-sim test: the probe printed nothing; console:" >&2
-  tail -n 60 "$log" >&2
-  exit 1
-fi
-echo "$line"
+json="$(guest_result "$log" GPIO-PROBE)"
+echo "GPIO-PROBE $json"
 warned="$(grep -ac "line 'DOOR' on chip '.*': the chip refuses the pull-up bias" "$log" || true)"
-python3 - "${line#GPIO-PROBE }" "$changes" "$named" "$warned" <<'PY'
+python3 - "$json" "$changes" "$named" "$warned" <<'PY'
 import json, sys
 r = json.loads(sys.argv[1]); changes = int(sys.argv[2]); named = int(sys.argv[3]); warned = int(sys.argv[4])
 problems = []

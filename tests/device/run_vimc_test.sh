@@ -34,15 +34,10 @@ log="$work/console.log"
 guest_boot "$work" "$work/guest.sh" "$log" "$vimc"
 echo "vimc test: the guest ran ${GUEST_SECONDS} s"
 sed -n '/CAM-L-BEGIN/,/CAM-L-END/p' "$log" | tr -d '\r' | grep -v 'CAM-L-' || true
-line="$(grep -ao 'LIBCAMERA-PROBE {.*}' "$log" | tail -n 1 || true)"
-if [ -z "$line" ]; then
-  echo "vimc test: the probe printed nothing; console:" >&2
-  tail -n 60 "$log" >&2
-  exit 1
-fi
-echo "$line"
+json="$(guest_result "$log" LIBCAMERA-PROBE)"
+echo "LIBCAMERA-PROBE $json"
 cam_saw="$(sed -n '/CAM-L-BEGIN/,/CAM-L-END/p' "$log" | grep -c "platform/vimc.0 Sensor B" || true)"
-python3 - "${line#LIBCAMERA-PROBE }" "$seconds" "$cam_saw" <<'PY'
+python3 - "$json" "$seconds" "$cam_saw" <<'PY'
 import json, sys
 r = json.loads(sys.argv[1]); seconds = float(sys.argv[2]); cam_saw = int(sys.argv[3])
 problems = []

@@ -20,14 +20,8 @@ EOF
 log="$work/console.log"
 guest_boot "$work" "$work/guest.sh" "$log" "vivid=n_devs=1 node_types=0x1"
 echo "vivid test: the guest ran ${GUEST_SECONDS} s"
-line="$(grep -ao 'V4L2-PROBE {.*}' "$log" | tail -n 1 || true)"
-if [ -z "$line" ]; then
-  echo "vivid test: the probe printed nothing; console:" >&2
-  tail -n 40 "$log" >&2
-  exit 1
-fi
-echo "$line"
-json="${line#V4L2-PROBE }"
+json="$(guest_result "$log" V4L2-PROBE)"
+echo "V4L2-PROBE $json"
 python3 - "$json" <<'PY'
 import json, sys
 r = json.loads(sys.argv[1])
