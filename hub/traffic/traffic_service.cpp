@@ -114,8 +114,11 @@ Status TrafficService::update(UtcTime now) {
     std::lock_guard lock(mu_);
     snapshot_ = std::move(snap);
   }
+  // Updates come once a period, give or take the scheduler: half a period's slack, so a store
+  // period equal to the update period stores every update rather than every other one.
   const auto store_period = from_seconds(config_.store_period_s);
-  if (last_stored_ && now - *last_stored_ < store_period) return ok();
+  const auto slack = from_seconds(config_.update_period_s / 2);
+  if (last_stored_ && now - *last_stored_ + slack < store_period) return ok();
   last_stored_ = now;
   return store_.put(stored);
 }

@@ -53,6 +53,51 @@ TEST(TrafficService, AnObservedSegmentCarriesTheCamerasNumbersAndTheOthersAreInf
   (*store)->stop();
 }
 
+TEST(TrafficService, AStorePeriodEqualToTheUpdatePeriodStoresEveryUpdateDespiteJitter) {
+  test::TempDir dir;
+  FakeClock clock(UtcTime::from_ms(1'800'000'000'000));
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  ASSERT_TRUE((*store)->start());
+  auto graph = RoadGraph::parse_geojson(kGraph, "test");
+  ASSERT_TRUE(graph);
+  LiveMap live;
+  config::TrafficConfig cfg;
+  cfg.update_period_s = 1;
+  cfg.store_period_s = 1;
+  TrafficService traffic(cfg, *graph, **store, live, clock);
+  // Updates a period apart, each a little early or late, as a thread's wake-ups are.
+  std::vector<UtcTime> at;
+  UtcTime t = clock.utc_now();
+  for (const int jitter_ms : {0, -3, 2, -1, -4, 3}) {
+    t = t + std::chrono::milliseconds(1000 + jitter_ms);
+    at.push_back(t);
+    ASSERT_TRUE(traffic.update(t));
+  }
+  ASSERT_TRUE((*store)->flush());
+  for (const UtcTime u : at) {
+    auto stored = (*store)->traffic_state_at(u);
+    ASSERT_TRUE(stored) << stored.error().message;
+    ASSERT_TRUE(stored->has_value());
+    EXPECT_EQ((*stored)->t, u) << "every update stored, not every other one";
+  }
+  // A longer store period still stores at most once within it.
+  config::TrafficConfig sparse = cfg;
+  sparse.store_period_s = 3;
+  TrafficService every_third(sparse, *graph, **store, live, clock);
+  int stored_count = 0;
+  for (int i = 1; i <= 9; ++i) {
+    const UtcTime u = t + std::chrono::seconds(10 + i);
+    ASSERT_TRUE(every_third.update(u));
+    ASSERT_TRUE((*store)->flush());
+    auto s = (*store)->traffic_state_at(u);
+    ASSERT_TRUE(s);
+    if (s->has_value() && (*s)->t == u) ++stored_count;
+  }
+  EXPECT_EQ(stored_count, 3);
+  (*store)->stop();
+}
+
 TEST(TrafficService, UpdatesRunAGraceAfterEachWindowEnd) {
   const Duration minute = std::chrono::seconds(60), grace = std::chrono::seconds(5);
   const UtcTime m = UtcTime::from_ms(1'800'000'040'000 - 1'800'000'040'000 % 60'000);  // on a minute
