@@ -332,6 +332,13 @@ struct IngestConfig {
 };
 
 // Multi-camera fusion (hub/fusion): the map's objects, one per person or vehicle.
+// The camera whose counts a segment takes, instead of the best view (the camera with the
+// most objects measured in its window).
+struct CountView {
+  std::string segment;
+  std::string camera;
+};
+
 struct HubFusionConfig {
   double object_ttl_s = 3.0;          // an object no camera saw for this long dies (coasts until then)
   double confirm_single_s = 0.5;      // an object only one camera sees is shown once it has lasted this
@@ -340,6 +347,7 @@ struct HubFusionConfig {
   double offset_flag_ms = 100;
   double bias_flag_m = 0.3;
   double check_horizon_s = 60;
+  std::vector<CountView> count_views;
 };
 
 struct HubConfig {

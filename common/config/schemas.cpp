@@ -1,4 +1,6 @@
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -801,6 +803,18 @@ const Schema<MqttConfig>& mqtt_schema() {
   return schema;
 }
 
+const Schema<CountView>& count_view_schema() {
+  static const Schema<CountView> schema = [] {
+    Schema<CountView> s("count_view", "A segment whose counts come from one camera.");
+    s.text(&CountView::segment, {.key = "segment", .required = true, .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                 .description = "The road-graph segment."});
+    s.text(&CountView::camera, {.key = "camera", .required = true, .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                .description = "The camera whose count, flow, density and occupancy the segment takes, live and in its history, whenever that camera has a window for it; otherwise the best view is taken."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HubFusionConfig>& hub_fusion_schema() {
   static const Schema<HubFusionConfig> schema = [] {
     Schema<HubFusionConfig> s("fusion", "Multi-camera fusion: the cameras' tracks of one person or vehicle become one object on the map (hub/fusion/README.md).");
@@ -818,6 +832,19 @@ const Schema<HubFusionConfig>& hub_fusion_schema() {
                                              .description = "A camera whose estimated position bias exceeds this is flagged in /api/v1/cameras (its calibration is off)."});
     s.number(&HubFusionConfig::check_horizon_s, {.key = "check_horizon_s", .unit = "s", .min = 5, .max = 86'400, .def = 60,
                                                  .description = "Memory of the clock-offset and bias estimates (exponential forgetting)."});
+    s.list(&HubFusionConfig::count_views, count_view_schema(),
+           {.key = "count_views", .max_items = 100'000,
+            .description = "Segments whose counts come from a chosen camera rather than the best view (the camera with the most objects measured in the window), for a view known to count better (less occlusion, a better angle)."});
+    s.check([](const HubFusionConfig& f, const std::string&, const auto& fail) {
+      std::map<std::string, std::size_t> seen;
+      for (std::size_t i = 0; i < f.count_views.size(); ++i) {
+        auto [it, fresh] = seen.emplace(f.count_views[i].segment, i);
+        if (!fresh) {
+          fail(fmt::format("count_views[{}].segment", i),
+               fmt::format("duplicates count_views[{}].segment \"{}\": a segment takes one camera's counts", it->second, f.count_views[i].segment));
+        }
+      }
+    });
     return s;
   }();
   return schema;
@@ -881,6 +908,15 @@ const Schema<HubConfig>& hub_schema() {
         for (std::size_t j = 0; j < i; ++j) {
           if (h.cameras[i].id == h.cameras[j].id) {
             fail(fmt::format("cameras[{}].id", i), "duplicates cameras[" + std::to_string(j) + "].id \"" + h.cameras[i].id + "\"");
+          }
+        }
+      }
+      // A chosen view must be a camera the hub accepts records from (when it keeps a registry).
+      if (!h.cameras.empty()) {
+        for (std::size_t i = 0; i < h.fusion.count_views.size(); ++i) {
+          const auto& v = h.fusion.count_views[i];
+          if (std::none_of(h.cameras.begin(), h.cameras.end(), [&](const RegisteredCamera& c) { return c.id == v.camera; })) {
+            fail(fmt::format("fusion.count_views[{}].camera", i), "\"" + v.camera + "\" is not in cameras");
           }
         }
       }

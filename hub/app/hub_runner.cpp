@@ -1,7 +1,10 @@
 #include "hub/app/hub_runner.hpp"
 
 #include <fstream>
+#include <map>
 #include <sstream>
+
+#include <fmt/format.h>
 
 #include "common/core/paths.hpp"
 #include "hub/api/api.hpp"
@@ -105,9 +108,12 @@ bool loopback(const std::string& address) {
 Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& config, const Clock& clock) {
   std::unique_ptr<HubRunner> h(new HubRunner(config, clock));
   const auto& r = config.database.retention;
+  std::map<std::string, std::string> count_views;
+  for (const auto& v : config.fusion.count_views) count_views[v.segment] = v.camera;
   auto store = open_sqlite_store({.path = config.database.path,
                                   .retention = {.raw = days(r.raw_days), .rollup_1m = days(r.rollup_1m_days),
-                                                .rollup_15m = days(r.rollup_15m_days), .health = days(r.health_days)}},
+                                                .rollup_15m = days(r.rollup_15m_days), .health = days(r.health_days)},
+                                  .count_views = count_views},
                                  clock);
   if (!store) return std::move(store).error().with_context("database");
   h->store_ = std::move(*store);
@@ -119,6 +125,14 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     h->graph_ = std::move(*graph);
     if (report.ways) h->log_->info("road graph from OpenStreetMap: {}", report.summary());
     for (const auto& w : report.warnings) h->log_->warn("road graph: {}", w);
+  }
+  for (std::size_t i = 0; i < config.fusion.count_views.size(); ++i) {
+    const auto& v = config.fusion.count_views[i];
+    if (!h->graph_.find(v.segment)) {
+      return make_error(ErrorCode::kInvalidArgument,
+                        fmt::format("fusion.count_views[{}].segment: \"{}\" is not a segment of the road graph{}", i, v.segment,
+                                    config.road_graph.empty() ? " (no road_graph is configured)" : " " + config.road_graph.string()));
+    }
   }
   auto projection = geometry::SiteProjection::create(config.site);
   if (!projection) return std::move(projection).error().with_context("site");
@@ -144,6 +158,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   // One second over the edge's limit: its rotation happens on the frame after the limit.
   h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera,
                                        from_seconds(config.privacy.max_track_id_age_s + 1.0), fusion);
+  h->live_->set_count_views(count_views);
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);

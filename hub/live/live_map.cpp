@@ -5,7 +5,8 @@
 
 namespace livemap::hub {
 
-SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs) {
+SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs,
+                  const std::string& count_camera) {
   SegmentState s;
   s.segment_id = segment_id;
   if (obs.empty()) return s;
@@ -14,6 +15,7 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
   UtcTime newest_end;
   for (const auto& [o, t] : obs) newest_end = std::max(newest_end, o.window_start + o.window);
   const SegmentObservation* best = nullptr;
+  const SegmentObservation* chosen = nullptr;
   double speed_n = 0, speed2_n = 0;
   for (const auto& [o, t] : obs) {
     const UtcTime end = o.window_start + o.window;
@@ -31,11 +33,13 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
         (o.samples == best->samples && o.count == best->count && o.camera_id < best->camera_id)) {
       best = &o;
     }
+    if (!count_camera.empty() && o.camera_id == count_camera) chosen = &o;
     // Speeds of the same vehicles from two views are samples of one mean: pooled.
     s.samples += o.samples;
     speed_n += o.speed_mean_mps * o.samples;
     speed2_n += (o.speed_sd_mps * o.speed_sd_mps + o.speed_mean_mps * o.speed_mean_mps) * o.samples;
   }
+  if (chosen) best = chosen;
   if (best) {
     s.count_camera = best->camera_id;
     s.count = best->count;
@@ -59,6 +63,15 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
 
 LiveMap::LiveMap(Duration object_ttl, std::size_t max_objects_per_camera, Duration max_track_id_age, fusion::FusionConfig fusion)
     : object_ttl_(object_ttl), max_objects_per_camera_(max_objects_per_camera), max_track_id_age_(max_track_id_age), fusion_(fusion) {}
+
+void LiveMap::set_count_views(std::map<std::string, std::string> views) {
+  std::lock_guard lock(mu_);
+  count_views_ = std::move(views);
+  for (const auto& [segment, camera] : count_views_) {
+    if (segments_.contains(segment)) dirty_segments_.insert(segment);
+  }
+  ++version_;
+}
 
 bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
   std::lock_guard lock(mu_);
@@ -123,7 +136,8 @@ uint64_t LiveMap::objects_refused() const {
 SegmentState LiveMap::fused_locked(const std::string& id) const {
   std::vector<std::pair<SegmentObservation, UtcTime>> obs;
   for (const auto& [camera, entry] : segments_.at(id)) obs.push_back(entry);
-  return hub::fuse(id, obs);  // the segment fusion, not the member
+  const auto view = count_views_.find(id);
+  return hub::fuse(id, obs, view == count_views_.end() ? std::string() : view->second);  // the segment fusion, not the member
 }
 
 std::vector<SegmentState> LiveMap::segments() const {

@@ -40,10 +40,12 @@ struct SegmentState {
   uint64_t samples = 0;
 };
 
-// Fuses observations of one segment: the count, the flow, density and occupancy of the best
-// view (the camera that measured the most objects), never a sum over cameras; a
+// Fuses observations of one segment: the count, the flow, density and occupancy of one view,
+// never a sum over cameras: `count_camera` when it has a current window (a view chosen in
+// fusion.count_views), else the best view (the camera that measured the most objects); a
 // sample-weighted mean speed with a pooled spread over all of them. Pure, for tests.
-SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs);
+SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs,
+                  const std::string& count_camera = {});
 
 struct LiveObject {
   ObjectState state;
@@ -77,6 +79,8 @@ class LiveMap {
   // privacy.max_track_id_age_s) leaves the map and is not taken again (counted); 0: no limit.
   explicit LiveMap(Duration object_ttl = std::chrono::seconds(3), std::size_t max_objects_per_camera = 2000,
                    Duration max_track_id_age = Duration::zero(), fusion::FusionConfig fusion = {});
+  // Segments whose counts come from a chosen camera (segment → camera; fusion.count_views).
+  void set_count_views(std::map<std::string, std::string> views);
 
   // An observation newer than the camera's current one for that segment replaces it; an
   // older one (a replay) is ignored. Returns whether it changed the live state.
@@ -117,6 +121,7 @@ class LiveMap {
   std::deque<ObjectKey> retired_order_;
   uint64_t objects_over_age_ = 0;
   std::set<std::string> dirty_segments_;
+  std::map<std::string, std::string> count_views_;  // segment → camera whose counts it takes
   fusion::Fusion fusion_;
   std::map<uint64_t, LiveFused> fused_;
   std::set<uint64_t> dirty_fused_, gone_fused_;

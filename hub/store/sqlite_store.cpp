@@ -340,17 +340,21 @@ class SqliteStore final : public Store {
     }
     const int64_t step_ms = std::chrono::duration_cast<std::chrono::milliseconds>(step).count();
     auto s = reader_.prepare(fmt::format(
-        // Per step and camera first, then one camera per step: the best view (the most
-        // objects measured; SQLite takes the other columns from the row with the MAX), so a
-        // segment seen by two cameras counts once.
+        // Per step and camera first, then one camera per step: the chosen view when it has
+        // a row (?6, fusion.count_views), else the best view (the most objects measured;
+        // SQLite takes the other columns from the row with the MAX), so a segment seen by two
+        // cameras counts once.
         "WITH per_camera AS (SELECT (bucket_ms / ?1) * ?1 AS b, camera_id, SUM(observations) AS o, SUM(count) AS c,"
         " SUM(window_ms) AS w, SUM(flow_w) AS fw, SUM(density_w) AS dw, SUM(occupancy_w) AS ow, SUM(samples) AS n,"
         " SUM(speed_n) AS sn, SUM(speed2_n) AS s2 FROM {}"
         " WHERE segment_id = ?2 AND bucket_ms >= ?3 AND bucket_ms < ?4 GROUP BY b, camera_id)"
-        " SELECT b, o, c, w, fw, dw, ow, n, sn, s2, MAX(n * 1000000 + c) FROM per_camera GROUP BY b ORDER BY b LIMIT ?5",
+        " SELECT b, o, c, w, fw, dw, ow, n, sn, s2, MAX((camera_id = ?6) * 1000000000000000000 + n * 1000000 + c)"
+        " FROM per_camera GROUP BY b ORDER BY b LIMIT ?5",
         source == SeriesSource::kRollup1m ? "segment_1m" : "segment_15m"));
     if (!s) return std::move(s).error();
-    s->bind(1, step_ms).bind(2, segment_id).bind(3, from.ms()).bind(4, to.ms()).bind(5, static_cast<int64_t>(limit));
+    const auto view = options_.count_views.find(segment_id);
+    s->bind(1, step_ms).bind(2, segment_id).bind(3, from.ms()).bind(4, to.ms()).bind(5, static_cast<int64_t>(limit))
+        .bind(6, view == options_.count_views.end() ? std::string() : view->second);
     if (auto st = s->each_row([&] {
       SegmentPoint p;
       p.t = UtcTime::from_ms(s->column_int(0));

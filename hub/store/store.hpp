@@ -174,6 +174,9 @@ struct SqliteStoreOptions {
   Duration full_retry = std::chrono::seconds(1);  // disk full: checkpoint and retry this often
   std::size_t max_batch = 20'000;     // writes per transaction
   RetentionPolicy retention;
+  // Segments whose rollup series take a chosen camera's counts rather than the best view's
+  // (segment → camera; fusion.count_views).
+  std::map<std::string, std::string> count_views;
 };
 
 // Opens the database, runs migrations. Threads start in start().

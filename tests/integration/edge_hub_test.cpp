@@ -209,6 +209,17 @@ TEST_F(EdgeHubTest, BadConfigsAreRefusedWithTheReason) {
   EXPECT_EQ(*rc2, 1);
   EXPECT_NE(test::read_file(dir / "corrupt.log").find("not-a-db.sqlite3"), std::string::npos) << test::read_file(dir / "corrupt.log");
   EXPECT_EQ(test::read_file(dir / "not-a-db.sqlite3"), "definitely not sqlite") << "the hub must not overwrite it";
+
+  // A chosen count view on a segment the road graph does not have.
+  std::vector<std::string> views = hub_args();
+  views.insert(views.end(), {"--set", "fusion.count_views=[{segment: no-such-segment, camera: pets-view001}]"});
+  test::Process no_segment(test::bin_dir() / "livemap-hub", views, dir / "no-segment.log");
+  auto rc3 = no_segment.wait(10s);
+  ASSERT_TRUE(rc3);
+  EXPECT_NE(*rc3, 0);
+  EXPECT_NE(test::read_file(dir / "no-segment.log").find("fusion.count_views[0].segment: \"no-such-segment\" is not a segment of the road graph"),
+            std::string::npos)
+      << test::read_file(dir / "no-segment.log");
 }
 
 }  // namespace

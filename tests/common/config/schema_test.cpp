@@ -177,6 +177,20 @@ TEST(HubConfig, ExampleLoadsAndDuplicateCamerasAreRefused) {
   auto dup = load_hub(test::source_dir() / "config/hub.yaml", {"cameras=[{id: a}, {id: a}]"});
   ASSERT_FALSE(dup);
   EXPECT_NE(dup.error().message.find("cameras[1].id: duplicates cameras[0].id \"a\""), std::string::npos);
+  // Chosen count views: one camera per segment, and a camera the hub accepts.
+  auto views = load_hub(test::source_dir() / "config/hub.yaml", {"cameras=[{id: a}, {id: b}]", "fusion.count_views=[{segment: s1, camera: b}]"});
+  ASSERT_TRUE(views) << views.error().message;
+  ASSERT_EQ(views->fusion.count_views.size(), 1u);
+  EXPECT_EQ(views->fusion.count_views[0].camera, "b");
+  auto twice = load_hub(test::source_dir() / "config/hub.yaml",
+                        {"cameras=[{id: a}, {id: b}]", "fusion.count_views=[{segment: s1, camera: a}, {segment: s1, camera: b}]"});
+  ASSERT_FALSE(twice);
+  EXPECT_NE(twice.error().message.find("count_views[1].segment: duplicates count_views[0].segment \"s1\""), std::string::npos)
+      << twice.error().message;
+  auto stranger = load_hub(test::source_dir() / "config/hub.yaml", {"cameras=[{id: a}]", "fusion.count_views=[{segment: s1, camera: z}]"});
+  ASSERT_FALSE(stranger);
+  EXPECT_NE(stranger.error().message.find("fusion.count_views[0].camera: \"z\" is not in cameras"), std::string::npos)
+      << stranger.error().message;
 }
 
 TEST(CameraConfig, SkyCameraNeedsItsCircleOrMaskAndAPosition) {

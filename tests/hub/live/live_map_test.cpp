@@ -50,6 +50,34 @@ TEST(Fuse, OverlappingCamerasCountOnceAndStaleOnesAreLeftOut) {
   EXPECT_DOUBLE_EQ(t2.flow_vph, 900);
 }
 
+TEST(Fuse, AChosenViewCountsWhenItHasACurrentWindow) {
+  const UtcTime t = UtcTime::from_ms(1'000'000);
+  // b measures more, but the segment takes a's counts (fusion.count_views); speeds stay pooled.
+  SegmentState s = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1000, 900, 14, 2, 30), t}}, "a");
+  EXPECT_EQ(s.count_camera, "a");
+  EXPECT_EQ(s.count, 10u);
+  EXPECT_DOUBLE_EQ(s.flow_vph, 600);
+  EXPECT_DOUBLE_EQ(s.speed_mps, (10 * 10 + 14 * 30) / 40.0);
+  // The chosen camera's window is two windows old: the best current view counts.
+  SegmentState stale = fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1180, 900, 14, 2, 30), t}}, "a");
+  EXPECT_EQ(stale.count_camera, "b");
+  // A chosen camera that does not see the segment changes nothing.
+  EXPECT_EQ(fuse("s1", {{obs("a", 1000, 600, 10, 1, 10), t}, {obs("b", 1000, 900, 14, 2, 30), t}}, "z").count_camera, "b");
+}
+
+TEST(LiveMap, CountViewsApplyToTheLiveSegmentsAtOnce) {
+  LiveMap live;
+  ASSERT_TRUE(live.on_segment(obs("a", 1000, 600, 10, 1, 10), UtcTime::from_ms(1'000'000)));
+  ASSERT_TRUE(live.on_segment(obs("b", 1000, 900, 14, 2, 30), UtcTime::from_ms(1'000'000)));
+  (void)live.take_changes(MonoTime{});
+  ASSERT_EQ(live.segment("s1")->count_camera, "b");
+  live.set_count_views({{"s1", "a"}});
+  EXPECT_EQ(live.segment("s1")->count_camera, "a");
+  const auto changes = live.take_changes(MonoTime{});
+  ASSERT_EQ(changes.segments.size(), 1u) << "the changed segment goes out to the stream";
+  EXPECT_EQ(changes.segments[0].count, 10u);
+}
+
 const LonLatFn kLonLat = [](double x, double y) { return std::optional<std::pair<double, double>>({x / 1000, y / 1000}); };
 
 fusion::FusionConfig shown_at_once() {

@@ -441,6 +441,37 @@ TEST(SqliteStore, RollupsMergeWindowsExactlyAndCountASegmentOnce) {
   (*store)->stop();
 }
 
+TEST(SqliteStore, AChosenViewGivesTheSeriesItsCountsWhereItHasThem) {
+  test::TempDir dir;
+  FakeClock clock;
+  // s1 takes cam-b's counts (fusion.count_views), though cam-a measures more.
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3", .count_views = {{"s1", "cam-b"}}}, clock);
+  ASSERT_TRUE(store);
+  ASSERT_TRUE((*store)->start());
+  const int64_t t0 = 1'700'000'100'000 - 1'700'000'100'000 % 900'000;
+  ASSERT_TRUE((*store)->put(segment("cam-a", 1, "s1", t0, 600, 10, 1, 8), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-b", 1, "s1", t0, 500, 9, 1, 3), clock.utc_now()));
+  // The next minute only cam-a saw: its view, the chosen one having no row.
+  ASSERT_TRUE((*store)->put(segment("cam-a", 2, "s1", t0 + 60'000, 1200, 14, 1, 8), clock.utc_now()));
+  // s2 has no chosen view: the best one.
+  ASSERT_TRUE((*store)->put(segment("cam-a", 3, "s2", t0, 600, 10, 1, 8), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(segment("cam-b", 2, "s2", t0, 500, 9, 1, 3), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  auto s1 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
+                                     std::chrono::minutes(1), 100);
+  ASSERT_TRUE(s1) << s1.error().message;
+  ASSERT_EQ(s1->size(), 2u);
+  EXPECT_DOUBLE_EQ((*s1)[0].flow_vph, 500) << "cam-b's window, though cam-a measured more";
+  EXPECT_EQ((*s1)[0].samples, 3u);
+  EXPECT_DOUBLE_EQ((*s1)[1].flow_vph, 1200) << "where cam-b has no window, the best view";
+  auto s2 = (*store)->segment_series("s2", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
+                                     std::chrono::minutes(1), 100);
+  ASSERT_TRUE(s2);
+  ASSERT_EQ(s2->size(), 1u);
+  EXPECT_DOUBLE_EQ((*s2)[0].flow_vph, 600) << "no chosen view: the best (cam-a, 8 objects against 3)";
+  (*store)->stop();
+}
+
 TEST(SqliteStore, RetentionDeletesOnlyWhatIsOlderThanThePolicy) {
   test::TempDir dir;
   FakeClock clock;
