@@ -155,14 +155,15 @@ guest_boot() {
     # The machine's root, read-only, with the guest's own kernel file systems over it.
     echo 'mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=262144,cache=loose hostroot /host || echo GUEST-NO-HOST-ROOT'
     echo 'mount -t proc proc /host/proc; mount -t sysfs sys /host/sys; mount -t devtmpfs dev /host/dev'
-    echo 'mount -t tmpfs tmp /host/tmp; mount -t tmpfs run /host/run'
+    # /tmp stays the machine's (read-only): a build tree may live there. Scratch goes in /run.
+    echo 'mount -t tmpfs run /host/run'
     echo '[ -d /host/sys/kernel/config ] && mount -t configfs configfs /host/sys/kernel/config 2>/dev/null'
     echo 'mount -t tracefs tracefs /host/sys/kernel/tracing 2>/dev/null'
-    echo 'cp /test.sh /host/tmp/test.sh; cp /bin/busybox /host/tmp/busybox'
+    echo 'cp /test.sh /host/run/test.sh; cp /bin/busybox /host/run/busybox'
     echo 'echo GUEST-START'
     # The shared root becomes the root (not a chroot: udevd refuses to run in one), and the
     # test's shell PID 1.
-    echo 'exec switch_root /host /tmp/busybox sh -c "/bin/sh /tmp/test.sh; echo GUEST-EXIT \$?; /tmp/busybox poweroff -f"'
+    echo 'exec switch_root /host /run/busybox sh -c "/bin/sh /run/test.sh; echo GUEST-EXIT \$?; /run/busybox poweroff -f"'
   } >"$root/init"
   chmod +x "$root/init"
   (cd "$root" && find . | cpio -o -H newc --quiet) >"$work/initramfs.cpio"

@@ -41,8 +41,8 @@ echo "GPIOINFO-BEGIN"
 gpioinfo pinctrl-rp1 | grep -E 'GPIO(17|22|27)'
 gpioinfo livemap-no-pull | grep DOOR
 echo "GPIOINFO-END"
-sed 's/^tamper_switch:.*/tamper_switch: {chip: livemap-no-pull, line: DOOR}/' "$profile" >/tmp/no-pull.yaml
-"$probe" "$profile" /sys/devices/platform/\$dev/\$chip0 /tmp/no-pull.yaml /sys/devices/platform/\$dev/\$chip1 "$seconds" "$changes"
+sed 's/^tamper_switch:.*/tamper_switch: {chip: livemap-no-pull, line: DOOR}/' "$profile" >/run/no-pull.yaml
+"$probe" "$profile" /sys/devices/platform/\$dev/\$chip0 /run/no-pull.yaml /sys/devices/platform/\$dev/\$chip1 "$seconds" "$changes"
 EOF
 log="$work/console.log"
 guest_boot "$work" "$work/guest.sh" "$log" "$sim"
