@@ -15,16 +15,30 @@ const char* kGraph = R"({"type": "FeatureCollection", "features": [
   {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9413, 51.4388], [-0.9401, 51.4388]]}, "properties": {"id": "s2", "from": "b", "to": "c"}},
   {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9401, 51.4388], [-0.9389, 51.4388]]}, "properties": {"id": "s3", "from": "c", "to": "d"}}]})";
 
-TEST(TrafficService, AnObservedSegmentCarriesTheCamerasNumbersAndTheOthersAreInferred) {
+// A database on disk, the three-block street and an empty live map.
+class TrafficServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto s = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+    ASSERT_TRUE(s) << s.error().message;
+    store = std::move(*s);
+    ASSERT_TRUE(store->start());
+    auto g = RoadGraph::parse_geojson(kGraph, "test");
+    ASSERT_TRUE(g) << g.error().message;
+    graph = std::move(*g);
+  }
+  void TearDown() override {
+    if (store) store->stop();
+  }
   test::TempDir dir;
-  FakeClock clock(UtcTime::from_ms(1'800'000'000'000));
-  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
-  ASSERT_TRUE(store);
-  ASSERT_TRUE((*store)->start());
-  auto graph = RoadGraph::parse_geojson(kGraph, "test");
-  ASSERT_TRUE(graph) << graph.error().message;
+  FakeClock clock{UtcTime::from_ms(1'800'000'000'000)};
+  std::unique_ptr<Store> store;
+  RoadGraph graph;
   LiveMap live;
-  TrafficService traffic({}, *graph, **store, live, clock);
+};
+
+TEST_F(TrafficServiceTest, AnObservedSegmentCarriesTheCamerasNumbersAndTheOthersAreInferred) {
+  TrafficService traffic({}, graph, *store, live, clock);
   // Nine vehicles in a minute: 540 veh/h, with a Poisson standard error of 180 veh/h. With no
   // history the model's prior is far from it, so its posterior for s1 would be another number.
   const UtcTime start = clock.utc_now() - std::chrono::seconds(60);
@@ -50,22 +64,13 @@ TEST(TrafficService, AnObservedSegmentCarriesTheCamerasNumbersAndTheOthersAreInf
     EXPECT_FALSE(e->observed) << id;
     EXPECT_NEAR(e->flow_vph, seen.flow_vph, 3 * std::max(e->flow_sd_vph, seen.flow_sd_vph)) << id;
   }
-  (*store)->stop();
 }
 
-TEST(TrafficService, AStorePeriodEqualToTheUpdatePeriodStoresEveryUpdateDespiteJitter) {
-  test::TempDir dir;
-  FakeClock clock(UtcTime::from_ms(1'800'000'000'000));
-  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
-  ASSERT_TRUE(store);
-  ASSERT_TRUE((*store)->start());
-  auto graph = RoadGraph::parse_geojson(kGraph, "test");
-  ASSERT_TRUE(graph);
-  LiveMap live;
+TEST_F(TrafficServiceTest, AStorePeriodEqualToTheUpdatePeriodStoresEveryUpdateDespiteJitter) {
   config::TrafficConfig cfg;
   cfg.update_period_s = 1;
   cfg.store_period_s = 1;
-  TrafficService traffic(cfg, *graph, **store, live, clock);
+  TrafficService traffic(cfg, graph, *store, live, clock);
   // Updates a period apart, each a little early or late, as a thread's wake-ups are.
   std::vector<UtcTime> at;
   UtcTime t = clock.utc_now();
@@ -74,9 +79,9 @@ TEST(TrafficService, AStorePeriodEqualToTheUpdatePeriodStoresEveryUpdateDespiteJ
     at.push_back(t);
     ASSERT_TRUE(traffic.update(t));
   }
-  ASSERT_TRUE((*store)->flush());
+  ASSERT_TRUE(store->flush());
   for (const UtcTime u : at) {
-    auto stored = (*store)->traffic_state_at(u);
+    auto stored = store->traffic_state_at(u);
     ASSERT_TRUE(stored) << stored.error().message;
     ASSERT_TRUE(stored->has_value());
     EXPECT_EQ((*stored)->t, u) << "every update stored, not every other one";
@@ -84,18 +89,17 @@ TEST(TrafficService, AStorePeriodEqualToTheUpdatePeriodStoresEveryUpdateDespiteJ
   // A longer store period still stores at most once within it.
   config::TrafficConfig sparse = cfg;
   sparse.store_period_s = 3;
-  TrafficService every_third(sparse, *graph, **store, live, clock);
+  TrafficService every_third(sparse, graph, *store, live, clock);
   int stored_count = 0;
   for (int i = 1; i <= 9; ++i) {
     const UtcTime u = t + std::chrono::seconds(10 + i);
     ASSERT_TRUE(every_third.update(u));
-    ASSERT_TRUE((*store)->flush());
-    auto s = (*store)->traffic_state_at(u);
+    ASSERT_TRUE(store->flush());
+    auto s = store->traffic_state_at(u);
     ASSERT_TRUE(s);
     if (s->has_value() && (*s)->t == u) ++stored_count;
   }
   EXPECT_EQ(stored_count, 3);
-  (*store)->stop();
 }
 
 TEST(TrafficService, UpdatesRunAGraceAfterEachWindowEnd) {
