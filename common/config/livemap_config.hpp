@@ -85,6 +85,7 @@ struct GeorefConfig {
   double max_range_m = 500;
   std::filesystem::path cache_dir;  // lookup-table cache; empty: no cache
   int threads = 0;                  // table build threads; 0: all cores
+  double coverage_min_person_px = 24;  // the coverage (CameraInfo) ends where a standing person is shorter
 };
 
 struct HealthConfig {
@@ -347,6 +348,7 @@ struct HubFusionConfig {
   double offset_flag_ms = 100;
   double bias_flag_m = 0.3;
   double check_horizon_s = 60;
+  double coverage_margin_m = 5;       // samples further outside their camera's coverage are refused
   std::vector<CountView> count_views;
 };
 

@@ -168,6 +168,8 @@ const Schema<GeorefConfig>& georef_schema() {
                                       .description = "Where the table is cached, keyed by camera and DSM content; empty: no cache."});
     s.number(&GeorefConfig::threads, {.key = "threads", .min = 0, .max = 64, .def = 0,
                                       .description = "Threads building the table (0: all cores)."});
+    s.number(&GeorefConfig::coverage_min_person_px, {.key = "coverage_min_person_px", .unit = "px", .min = 1, .max = 1000, .def = 24,
+                                                     .description = "The ground coverage sent to the hub (CameraInfo) ends where a standing 1.7 m person would be shorter than this in the image: the detector finds no one smaller."});
     return s;
   }();
   return schema;
@@ -832,6 +834,8 @@ const Schema<HubFusionConfig>& hub_fusion_schema() {
                                              .description = "A camera whose estimated position bias exceeds this is flagged in /api/v1/cameras (its calibration is off)."});
     s.number(&HubFusionConfig::check_horizon_s, {.key = "check_horizon_s", .unit = "s", .min = 5, .max = 86'400, .def = 60,
                                                  .description = "Memory of the clock-offset and bias estimates (exponential forgetting)."});
+    s.number(&HubFusionConfig::coverage_margin_m, {.key = "coverage_margin_m", .unit = "m", .min = 0, .max = 10'000, .def = 5,
+                                                   .description = "A live object further than this outside its own camera's ground coverage (CameraInfo) is kept out of fusion and counted per camera: the camera cannot see there, so its calibration or its records are wrong."});
     s.list(&HubFusionConfig::count_views, count_view_schema(),
            {.key = "count_views", .max_items = 100'000,
             .description = "Segments whose counts come from a chosen camera rather than the best view (the camera with the most objects measured in the window), for a view known to count better (less occlusion, a better angle)."});

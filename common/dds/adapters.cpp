@@ -366,6 +366,77 @@ Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in) {
   return u.done(std::move(out));
 }
 
+Status to_wire(const CameraInfo& in, livemap_wire_CameraInfo& out, WireStorage& storage) {
+  Pack p;
+  out = {};
+  p.id(in.camera_id, out.camera_id, "camera_id");
+  out.schema_version = kRecordSchemaVersion;
+  out.t_sent_ms = p.ms(in.t_sent);
+  out.has_pose = in.pose.has_value();
+  if (in.pose) {
+    const CameraPose& c = *in.pose;
+    out.x_mm = p.fix<int32_t>(c.position_in_site_m.x, 1000, "pose.x");
+    out.y_mm = p.fix<int32_t>(c.position_in_site_m.y, 1000, "pose.y");
+    out.z_mm = p.fix<int32_t>(c.position_in_site_m.z, 1000, "pose.z");
+    const double yaw = std::fmod(std::fmod(c.yaw_deg, 360.0) + 360.0, 360.0);
+    out.yaw_cdeg = static_cast<uint16_t>(p.fix<uint16_t>(yaw, 100, "pose.yaw") % 36000);
+    if (!(std::fabs(c.pitch_deg) <= 90)) p.fail(fmt::format("pose.pitch {} is outside -90..90 degrees", c.pitch_deg));
+    if (!(std::fabs(c.roll_deg) <= 180)) p.fail(fmt::format("pose.roll {} is outside -180..180 degrees", c.roll_deg));
+    out.pitch_cdeg = p.fix<int16_t>(c.pitch_deg, 100, "pose.pitch");
+    out.roll_cdeg = p.fix<int16_t>(c.roll_deg, 100, "pose.roll");
+  }
+  if (!(in.hfov_deg >= 0 && in.hfov_deg < 360 && in.vfov_deg >= 0 && in.vfov_deg < 360)) {
+    p.fail(fmt::format("field of view {} x {} degrees is outside 0..360", in.hfov_deg, in.vfov_deg));
+  }
+  out.hfov_cdeg = p.fix<uint16_t>(in.hfov_deg, 100, "hfov");
+  out.vfov_cdeg = p.fix<uint16_t>(in.vfov_deg, 100, "vfov");
+  out.width_px = p.fix<uint16_t>(in.width_px, 1, "width_px");
+  out.height_px = p.fix<uint16_t>(in.height_px, 1, "height_px");
+  out.fps_milli = p.fix<uint32_t>(in.fps, 1000, "fps");
+  out.geometry_hash = in.geometry_hash;
+  out.coverage_area_m2 = p.fix<uint32_t>(in.coverage_area_m2, 1, "coverage_area");
+  const std::size_t n = in.coverage_in_site_m.size();
+  if (n > kCameraCoverageMaxPoints) return make_error(ErrorCode::kOutOfRange, fmt::format("coverage has {} points, more than {}", n, kCameraCoverageMaxPoints));
+  if (n == 1 || n == 2) return make_error(ErrorCode::kOutOfRange, fmt::format("coverage has {} points: a ring needs at least 3", n));
+  storage.coverage.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    storage.coverage[i].x_mm = p.fix<int32_t>(in.coverage_in_site_m[i].x, 1000, "coverage.x");
+    storage.coverage[i].y_mm = p.fix<int32_t>(in.coverage_in_site_m[i].y, 1000, "coverage.y");
+  }
+  out.coverage._maximum = out.coverage._length = static_cast<uint32_t>(n);
+  out.coverage._buffer = storage.coverage.data();
+  out.coverage._release = false;
+  return p.status();
+}
+
+Result<CameraInfo> from_wire(const livemap_wire_CameraInfo& in) {
+  Unpack u;
+  CameraInfo out;
+  out.camera_id = u.id(in.camera_id, "camera_id");
+  u.version(in.schema_version);
+  out.t_sent = u.time(in.t_sent_ms, "t_sent_ms");
+  if (flag(in.has_pose)) {
+    if (in.yaw_cdeg >= 36000) u.fail(fmt::format("yaw {} cdeg is out of range", in.yaw_cdeg));
+    if (in.pitch_cdeg < -9000 || in.pitch_cdeg > 9000) u.fail(fmt::format("pitch {} cdeg is outside -9000..9000", in.pitch_cdeg));
+    if (in.roll_cdeg < -18000 || in.roll_cdeg > 18000) u.fail(fmt::format("roll {} cdeg is outside -18000..18000", in.roll_cdeg));
+    out.pose = CameraPose{.position_in_site_m = {in.x_mm / 1000.0, in.y_mm / 1000.0, in.z_mm / 1000.0},
+                          .yaw_deg = in.yaw_cdeg / 100.0, .pitch_deg = in.pitch_cdeg / 100.0, .roll_deg = in.roll_cdeg / 100.0};
+  }
+  if (in.hfov_cdeg >= 36000 || in.vfov_cdeg >= 36000) u.fail(fmt::format("field of view {} x {} cdeg is out of range", in.hfov_cdeg, in.vfov_cdeg));
+  out.hfov_deg = in.hfov_cdeg / 100.0;
+  out.vfov_deg = in.vfov_cdeg / 100.0;
+  out.width_px = in.width_px;
+  out.height_px = in.height_px;
+  out.fps = in.fps_milli / 1000.0;
+  out.geometry_hash = in.geometry_hash;
+  out.coverage_area_m2 = in.coverage_area_m2;
+  if (in.coverage._length == 1 || in.coverage._length == 2) u.fail(fmt::format("coverage has {} points: a ring needs at least 3", in.coverage._length));
+  for (uint32_t i = 0; i < in.coverage._length; ++i) {
+    out.coverage_in_site_m.push_back({in.coverage._buffer[i].x_mm / 1000.0, in.coverage._buffer[i].y_mm / 1000.0});
+  }
+  return u.done(std::move(out));
+}
+
 Status to_wire(const HubAck& in, livemap_wire_HubAck& out) {
   Pack p;
   out = {};

@@ -14,10 +14,14 @@
 
 namespace livemap::dds {
 
+// The most points a CameraInfo's coverage ring carries (the IDL's sequence bound).
+inline constexpr std::size_t kCameraCoverageMaxPoints = 64;
+
 // Buffers that wire samples with sequences point into; must outlive the wire sample.
 struct WireStorage {
   std::vector<livemap_wire_CloudSample> clouds;
   std::vector<livemap_wire_FootprintPoint> footprint;
+  std::vector<livemap_wire_FootprintPoint> coverage;
 };
 
 Status to_wire(const ObjectState& in, livemap_wire_ObjectState& out);
@@ -25,6 +29,7 @@ Status to_wire(const SegmentObservation& in, livemap_wire_SegmentObservation& ou
 Status to_wire(const SkyObservation& in, livemap_wire_SkyObservation& out, WireStorage& storage);
 Status to_wire(const MovableObjectEvent& in, livemap_wire_MovableObjectEvent& out, WireStorage& storage);
 Status to_wire(const EdgeHealth& in, livemap_wire_EdgeHealth& out);
+Status to_wire(const CameraInfo& in, livemap_wire_CameraInfo& out, WireStorage& storage);
 Status to_wire(const HubAck& in, livemap_wire_HubAck& out);
 
 Result<ObjectState> from_wire(const livemap_wire_ObjectState& in);
@@ -32,6 +37,7 @@ Result<SegmentObservation> from_wire(const livemap_wire_SegmentObservation& in);
 Result<SkyObservation> from_wire(const livemap_wire_SkyObservation& in);
 Result<MovableObjectEvent> from_wire(const livemap_wire_MovableObjectEvent& in);
 Result<EdgeHealth> from_wire(const livemap_wire_EdgeHealth& in);
+Result<CameraInfo> from_wire(const livemap_wire_CameraInfo& in);
 Result<HubAck> from_wire(const livemap_wire_HubAck& in);
 
 }  // namespace livemap::dds

@@ -34,6 +34,7 @@ LIVEMAP_TOPIC(livemap_wire_SegmentObservation, kTopicSegmentObservation, TopicQo
 LIVEMAP_TOPIC(livemap_wire_SkyObservation, kTopicSkyObservation, TopicQos::kEvent)
 LIVEMAP_TOPIC(livemap_wire_MovableObjectEvent, kTopicMovableObjectEvent, TopicQos::kEvent)
 LIVEMAP_TOPIC(livemap_wire_EdgeHealth, kTopicEdgeHealth, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_wire_CameraInfo, kTopicCameraInfo, TopicQos::kState)
 LIVEMAP_TOPIC(livemap_wire_HubAck, kTopicHubAck, TopicQos::kState)
 #undef LIVEMAP_TOPIC
 
@@ -152,9 +153,10 @@ struct EdgeLink::Impl {
   std::string camera_id;
   std::function<void(const HubAck&)> on_ack;
   bool batch = false;
+  std::string info_error;  // why there is no CameraInfo writer; empty: there is one
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity objects, segments, sky, movable, health, acks;
+  Entity objects, segments, sky, movable, health, info, acks;
   std::unique_ptr<ReaderLoop> loop;
 };
 
@@ -187,6 +189,9 @@ Result<std::unique_ptr<EdgeLink>> EdgeLink::open(const LinkOptions& options, std
       !st) {
     return std::move(st).error();
   }
+  // CameraInfo came after the first units were provisioned: a unit whose signed permissions
+  // predate it cannot create this writer, and runs on without it (publish says why).
+  if (auto st = assign(impl->info, make_writer<livemap_wire_CameraInfo>(pp, pub)); !st) impl->info_error = st.error().message;
   impl->loop = std::make_unique<ReaderLoop>(pp);
   Impl* raw = impl.get();
   auto st = impl->loop->attach(impl->acks.get(), [raw] {
@@ -258,6 +263,19 @@ Status EdgeLink::publish(const MovableObjectEvent& r) {
   return write(impl_->movable.get(), w, kTopicMovableObjectEvent);
 }
 
+Status EdgeLink::publish(const CameraInfo& r) {
+  livemap_wire_CameraInfo w;
+  WireStorage storage;
+  if (auto st = to_wire(r, w, storage); !st) return st;
+  if (!impl_->info_error.empty()) {
+    return make_error(ErrorCode::kUnavailable, "no CameraInfo writer (" + impl_->info_error +
+                                                   "); permissions issued before CameraInfo existed need a new identity bundle");
+  }
+  Status st = write(impl_->info.get(), w, kTopicCameraInfo);
+  if (impl_->batch) dds_write_flush(impl_->info.get());
+  return st;
+}
+
 void EdgeLink::flush() {
   if (!impl_->batch) return;
   for (const Entity* e : {&impl_->segments, &impl_->sky, &impl_->movable}) dds_write_flush(e->get());
@@ -273,7 +291,7 @@ struct HubLink::Impl {
   RecordSink* sink = nullptr;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity objects, segments, sky, movable, health, acks;
+  Entity objects, segments, sky, movable, health, info, acks;
   Entity publications;  // DDS's discovered writers (DCPSPublication)
   std::unique_ptr<ReaderLoop> loop;
   // The partition of each matched writer, by its publication handle (the reader loop's
@@ -367,6 +385,7 @@ Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, Recor
                                assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp, sub)),
                                assign(impl->movable, make_reader<livemap_wire_MovableObjectEvent>(pp, sub)),
                                assign(impl->health, make_reader<livemap_wire_EdgeHealth>(pp, sub)),
+                               assign(impl->info, make_reader<livemap_wire_CameraInfo>(pp, sub)),
                                assign(impl->acks, make_writer<livemap_wire_HubAck>(pp, impl->publisher.get()))});
       !st) {
     return std::move(st).error();
@@ -380,7 +399,8 @@ Result<std::unique_ptr<HubLink>> HubLink::open(const LinkOptions& options, Recor
                                attach_reader<livemap_wire_SegmentObservation>(loop, *impl, impl->segments.get(), sink),
                                attach_reader<livemap_wire_SkyObservation>(loop, *impl, impl->sky.get(), sink),
                                attach_reader<livemap_wire_MovableObjectEvent>(loop, *impl, impl->movable.get(), sink),
-                               attach_reader<livemap_wire_EdgeHealth>(loop, *impl, impl->health.get(), sink)});
+                               attach_reader<livemap_wire_EdgeHealth>(loop, *impl, impl->health.get(), sink),
+                               attach_reader<livemap_wire_CameraInfo>(loop, *impl, impl->info.get(), sink)});
       !st) {
     return std::move(st).error();
   }
@@ -409,7 +429,7 @@ std::vector<UnmatchedWriter> HubLink::unmatched_writers() const {
   const std::pair<const char*, dds_entity_t> readers[] = {
       {kTopicObjectState, impl_->objects.get()},         {kTopicSegmentObservation, impl_->segments.get()},
       {kTopicSkyObservation, impl_->sky.get()},          {kTopicMovableObjectEvent, impl_->movable.get()},
-      {kTopicEdgeHealth, impl_->health.get()}};
+      {kTopicEdgeHealth, impl_->health.get()},           {kTopicCameraInfo, impl_->info.get()}};
   std::map<std::string, std::set<dds_instance_handle_t>> matched;
   for (const auto& [topic, reader] : readers) {
     std::vector<dds_instance_handle_t> handles(64);
@@ -425,7 +445,7 @@ std::vector<UnmatchedWriter> HubLink::unmatched_writers() const {
   }
   std::vector<UnmatchedWriter> out;
   // Read (not take): discovery keeps one sample per writer until it goes away. A hub sees
-  // five edge writers per camera; 8192 is far beyond any one hub's site.
+  // six edge writers per camera; 8192 is far beyond any one hub's site.
   constexpr std::size_t kMaxWriters = 8192;
   std::vector<void*> samples(kMaxWriters, nullptr);
   std::vector<dds_sample_info_t> infos(kMaxWriters);

@@ -50,6 +50,7 @@ inline constexpr const char* kTopicSegmentObservation = "livemap_SegmentObservat
 inline constexpr const char* kTopicSkyObservation = "livemap_SkyObservation";
 inline constexpr const char* kTopicMovableObjectEvent = "livemap_MovableObjectEvent";
 inline constexpr const char* kTopicEdgeHealth = "livemap_EdgeHealth";
+inline constexpr const char* kTopicCameraInfo = "livemap_CameraInfo";
 inline constexpr const char* kTopicHubAck = "livemap_HubAck";
 
 // Live-object instances a hub's reader holds at most (all cameras): past it, samples of new
@@ -71,6 +72,7 @@ class EdgeLink final : public RecordPublisher {
   Status publish(const SegmentObservation& r) override;
   Status publish(const SkyObservation& r) override;
   Status publish(const MovableObjectEvent& r) override;
+  Status publish(const CameraInfo& r) override;
   bool hub_connected() const override;
   void flush() override;
 

@@ -24,6 +24,7 @@ class RecordPublisher {
   virtual Status publish(const SegmentObservation& r) = 0;
   virtual Status publish(const SkyObservation& r) = 0;
   virtual Status publish(const MovableObjectEvent& r) = 0;
+  virtual Status publish(const CameraInfo& r) = 0;
   // True while at least one hub subscribes to the reliable topics.
   virtual bool hub_connected() const = 0;
   // Sends what batching publishers hold back; a no-op for the others.
@@ -39,6 +40,7 @@ class RecordSink {
   virtual void on_record(const SegmentObservation& r) = 0;
   virtual void on_record(const SkyObservation& r) = 0;
   virtual void on_record(const MovableObjectEvent& r) = 0;
+  virtual void on_record(const CameraInfo& r) = 0;
   // A sample that arrived but cannot be converted (unknown enum value, unterminated id).
   // `origin` names its camera and, for reliable topics, its seq where the sample still
   // carries them readably (empty id, seq 0: it does not), so a reliable record can be

@@ -130,6 +130,29 @@ struct EdgeHealth {
   uint32_t clock_max_error_ms = 0;        // the kernel's maximum error estimate; 0: unknown
 };
 
+// The camera's pose in the site frame, as angles a person can read.
+struct CameraPose {
+  Vec3 position_in_site_m;  // optical centre
+  double yaw_deg = 0;       // bearing of the optical axis, clockwise from north, 0..360
+  double pitch_deg = 0;     // elevation of the optical axis; negative: looking down
+  double roll_deg = 0;      // about the axis; positive: clockwise seen from behind the camera
+};
+
+// The camera's geometry (wire: CameraInfo): sent at start and whenever it changes.
+struct CameraInfo {
+  std::string camera_id;
+  UtcTime t_sent;
+  std::optional<CameraPose> pose;  // nullopt: calibrated by a ground homography only
+  double hfov_deg = 0, vfov_deg = 0;
+  int width_px = 0, height_px = 0;
+  double fps = 0;
+  uint64_t geometry_hash = 0;
+  double coverage_area_m2 = 0;
+  // Outer ring of the ground the camera sees, counter-clockwise, without the closing point;
+  // empty: not known.
+  std::vector<Vec2> coverage_in_site_m;
+};
+
 struct HubAck {
   std::string camera_id;
   uint64_t acked_seq = 0;

@@ -1,5 +1,5 @@
 livemap_library(NAME livemap_edge_app
-  SOURCES edge_runner.cpp georeferencing.cpp sky_stage.cpp sky_cli.cpp street_pipeline.cpp replay.cpp mot_writer.cpp track_id_rotation.cpp
+  SOURCES edge_runner.cpp coverage.cpp georeferencing.cpp sky_stage.cpp sky_cli.cpp street_pipeline.cpp replay.cpp mot_writer.cpp track_id_rotation.cpp
   PUBLIC_DEPS CLI11::CLI11 livemap_core livemap_config livemap_records livemap_edge_capture livemap_edge_outbox livemap_geometry livemap_edge_sky livemap_edge_perception livemap_edge_tracking livemap_edge_measure livemap_edge_appliance
   PRIVATE_DEPS fmt::fmt opencv_imgcodecs nlohmann_json::nlohmann_json)
 

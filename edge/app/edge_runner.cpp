@@ -62,6 +62,11 @@ Status EdgeRunner::configure_street(std::unique_ptr<Georeferencing> georef) {
   street_ = std::move(*pipeline);
   street_fps_ = fps;
   log_->info("street pipeline: {}", street_->describe());
+  const auto t0 = std::chrono::steady_clock::now();
+  coverage_ = ground_coverage(*georef_, CoverageOptions{.min_person_px = config_.georef.coverage_min_person_px});
+  log_->info("ground coverage: {} points, {:.0f} m² ({:.0f} m² seen where a person is at least {:.0f} px tall), in {:.0f} ms",
+             coverage_.ring.size(), coverage_.area_m2, coverage_.filled_area_m2, config_.georef.coverage_min_person_px,
+             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   return ok();
 }
 
@@ -154,6 +159,7 @@ void EdgeRunner::capture_loop() {
       }
       opened = true;
       log_->info("capturing from {} at {:.2f} fps", source_->describe(), source_->fps());
+      source_fps_.store(source_->fps());
       if (street_ && std::fabs(street_fps_ - source_->fps()) > 0.01 && source_->fps() > 0) {
         // The pipeline's time constants (frames to maturity, nominal frame interval) follow
         // the rate the source really delivers.
@@ -195,10 +201,12 @@ void EdgeRunner::health_loop() {
   Duration tick = std::min<Duration>(period, std::chrono::milliseconds(250));
   if (notifier_ && notifier_->watchdog_interval()) tick = std::min<Duration>(tick, *notifier_->watchdog_interval() / 2);
   MonoTime next_heartbeat = clock_.mono_now() + period;
+  publish_camera_info_if_changed();
   for (;;) {
     if (!wait_or_stop(tick)) return;
     const MonoTime now = clock_.mono_now();
     supervise(now);
+    publish_camera_info_if_changed();
     if (now < next_heartbeat) continue;
     next_heartbeat = std::max(next_heartbeat + period, now);
     {
@@ -245,6 +253,26 @@ void EdgeRunner::supervise(MonoTime now) {
     log_->info("ready: frames are flowing");
   }
   if (frames_flow) notifier_->watchdog();
+}
+
+CameraInfo EdgeRunner::camera_info() const {
+  const double source = source_fps_.load();
+  const double fps = source > 0 ? source : (config_.source.fps_override > 0 ? config_.source.fps_override : 0.0);
+  return make_camera_info(config_.id, georef_.get(), coverage_, config_.image.width, config_.image.height, fps, clock_.utc_now());
+}
+
+void EdgeRunner::publish_camera_info_if_changed() {
+  CameraInfo info = camera_info();
+  if (info.geometry_hash == info_sent_hash_ && std::fabs(info.fps - info_sent_fps_) < 1e-3) return;
+  if (auto st = publisher_.publish(info); !st) {
+    if (!info_warned_) log_->warn("CameraInfo not sent: {}", st.error().message);
+    info_warned_ = true;
+    return;
+  }
+  info_warned_ = false;
+  info_sent_hash_ = info.geometry_hash;
+  info_sent_fps_ = info.fps;
+  log_->info("CameraInfo sent: {} coverage points, {:.0f} m², {:.2f} fps", info.coverage_in_site_m.size(), info.coverage_area_m2, info.fps);
 }
 
 EdgeHealth EdgeRunner::health() const {

@@ -16,6 +16,7 @@
 #include "common/core/time.hpp"
 #include "common/records/ports.hpp"
 #include "edge/capture/frame_source.hpp"
+#include "edge/app/coverage.hpp"
 #include "edge/app/georeferencing.hpp"
 #include "edge/app/sky_stage.hpp"
 #include "edge/app/street_pipeline.hpp"
@@ -78,6 +79,8 @@ class EdgeRunner {
 
   // The heartbeat as it would be sent now.
   EdgeHealth health() const;
+  // The camera's geometry as it would be sent now (CameraInfo).
+  CameraInfo camera_info() const;
 
  private:
   void capture_loop();
@@ -86,6 +89,8 @@ class EdgeRunner {
   // Every health tick: the hub link's state, the LED pattern, READY and the watchdog ping.
   void supervise(MonoTime now);
   bool wait_or_stop(Duration d);  // false when stopping
+  // Sends CameraInfo when it differs from the last one sent (at start, a new frame rate).
+  void publish_camera_info_if_changed();
 
   config::CameraConfig config_;
   std::unique_ptr<FrameSource> source_;
@@ -98,6 +103,11 @@ class EdgeRunner {
   std::unique_ptr<Georeferencing> georef_;
   std::unique_ptr<StreetPipeline> street_;
   double street_fps_ = 0;
+  GroundCoverage coverage_;              // from the georeferencing, at configure_street
+  std::atomic<double> source_fps_{0};    // the rate the source delivers (the capture thread sets it)
+  uint64_t info_sent_hash_ = 0;          // health thread: the last CameraInfo sent (geometry, fps)
+  double info_sent_fps_ = -1;
+  bool info_warned_ = false;
   Appliance* appliance_ = nullptr;
   ServiceNotifier* notifier_ = nullptr;
   std::string thermal_zone_;

@@ -37,7 +37,7 @@ using Pkcs7Ptr = std::unique_ptr<PKCS7, Deleter<PKCS7, PKCS7_free>>;
 
 // The edge topics (what a unit publishes) and the ack topic, as on the wire.
 const char* const kEdgeTopics[] = {dds::kTopicObjectState, dds::kTopicSegmentObservation, dds::kTopicSkyObservation,
-                                   dds::kTopicMovableObjectEvent, dds::kTopicEdgeHealth};
+                                   dds::kTopicMovableObjectEvent, dds::kTopicEdgeHealth, dds::kTopicCameraInfo};
 
 Error ssl_error(const std::string& what) {
   std::string detail;

@@ -118,6 +118,47 @@ std::string gzip(const std::string& data) {
   return out;
 }
 
+// A camera's geometry (its CameraInfo): the pose, the field of view and the ground coverage
+// as a GeoJSON polygon in WGS84 (and the ring in the site frame).
+json camera_geometry_json(const CameraView& v, const geometry::SiteProjection* projection) {
+  if (!v.info) return nullptr;
+  const CameraInfo& c = *v.info;
+  json pose = nullptr;
+  if (c.pose) {
+    const Vec3& p = c.pose->position_in_site_m;
+    pose = {{"position_site_m", {round_to(p.x, 0.001), round_to(p.y, 0.001), round_to(p.z, 0.001)}},
+            {"yaw_deg", round_to(c.pose->yaw_deg, 0.01)},
+            {"pitch_deg", round_to(c.pose->pitch_deg, 0.01)},
+            {"roll_deg", round_to(c.pose->roll_deg, 0.01)}};
+    if (projection) {
+      if (auto ll = projection->to_lonlat({p.x, p.y})) pose["position"] = lonlat_json(*ll);
+    }
+  }
+  json site = json::array(), ring = json::array();
+  for (const Vec2& q : c.coverage_in_site_m) {
+    site.push_back({round_to(q.x, 0.001), round_to(q.y, 0.001)});
+    if (projection) {
+      if (auto ll = projection->to_lonlat({q.x, q.y})) ring.push_back(lonlat_json(*ll));
+    }
+  }
+  json coverage = nullptr;
+  if (ring.size() >= 3 && ring.size() == c.coverage_in_site_m.size()) {
+    ring.push_back(ring.front());  // GeoJSON closes its rings
+    coverage = {{"type", "Polygon"}, {"coordinates", json::array({ring})}};
+  }
+  return json{{"pose", pose},
+              {"hfov_deg", round_to(c.hfov_deg, 0.01)},
+              {"vfov_deg", round_to(c.vfov_deg, 0.01)},
+              {"image_px", {c.width_px, c.height_px}},
+              {"fps", round_to(c.fps, 0.001)},
+              {"geometry_hash", hex64(c.geometry_hash)},
+              {"coverage_area_m2", round_to(c.coverage_area_m2, 1)},
+              {"coverage", coverage},
+              {"coverage_site_m", site},
+              {"sent", c.t_sent.iso8601()},
+              {"received", v.t_info_received ? json(v.t_info_received->iso8601()) : json(nullptr)}};
+}
+
 json camera_json(const CameraView& v, const geometry::SiteProjection* projection) {
   json j{{"id", v.camera.id},
          {"name", v.camera.name},
@@ -159,6 +200,7 @@ json camera_json(const CameraView& v, const geometry::SiteProjection* projection
                 {"max_error_ms", v.health ? json(v.health->clock_max_error_ms) : json(nullptr)}};
   j["last_heartbeat"] = v.t_last_heartbeat ? json(v.t_last_heartbeat->iso8601()) : json(nullptr);
   j["last_heartbeat_ms"] = v.t_last_heartbeat ? json(v.t_last_heartbeat->ms()) : json(nullptr);
+  j["geometry"] = camera_geometry_json(v, projection);
   return j;
 }
 
@@ -237,6 +279,7 @@ json object_feature(const LiveFused& f) {
               {"geometry", {{"type", "Point"}, {"coordinates", lonlat_json({f.lon, f.lat})}}},
               {"properties",
                {{"cameras", o.cameras},
+                {"cameras_expected", o.cameras_expected},
                 {"class", to_string(o.object_class)},
                 {"speed_mps", round_to(o.velocity.norm(), 0.01)},
                 {"heading_deg", round_to(o.heading_deg, 0.1)},
@@ -594,14 +637,27 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
 
   // A camera with its fusion checks (clock offset and position bias against the others).
   auto camera_with_checks = [ctx](const CameraView& v, const std::map<std::string, fusion::CameraCheck>& checks,
-                                  const std::map<std::string, fusion::CameraInputStats>& input) {
+                                  const std::map<std::string, fusion::CameraInputStats>& input,
+                                  const std::map<std::string, fusion::CoverageCheck>& coverage) {
     json j = camera_json(v, &ctx->projection);
     auto c = checks.find(v.camera.id);
-    j["fusion"] = c != checks.end() ? camera_check_json(c->second) : json(nullptr);
-    if (auto in = input.find(v.camera.id); in != input.end() && j["fusion"].is_object()) {
+    auto in = input.find(v.camera.id);
+    auto cov = coverage.find(v.camera.id);
+    if (c == checks.end() && in == input.end() && cov == coverage.end()) {
+      j["fusion"] = nullptr;
+      return j;
+    }
+    j["fusion"] = c != checks.end() ? camera_check_json(c->second) : json{{"co_observations", 0}, {"estimated", false}};
+    if (in != input.end()) {
       j["fusion"]["refused_backwards"] = in->second.backwards;
       j["fusion"]["refused_duplicate_track_ids"] = in->second.duplicate_track_ids;
+      j["fusion"]["refused_outside_coverage"] = in->second.outside_coverage;
     }
+    // Of the objects other cameras see inside its coverage (over the check horizon), the
+    // share it sees too; null until there is a second of such objects.
+    const bool enough = cov != coverage.end() && cov->second.expected >= 1.0;
+    j["fusion"]["coverage_recall"] = enough ? json(round_to(cov->second.seen / cov->second.expected, 0.001)) : json(nullptr);
+    j["fusion"]["coverage_expected_s"] = cov != coverage.end() ? round_to(cov->second.expected, 0.1) : 0.0;
     return j;
   };
   auto checks_by_camera = [ctx] {
@@ -613,15 +669,18 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     if (!req.query.empty()) return http::error_response(400, "/api/v1/cameras takes no query parameters");
     const auto checks = checks_by_camera();
     const auto input = ctx->live.fusion_input_stats();
+    const auto coverage = ctx->live.coverage_checks();
     json cams = json::array();
-    for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) cams.push_back(camera_with_checks(v, checks, input));
+    for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) cams.push_back(camera_with_checks(v, checks, input, coverage));
     return json_response(json{{"cameras", cams}, {"time", ctx->clock.utc_now().iso8601()}});
   });
 
   router.add("GET", "/api/v1/cameras/{id}", [ctx, camera_with_checks, checks_by_camera](const http::Request& req) {
     const std::string& id = req.params.at("id");
     for (const CameraView& v : ctx->cameras.snapshot(ctx->clock.mono_now())) {
-      if (v.camera.id == id) return json_response(camera_with_checks(v, checks_by_camera(), ctx->live.fusion_input_stats()));
+      if (v.camera.id == id) {
+        return json_response(camera_with_checks(v, checks_by_camera(), ctx->live.fusion_input_stats(), ctx->live.coverage_checks()));
+      }
     }
     return http::error_response(404, "no camera \"" + id + "\" in the registry");
   });

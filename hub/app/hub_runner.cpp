@@ -154,11 +154,21 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   fusion.offset_flag_ms = config.fusion.offset_flag_ms;
   fusion.bias_flag_m = config.fusion.bias_flag_m;
   fusion.check_horizon = from_seconds(config.fusion.check_horizon_s);
+  fusion.coverage_margin_m = config.fusion.coverage_margin_m;
   fusion.max_id_age = from_seconds(config.privacy.max_track_id_age_s);
   // One second over the edge's limit: its rotation happens on the frame after the limit.
   h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera,
                                        from_seconds(config.privacy.max_track_id_age_s + 1.0), fusion);
   h->live_->set_count_views(count_views);
+  // The cameras' geometry as last stored: fusion checks coverage from the start, before the
+  // edges' transient-local CameraInfo arrives again.
+  auto infos = h->store_->camera_info();
+  if (!infos) return std::move(infos).error().with_context("reading camera_info");
+  for (const auto& row : *infos) {
+    if (!h->registry_->is_registered(row.info.camera_id)) continue;
+    h->registry_->restore(row.info, row.t_received);
+    h->live_->set_camera_coverage(row.info.camera_id, row.info.coverage_in_site_m);
+  }
   auto latest = h->store_->latest_segment_observations(clock.utc_now() - std::chrono::hours(1));
   if (!latest) return std::move(latest).error().with_context("reading segment_observation");
   for (const auto& o : *latest) h->live_->on_segment(o, o.window_start + o.window);

@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
+#include "common/geometry/polygon.hpp"
 #include "common/tracking/assignment.hpp"
 
 namespace livemap::hub::fusion {
@@ -81,6 +82,15 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
   }
   P = P * config_.covariance_scale + Eigen::Matrix2d::Identity() * 0.05 * 0.05;  // no fix is better than 5 cm
   const Eigen::Vector2d p(s.position_in_site_m.x, s.position_in_site_m.y);
+  if (auto c = coverage_.find(s.camera_id); c != coverage_.end()) {
+    const double m = config_.coverage_margin_m;
+    const Coverage& cov = c->second;
+    const bool near_box = p.x() >= cov.lo.x() - m && p.x() <= cov.hi.x() + m && p.y() >= cov.lo.y() - m && p.y() <= cov.hi.y() + m;
+    if (!near_box || geo::signed_distance_to_ring(p, cov.ring) > m) {
+      ++in.outside_coverage;
+      return false;
+    }
+  }
   auto it = index_.find(key);
   if (it == index_.end()) {
     it = index_.emplace(key, locals_.size()).first;
@@ -106,6 +116,28 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
   l.t_raw = s.t_capture;
   l.heard = now;
   return true;
+}
+
+void Fusion::set_coverage(const std::string& camera, std::vector<Eigen::Vector2d> ring) {
+  if (ring.size() < 3) {
+    coverage_.erase(camera);
+    return;
+  }
+  Coverage c{std::move(ring), {}, {}};
+  c.lo = c.hi = c.ring.front();
+  for (const auto& v : c.ring) {
+    c.lo = c.lo.cwiseMin(v);
+    c.hi = c.hi.cwiseMax(v);
+  }
+  coverage_[camera] = std::move(c);
+}
+
+void Fusion::expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>& out) const {
+  out.clear();
+  for (const auto& [camera, c] : coverage_) {
+    if (p.x() < c.lo.x() || p.x() > c.hi.x() || p.y() < c.lo.y() || p.y() > c.hi.y()) continue;
+    if (geo::signed_distance_to_ring(p, c.ring) <= -config_.coverage_inner_m) out.push_back(camera);
+  }
 }
 
 void Fusion::forget(const std::string& camera, uint64_t track) {
@@ -547,6 +579,12 @@ void Fusion::update(UtcTime now) {
     pending.insert(a->second.t_first <= b->second.t_first ? b->first : a->first);
   }
   output_.clear();
+  const double dt_s = last_update_.ms() > 0 ? std::clamp(std::chrono::duration<double>(now - last_update_).count(), 0.0, 10.0) : 0.0;
+  const double keep = std::exp(-dt_s / std::max(1.0, std::chrono::duration<double>(config_.check_horizon).count()));
+  for (auto& [camera, k] : coverage_checks_) {
+    k.expected *= keep;
+    k.seen *= keep;
+  }
   for (auto it = objects_.begin(); it != objects_.end();) {
     Object& o = it->second;
     estimate(o, now);
@@ -599,6 +637,16 @@ void Fusion::update(UtcTime now) {
     f.height_m = b.height_m;
     f.segment_id = b.segment_id;
     f.heading_deg = f.velocity.norm() > 0.2 ? std::fmod(std::atan2(f.velocity.x(), f.velocity.y()) * 180.0 / M_PI + 360.0, 360.0) : b.heading_deg;
+    expected_cameras(f.position, f.cameras_expected);
+    for (const std::string& c : f.cameras_expected) {
+      // Only what another camera vouches for: an object only this camera sees says nothing of
+      // what it misses.
+      const bool seen = std::binary_search(f.cameras.begin(), f.cameras.end(), c);
+      if (f.cameras.size() < (seen ? 2u : 1u)) continue;
+      CoverageCheck& k = coverage_checks_[c];
+      k.expected += dt_s;
+      k.seen += seen ? dt_s : 0.0;
+    }
     output_.push_back(std::move(f));
     ++it;
   }

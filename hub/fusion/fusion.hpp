@@ -77,6 +77,11 @@ struct FusionConfig {
   double offset_flag_ms = 100;           // a camera is flagged past these
   double bias_flag_m = 0.3;
   int min_check_pairs = 50;              // co-observations before a camera's check is reported
+  // A sample further than this outside its camera's own coverage (CameraInfo) is refused:
+  // the camera cannot see there, so its calibration or its records are wrong.
+  double coverage_margin_m = 5.0;
+  // An object at least this far inside a camera's coverage is one that camera should see.
+  double coverage_inner_m = 1.0;
 };
 
 struct FusedObject {
@@ -90,6 +95,7 @@ struct FusedObject {
   UtcTime t;                             // of the estimate (the update's time)
   UtcTime t_first;                       // first seen
   std::vector<std::string> cameras;      // whose tracks are behind it now
+  std::vector<std::string> cameras_expected;  // whose coverage it lies in (coverage_inner_m inside)
 };
 
 struct CameraCheck {
@@ -103,11 +109,20 @@ struct CameraCheck {
   bool offset_flagged = false, bias_flagged = false;
 };
 
+// Per camera: of the objects other cameras see inside its coverage, how many it sees too,
+// over the last check_horizon (exponentially forgotten). A camera whose view is blocked, or
+// whose pose is off, sees too few of them.
+struct CoverageCheck {
+  double expected = 0;                   // object-seconds inside its coverage that another camera sees
+  double seen = 0;                       // ... of which it sees too
+};
+
 // Per camera: what fusion refused or noticed.
 struct CameraInputStats {
   uint64_t samples = 0;
   uint64_t backwards = 0;                // older than the track's previous sample: refused
   uint64_t duplicate_track_ids = 0;      // one track id at one time in two places: refused
+  uint64_t outside_coverage = 0;         // beyond coverage_margin_m outside its own coverage: refused
 };
 
 struct FusionStats {
@@ -119,8 +134,12 @@ class Fusion {
  public:
   explicit Fusion(FusionConfig config = {}, std::optional<uint64_t> id_seed = std::nullopt);
 
+  // A camera's ground coverage (CameraInfo: a ring in the site frame); empty: not known, and
+  // nothing is checked against it.
+  void set_coverage(const std::string& camera, std::vector<Eigen::Vector2d> ring);
   // One sample of a camera's track. Refused (false, counted for the camera) when it goes back
-  // in time for its track or repeats its track's last time at another place.
+  // in time for its track, repeats its track's last time at another place, or lies beyond
+  // coverage_margin_m outside the camera's coverage.
   bool observe(const ObjectState& s, UtcTime now);
   // Forgets a camera's track at once (the hub retired its id: privacy.max_track_id_age_s).
   void forget(const std::string& camera, uint64_t track);
@@ -131,6 +150,7 @@ class Fusion {
   const std::vector<FusedObject>& objects() const { return output_; }
   std::vector<CameraCheck> camera_checks() const;
   std::map<std::string, CameraInputStats> input_stats() const { return input_; }
+  std::map<std::string, CoverageCheck> coverage_checks() const { return coverage_checks_; }
   const FusionStats& stats() const { return stats_; }
   std::size_t local_tracks() const { return locals_.size(); }
   // The current clock offset applied to a camera's stamps (0 until estimated).
@@ -185,6 +205,14 @@ class Fusion {
   std::map<std::pair<uint64_t, uint64_t>, int> agree_;  // object pairs agreeing, for merging
   std::vector<FusedObject> output_;
   std::map<std::string, CameraInputStats> input_;
+  struct Coverage {
+    std::vector<Eigen::Vector2d> ring;
+    Eigen::Vector2d lo, hi;              // bounding box
+  };
+  std::map<std::string, Coverage> coverage_;
+  std::map<std::string, CoverageCheck> coverage_checks_;
+  // The cameras whose coverage holds p at least `inside` m within.
+  void expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>& out) const;
   FusionStats stats_;
   uint64_t id_key_ = 0, id_counter_ = 0;
   UtcTime last_update_;

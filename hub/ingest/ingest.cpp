@@ -30,6 +30,7 @@ const char* to_string(RecordKind k) {
     case RecordKind::kSegment: return "SegmentObservation";
     case RecordKind::kSky: return "SkyObservation";
     case RecordKind::kMovable: return "MovableObjectEvent";
+    case RecordKind::kInfo: return "CameraInfo";
     case RecordKind::kCount_: break;
   }
   return "unknown";
@@ -88,6 +89,34 @@ Rejection validate(const EdgeHealth& h, UtcTime, const config::IngestConfig&) {
     return std::pair{RejectReason::kBadSequence,
                      fmt::format("outbox floor {} is beyond the last seq {} + 1", h.outbox_floor_seq, h.last_seq)};
   }
+  return std::nullopt;
+}
+
+Rejection validate(const CameraInfo& c, UtcTime, const config::IngestConfig& cfg) {
+  // Its time is not checked against the hub's clock: the geometry holds whatever the clock says.
+  if (c.t_sent.ms() <= 0) return out_of_range("camera info has no timestamp");
+  if (c.pose) {
+    const Vec3& p = c.pose->position_in_site_m;
+    if (auto bad = check_position(p.x, p.y, cfg, "camera position")) return bad;
+    if (!finite_in(p.z, -1000, 10000)) return out_of_range(fmt::format("camera height {} m is implausible", p.z));
+  }
+  if (!finite_in(c.hfov_deg, 0, 360) || !finite_in(c.vfov_deg, 0, 360)) {
+    return out_of_range(fmt::format("field of view {} x {} degrees is outside [0, 360]", c.hfov_deg, c.vfov_deg));
+  }
+  if (!finite_in(c.fps, 0, 1000)) return out_of_range(fmt::format("fps {} is outside [0, 1000]", c.fps));
+  if (c.width_px <= 0 || c.height_px <= 0) return out_of_range(fmt::format("image size {}x{} is empty", c.width_px, c.height_px));
+  for (const Vec2& v : c.coverage_in_site_m) {
+    if (auto bad = check_position(v.x, v.y, cfg, "coverage point")) return bad;
+  }
+  // A ring that encloses no area (collinear or repeated points) cannot say where the camera sees.
+  double twice_area = 0;
+  const std::size_t n = c.coverage_in_site_m.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec2& a = c.coverage_in_site_m[i];
+    const Vec2& b = c.coverage_in_site_m[(i + 1) % n];
+    twice_area += a.x * b.y - b.x * a.y;
+  }
+  if (n > 0 && std::fabs(twice_area) < 0.02) return out_of_range("coverage ring encloses no area");
   return std::nullopt;
 }
 
@@ -228,6 +257,18 @@ void Ingest::on_record(const EdgeHealth& r) {
     return;
   }
   count(RecordKind::kHealth);
+}
+
+void Ingest::on_record(const CameraInfo& r) {
+  const UtcTime now = clock_.utc_now();
+  if (!admit(r.camera_id, "CameraInfo", validate(r, now, cfg_))) return;
+  registry_.on_info(r, now);
+  live_.set_camera_coverage(r.camera_id, r.coverage_in_site_m);
+  if (auto st = store_.put(r, now); !st) {
+    reject(r.camera_id, RejectReason::kStoreUnavailable, st.error().message);
+    return;
+  }
+  count(RecordKind::kInfo);
 }
 
 void Ingest::on_record(const ObjectState& in) {

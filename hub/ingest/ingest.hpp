@@ -37,7 +37,7 @@ enum class RejectReason : uint8_t {
 };
 const char* to_string(RejectReason r);
 
-enum class RecordKind : uint8_t { kHealth, kObject, kSegment, kSky, kMovable, kCount_ };
+enum class RecordKind : uint8_t { kHealth, kObject, kSegment, kSky, kMovable, kInfo, kCount_ };
 const char* to_string(RecordKind k);
 
 struct IngestCounters {
@@ -54,6 +54,7 @@ Rejection validate(const ObjectState& s, UtcTime now, const config::IngestConfig
 Rejection validate(const SegmentObservation& o, UtcTime now, const config::IngestConfig& cfg);
 Rejection validate(const SkyObservation& o, UtcTime now, const config::IngestConfig& cfg);
 Rejection validate(const MovableObjectEvent& e, UtcTime now, const config::IngestConfig& cfg);
+Rejection validate(const CameraInfo& c, UtcTime now, const config::IngestConfig& cfg);
 
 class Ingest final : public RecordSink {
  public:
@@ -68,6 +69,7 @@ class Ingest final : public RecordSink {
   void on_record(const SegmentObservation& r) override;
   void on_record(const SkyObservation& r) override;
   void on_record(const MovableObjectEvent& r) override;
+  void on_record(const CameraInfo& r) override;
   void on_malformed(std::string_view topic, const SampleOrigin& origin, const Error& why) override;
   void on_impersonation(std::string_view topic, const SampleOrigin& origin, std::string_view sender_partition) override;
 

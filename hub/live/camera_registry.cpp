@@ -60,6 +60,22 @@ void CameraRegistry::restore(const EdgeHealth& h, UtcTime received) {
   it->second.received = received;
 }
 
+void CameraRegistry::on_info(const CameraInfo& info, UtcTime received) {
+  std::lock_guard lock(mu_);
+  auto it = entries_.find(info.camera_id);
+  if (it == entries_.end()) return;
+  it->second.info = info;
+  it->second.info_received = received;
+}
+
+void CameraRegistry::restore(const CameraInfo& info, UtcTime received) {
+  std::lock_guard lock(mu_);
+  auto it = entries_.find(info.camera_id);
+  if (it == entries_.end() || it->second.info) return;
+  it->second.info = info;
+  it->second.info_received = received;
+}
+
 std::optional<Duration> CameraRegistry::clock_offset(const std::string& id) const {
   std::lock_guard lock(mu_);
   auto it = entries_.find(id);
@@ -82,7 +98,7 @@ std::vector<CameraView> CameraRegistry::snapshot(MonoTime now) const {
   std::vector<CameraView> out;
   out.reserve(entries_.size());
   for (const auto& [id, e] : entries_) {
-    CameraView v{e.camera, e.health, e.received, false, clock_view(e)};
+    CameraView v{e.camera, e.health, e.received, false, clock_view(e), e.info, e.info_received};
     v.online = e.received_mono && now - *e.received_mono < offline_after_ && e.health &&
                e.health->state != EdgeState::kStopping;
     out.push_back(std::move(v));

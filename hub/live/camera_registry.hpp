@@ -48,6 +48,8 @@ struct CameraView {
   std::optional<UtcTime> t_last_heartbeat;  // when the hub received it
   bool online = false;
   ClockView clock;
+  std::optional<CameraInfo> info;          // its geometry, as last sent
+  std::optional<UtcTime> t_info_received;
 };
 
 class CameraRegistry {
@@ -67,6 +69,10 @@ class CameraRegistry {
   // Restores the last known status after a restart; such cameras stay offline until they
   // send a new heartbeat.
   void restore(const EdgeHealth& h, UtcTime received);
+  // Records the camera's geometry (the latest received wins; unregistered ids are ignored).
+  void on_info(const CameraInfo& info, UtcTime received);
+  // Restores the stored geometry after a restart, unless a newer one arrived already.
+  void restore(const CameraInfo& info, UtcTime received);
   std::vector<CameraView> snapshot(MonoTime now) const;
 
  private:
@@ -76,6 +82,8 @@ class CameraRegistry {
     std::optional<UtcTime> received;
     std::optional<MonoTime> received_mono;
     ClockFilter clock;
+    std::optional<CameraInfo> info;
+    std::optional<UtcTime> info_received;
   };
   ClockView clock_view(const Entry& e) const;
   Duration offline_after_;

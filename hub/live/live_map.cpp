@@ -221,6 +221,19 @@ std::vector<fusion::CameraCheck> LiveMap::camera_checks() const {
   return fusion_.camera_checks();
 }
 
+void LiveMap::set_camera_coverage(const std::string& camera, const std::vector<Vec2>& ring) {
+  std::vector<Eigen::Vector2d> r;
+  r.reserve(ring.size());
+  for (const Vec2& v : ring) r.emplace_back(v.x, v.y);
+  std::lock_guard lock(mu_);
+  fusion_.set_coverage(camera, std::move(r));
+}
+
+std::map<std::string, fusion::CoverageCheck> LiveMap::coverage_checks() const {
+  std::lock_guard lock(mu_);
+  return fusion_.coverage_checks();
+}
+
 std::map<std::string, fusion::CameraInputStats> LiveMap::fusion_input_stats() const {
   std::lock_guard lock(mu_);
   return fusion_.input_stats();

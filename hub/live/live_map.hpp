@@ -81,6 +81,8 @@ class LiveMap {
                    Duration max_track_id_age = Duration::zero(), fusion::FusionConfig fusion = {});
   // Segments whose counts come from a chosen camera (segment → camera; fusion.count_views).
   void set_count_views(std::map<std::string, std::string> views);
+  // A camera's ground coverage (CameraInfo), for fusion; empty: not known.
+  void set_camera_coverage(const std::string& camera, const std::vector<Vec2>& ring);
 
   // An observation newer than the camera's current one for that segment replaces it; an
   // older one (a replay) is ignored. Returns whether it changed the live state.
@@ -99,6 +101,7 @@ class LiveMap {
   std::vector<LiveFused> fused_objects() const;
   std::vector<fusion::CameraCheck> camera_checks() const;
   std::map<std::string, fusion::CameraInputStats> fusion_input_stats() const;
+  std::map<std::string, fusion::CoverageCheck> coverage_checks() const;
   fusion::FusionStats fusion_stats() const;
   // Changes since the previous call (for the stream); expires objects.
   LiveChanges take_changes(MonoTime now);

@@ -238,6 +238,30 @@ ALTER TABLE movable_event       ADD COLUMN clock_correction_ms INTEGER NOT NULL 
 CREATE INDEX edge_health_camera_received ON edge_health (camera_id, t_received_ms);
 )sql"},
       {7, "rollups per camera: a segment seen by several cameras counts once", camera_rollup("segment_1m", 60'000) + camera_rollup("segment_15m", 900'000)},
+      {8, "camera geometry: pose, field of view and ground coverage",
+       R"sql(
+-- The latest CameraInfo of each camera (the newest by the hub's receipt time).
+CREATE TABLE camera_info (
+  camera_id         TEXT    PRIMARY KEY,
+  t_sent_ms         INTEGER NOT NULL,
+  t_received_ms     INTEGER NOT NULL,
+  x_m               REAL,              -- optical centre, site frame; NULL: no pose (a ground homography)
+  y_m               REAL,
+  z_m               REAL,
+  yaw_deg           REAL,              -- bearing of the optical axis, clockwise from north
+  pitch_deg         REAL,              -- elevation of the optical axis; negative: looking down
+  roll_deg          REAL,
+  hfov_deg          REAL    NOT NULL,
+  vfov_deg          REAL    NOT NULL,
+  width_px          INTEGER NOT NULL,
+  height_px         INTEGER NOT NULL,
+  fps               REAL    NOT NULL,
+  geometry_hash     INTEGER NOT NULL,  -- the edge's hash of calibration, DSM and coverage rule (as signed 64 bits)
+  coverage_area_m2  REAL    NOT NULL,
+  coverage          TEXT    NOT NULL,  -- JSON [[x, y], ...], site frame metres, counter-clockwise; [] unknown
+  geometry_since_ms INTEGER NOT NULL   -- receipt time of the first CameraInfo with this geometry_hash
+) STRICT;
+)sql"},
   };
   return all;
 }

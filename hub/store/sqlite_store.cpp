@@ -36,6 +36,10 @@ struct HealthWrite {
   EdgeHealth health;
   UtcTime t_received;
 };
+struct InfoWrite {
+  CameraInfo info;
+  UtcTime t_received;
+};
 struct SegmentWrite {
   SegmentObservation r;
   UtcTime t_received;
@@ -51,7 +55,7 @@ struct MovableWrite {
   UtcTime t_received;
   int64_t clock_correction_ms = 0;
 };
-using WriteBody = std::variant<HealthWrite, SegmentWrite, SkyWrite, MovableWrite, StoredCloudField, RejectedRecord, StoredTrafficState>;
+using WriteBody = std::variant<HealthWrite, InfoWrite, SegmentWrite, SkyWrite, MovableWrite, StoredCloudField, RejectedRecord, StoredTrafficState>;
 struct Write {
   WriteBody body;
   MonoTime queued;
@@ -169,6 +173,18 @@ class SqliteStore final : public Store {
          " t_received_ms=excluded.t_received_ms, clock_sync=excluded.clock_sync, clock_max_error_ms=excluded.clock_max_error_ms"
          // By the hub's clock: an edge clock stepping back must not freeze the status.
          " WHERE excluded.t_received_ms >= camera_status.t_received_ms"},
+        {&upsert_info_,
+         "INSERT INTO camera_info (camera_id, t_sent_ms, t_received_ms, x_m, y_m, z_m, yaw_deg, pitch_deg, roll_deg,"
+         " hfov_deg, vfov_deg, width_px, height_px, fps, geometry_hash, coverage_area_m2, coverage, geometry_since_ms)"
+         " VALUES (?1,?2,?3,?4,?5,?6,?7,?8,?9,?10,?11,?12,?13,?14,?15,?16,?17,?3)"
+         " ON CONFLICT (camera_id) DO UPDATE SET t_sent_ms=excluded.t_sent_ms, t_received_ms=excluded.t_received_ms,"
+         " x_m=excluded.x_m, y_m=excluded.y_m, z_m=excluded.z_m, yaw_deg=excluded.yaw_deg, pitch_deg=excluded.pitch_deg,"
+         " roll_deg=excluded.roll_deg, hfov_deg=excluded.hfov_deg, vfov_deg=excluded.vfov_deg, width_px=excluded.width_px,"
+         " height_px=excluded.height_px, fps=excluded.fps, coverage_area_m2=excluded.coverage_area_m2,"
+         " coverage=excluded.coverage,"
+         " geometry_since_ms=CASE WHEN excluded.geometry_hash = camera_info.geometry_hash THEN camera_info.geometry_since_ms"
+         " ELSE excluded.t_received_ms END, geometry_hash=excluded.geometry_hash"
+         " WHERE excluded.t_received_ms >= camera_info.t_received_ms"},
         {&insert_segment_,
          "INSERT OR IGNORE INTO segment_observation (camera_id, seq, segment_id, window_start_ms, window_ms, count,"
          " n_unknown, n_person, n_bicycle, n_car, n_motorcycle, n_bus, n_truck, flow_vph, speed_mean_mps,"
@@ -249,6 +265,7 @@ class SqliteStore final : public Store {
   }
 
   Status put(const EdgeHealth& health, UtcTime t_received) override { return enqueue(HealthWrite{health, t_received}); }
+  Status put(const CameraInfo& info, UtcTime t_received) override { return enqueue(InfoWrite{info, t_received}); }
   Status put(const SegmentObservation& r, Receipt receipt) override {
     return enqueue(SegmentWrite{r, receipt.t_received, correction_ms(receipt)});
   }
@@ -294,6 +311,45 @@ class SqliteStore final : public Store {
                              " FROM camera_status ORDER BY camera_id");
     if (!s) return std::move(s).error();
     return read_rows(*s);
+  }
+
+  Result<std::vector<StoredCameraInfo>> camera_info() override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(
+        "SELECT camera_id, t_sent_ms, t_received_ms, x_m, y_m, z_m, yaw_deg, pitch_deg, roll_deg, hfov_deg, vfov_deg,"
+        " width_px, height_px, fps, geometry_hash, coverage_area_m2, coverage, geometry_since_ms FROM camera_info ORDER BY camera_id");
+    if (!s) return std::move(s).error();
+    std::vector<StoredCameraInfo> out;
+    if (auto st = s->each_row([&] {
+      StoredCameraInfo r;
+      CameraInfo& c = r.info;
+      c.camera_id = s->column_text(0);
+      c.t_sent = UtcTime::from_ms(s->column_int(1));
+      r.t_received = UtcTime::from_ms(s->column_int(2));
+      if (!s->column_is_null(3)) {
+        c.pose = CameraPose{.position_in_site_m = {s->column_double(3), s->column_double(4), s->column_double(5)},
+                            .yaw_deg = s->column_double(6), .pitch_deg = s->column_double(7), .roll_deg = s->column_double(8)};
+      }
+      c.hfov_deg = s->column_double(9);
+      c.vfov_deg = s->column_double(10);
+      c.width_px = static_cast<int>(s->column_int(11));
+      c.height_px = static_cast<int>(s->column_int(12));
+      c.fps = s->column_double(13);
+      c.geometry_hash = static_cast<uint64_t>(s->column_int(14));
+      c.coverage_area_m2 = s->column_double(15);
+      const json ring = json::parse(s->column_text(16), nullptr, false);
+      if (ring.is_array()) {
+        for (const auto& p : ring) {
+          if (p.is_array() && p.size() == 2 && p[0].is_number() && p[1].is_number()) c.coverage_in_site_m.push_back({p[0].get<double>(), p[1].get<double>()});
+        }
+      }
+      r.geometry_since = UtcTime::from_ms(s->column_int(17));
+      out.push_back(std::move(r));
+    });
+        !st) {
+      return std::move(st).error();
+    }
+    return out;
   }
 
   Result<std::vector<CameraStatusRow>> health_history(const std::string& camera_id, UtcTime from, UtcTime to,
@@ -680,6 +736,27 @@ class SqliteStore final : public Store {
     return upsert_status_.run();
   }
 
+  Status apply(BatchState&, const InfoWrite& w) {
+    const CameraInfo& c = w.info;
+    upsert_info_.bind(1, c.camera_id).bind(2, c.t_sent.ms()).bind(3, w.t_received.ms());
+    if (c.pose) {
+      const CameraPose& p = *c.pose;
+      upsert_info_.bind(4, p.position_in_site_m.x).bind(5, p.position_in_site_m.y).bind(6, p.position_in_site_m.z)
+          .bind(7, p.yaw_deg).bind(8, p.pitch_deg).bind(9, p.roll_deg);
+    } else {
+      for (int i = 4; i <= 9; ++i) upsert_info_.bind_null(i);
+    }
+    return upsert_info_.bind(10, c.hfov_deg)
+        .bind(11, c.vfov_deg)
+        .bind(12, int64_t{c.width_px})
+        .bind(13, int64_t{c.height_px})
+        .bind(14, c.fps)
+        .bind(15, static_cast<int64_t>(c.geometry_hash))
+        .bind(16, c.coverage_area_m2)
+        .bind(17, footprint_json(c.coverage_in_site_m))
+        .run();
+  }
+
   Status apply(BatchState& b, const SegmentWrite& w) {
     const SegmentObservation& o = w.r;
     const int64_t window_ms = std::chrono::duration_cast<std::chrono::milliseconds>(o.window).count();
@@ -1060,7 +1137,7 @@ class SqliteStore final : public Store {
   sql::Database reader_;
   const Clock& clock_;
   std::mutex read_mu_;
-  sql::Statement insert_health_, upsert_status_, insert_segment_, insert_sky_, insert_movable_, insert_cloud_, insert_rejected_, insert_state_, upsert_ack_;
+  sql::Statement insert_health_, upsert_status_, upsert_info_, insert_segment_, insert_sky_, insert_movable_, insert_cloud_, insert_rejected_, insert_state_, upsert_ack_;
   sql::Statement upsert_rollup_[2];
   log::Logger log_;
   AckListener ack_listener_;

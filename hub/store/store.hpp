@@ -28,6 +28,14 @@ struct CameraStatusRow {
   UtcTime t_received;
 };
 
+// A camera's stored geometry: its latest CameraInfo, when it arrived, and since when the
+// geometry (its hash) has been what it is.
+struct StoredCameraInfo {
+  CameraInfo info;
+  UtcTime t_received;
+  UtcTime geometry_since;
+};
+
 // Commit latency (queued to committed) histogram bounds, milliseconds.
 inline constexpr std::array<double, 12> kLatencyBoundsMs = {1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000};
 
@@ -137,6 +145,8 @@ class Store {
   // lets the camera's ack move past seqs the edge dropped.
   virtual Status put(const EdgeHealth& health, UtcTime t_received) = 0;
   virtual Status put(const SegmentObservation& r, Receipt receipt) = 0;
+  // Queues a camera's geometry (camera_info keeps the latest by receipt).
+  virtual Status put(const CameraInfo& info, UtcTime t_received) = 0;
   virtual Status put(const SkyObservation& r, Receipt receipt) = 0;
   virtual Status put(const MovableObjectEvent& r, Receipt receipt) = 0;
   virtual Status put(const StoredCloudField& field) = 0;
@@ -146,6 +156,7 @@ class Store {
   virtual Status flush() = 0;
 
   virtual Result<std::vector<CameraStatusRow>> camera_status() = 0;
+  virtual Result<std::vector<StoredCameraInfo>> camera_info() = 0;
   virtual Result<std::vector<CameraStatusRow>> health_history(const std::string& camera_id, UtcTime from,
                                                               UtcTime to, std::size_t limit) = 0;
   // Points with t in [from, to). Raw rows, or rollup buckets merged into `step` buckets

@@ -18,6 +18,7 @@
 #include "common/geometry/raycast.hpp"
 #include "common/tracking/assignment.hpp"
 #include "common/tracking/clear_mot.hpp"
+#include "edge/app/coverage.hpp"
 #include "edge/app/street_pipeline.hpp"
 #include "edge/calib/calib.hpp"
 #include "edge/tracking/tracker.hpp"
@@ -37,6 +38,7 @@ constexpr double kMatchM = 1.0;
 struct Cam {
   std::unique_ptr<sim::View> view;
   geo::GeoLut lut;
+  edge::GroundCoverage coverage;                     // what its CameraInfo would carry
   std::unique_ptr<edge::Tracker> tracker;
   double fps = 10, phase_s = 0, offset_s = 0;
   Eigen::Vector2d bias = Eigen::Vector2d::Zero();
@@ -75,6 +77,13 @@ Result<Scene> make_scene(const std::filesystem::path& data, const std::vector<do
       for (std::size_t k = 0; k < rays.size(); ++k) out[k] = geo::cast_plane(rays[k], 0.0, 80.0);
     };
     c.lut = geo::GeoLut::build(*model, cast, 0);
+    {
+      // The coverage its edge would send in CameraInfo, from the same table.
+      edge::Georeferencing g;
+      g.camera = *model;
+      g.lut = c.lut;
+      c.coverage = edge::ground_coverage(g);
+    }
     // Frame rates and phases differ between cameras, as on real poles.
     c.fps = 10.0 + 2.5 * static_cast<double>(i % 3);
     c.phase_s = 0.013 * static_cast<double>(i);
@@ -157,6 +166,8 @@ struct RunResult {
   int64_t duplicates = 0, overlap_objects = 0;
   std::vector<hub::fusion::CameraCheck> checks;
   hub::fusion::FusionStats stats;
+  std::map<std::string, hub::fusion::CoverageCheck> coverage;
+  std::map<std::string, hub::fusion::CameraInputStats> input;
   uint64_t object_states = 0;
   double fusion_ms = 0;
   int64_t updates = 0;
@@ -167,6 +178,11 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed)
   RunResult r;
   r.single.resize(scene.cams.size());
   hub::fusion::Fusion fusion({}, seed);
+  for (const auto& c : scene.cams) {
+    std::vector<Eigen::Vector2d> ring;
+    for (const Vec2& v : c.coverage.ring) ring.emplace_back(v.x, v.y);
+    fusion.set_coverage(c.view->id(), std::move(ring));
+  }
   std::mt19937_64 rng(seed);
   const UtcTime t0 = UtcTime::from_ms(1'800'000'000'000);
   constexpr double kUpdate = 0.1;  // the hub's fusion rate
@@ -289,6 +305,8 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed)
   }
   r.checks = fusion.camera_checks();
   r.stats = fusion.stats();
+  r.coverage = fusion.coverage_checks();
+  r.input = fusion.input_stats();
   return r;
 }
 
@@ -350,6 +368,13 @@ int run_fusion(const FusionOptions& o) {
     s["camera"] = clean->cams[i].view->id();
     s["overlap_rmse_m"] = r.single[i].overlap_rmse();
     s["fused_rmse_ratio_paired"] = paired_ratio[i];
+    const std::string& id = clean->cams[i].view->id();
+    s["coverage_points"] = clean->cams[i].coverage.ring.size();
+    s["coverage_area_m2"] = clean->cams[i].coverage.area_m2;
+    const auto cov = r.coverage.find(id);
+    s["coverage_recall"] = cov != r.coverage.end() && cov->second.expected > 0 ? json(cov->second.seen / cov->second.expected) : json(nullptr);
+    const auto in = r.input.find(id);
+    s["refused_outside_coverage"] = in != r.input.end() ? in->second.outside_coverage : 0;
     single.push_back(s);
   }
   json out = {

@@ -313,6 +313,19 @@ int run_edge_sim(const EdgeSimOptions& o) {
       edge::SenderOptions{.resend_after = from_seconds(o.resend_after_s)});
   if (auto st = (*link)->start(); !st) return 1;
   sender->start();
+  {
+    // Its geometry: a camera 12 m up over the origin looking straight down the circle its
+    // objects drive, covering a 16-gon 40 m across it.
+    CameraInfo info{.camera_id = o.camera, .t_sent = clock.utc_now(),
+                    .pose = CameraPose{.position_in_site_m = {0, -45, 12}, .yaw_deg = 0, .pitch_deg = -15},
+                    .hfov_deg = 90, .vfov_deg = 60, .width_px = 1280, .height_px = 720, .fps = 10, .geometry_hash = 0x5e55};
+    for (int k = 0; k < 16; ++k) {
+      const double a = 6.283185307179586 * k / 16;
+      info.coverage_in_site_m.push_back({40 * std::cos(a), 40 * std::sin(a)});
+    }
+    info.coverage_area_m2 = 0.5 * 16 * 40 * 40 * std::sin(6.283185307179586 / 16);
+    if (auto st = (*link)->publish(info); !st) log->warn("CameraInfo not sent: {}", st.error().message);
+  }
 
   std::atomic<bool> stop{false};
   const auto t_start = std::chrono::steady_clock::now();

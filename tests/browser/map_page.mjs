@@ -1,7 +1,7 @@
 // Loads the hub's map page in headless Chromium (Debian's, driven by playwright-core) and checks
 // that it renders live data: every road segment drawn, the observed ones coloured, the inferred
 // one dashed, the camera markers labelled and told apart, live objects that move between stream
-// updates, legends, local times, no cloud motion from stills, and a tooltip on hovering a road,
+// updates, the street camera's ground coverage, legends, local times, no cloud motion from stills, and a tooltip on hovering a road,
 // a camera and an object with every default layer on. Usage: node map_page.mjs URL SCREENSHOT
 import { chromium } from 'playwright-core';
 
@@ -26,6 +26,11 @@ try {
   if (Number(data.cameras) !== 2) await fail(`expected 2 camera markers (street and sky), got ${data.cameras}`);
   if (!(Number(data.clouds) >= 0 && Number(data.clouds) <= 1)) await fail(`expected the cloud cover, got ${data.clouds}`);
   if (Number(data.districts) !== 4) await fail(`expected 4 districts, got ${data.districts}`);
+  // The simulated street camera's coverage (its CameraInfo, a 16-gon 40 m around the site
+  // origin) is drawn; the sky camera sends no ground coverage.
+  if (Number(data.coverage) !== 1) await fail(`expected 1 camera coverage polygon, got ${data.coverage}`);
+  const rings = await page.evaluate(() => window.livemapDebug.coverageRings());
+  if (!rings['sim-0'] || rings['sim-0'].length !== 16) await fail(`coverage of sim-0: ${JSON.stringify(rings)}`);
   const overlay = await page.evaluate(() => [...document.querySelectorAll('img.leaflet-image-layer')].map(i => [i.complete, i.naturalWidth]));
   if (!overlay.some(([done, w]) => done && w > 0)) await fail(`the cloud overlay image did not load: ${JSON.stringify(overlay)}`);
   if (Number(data.objects) < 10) await fail(`expected the 12 live objects, got ${data.objects}`);

@@ -34,6 +34,7 @@ class HealthPublisher final : public RecordPublisher {
   Status publish(const SegmentObservation&) override { return ok(); }
   Status publish(const SkyObservation&) override { return ok(); }
   Status publish(const MovableObjectEvent&) override { return ok(); }
+  Status publish(const CameraInfo&) override { return ok(); }
   bool hub_connected() const override { return true; }
 };
 

@@ -1,5 +1,5 @@
-// Records as they arrive: the input's bytes fill a wire sample of each reliable type and the
-// heartbeat (as a foreign writer could set any field, enums and unterminated ids included),
+// Records as they arrive: the input's bytes fill a wire sample of each reliable type, the
+// heartbeat and the camera's geometry (as a foreign writer could set any field, enums and unterminated ids included),
 // which goes through from_wire and the hub's validation. Cyclone's own CDR decoding is not
 // covered here: it rejects what does not match the type before livemap sees a sample.
 #include <algorithm>
@@ -47,6 +47,17 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
     if (n > 0) std::memcpy(static_cast<void*>(samples.data()), data, n);
     w.samples._length = static_cast<uint32_t>(samples.size());
     w.samples._buffer = samples.data();
+    if (auto r = dds::from_wire(w)) (void)hub::validate(*r, now, cfg);
+  }
+  {
+    // The camera's geometry: a coverage ring of up to 64 points from the input, its area
+    // checked by validation (collinear, repeated and far-away points included).
+    auto w = fill<livemap_wire_CameraInfo>(data, size);
+    std::vector<livemap_wire_FootprintPoint> ring(std::min<uint32_t>(w.coverage._length, 64));
+    const std::size_t n = std::min(size, ring.size() * sizeof(livemap_wire_FootprintPoint));
+    if (n > 0) std::memcpy(static_cast<void*>(ring.data()), data, n);
+    w.coverage._length = static_cast<uint32_t>(ring.size());
+    w.coverage._buffer = ring.data();
     if (auto r = dds::from_wire(w)) (void)hub::validate(*r, now, cfg);
   }
   return 0;

@@ -87,6 +87,19 @@ TEST_F(EdgeHubTest, CameraAppearsWithFpsThenGoesOfflineWhenTheEdgeIsKilled) {
   // The edge built its georeferencing table at start and cached it.
   EXPECT_NE(test::read_file(dir / "edge.log").find("georeferencing table 768x576 built"), std::string::npos) << logs();
   EXPECT_FALSE(std::filesystem::is_empty(dir / "cache"));
+  // ... and told the hub its geometry: pose, field of view and the ground it covers.
+  const json geo = seen["geometry"];
+  ASSERT_TRUE(geo.is_object()) << seen.dump();
+  ASSERT_TRUE(geo["pose"].is_object()) << geo.dump();
+  EXPECT_GT(geo["pose"]["position_site_m"][2].get<double>(), 2) << "the PETS camera stands above the square";
+  EXPECT_LT(geo["pose"]["pitch_deg"].get<double>(), 0) << "looking down";
+  EXPECT_GT(geo["hfov_deg"].get<double>(), 20);
+  EXPECT_LT(geo["hfov_deg"].get<double>(), 120);
+  EXPECT_EQ(geo["image_px"], json::array({768, 576}));
+  EXPECT_NEAR(geo["fps"].get<double>(), 7.0, 0.5);
+  ASSERT_EQ(geo["coverage"]["type"], "Polygon") << geo.dump();
+  EXPECT_GE(geo["coverage"]["coordinates"][0].size(), 4u);
+  EXPECT_GT(geo["coverage_area_m2"].get<double>(), 100) << "the square PETS shows is tens of metres across";
 
   edge.signal(SIGKILL);
   ASSERT_TRUE(edge.wait(5s));
@@ -144,6 +157,7 @@ TEST_F(EdgeHubTest, HubRestartRestoresTheLastKnownStatus) {
   EXPECT_FALSE((*c)["online"].get<bool>());
   EXPECT_EQ((*c)["state"], "running") << "last known state, restored from camera_status";
   EXPECT_FALSE((*c)["last_heartbeat"].is_null());
+  EXPECT_EQ((*c)["geometry"]["coverage"]["type"], "Polygon") << "geometry restored from camera_info: " << c->dump();
 }
 
 // The demo path: the real video through background model, motion detector, tracker and

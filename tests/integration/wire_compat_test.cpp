@@ -23,6 +23,7 @@ class ObjectSink final : public RecordSink {
   void on_record(const SegmentObservation&) override {}
   void on_record(const SkyObservation&) override {}
   void on_record(const MovableObjectEvent&) override {}
+  void on_record(const CameraInfo&) override {}
   void on_malformed(std::string_view, const SampleOrigin&, const Error& e) override { std::lock_guard l(mu); malformed.push_back(e.message); }
   void on_impersonation(std::string_view, const SampleOrigin&, std::string_view) override {}
   std::mutex mu;

@@ -1,6 +1,7 @@
 // The livemap page: road segments coloured by speed, footways and shared (mixed) segments by
 // the people on them (observed solid, inferred dashed, no data grey), live anonymous objects,
-// and labelled street and sky camera markers with their state. Data: GET /api/v1/segments,
+// labelled street and sky camera markers with their state, and the ground each street camera
+// covers (its CameraInfo: occlusion by the DSM included). Data: GET /api/v1/segments,
 // /api/v1/cameras, /api/v1/objects, then the live stream (/api/v1/stream, Server-Sent Events);
 // the cloud layer (GET /api/v1/clouds as a PNG overlay, cover per district) refreshes every 30 s.
 // No tile server is needed: the map works offline on the hub's own data. The page reports what
@@ -15,6 +16,8 @@ L.control.scale({ metric: true, imperial: false }).addTo(map);
 // canvas (what is drawn last is hit first); cameras are DOM markers above it.
 map.createPane('clouds').style.zIndex = 350;
 map.getPane('clouds').style.pointerEvents = 'none';
+map.createPane('coverage').style.zIndex = 360;
+map.getPane('coverage').style.pointerEvents = 'none';
 
 // Local time with its UTC offset: "18/12/2026, 04:05:12 (UTC+01:00)".
 function localTime(iso) {
@@ -30,6 +33,7 @@ const segmentLayers = new Map();   // segment id -> polyline
 const segmentProps = new Map();    // segment id -> properties
 const objectMarkers = new Map();   // fused object id -> circle marker
 const cameraMarkers = new Map();
+const coveragePolygons = new Map();  // camera id -> polygon of the ground it covers
 let fitted = false;
 
 // Cloud layer: the interpolated field as an image overlay, its uncertainty as a second one,
@@ -37,7 +41,9 @@ let fitted = false;
 const cloudLayer = L.layerGroup().addTo(map);
 const cloudSdLayer = L.layerGroup();
 const districtLayer = L.layerGroup().addTo(map);
-L.control.layers(null, { 'Clouds': cloudLayer, 'Cloud uncertainty': cloudSdLayer, 'Districts (cloud cover)': districtLayer },
+const coverageLayer = L.layerGroup().addTo(map);
+L.control.layers(null, { 'Camera coverage': coverageLayer, 'Clouds': cloudLayer, 'Cloud uncertainty': cloudSdLayer,
+                         'Districts (cloud cover)': districtLayer },
                  { collapsed: false }).addTo(map);
 let cloudOverlay = null, cloudSdOverlay = null;
 
@@ -112,6 +118,7 @@ function report() {
   document.body.dataset.inferred = String([...segmentProps.values()].filter(p => p && p.status === 'inferred').length);
   document.body.dataset.objects = String(objectMarkers.size);
   document.body.dataset.cameras = String(cameraMarkers.size);
+  document.body.dataset.coverage = String(coveragePolygons.size);
 }
 
 function fitOnce() {
@@ -185,12 +192,34 @@ async function loadObjects() {
   for (const f of fc.features) upsertObject(f);
 }
 
+// The ground a camera covers, as its edge computed it from the georeferencing table: a light
+// polygon under the roads, stronger while the camera is online.
+function upsertCoverage(c) {
+  const cov = c.geometry && c.geometry.coverage;
+  let poly = coveragePolygons.get(c.id);
+  if (!cov || cov.type !== 'Polygon') {
+    if (poly) { coverageLayer.removeLayer(poly); coveragePolygons.delete(c.id); }
+    return;
+  }
+  const ring = cov.coordinates[0].map(([lon, lat]) => [lat, lon]);
+  const style = { pane: 'coverage', color: c.online ? '#2171b5' : '#969696', weight: 1, fillOpacity: c.online ? 0.12 : 0.06,
+                  interactive: false };
+  if (!poly) {
+    poly = L.polygon(ring, style).addTo(coverageLayer);
+    coveragePolygons.set(c.id, poly);
+  } else {
+    poly.setLatLngs(ring);
+    poly.setStyle(style);
+  }
+}
+
 async function loadCameras() {
   const r = await fetch('/api/v1/cameras', authorised);
   const body = await r.json();
   const list = document.getElementById('cameras');
   list.textContent = '';
   for (const c of body.cameras) {
+    upsertCoverage(c);
     const li = document.createElement('li');
     li.className = c.online ? 'cam-online' : 'cam-offline';
     li.textContent = `${c.online ? '●' : '○'} ${c.name || c.id} — ${c.state || 'never seen'}` +
@@ -315,6 +344,7 @@ window.livemapDebug = {
     }
     return [id, out];
   })),
+  coverageRings: () => Object.fromEntries([...coveragePolygons].map(([id, p]) => [id, p.getLatLngs()[0].map(ll => [ll.lat, ll.lng])])),
   cameraPoints: () => Object.fromEntries([...cameraMarkers].map(([id, m]) => { const p = map.latLngToContainerPoint(m.getLatLng()); return [id, [p.x, p.y]]; })),
   objectPoints: () => Object.fromEntries([...objectMarkers].map(([id, m]) => { const p = map.latLngToContainerPoint(m.getLatLng()); return [id, [p.x, p.y]]; })),
 };

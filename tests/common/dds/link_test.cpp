@@ -16,6 +16,7 @@ class RecordingSink final : public RecordSink {
   void on_record(const SegmentObservation& r) override { std::lock_guard l(mu); segments.push_back(r); }
   void on_record(const SkyObservation& r) override { std::lock_guard l(mu); sky.push_back(r); }
   void on_record(const MovableObjectEvent& r) override { std::lock_guard l(mu); movable.push_back(r); }
+  void on_record(const CameraInfo& r) override { std::lock_guard l(mu); info.push_back(r); }
   void on_malformed(std::string_view, const SampleOrigin&, const Error&) override { std::lock_guard l(mu); ++malformed; }
   void on_impersonation(std::string_view, const SampleOrigin& o, std::string_view partition) override {
     std::lock_guard l(mu);
@@ -30,6 +31,7 @@ class RecordingSink final : public RecordSink {
   std::vector<SegmentObservation> segments;
   std::vector<SkyObservation> sky;
   std::vector<MovableObjectEvent> movable;
+  std::vector<CameraInfo> info;
   int malformed = 0;
   std::vector<std::pair<std::string, std::string>> impersonations;  // claimed camera, sender's partition
 };
@@ -127,6 +129,34 @@ TEST(Link, LateHubStillGetsTheLastHeartbeat) {
   sink.with([](auto& s) {
     EXPECT_EQ(s.health.size(), 1u) << "keep-last 1";
     EXPECT_DOUBLE_EQ(s.health.back().fps, 2.0);
+    return 0;
+  });
+}
+
+TEST(Link, ALateHubGetsTheCamerasLatestGeometry) {
+  // CameraInfo is sent once at start and when it changes: transient-local, so a hub that
+  // starts later still learns where every camera looks.
+  const LinkOptions opts = options();
+  auto edge = EdgeLink::open(opts, "cam-geo", [](const HubAck&) {});
+  ASSERT_TRUE(edge) << edge.error().message;
+  ASSERT_TRUE((*edge)->start());
+  CameraInfo info{.camera_id = "cam-geo", .t_sent = UtcTime::from_ms(1), .pose = CameraPose{.yaw_deg = 90, .pitch_deg = -20},
+                  .hfov_deg = 60, .vfov_deg = 40, .width_px = 640, .height_px = 480, .fps = 5, .geometry_hash = 1,
+                  .coverage_in_site_m = {{0, 0}, {10, 0}, {10, 10}}};
+  ASSERT_TRUE((*edge)->publish(info));
+  info.fps = 7.5;  // the source turned out to run faster
+  info.t_sent = UtcTime::from_ms(2);
+  ASSERT_TRUE((*edge)->publish(info));
+  RecordingSink sink;
+  auto hub = HubLink::open(opts, sink);
+  ASSERT_TRUE(hub);
+  ASSERT_TRUE((*hub)->start());
+  ASSERT_TRUE(test::eventually([&] { return sink.with([](auto& s) { return !s.info.empty(); }); }, std::chrono::seconds(10)));
+  sink.with([](auto& s) {
+    EXPECT_EQ(s.info.size(), 1u) << "keep-last 1";
+    EXPECT_DOUBLE_EQ(s.info.back().fps, 7.5);
+    EXPECT_EQ(s.info.back().coverage_in_site_m.size(), 3u);
+    EXPECT_DOUBLE_EQ(s.info.back().pose->yaw_deg, 90);
     return 0;
   });
 }

@@ -375,6 +375,72 @@ TEST(Adapters, RoundTripEveryRecord) {
   EXPECT_EQ(pb->last_outage_s, 4711u);
 }
 
+TEST(Adapters, CameraInfoRoundTripsItsPoseFieldOfViewAndCoverage) {
+  CameraInfo in{.camera_id = "wt-c1", .t_sent = UtcTime::from_ms(1'700'000'000'123),
+                .pose = CameraPose{.position_in_site_m = {-3.25, 12.5, 6.75}, .yaw_deg = 359.99, .pitch_deg = -31.5, .roll_deg = 1.25},
+                .hfov_deg = 62.4, .vfov_deg = 36.9, .width_px = 1920, .height_px = 1080, .fps = 7.5,
+                .geometry_hash = 0xfedc'ba98'7654'3210ULL, .coverage_area_m2 = 412,
+                .coverage_in_site_m = {{0, 0}, {20.5, 0}, {20.5, 30.25}, {0, 30.25}}};
+  livemap_wire_CameraInfo w;
+  WireStorage storage;
+  ASSERT_TRUE(to_wire(in, w, storage));
+  auto back = from_wire(w);
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->camera_id, "wt-c1");
+  EXPECT_EQ(back->t_sent.ms(), 1'700'000'000'123);
+  ASSERT_TRUE(back->pose);
+  EXPECT_NEAR(back->pose->position_in_site_m.y, 12.5, 1e-9);
+  EXPECT_NEAR(back->pose->yaw_deg, 359.99, 1e-9);
+  EXPECT_NEAR(back->pose->pitch_deg, -31.5, 1e-9);
+  EXPECT_NEAR(back->pose->roll_deg, 1.25, 1e-9);
+  EXPECT_NEAR(back->hfov_deg, 62.4, 1e-9);
+  EXPECT_EQ(back->width_px, 1920);
+  EXPECT_NEAR(back->fps, 7.5, 1e-9);
+  EXPECT_EQ(back->geometry_hash, 0xfedc'ba98'7654'3210ULL);
+  ASSERT_EQ(back->coverage_in_site_m.size(), 4u);
+  EXPECT_NEAR(back->coverage_in_site_m[2].y, 30.25, 1e-9);
+
+  // A homography-only camera has no pose; a camera whose coverage is unknown sends none.
+  CameraInfo bare{.camera_id = "bgs-2", .t_sent = UtcTime::from_ms(5), .width_px = 320, .height_px = 240};
+  ASSERT_TRUE(to_wire(bare, w, storage));
+  auto b = from_wire(w);
+  ASSERT_TRUE(b) << b.error().message;
+  EXPECT_FALSE(b->pose);
+  EXPECT_TRUE(b->coverage_in_site_m.empty());
+}
+
+TEST(Adapters, CameraInfoRefusesARingTheWireCannotHoldOrThatIsNoRing) {
+  livemap_wire_CameraInfo w;
+  WireStorage storage;
+  CameraInfo two{.camera_id = "c", .t_sent = UtcTime::from_ms(5), .width_px = 1, .height_px = 1, .coverage_in_site_m = {{0, 0}, {1, 1}}};
+  auto st = to_wire(two, w, storage);
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("a ring needs at least 3"), std::string::npos) << st.error().message;
+  CameraInfo many = two;
+  many.coverage_in_site_m.assign(65, Vec2{1, 2});
+  st = to_wire(many, w, storage);
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("65 points, more than 64"), std::string::npos) << st.error().message;
+  CameraInfo tilted{.camera_id = "c", .t_sent = UtcTime::from_ms(5), .pose = CameraPose{.pitch_deg = 91}, .width_px = 1, .height_px = 1};
+  st = to_wire(tilted, w, storage);
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("pose.pitch 91"), std::string::npos) << st.error().message;
+  // From the wire: a hand-made sample with a pitch past the zenith, or a two-point ring.
+  CameraInfo ok_info{.camera_id = "c", .t_sent = UtcTime::from_ms(5), .pose = CameraPose{}, .width_px = 1, .height_px = 1};
+  ASSERT_TRUE(to_wire(ok_info, w, storage));
+  w.pitch_cdeg = 9500;
+  auto r = from_wire(w);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("pitch 9500 cdeg"), std::string::npos) << r.error().message;
+  w.pitch_cdeg = 0;
+  livemap_wire_FootprintPoint pts[2] = {{0, 0}, {1000, 1000}};
+  w.coverage._buffer = pts;
+  w.coverage._length = w.coverage._maximum = 2;
+  r = from_wire(w);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("coverage has 2 points"), std::string::npos) << r.error().message;
+}
+
 TEST(Records, ErrorEllipseAndCovarianceAreOneAnother) {
   // Longer east-west than north-south: the major axis bears 90°.
   ErrorEllipse e = error_ellipse(4.0, 0.0, 1.0);

@@ -16,6 +16,7 @@ inline constexpr WireType kWireTypes[] = {{"ObjectState", &livemap_wire_ObjectSt
                                           {"SkyObservation", &livemap_wire_SkyObservation_desc},
                                           {"MovableObjectEvent", &livemap_wire_MovableObjectEvent_desc},
                                           {"EdgeHealth", &livemap_wire_EdgeHealth_desc},
+                                          {"CameraInfo", &livemap_wire_CameraInfo_desc},
                                           {"HubAck", &livemap_wire_HubAck_desc}};
 
 }  // namespace livemap::test

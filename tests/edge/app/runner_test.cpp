@@ -17,11 +17,13 @@ class RecordingPublisher final : public RecordPublisher {
   Status publish(const SegmentObservation&) override { return ok(); }
   Status publish(const SkyObservation&) override { return ok(); }
   Status publish(const MovableObjectEvent&) override { return ok(); }
+  Status publish(const CameraInfo& r) override { std::lock_guard l(mu); info.push_back(r); return ok(); }
   bool hub_connected() const override { return connected.load(); }
   std::atomic<bool> connected{true};
   std::vector<EdgeHealth> snapshot() { std::lock_guard l(mu); return health; }
   std::mutex mu;
   std::vector<EdgeHealth> health;
+  std::vector<CameraInfo> info;
 };
 
 config::CameraConfig camera(double period_s = 0.2) {
@@ -79,6 +81,31 @@ TEST(EdgeRunner, HeartbeatsReportFramesAndFps) {
   EXPECT_FALSE(h.software_version.empty());
   EXPECT_EQ(hs.back().state, EdgeState::kStopping);
   EXPECT_GE(hs.back().frames_total, h.frames_total);
+}
+
+TEST(EdgeRunner, CameraInfoIsSentAtStartAndAgainWhenTheFrameRateIsKnown) {
+  SystemClock clock;
+  RecordingPublisher pub;
+  auto src = std::make_unique<FakeFrameSource>(FakeFrameSource::Script{.fps = 25}, clock);
+  config::CameraConfig c = camera();
+  c.image = {.width = 320, .height = 240};
+  EdgeRunner runner(c, std::move(src), pub, clock);
+  ASSERT_TRUE(runner.start());
+  ASSERT_TRUE(test::eventually([&] {
+    std::lock_guard l(pub.mu);
+    return !pub.info.empty() && pub.info.back().fps == 25;
+  }, std::chrono::seconds(5)));
+  // Heartbeats go on; CameraInfo does not repeat while nothing changes.
+  ASSERT_TRUE(test::eventually([&] { return pub.snapshot().size() >= 4; }, std::chrono::seconds(5)));
+  runner.stop();
+  std::lock_guard l(pub.mu);
+  ASSERT_LE(pub.info.size(), 2u) << "at start (perhaps before the source opened), then with the source's rate";
+  const CameraInfo& info = pub.info.back();
+  EXPECT_EQ(info.camera_id, "cam-test");
+  EXPECT_EQ(info.width_px, 320);
+  EXPECT_EQ(info.height_px, 240);
+  EXPECT_FALSE(info.pose) << "no georeferencing configured";
+  EXPECT_TRUE(info.coverage_in_site_m.empty());
 }
 
 TEST(EdgeRunner, AFailingSourceIsReportedAndReopenedWithBackoff) {

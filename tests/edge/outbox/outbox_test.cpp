@@ -244,6 +244,7 @@ class FakeLink final : public RecordPublisher {
   Status publish(const SegmentObservation& r) override { return record(r.seq); }
   Status publish(const SkyObservation& r) override { return record(r.seq); }
   Status publish(const MovableObjectEvent& r) override { return record(r.seq); }
+  Status publish(const CameraInfo&) override { return ok(); }
   bool hub_connected() const override { return connected; }
   Status record(uint64_t seq) {
     if (!connected) return make_error(ErrorCode::kUnavailable, "no hub");

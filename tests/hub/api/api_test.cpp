@@ -376,6 +376,35 @@ TEST(Api, CamerasCarryPositionAndState) {
   EXPECT_EQ(api.get("/api/v1/cameras?x=1").status, 400);
 }
 
+TEST(Api, ACamerasGeometryIsServedWithItsCoverageAsAGeoJsonPolygon) {
+  Api api;
+  EXPECT_TRUE(Api::body(api.get("/api/v1/cameras"))["cameras"][0]["geometry"].is_null()) << "no CameraInfo yet";
+  const UtcTime t = api.clock.utc_now();
+  api.ingest->on_record(CameraInfo{.camera_id = "cam-a", .t_sent = t,
+                                   .pose = CameraPose{.position_in_site_m = {10, 20, 6}, .yaw_deg = 180, .pitch_deg = -30},
+                                   .hfov_deg = 70, .vfov_deg = 42, .width_px = 1280, .height_px = 720, .fps = 5,
+                                   .geometry_hash = 0xabc, .coverage_area_m2 = 200,
+                                   .coverage_in_site_m = {{0, 0}, {20, 0}, {20, 10}, {0, 10}}});
+  const json g = Api::body(api.get("/api/v1/cameras/cam-a"))["geometry"];
+  ASSERT_TRUE(g.is_object()) << g.dump();
+  EXPECT_EQ(g["pose"]["yaw_deg"], 180);
+  EXPECT_NEAR(g["pose"]["position"][0].get<double>(), -0.942357172, 1e-6) << "site (10, 20) in WGS84";
+  EXPECT_EQ(g["image_px"], json::array({1280, 720}));
+  EXPECT_EQ(g["geometry_hash"], "0000000000000abc");
+  EXPECT_EQ(g["coverage"]["type"], "Polygon");
+  const json ring = g["coverage"]["coordinates"][0];
+  ASSERT_EQ(ring.size(), 5u) << "four corners and the closing point";
+  EXPECT_EQ(ring[0], ring[4]);
+  EXPECT_LT(ring[0][0].get<double>(), ring[1][0].get<double>()) << "site x grows east";
+  EXPECT_EQ(g["coverage_site_m"].size(), 4u);
+  // Fusion's view of the camera: a sample 100 m outside its coverage is refused and counted.
+  api.ingest->on_record(ObjectState{.camera_id = "cam-a", .track_id = 1, .t_capture = t, .position_in_site_m = {120, 5, 0}, .confidence = 0.5});
+  const json fusion = Api::body(api.get("/api/v1/cameras"))["cameras"][0]["fusion"];
+  ASSERT_TRUE(fusion.is_object()) << fusion.dump();
+  EXPECT_EQ(fusion["refused_outside_coverage"], 1);
+  EXPECT_TRUE(fusion["coverage_recall"].is_null()) << "no second camera vouches for anything yet";
+}
+
 TEST(ParseTime, Rfc3339AndEpochMs) {
   EXPECT_EQ(parse_time("2026-12-13T20:00:00Z")->ms(), 1797192000000);
   EXPECT_EQ(parse_time("2026-12-13T20:00:00.250Z")->ms(), 1797192000250);

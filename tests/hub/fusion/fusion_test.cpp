@@ -202,5 +202,58 @@ TEST(Fusion, BadInputIsCountedPerCameraAndLeavesOthersAlone) {
   }
 }
 
+TEST(Fusion, CoverageKeepsOutWhatACameraCannotSeeAndNamesWhoShouldSeeAnObject) {
+  FusionConfig cfg;
+  cfg.confirm_single = Duration::zero();
+  Fusion f(cfg, 7);
+  // Camera a covers x 0..20, b covers x 10..30 (y 0..10); c has sent no coverage.
+  f.set_coverage("a", {{0, 0}, {20, 0}, {20, 10}, {0, 10}});
+  f.set_coverage("b", {{10, 0}, {30, 0}, {30, 10}, {10, 10}});
+  const UtcTime t = kT0;
+  auto at = [&](const std::string& cam, uint64_t track, double x, UtcTime when) {
+    return ObjectState{.camera_id = cam, .track_id = track, .t_capture = when, .object_class = ObjectClass::kPerson,
+                       .position_in_site_m = {x, 5, 0}, .confidence = 0.9, .position_sd = ErrorEllipse{0.2, 0.2, 0}};
+  };
+  EXPECT_TRUE(f.observe(at("a", 1, 24, t), t)) << "4 m outside: within the 5 m margin";
+  EXPECT_FALSE(f.observe(at("a", 2, 40, t), t)) << "20 m outside its own coverage";
+  EXPECT_TRUE(f.observe(at("a", 3, 5, t), t)) << "inside";
+  EXPECT_TRUE(f.observe(at("c", 1, 400, t), t)) << "no coverage known: nothing checked";
+  EXPECT_EQ(f.input_stats().at("a").outside_coverage, 1u);
+  EXPECT_EQ(f.input_stats().count("b"), 0u);
+  // One walker at x = 15, in both coverages, seen by a alone for 10 s: b should see it.
+  for (int k = 0; k < 50; ++k) {
+    const UtcTime now = t + std::chrono::milliseconds(200 * (k + 1));
+    f.observe(at("a", 7, 15, now), now);
+    f.observe(at("b", 7, 15.1, now), now);
+    f.update(now);
+  }
+  bool found = false;
+  for (const auto& o : f.objects()) {
+    if (std::abs(o.position.x() - 15) > 1) continue;
+    found = true;
+    EXPECT_EQ(o.cameras_expected, (std::vector<std::string>{"a", "b"}));
+  }
+  EXPECT_TRUE(found);
+  const auto both = f.coverage_checks();
+  ASSERT_TRUE(both.count("b"));
+  EXPECT_GT(both.at("b").seen / both.at("b").expected, 0.95) << "b saw what a saw in b's view";
+  // Now b goes blind: a keeps seeing the walker inside b's coverage, b sees nothing.
+  for (int k = 50; k < 350; ++k) {
+    const UtcTime now = t + std::chrono::milliseconds(200 * (k + 1));
+    f.observe(at("a", 7, 15, now), now);
+    f.update(now);
+  }
+  const auto blind = f.coverage_checks().at("b");
+  EXPECT_GT(blind.expected, 30) << "forgotten over the 60 s horizon, so about 60 s of expectation";
+  EXPECT_LT(blind.seen / blind.expected, 0.4) << "b's recall falls once it misses what a sees";
+  // An object only a sees says nothing about a: its expectation only decays meanwhile.
+  ASSERT_TRUE(both.count("a"));
+  EXPECT_LT(f.coverage_checks().at("a").expected, both.at("a").expected);
+  EXPECT_NEAR(f.coverage_checks().at("a").seen / f.coverage_checks().at("a").expected, 1.0, 1e-9);
+  // A camera whose coverage is withdrawn (an empty ring) is no longer checked.
+  f.set_coverage("a", {});
+  EXPECT_TRUE(f.observe(at("a", 9, 400, t + 100s), t + 100s));
+}
+
 }  // namespace
 }  // namespace livemap::hub::fusion

@@ -174,6 +174,52 @@ TEST(Ingest, AcceptedRecordsReachTheStoreAndTheLiveMap) {
   EXPECT_EQ(ingest.counters().accepted_total(), 5u);
 }
 
+TEST(Ingest, ACamerasGeometryReachesTheRegistryTheStoreAndFusionAndBadGeometryIsRefused) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  const UtcTime t = f.clock.utc_now();
+  const CameraInfo good{.camera_id = "cam-a", .t_sent = t, .pose = CameraPose{.position_in_site_m = {0, 0, 8}, .yaw_deg = 45},
+                        .hfov_deg = 60, .vfov_deg = 40, .width_px = 640, .height_px = 480, .fps = 7,
+                        .coverage_in_site_m = {{0, 0}, {30, 0}, {30, 30}, {0, 30}}};
+  struct Case {
+    const char* why;
+    CameraInfo info;
+  };
+  CameraInfo far = good, flat = good, fov = good, empty = good, unregistered = good;
+  far.coverage_in_site_m[2] = {3e6, 30};
+  flat.coverage_in_site_m = {{0, 0}, {10, 0}, {20, 0}};
+  fov.hfov_deg = std::nan("");
+  empty.width_px = 0;
+  unregistered.camera_id = "cam-x";
+  for (const Case& c : {Case{"coverage 3000 km away", far}, Case{"a ring with no area", flat}, Case{"NaN field of view", fov},
+                        Case{"no image", empty}}) {
+    auto v = validate(c.info, t, kCfg);
+    ASSERT_TRUE(v) << c.why;
+    EXPECT_EQ(v->first, RejectReason::kOutOfRange) << c.why << ": " << v->second;
+  }
+  ingest.on_record(flat);
+  ingest.on_record(unregistered);
+  ingest.on_record(good);
+  ASSERT_TRUE(f.store->flush());
+  const auto c = ingest.counters();
+  EXPECT_EQ(c.accepted[static_cast<std::size_t>(RecordKind::kInfo)], 1u);
+  EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kOutOfRange)], 1u);
+  EXPECT_EQ(c.rejected[static_cast<std::size_t>(RejectReason::kUnknownCamera)], 1u);
+  const auto views = f.registry.snapshot(f.clock.mono_now());
+  ASSERT_EQ(views.size(), 1u);
+  ASSERT_TRUE(views[0].info);
+  EXPECT_EQ(views[0].info->coverage_in_site_m.size(), 4u);
+  auto stored = f.store->camera_info();
+  ASSERT_TRUE(stored);
+  ASSERT_EQ(stored->size(), 1u);
+  EXPECT_DOUBLE_EQ((*stored)[0].info.pose->yaw_deg, 45);
+  // Fusion now keeps out what the camera cannot see: an object 100 m outside its coverage.
+  ingest.on_record(ObjectState{.camera_id = "cam-a", .track_id = 1, .t_capture = t, .position_in_site_m = {130, 10, 0}, .confidence = 0.5});
+  ingest.on_record(ObjectState{.camera_id = "cam-a", .track_id = 2, .t_capture = t, .position_in_site_m = {10, 10, 0}, .confidence = 0.5});
+  EXPECT_EQ(f.live.fusion_input_stats().at("cam-a").outside_coverage, 1u);
+  EXPECT_EQ(f.live.fusion_input_stats().at("cam-a").samples, 2u);
+}
+
 TEST(Ingest, RefusedReliableRecordsAreSettledSoTheAckMovesOn) {
   IngestFixture f;
   Ingest& ingest = *f.ingest;

@@ -122,6 +122,61 @@ TEST(SqliteStore, AFileThatIsNotADatabaseIsRefusedAndLeftAlone) {
   EXPECT_EQ(test::read_file(dir / "hub.sqlite3"), garbage);
 }
 
+TEST(SqliteStore, CameraGeometryIsKeptPerCameraWithSinceWhenItHasBeenThatGeometry) {
+  test::TempDir dir;
+  FakeClock clock;
+  CameraInfo info{.camera_id = "cam-a", .t_sent = UtcTime::from_ms(900),
+                  .pose = CameraPose{.position_in_site_m = {1, 2, 9.5}, .yaw_deg = 271.5, .pitch_deg = -25, .roll_deg = 0.5},
+                  .hfov_deg = 60, .vfov_deg = 35, .width_px = 1280, .height_px = 720, .fps = 10,
+                  .geometry_hash = 0x8000'0000'0000'0001ULL, .coverage_area_m2 = 150,
+                  .coverage_in_site_m = {{0, 0}, {15, 0}, {15, 10}, {0, 10}}};
+  {
+    auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+    ASSERT_TRUE(store) << store.error().message;
+    ASSERT_TRUE((*store)->start());
+    ASSERT_TRUE((*store)->put(info, UtcTime::from_ms(1000)));
+    CameraInfo faster = info;  // the same geometry at another frame rate
+    faster.fps = 12.5;
+    ASSERT_TRUE((*store)->put(faster, UtcTime::from_ms(2000)));
+    CameraInfo stale = info;   // received before the last one: ignored
+    stale.fps = 1;
+    ASSERT_TRUE((*store)->put(stale, UtcTime::from_ms(1500)));
+    ASSERT_TRUE((*store)->put(CameraInfo{.camera_id = "cam-h", .t_sent = UtcTime::from_ms(5), .width_px = 320, .height_px = 240},
+                              UtcTime::from_ms(1200)));
+    ASSERT_TRUE((*store)->flush());
+    auto rows = (*store)->camera_info();
+    ASSERT_TRUE(rows) << rows.error().message;
+    ASSERT_EQ(rows->size(), 2u);
+    const StoredCameraInfo& a = (*rows)[0];
+    EXPECT_EQ(a.info.camera_id, "cam-a");
+    EXPECT_DOUBLE_EQ(a.info.fps, 12.5);
+    EXPECT_EQ(a.t_received.ms(), 2000);
+    EXPECT_EQ(a.geometry_since.ms(), 1000) << "the geometry is unchanged since the first";
+    EXPECT_EQ(a.info.geometry_hash, 0x8000'0000'0000'0001ULL) << "all 64 bits survive SQLite's signed integers";
+    ASSERT_TRUE(a.info.pose);
+    EXPECT_DOUBLE_EQ(a.info.pose->yaw_deg, 271.5);
+    EXPECT_DOUBLE_EQ(a.info.pose->position_in_site_m.z, 9.5);
+    ASSERT_EQ(a.info.coverage_in_site_m.size(), 4u);
+    EXPECT_DOUBLE_EQ(a.info.coverage_in_site_m[2].x, 15);
+    EXPECT_FALSE((*rows)[1].info.pose) << "a homography camera has no pose";
+    EXPECT_TRUE((*rows)[1].info.coverage_in_site_m.empty());
+    CameraInfo moved = info;  // re-calibrated: a new geometry from now on
+    moved.geometry_hash = 42;
+    moved.pose->yaw_deg = 10;
+    ASSERT_TRUE((*store)->put(moved, UtcTime::from_ms(3000)));
+    ASSERT_TRUE((*store)->flush());
+    (*store)->stop();
+  }
+  // On disk: a new store on the same file reads it back.
+  auto again = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(again) << again.error().message;
+  auto rows = (*again)->camera_info();
+  ASSERT_TRUE(rows);
+  ASSERT_EQ(rows->size(), 2u);
+  EXPECT_EQ((*rows)[0].geometry_since.ms(), 3000);
+  EXPECT_DOUBLE_EQ((*rows)[0].info.pose->yaw_deg, 10);
+}
+
 TEST(SqliteStore, HeartbeatsAreStoredAndTheLatestStatusKept) {
   test::TempDir dir;
   FakeClock clock;
