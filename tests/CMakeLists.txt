@@ -127,9 +127,12 @@ livemap_library(NAME livemap_sim
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
-    bench/bench_fusion.cpp
+    bench/bench_fusion.cpp bench/bench_fusion_load.cpp
   DEPS livemap_sim livemap_hub_fusion livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# fusion-load writes the wire types itself (one participant for every simulated camera).
+target_link_libraries(livemap-bench PRIVATE livemap_wire CycloneDDS::ddsc)
+target_include_directories(livemap-bench PRIVATE ${LIVEMAP_WIRE_INCLUDE})
 add_dependencies(livemap-bench livemap-hub)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
          --width 320 --height 180 --rays 2000 --reference-rays 100 --repeats 1 --json)
@@ -160,6 +163,9 @@ set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT
 livemap_test(NAME hub/fusion/fusion_scene_test SOURCES hub/fusion/fusion_scene_test.cpp
   DEPS nlohmann_json::nlohmann_json LABELS integration bench TIMEOUT 180)
 add_dependencies(test_hub_fusion_fusion_scene_test livemap-bench)
+add_test(NAME bench/fusion_load_smoke COMMAND livemap-bench fusion-load --cameras 4 --objects 10 --seconds 4 --warmup 3 --json)
+set_tests_properties(bench/fusion_load_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120
+                     PASS_REGULAR_EXPRESSION "\"ok\":true.*\"p99_latency_ms\"")
 add_test(NAME bench/fusion_smoke COMMAND livemap-bench fusion --seconds 10 --check-seconds 10 --json)
 set_tests_properties(bench/fusion_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"bias_error_m\":[0-9.]+.*\"duplicate_fraction\":[0-9.e-]+.*\"fused_idf1\":[0-9.]+,\"fused_mota\":[0-9.e-]+")

@@ -254,9 +254,18 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     if (!pusher) return std::move(pusher).error().with_context("ngsi_ld");
     h->ngsi_ = std::move(*pusher);
   }
-  h->api_->extra_metrics = [m = h->mqtt_.get(), n = h->ngsi_.get()] {
-    std::vector<MetricSample> out;
-    if (m) out = mqtt_metrics(m->stats());
+  h->api_->extra_metrics = [m = h->mqtt_.get(), n = h->ngsi_.get(), raw = h.get()] {
+    std::vector<MetricSample> out = {
+        {"livemap_fusion_updates_total", "Fusion updates run (one per http.stream_period_s)", true,
+         static_cast<double>(raw->fusion_updates_.load(std::memory_order_relaxed))},
+        {"livemap_fusion_update_seconds_total", "Time spent in fusion updates (with the updates' count: the mean)", true,
+         static_cast<double>(raw->fusion_update_ns_total_.load(std::memory_order_relaxed)) / 1e9},
+        {"livemap_fusion_update_last_seconds", "Duration of the last fusion update", false,
+         static_cast<double>(raw->fusion_update_ns_last_.load(std::memory_order_relaxed)) / 1e9}};
+    if (m) {
+      const auto more = mqtt_metrics(m->stats());
+      out.insert(out.end(), more.begin(), more.end());
+    }
     if (n) {
       const auto more = ngsi_metrics(n->stats());
       out.insert(out.end(), more.begin(), more.end());
@@ -368,10 +377,15 @@ void HubRunner::stream_loop() {
   const auto period = from_seconds(config_.http.stream_period_s);
   MonoTime last_keepalive = clock_.mono_now();
   MonoTime last_discovery_check = clock_.mono_now();
+  // A fixed rate: the next turn is due one period after the last was due, however long the
+  // fusion update took (a turn that overran starts the next at once, without catching up).
+  auto due = std::chrono::steady_clock::now();
   for (;;) {
+    due += period;
+    if (const auto t = std::chrono::steady_clock::now(); due < t) due = t;
     {
       std::unique_lock lock(mu_);
-      if (wake_.wait_for(lock, period, [this] { return stopping_; })) return;
+      if (wake_.wait_until(lock, due, [this] { return stopping_; })) return;
     }
     const MonoTime now = clock_.mono_now();
     stream_tick_ns_.store(now.time_since_epoch().count(), std::memory_order_relaxed);
@@ -381,11 +395,16 @@ void HubRunner::stream_loop() {
       reload_http_files();
       check_unmatched_writers();
     }
+    const auto fuse_start = std::chrono::steady_clock::now();
     live_->fuse(clock_.utc_now(), [this](double x, double y) -> std::optional<std::pair<double, double>> {
       auto ll = projection_->to_lonlat({x, y});
       if (!ll) return std::nullopt;
       return std::pair{ll->x(), ll->y()};
     });
+    const int64_t fuse_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - fuse_start).count();
+    fusion_update_ns_last_.store(fuse_ns, std::memory_order_relaxed);
+    fusion_update_ns_total_.fetch_add(fuse_ns, std::memory_order_relaxed);
+    fusion_updates_.fetch_add(1, std::memory_order_relaxed);
     LiveChanges changes = live_->take_changes(now);
     const bool empty = changes.segments.empty() && changes.objects.empty() && changes.objects_gone.empty();
     if (empty && now - last_keepalive < std::chrono::seconds(15)) continue;

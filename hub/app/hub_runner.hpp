@@ -87,6 +87,9 @@ class HubRunner {
   bool stopping_ = false;
   std::atomic<bool> running_{false};
   std::atomic<int64_t> stream_tick_ns_{0};  // steady_clock time of the stream loop's last turn
+  // The fusion stage's updates (stream loop): how many, their total and last duration.
+  std::atomic<uint64_t> fusion_updates_{0};
+  std::atomic<int64_t> fusion_update_ns_total_{0}, fusion_update_ns_last_{0};
   std::atomic<std::size_t> unmatched_writers_{0};
   std::set<std::string> unmatched_seen_;      // writer GUIDs unmatched at the last check
   std::set<std::string> unmatched_logged_;    // logged already (bounded)

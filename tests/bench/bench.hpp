@@ -178,4 +178,20 @@ struct FusionOptions {
 };
 int run_fusion(const FusionOptions& o);
 
+// livemap-bench fusion-load: the hub's fusion at city load. Simulated cameras in pairs that
+// share a square (each pair sees the same walkers, each camera with its own noise and track
+// ids) publish ObjectState over loopback DDS at `hz` to a real livemap-hub; probe objects
+// that step 1 m once a second time an object's way from capture to /api/v1/objects.
+struct FusionLoadOptions {
+  int cameras = 100;           // even: pairs
+  int objects = 50;            // per camera (each pair's walkers)
+  double hz = 5;
+  double seconds = 20;         // measured
+  double warmup_s = 5;         // before measuring: discovery, the first associations
+  double poll_ms = 50;         // /api/v1/objects polling period (the latency's resolution)
+  int domain = -1;             // -1: from the process id
+  bool json = false;
+};
+int run_fusion_load(const FusionLoadOptions& o);
+
 }  // namespace livemap::bench

@@ -99,6 +99,16 @@ int main(int argc, char** argv) {
   fusion->add_option("--start", fu.start_s, "Start this far into the trajectories (s)")->check(CLI::Range(0.0, 3600.0));
   fusion->add_option("--seed", fu.seed, "Random seed of the detections");
   fusion->add_flag("--json", fu.json, "One JSON line");
+  livemap::bench::FusionLoadOptions fl;
+  auto* fusion_load = app.add_subcommand("fusion-load", "The hub's fusion at load: cameras in overlapping pairs over DDS, capture to /api/v1/objects latency");
+  fusion_load->add_option("--cameras", fl.cameras, "Simulated cameras (even: they come in overlapping pairs)")->check(CLI::Range(2, 2000));
+  fusion_load->add_option("--objects", fl.objects, "Objects per camera")->check(CLI::Range(1, 1000));
+  fusion_load->add_option("--hz", fl.hz, "ObjectState rate per object")->check(CLI::Range(0.5, 30.0));
+  fusion_load->add_option("--seconds", fl.seconds, "Measured time (s)")->check(CLI::Range(2.0, 3600.0));
+  fusion_load->add_option("--warmup", fl.warmup_s, "Time before measuring (s)")->check(CLI::Range(1.0, 600.0));
+  fusion_load->add_option("--poll-ms", fl.poll_ms, "/api/v1/objects polling period (ms)")->check(CLI::Range(5.0, 1000.0));
+  fusion_load->add_option("--domain", fl.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
+  fusion_load->add_flag("--json", fl.json, "One JSON line");
   livemap::bench::SurfacesOptions su;
   auto* surfaces = app.add_subcommand("surfaces", "LAS rasterising points/s, known motions registered back, ICP on 1M points");
   surfaces->add_option("--las", su.las, "LAS cloud (tiled to --raster-points; moved in the trials)")->required()->check(CLI::ExistingFile);
@@ -116,6 +126,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
   if (fusion->parsed()) return livemap::bench::run_fusion(fu);
+  if (fusion_load->parsed()) return livemap::bench::run_fusion_load(fl);
   if (edge->parsed()) return livemap::bench::run_edge(eo);
   if (mot->parsed()) return livemap::bench::run_mot(mo);
   if (infer->parsed()) return livemap::bench::run_infer(inf);
