@@ -172,6 +172,7 @@ struct FusionOptions {
   std::filesystem::path data;  // ../shared/data
   double seconds = 300;        // the clean scene
   double check_seconds = 120;  // the scene with a clock offset and a bias injected
+  double count_seconds = 600;  // the street scene the counts are scored on
   double start_s = 0;          // into the trajectories
   uint64_t seed = 1;
   bool json = false;

@@ -4,8 +4,11 @@
 // filter), its ObjectStates fused by hub/fusion; scored on the ground plane at 1 m against the
 // simulator's truth, beside each single camera's own tracks on the same scene.
 //
-// Two scenes in one run: a clean one for the tracking figures, and one with a clock offset
-// injected on one camera and a position bias on another for the camera checks.
+// Three scenes in one run: a clean one for the tracking figures, one with a clock offset
+// injected on one camera and a position bias on another for the camera checks, and a street
+// through the square's east side with signal-controlled traffic for the counts (each camera's
+// edge tracker and segment meter on a count line; the hub's segment fusion of two views
+// against the vehicles that crossed it).
 #include <chrono>
 #include <cstdio>
 #include <set>
@@ -20,6 +23,8 @@
 #include "common/tracking/clear_mot.hpp"
 #include "edge/app/coverage.hpp"
 #include "edge/app/street_pipeline.hpp"
+#include "edge/measure/segment_meter.hpp"
+#include "hub/live/live_map.hpp"
 #include "edge/calib/calib.hpp"
 #include "edge/tracking/tracker.hpp"
 #include "hub/fusion/fusion.hpp"
@@ -310,6 +315,109 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed)
   return r;
 }
 
+// The counting scene: cars on a northbound lane at x = 7.5 m through the square, a signal
+// just north of it (25 s red, 35 s green) so that queues stand in the cameras' views, and a
+// count line across the lane at y = 9 m feeding segment "road-n".
+struct CountResult {
+  std::vector<std::string> cameras;        // the two with the nearest view of the count line
+  int64_t truth = 0, fused = 0, summed = 0;
+  std::vector<int64_t> single;             // per chosen camera
+  int windows = 0;
+  double window_mae = 0;                   // fused count per window against the truth
+  std::size_t vehicles = 0;
+};
+
+CountResult run_count_scene(Scene& scene, double seconds, uint64_t seed) {
+  const Eigen::Vector2d line_a(5.5, 9), line_b(9.5, 9);
+  const sim::Road road{.from = {7.5, -40}, .to = {7.5, 60}, .flow_vph = 500, .speed_mps = 11, .signal_at_m = 64};
+  const std::vector<sim::Walker> cars = sim::drive(road, seconds, seed, 500'000);
+  CountResult r;
+  r.vehicles = cars.size();
+  // The two cameras nearest the count line's middle that see it.
+  std::vector<std::pair<double, std::size_t>> near;
+  for (std::size_t i = 0; i < scene.cams.size(); ++i) {
+    const geo::CameraModel& cam = scene.cams[i].view->camera();
+    const auto px = cam.project({7.5, 9, 0});
+    if (!px || px->x() < 0 || px->y() < 0 || px->x() >= cam.width() || px->y() >= cam.height()) continue;
+    near.emplace_back((cam.centre_in_site() - Eigen::Vector3d(7.5, 9, 0)).norm(), i);
+  }
+  std::sort(near.begin(), near.end());
+  if (near.size() < 2) return r;
+  config::CameraConfig cfg;
+  cfg.segments = {{.id = "road-n", .polygon_in_site = {{5.5, -5}, {9.5, -5}, {9.5, 23}, {5.5, 23}}}};
+  cfg.count_lines = {{.id = "line-n", .segment = "road-n", .line_in_site = {{line_a.x(), line_a.y()}, {line_b.x(), line_b.y()}}}};
+  struct Counter {
+    Cam* cam;
+    std::unique_ptr<edge::Tracker> tracker;
+    std::unique_ptr<edge::SegmentMeter> meter;
+    std::map<int64_t, SegmentObservation> windows;  // by window start
+    int64_t next_frame = 0;
+  };
+  std::vector<Counter> counters;
+  const config::TrackingConfig tracking;
+  for (std::size_t k = 0; k < 2; ++k) {
+    Cam& c = scene.cams[near[k].second];
+    cfg.id = c.view->id();
+    r.cameras.push_back(cfg.id);
+    counters.push_back({&c, std::make_unique<edge::Tracker>(tracking, c.lut, &c.view->camera(), c.fps),
+                        std::make_unique<edge::SegmentMeter>(cfg), {}, 0});
+  }
+  std::mt19937_64 rng(seed);
+  const UtcTime t0 = UtcTime::from_ms(1'800'000'000'000);  // a multiple of the 60 s window
+  auto keep = [](Counter& k, std::vector<SegmentObservation> obs) {
+    for (auto& o : obs) k.windows[o.window_start.ms()] = o;
+  };
+  for (;;) {
+    std::size_t ci = 0;
+    auto next_t = [](const Counter& k) { return k.cam->phase_s + static_cast<double>(k.next_frame) / k.cam->fps; };
+    if (next_t(counters[1]) < next_t(counters[0])) ci = 1;
+    Counter& k = counters[ci];
+    const double t = next_t(k);
+    if (t >= seconds) break;
+    ++k.next_frame;
+    const UtcTime utc = t0 + from_seconds(t);
+    k.tracker->update(k.cam->view->detect(k.cam->view->sightings(cars, t), kSquare, rng), t, utc);
+    k.meter->observe(k.tracker->tracks(), utc, 1.0 / k.cam->fps);
+    keep(k, k.meter->take_windows(utc));
+  }
+  for (auto& k : counters) keep(k, k.meter->take_windows(t0 + from_seconds(seconds), true));
+  // The truth: cars that crossed the line, per window of their crossing.
+  std::map<int64_t, int64_t> truth;
+  for (const auto& w : cars) {
+    const double tc = sim::crossing_time(w, line_a, line_b);
+    if (tc < 0 || tc >= seconds) continue;
+    const int64_t ms = t0.ms() + static_cast<int64_t>(std::floor(tc / 60.0)) * 60'000;
+    ++truth[ms];
+  }
+  std::set<int64_t> starts;
+  for (const auto& [ms, n] : truth) starts.insert(ms);
+  for (const auto& k : counters) {
+    for (const auto& [ms, o] : k.windows) starts.insert(ms);
+  }
+  r.single.assign(2, 0);
+  double abs_sum = 0;
+  for (const int64_t ms : starts) {
+    std::vector<std::pair<SegmentObservation, UtcTime>> obs;
+    for (std::size_t i = 0; i < 2; ++i) {
+      auto it = counters[i].windows.find(ms);
+      if (it == counters[i].windows.end()) continue;
+      const int64_t cars_counted = it->second.counts_by_class[static_cast<std::size_t>(ObjectClass::kCar)];
+      r.single[i] += cars_counted;
+      r.summed += cars_counted;
+      obs.emplace_back(it->second, it->second.window_start + it->second.window);
+    }
+    const int64_t expected = truth.count(ms) ? truth[ms] : 0;
+    int64_t fused = 0;
+    if (!obs.empty()) fused = static_cast<int64_t>(hub::fuse("road-n", obs).counts_by_class[static_cast<std::size_t>(ObjectClass::kCar)]);
+    r.fused += fused;
+    r.truth += expected;
+    abs_sum += static_cast<double>(std::llabs(fused - expected));
+    ++r.windows;
+  }
+  r.window_mae = r.windows > 0 ? abs_sum / r.windows : 0;
+  return r;
+}
+
 json mot_json(const track::MotScore& s) {
   return {{"mota", s.mota}, {"idf1", s.idf1}, {"motp_m", s.motp}, {"fp", s.false_positives}, {"fn", s.misses},
           {"id_switches", s.id_switches}, {"reference_ids", s.reference_ids}, {"track_ids", s.track_ids}};
@@ -362,6 +470,14 @@ int run_fusion(const FusionOptions& o) {
   }
   const track::MotScore fused_faulty = rf.fused.mot();
 
+  // Counting: a fresh scene's cameras, vehicles only.
+  auto street = make_scene(o.data, {}, {});
+  if (!street) return 1;
+  const CountResult cr = run_count_scene(*street, o.count_seconds, o.seed + 2);
+  auto rel = [&](int64_t n) { return cr.truth > 0 ? std::fabs(static_cast<double>(n - cr.truth)) / static_cast<double>(cr.truth) : -1.0; };
+  json count_single = json::object();
+  for (std::size_t i = 0; i < cr.cameras.size(); ++i) count_single[cr.cameras[i]] = {{"count", cr.single[i]}, {"error", rel(cr.single[i])}};
+
   json single = json::array();
   for (std::size_t i = 0; i < singles.size(); ++i) {
     json s = mot_json(singles[i]);
@@ -392,7 +508,10 @@ int run_fusion(const FusionOptions& o) {
       {"best_single_overlap_rmse_m", best_rmse},
       {"rmse_ratio_vs_best_single", best_rmse > 0 ? fused_rmse / best_rmse : 0.0},
       {"rmse_ratio_worst_camera", worst_ratio},
-      {"count_error_two_cameras", nullptr},
+      {"count_error_two_cameras", rel(cr.fused)},
+      {"count", {{"seconds", o.count_seconds}, {"vehicles", cr.vehicles}, {"truth", cr.truth}, {"fused", cr.fused},
+                 {"windows", cr.windows}, {"window_mae", cr.window_mae}, {"single", count_single},
+                 {"summed_error", rel(cr.summed)}}},
       {"clock_offset_error_ms", offset_err},
       {"bias_error_m", bias_err},
       {"check_seconds", o.check_seconds},

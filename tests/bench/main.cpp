@@ -96,6 +96,7 @@ int main(int argc, char** argv) {
   fusion->add_option("--data", fu.data, "The shared data directory")->check(CLI::ExistingDirectory);
   fusion->add_option("--seconds", fu.seconds, "Scene time of the clean scene (s)")->check(CLI::Range(5.0, 3600.0));
   fusion->add_option("--check-seconds", fu.check_seconds, "Scene time with a clock offset and a bias injected (s)")->check(CLI::Range(5.0, 3600.0));
+  fusion->add_option("--count-seconds", fu.count_seconds, "Scene time of the counting street (s)")->check(CLI::Range(60.0, 36000.0));
   fusion->add_option("--start", fu.start_s, "Start this far into the trajectories (s)")->check(CLI::Range(0.0, 3600.0));
   fusion->add_option("--seed", fu.seed, "Random seed of the detections");
   fusion->add_flag("--json", fu.json, "One JSON line");

@@ -110,17 +110,36 @@ std::optional<geo::BoxPx> View::box_of(const Eigen::Vector2d& foot, double heigh
   return geo::BoxPx{f->x() - width_px / 2, h->y(), width_px, height_px};
 }
 
+std::optional<geo::BoxPx> View::vehicle_box(const Walker& w, double t) const {
+  const Eigen::Vector2d p = w.position(t);
+  Eigen::Vector2d along = w.velocity(t);
+  along = along.norm() > 1e-6 ? along.normalized() : Eigen::Vector2d(0, 1);
+  const Eigen::Vector2d across(-along.y(), along.x());
+  double u0 = 1e18, u1 = -1e18, v0 = 1e18, v1 = -1e18;
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector2d q = p + along * (k & 1 ? 0.5 : -0.5) * w.length_m + across * (k & 2 ? 0.5 : -0.5) * w.width_m;
+    const auto px = camera_.project({q.x(), q.y(), k & 4 ? w.height_m : 0.0});
+    if (!px) return std::nullopt;  // partly behind the camera
+    u0 = std::min(u0, px->x());
+    u1 = std::max(u1, px->x());
+    v0 = std::min(v0, px->y());
+    v1 = std::max(v1, px->y());
+  }
+  if (v1 - v0 < 8) return std::nullopt;
+  return geo::BoxPx{u0, v0, u1 - u0, v1 - v0};
+}
+
 std::vector<Sighting> View::sightings(const std::vector<Walker>& walkers, double t) const {
   std::vector<Sighting> out;
   const Eigen::Vector3d c = camera_.centre_in_site();
   for (const auto& w : walkers) {
     if (!w.active(t)) continue;
     const Eigen::Vector2d p = w.position(t);
-    auto box = box_of(p, w.height_m);
+    auto box = w.length_m > 0 ? vehicle_box(w, t) : box_of(p, w.height_m);
     if (!box) continue;
     const double foot_u = box->left + box->width / 2, foot_v = box->top + box->height;
     if (foot_u < 0 || foot_v < 0 || foot_u >= camera_.width() || foot_v >= camera_.height()) continue;
-    out.push_back({w.id, *box, (Eigen::Vector2d(c.x(), c.y()) - p).norm(), 0});
+    out.push_back({w.id, w.object_class, *box, (Eigen::Vector2d(c.x(), c.y()) - p).norm(), 0});
   }
   std::sort(out.begin(), out.end(), [](const Sighting& a, const Sighting& b) { return a.range_m < b.range_m; });
   for (std::size_t i = 0; i < out.size(); ++i) {
@@ -147,7 +166,7 @@ std::vector<edge::Detection> View::detect(const std::vector<Sighting>& seen, con
     if (u01(rng) < p_miss) continue;
     edge::Detection d;
     d.box = noisy(s.box);
-    d.object_class = ObjectClass::kPerson;
+    d.object_class = s.object_class;
     d.confidence = std::clamp(0.95 - 0.6 * s.hidden - 0.1 * u01(rng), 0.2, 0.99);
     out.push_back(std::move(d));
   }
@@ -163,6 +182,95 @@ std::vector<edge::Detection> View::detect(const std::vector<Sighting>& seen, con
     out.push_back(std::move(d));
   }
   return out;
+}
+
+std::vector<Walker> drive(const Road& road, double seconds, uint64_t seed, int64_t id_base) {
+  constexpr double kDt = 0.1, kA = 1.4, kB = 2.0, kT = 1.2, kS0 = 2.0;
+  std::mt19937_64 rng(seed);
+  std::exponential_distribution<double> headway(road.flow_vph / 3600.0);
+  std::uniform_real_distribution<double> u01(0, 1);
+  const Eigen::Vector2d dir = (road.to - road.from).normalized();
+  const double length = (road.to - road.from).norm();
+  struct Car {
+    std::size_t walker;
+    double s = 0, v = 0, len = 4.5;
+    bool committed = false;  // past the point of stopping for the signal
+  };
+  std::vector<Walker> out;
+  std::vector<Car> cars;  // front first
+  double next_arrival = headway(rng);
+  int64_t next_id = id_base;
+  auto red = [&](double t) { return std::fmod(t, road.red_s + road.green_s) < road.red_s; };
+  for (double t = 0; t < seconds || !cars.empty(); t += kDt) {
+    if (t < seconds && t >= next_arrival) {
+      // Enters at its desired speed when there is room; otherwise it waits at the entrance.
+      const bool room = cars.empty() || cars.back().s - cars.back().len > kS0 + road.speed_mps * kT;
+      if (room) {
+        Walker w;
+        w.id = next_id++;
+        w.object_class = ObjectClass::kCar;
+        w.length_m = 4.2 + 0.7 * u01(rng);
+        w.width_m = 1.8;
+        w.height_m = 1.45 + 0.1 * u01(rng);
+        out.push_back(w);
+        cars.push_back({out.size() - 1, 0, road.speed_mps, w.length_m});
+        next_arrival += headway(rng);
+      }
+    }
+    for (std::size_t i = 0; i < cars.size(); ++i) {
+      Car& c = cars[i];
+      double gap = 1e9, dv = 0;
+      if (i > 0) {
+        gap = cars[i - 1].s - cars[i - 1].len - c.s;
+        dv = c.v - cars[i - 1].v;
+      }
+      if (road.signal_at_m >= 0 && c.s < road.signal_at_m && red(t) && !c.committed) {
+        // Stopping needs v²/2d <= distance: a vehicle that would need more than 2b goes on.
+        const double to_line = road.signal_at_m - c.s;
+        if (c.v * c.v / (2 * to_line + 1e-9) > 2 * kB) {
+          c.committed = true;
+        } else if (to_line < gap) {
+          gap = to_line;
+          dv = c.v;
+        }
+      }
+      if (road.signal_at_m >= 0 && c.s >= road.signal_at_m) c.committed = true;
+      if (road.signal_at_m >= 0 && !red(t) && c.s < road.signal_at_m) c.committed = false;
+      const double s_star = kS0 + std::max(0.0, c.v * kT + c.v * dv / (2 * std::sqrt(kA * kB)));
+      const double a = kA * (1 - std::pow(c.v / road.speed_mps, 4) - std::pow(s_star / std::max(gap, 0.1), 2));
+      c.v = std::max(0.0, c.v + std::max(a, -9.0) * kDt);
+    }
+    for (Car& c : cars) {
+      c.s += c.v * kDt;
+      Walker& w = out[c.walker];
+      w.t.push_back(t + kDt);
+      w.xy.push_back(road.from + dir * c.s);
+    }
+    while (!cars.empty() && cars.front().s - cars.front().len > length) cars.erase(cars.begin());
+  }
+  for (auto& w : out) {
+    if (w.t.size() < 2) {  // entered on the last step: give it a second sample
+      w.t.push_back(w.t.back() + kDt);
+      w.xy.push_back(w.xy.back());
+    }
+  }
+  return out;
+}
+
+double crossing_time(const Walker& w, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d d = b - a;
+  auto side = [&](const Eigen::Vector2d& p) { return d.x() * (p.y() - a.y()) - d.y() * (p.x() - a.x()); };
+  for (std::size_t i = 1; i < w.xy.size(); ++i) {
+    const double s0 = side(w.xy[i - 1]), s1 = side(w.xy[i]);
+    if ((s0 < 0) == (s1 < 0)) continue;
+    // Within the line's extent.
+    const double f = s0 / (s0 - s1);
+    const Eigen::Vector2d p = w.xy[i - 1] + f * (w.xy[i] - w.xy[i - 1]);
+    const double along = (p - a).dot(d) / d.squaredNorm();
+    if (along < 0 || along > 1) continue;
+    return w.t[i - 1] + f * (w.t[i] - w.t[i - 1]);
+  }
+  return -1;
 }
 
 }  // namespace livemap::sim

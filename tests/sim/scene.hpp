@@ -4,7 +4,8 @@
 // camera's own frame rate. Its truth is known everywhere, for scoring.
 //
 // Trajectories: BIWI ETH and Hotel `obsmat.txt` (frame, id, x, z, y, vx, vz, vy; metres,
-// 2.5 fps), centred into the target area. Cameras: any calibrated geo::CameraModel, for
+// 2.5 fps), centred into the target area; vehicles driven along a road by a car-following
+// model (`drive`). Cameras: any calibrated geo::CameraModel, for
 // example Wildtrack's seven (edge/calib's OpenCV importer).
 #pragma once
 
@@ -24,7 +25,9 @@ namespace livemap::sim {
 
 struct Walker {
   int64_t id = 0;
+  ObjectClass object_class = ObjectClass::kPerson;
   double height_m = 1.75;
+  double length_m = 0, width_m = 0;   // vehicles: the body's footprint (a person's box follows its height)
   std::vector<double> t;              // seconds from the scene's start, increasing
   std::vector<Eigen::Vector2d> xy;    // site frame
   bool active(double at) const { return !t.empty() && at >= t.front() && at <= t.back(); }
@@ -38,6 +41,23 @@ Result<std::vector<Walker>> load_obsmat(const std::filesystem::path& file, int64
 // Moves the walkers so that the centre of their extent lands on `centre`, with time starting
 // at 0; heights drawn from N(1.72, 0.08) m by id.
 void place(std::vector<Walker>& walkers, const Eigen::Vector2d& centre);
+
+// A straight one-way lane with an optional traffic signal, and the vehicles on it.
+struct Road {
+  Eigen::Vector2d from, to;           // direction of travel
+  double flow_vph = 600;              // arrivals at `from`: Poisson
+  double speed_mps = 11;              // desired speed
+  double signal_at_m = -1;            // stop line along the lane; < 0: no signal
+  double red_s = 25, green_s = 35;    // the signal's cycle, starting red at t = 0
+};
+// Vehicles (cars 4.2-4.9 m x 1.8 m x 1.5 m) entering at `from` for `seconds`, driven by the
+// intelligent driver model (Treiber et al. 2000: a = 1.4, b = 2.0 m/s², T = 1.2 s, s0 = 2 m)
+// behind each other and up to the stop line while red (a vehicle that cannot stop within
+// 2b passes), sampled every 0.1 s until they leave at `to`. Ids start at `id_base`.
+std::vector<Walker> drive(const Road& road, double seconds, uint64_t seed, int64_t id_base);
+// When the vehicle (or walker) first crosses the line through a and b, in either direction;
+// negative when it never does.
+double crossing_time(const Walker& w, const Eigen::Vector2d& a, const Eigen::Vector2d& b);
 
 struct Area {
   Eigen::Vector2d min, max;
@@ -58,6 +78,7 @@ struct ViewOptions {
 // What a camera sees of a walker in one frame.
 struct Sighting {
   int64_t walker = 0;
+  ObjectClass object_class = ObjectClass::kPerson;
   geo::BoxPx box;                     // exact
   double range_m = 0;
   double hidden = 0;                  // share of its box behind nearer walkers
@@ -75,6 +96,8 @@ class View {
 
  private:
   std::optional<geo::BoxPx> box_of(const Eigen::Vector2d& foot, double height_m) const;
+  // A vehicle's box: the image extent of its body (a cuboid along its heading).
+  std::optional<geo::BoxPx> vehicle_box(const Walker& w, double t) const;
   std::string id_;
   geo::CameraModel camera_;
   ViewOptions options_;

@@ -4,15 +4,46 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/sim/scene.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap {
 namespace {
 
+// The simulator's traffic: cars keep their distance, stop at the red signal, and arrive at
+// about the flow asked for.
+TEST(Simulator, DrivenCarsKeepTheirGapsAndStopAtRed) {
+  const sim::Road road{.from = {0, 0}, .to = {0, 200}, .flow_vph = 720, .speed_mps = 12, .signal_at_m = 120, .red_s = 30, .green_s = 30};
+  const auto cars = sim::drive(road, 1800, 11, 1);
+  EXPECT_NEAR(static_cast<double>(cars.size()), 360, 60) << "720 veh/h for half an hour";
+  int run_red = 0, queued = 0;
+  for (std::size_t i = 0; i < cars.size(); ++i) {
+    const auto& c = cars[i];
+    EXPECT_EQ(c.object_class, ObjectClass::kCar);
+    const double tc = sim::crossing_time(c, {-2, 120}, {2, 120});
+    ASSERT_GE(tc, 0) << "every car passes the stop line";
+    // Well into a red phase (a car that could not stop in time crosses in its first 2 s).
+    if (std::fmod(tc, 60.0) < 29.0 && std::fmod(tc, 60.0) > 2.5) ++run_red;
+    for (std::size_t k = 1; k < c.t.size(); ++k) {
+      if ((c.xy[k] - c.xy[k - 1]).norm() < 1e-3) ++queued;
+    }
+    if (i == 0) continue;
+    // The car ahead (entered earlier) is always ahead by more than its length.
+    const auto& ahead = cars[i - 1];
+    for (std::size_t k = 0; k < c.t.size(); ++k) {
+      if (!ahead.active(c.t[k])) continue;
+      EXPECT_GT(ahead.position(c.t[k]).y() - c.xy[k].y(), ahead.length_m) << "car " << i << " at " << c.t[k];
+      break;
+    }
+  }
+  EXPECT_EQ(run_red, 0) << "no car crosses well into the red phase";
+  EXPECT_GT(queued, 1000) << "cars stand in queues at the red signal";
+}
+
 TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
   test::TempDir dir;
   const auto run = test::run_cli("livemap-bench", {"fusion", "--data", (test::shared_dir() / "data").string(), "--seconds", "90",
-                                                   "--check-seconds", "90", "--json"},
+                                                   "--check-seconds", "90", "--count-seconds", "900", "--json"},
                                  dir);
   ASSERT_EQ(run.rc, 0) << run.out;
   const auto j = nlohmann::json::parse(run.out.substr(run.out.find('{')));
@@ -29,6 +60,11 @@ TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
     EXPECT_EQ(c["offset_flagged"].get<bool>(), offset_cam) << c.dump();
     EXPECT_EQ(c["bias_flagged"].get<bool>(), bias_cam) << c.dump();
   }
+  // Counts: two cameras on the street count its cars once, not twice (measured 2.2-2.3 % over
+  // an hour), and the scene had traffic to count.
+  EXPECT_GT(j["count"]["truth"].get<int>(), 80) << j["count"].dump();
+  EXPECT_LE(j["count_error_two_cameras"].get<double>(), 0.05) << j["count"].dump();
+  EXPECT_GT(j["count"]["summed_error"].get<double>(), 0.8) << "a sum over the two views would count every car twice";
 }
 
 }  // namespace
