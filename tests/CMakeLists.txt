@@ -65,7 +65,7 @@ livemap_test(NAME edge/app/track_id_rotation_test SOURCES edge/app/track_id_rota
 livemap_test(NAME edge/measure/measure_test SOURCES edge/measure/measure_test.cpp DEPS livemap_edge_measure)
 livemap_test(NAME edge/app/runner_test SOURCES edge/app/runner_test.cpp DEPS livemap_edge_app)
 livemap_test(NAME edge/appliance/appliance_test SOURCES edge/appliance/appliance_test.cpp DEPS livemap_edge_appliance)
-livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store)
+livemap_test(NAME hub/store/store_test SOURCES hub/store/store_test.cpp DEPS livemap_hub_store livemap_hub_live)
 livemap_test(NAME hub/ingest/ingest_test SOURCES hub/ingest/ingest_test.cpp DEPS livemap_hub_ingest livemap_hub_store)
 livemap_test(NAME hub/fusion/fusion_test SOURCES hub/fusion/fusion_test.cpp DEPS livemap_hub_fusion)
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)

@@ -199,6 +199,7 @@ Status to_wire(const SegmentObservation& in, livemap_wire_SegmentObservation& ou
   out.density_vpkm_milli = p.fix<uint32_t>(in.density_vpkm, 1000, "density_vpkm");
   out.occupancy_permille = p.fix<uint16_t>(in.occupancy, 1000, "occupancy");
   out.samples = in.samples;
+  out.time_spent_ds = p.fix<uint32_t>(in.time_spent_s, 10, "time_spent");
   return p.status();
 }
 
@@ -219,6 +220,7 @@ Result<SegmentObservation> from_wire(const livemap_wire_SegmentObservation& in) 
   out.density_vpkm = in.density_vpkm_milli / 1000.0;
   out.occupancy = in.occupancy_permille / 1000.0;
   out.samples = in.samples;
+  out.time_spent_s = in.time_spent_ds / 10.0;
   return u.done(std::move(out));
 }
 

@@ -72,6 +72,9 @@ struct SegmentObservation {
   double density_vpkm = 0;
   double occupancy = 0;  // 0..1
   uint16_t samples = 0;
+  // Object-seconds in the segment as this camera tracked them (summed over objects); 0: not
+  // sent (an edge from before the field). Over samples: how long it follows each object.
+  double time_spent_s = 0;
 };
 
 struct CloudSample {

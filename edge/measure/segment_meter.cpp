@@ -213,6 +213,7 @@ void SegmentMeter::close_window(int64_t index, std::vector<Accumulator>& acc, st
     }
     o.speed_sd_mps = n > 1 ? std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1))) : 0;
     o.samples = static_cast<uint16_t>(std::min<std::size_t>(a.tracks.size(), 65535));
+    o.time_spent_s = a.time_spent_s;
     if (a.has_line) {
       o.count = a.crossings;
       o.counts_by_class = a.crossings_by_class;

@@ -148,6 +148,12 @@ Rejection validate(const SegmentObservation& o, UtcTime now, const config::Inges
   if (!finite_in(o.speed_sd_mps, 0, 100)) return out_of_range(fmt::format("speed sd {} m/s is outside [0, 100]", o.speed_sd_mps));
   if (!finite_in(o.density_vpkm, 0, 1000)) return out_of_range(fmt::format("density {} veh/km is outside [0, 1000]", o.density_vpkm));
   if (!finite_in(o.occupancy, 0, 1)) return out_of_range(fmt::format("occupancy {} is outside [0, 1]", o.occupancy));
+  // No object spends more than the window in it: a larger time would make the view the count
+  // view by claim alone.
+  const double most_s = std::chrono::duration<double>(o.window).count() * std::max<double>(o.samples, 1) + 1;
+  if (!finite_in(o.time_spent_s, 0, most_s)) {
+    return out_of_range(fmt::format("time spent {} s is outside [0, {:.0f}] ({} objects over the window)", o.time_spent_s, most_s, o.samples));
+  }
   for (std::size_t c = 0; c < kObjectClassCount; ++c) {
     if (o.counts_by_class[c] > o.count) {
       return out_of_range(fmt::format("{} count {} exceeds the total {}", to_string(static_cast<ObjectClass>(c)), o.counts_by_class[c], o.count));

@@ -5,6 +5,24 @@
 
 namespace livemap::hub {
 
+bool better_count_view(const SegmentObservation& a, const SegmentObservation& b, uint32_t most_samples) {
+  // Views that measured fewer than 80 % of the most objects miss some (part of the segment out
+  // of view, a far camera's misses); more objects is no better, since a view that loses
+  // objects and finds them again as new ones measures more. Among the rest, the one that
+  // follows each object longest: the fewest lost.
+  const bool a_full = 5u * a.samples >= 4u * most_samples, b_full = 5u * b.samples >= 4u * most_samples;
+  if (a_full != b_full) return a_full;
+  const bool a_timed = a.time_spent_s > 0 && a.samples > 0, b_timed = b.time_spent_s > 0 && b.samples > 0;
+  if (a_timed != b_timed) return a_timed;
+  if (a_timed) {
+    const double da = a.time_spent_s / a.samples, db = b.time_spent_s / b.samples;
+    if (da != db) return da > db;
+  }
+  if (a.samples != b.samples) return a.samples > b.samples;
+  if (a.count != b.count) return a.count > b.count;
+  return a.camera_id < b.camera_id;
+}
+
 SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs,
                   const std::string& count_camera) {
   SegmentState s;
@@ -17,6 +35,10 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
   const SegmentObservation* best = nullptr;
   const SegmentObservation* chosen = nullptr;
   double speed_n = 0, speed2_n = 0;
+  uint32_t most_samples = 0;
+  for (const auto& [o, t] : obs) {
+    if (o.window_start + o.window + o.window >= newest_end) most_samples = std::max<uint32_t>(most_samples, o.samples);
+  }
   for (const auto& [o, t] : obs) {
     const UtcTime end = o.window_start + o.window;
     if (end + o.window < newest_end) continue;  // more than one window behind the newest
@@ -27,12 +49,9 @@ SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<Seg
     }
     s.t_updated = std::max(s.t_updated, t);
     // Counts once: two cameras on one segment see the same vehicles, so the count (and the
-    // flow, density and occupancy made from it) is the best view's, never a sum: the camera
-    // that measured the most objects in its window (then the larger count, then the id).
-    if (!best || o.samples > best->samples || (o.samples == best->samples && o.count > best->count) ||
-        (o.samples == best->samples && o.count == best->count && o.camera_id < best->camera_id)) {
-      best = &o;
-    }
+    // flow, density and occupancy made from it) is the best view's, never a sum
+    // (better_count_view).
+    if (!best || better_count_view(o, *best, most_samples)) best = &o;
     if (!count_camera.empty() && o.camera_id == count_camera) chosen = &o;
     // Speeds of the same vehicles from two views are samples of one mean: pooled.
     s.samples += o.samples;

@@ -42,10 +42,16 @@ struct SegmentState {
 
 // Fuses observations of one segment: the count, the flow, density and occupancy of one view,
 // never a sum over cameras: `count_camera` when it has a current window (a view chosen in
-// fusion.count_views), else the best view (the camera that measured the most objects); a
+// fusion.count_views), else the best view (better_count_view); a
 // sample-weighted mean speed with a pooled spread over all of them. Pure, for tests.
 SegmentState fuse(const std::string& segment_id, const std::vector<std::pair<SegmentObservation, UtcTime>>& obs,
                   const std::string& count_camera = {});
+// The count view rule: whether `a` is a better view than `b` to count a segment's window,
+// `most_samples` the most objects any view of it measured. Views that measured at least 80 %
+// of that rank first; among them, the one that follows each object longest (time_spent_s over
+// samples; views that send no time after those that do); then more objects, the larger
+// count, the smaller camera id.
+bool better_count_view(const SegmentObservation& a, const SegmentObservation& b, uint32_t most_samples);
 
 struct LiveObject {
   ObjectState state;

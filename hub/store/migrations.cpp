@@ -262,6 +262,14 @@ CREATE TABLE camera_info (
   geometry_since_ms INTEGER NOT NULL   -- receipt time of the first CameraInfo with this geometry_hash
 ) STRICT;
 )sql"},
+      {9, "object-seconds per window and bucket: the count view is the one that follows objects longest",
+       R"sql(
+-- The time the window's objects spent in the segment as the camera tracked them, summed over
+-- objects (SegmentObservation.time_spent_ds); 0: an edge from before the field.
+ALTER TABLE segment_observation ADD COLUMN time_spent_s REAL NOT NULL DEFAULT 0;
+ALTER TABLE segment_1m  ADD COLUMN time_spent_s REAL NOT NULL DEFAULT 0;
+ALTER TABLE segment_15m ADD COLUMN time_spent_s REAL NOT NULL DEFAULT 0;
+)sql"},
   };
   return all;
 }

@@ -108,8 +108,9 @@ struct SeqTracker {
 
 struct RollupSums {
   int64_t observations = 0, count = 0, window_ms = 0, samples = 0;
-  double flow_w = 0, density_w = 0, occupancy_w = 0, speed_n = 0, speed2_n = 0;
+  double flow_w = 0, density_w = 0, occupancy_w = 0, speed_n = 0, speed2_n = 0, time_spent_s = 0;
   void add(const SegmentObservation& o) {
+    time_spent_s += o.time_spent_s;
     const auto w = static_cast<double>(std::chrono::duration_cast<std::chrono::milliseconds>(o.window).count());
     observations += 1;
     count += o.count;
@@ -188,8 +189,8 @@ class SqliteStore final : public Store {
         {&insert_segment_,
          "INSERT OR IGNORE INTO segment_observation (camera_id, seq, segment_id, window_start_ms, window_ms, count,"
          " n_unknown, n_person, n_bicycle, n_car, n_motorcycle, n_bus, n_truck, flow_vph, speed_mean_mps,"
-         " speed_sd_mps, density_vpkm, occupancy, samples, t_received_ms, clock_correction_ms)"
-         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"},
+         " speed_sd_mps, density_vpkm, occupancy, samples, t_received_ms, clock_correction_ms, time_spent_s)"
+         " VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"},
         {&insert_sky_,
          "INSERT OR IGNORE INTO sky_observation (camera_id, seq, window_start_ms, window_ms, cloud_fraction,"
          " cloud_base_m, cloud_vx_mps, cloud_vy_mps, samples, t_received_ms, clock_correction_ms) VALUES (?,?,?,?,?,?,?,?,?,?,?)"},
@@ -217,8 +218,9 @@ class SqliteStore final : public Store {
     for (int i = 0; i < 2; ++i) {
       auto st = writer_.prepare(fmt::format(
           "INSERT INTO {} (segment_id, bucket_ms, camera_id, observations, count, window_ms, flow_w, density_w, occupancy_w,"
-          " samples, speed_n, speed2_n) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)"
+          " samples, speed_n, speed2_n, time_spent_s) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)"
           " ON CONFLICT (segment_id, bucket_ms, camera_id) DO UPDATE SET observations=observations+excluded.observations,"
+          " time_spent_s=time_spent_s+excluded.time_spent_s,"
           " count=count+excluded.count, window_ms=window_ms+excluded.window_ms, flow_w=flow_w+excluded.flow_w,"
           " density_w=density_w+excluded.density_w, occupancy_w=occupancy_w+excluded.occupancy_w,"
           " samples=samples+excluded.samples, speed_n=speed_n+excluded.speed_n, speed2_n=speed2_n+excluded.speed2_n",
@@ -397,15 +399,19 @@ class SqliteStore final : public Store {
     const int64_t step_ms = std::chrono::duration_cast<std::chrono::milliseconds>(step).count();
     auto s = reader_.prepare(fmt::format(
         // Per step and camera first, then one camera per step: the chosen view when it has
-        // a row (?6, fusion.count_views), else the best view (the most objects measured;
-        // SQLite takes the other columns from the row with the MAX), so a segment seen by two
-        // cameras counts once.
+        // a row (?6, fusion.count_views), else the best view as hub/live's better_count_view
+        // ranks them (views with at least 80 % of the step's most objects first, then the
+        // longest time per object, views without times after; then more objects, the larger
+        // count). SQLite takes the other columns from the row with the MAX, so a segment seen
+        // by two cameras counts once.
         "WITH per_camera AS (SELECT (bucket_ms / ?1) * ?1 AS b, camera_id, SUM(observations) AS o, SUM(count) AS c,"
         " SUM(window_ms) AS w, SUM(flow_w) AS fw, SUM(density_w) AS dw, SUM(occupancy_w) AS ow, SUM(samples) AS n,"
-        " SUM(speed_n) AS sn, SUM(speed2_n) AS s2 FROM {}"
-        " WHERE segment_id = ?2 AND bucket_ms >= ?3 AND bucket_ms < ?4 GROUP BY b, camera_id)"
-        " SELECT b, o, c, w, fw, dw, ow, n, sn, s2, MAX((camera_id = ?6) * 1000000000000000000 + n * 1000000 + c)"
-        " FROM per_camera GROUP BY b ORDER BY b LIMIT ?5",
+        " SUM(speed_n) AS sn, SUM(speed2_n) AS s2, SUM(time_spent_s) AS ts FROM {}"
+        " WHERE segment_id = ?2 AND bucket_ms >= ?3 AND bucket_ms < ?4 GROUP BY b, camera_id),"
+        " ranked AS (SELECT *, MAX(n) OVER (PARTITION BY b) AS most FROM per_camera)"
+        " SELECT b, o, c, w, fw, dw, ow, n, sn, s2, MAX((camera_id = ?6) * 1e18 + (n * 5 >= most * 4) * 1e16"
+        " + (CASE WHEN n > 0 AND ts > 0 THEN 1e15 + ts * 1e9 / n ELSE 0 END) + MIN(n, 99999) * 10000 + MIN(c, 9999))"
+        " FROM ranked GROUP BY b ORDER BY b LIMIT ?5",
         source == SeriesSource::kRollup1m ? "segment_1m" : "segment_15m"));
     if (!s) return std::move(s).error();
     const auto view = options_.count_views.find(segment_id);
@@ -442,7 +448,7 @@ class SqliteStore final : public Store {
     auto s = reader_.prepare(
         "SELECT o.camera_id, o.seq, o.segment_id, o.window_start_ms, o.window_ms, o.count, o.flow_vph,"
         " o.speed_mean_mps, o.speed_sd_mps, o.density_vpkm, o.occupancy, o.samples,"
-        " o.n_unknown, o.n_person, o.n_bicycle, o.n_car, o.n_motorcycle, o.n_bus, o.n_truck"
+        " o.n_unknown, o.n_person, o.n_bicycle, o.n_car, o.n_motorcycle, o.n_bus, o.n_truck, o.time_spent_s"
         " FROM segment_observation o WHERE o.window_start_ms >= ? ORDER BY o.window_start_ms");
     if (!s) return std::move(s).error();
     s->bind(1, since.ms());
@@ -463,6 +469,7 @@ class SqliteStore final : public Store {
       o.occupancy = s->column_double(10);
       o.samples = static_cast<uint16_t>(s->column_int(11));
       for (std::size_t c = 0; c < kObjectClassCount; ++c) o.counts_by_class[c] = static_cast<uint32_t>(s->column_int(12 + static_cast<int>(c)));
+      o.time_spent_s = s->column_double(19);
       latest[{o.segment_id, o.camera_id}] = std::move(o);  // rows come in window order: the last one wins
     });
         !st) {
@@ -774,7 +781,8 @@ class SqliteStore final : public Store {
         .bind(18, o.occupancy)
         .bind(19, int64_t{o.samples})
         .bind(20, w.t_received.ms())
-        .bind(21, w.clock_correction_ms);
+        .bind(21, w.clock_correction_ms)
+        .bind(22, o.time_spent_s);
     if (auto st = insert_segment_.run(); !st) return st;
     if (note_reliable(b, o.camera_id, o.seq)) {
       b.rollup[0][{o.segment_id, floor_to(o.window_start.ms(), 60'000), o.camera_id}].add(o);
@@ -892,6 +900,7 @@ class SqliteStore final : public Store {
                           .bind(10, v.samples)
                           .bind(11, v.speed_n)
                           .bind(12, v.speed2_n)
+                          .bind(13, v.time_spent_s)
                           .run();
             !st) {
           return st;

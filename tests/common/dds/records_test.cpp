@@ -375,6 +375,19 @@ TEST(Adapters, RoundTripEveryRecord) {
   EXPECT_EQ(pb->last_outage_s, 4711u);
 }
 
+TEST(Adapters, SegmentObservationCarriesItsObjectSeconds) {
+  SegmentObservation o{.camera_id = "c", .segment_id = "s", .window_start = UtcTime::from_ms(1'700'000'000'000), .seq = 5,
+                       .window = std::chrono::seconds(60), .count = 4, .samples = 4, .time_spent_s = 123.45};
+  livemap_wire_SegmentObservation w{};
+  ASSERT_TRUE(to_wire(o, w));
+  EXPECT_EQ(w.time_spent_ds, 1235u) << "deciseconds";
+  auto back = from_wire(w);
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_NEAR(back->time_spent_s, 123.5, 1e-9);
+  o.time_spent_s = -1;
+  EXPECT_FALSE(to_wire(o, w)) << "no negative time";
+}
+
 TEST(Adapters, CameraInfoRoundTripsItsPoseFieldOfViewAndCoverage) {
   CameraInfo in{.camera_id = "wt-c1", .t_sent = UtcTime::from_ms(1'700'000'000'123),
                 .pose = CameraPose{.position_in_site_m = {-3.25, 12.5, 6.75}, .yaw_deg = 359.99, .pitch_deg = -31.5, .roll_deg = 1.25},

@@ -63,6 +63,7 @@ TEST(SegmentMeter, EdieFlowDensityAndSpeedOfSteadyTraffic) {
   EXPECT_EQ(o.count, 6u);  // cars 0-5 were inside during the first minute
   EXPECT_EQ(o.counts_by_class[static_cast<std::size_t>(ObjectClass::kCar)], 6u);
   EXPECT_NEAR(o.speed_sd_mps, 0, 1e-9);
+  EXPECT_NEAR(o.time_spent_s, 30, 0.5) << "six cars of 5 s each: what the hub ranks count views by";
 }
 
 TEST(SegmentMeter, ACountLineGivesDirectCountsAndDirections) {

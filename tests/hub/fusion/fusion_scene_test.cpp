@@ -60,10 +60,10 @@ TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
     EXPECT_EQ(c["offset_flagged"].get<bool>(), offset_cam) << c.dump();
     EXPECT_EQ(c["bias_flagged"].get<bool>(), bias_cam) << c.dump();
   }
-  // Counts: two cameras on the street count its cars once, not twice (measured 2.2-2.3 % over
-  // an hour), and the scene had traffic to count.
+  // Counts: two cameras on the street count its cars once, not twice, within 2 % (measured
+  // 0.2-0.8 % over an hour), and the scene had traffic to count.
   EXPECT_GT(j["count"]["truth"].get<int>(), 80) << j["count"].dump();
-  EXPECT_LE(j["count_error_two_cameras"].get<double>(), 0.05) << j["count"].dump();
+  EXPECT_LE(j["count_error_two_cameras"].get<double>(), 0.025) << j["count"].dump();
   EXPECT_GT(j["count"]["summed_error"].get<double>(), 0.8) << "a sum over the two views would count every car twice";
 }
 

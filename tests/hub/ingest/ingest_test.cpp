@@ -75,6 +75,13 @@ TEST(Validate, TableOfBadReliableRecordsAndObjects) {
   s = seg("c", 1, now);
   s.window = std::chrono::milliseconds(10);
   EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange);
+  s = seg("c", 1, now);  // 4 objects over 30 s: at most 121 object-seconds
+  s.time_spent_s = 120;
+  EXPECT_FALSE(reason_of(s));
+  s.time_spent_s = 500;
+  EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange) << "a view cannot claim more time than its objects had";
+  s.time_spent_s = std::nan("");
+  EXPECT_EQ(reason_of(s), RejectReason::kOutOfRange);
 
   SkyObservation sky{.camera_id = "c", .window_start = now, .seq = 3, .window = std::chrono::seconds(30), .cloud_fraction = 0.4};
   EXPECT_FALSE(reason_of(sky));

@@ -50,6 +50,30 @@ TEST(Fuse, OverlappingCamerasCountOnceAndStaleOnesAreLeftOut) {
   EXPECT_DOUBLE_EQ(t2.flow_vph, 900);
 }
 
+TEST(Fuse, TheCountViewIsTheOneThatFollowsEachObjectLongestAmongThoseThatSeeThemAll) {
+  const UtcTime t = UtcTime::from_ms(1'000'000);
+  auto timed = [](SegmentObservation o, double seconds) {
+    o.time_spent_s = seconds;
+    return o;
+  };
+  // a loses cars in a queue and finds them again as new ones: 34 objects of 6 s each; b
+  // follows 30 for 9 s each. More objects is no better view: b counts.
+  SegmentState s = fuse("s1", {{timed(obs("a", 1000, 600, 10, 1, 34), 34 * 6.0), t}, {timed(obs("b", 1000, 600, 10, 1, 30), 30 * 9.0), t}});
+  EXPECT_EQ(s.count_camera, "b");
+  EXPECT_EQ(s.count, 30u);
+  // ... but a view that measured fewer than 80 % of the most misses objects, however long it
+  // follows the ones it sees: c (20 of 30) does not count.
+  SegmentState far = fuse("s1", {{timed(obs("b", 1000, 600, 10, 1, 30), 30 * 9.0), t}, {timed(obs("c", 1000, 600, 10, 1, 20), 20 * 15.0), t}});
+  EXPECT_EQ(far.count_camera, "b");
+  SegmentState near = fuse("s1", {{timed(obs("b", 1000, 600, 10, 1, 30), 30 * 9.0), t}, {timed(obs("c", 1000, 600, 10, 1, 25), 25 * 15.0), t}});
+  EXPECT_EQ(near.count_camera, "c") << "25 of 30 is at least 80 %";
+  // An edge from before the field sends no time: it ranks after the timed views, and among
+  // untimed views by objects measured, as before.
+  SegmentState old = fuse("s1", {{obs("a", 1000, 600, 10, 1, 34), t}, {timed(obs("b", 1000, 600, 10, 1, 30), 30 * 9.0), t}});
+  EXPECT_EQ(old.count_camera, "b");
+  EXPECT_EQ(fuse("s1", {{obs("a", 1000, 600, 10, 1, 34), t}, {obs("b", 1000, 600, 10, 1, 30), t}}).count_camera, "a");
+}
+
 TEST(Fuse, AChosenViewCountsWhenItHasACurrentWindow) {
   const UtcTime t = UtcTime::from_ms(1'000'000);
   // b measures more, but the segment takes a's counts (fusion.count_views); speeds stay pooled.

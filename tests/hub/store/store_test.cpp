@@ -7,6 +7,7 @@
 
 #include "hub/store/migrations.hpp"
 #include "common/sqlite/sqlite.hpp"
+#include "hub/live/live_map.hpp"
 #include "hub/store/store.hpp"
 #include "tests/support/support.hpp"
 
@@ -524,6 +525,41 @@ TEST(SqliteStore, AChosenViewGivesTheSeriesItsCountsWhereItHasThem) {
   ASSERT_TRUE(s2);
   ASSERT_EQ(s2->size(), 1u);
   EXPECT_DOUBLE_EQ((*s2)[0].flow_vph, 600) << "no chosen view: the best (cam-a, 8 objects against 3)";
+  (*store)->stop();
+}
+
+TEST(SqliteStore, TheSeriesCountsFromTheViewThatFollowsEachObjectLongest) {
+  test::TempDir dir;
+  FakeClock clock;
+  auto store = open_sqlite_store({.path = dir / "hub.sqlite3"}, clock);
+  ASSERT_TRUE(store);
+  ASSERT_TRUE((*store)->start());
+  const int64_t t0 = 1'700'000'100'000 - 1'700'000'100'000 % 900'000;
+  auto timed = [](SegmentObservation o, double seconds) {
+    o.time_spent_s = seconds;
+    return o;
+  };
+  // Minute 1: cam-a measures 10 objects of 4 s, cam-b 9 of 8 s: cam-b counts (as live).
+  ASSERT_TRUE((*store)->put(timed(segment("cam-a", 1, "s1", t0, 700, 10, 1, 10), 40), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(timed(segment("cam-b", 1, "s1", t0, 540, 10, 1, 9), 72), clock.utc_now()));
+  // Minute 2: cam-b saw only 5 of cam-a's 10, however long: cam-a counts.
+  ASSERT_TRUE((*store)->put(timed(segment("cam-a", 2, "s1", t0 + 60'000, 700, 10, 1, 10), 40), clock.utc_now()));
+  ASSERT_TRUE((*store)->put(timed(segment("cam-b", 2, "s1", t0 + 60'000, 300, 10, 1, 5), 60), clock.utc_now()));
+  ASSERT_TRUE((*store)->flush());
+  auto m1 = (*store)->segment_series("s1", UtcTime::from_ms(t0), UtcTime::from_ms(t0 + 900'000), SeriesSource::kRollup1m,
+                                     std::chrono::minutes(1), 100);
+  ASSERT_TRUE(m1) << m1.error().message;
+  ASSERT_EQ(m1->size(), 2u);
+  EXPECT_DOUBLE_EQ((*m1)[0].flow_vph, 540) << "cam-b's window: it follows each object twice as long";
+  EXPECT_DOUBLE_EQ((*m1)[1].flow_vph, 700) << "cam-a's: cam-b measured fewer than 80 % of its objects";
+  // The live state agrees with the history (one rule).
+  std::vector<std::pair<SegmentObservation, UtcTime>> minute1 = {{timed(segment("cam-a", 1, "s1", t0, 700, 10, 1, 10), 40), clock.utc_now()},
+                                                                 {timed(segment("cam-b", 1, "s1", t0, 540, 10, 1, 9), 72), clock.utc_now()}};
+  EXPECT_EQ(fuse("s1", minute1).count_camera, "cam-b");
+  // The times are on disk.
+  auto db = sql::Database::open(dir / "hub.sqlite3", true);
+  ASSERT_TRUE(db);
+  EXPECT_EQ(*db->query_int("SELECT CAST(time_spent_s AS INTEGER) FROM segment_15m WHERE camera_id = 'cam-a'"), 80) << "40 s in each minute";
   (*store)->stop();
 }
 
