@@ -394,6 +394,7 @@ void HubRunner::stream_loop() {
       reload_revocations();
       reload_http_files();
       check_unmatched_writers();
+      log_fusion_refusals(now);
     }
     const auto fuse_start = std::chrono::steady_clock::now();
     live_->fuse(clock_.utc_now(), [this](double x, double y) -> std::optional<std::pair<double, double>> {
@@ -411,6 +412,20 @@ void HubRunner::stream_loop() {
     last_keepalive = now;
     if (stream_->subscribers() == 0) continue;
     stream_->publish("update", stream_message(changes, clock_.utc_now()));
+  }
+}
+
+void HubRunner::log_fusion_refusals(MonoTime now) {
+  for (const auto& [camera, in] : live_->fusion_input_stats()) {
+    const uint64_t total = in.backwards + in.duplicate_track_ids + in.outside_coverage;
+    RefusalsSeen& seen = refusals_seen_[camera];
+    if (total <= seen.total || (seen.logged != MonoTime{} && now - seen.logged < std::chrono::minutes(1))) continue;
+    log_->warn("camera \"{}\": fusion refused {} of its live objects' samples since the last report ({} in all: {} older "
+               "than their track's last, {} repeating a track id elsewhere, {} beyond fusion.coverage_margin_m outside its "
+               "own coverage); see /api/v1/cameras",
+               camera, total - seen.total, total, in.backwards, in.duplicate_track_ids, in.outside_coverage);
+    seen.total = total;
+    seen.logged = now;
   }
 }
 

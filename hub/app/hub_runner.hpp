@@ -6,6 +6,7 @@
 
 #include <condition_variable>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <optional>
 #include <set>
@@ -54,6 +55,14 @@ class HubRunner {
   // Logs each DDS writer on an edge topic that the hub's readers do not match (seen in two
   // checks running), once, and keeps their number for /metrics.
   void check_unmatched_writers();
+  // Logs, per camera and at most once a minute, the samples fusion refused since the last
+  // check (going back in time, duplicate track ids, outside the camera's own coverage).
+  void log_fusion_refusals(MonoTime now);
+  struct RefusalsSeen {
+    uint64_t total = 0;
+    MonoTime logged{};
+  };
+  std::map<std::string, RefusalsSeen> refusals_seen_;  // stream thread
   // DDS Security: when dds.security_dir/crl.pem changes, reopens the link on it.
   void reload_revocations();
   std::optional<std::filesystem::file_time_type> crl_time() const;

@@ -274,6 +274,59 @@ TEST(HostilePeer, AWriterWhoseTypesDifferIsCountedAndNamed) {
   EXPECT_TRUE(hub.wait(30s));
 }
 
+TEST(HostilePeer, ObjectsFarOutsideTheCamerasOwnCoverageAreKeptOutOfFusionCountedAndLogged) {
+  // The camera says it sees a 40 m square at the origin, then reports objects 300 m away (a
+  // calibration gone wrong, or a forged stream): the hub keeps them off the fused map, counts
+  // them for that camera and says so in its log; objects inside the square are fused.
+  test::TempDir dir;
+  const int domain = test::unique_domain_id();
+  const uint16_t port = test::free_port();
+  write_hub_config(dir, "hub-c", "cam-h", port, domain);
+  test::Process hub(test::bin_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
+  ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 20s));
+  Peer peer(domain);
+  const dds_entity_t info = peer.writer(&livemap_wire_CameraInfo_desc, dds::kTopicCameraInfo, dds::TopicQos::kState);
+  ASSERT_TRUE(peer.wait_matched(info));
+  ASSERT_TRUE(peer.wait_matched(peer.objects));
+  const int64_t now_ms = SystemClock().utc_now().ms();
+  livemap_wire_CameraInfo wi{};
+  dds::WireStorage storage;
+  ASSERT_TRUE(dds::to_wire(CameraInfo{.camera_id = "cam-h", .t_sent = UtcTime::from_ms(now_ms), .width_px = 640, .height_px = 480,
+                                      .fps = 5, .coverage_area_m2 = 1600,
+                                      .coverage_in_site_m = {{-20, -20}, {20, -20}, {20, 20}, {-20, 20}}},
+                           wi, storage));
+  ASSERT_EQ(dds_write(info, &wi), 0);
+  ASSERT_TRUE(test::eventually([&] {
+    const auto cams = nlohmann::json::parse(test::http_get(port, "/api/v1/cameras").body);
+    return cams["cameras"][0]["geometry"].is_object();
+  }, 10s)) << test::read_file(dir / "hub.log");
+  for (int k = 0; k < 25; ++k) {
+    const UtcTime t = UtcTime::from_ms(SystemClock().utc_now().ms());
+    for (const auto& [track, x] : {std::pair<uint64_t, double>{1, 300}, std::pair<uint64_t, double>{2, 5}}) {
+      livemap_wire_ObjectState o{};
+      ASSERT_TRUE(dds::to_wire(ObjectState{.camera_id = "cam-h", .track_id = track, .t_capture = t, .object_class = ObjectClass::kPerson,
+                                           .position_in_site_m = {x, 0, 0}, .confidence = 0.9},
+                               o));
+      (void)dds_write(peer.objects, &o);
+    }
+    std::this_thread::sleep_for(100ms);
+  }
+  nlohmann::json fusion;
+  ASSERT_TRUE(test::eventually([&] {
+    fusion = nlohmann::json::parse(test::http_get(port, "/api/v1/cameras").body)["cameras"][0]["fusion"];
+    return fusion.is_object() && fusion["refused_outside_coverage"].get<int>() >= 20;
+  }, 10s)) << fusion.dump();
+  const auto objects = nlohmann::json::parse(test::http_get(port, "/api/v1/objects").body);
+  ASSERT_EQ(objects["features"].size(), 1u) << objects.dump();
+  EXPECT_EQ(objects["features"][0]["properties"]["cameras_expected"], nlohmann::json::array({"cam-h"})) << "the one inside its square";
+  ASSERT_TRUE(test::eventually([&] { return test::read_file(dir / "hub.log").find("outside its own coverage") != std::string::npos; }, 10s))
+      << test::read_file(dir / "hub.log");
+  const std::string log = test::read_file(dir / "hub.log");
+  EXPECT_NE(log.find("camera \"cam-h\": fusion refused"), std::string::npos) << log;
+  hub.signal(SIGTERM);
+  EXPECT_TRUE(hub.wait(30s));
+}
+
 // /proc/<pid>/stat: user + system CPU time in clock ticks.
 long cpu_ticks(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
