@@ -213,10 +213,11 @@ add_executable(livemap-test-foreign-peer integration/foreign_peer.cpp)
 target_link_libraries(livemap-test-foreign-peer PRIVATE livemap_foreign_wire CycloneDDS::ddsc)
 target_include_directories(livemap-test-foreign-peer PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 # The previous version's wire types: the real IDL without the fields appended to ObjectState
-# (integration/v1_peer.cpp, integration/wire_compat_test.cpp).
-string(REGEX REPLACE "  // Appended: the 1-sigma ellipse[^}]*" "" LIVEMAP_V1_IDL "${LIVEMAP_IDL}")
-if(LIVEMAP_V1_IDL STREQUAL LIVEMAP_IDL)
-  message(FATAL_ERROR "tests: ObjectState's appended fields moved in livemap_records.idl; update the v1 peer's IDL")
+# and SegmentObservation (integration/v1_peer.cpp, integration/wire_compat_test.cpp).
+string(REGEX REPLACE "  // Appended: the 1-sigma ellipse[^}]*" "" LIVEMAP_V1_OBJECTS "${LIVEMAP_IDL}")
+string(REGEX REPLACE "  // Appended: the time the window's objects spent[^}]*" "" LIVEMAP_V1_IDL "${LIVEMAP_V1_OBJECTS}")
+if(LIVEMAP_V1_OBJECTS STREQUAL LIVEMAP_IDL OR LIVEMAP_V1_IDL STREQUAL LIVEMAP_V1_OBJECTS)
+  message(FATAL_ERROR "tests: ObjectState's or SegmentObservation's appended fields moved in livemap_records.idl; update the v1 peer's IDL")
 endif()
 file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/v1_records.idl "${LIVEMAP_V1_IDL}")
 idlc_generate(TARGET livemap_v1_wire FILES ${CMAKE_CURRENT_BINARY_DIR}/v1_records.idl WARNINGS no-implicit-extensibility)

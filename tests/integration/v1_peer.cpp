@@ -1,7 +1,10 @@
-// A DDS peer with the wire types as they were before ObjectState's position uncertainty was
-// appended (tests/CMakeLists.txt cuts the appended fields out of the real IDL): an edge or a
-// hub of the previous software version.
+// A DDS peer with the wire types as they were before ObjectState's position uncertainty and
+// SegmentObservation's object-seconds were appended (tests/CMakeLists.txt cuts the appended
+// fields out of the real IDL): an edge or a hub of the previous software version.
 //
+//   livemap-test-v1-peer segments DOMAIN CAMERA COUNT
+//     writes COUNT SegmentObservations (seq 1..COUNT, 30 s windows) as CAMERA, reliably,
+//     prints "written N", then stays on the bus until SIGTERM or SIGINT
 //   livemap-test-v1-peer write DOMAIN CAMERA COUNT
 //     writes COUNT ObjectStates of one track as CAMERA at 10 Hz in the camera's partition,
 //     x_mm = 1000 + i, prints "written N", then stays on the bus until SIGTERM or SIGINT
@@ -35,8 +38,8 @@ dds_qos_t* live_qos() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc != 5 || (std::strcmp(argv[1], "write") != 0 && std::strcmp(argv[1], "read") != 0)) {
-    std::fprintf(stderr, "usage: %s write|read DOMAIN CAMERA COUNT|SECONDS\n", argv[0]);
+  if (argc != 5 || (std::strcmp(argv[1], "write") != 0 && std::strcmp(argv[1], "read") != 0 && std::strcmp(argv[1], "segments") != 0)) {
+    std::fprintf(stderr, "usage: %s write|read|segments DOMAIN CAMERA COUNT|SECONDS\n", argv[0]);
     return 2;
   }
   std::signal(SIGTERM, on_signal);
@@ -53,6 +56,53 @@ int main(int argc, char** argv) {
   if (participant < 0) {
     std::fprintf(stderr, "participant: %s\n", dds_strretcode(participant));
     return 1;
+  }
+  if (std::strcmp(argv[1], "segments") == 0) {
+    // The hub's QoS for events: reliable, keep all, volatile.
+    dds_qos_t* eq = dds_create_qos();
+    dds_qset_reliability(eq, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
+    dds_qset_history(eq, DDS_HISTORY_KEEP_ALL, 0);
+    dds_qset_durability(eq, DDS_DURABILITY_VOLATILE);
+    const dds_entity_t st = dds_create_topic(participant, &livemap_wire_SegmentObservation_desc, "livemap_SegmentObservation", eq, nullptr);
+    dds_qos_t* gq = dds_create_qos();
+    dds_qset_partition1(gq, ("cam/" + camera).c_str());
+    const dds_entity_t pub = dds_create_publisher(participant, gq, nullptr);
+    dds_delete_qos(gq);
+    const dds_entity_t w = dds_create_writer(pub, st, eq, nullptr);
+    dds_delete_qos(eq);
+    if (st < 0 || w < 0) {
+      std::fprintf(stderr, "segment writer: %s\n", dds_strretcode(w < 0 ? w : st));
+      return 1;
+    }
+    // Wait for the hub's reader, then write.
+    for (int i = 0; i < 200 && !stop; ++i) {
+      dds_publication_matched_status_t m{};
+      if (dds_get_publication_matched_status(w, &m) == 0 && m.current_count > 0) break;
+      dds_sleepfor(DDS_MSECS(50));
+    }
+    long written = 0;
+    const int64_t t0 = static_cast<int64_t>(dds_time() / DDS_NSECS_IN_MSEC) / 30'000 * 30'000 - 30'000 * n;
+    for (long i = 0; i < n && !stop; ++i) {
+      livemap_wire_SegmentObservation s;
+      std::memset(&s, 0, sizeof s);
+      std::memcpy(s.camera_id, camera.data(), camera.size());
+      std::memcpy(s.segment_id, "s1", 2);
+      s.window_start_ms = t0 + 30'000 * i;
+      s.schema_version = livemap_wire_SCHEMA_VERSION;
+      s.seq = static_cast<uint64_t>(i + 1);
+      s.window_ms = 30'000;
+      s.count = 4;
+      s.counts_by_class[livemap_wire_OBJECT_CAR] = 4;
+      s.flow_vph_milli = 480'000;
+      s.speed_mean_cmps = 1000;
+      s.samples = 4;
+      if (dds_write(w, &s) == DDS_RETCODE_OK) ++written;
+    }
+    std::printf("written %ld\n", written);
+    std::fflush(stdout);
+    while (!stop) dds_sleepfor(DDS_MSECS(50));
+    dds_delete(participant);
+    return 0;
   }
   dds_qos_t* qos = live_qos();
   const dds_entity_t topic = dds_create_topic(participant, &livemap_wire_ObjectState_desc, "livemap_ObjectState", qos, nullptr);

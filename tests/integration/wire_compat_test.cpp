@@ -20,7 +20,7 @@ class ObjectSink final : public RecordSink {
  public:
   void on_record(const EdgeHealth&) override {}
   void on_record(const ObjectState& r) override { std::lock_guard l(mu); objects.push_back(r); }
-  void on_record(const SegmentObservation&) override {}
+  void on_record(const SegmentObservation& r) override { std::lock_guard l(mu); segments.push_back(r); }
   void on_record(const SkyObservation&) override {}
   void on_record(const MovableObjectEvent&) override {}
   void on_record(const CameraInfo&) override {}
@@ -28,6 +28,7 @@ class ObjectSink final : public RecordSink {
   void on_impersonation(std::string_view, const SampleOrigin&, std::string_view) override {}
   std::mutex mu;
   std::vector<ObjectState> objects;
+  std::vector<SegmentObservation> segments;
   std::vector<std::string> malformed;
 };
 
@@ -50,6 +51,26 @@ TEST(WireCompat, AnOldEdgesObjectsReachThisHubWithoutUncertainty) {
     EXPECT_DOUBLE_EQ(o.position_in_site_m.y, 2.0);
     EXPECT_GE(o.position_in_site_m.x, 1.0);
     EXPECT_FALSE(o.position_sd) << "the old type has no uncertainty; it reads as unknown";
+  }
+}
+
+TEST(WireCompat, AnOldEdgesSegmentWindowsReachThisHubWithTheirTimeUnknown) {
+  const int domain = test::unique_domain_id();
+  ObjectSink sink;
+  auto hub = HubLink::open({domain, test::source_dir() / "config/dds/loopback.xml"}, sink);
+  ASSERT_TRUE(hub) << hub.error().message;
+  ASSERT_TRUE((*hub)->start());
+  test::TempDir dir;
+  test::Process peer(kPeer, {"segments", std::to_string(domain), "old-cam", "20"}, dir / "peer.log");
+  ASSERT_TRUE(test::eventually([&] { std::lock_guard l(sink.mu); return sink.segments.size() >= 20; }, 20s)) << test::read_file(dir / "peer.log");
+  std::lock_guard l(sink.mu);
+  EXPECT_TRUE(sink.malformed.empty()) << sink.malformed.front();
+  for (std::size_t i = 0; i < sink.segments.size(); ++i) {
+    const SegmentObservation& o = sink.segments[i];
+    EXPECT_EQ(o.seq, i + 1) << "reliable, in order";
+    EXPECT_EQ(o.count, 4u);
+    EXPECT_EQ(o.samples, 4u);
+    EXPECT_DOUBLE_EQ(o.time_spent_s, 0) << "the old type has no object-seconds; it reads as unknown";
   }
 }
 
