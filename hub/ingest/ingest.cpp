@@ -1,5 +1,7 @@
 #include "hub/ingest/ingest.hpp"
 
+#include "common/geometry/polygon.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -109,14 +111,9 @@ Rejection validate(const CameraInfo& c, UtcTime, const config::IngestConfig& cfg
     if (auto bad = check_position(v.x, v.y, cfg, "coverage point")) return bad;
   }
   // A ring that encloses no area (collinear or repeated points) cannot say where the camera sees.
-  double twice_area = 0;
-  const std::size_t n = c.coverage_in_site_m.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    const Vec2& a = c.coverage_in_site_m[i];
-    const Vec2& b = c.coverage_in_site_m[(i + 1) % n];
-    twice_area += a.x * b.y - b.x * a.y;
-  }
-  if (n > 0 && std::fabs(twice_area) < 0.02) return out_of_range("coverage ring encloses no area");
+  std::vector<Eigen::Vector2d> ring;
+  for (const Vec2& v : c.coverage_in_site_m) ring.emplace_back(v.x, v.y);
+  if (!ring.empty() && std::fabs(geo::signed_area(ring)) < 0.01) return out_of_range("coverage ring encloses no area");
   return std::nullopt;
 }
 

@@ -46,21 +46,6 @@ constexpr int kPairsPerRow = 10;
 
 Eigen::Vector2d cell_centre(int pair) { return {(pair % kPairsPerRow) * kCell, (pair / kPairsPerRow) * kCell + kCell}; }
 
-double cpu_seconds(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
-  std::string line;
-  std::getline(in, line);
-  // Fields after the command (which may hold spaces) start after the last ')'.
-  const auto close = line.rfind(')');
-  if (close == std::string::npos) return 0;
-  std::istringstream rest(line.substr(close + 2));
-  std::string f;
-  std::vector<std::string> fields;
-  while (rest >> f) fields.push_back(f);
-  if (fields.size() < 13) return 0;
-  return (std::stod(fields[11]) + std::stod(fields[12])) / static_cast<double>(sysconf(_SC_CLK_TCK));  // utime, stime
-}
-
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -308,7 +293,7 @@ int run_fusion_load(const FusionLoadOptions& o) {
   });
 
   std::this_thread::sleep_for(std::chrono::duration<double>(o.warmup_s));
-  const double cpu0 = cpu_seconds(hub.pid());
+  const double cpu0 = test::cpu_seconds(hub.pid());
   const double updates0 = test::metric(port, "livemap_fusion_updates_total");
   const double fuse_s0 = test::metric(port, "livemap_fusion_update_seconds_total");
   const uint64_t published0 = published.load();
@@ -317,7 +302,7 @@ int run_fusion_load(const FusionLoadOptions& o) {
   std::this_thread::sleep_for(std::chrono::duration<double>(o.seconds));
   measuring = false;
   const auto m1 = Clock::now();
-  const double cpu1 = cpu_seconds(hub.pid());
+  const double cpu1 = test::cpu_seconds(hub.pid());
   const double updates1 = test::metric(port, "livemap_fusion_updates_total");
   const double fuse_s1 = test::metric(port, "livemap_fusion_update_seconds_total");
   const double live_objects = test::metric(port, "livemap_live_objects");

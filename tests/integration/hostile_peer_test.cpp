@@ -327,20 +327,6 @@ TEST(HostilePeer, ObjectsFarOutsideTheCamerasOwnCoverageAreKeptOutOfFusionCounte
   EXPECT_TRUE(hub.wait(30s));
 }
 
-// /proc/<pid>/stat: user + system CPU time in clock ticks.
-long cpu_ticks(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
-  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  std::istringstream fields(stat.substr(stat.rfind(')') + 2));
-  std::string f;
-  long utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && fields >> f; ++i) {
-    if (i == 14) utime = std::atol(f.c_str());
-    if (i == 15) stime = std::atol(f.c_str());
-  }
-  return utime + stime;
-}
-
 TEST(HostileHttp, OutOfDescriptorsTheHubPausesAcceptingInsteadOfSpinning) {
   test::TempDir dir;
   const uint16_t port = test::free_port();
@@ -358,10 +344,9 @@ TEST(HostileHttp, OutOfDescriptorsTheHubPausesAcceptingInsteadOfSpinning) {
     if (!ec) clients.push_back(std::move(s));
   }
   std::this_thread::sleep_for(1s);
-  const long ticks0 = cpu_ticks(hub.pid());
+  const double cpu0 = test::cpu_seconds(hub.pid());
   std::this_thread::sleep_for(4s);
-  const long ticks = cpu_ticks(hub.pid()) - ticks0;
-  const double cpu = static_cast<double>(ticks) / static_cast<double>(sysconf(_SC_CLK_TCK)) / 4.0;
+  const double cpu = (test::cpu_seconds(hub.pid()) - cpu0) / 4.0;
   const std::string log = test::read_file(dir / "hub.log");
   std::size_t accept_lines = 0;
   for (std::size_t at = log.find("accept failed"); at != std::string::npos; at = log.find("accept failed", at + 1)) ++accept_lines;

@@ -71,6 +71,9 @@ double metric(uint16_t port, const std::string& series);
 // Sends raw bytes and returns the raw reply (until the peer closes or 2 s pass).
 std::string raw_exchange(uint16_t port, const std::string& bytes);
 
+// A process's CPU time so far (user + system, /proc/<pid>/stat), in seconds; 0 when unreadable.
+double cpu_seconds(pid_t pid);
+
 // A TCP port that was free a moment ago.
 uint16_t free_port();
 // A DDS domain id for this test process (distinct across concurrently running tests).
