@@ -97,6 +97,7 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
     Local& l = locals_.emplace_back();
     l.camera = s.camera_id;
     l.track = s.track_id;
+    l.first = now;
   } else {
     const Local& l = locals_[it->second];
     if (s.t_capture < l.t_raw) {
@@ -162,16 +163,21 @@ UtcTime Fusion::corrected(const Local& l) const {
   return l.t_raw - from_seconds(clock_offset_ms(l.camera) / 1000.0);
 }
 
+double Fusion::velocity_var(const Local& l) const {
+  const double young = config_.young_velocity_sd_mps * std::exp(-seconds(l.heard - l.first) / std::max(1e-3, seconds(config_.young_velocity_tau)));
+  return config_.velocity_sd_mps * config_.velocity_sd_mps + young * young;
+}
+
 void Fusion::predict(const Local& l, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P) const {
   const double dt = seconds(t - corrected(l));
   p = l.p + l.v * dt;
-  const double sv = config_.velocity_sd_mps * dt, sa = 0.5 * config_.process_accel_mps2 * dt * dt;
-  P = l.P + Eigen::Matrix2d::Identity() * (sv * sv + sa * sa);
+  const double sa = 0.5 * config_.process_accel_mps2 * dt * dt;
+  P = l.P + Eigen::Matrix2d::Identity() * (velocity_var(l) * dt * dt + sa * sa);
 }
 
 bool Fusion::combine(const std::vector<std::size_t>& members, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P, Eigen::Vector2d& v,
-                     std::optional<std::size_t> skip) const {
-  double inv_trace_sum = 0;
+                     double& vv, std::optional<std::size_t> skip) const {
+  double inv_trace_sum = 0, inv_vv_sum = 0;
   std::vector<std::pair<Eigen::Vector2d, Eigen::Matrix2d>> predicted;
   std::vector<std::size_t> used;
   for (std::size_t m : members) {
@@ -182,30 +188,59 @@ bool Fusion::combine(const std::vector<std::size_t>& members, UtcTime t, Eigen::
     predicted.emplace_back(pm, Pm);
     used.push_back(m);
     inv_trace_sum += 1.0 / Pm.trace();
+    inv_vv_sum += 1.0 / velocity_var(locals_[m]);
   }
   if (predicted.empty()) return false;
   Eigen::Matrix2d info = Eigen::Matrix2d::Zero();
   Eigen::Vector2d info_p = Eigen::Vector2d::Zero();
   v.setZero();
+  double v_info = 0;
   for (std::size_t k = 0; k < predicted.size(); ++k) {
     const auto& [pm, Pm] = predicted[k];
     const double w = (1.0 / Pm.trace()) / inv_trace_sum;
     const Eigen::Matrix2d inv = Pm.inverse();
     info += w * inv;
     info_p += w * inv * pm;
-    v += w * locals_[used[k]].v;
+    // The velocity by covariance intersection too, on its own variance: a young track's
+    // start-up transient weighs little beside a settled one.
+    const double vk = velocity_var(locals_[used[k]]);
+    const double wv = (1.0 / vk) / inv_vv_sum;
+    v += wv * locals_[used[k]].v;
+    v_info += wv / vk;
   }
+  vv = 1.0 / v_info;
   P = info.inverse();
   p = P * info_p;
   return true;
 }
 
 void Fusion::estimate(Object& o, UtcTime now) {
-  std::vector<std::size_t> live;
+  std::vector<std::size_t>& live = o.used;
+  live.clear();
   for (std::size_t m : o.members) {
     if (now - locals_[m].heard <= config_.stale_after) live.push_back(m);
   }
-  if (!live.empty() && combine(live, now, o.p, o.P, o.v)) {
+  // Robust to one wrong track: while the member that fits the rest worst lies beyond the
+  // position gate from them, it is left out of the estimate (it stays bound until the
+  // association moves it); of two that disagree, the one bound longer is kept.
+  while (live.size() >= 2) {
+    double worst = -1;
+    std::size_t at = 0;
+    for (std::size_t k = 0; k < live.size(); ++k) {
+      const Local& l = locals_[live[k]];
+      Eigen::Vector2d pr, po, vo;
+      Eigen::Matrix2d Pr, Po;
+      double vvo = 0;
+      predict(l, now, pr, Pr);
+      if (!combine(live, now, po, Po, vo, vvo, live[k])) continue;
+      const double d2 = mahalanobis2(pr - po, Pr + Po);
+      if (d2 > worst) worst = d2, at = k;
+    }
+    if (worst <= config_.position_gate_chi2) break;
+    if (live.size() == 2) at = locals_[live[0]].bound <= locals_[live[1]].bound ? 1 : 0;
+    live.erase(live.begin() + static_cast<std::ptrdiff_t>(at));
+  }
+  if (!live.empty() && combine(live, now, o.p, o.P, o.v, o.vv)) {
     o.t = now;
     o.t_seen = now;
     return;
@@ -213,33 +248,73 @@ void Fusion::estimate(Object& o, UtcTime now) {
   // Coasting on its velocity until a camera takes it up again.
   const double dt = seconds(now - o.t);
   o.p += o.v * dt;
-  const double sv = config_.velocity_sd_mps * dt, sa = 0.5 * config_.process_accel_mps2 * dt * dt;
-  o.P += Eigen::Matrix2d::Identity() * (sv * sv + sa * sa);
+  const double sa = 0.5 * config_.process_accel_mps2 * dt * dt;
+  o.P += Eigen::Matrix2d::Identity() * (o.vv * dt * dt + sa * sa);
   o.t = now;
 }
 
-void Fusion::release_disagreeing(UtcTime now) {
-  for (auto& [id, o] : objects_) {
-    if (o.members.size() < 2) continue;
-    std::vector<std::size_t> released;
-    for (std::size_t m : o.members) {
-      Local& l = locals_[m];
-      if (now - l.heard > config_.stale_after) continue;
-      Eigen::Vector2d po, vo;
-      Eigen::Matrix2d Po;
-      const UtcTime t = corrected(l);
-      if (!combine(o.members, t, po, Po, vo, m)) continue;
-      const double d2 = mahalanobis2(l.p - po, l.P + Po);
-      l.disagree = d2 > config_.position_gate_chi2 ? l.disagree + 1 : 0;
-      if (l.disagree >= config_.unbind_after) released.push_back(m);
-    }
-    for (std::size_t m : released) {
-      locals_[m].object = 0;
-      locals_[m].disagree = 0;
-      ++stats_.released;
-      o.members.erase(std::find(o.members.begin(), o.members.end(), m));
+bool Fusion::live(const Local& l, UtcTime now) const { return now - l.heard <= config_.stale_after; }
+
+void Fusion::absorb(Object& keep, Object& drop, UtcTime now) {
+  for (std::size_t m : drop.members) {
+    Local& l = locals_[m];
+    bool taken = false;
+    for (std::size_t k : keep.members) taken |= locals_[k].camera == l.camera;
+    l.object = taken ? 0 : keep.id;  // one track per camera: a second of the same camera is let go
+    l.proposals = 0;
+    if (!taken) keep.members.push_back(m);
+  }
+  drop.members.clear();
+  keep.t_first = std::min(keep.t_first, drop.t_first);
+  keep.t_seen = std::max(keep.t_seen, drop.t_seen);
+  for (auto it = agree_.begin(); it != agree_.end();) {
+    it = it->first.first == drop.id || it->first.second == drop.id ? agree_.erase(it) : std::next(it);
+  }
+  const uint64_t dropped = drop.id;
+  objects_.erase(dropped);  // `drop` is gone from here on
+  estimate(keep, now);
+  ++stats_.merged;
+}
+
+void Fusion::join(std::size_t track, Object& o, UtcTime now) {
+  Local& l = locals_[track];
+  bool others_live = false;
+  for (auto m = o.members.begin(); m != o.members.end();) {
+    if (locals_[*m].camera == l.camera) {
+      locals_[*m].object = 0;  // the camera's other track there gives its place up
+      locals_[*m].proposals = 0;
+      m = o.members.erase(m);
+    } else {
+      others_live |= live(locals_[*m], now);
+      ++m;
     }
   }
+  // Taken over from other cameras that no longer see it.
+  if (!others_live && !o.members.empty() && std::find(o.last_cameras.begin(), o.last_cameras.end(), l.camera) == o.last_cameras.end()) {
+    ++stats_.handovers;
+  }
+  l.object = o.id;
+  l.proposals = 0;
+  l.bound = now;
+  o.members.push_back(track);
+  estimate(o, now);
+}
+
+uint64_t Fusion::start_object(std::size_t track, UtcTime now) {
+  Local& l = locals_[track];
+  Object o;
+  o.id = new_id();
+  o.members = {track};
+  o.t = o.t_first = o.t_seen = o.id_since = now;
+  o.object_class = l.last.object_class;
+  l.object = o.id;
+  l.proposals = 0;
+  l.bound = now;
+  estimate(o, now);
+  const uint64_t id = o.id;
+  objects_.emplace(id, std::move(o));
+  ++stats_.born;
+  return id;
 }
 
 void Fusion::associate(UtcTime now) {
@@ -248,18 +323,28 @@ void Fusion::associate(UtcTime now) {
     estimate(o, now);
     grid[cell_of(o.p)].push_back(id);
   }
-  std::map<std::string, std::vector<std::size_t>> unbound;  // camera → live unbound tracks
+  std::map<std::string, std::vector<std::size_t>> by_camera;  // camera → its live tracks
   for (std::size_t i = 0; i < locals_.size(); ++i) {
-    const Local& l = locals_[i];
-    if (l.object == 0 && now - l.heard <= config_.stale_after) unbound[l.camera].push_back(i);
+    if (live(locals_[i], now)) by_camera[locals_[i].camera].push_back(i);
   }
-  const double sv2 = config_.velocity_sd_mps * config_.velocity_sd_mps;
-  for (auto& [camera, rows] : unbound) {
-    // Candidate objects near any of the camera's tracks, without a live track of this camera.
-    std::vector<uint64_t> cols;
+  constexpr uint64_t kAlone = ~uint64_t{0};
+  struct Candidate {
+    uint64_t id;
+    Eigen::Vector2d p, v;
+    Eigen::Matrix2d P;
+    double vv;
+    ObjectClass object_class;
+  };
+  for (auto& [camera, rows] : by_camera) {
+    // The places this camera's tracks may take: an object other cameras see now (at their
+    // estimate without this camera, so a track is weighed against what the others say), or
+    // one no camera sees now (coasting: a hand-over). An object only this camera sees is its
+    // track's own and no other's.
+    std::vector<Candidate> cols;
     std::set<uint64_t> seen;
     std::vector<Eigen::Vector2d> rp(rows.size());
     std::vector<Eigen::Matrix2d> rP(rows.size());
+    std::vector<std::size_t> others;
     for (std::size_t r = 0; r < rows.size(); ++r) {
       predict(locals_[rows[r]], now, rp[r], rP[r]);
       const auto [cx, cy] = cell_of(rp[r]);
@@ -269,68 +354,103 @@ void Fusion::associate(UtcTime now) {
           if (g == grid.end() || g->second.size() > kMaxPerCell) continue;
           for (uint64_t id : g->second) {
             if (!seen.insert(id).second) continue;
-            const Object& o = objects_.at(id);
-            // Its place for this camera is free when the camera's track there is quiet, or
-            // disagrees with the other cameras (a track that swapped people gives way).
-            bool has_camera = false;
+            auto it = objects_.find(id);
+            if (it == objects_.end()) continue;
+            const Object& o = it->second;
+            others.clear();
+            bool any_live = false;
             for (std::size_t m : o.members) {
-              const Local& lm = locals_[m];
-              has_camera |= lm.camera == camera && now - lm.heard <= config_.stale_after && lm.disagree == 0;
+              if (!live(locals_[m], now)) continue;
+              any_live = true;
+              if (locals_[m].camera != camera) others.push_back(m);
             }
-            if (!has_camera) cols.push_back(id);
+            Candidate c{id, o.p, o.v, o.P, o.vv, o.object_class};
+            if (!others.empty()) {
+              combine(others, now, c.p, c.P, c.v, c.vv);
+            } else if (any_live) {
+              continue;
+            }
+            cols.push_back(c);
           }
         }
       }
     }
-    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols.size()),
-                                                     std::numeric_limits<double>::infinity());
-    for (std::size_t r = 0; r < rows.size(); ++r) {
-      const Local& l = locals_[rows[r]];
-      for (std::size_t c = 0; c < cols.size(); ++c) {
-        const Object& o = objects_.at(cols[c]);
-        if (!compatible(l.last.object_class, o.object_class)) continue;
-        const Eigen::Matrix2d S = rP[r] + o.P;
-        const double d2 = mahalanobis2(rp[r] - o.p, S) + (l.v - o.v).squaredNorm() / (2 * sv2);
+    // Rows: the camera's live tracks, bound or not. Columns: the candidates, then one "alone"
+    // per track (stay in an object only this camera sees, or start one), at the cost of a
+    // match on the gate. The current place is favoured by switch_margin_chi2.
+    const auto R = static_cast<Eigen::Index>(rows.size()), C = static_cast<Eigen::Index>(cols.size());
+    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(R, C + R, std::numeric_limits<double>::infinity());
+    for (Eigen::Index r = 0; r < R; ++r) {
+      const Local& l = locals_[rows[static_cast<std::size_t>(r)]];
+      const double lvv = velocity_var(l);
+      for (Eigen::Index c = 0; c < C; ++c) {
+        const Candidate& k = cols[static_cast<std::size_t>(c)];
+        if (!compatible(l.last.object_class, k.object_class)) continue;
+        const Eigen::Matrix2d S = rP[static_cast<std::size_t>(r)] + k.P;
+        const double d2 = mahalanobis2(rp[static_cast<std::size_t>(r)] - k.p, S) + (l.v - k.v).squaredNorm() / (lvv + k.vv);
         if (d2 > config_.gate_chi2) continue;
-        cost(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = d2 + std::log(S.determinant());
+        cost(r, c) = d2 + std::log(S.determinant()) - (l.object == k.id ? config_.switch_margin_chi2 : 0.0);
       }
+      const Eigen::Matrix2d S = 2 * rP[static_cast<std::size_t>(r)];
+      cost(r, C + r) = config_.gate_chi2 + std::log(S.determinant());
     }
-    std::vector<char> matched(rows.size(), 0);
+    std::vector<uint64_t> target(rows.size(), kAlone);
     for (const auto& [r, c] : track::solve_assignment(cost)) {
-      Local& l = locals_[rows[static_cast<std::size_t>(r)]];
-      Object& o = objects_.at(cols[static_cast<std::size_t>(c)]);
-      matched[static_cast<std::size_t>(r)] = 1;
-      // A stale track of this camera gives its place up.
-      bool others_live = false;
-      for (auto m = o.members.begin(); m != o.members.end();) {
-        if (locals_[*m].camera == camera) {
-          locals_[*m].object = 0;
-          m = o.members.erase(m);
-        } else {
-          others_live |= now - locals_[*m].heard <= config_.stale_after;
-          ++m;
-        }
-      }
-      // Taken over from another camera that no longer sees it.
-      if (!others_live && std::find(o.last_cameras.begin(), o.last_cameras.end(), camera) == o.last_cameras.end()) ++stats_.handovers;
-      l.object = o.id;
-      l.disagree = 0;
-      o.members.push_back(rows[static_cast<std::size_t>(r)]);
-      estimate(o, now);
+      if (c < C) target[static_cast<std::size_t>(r)] = cols[static_cast<std::size_t>(c)].id;
     }
     for (std::size_t r = 0; r < rows.size(); ++r) {
-      if (matched[r]) continue;
-      Local& l = locals_[rows[r]];
-      Object o;
-      o.id = new_id();
-      o.members = {rows[r]};
-      o.t = o.t_first = o.t_seen = o.id_since = now;
-      o.object_class = l.last.object_class;
-      l.object = o.id;
-      estimate(o, now);
-      grid[cell_of(o.p)].push_back(o.id);
-      objects_.emplace(o.id, std::move(o));
-      ++stats_.born;
+      const std::size_t i = rows[r];
+      Local& l = locals_[i];
+      auto cur = l.object ? objects_.find(l.object) : objects_.end();
+      if (cur == objects_.end()) {
+        // Unbound: it takes its place at once.
+        l.object = 0;
+        auto t = target[r] == kAlone ? objects_.end() : objects_.find(target[r]);
+        if (t == objects_.end()) {
+          const uint64_t id = start_object(i, now);
+          grid[cell_of(objects_.at(id).p)].push_back(id);
+        } else {
+          join(i, t->second, now);
+        }
+        continue;
+      }
+      bool shared = false;  // its object is seen now by other cameras too
+      for (std::size_t m : cur->second.members) shared |= m != i && locals_[m].camera != camera && live(locals_[m], now);
+      if (target[r] == l.object || (target[r] == kAlone && !shared)) {
+        l.proposals = 0;  // where it is
+        continue;
+      }
+      if (l.proposed == target[r]) {
+        ++l.proposals;
+      } else {
+        l.proposed = target[r];
+        l.proposals = 1;
+      }
+      // Leaving other cameras' object takes unbind_after updates of the assignment's
+      // preference (a camera's tracker swapped two people); joining them with an object only
+      // this camera sees takes merge_after (the two are one: merged, the older id kept).
+      if (l.proposals < (shared ? config_.unbind_after : config_.merge_after)) continue;
+      Object& from = cur->second;
+      auto t = target[r] == kAlone ? objects_.end() : objects_.find(target[r]);
+      if (!shared && t != objects_.end()) {
+        Object& to = t->second;
+        if (from.t_first <= to.t_first) {
+          absorb(from, to, now);
+        } else {
+          absorb(to, from, now);
+        }
+        continue;
+      }
+      from.members.erase(std::find(from.members.begin(), from.members.end(), i));
+      l.object = 0;
+      if (shared) ++stats_.released;
+      if (t == objects_.end()) {
+        const uint64_t id = start_object(i, now);
+        grid[cell_of(objects_.at(id).p)].push_back(id);
+      } else {
+        join(i, t->second, now);
+      }
+      estimate(from, now);
     }
   }
 }
@@ -345,7 +465,6 @@ void Fusion::merge(UtcTime now) {
       if (now - locals_[m].heard <= config_.stale_after) cameras[id].insert(locals_[m].camera);
     }
   }
-  const double sv2 = config_.velocity_sd_mps * config_.velocity_sd_mps;
   std::map<std::pair<uint64_t, uint64_t>, int> agree;
   std::vector<std::pair<uint64_t, uint64_t>> to_merge;
   for (const auto& [cell, ids] : grid) {
@@ -365,7 +484,7 @@ void Fusion::merge(UtcTime now) {
             bool disjoint = true;
             for (const auto& c : ca) disjoint &= !cb.count(c);
             if (!disjoint) continue;
-            const double d2 = mahalanobis2(oa.p - ob.p, oa.P + ob.P) + (oa.v - ob.v).squaredNorm() / (2 * sv2);
+            const double d2 = mahalanobis2(oa.p - ob.p, oa.P + ob.P) + (oa.v - ob.v).squaredNorm() / (oa.vv + ob.vv);
             if (d2 > config_.gate_chi2) continue;
             const int n = agree_.count({a, b}) ? agree_[{a, b}] + 1 : 1;
             agree[{a, b}] = n;
@@ -381,18 +500,9 @@ void Fusion::merge(UtcTime now) {
     if (gone.count(a) || gone.count(b)) continue;
     Object& oa = objects_.at(a);
     Object& ob = objects_.at(b);
-    Object& keep = oa.t_first <= ob.t_first ? oa : ob;
-    Object& drop = oa.t_first <= ob.t_first ? ob : oa;
-    for (std::size_t m : drop.members) {
-      locals_[m].object = keep.id;
-      locals_[m].disagree = 0;
-      keep.members.push_back(m);
-    }
-    gone.insert(drop.id);
-    agree_.erase({a, b});
-    objects_.erase(drop.id);
-    estimate(keep, now);
-    ++stats_.merged;
+    const bool a_older = oa.t_first <= ob.t_first;
+    gone.insert(a_older ? b : a);
+    absorb(a_older ? oa : ob, a_older ? ob : oa, now);
   }
 }
 
@@ -447,10 +557,7 @@ void Fusion::accumulate_checks(UtcTime now) {
     return i;
   };
   for (const auto& [id, o] : objects_) {
-    std::vector<std::size_t> fresh;
-    for (std::size_t m : o.members) {
-      if (now - locals_[m].heard <= config_.stale_after) fresh.push_back(m);
-    }
+    const std::vector<std::size_t>& fresh = o.used;  // live and agreeing
     for (std::size_t x = 0; x < fresh.size(); ++x) {
       for (std::size_t y = x + 1; y < fresh.size(); ++y) {
         const Local& li = locals_[fresh[x]];
@@ -459,8 +566,7 @@ void Fusion::accumulate_checks(UtcTime now) {
         const double dti = seconds(now - li.t_raw), dtj = seconds(now - lj.t_raw);
         const Eigen::Vector2d r = (li.p + li.v * dti) - (lj.p + lj.v * dtj);
         const Eigen::Vector2d v = 0.5 * (li.v + lj.v);
-        const double svi = config_.velocity_sd_mps * dti, svj = config_.velocity_sd_mps * dtj;
-        const Eigen::Matrix2d W = (li.P + lj.P + Eigen::Matrix2d::Identity() * (svi * svi + svj * svj)).inverse();
+        const Eigen::Matrix2d W = (li.P + lj.P + Eigen::Matrix2d::Identity() * (velocity_var(li) * dti * dti + velocity_var(lj) * dtj * dtj)).inverse();
         const int i = index_of(li.camera), j = index_of(lj.camera);
         // r = A x with x_i = (b_x, b_y, δ) of camera i: A = [I, −v | −I, +v].
         Eigen::Matrix<double, 2, 6> a;
@@ -560,7 +666,6 @@ void Fusion::update(UtcTime now) {
       }
     }
   }
-  release_disagreeing(now);
   associate(now);
   merge(now);
   rotate_ids(now);
@@ -588,10 +693,7 @@ void Fusion::update(UtcTime now) {
   for (auto it = objects_.begin(); it != objects_.end();) {
     Object& o = it->second;
     estimate(o, now);
-    std::vector<std::size_t> live;
-    for (std::size_t m : o.members) {
-      if (now - locals_[m].heard <= config_.stale_after) live.push_back(m);
-    }
+    const std::vector<std::size_t>& live = o.used;  // its live tracks that agree
     if (live.empty()) {
       if (now - o.t_seen > config_.object_ttl) {
         for (std::size_t m : o.members) locals_[m].object = 0;

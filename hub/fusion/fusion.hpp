@@ -5,17 +5,21 @@
 // Each camera's track is a local track. It is bound to at most one fused object, and a fused
 // object holds at most one track per camera. Once per update:
 //   1. Local tracks not heard from for `local_ttl` end.
-//   2. A bound track that disagrees with the rest of its object (Mahalanobis distance of the
-//      positions beyond the gate) for `unbind_after` updates is released.
-//   3. Unbound tracks are associated, camera by camera, to the fused objects that have no
-//      live track of that camera: a minimum-cost assignment (not greedy) on the squared
-//      Mahalanobis distance of position and velocity plus log det of the innovation,
-//      gated by χ² with 4 degrees of freedom and by class. A track left over starts an object.
-//   4. Two objects with disjoint cameras that agree within the gate for `merge_after` updates
+//   2. Camera by camera, all its live tracks, bound or not, are assigned to the places they
+//      may take: the objects other cameras see now (at those cameras' estimate without this
+//      one) or that no camera sees now (coasting), or "alone" (an object only this camera
+//      sees, or a new one). A minimum-cost assignment (not greedy) on the squared Mahalanobis
+//      distance of position and velocity plus log det of the innovation, gated by χ² with 4
+//      degrees of freedom and by class; "alone" costs a match on the gate, and a track's
+//      current place is favoured by `switch_margin_chi2`. An unbound track takes its place at
+//      once; a bound one moves only once the assignment has preferred the same other place for
+//      `unbind_after` updates (out of other cameras' object: its tracker swapped two people),
+//      or `merge_after` (its own object joined to other cameras': the two are merged).
+//   3. Two objects with disjoint cameras that agree within the gate for `merge_after` updates
 //      are one: the younger is merged into the older.
-//   5. An object no camera has seen for `object_ttl` dies; until then it coasts on its
+//   4. An object no camera has seen for `object_ttl` dies; until then it coasts on its
 //      velocity, so a track of the next camera takes it over (a hand-over).
-//   6. Camera clock offsets and position biases are estimated from co-observed objects.
+//   5. Camera clock offsets and position biases are estimated from co-observed objects.
 //
 // The estimate: each track's last sample is predicted to the update's time (its capture time
 // corrected by its camera's estimated clock offset) and the tracks are combined by covariance
@@ -25,7 +29,11 @@
 // heights bias every view's foot point the same way, and each tracker's smoothing carries
 // the same motion), and summing correlated information makes the fused covariance too small
 // to gate on. Covariance intersection is consistent for any correlation; with one camera it
-// is that camera's estimate.
+// is that camera's estimate. Robust to one wrong track: while the member that fits the rest
+// worst lies beyond `position_gate_chi2` from them it is left out of the estimate (of two that
+// disagree, the one bound longer is kept) until the assignment moves it. Velocities are
+// combined the same way on their own variance, which is large for a young track (its
+// tracker's start-up transient: `young_velocity_sd_mps`).
 //
 // Clock offset δ_c (a camera's stamps later than the site's by δ_c) and position bias b_c
 // (its positions displaced by b_c): a camera's sample at stamped time t is p(t − δ_c) + b_c
@@ -34,7 +42,8 @@
 // for all cameras at once by weighted least squares on exponentially forgotten normal
 // equations (horizon `check_horizon`). Only differences are observable: the solution is
 // centred on the median camera, so one faulty camera among several reads as that camera's
-// fault; between two cameras alone it cannot be told which is off.
+// fault; between two cameras alone it cannot be told which is off. Only the tracks behind an
+// object's estimate (those that agree) give pairs, so a swapped track does not read as a bias.
 #pragma once
 
 #include <array>
@@ -55,7 +64,13 @@ namespace livemap::hub::fusion {
 struct FusionConfig {
   double gate_chi2 = 18.47;              // 4 degrees of freedom (position, velocity), p = 0.999
   double position_gate_chi2 = 13.82;     // 2 degrees of freedom, p = 0.999
-  double velocity_sd_mps = 0.5;          // of a camera's velocity estimate (not on the wire)
+  double velocity_sd_mps = 0.5;          // of a settled track's velocity (not on the wire)
+  // A young track's velocity is its tracker's start-up transient: its sd is taken as
+  // hypot(velocity_sd_mps, young_velocity_sd_mps · exp(−age / young_velocity_tau)), age since
+  // the hub first heard the track (livemap-bench fusion measured 1.4 m/s per axis in the first
+  // half second, 0.8 in the next, settling to 0.35–0.4 after 1.5 s).
+  double young_velocity_sd_mps = 1.4;
+  Duration young_velocity_tau = std::chrono::milliseconds(600);
   double unknown_position_sd_m = 1.0;    // for samples sent without an uncertainty
   // Cameras' covariances are multiplied by this: trackers' own covariances are optimistic
   // (livemap-bench fusion measured NEES 1.9-6.7 against 2 for the edge tracker).
@@ -64,7 +79,11 @@ struct FusionConfig {
   Duration stale_after = std::chrono::milliseconds(450);  // a track this quiet no longer holds its camera's place
   Duration local_ttl = std::chrono::seconds(2);           // ... and this quiet has ended
   Duration object_ttl = std::chrono::seconds(3);          // an object no camera saw for this long dies
-  int unbind_after = 4;                  // updates of disagreement before a track is released
+  // A bound track moves when the assignment prefers another place for this many updates in a
+  // row: out of an object other cameras see (its tracker swapped two people) ...
+  int unbind_after = 4;
+  // ... and its current place is favoured by this much χ² (hysteresis).
+  double switch_margin_chi2 = 4.0;
   int merge_after = 3;                   // updates of agreement before two objects are merged
   // An object only one camera sees is shown once it has lasted this long: most such young
   // objects are a camera's track that has not been associated yet, or a false track.
@@ -165,14 +184,19 @@ class Fusion {
     Eigen::Matrix2d P;
     UtcTime t_raw;                       // capture time as the camera stamped it
     UtcTime heard;                       // hub time of the last sample
+    UtcTime first;                       // hub time of the first
     uint64_t object = 0;                 // bound fused object; 0: none
-    int disagree = 0;
+    UtcTime bound;                       // when it took its place in its object
+    uint64_t proposed = 0;               // where the assignment would move it instead
+    int proposals = 0;                   // ... for this many updates in a row
   };
   struct Object {
     uint64_t id = 0;
     std::vector<std::size_t> members;    // indices into locals_ (rebuilt every update)
+    std::vector<std::size_t> used;       // the live members behind its estimate
     Eigen::Vector2d p = Eigen::Vector2d::Zero(), v = Eigen::Vector2d::Zero();
     Eigen::Matrix2d P = Eigen::Matrix2d::Identity();
+    double vv = 0.25;                    // variance of each velocity component
     UtcTime t, t_first, t_seen;
     UtcTime id_since;                    // when it took its current id
     ObjectClass object_class = ObjectClass::kUnknown;
@@ -186,12 +210,18 @@ class Fusion {
   // A local track's position and covariance predicted to site time `t`.
   void predict(const Local& l, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P) const;
   UtcTime corrected(const Local& l) const;
+  double velocity_var(const Local& l) const;  // of each component of its velocity
+  bool live(const Local& l, UtcTime now) const;  // heard from within stale_after
   // Covariance intersection of the given members at time t; false when there are none.
-  bool combine(const std::vector<std::size_t>& members, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P, Eigen::Vector2d& v,
+  bool combine(const std::vector<std::size_t>& members, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P, Eigen::Vector2d& v, double& vv,
                std::optional<std::size_t> skip = std::nullopt) const;
   void estimate(Object& o, UtcTime now);
-  void release_disagreeing(UtcTime now);
   void associate(UtcTime now);
+  // Binds a track to an object (the object's track of the same camera, if any, is let go).
+  void join(std::size_t track, Object& o, UtcTime now);
+  uint64_t start_object(std::size_t track, UtcTime now);
+  // Moves drop's tracks into keep and erases drop.
+  void absorb(Object& keep, Object& drop, UtcTime now);
   void merge(UtcTime now);
   void accumulate_checks(UtcTime now);
   void solve_checks();
