@@ -24,6 +24,7 @@ struct Camera {
   double sd_m = 0.2;
   double offset_s = 0;                       // its clock runs ahead by this
   Eigen::Vector2d bias = Eigen::Vector2d::Zero();
+  double swap_ids_at = 1e9;                  // from then on its tracks of walkers 0 and 1 swap ids
   // Which walkers it sees when: (walker index) → [from, to) seconds.
   std::map<std::size_t, std::pair<double, double>> sees;
 };
@@ -40,7 +41,8 @@ void run(Fusion& f, const std::vector<Walker>& walkers, const std::vector<Camera
       for (const auto& [w, span] : c.sees) {
         if (t < span.first || t >= span.second || t < walkers[w].t_from || t >= walkers[w].t_to) continue;
         const Eigen::Vector2d p = walkers[w].at(t) + c.bias + Eigen::Vector2d(n01(rng), n01(rng)) * c.sd_m;
-        ObjectState s{.camera_id = c.id, .track_id = 1000 + w, .t_capture = now + from_seconds(c.offset_s),
+        const std::size_t id = t >= c.swap_ids_at && w < 2 ? 1 - w : w;
+        ObjectState s{.camera_id = c.id, .track_id = 1000 + id, .t_capture = now + from_seconds(c.offset_s),
                       .object_class = ObjectClass::kPerson, .position_in_site_m = {p.x(), p.y(), 0},
                       .velocity_in_site_mps = {walkers[w].velocity.x(), walkers[w].velocity.y()}, .confidence = 0.8,
                       .position_sd = ErrorEllipse{c.sd_m, c.sd_m, 0}};
@@ -137,6 +139,37 @@ TEST(Fusion, CrossingWalkersKeepTheirIdentities) {
   });
   ASSERT_EQ(walker_of.size(), 2u);
   for (const auto& [id, ws] : walker_of) EXPECT_EQ(ws.size(), 1u) << "an identity changed walker";
+}
+
+TEST(Fusion, ACameraWhoseTrackerSwapsTwoPeopleNeitherMovesNorSwapsTheFusedObjects) {
+  Fusion f({}, 7);
+  // Two walkers side by side, 2 m apart; camera "c"'s tracker swaps their ids at t = 10 s.
+  const std::vector<Walker> walkers = {{{0, 0}, {1.2, 0}}, {{0, 2}, {1.2, 0}}};
+  std::vector<Camera> cameras;
+  for (const char* id : {"a", "b", "c"}) cameras.push_back({.id = id, .sd_m = 0.15, .sees = {{0, {0, 100}}, {1, {0, 100}}}});
+  cameras[2].swap_ids_at = 10;
+  std::map<uint64_t, std::set<int>> walker_of;
+  double worst_after_swap = 0;
+  int all_three_after = 0, checked = 0;
+  run(f, walkers, cameras, 20, [&](double t) {
+    if (t < 2) return;
+    ASSERT_EQ(f.objects().size(), 2u) << "t = " << t;
+    for (const auto& o : f.objects()) {
+      const int w = (o.position - walkers[0].at(t)).norm() < (o.position - walkers[1].at(t)).norm() ? 0 : 1;
+      walker_of[o.id].insert(w);
+      if (t >= 10) worst_after_swap = std::max(worst_after_swap, (o.position - walkers[static_cast<std::size_t>(w)].at(t)).norm());
+      if (t >= 12) {
+        ++checked;
+        all_three_after += o.cameras.size() == 3;
+      }
+    }
+  });
+  ASSERT_EQ(walker_of.size(), 2u);
+  for (const auto& [id, ws] : walker_of) EXPECT_EQ(ws.size(), 1u) << "an identity changed walker";
+  // The swapped tracks are left out of the estimates at once (not dragged 1 m to the middle) ...
+  EXPECT_LT(worst_after_swap, 0.6);
+  // ... and moved to their right objects within a second.
+  EXPECT_EQ(all_three_after, checked);
 }
 
 TEST(Fusion, EstimatesAClockOffsetAndABias) {
