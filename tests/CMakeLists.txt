@@ -161,12 +161,12 @@ add_test(NAME bench/surfaces_smoke COMMAND livemap-bench surfaces --las ${PROJEC
 set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"icp_million\":\\{.*\"known_motion\":\\{.*\"worst_error_deg\".*\"rasterize\":\\{.*\"rasterize_points_per_s\"")
 livemap_test(NAME hub/fusion/fusion_scene_test SOURCES hub/fusion/fusion_scene_test.cpp
-  DEPS livemap_sim nlohmann_json::nlohmann_json LABELS integration bench TIMEOUT 180)
+  DEPS livemap_sim nlohmann_json::nlohmann_json LABELS integration bench dds TIMEOUT 300)
 add_dependencies(test_hub_fusion_fusion_scene_test livemap-bench)
 add_test(NAME bench/fusion_load_smoke COMMAND livemap-bench fusion-load --cameras 4 --objects 10 --seconds 4 --warmup 3 --json)
 set_tests_properties(bench/fusion_load_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"ok\":true.*\"p99_latency_ms\"")
-add_test(NAME bench/fusion_smoke COMMAND livemap-bench fusion --seconds 10 --check-seconds 10 --json)
+add_test(NAME bench/fusion_smoke COMMAND livemap-bench fusion --link in-process --seconds 10 --check-seconds 10 --json)
 set_tests_properties(bench/fusion_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"bias_error_m\":[0-9.]+.*\"duplicate_fraction\":[0-9.e-]+.*\"fused_idf1\":[0-9.]+,\"fused_mota\":[0-9.e-]+")
 add_test(NAME bench/clouds_smoke COMMAND livemap-bench clouds --cameras 4 --grid 50 --json)

@@ -175,9 +175,25 @@ struct FusionOptions {
   double count_seconds = 600;  // the street scene the counts are scored on
   double start_s = 0;          // into the trajectories
   uint64_t seed = 1;
+  // "dds": every camera an edge process over loopback DDS to a real livemap-hub, in real
+  // time; "in-process": the same pipeline in this process, as fast as it runs.
+  std::string link = "dds";
   bool json = false;
 };
 int run_fusion(const FusionOptions& o);
+
+// One camera of that scene as an edge process (started by `fusion --link dds`).
+struct FusionCameraOptions {
+  std::filesystem::path data;
+  int camera = 0;              // index into the Wildtrack cameras
+  int domain = 0;
+  int64_t t0_ms = 0;           // wall-clock time (ms since the epoch) of scene time start_s
+  double start_s = 0, seconds = 60;
+  uint64_t seed = 1;
+  double offset_s = 0, bias_x = 0, bias_y = 0;  // injected faults
+  std::filesystem::path out;   // its own tracks' score, JSON
+};
+int run_fusion_camera(const FusionCameraOptions& o);
 
 // livemap-bench fusion-load: the hub's fusion at city load. Simulated cameras in pairs that
 // share a square (each pair sees the same walkers, each camera with its own noise and track

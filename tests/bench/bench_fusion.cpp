@@ -9,14 +9,22 @@
 // through the square's east side with signal-controlled traffic for the counts (each camera's
 // edge tracker and segment meter on a count line; the hub's segment fusion of two views
 // against the vehicles that crossed it).
+#include <unistd.h>
+
 #include <chrono>
+#include <csignal>
 #include <cstdio>
+#include <ctime>
+#include <fstream>
 #include <set>
+#include <thread>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "common/core/log.hpp"
+#include "common/dds/link.hpp"
+#include "common/geometry/crs.hpp"
 #include "common/geometry/lut.hpp"
 #include "common/geometry/raycast.hpp"
 #include "common/tracking/assignment.hpp"
@@ -30,6 +38,7 @@
 #include "hub/fusion/fusion.hpp"
 #include "tests/bench/bench.hpp"
 #include "tests/sim/scene.hpp"
+#include "tests/support/support.hpp"
 
 namespace livemap::bench {
 namespace {
@@ -176,7 +185,108 @@ struct RunResult {
   uint64_t object_states = 0;
   double fusion_ms = 0;
   int64_t updates = 0;
+  double camera_late_max_ms = 0;  // over DDS: how late a camera process ran behind its frames
 };
+
+// What is scored at one instant: the walkers in the square (with how many cameras see each)
+// and the places not scored.
+struct Instant {
+  std::vector<Truth> truth;
+  // The trajectories start and end inside the square, where real walkers would have walked
+  // in and out: a walker in its first second, or gone for less than a second, is a region
+  // that is not scored (no miss, and no false positive for a track on it), as MOTChallenge
+  // treats its ignore regions.
+  std::vector<Eigen::Vector2d> ignore;
+  // Estimates just outside the square are neither scored nor false (the area's edge is fuzzy
+  // by the position error), nor are those on an ignored walker.
+  bool in_scope(const Eigen::Vector2d& p) const {
+    bool near_truth = false;
+    for (const auto& tr : truth) near_truth |= (tr.p - p).norm() <= kMatchM;
+    if (near_truth) return kSquare.contains(p, kMatchM);
+    for (const auto& q : ignore) {
+      if ((q - p).norm() <= kMatchM) return false;
+    }
+    return kSquare.contains(p);
+  }
+};
+
+Instant scene_instant(const Scene& scene, double t) {
+  Instant in;
+  std::map<int64_t, int> views;
+  for (const auto& c : scene.cams) {
+    for (const auto& s : c.view->sightings(scene.walkers, t)) {
+      if (s.hidden <= 0.5) ++views[s.walker];
+    }
+  }
+  constexpr double kSettle = 1.0;
+  for (const auto& w : scene.walkers) {
+    if (t >= w.t.front() && t - w.t.front() < kSettle) {
+      in.ignore.push_back(w.position(t));
+      continue;
+    }
+    if (t > w.t.back() && t - w.t.back() < kSettle) in.ignore.push_back(w.xy.back());
+    if (!w.active(t)) continue;
+    const Eigen::Vector2d p = w.position(t);
+    if (kSquare.contains(p)) in.truth.push_back({p, w.id, views[w.id]});
+  }
+  return in;
+}
+
+// Duplicates: fused objects left unmatched next to a matched person seen by two cameras or more.
+void count_duplicates(const std::vector<Truth>& truth, const std::vector<Eigen::Vector2d>& ps, int64_t& duplicates, int64_t& overlap_objects) {
+  const FrameMatch m = match(truth, ps);
+  std::vector<char> used(ps.size(), 0);
+  for (int j : m.truth_to) {
+    if (j >= 0) used[static_cast<std::size_t>(j)] = 1;
+  }
+  for (std::size_t j = 0; j < ps.size(); ++j) {
+    std::optional<std::size_t> nearest;
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      if ((truth[i].p - ps[j]).norm() <= 1.5 && (!nearest || (truth[i].p - ps[j]).norm() < (truth[*nearest].p - ps[j]).norm())) nearest = i;
+    }
+    if (!nearest || truth[*nearest].views < 2) continue;
+    ++overlap_objects;
+    if (!used[j] && m.truth_to[*nearest] >= 0) ++duplicates;
+  }
+}
+
+// A camera's own tracks at scene time t, each predicted from its last ObjectState (sent at
+// most 0.7 s ago) as the fused objects are.
+std::vector<std::pair<int64_t, Eigen::Vector2d>> single_estimates(Cam& c, double t, const Instant& in) {
+  std::vector<std::pair<int64_t, Eigen::Vector2d>> est;
+  for (auto it = c.latest.begin(); it != c.latest.end();) {
+    const auto& [o, sent] = it->second;
+    if (t - sent > 0.7) {
+      it = c.latest.erase(it);
+      continue;
+    }
+    const double dt = t - sent;
+    const Eigen::Vector2d p(o.position_in_site_m.x + o.velocity_in_site_mps.x * dt, o.position_in_site_m.y + o.velocity_in_site_mps.y * dt);
+    if (in.in_scope(p)) est.emplace_back(static_cast<int64_t>(it->first >> 1), p);
+    ++it;
+  }
+  return est;
+}
+
+// One camera's frame at scene time t_frame (wall-clock stamp `utc`): detections through its
+// edge tracker, and the ObjectStates an edge would send (5 Hz per track), with the camera's
+// injected clock offset and position bias. Each is passed to `send`.
+template <class Send>
+void camera_frame(Cam& c, const std::vector<sim::Walker>& walkers, double t_frame, UtcTime utc, std::mt19937_64& rng, Send&& send) {
+  const auto seen = c.view->sightings(walkers, t_frame);
+  c.tracker->update(c.view->detect(seen, kSquare, rng), t_frame, utc);
+  for (const auto& t : c.tracker->tracks()) {
+    if (!t.reportable() || t.frames_since_match > 0) continue;
+    auto ls = c.last_sent.find(t.id);
+    if (ls != c.last_sent.end() && t_frame - ls->second < 0.2 - 1e-9) continue;  // 5 Hz per track
+    c.last_sent[t.id] = t_frame;
+    ObjectState o = edge::to_object_state(t, c.view->id(), utc + from_seconds(c.offset_s), "");
+    o.position_in_site_m.x += c.bias.x();
+    o.position_in_site_m.y += c.bias.y();
+    c.latest[t.id] = {o, t_frame};
+    send(o);
+  }
+}
 
 // Runs a scene for `seconds`, starting `start_s` into the trajectories.
 RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed) {
@@ -207,20 +317,10 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed)
       Cam& c = scene.cams[ci];
       ++c.next_frame;
       const UtcTime utc = t0 + from_seconds(t_frame);
-      const auto seen = c.view->sightings(scene.walkers, t_frame);
-      c.tracker->update(c.view->detect(seen, kSquare, rng), t_frame, utc);
-      for (const auto& t : c.tracker->tracks()) {
-        if (!t.reportable() || t.frames_since_match > 0) continue;
-        auto ls = c.last_sent.find(t.id);
-        if (ls != c.last_sent.end() && t_frame - ls->second < 0.2 - 1e-9) continue;  // 5 Hz per track
-        c.last_sent[t.id] = t_frame;
-        ObjectState o = edge::to_object_state(t, c.view->id(), utc + from_seconds(c.offset_s), "");
-        o.position_in_site_m.x += c.bias.x();
-        o.position_in_site_m.y += c.bias.y();
-        c.latest[t.id] = {o, t_frame};
+      camera_frame(c, scene.walkers, t_frame, utc, rng, [&](const ObjectState& o) {
         fusion.observe(o, utc);
         ++r.object_states;
-      }
+      });
       continue;
     }
     // The hub's update, then the scoring of this instant.
@@ -232,81 +332,17 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed)
     r.fusion_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - f0).count();
     ++r.updates;
     ++frame;
-    std::vector<Truth> truth;
-    std::map<int64_t, int> views;
-    for (const auto& c : scene.cams) {
-      for (const auto& s : c.view->sightings(scene.walkers, t)) {
-        if (s.hidden <= 0.5) ++views[s.walker];
-      }
-    }
-    // The trajectories start and end inside the square, where real walkers would have walked
-    // in and out: a walker in its first second, or gone for less than a second, is a region
-    // that is not scored (no miss, and no false positive for a track on it), as MOTChallenge
-    // treats its ignore regions.
-    std::vector<Eigen::Vector2d> ignore;
-    constexpr double kSettle = 1.0;
-    for (const auto& w : scene.walkers) {
-      if (t >= w.t.front() && t - w.t.front() < kSettle) {
-        ignore.push_back(w.position(t));
-        continue;
-      }
-      if (t > w.t.back() && t - w.t.back() < kSettle) ignore.push_back(w.xy.back());
-      if (!w.active(t)) continue;
-      const Eigen::Vector2d p = w.position(t);
-      if (kSquare.contains(p)) truth.push_back({p, w.id, views[w.id]});
-    }
-    // Estimates just outside the square are neither scored nor false (the area's edge is fuzzy
-    // by the position error), nor are those on an ignored walker.
-    auto in_scope = [&](const Eigen::Vector2d& p) {
-      bool near_truth = false;
-      for (const auto& tr : truth) near_truth |= (tr.p - p).norm() <= kMatchM;
-      if (near_truth) return kSquare.contains(p, kMatchM);
-      for (const auto& q : ignore) {
-        if ((q - p).norm() <= kMatchM) return false;
-      }
-      return kSquare.contains(p);
-    };
+    const Instant in = scene_instant(scene, t);
     std::vector<std::pair<int64_t, Eigen::Vector2d>> fused;
+    std::vector<Eigen::Vector2d> ps;
     for (const auto& o : fusion.objects()) {
-      if (in_scope(o.position)) fused.emplace_back(static_cast<int64_t>(o.id >> 1), o.position);
+      if (!in.in_scope(o.position)) continue;
+      fused.emplace_back(static_cast<int64_t>(o.id >> 1), o.position);
+      ps.push_back(o.position);
     }
-    r.fused.add(frame, truth, fused);
-    // Duplicates: fused objects left unmatched next to a matched person seen by two cameras or more.
-    {
-      std::vector<Eigen::Vector2d> ps;
-      for (const auto& [id, p] : fused) ps.push_back(p);
-      const FrameMatch m = match(truth, ps);
-      std::vector<char> used(ps.size(), 0);
-      for (int j : m.truth_to) {
-        if (j >= 0) used[static_cast<std::size_t>(j)] = 1;
-      }
-      for (std::size_t j = 0; j < ps.size(); ++j) {
-        std::optional<std::size_t> nearest;
-        for (std::size_t i = 0; i < truth.size(); ++i) {
-          if ((truth[i].p - ps[j]).norm() <= 1.5 && (!nearest || (truth[i].p - ps[j]).norm() < (truth[*nearest].p - ps[j]).norm())) nearest = i;
-        }
-        if (!nearest || truth[*nearest].views < 2) continue;
-        ++r.overlap_objects;
-        if (!used[j] && m.truth_to[*nearest] >= 0) ++r.duplicates;
-      }
-    }
-    for (std::size_t i = 0; i < scene.cams.size(); ++i) {
-      Cam& c = scene.cams[i];
-      std::vector<std::pair<int64_t, Eigen::Vector2d>> est;
-      for (auto it = c.latest.begin(); it != c.latest.end();) {
-        const auto& [o, sent] = it->second;
-        if (t - sent > 0.7) {
-          it = c.latest.erase(it);
-          continue;
-        }
-        // The camera's own track, predicted to this instant like the fused objects are.
-        const double dt = t - sent;
-        const Eigen::Vector2d p(o.position_in_site_m.x + o.velocity_in_site_mps.x * dt, o.position_in_site_m.y + o.velocity_in_site_mps.y * dt);
-        if (in_scope(p)) est.emplace_back(static_cast<int64_t>(it->first >> 1), p);
-        ++it;
-      }
-      r.single[i].add(frame, truth, est);
-    }
+    r.fused.add(frame, in.truth, fused);
+    count_duplicates(in.truth, ps, r.duplicates, r.overlap_objects);
+    for (std::size_t i = 0; i < scene.cams.size(); ++i) r.single[i].add(frame, in.truth, single_estimates(scene.cams[i], t, in));
   }
   r.checks = fusion.camera_checks();
   r.stats = fusion.stats();
@@ -418,6 +454,227 @@ CountResult run_count_scene(Scene& scene, double seconds, uint64_t seed) {
   return r;
 }
 
+// --- The scene over DDS: one edge process per camera, a real livemap-hub ------------------
+
+json score_to_json(const Score& s) {
+  json ref = json::array(), trk = json::array(), err = json::array();
+  for (std::size_t i = 0; i < s.ref.size(); ++i) ref.push_back({s.ref[i].frame, s.ref[i].id, s.ref_p[i].x(), s.ref_p[i].y()});
+  for (std::size_t i = 0; i < s.trk.size(); ++i) trk.push_back({s.trk[i].frame, s.trk[i].id, s.trk_p[i].x(), s.trk_p[i].y()});
+  for (const auto& [key, e] : s.overlap_error) err.push_back({key.first, key.second, e});
+  return {{"ref", ref}, {"trk", trk}, {"overlap_error", err}, {"overlap_se", s.overlap_se}, {"overlap_n", s.overlap_n}};
+}
+
+Score score_from_json(const json& j) {
+  Score s;
+  for (const auto& r : j.at("ref")) s.ref.push_back({r[0].get<int64_t>(), r[1].get<int64_t>()}), s.ref_p.emplace_back(r[2].get<double>(), r[3].get<double>());
+  for (const auto& r : j.at("trk")) s.trk.push_back({r[0].get<int64_t>(), r[1].get<int64_t>()}), s.trk_p.emplace_back(r[2].get<double>(), r[3].get<double>());
+  for (const auto& r : j.at("overlap_error")) s.overlap_error[{r[0].get<int64_t>(), r[1].get<int64_t>()}] = r[2].get<double>();
+  s.overlap_se = j.at("overlap_se").get<double>();
+  s.overlap_n = j.at("overlap_n").get<int64_t>();
+  return s;
+}
+
+// "2026-12-18T16:00:00.123Z" → ms since the epoch; nullopt when it is not that form.
+std::optional<int64_t> parse_utc_ms(const std::string& s) {
+  std::tm tm{};
+  int ms = 0;
+  if (std::sscanf(s.c_str(), "%4d-%2d-%2dT%2d:%2d:%2d.%3dZ", &tm.tm_year, &tm.tm_mon, &tm.tm_mday, &tm.tm_hour, &tm.tm_min, &tm.tm_sec, &ms) != 7) {
+    return std::nullopt;
+  }
+  tm.tm_year -= 1900;
+  tm.tm_mon -= 1;
+  return static_cast<int64_t>(timegm(&tm)) * 1000 + ms;
+}
+
+// The site the hub is given: Wildtrack's ground frame placed at EPFL in the Swiss grid.
+const config::SiteConfig kWildtrackSite{.name = "wildtrack", .crs_epsg = 2056, .origin_in_crs = {2533100, 1152500, 0}};
+
+
+// The scene with each camera an edge process (`livemap-bench fusion-camera`) publishing over
+// loopback DDS through the edge's own link, a real livemap-hub fusing them, and the fused
+// objects read from /api/v1/objects as a city client would, in real time.
+Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path& data, double start_s, double seconds, uint64_t seed) {
+  ensure_loopback_dds();
+  RunResult r;
+  r.single.resize(scene.cams.size());
+  const int domain = 150 + static_cast<int>(getpid() % 80);
+  test::TempDir dir;
+  const uint16_t port = test::free_port();
+  {
+    std::ofstream cfg(dir / "hub.yaml");
+    cfg << "id: hub-wildtrack\nsite: {name: wildtrack, crs_epsg: 2056, origin: [2533100, 1152500, 0]}\n"
+        << "http: {bind_address: 127.0.0.1, port: " << port << ", threads: 2, anonymous_scope: objects, rate_limit_per_s: 0}\n"
+        << "database: {path: " << (dir / "hub.sqlite3").string() << "}\ncameras:\n";
+    for (const Cam& c : scene.cams) {
+      const Eigen::Vector3d centre = c.view->camera().centre_in_site();
+      cfg << "  - {id: " << c.view->id() << ", position: [" << centre.x() << ", " << centre.y() << "]}\n";
+    }
+    cfg << "ingest: {max_objects_per_camera: 400}\ndds: {domain_id: " << domain << "}\nlog_level: warn\n";
+  }
+  test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
+  if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
+    return make_error(ErrorCode::kUnavailable, "the hub did not start: " + test::read_file(dir / "hub.log"));
+  }
+  // Scene time start_s happens at t0 (wall clock), far enough ahead for every camera process
+  // to build its georeferencing table and find the hub.
+  const int64_t t0_ms = SystemClock().utc_now().ms() + 8000;
+  std::vector<std::unique_ptr<test::Process>> cams;
+  for (std::size_t i = 0; i < scene.cams.size(); ++i) {
+    cams.push_back(std::make_unique<test::Process>(
+        self_dir() / "livemap-bench",
+        std::vector<std::string>{"fusion-camera", "--data", data.string(), "--camera", std::to_string(i), "--domain", std::to_string(domain),
+                                 "--t0-ms", std::to_string(t0_ms), "--start", fmt::format("{}", start_s), "--seconds", fmt::format("{}", seconds),
+                                 "--seed", std::to_string(seed * 31 + i), "--offset-s", fmt::format("{}", scene.cams[i].offset_s),
+                                 "--bias-x", fmt::format("{}", scene.cams[i].bias.x()), "--bias-y", fmt::format("{}", scene.cams[i].bias.y()),
+                                 "--out", (dir / fmt::format("cam-{}.json", i)).string()},
+        dir / fmt::format("cam-{}.log", i)));
+  }
+  auto projection = geometry::SiteProjection::create(kWildtrackSite);
+  if (!projection) return std::move(projection).error();
+  const auto lo = projection->to_lonlat(kSquare.min - Eigen::Vector2d(20, 20));
+  const auto hi = projection->to_lonlat(kSquare.max + Eigen::Vector2d(20, 20));
+  if (!lo || !hi) return make_error(ErrorCode::kInternal, "projecting the square");
+  const std::string target = fmt::format("/api/v1/objects?bbox={:.7f},{:.7f},{:.7f},{:.7f}", std::min(lo->x(), hi->x()), std::min(lo->y(), hi->y()),
+                                         std::max(lo->x(), hi->x()), std::max(lo->y(), hi->y()));
+  // Every update of the hub's map (0.1 s) is scored once, at the time of its estimate.
+  int64_t last_t = 0;
+  const auto end = std::chrono::system_clock::time_point(std::chrono::milliseconds(t0_ms)) + from_seconds(seconds);
+  while (std::chrono::system_clock::now() < end) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    const auto res = test::http_get(port, target);
+    if (res.status != 200) continue;
+    const json body = json::parse(res.body, nullptr, false);
+    if (body.is_discarded() || !body.contains("features")) continue;
+    std::vector<std::pair<int64_t, Eigen::Vector2d>> fused;
+    std::vector<Eigen::Vector2d> ps;
+    std::optional<int64_t> t_ms;
+    for (const auto& f : body["features"]) {
+      t_ms = parse_utc_ms(f["properties"].value("t", ""));
+      const auto& c = f["geometry"]["coordinates"];
+      const auto p = projection->to_site({c[0].get<double>(), c[1].get<double>()});
+      if (!p) continue;
+      fused.emplace_back(static_cast<int64_t>(std::stoull(f.value("id", "0"), nullptr, 16) >> 1), *p);
+    }
+    if (!t_ms || *t_ms == last_t || *t_ms <= t0_ms) continue;
+    last_t = *t_ms;
+    const double t = start_s + static_cast<double>(*t_ms - t0_ms) / 1000.0;
+    const int64_t frame = std::llround((t - start_s) / 0.1);
+    const Instant in = scene_instant(scene, t);
+    std::vector<std::pair<int64_t, Eigen::Vector2d>> scored;
+    for (const auto& [id, p] : fused) {
+      if (in.in_scope(p)) scored.emplace_back(id, p), ps.push_back(p);
+    }
+    r.fused.add(frame, in.truth, scored);
+    count_duplicates(in.truth, ps, r.duplicates, r.overlap_objects);
+  }
+  for (std::size_t i = 0; i < cams.size(); ++i) {
+    const auto rc = cams[i]->wait(std::chrono::seconds(30));
+    const json out = json::parse(test::read_file(dir / fmt::format("cam-{}.json", i)), nullptr, false);
+    if (rc != 0 || out.is_discarded()) {
+      return make_error(ErrorCode::kInternal, fmt::format("camera process {} failed: {}", i, test::read_file(dir / fmt::format("cam-{}.log", i))));
+    }
+    r.single[i] = score_from_json(out["score"]);
+    r.object_states += out.value("object_states", uint64_t{0});
+    r.camera_late_max_ms = std::max(r.camera_late_max_ms, out.value("late_max_ms", 0.0));
+  }
+  // The camera checks, coverage recall and refusals as the hub serves them.
+  const json cameras = json::parse(test::http_get(port, "/api/v1/cameras").body, nullptr, false);
+  if (cameras.is_discarded()) return make_error(ErrorCode::kInternal, "reading /api/v1/cameras");
+  for (const auto& c : cameras["cameras"]) {
+    const json& f = c["fusion"];
+    if (!f.is_object()) continue;
+    const std::string id = c.value("id", "");
+    hub::fusion::CameraCheck k;
+    k.camera_id = id;
+    k.pairs = f.value("co_observations", uint64_t{0});
+    k.estimated = f.value("estimated", false);
+    k.clock_offset_ms = f.value("clock_offset_ms", 0.0);
+    if (f["bias_m"].is_array()) k.bias_m = {f["bias_m"][0].get<double>(), f["bias_m"][1].get<double>()};
+    k.offset_flagged = f.value("offset_flagged", false);
+    k.bias_flagged = f.value("bias_flagged", false);
+    r.checks.push_back(k);
+    if (f["coverage_recall"].is_number()) {
+      const double expected = f.value("coverage_expected_s", 0.0);
+      r.coverage[id] = {.expected = expected, .seen = expected * f["coverage_recall"].get<double>()};
+    }
+    r.input[id].outside_coverage = f.value("refused_outside_coverage", uint64_t{0});
+  }
+  r.fusion_ms = test::metric(port, "livemap_fusion_update_seconds_total") * 1000.0;
+  r.updates = static_cast<int64_t>(test::metric(port, "livemap_fusion_updates_total"));
+  hub.signal(SIGTERM);
+  (void)hub.wait(std::chrono::seconds(10));
+  return r;
+}
+
+}  // namespace
+
+// One camera of the scene as an edge process: its view, georeferencing table and edge
+// tracker, its ObjectStates and CameraInfo out through the edge's DDS link in real time, and
+// its own tracks scored on the scene's 0.1 s grid (written to --out for the scorer).
+int run_fusion_camera(const FusionCameraOptions& o) {
+  ensure_loopback_dds();
+  std::vector<double> offsets(static_cast<std::size_t>(o.camera) + 1, 0.0);
+  std::vector<Eigen::Vector2d> biases(static_cast<std::size_t>(o.camera) + 1, Eigen::Vector2d::Zero());
+  offsets[static_cast<std::size_t>(o.camera)] = o.offset_s;
+  biases[static_cast<std::size_t>(o.camera)] = {o.bias_x, o.bias_y};
+  auto scene = make_scene(o.data, offsets, biases);
+  if (!scene || static_cast<std::size_t>(o.camera) >= scene->cams.size()) {
+    std::fprintf(stderr, "livemap-bench fusion-camera: %s\n", scene ? "no such camera" : scene.error().message.c_str());
+    return 1;
+  }
+  Cam& c = scene->cams[static_cast<std::size_t>(o.camera)];
+  auto link = dds::EdgeLink::open({.domain_id = o.domain}, c.view->id(), [](const HubAck&) {});
+  if (!link || !(*link)->start()) {
+    std::fprintf(stderr, "livemap-bench fusion-camera: %s\n", link ? "starting the link" : link.error().message.c_str());
+    return 1;
+  }
+  (void)test::eventually([&] { return (*link)->hub_connected(); }, std::chrono::seconds(20), std::chrono::milliseconds(50));
+  SystemClock clock;
+  {
+    edge::Georeferencing g;
+    g.camera = c.view->camera();
+    g.lut = c.lut;
+    (void)(*link)->publish(edge::make_camera_info(c.view->id(), &g, c.coverage, c.view->camera().width(), c.view->camera().height(), c.fps, clock.utc_now()));
+  }
+  const auto t0 = std::chrono::system_clock::time_point(std::chrono::milliseconds(o.t0_ms));
+  auto wall = [&](double t) { return t0 + std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::duration<double>(t - o.start_s)); };
+  std::mt19937_64 rng(o.seed);
+  Score score;
+  uint64_t sent = 0;
+  double late_max_ms = 0;
+  const double end = o.start_s + o.seconds;
+  // Frames the process is too late for (it started after t0) are skipped, as a camera would.
+  c.next_frame = static_cast<int64_t>(std::ceil((o.start_s - c.phase_s) * c.fps));
+  while (std::chrono::system_clock::now() > wall(c.next_t())) ++c.next_frame;
+  int64_t grid = 1;
+  for (;;) {
+    const double t_frame = c.next_t(), t_grid = o.start_s + 0.1 * static_cast<double>(grid);
+    const double t = std::min(t_frame, t_grid);
+    if (t > end) break;
+    std::this_thread::sleep_until(wall(t));
+    late_max_ms = std::max(late_max_ms, std::chrono::duration<double, std::milli>(std::chrono::system_clock::now() - wall(t)).count());
+    if (t_frame <= t_grid) {
+      ++c.next_frame;
+      const UtcTime utc = UtcTime::from_ms(o.t0_ms) + from_seconds(t_frame - o.start_s);
+      camera_frame(c, scene->walkers, t_frame, utc, rng, [&](const ObjectState& s) {
+        if ((*link)->publish(s)) ++sent;
+      });
+      continue;
+    }
+    ++grid;
+    const Instant in = scene_instant(*scene, t_grid);
+    score.add(grid - 1, in.truth, single_estimates(c, t_grid, in));
+  }
+  (*link)->flush();
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  (*link)->stop();
+  std::ofstream out(o.out);
+  out << json{{"camera", c.view->id()}, {"object_states", sent}, {"late_max_ms", late_max_ms}, {"score", score_to_json(score)}}.dump();
+  return out ? 0 : 1;
+}
+
+namespace {
+
 json mot_json(const track::MotScore& s) {
   return {{"mota", s.mota}, {"idf1", s.idf1}, {"motp_m", s.motp}, {"fp", s.false_positives}, {"fn", s.misses},
           {"id_switches", s.id_switches}, {"reference_ids", s.reference_ids}, {"track_ids", s.track_ids}};
@@ -431,7 +688,17 @@ int run_fusion(const FusionOptions& o) {
     std::fprintf(stderr, "livemap-bench fusion: %s\n", clean.error().message.c_str());
     return 1;
   }
-  RunResult r = run_scene(*clean, o.start_s, o.seconds, o.seed);
+  const bool dds = o.link == "dds";
+  auto run = [&](Scene& scene, double seconds, uint64_t seed) -> Result<RunResult> {
+    if (dds) return run_scene_dds(scene, o.data, o.start_s, seconds, seed);
+    return run_scene(scene, o.start_s, seconds, seed);
+  };
+  auto clean_run = run(*clean, o.seconds, o.seed);
+  if (!clean_run) {
+    std::fprintf(stderr, "livemap-bench fusion: %s\n", clean_run.error().message.c_str());
+    return 1;
+  }
+  RunResult& r = *clean_run;
   std::size_t best = 0;
   std::vector<track::MotScore> singles;
   for (std::size_t i = 0; i < r.single.size(); ++i) {
@@ -458,7 +725,12 @@ int run_fusion(const FusionOptions& o) {
     std::fprintf(stderr, "livemap-bench fusion: %s\n", faulty.error().message.c_str());
     return 1;
   }
-  RunResult rf = run_scene(*faulty, o.start_s, o.check_seconds, o.seed + 1);
+  auto faulty_run = run(*faulty, o.check_seconds, o.seed + 1);
+  if (!faulty_run) {
+    std::fprintf(stderr, "livemap-bench fusion: %s\n", faulty_run.error().message.c_str());
+    return 1;
+  }
+  const RunResult& rf = *faulty_run;
   const std::string offset_cam = faulty->cams[1].view->id(), bias_cam = faulty->cams[3].view->id();
   double offset_err = -1, bias_err = -1;
   json checks = json::array();
@@ -496,6 +768,7 @@ int run_fusion(const FusionOptions& o) {
   json out = {
       {"bench", "fusion"},
       {"seconds", o.seconds},
+      {"link", o.link},
       {"cameras", clean->cams.size()},
       {"object_states", r.object_states},
       {"duplicate_fraction", r.overlap_objects > 0 ? static_cast<double>(r.duplicates) / static_cast<double>(r.overlap_objects) : 0.0},
@@ -519,9 +792,16 @@ int run_fusion(const FusionOptions& o) {
       {"fused_with_faults", mot_json(fused_faulty)},
       {"single", single},
       {"checks", checks},
-      {"fusion", {{"born", r.stats.born}, {"merged", r.stats.merged}, {"handovers", r.stats.handovers}, {"released", r.stats.released},
-                  {"mean_update_ms", r.updates > 0 ? r.fusion_ms / static_cast<double>(r.updates) : 0.0}}},
+      {"fusion", {{"mean_update_ms", r.updates > 0 ? r.fusion_ms / static_cast<double>(r.updates) : 0.0}}},
   };
+  if (dds) {
+    out["camera_late_max_ms"] = r.camera_late_max_ms;  // the camera processes keeping real time
+  } else {
+    out["fusion"]["born"] = r.stats.born;
+    out["fusion"]["merged"] = r.stats.merged;
+    out["fusion"]["handovers"] = r.stats.handovers;
+    out["fusion"]["released"] = r.stats.released;
+  }
   std::printf("%s\n", o.json ? out.dump().c_str() : out.dump(2).c_str());
   return 0;
 }

@@ -99,7 +99,23 @@ int main(int argc, char** argv) {
   fusion->add_option("--count-seconds", fu.count_seconds, "Scene time of the counting street (s)")->check(CLI::Range(60.0, 36000.0));
   fusion->add_option("--start", fu.start_s, "Start this far into the trajectories (s)")->check(CLI::Range(0.0, 3600.0));
   fusion->add_option("--seed", fu.seed, "Random seed of the detections");
+  fusion->add_option("--link", fu.link, "dds: each camera an edge process over loopback DDS to a real hub, in real time; in-process: as fast as it runs")
+      ->check(CLI::IsMember({"dds", "in-process"}));
   fusion->add_flag("--json", fu.json, "One JSON line");
+  livemap::bench::FusionCameraOptions fc;
+  auto* fusion_camera = app.add_subcommand("fusion-camera", "One camera of the fusion scene as an edge process (started by fusion --link dds)");
+  fusion_camera->group("");  // internal
+  fusion_camera->add_option("--data", fc.data)->required();
+  fusion_camera->add_option("--camera", fc.camera)->required();
+  fusion_camera->add_option("--domain", fc.domain)->required();
+  fusion_camera->add_option("--t0-ms", fc.t0_ms)->required();
+  fusion_camera->add_option("--start", fc.start_s);
+  fusion_camera->add_option("--seconds", fc.seconds);
+  fusion_camera->add_option("--seed", fc.seed);
+  fusion_camera->add_option("--offset-s", fc.offset_s);
+  fusion_camera->add_option("--bias-x", fc.bias_x);
+  fusion_camera->add_option("--bias-y", fc.bias_y);
+  fusion_camera->add_option("--out", fc.out)->required();
   livemap::bench::FusionLoadOptions fl;
   auto* fusion_load = app.add_subcommand("fusion-load", "The hub's fusion at load: cameras in overlapping pairs over DDS, capture to /api/v1/objects latency");
   fusion_load->add_option("--cameras", fl.cameras, "Simulated cameras (even: they come in overlapping pairs)")->check(CLI::Range(2, 2000));
@@ -127,6 +143,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
   if (fusion->parsed()) return livemap::bench::run_fusion(fu);
+  if (fusion_camera->parsed()) return livemap::bench::run_fusion_camera(fc);
   if (fusion_load->parsed()) return livemap::bench::run_fusion_load(fl);
   if (edge->parsed()) return livemap::bench::run_edge(eo);
   if (mot->parsed()) return livemap::bench::run_mot(mo);

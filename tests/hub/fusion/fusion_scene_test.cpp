@@ -42,7 +42,7 @@ TEST(Simulator, DrivenCarsKeepTheirGapsAndStopAtRed) {
 
 TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
   test::TempDir dir;
-  const auto run = test::run_cli("livemap-bench", {"fusion", "--data", (test::shared_dir() / "data").string(), "--seconds", "90",
+  const auto run = test::run_cli("livemap-bench", {"fusion", "--link", "in-process", "--data", (test::shared_dir() / "data").string(), "--seconds", "90",
                                                    "--check-seconds", "90", "--count-seconds", "900", "--json"},
                                  dir);
   ASSERT_EQ(run.rc, 0) << run.out;
@@ -65,6 +65,43 @@ TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
   EXPECT_GT(j["count"]["truth"].get<int>(), 80) << j["count"].dump();
   EXPECT_LE(j["count_error_two_cameras"].get<double>(), 0.025) << j["count"].dump();
   EXPECT_GT(j["count"]["summed_error"].get<double>(), 0.8) << "a sum over the two views would count every car twice";
+}
+
+// The same scene with every camera an edge process sending its records through the edge's
+// DDS link to a real livemap-hub, the fused objects read from /api/v1/objects: it scores as
+// the in-process pipeline does on the same seconds of the same scene.
+TEST(FusionScene, OverDdsWithAnEdgeProcessPerCameraItScoresAsInProcess) {
+  test::TempDir dir;
+  auto bench = [&](const char* link) {
+    const auto run = test::run_cli("livemap-bench", {"fusion", "--link", link, "--data", (test::shared_dir() / "data").string(), "--seconds", "30",
+                                                     "--check-seconds", "30", "--count-seconds", "60", "--json"},
+                                   dir, std::chrono::seconds(200));
+    EXPECT_EQ(run.rc, 0) << run.out;
+    return nlohmann::json::parse(run.out.substr(run.out.find('{')), nullptr, false);
+  };
+  const auto dds = bench("dds");
+  const auto local = bench("in-process");
+  ASSERT_TRUE(dds.is_object() && local.is_object());
+  EXPECT_EQ(dds["link"], "dds");
+  // The cameras kept real time, and about as many records crossed as the pipeline makes.
+  EXPECT_LT(dds["camera_late_max_ms"].get<double>(), 100.0) << dds.dump();
+  EXPECT_NEAR(dds["object_states"].get<double>(), local["object_states"].get<double>(), 0.05 * local["object_states"].get<double>());
+  EXPECT_NEAR(dds["fused_mota"].get<double>(), local["fused_mota"].get<double>(), 0.05) << dds["fused"].dump() << local["fused"].dump();
+  EXPECT_NEAR(dds["fused_idf1"].get<double>(), local["fused_idf1"].get<double>(), 0.08);
+  EXPECT_GT(dds["fused_mota"].get<double>(), dds["best_single_mota"].get<double>() + 0.05);
+  EXPECT_LE(dds["rmse_ratio_vs_best_single"].get<double>(), 0.9);
+  // The hub's own camera checks, read from /api/v1/cameras, find the injected faults.
+  EXPECT_LE(dds["clock_offset_error_ms"].get<double>(), 40.0);
+  EXPECT_GE(dds["clock_offset_error_ms"].get<double>(), 0.0);
+  EXPECT_LE(dds["bias_error_m"].get<double>(), 0.15);
+  for (const auto& c : dds["checks"]) {
+    if (c["camera"] == "wt-CVLab2") {
+      EXPECT_TRUE(c["offset_flagged"].get<bool>()) << c.dump();
+    }
+    if (c["camera"] == "wt-CVLab4") {
+      EXPECT_TRUE(c["bias_flagged"].get<bool>()) << c.dump();
+    }
+  }
 }
 
 }  // namespace
