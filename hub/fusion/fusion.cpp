@@ -378,25 +378,66 @@ void Fusion::associate(UtcTime now) {
     // Rows: the camera's live tracks, bound or not. Columns: the candidates, then one "alone"
     // per track (stay in an object only this camera sees, or start one), at the cost of a
     // match on the gate. The current place is favoured by switch_margin_chi2.
-    const auto R = static_cast<Eigen::Index>(rows.size()), C = static_cast<Eigen::Index>(cols.size());
-    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(R, C + R, std::numeric_limits<double>::infinity());
-    for (Eigen::Index r = 0; r < R; ++r) {
-      const Local& l = locals_[rows[static_cast<std::size_t>(r)]];
+    std::vector<std::vector<std::pair<std::size_t, double>>> gated(rows.size());  // (candidate, cost)
+    for (std::size_t r = 0; r < rows.size(); ++r) {
+      const Local& l = locals_[rows[r]];
       const double lvv = velocity_var(l);
-      for (Eigen::Index c = 0; c < C; ++c) {
-        const Candidate& k = cols[static_cast<std::size_t>(c)];
+      for (std::size_t c = 0; c < cols.size(); ++c) {
+        const Candidate& k = cols[c];
         if (!compatible(l.last.object_class, k.object_class)) continue;
-        const Eigen::Matrix2d S = rP[static_cast<std::size_t>(r)] + k.P;
-        const double d2 = mahalanobis2(rp[static_cast<std::size_t>(r)] - k.p, S) + (l.v - k.v).squaredNorm() / (lvv + k.vv);
+        const Eigen::Matrix2d S = rP[r] + k.P;
+        const double d2 = mahalanobis2(rp[r] - k.p, S) + (l.v - k.v).squaredNorm() / (lvv + k.vv);
         if (d2 > config_.gate_chi2) continue;
-        cost(r, c) = d2 + std::log(S.determinant()) - (l.object == k.id ? config_.switch_margin_chi2 : 0.0);
+        gated[r].emplace_back(c, d2 + std::log(S.determinant()) - (l.object == k.id ? config_.switch_margin_chi2 : 0.0));
       }
-      const Eigen::Matrix2d S = 2 * rP[static_cast<std::size_t>(r)];
-      cost(r, C + r) = config_.gate_chi2 + std::log(S.determinant());
+    }
+    // One assignment per group of tracks that compete for a candidate (connected through
+    // shared candidates): tracks far apart never share a matrix, and a track with no candidate
+    // in its gate is alone without one, so a flood of invented tracks costs no quadratic
+    // matrix. In each: the group's candidates, then one "alone" per track.
+    std::vector<std::size_t> group(rows.size());
+    for (std::size_t r = 0; r < rows.size(); ++r) group[r] = r;
+    auto find = [&](std::size_t x) {
+      while (group[x] != x) x = group[x] = group[group[x]];
+      return x;
+    };
+    {
+      std::vector<std::size_t> first_row(cols.size(), rows.size());
+      for (std::size_t r = 0; r < rows.size(); ++r) {
+        for (const auto& [c, cost] : gated[r]) {
+          if (first_row[c] == rows.size()) {
+            first_row[c] = r;
+          } else {
+            group[find(r)] = find(first_row[c]);
+          }
+        }
+      }
+    }
+    std::map<std::size_t, std::vector<std::size_t>> groups;
+    for (std::size_t r = 0; r < rows.size(); ++r) {
+      if (!gated[r].empty()) groups[find(r)].push_back(r);
     }
     std::vector<uint64_t> target(rows.size(), kAlone);
-    for (const auto& [r, c] : track::solve_assignment(cost)) {
-      if (c < C) target[static_cast<std::size_t>(r)] = cols[static_cast<std::size_t>(c)].id;
+    for (const auto& [root, members] : groups) {
+      std::map<std::size_t, Eigen::Index> col_at;
+      for (std::size_t r : members) {
+        for (const auto& [c, cost] : gated[r]) col_at.emplace(c, 0);
+      }
+      std::vector<std::size_t> col_of;
+      for (auto& [c, at] : col_at) {
+        at = static_cast<Eigen::Index>(col_of.size());
+        col_of.push_back(c);
+      }
+      const auto R = static_cast<Eigen::Index>(members.size()), C = static_cast<Eigen::Index>(col_of.size());
+      Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(R, C + R, std::numeric_limits<double>::infinity());
+      for (Eigen::Index k = 0; k < R; ++k) {
+        const std::size_t r = members[static_cast<std::size_t>(k)];
+        for (const auto& [c, v] : gated[r]) cost(k, col_at.at(c)) = v;
+        cost(k, C + k) = config_.gate_chi2 + std::log((2 * rP[r]).determinant());
+      }
+      for (const auto& [k, c] : track::solve_assignment(cost)) {
+        if (c < C) target[members[static_cast<std::size_t>(k)]] = cols[col_of[static_cast<std::size_t>(c)]].id;
+      }
     }
     for (std::size_t r = 0; r < rows.size(); ++r) {
       const std::size_t i = rows[r];
