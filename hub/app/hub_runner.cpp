@@ -262,6 +262,15 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
          static_cast<double>(raw->fusion_update_ns_total_.load(std::memory_order_relaxed)) / 1e9},
         {"livemap_fusion_update_last_seconds", "Duration of the last fusion update", false,
          static_cast<double>(raw->fusion_update_ns_last_.load(std::memory_order_relaxed)) / 1e9}};
+    const fusion::FusionStats fs = raw->live_->fusion_stats();
+    out.push_back({"livemap_fusion_objects_born_total", "Fused objects started (a track no object took)", true, static_cast<double>(fs.born)});
+    out.push_back({"livemap_fusion_objects_merged_total", "Fused objects merged into another (two were one)", true, static_cast<double>(fs.merged)});
+    out.push_back({"livemap_fusion_objects_died_total", "Fused objects ended (no camera saw them for fusion.object_ttl_s)", true,
+                   static_cast<double>(fs.died)});
+    out.push_back({"livemap_fusion_handovers_total", "Objects taken over by a camera from others that no longer saw them", true,
+                   static_cast<double>(fs.handovers)});
+    out.push_back({"livemap_fusion_tracks_moved_total", "Tracks moved out of other cameras' object (a camera's tracker swapped people)", true,
+                   static_cast<double>(fs.released)});
     if (m) {
       const auto more = mqtt_metrics(m->stats());
       out.insert(out.end(), more.begin(), more.end());

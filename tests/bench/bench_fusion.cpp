@@ -601,6 +601,10 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
   }
   r.fusion_ms = test::metric(port, "livemap_fusion_update_seconds_total") * 1000.0;
   r.updates = static_cast<int64_t>(test::metric(port, "livemap_fusion_updates_total"));
+  r.stats.born = static_cast<uint64_t>(test::metric(port, "livemap_fusion_objects_born_total"));
+  r.stats.merged = static_cast<uint64_t>(test::metric(port, "livemap_fusion_objects_merged_total"));
+  r.stats.handovers = static_cast<uint64_t>(test::metric(port, "livemap_fusion_handovers_total"));
+  r.stats.released = static_cast<uint64_t>(test::metric(port, "livemap_fusion_tracks_moved_total"));
   hub.signal(SIGTERM);
   (void)hub.wait(std::chrono::seconds(10));
   return r;
@@ -794,14 +798,11 @@ int run_fusion(const FusionOptions& o) {
       {"checks", checks},
       {"fusion", {{"mean_update_ms", r.updates > 0 ? r.fusion_ms / static_cast<double>(r.updates) : 0.0}}},
   };
-  if (dds) {
-    out["camera_late_max_ms"] = r.camera_late_max_ms;  // the camera processes keeping real time
-  } else {
-    out["fusion"]["born"] = r.stats.born;
-    out["fusion"]["merged"] = r.stats.merged;
-    out["fusion"]["handovers"] = r.stats.handovers;
-    out["fusion"]["released"] = r.stats.released;
-  }
+  if (dds) out["camera_late_max_ms"] = r.camera_late_max_ms;  // the camera processes keeping real time
+  out["fusion"]["born"] = r.stats.born;  // over DDS from the hub's /metrics
+  out["fusion"]["merged"] = r.stats.merged;
+  out["fusion"]["handovers"] = r.stats.handovers;
+  out["fusion"]["released"] = r.stats.released;
   std::printf("%s\n", o.json ? out.dump().c_str() : out.dump(2).c_str());
   return 0;
 }

@@ -83,6 +83,9 @@ TEST(FusionScene, OverDdsWithAnEdgeProcessPerCameraItScoresAsInProcess) {
   const auto local = bench("in-process");
   ASSERT_TRUE(dds.is_object() && local.is_object());
   EXPECT_EQ(dds["link"], "dds");
+  // The hub's /metrics count what its fusion did: objects started, and two-camera objects joined.
+  EXPECT_GT(dds["fusion"]["born"].get<double>(), 10) << dds["fusion"].dump();
+  EXPECT_GT(dds["fusion"]["merged"].get<double>(), 0) << dds["fusion"].dump();
   // The cameras kept real time, and about as many records crossed as the pipeline makes.
   EXPECT_LT(dds["camera_late_max_ms"].get<double>(), 100.0) << dds.dump();
   EXPECT_NEAR(dds["object_states"].get<double>(), local["object_states"].get<double>(), 0.05 * local["object_states"].get<double>());
