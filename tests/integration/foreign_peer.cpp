@@ -16,6 +16,7 @@
 
 extern "C" {
 #include "foreign_records.h"
+#include "peer_writer.hpp"
 }
 
 namespace {
@@ -42,22 +43,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "participant: %s\n", dds_strretcode(participant));
     return 1;
   }
-  dds_qos_t* qos = dds_create_qos();
-  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
-  dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
-  dds_qset_durability(qos, DDS_DURABILITY_VOLATILE);
-  const dds_entity_t topic = dds_create_topic(participant, &livemap_wire_SegmentObservation_desc, "livemap_SegmentObservation", qos, nullptr);
   // In the camera's partition, as an edge writes: only the type differs from the hub's.
-  dds_qos_t* pq = dds_create_qos();
-  dds_qset_partition1(pq, ("cam/" + camera).c_str());
-  const dds_entity_t publisher = dds_create_publisher(participant, pq, nullptr);
-  dds_delete_qos(pq);
-  const dds_entity_t writer = dds_create_writer(publisher, topic, qos, nullptr);
-  dds_delete_qos(qos);
-  if (writer < 0) {
-    std::fprintf(stderr, "writer: %s\n", dds_strretcode(writer));
-    return 1;
-  }
+  const dds_entity_t writer = livemap::test::camera_event_writer(participant, &livemap_wire_SegmentObservation_desc, "livemap_SegmentObservation",
+                                                                 camera, "writer");
+  if (writer < 0) return 1;
   long written = 0;
   for (long i = 0; i < count; ++i) {
     livemap_wire_SegmentObservation s;

@@ -21,6 +21,7 @@
 
 extern "C" {
 #include "v1_records.h"
+#include "peer_writer.hpp"
 }
 
 namespace {
@@ -58,22 +59,9 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (std::strcmp(argv[1], "segments") == 0) {
-    // The hub's QoS for events: reliable, keep all, volatile.
-    dds_qos_t* eq = dds_create_qos();
-    dds_qset_reliability(eq, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
-    dds_qset_history(eq, DDS_HISTORY_KEEP_ALL, 0);
-    dds_qset_durability(eq, DDS_DURABILITY_VOLATILE);
-    const dds_entity_t st = dds_create_topic(participant, &livemap_wire_SegmentObservation_desc, "livemap_SegmentObservation", eq, nullptr);
-    dds_qos_t* gq = dds_create_qos();
-    dds_qset_partition1(gq, ("cam/" + camera).c_str());
-    const dds_entity_t pub = dds_create_publisher(participant, gq, nullptr);
-    dds_delete_qos(gq);
-    const dds_entity_t w = dds_create_writer(pub, st, eq, nullptr);
-    dds_delete_qos(eq);
-    if (st < 0 || w < 0) {
-      std::fprintf(stderr, "segment writer: %s\n", dds_strretcode(w < 0 ? w : st));
-      return 1;
-    }
+    const dds_entity_t w = livemap::test::camera_event_writer(participant, &livemap_wire_SegmentObservation_desc, "livemap_SegmentObservation",
+                                                              camera, "segment writer");
+    if (w < 0) return 1;
     // Wait for the hub's reader, then write.
     for (int i = 0; i < 200 && !stop; ++i) {
       dds_publication_matched_status_t m{};

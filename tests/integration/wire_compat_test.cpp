@@ -34,15 +34,28 @@ class ObjectSink final : public RecordSink {
 
 const std::filesystem::path kPeer = test::bin_dir() / "livemap-test-v1-peer";
 
-TEST(WireCompat, AnOldEdgesObjectsReachThisHubWithoutUncertainty) {
-  const int domain = test::unique_domain_id();
-  ObjectSink sink;
-  auto hub = HubLink::open({domain, test::source_dir() / "config/dds/loopback.xml"}, sink);
-  ASSERT_TRUE(hub) << hub.error().message;
-  ASSERT_TRUE((*hub)->start());
-  test::TempDir dir;
-  test::Process peer(kPeer, {"write", std::to_string(domain), "old-cam", "100"}, dir / "peer.log");
-  ASSERT_TRUE(test::eventually([&] { std::lock_guard l(sink.mu); return sink.objects.size() >= 5; }, 20s)) << test::read_file(dir / "peer.log");
+// This version's hub link on a fresh domain, receiving from the old peer run as `mode`.
+class OldEdge : public ::testing::Test {
+ protected:
+  void run_peer(const std::string& mode, const std::string& count) {
+    hub_ = HubLink::open({domain_, test::source_dir() / "config/dds/loopback.xml"}, sink_);
+    ASSERT_TRUE(hub_) << hub_.error().message;
+    ASSERT_TRUE((*hub_)->start());
+    peer_ = std::make_unique<test::Process>(kPeer, std::vector<std::string>{mode, std::to_string(domain_), "old-cam", count}, dir_ / "peer.log");
+  }
+  std::string peer_log() const { return test::read_file(dir_ / "peer.log"); }
+
+  const int domain_ = test::unique_domain_id();
+  ObjectSink sink_;
+  Result<std::unique_ptr<HubLink>> hub_ = make_error(ErrorCode::kInternal, "not opened");
+  test::TempDir dir_;
+  std::unique_ptr<test::Process> peer_;
+};
+
+TEST_F(OldEdge, ItsObjectsReachThisHubWithoutUncertainty) {
+  run_peer("write", "100");
+  ObjectSink& sink = sink_;
+  ASSERT_TRUE(test::eventually([&] { std::lock_guard l(sink.mu); return sink.objects.size() >= 5; }, 20s)) << peer_log();
   std::lock_guard l(sink.mu);
   EXPECT_TRUE(sink.malformed.empty()) << sink.malformed.front();
   for (const ObjectState& o : sink.objects) {
@@ -54,15 +67,10 @@ TEST(WireCompat, AnOldEdgesObjectsReachThisHubWithoutUncertainty) {
   }
 }
 
-TEST(WireCompat, AnOldEdgesSegmentWindowsReachThisHubWithTheirTimeUnknown) {
-  const int domain = test::unique_domain_id();
-  ObjectSink sink;
-  auto hub = HubLink::open({domain, test::source_dir() / "config/dds/loopback.xml"}, sink);
-  ASSERT_TRUE(hub) << hub.error().message;
-  ASSERT_TRUE((*hub)->start());
-  test::TempDir dir;
-  test::Process peer(kPeer, {"segments", std::to_string(domain), "old-cam", "20"}, dir / "peer.log");
-  ASSERT_TRUE(test::eventually([&] { std::lock_guard l(sink.mu); return sink.segments.size() >= 20; }, 20s)) << test::read_file(dir / "peer.log");
+TEST_F(OldEdge, ItsSegmentWindowsReachThisHubWithTheirTimeUnknown) {
+  run_peer("segments", "20");
+  ObjectSink& sink = sink_;
+  ASSERT_TRUE(test::eventually([&] { std::lock_guard l(sink.mu); return sink.segments.size() >= 20; }, 20s)) << peer_log();
   std::lock_guard l(sink.mu);
   EXPECT_TRUE(sink.malformed.empty()) << sink.malformed.front();
   for (std::size_t i = 0; i < sink.segments.size(); ++i) {
