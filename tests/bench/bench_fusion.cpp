@@ -537,7 +537,7 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
   const std::string target = fmt::format("/api/v1/objects?bbox={:.7f},{:.7f},{:.7f},{:.7f}", std::min(lo->x(), hi->x()), std::min(lo->y(), hi->y()),
                                          std::max(lo->x(), hi->x()), std::max(lo->y(), hi->y()));
   // Every update of the hub's map (0.1 s) is scored once, at the time of its estimate.
-  int64_t last_t = 0;
+  int64_t last_frame = 0;
   const auto end = std::chrono::system_clock::time_point(std::chrono::milliseconds(t0_ms)) + from_seconds(seconds);
   while (std::chrono::system_clock::now() < end) {
     std::this_thread::sleep_for(std::chrono::milliseconds(30));
@@ -555,10 +555,13 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
       if (!p) continue;
       fused.emplace_back(static_cast<int64_t>(std::stoull(f.value("id", "0"), nullptr, 16) >> 1), *p);
     }
-    if (!t_ms || *t_ms == last_t || *t_ms <= t0_ms) continue;
-    last_t = *t_ms;
+    if (!t_ms || *t_ms <= t0_ms) continue;
     const double t = start_s + static_cast<double>(*t_ms - t0_ms) / 1000.0;
     const int64_t frame = std::llround((t - start_s) / 0.1);
+    // One update per frame of the grid: a hub that fell behind runs its next updates closer
+    // together, and two on one frame would score its people twice.
+    if (frame <= last_frame) continue;
+    last_frame = frame;
     const Instant in = scene_instant(scene, t);
     std::vector<std::pair<int64_t, Eigen::Vector2d>> scored;
     for (const auto& [id, p] : fused) {
