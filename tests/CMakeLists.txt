@@ -258,6 +258,13 @@ if(LIVEMAP_HAVE_LIBGPIOD)
     SOURCES device/gpio_probe.cpp DEPS livemap_edge_appliance PkgConfig::LIBGPIOD)
 endif()
 
+# The map page's pure JavaScript modules under node's own test runner.
+find_program(NODE_EXECUTABLE node)
+if(NODE_EXECUTABLE)
+  add_test(NAME web/synth_test COMMAND ${NODE_EXECUTABLE} --test ${CMAKE_CURRENT_SOURCE_DIR}/web/synth_test.mjs)
+  set_tests_properties(web/synth_test PROPERTIES LABELS "unit;web" TIMEOUT 60)
+endif()
+
 # Opt-in: the map page in headless Chromium (ctest -L browser; needs LIVEMAP_WITH_BROWSER=1
 # boards/common/install-deps.sh for Debian's chromium, and the npm registry for playwright-core).
 add_test(NAME integration/map_page_browser_test

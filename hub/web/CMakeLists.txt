@@ -2,7 +2,7 @@
 # assembled into ${CMAKE_BINARY_DIR}/web, which the hub serves (no CDN; works offline).
 find_program(NPM_EXECUTABLE npm)
 set(web_out ${CMAKE_BINARY_DIR}/web)
-set(web_sources ${CMAKE_CURRENT_SOURCE_DIR}/src/index.html ${CMAKE_CURRENT_SOURCE_DIR}/src/app.js ${CMAKE_CURRENT_SOURCE_DIR}/src/style.css)
+set(web_sources ${CMAKE_CURRENT_SOURCE_DIR}/src/index.html ${CMAKE_CURRENT_SOURCE_DIR}/src/app.js ${CMAKE_CURRENT_SOURCE_DIR}/src/synth.js ${CMAKE_CURRENT_SOURCE_DIR}/src/style.css)
 if(NPM_EXECUTABLE)
   set(leaflet_stamp ${CMAKE_CURRENT_BINARY_DIR}/npm-ci.stamp)
   add_custom_command(OUTPUT ${leaflet_stamp}
