@@ -85,6 +85,7 @@ livemap_test(NAME hub/app/backtest_cli_test SOURCES hub/app/backtest_cli_test.cp
   DEPS nlohmann_json::nlohmann_json LABELS integration TIMEOUT 300)
 add_dependencies(test_hub_app_backtest_cli_test livemap-hub)
 livemap_test(NAME hub/clouds/cloud_field_test SOURCES hub/clouds/cloud_field_test.cpp DEPS livemap_hub_clouds)
+livemap_test(NAME hub/scene/scene_test SOURCES hub/scene/scene_test.cpp DEPS livemap_hub_api livemap_hub_scene livemap_test_support opencv_imgcodecs)
 livemap_test(NAME hub/api/api_test SOURCES hub/api/api_test.cpp DEPS livemap_hub_api opencv_imgcodecs)
 livemap_test(NAME hub/api/ngsi_ld_test SOURCES hub/api/ngsi_ld_test.cpp DEPS livemap_hub_api)
 livemap_test(NAME hub/http/http_test SOURCES hub/http/http_test.cpp DEPS livemap_hub_http livemap_hub_api livemap_test_tls Boost::boost)
@@ -127,8 +128,8 @@ livemap_library(NAME livemap_sim
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
-    bench/bench_fusion.cpp bench/bench_fusion_load.cpp
-  DEPS livemap_sim livemap_hub_fusion livemap_hub_live livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+    bench/bench_fusion.cpp bench/bench_fusion_load.cpp bench/bench_scene.cpp
+  DEPS livemap_sim livemap_hub_scene livemap_hub_api livemap_hub_fusion livemap_hub_live livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # fusion-load writes the wire types itself (one participant for every simulated camera).
 target_link_libraries(livemap-bench PRIVATE livemap_wire CycloneDDS::ddsc)
@@ -169,6 +170,10 @@ set_tests_properties(bench/fusion_load_smoke PROPERTIES LABELS "unit;bench;dds" 
 add_test(NAME bench/fusion_smoke COMMAND livemap-bench fusion --link in-process --seconds 10 --check-seconds 10 --json)
 set_tests_properties(bench/fusion_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"bias_error_m\":[0-9.]+.*\"duplicate_fraction\":[0-9.e-]+.*\"fused_idf1\":[0-9.]+,\"fused_mota\":[0-9.e-]+")
+add_test(NAME bench/scene_smoke COMMAND livemap-bench scene --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
+  --repeats 1 --passes 1 --zoom 17 --json)
+set_tests_properties(bench/scene_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "\"failed_requests\":0,\"levels\":4,.*\"relief_tiles\":[1-9].*\"terrain_tiles\":85,")
 add_test(NAME bench/clouds_smoke COMMAND livemap-bench clouds --cameras 4 --grid 50 --json)
 set_tests_properties(bench/clouds_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"cells\":2500,\"samples\":68,\"update_ms\"")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt

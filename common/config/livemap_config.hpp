@@ -352,6 +352,13 @@ struct HubFusionConfig {
   std::vector<CountView> count_views;
 };
 
+// The site's surface for the map: 3D terrain tiles and the 2D shaded relief (hub/scene).
+struct SceneConfig {
+  std::filesystem::path dsm;   // GeoTIFF in the site CRS; empty: a ground plane
+  int tile_samples = 65;       // samples along a terrain tile's side (edges shared with neighbours)
+  int relief_cache_tiles = 4096;
+};
+
 struct HubConfig {
   std::string id;
   SiteConfig site;
@@ -367,6 +374,7 @@ struct HubConfig {
   MqttConfig mqtt;
   NgsiLdConfig ngsi_ld;
   HubFusionConfig fusion;
+  SceneConfig scene;
   std::string log_level;
 };
 

@@ -885,6 +885,23 @@ Result<BoardProfile> load_board(const std::filesystem::path& file, const std::ve
   return b;
 }
 
+const Schema<SceneConfig>& scene_schema() {
+  static const Schema<SceneConfig> schema = [] {
+    Schema<SceneConfig> s("scene", "The site's surface on the map: terrain tiles for the 3D view and a shaded relief for the 2D one (/api/v1/scene).");
+    s.path(&SceneConfig::dsm, {.key = "dsm", .def = "", .must_exist = true,
+                               .description = "GeoTIFF DSM in the site's CRS (a building-and-terrain surface, 0.25-10 m); empty: the map's ground is the plane z = 0 of the site frame."});
+    s.number(&SceneConfig::tile_samples, {.key = "tile_samples", .min = 9, .max = 257, .def = 65,
+                                          .description = "Height samples along a terrain tile's side; neighbouring tiles share their edge samples."});
+    s.number(&SceneConfig::relief_cache_tiles, {.key = "relief_cache_tiles", .min = 16, .max = 1'000'000, .def = 4096,
+                                                .description = "Shaded-relief map tiles kept in memory once rendered (about 20-60 KiB each)."});
+    s.check([](const SceneConfig& c, const std::string&, const auto& fail) {
+      if ((c.tile_samples - 1) % 8 != 0) fail("tile_samples", "must be 8·k + 1 (9, 17, 33, 65, 129, 257)");
+    });
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HubConfig>& hub_schema() {
   static const Schema<HubConfig> schema = [] {
     Schema<HubConfig> s("hub", "The hub: `livemap-hub --config FILE`.");
@@ -905,6 +922,7 @@ const Schema<HubConfig>& hub_schema() {
     s.object(&HubConfig::mqtt, mqtt_schema(), {.key = "mqtt", .description = "MQTT publishing (off unless mqtt.host is set)."});
     s.object(&HubConfig::ngsi_ld, ngsi_ld_schema(), {.key = "ngsi_ld", .description = "NGSI-LD broker push (off unless ngsi_ld.broker_url is set)."});
     s.object(&HubConfig::fusion, hub_fusion_schema(), {.key = "fusion", .description = "Multi-camera fusion of live objects."});
+    s.object(&HubConfig::scene, scene_schema(), {.key = "scene", .description = "The site's surface: 3D terrain and 2D relief from a DSM."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const HubConfig& h, const std::string&, const auto& fail) {
       check_log_level(h.log_level, fail);

@@ -604,6 +604,7 @@ http::Response ngsi_response(std::vector<json> entities, const ngsi::Query& q, c
 void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_ptr<http::Broadcaster> stream) {
   auto ctx = std::make_shared<ApiContext>(ctx_in);
   auto segments_cache = std::make_shared<SegmentsCache>(*ctx);
+  add_scene_routes(router, ctx->scene);
 
   router.add("GET", "/healthz", [ctx](const http::Request&) {
     const StoreStats s = ctx->store.stats();

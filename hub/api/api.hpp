@@ -21,6 +21,7 @@
 #include "hub/ingest/ingest.hpp"
 #include "hub/live/camera_registry.hpp"
 #include "hub/live/live_map.hpp"
+#include "hub/scene/scene.hpp"
 #include "hub/store/store.hpp"
 #include "hub/traffic/traffic_service.hpp"
 
@@ -55,6 +56,7 @@ struct ApiContext {
   // privacy.min_count: callers below scope objects see windows counting 1..k-1 objects (and
   // flows under k a minute) as "fewer than k", their speeds withheld. 0: no floor.
   int min_count = 0;
+  Scene* scene = nullptr;  // null: /api/v1/scene answers 404
   // Metrics of parts outside the API (MQTT), rendered in /metrics; empty: none.
   std::function<std::vector<MetricSample>()> extra_metrics;
 };
@@ -93,6 +95,9 @@ std::string gzip(const std::string& data);
 // order: a segment with a live window is observed (the camera's numbers), one with only an
 // estimate is inferred. `floor_k` as in segment_feature.
 std::vector<nlohmann::json> ngsi_entities(const ApiContext& ctx, int floor_k);
+
+// /api/v1/scene, its terrain and relief tiles (add_api_routes adds them with ctx.scene).
+void add_scene_routes(http::Router& router, Scene* scene);
 
 // Adds every route; `stream` is the live channel served at /api/v1/stream.
 void add_api_routes(http::Router& router, const ApiContext& ctx, std::shared_ptr<http::Broadcaster> stream);

@@ -188,6 +188,29 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
 
   h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
 
+  // The map's surface: the DSM's, else a ground plane around the road graph and the cameras.
+  Eigen::Vector4d ground(1e300, 1e300, -1e300, -1e300);
+  auto grow = [&ground](const Eigen::Vector2d& p) {
+    ground = {std::min(ground[0], p.x()), std::min(ground[1], p.y()), std::max(ground[2], p.x()), std::max(ground[3], p.y())};
+  };
+  for (const RoadSegment& seg : h->graph_.segments()) {
+    for (const auto& ll : seg.geometry) {
+      if (auto p = h->projection_->to_site({ll.lon, ll.lat})) grow(*p);
+    }
+  }
+  for (const auto& c : config.cameras) {
+    if (c.position_in_site.size() >= 2) grow({c.position_in_site[0], c.position_in_site[1]});
+  }
+  if (ground[0] > ground[2]) ground = {-100, -100, 100, 100};
+  ground += Eigen::Vector4d(-50, -50, 50, 50);
+  auto scene = Scene::create(config.scene, config.site, *h->projection_, ground);
+  if (!scene) return std::move(scene).error();
+  h->scene_ = std::move(*scene);
+  if (h->scene_->has_dsm()) {
+    h->log_->info("scene: DSM {} in {} terrain levels and shaded relief, built in {:.0f} ms", config.scene.dsm.string(),
+                  h->scene_->pyramid()->levels(), h->scene_->build_ms());
+  }
+
   h->crl_time_ = h->crl_time();
   auto link = dds::HubLink::open(h->link_options(), *h->ingest_);
   if (!link) return std::move(link).error().with_context("DDS");
@@ -234,7 +257,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                                .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
                                .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
                                .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_,
-                               .min_count = config.privacy.min_count});
+                               .min_count = config.privacy.min_count, .scene = h->scene_.get()});
   if (!config.mqtt.host.empty()) {
     auto publisher = mqtt::Publisher::create(config.mqtt, mqtt::topic_prefix(config), mqtt::client_id(config),
                                              [ctx = h->api_.get()] { return mqtt::state_messages(*ctx); });

@@ -82,6 +82,7 @@ class HubRunner {
   std::unique_ptr<Ingest> ingest_;
   std::unique_ptr<clouds::CloudService> clouds_;
   std::unique_ptr<TrafficService> traffic_;
+  std::unique_ptr<Scene> scene_;
   std::unique_ptr<HubMetrics> metrics_;
   std::shared_ptr<http::Broadcaster> stream_;
   std::mutex link_mu_;                   // link_ is replaced when the revocation list changes

@@ -211,4 +211,18 @@ struct FusionLoadOptions {
 };
 int run_fusion_load(const FusionLoadOptions& o);
 
+struct SceneBenchOptions {
+  std::filesystem::path dsm;
+  int crs_epsg = 2100;                        // the DSM's CRS (the site's)
+  std::vector<double> origin = {477000, 4206050, 100};
+  int tile_samples = 65;
+  int repeats = 3;   // pyramid and relief builds (the median is reported)
+  int passes = 3;    // timed passes over every tile
+  int zoom = 18;     // relief tiles at this Web Mercator zoom
+  bool json = false;
+};
+// Terrain pyramid and shaded relief from a DSM: build time, and tile GETs through the hub's
+// routes on a real HTTP server against a trivial route of the same run.
+int run_scene(const SceneBenchOptions& o);
+
 }  // namespace livemap::bench

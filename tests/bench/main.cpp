@@ -140,7 +140,19 @@ int main(int argc, char** argv) {
   surfaces->add_option("--seed", su.seed, "Random seed");
   surfaces->add_flag("--json", su.json, "One JSON line");
 
+  livemap::bench::SceneBenchOptions sc;
+  auto* scene = app.add_subcommand("scene", "Terrain tiles and shaded relief from a DSM: build time, tile GETs (cached) vs a trivial route");
+  scene->add_option("--dsm", sc.dsm, "GeoTIFF DSM")->required()->check(CLI::ExistingFile);
+  scene->add_option("--epsg", sc.crs_epsg, "The DSM's (and site's) EPSG code")->check(CLI::Range(1024, 999999));
+  scene->add_option("--origin", sc.origin, "Site origin in the CRS: east north up")->expected(3);
+  scene->add_option("--tile-samples", sc.tile_samples, "Samples along a terrain tile's side")->check(CLI::Range(9, 257));
+  scene->add_option("--repeats", sc.repeats, "Builds timed (the median is reported)")->check(CLI::Range(1, 100));
+  scene->add_option("--passes", sc.passes, "Timed passes over every tile")->check(CLI::Range(1, 1000));
+  scene->add_option("--zoom", sc.zoom, "Web Mercator zoom of the relief tiles")->check(CLI::Range(10, 21));
+  scene->add_flag("--json", sc.json, "One JSON line");
+
   CLI11_PARSE(app, argc, argv);
+  if (scene->parsed()) return livemap::bench::run_scene(sc);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
   if (fusion->parsed()) return livemap::bench::run_fusion(fu);
   if (fusion_camera->parsed()) return livemap::bench::run_fusion_camera(fc);
