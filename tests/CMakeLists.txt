@@ -278,6 +278,15 @@ add_test(NAME integration/map_page_browser_test
 set_tests_properties(integration/map_page_browser_test PROPERTIES ENVIRONMENT "${LIVEMAP_TEST_ENV}"
   LABELS "integration;browser;slow" TIMEOUT 300)
 
+# Opt-in: the 3D view in headless Chromium over the Athens DSM (ctest -L browser): terrain,
+# live objects at their projected pixels, frusta, coverage, synthesized agents, clouds, and
+# the frame times with 1000 agents (printed as JSON; screenshots in the work directory).
+add_test(NAME integration/view3d_browser_test
+  COMMAND ${PROJECT_SOURCE_DIR}/tests/browser/run_view3d_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR}
+          ${CMAKE_BINARY_DIR}/tests/browser-3d)
+set_tests_properties(integration/view3d_browser_test PROPERTIES ENVIRONMENT "${LIVEMAP_TEST_ENV}"
+  LABELS "integration;browser;slow" TIMEOUT 400)
+
 # libFuzzer harnesses: only in an instrumented clang build (-DLIVEMAP_FUZZ=ON; tests/fuzz).
 if(LIVEMAP_FUZZ)
   add_subdirectory(fuzz)

@@ -29,6 +29,17 @@ function localTime(iso) {
   return `${d.toLocaleString()} (UTC${off < 0 ? '−' : '+'}${hh}:${mm})`;
 }
 
+// What the page knows, shared with the 3D view (view3d.js): it listens for 'change' events.
+const livemapData = window.livemapData = {
+  segments: new Map(),   // id -> { geometry (GeoJSON LineString, WGS84), props }
+  objects: new Map(),    // fused object id -> { feature, received (performance.now() ms) }
+  cameras: new Map(),    // id -> /api/v1/cameras entry
+  clouds: null,          // the latest /api/v1/clouds field
+  scene: null,           // /api/v1/scene
+  events: new EventTarget(),
+};
+const changed = what => livemapData.events.dispatchEvent(new CustomEvent('change', { detail: what }));
+
 const segmentLayers = new Map();   // segment id -> polyline
 const segmentProps = new Map();    // segment id -> properties
 const objectMarkers = new Map();   // fused object id -> circle marker
@@ -42,7 +53,7 @@ const cloudLayer = L.layerGroup().addTo(map);
 const cloudSdLayer = L.layerGroup();
 const districtLayer = L.layerGroup().addTo(map);
 const coverageLayer = L.layerGroup().addTo(map);
-L.control.layers(null, { 'Camera coverage': coverageLayer, 'Clouds': cloudLayer, 'Cloud uncertainty': cloudSdLayer,
+const layers = L.control.layers(null, { 'Camera coverage': coverageLayer, 'Clouds': cloudLayer, 'Cloud uncertainty': cloudSdLayer,
                          'Districts (cloud cover)': districtLayer },
                  { collapsed: false }).addTo(map);
 let cloudOverlay = null, cloudSdOverlay = null;
@@ -134,6 +145,8 @@ function fitOnce() {
 
 function upsertSegment(id, geometry, props) {
   segmentProps.set(id, props);
+  const known = livemapData.segments.get(id);
+  livemapData.segments.set(id, { geometry: geometry || (known && known.geometry), props });
   let layer = segmentLayers.get(id);
   if (!layer && geometry && geometry.type === 'LineString') {
     layer = L.polyline(geometry.coordinates.map(c => [c[1], c[0]]), segmentStyle(props)).addTo(map);
@@ -146,6 +159,7 @@ function upsertSegment(id, geometry, props) {
 }
 
 function upsertObject(f) {
+  livemapData.objects.set(f.id, { feature: f, received: performance.now() });
   const [lon, lat] = f.geometry.coordinates;
   let m = objectMarkers.get(f.id);
   const colour = classColour[f.properties.class] || '#666';
@@ -163,6 +177,7 @@ function upsertObject(f) {
 }
 
 function removeObject(id) {
+  livemapData.objects.delete(id);
   const m = objectMarkers.get(id);
   if (m) { map.removeLayer(m); objectMarkers.delete(id); }
 }
@@ -179,6 +194,7 @@ async function loadSegments() {
   const r = await fetch('/api/v1/segments', authorised);
   const fc = await r.json();
   for (const f of fc.features) upsertSegment(f.id, f.geometry, f.properties);
+  changed('segments');
 }
 
 async function loadObjects() {
@@ -190,6 +206,7 @@ async function loadObjects() {
   }
   const fc = await r.json();
   for (const f of fc.features) upsertObject(f);
+  changed('objects');
 }
 
 // The ground a camera covers, as its edge computed it from the georeferencing table: a light
@@ -219,6 +236,7 @@ async function loadCameras() {
   const list = document.getElementById('cameras');
   list.textContent = '';
   for (const c of body.cameras) {
+    livemapData.cameras.set(c.id, c);
     upsertCoverage(c);
     const li = document.createElement('li');
     li.className = c.online ? 'cam-online' : 'cam-offline';
@@ -241,12 +259,15 @@ async function loadCameras() {
                     (c.last_heartbeat ? `<br>last heard ${localTime(c.last_heartbeat)}` : ''), { direction: 'top', offset: [0, -8] });
     }
   }
+  changed('cameras');
 }
 
 async function loadClouds() {
   const r = await fetch('/api/v1/clouds', authorised);
   if (r.status === 404) { document.getElementById('clouds').textContent = 'no sky camera has reported'; return; }
   const f = await r.json();
+  livemapData.clouds = f;
+  changed('clouds');
   const [w, s, e, n] = f.grid.bbox_wgs84;
   const bounds = [[s, w], [n, e]];
   const stamp = encodeURIComponent(f.t);
@@ -293,6 +314,7 @@ function connectStream() {
     for (const s of u.segments) upsertSegment(s.id, null, Object.assign({}, segmentProps.get(s.id) || {}, s));
     for (const f of u.objects) upsertObject(f);
     for (const id of u.objects_gone) removeObject(id);
+    changed('update');
     document.getElementById('status').textContent = `live · ${localTime(u.t)}`;
     document.body.dataset.updates = String(Number(document.body.dataset.updates || 0) + 1);
     report();
@@ -308,9 +330,38 @@ function connectStream() {
   es.onerror = () => { document.getElementById('status').textContent = 'stream interrupted; reconnecting…'; };
 }
 
+// The site's shaded relief (from its DSM) under everything, when the hub has one.
+async function loadScene() {
+  const r = await fetch('/api/v1/scene', authorised);
+  if (!r.ok) return;
+  const scene = livemapData.scene = await r.json();
+  changed('scene');
+  if (!scene.available) return;
+  const [w, s, e, n] = scene.relief.bounds_lonlat;
+  const relief = L.tileLayer(scene.relief.url, {
+    bounds: [[s, w], [n, e]], maxNativeZoom: scene.relief.max_native_zoom, maxZoom: 22, minZoom: 12, zIndex: 1,
+    attribution: 'relief from the site DSM',
+  }).addTo(map);
+  layers.addOverlay(relief, 'Shaded relief (DSM)');
+  document.body.dataset.relief = 'true';
+}
+
+// 2D / 3D: the 3D view (view3d.js, three.js) draws into #view3d; #view=3d opens it.
+const viewButton = document.getElementById('view-switch');
+function setView(v) {
+  const three = v === '3d';
+  document.body.classList.toggle('view-3d', three);
+  viewButton.textContent = three ? 'Show 2D map' : 'Show 3D view';
+  document.body.dataset.view = three ? '3d' : '2d';
+  if (three && window.livemap3d) window.livemap3d.show(); else if (window.livemap3d) window.livemap3d.hide();
+  if (!three) map.invalidateSize();
+}
+viewButton.addEventListener('click', () => setView(document.body.dataset.view === '3d' ? '2d' : '3d'));
+window.addEventListener('livemap3d-ready', () => setView(new URLSearchParams(location.hash.slice(1)).get('view') || document.body.dataset.view || '2d'));
+
 (async () => {
   try {
-    await Promise.all([loadSegments(), loadCameras(), loadObjects(), loadClouds()]);
+    await Promise.all([loadSegments(), loadCameras(), loadObjects(), loadClouds(), loadScene()]);
     report();
     fitOnce();
     document.getElementById('status').textContent = 'loaded';

@@ -1,0 +1,608 @@
+// The 3D view of the map page (three.js, served by the hub): the site's terrain and buildings
+// from its DSM (/api/v1/scene terrain tiles, coloured by height and lit), the live objects as
+// figures sized and turned by their records and dead-reckoned between updates, each street
+// camera's frustum and ground coverage, the road segments (inferred ones dashed), synthesized
+// traffic on the inferred segments (synth.js), and procedural clouds whose cover follows the
+// hub's cloud field and drifts with its measured motion. Everything is drawn in the site frame
+// (x east, y north, z up, metres); WGS84 positions are mapped by the scene's affine
+// (lonlat_to_site). Without a DSM the ground is the plane z = 0. The page's data come from
+// app.js (window.livemapData); this module only draws them. State for tests and operators:
+// window.livemap3d.state().
+import * as THREE from 'three';
+import { MapControls } from '/static/three/MapControls.js';
+import Delatin from 'delatin';
+
+THREE.Object3D.DEFAULT_UP.set(0, 0, 1);
+// Colours are used as given (sRGB) and lighting is baked in: no colour-space conversion, so
+// the still layer's pixels can be copied to the screen as they are.
+THREE.ColorManagement.enabled = false;
+const data = window.livemapData;
+const container = document.getElementById('view3d');
+const hashParams = new URLSearchParams(location.hash.slice(1));
+
+const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: hashParams.get('preserve') === '1', powerPreference: 'high-performance' });
+renderer.setPixelRatio(1);
+renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
+const scene3 = new THREE.Scene();
+scene3.background = new THREE.Color(0xcfd8e3);
+const camera = new THREE.PerspectiveCamera(50, 1, 1, 20000);
+const controls = new MapControls(camera, renderer.domElement);
+controls.maxPolarAngle = Math.PI * 0.47;
+controls.enableDamping = false;
+scene3.add(new THREE.HemisphereLight(0xf4f6ff, 0x5b5142, 1.6));
+const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+sun.position.set(-300, -200, 500);
+scene3.add(sun);
+const sunDir = sun.position.clone().normalize();
+
+let active = false, started = false;
+let toSite = null;               // [lon, lat] -> [x, y]
+let ground = null;               // { heightAt(x, y), zMin, zMax, extent }
+const groups = {};
+for (const name of ['terrain', 'segments', 'cameras', 'coverage', 'objects', 'synth', 'clouds']) {
+  groups[name] = new THREE.Group();
+  groups[name].name = name;
+  scene3.add(groups[name]);
+}
+const counts = { terrainTiles: 0, terrainVertices: 0, segments: 0, frusta: 0, coverage: 0 };
+
+// ------------------------------------------------------------------ ground
+
+function affine(meta) {
+  const [[a, b, c], [d, e, f]] = meta.lonlat_to_site.matrix;
+  return ([lon, lat]) => [a * lon + b * lat + c, d * lon + e * lat + f];
+}
+
+// Heights ground→roofs: the 2D relief's tint (light ground, grey-blue roofs).
+function tint(t, out) {
+  const k = Math.sqrt(Math.min(1, Math.max(0, t)));
+  out.setRGB((239 + (125 - 239) * k) / 255, (234 + (127 - 234) * k) / 255, (223 + (149 - 223) * k) / 255);
+  return out;
+}
+
+async function buildGround(meta) {
+  const [x0, y0, x1, y1] = meta.extent_site;
+  if (!meta.available) {
+    const g = new THREE.PlaneGeometry(x1 - x0, y1 - y0);
+    const m = new THREE.Mesh(g, new THREE.MeshLambertMaterial({ color: 0xe9e6dc }));
+    m.position.set((x0 + x1) / 2, (y0 + y1) / 2, meta.ground_z || 0);
+    groups.terrain.add(m);
+    counts.terrainTiles = 1;
+    counts.terrainVertices = 4;
+    ground = { heightAt: () => meta.ground_z || 0, zMin: 0, zMax: 0, extent: meta.extent_site, plane: true };
+    return;
+  }
+  const t = meta.terrain;
+  // The finest level whose whole grid is at most 257 samples a side (#terrain_level=N asks
+  // for another): its tiles are put together into one height grid, and one mesh is made of
+  // it by greedy insertion (Garland and Heckbert's, in Delatin): the point of largest error
+  // is added until the mesh holds its triangle budget (#terrain_triangles=N), so flat roofs
+  // and streets take few triangles and walls many. The budget is what a software renderer
+  // (SwiftShader, 2 cores) draws at 20 frames/s with a thousand agents.
+  let level = 0;
+  while (level + 1 < t.levels && (1 << (level + 1)) * (t.samples - 1) + 1 <= 257) ++level;
+  if (hashParams.has('terrain_level')) level = Math.min(t.levels - 1, Math.max(0, Number(hashParams.get('terrain_level'))));
+  const budget = Number(hashParams.get('terrain_triangles') || 24000);
+  const n = t.samples, per = 1 << level, d = t.spacing_m[level];
+  const side = per * (n - 1) + 1;
+  const grid = new Float32Array(side * side).fill(NaN);
+  const [ex0, , , ey1] = t.extent_site;
+  const zMin = meta.dsm.z_min, zMax = meta.dsm.z_max;
+  const fetches = [];
+  for (let row = 0; row < per; ++row) {
+    for (let col = 0; col < per; ++col) {
+      fetches.push(fetch(t.url.replace('{level}', level).replace('{col}', col).replace('{row}', row)).then(async r => {
+        if (!r.ok) return;
+        const z = new Float32Array(await r.arrayBuffer());
+        for (let j = 0; j < n; ++j) for (let i = 0; i < n; ++i) grid[(row * (n - 1) + j) * side + col * (n - 1) + i] = z[j * n + i];
+        counts.terrainTiles += 1;
+      }));
+    }
+  }
+  await Promise.all(fetches);
+  const filled = Float32Array.from(grid, v => (Number.isNaN(v) ? zMin : v));
+  const tin = new Delatin(filled, side, side);
+  while (tin.triangles.length / 3 < budget && tin.getMaxError() > 0.1) tin.refine();
+  const maxError = tin.getMaxError();
+  const nv = tin.coords.length / 2;
+  const pos = new Float32Array(nv * 3), col3 = new Float32Array(nv * 3);
+  for (let k = 0; k < nv; ++k) {
+    const i = tin.coords[2 * k], j = tin.coords[2 * k + 1];
+    pos[3 * k] = ex0 + i * d;
+    pos[3 * k + 1] = ey1 - j * d;
+    pos[3 * k + 2] = filled[j * side + i];
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+  const tris = Uint32Array.from(tin.triangles);
+  g.setIndex(new THREE.BufferAttribute(tris, 1));
+  g.computeVertexNormals();
+  // Colour by height, with the lighting baked in (sky light plus the sun, Lambert): an unlit
+  // material costs a software renderer least per pixel.
+  const nrm = g.getAttribute('normal');
+  const colour = new THREE.Color();
+  for (let k = 0; k < nv; ++k) {
+    tint((pos[3 * k + 2] - zMin) / Math.max(1, zMax - zMin), colour);
+    const lambert = Math.max(0, nrm.getX(k) * sunDir.x + nrm.getY(k) * sunDir.y + nrm.getZ(k) * sunDir.z);
+    const shade = 0.55 + 0.25 * nrm.getZ(k) + 0.45 * lambert;
+    col3[3 * k] = Math.min(1, colour.r * shade); col3[3 * k + 1] = Math.min(1, colour.g * shade); col3[3 * k + 2] = Math.min(1, colour.b * shade);
+  }
+  g.setAttribute('color', new THREE.BufferAttribute(col3, 3));
+  const terrainMesh = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ vertexColors: true }));
+  terrainMesh.name = `terrain-${level}`;
+  groups.terrain.add(terrainMesh);
+  counts.terrainVertices = nv;
+  counts.terrainTriangles = tris.length / 3;
+  counts.terrainError = maxError;
+  counts.terrainLevel = level;
+  // Bilinear height from the loaded level; the lowest height off it.
+  const heightAt = (x, y) => {
+    const gx = (x - ex0) / d, gy = (ey1 - y) / d;
+    const i = Math.floor(gx), j = Math.floor(gy);
+    if (i < 0 || j < 0 || i + 1 >= side || j + 1 >= side) return zMin;
+    const fx = gx - i, fy = gy - j;
+    const v = [grid[j * side + i], grid[j * side + i + 1], grid[(j + 1) * side + i], grid[(j + 1) * side + i + 1]];
+    if (v.some(Number.isNaN)) return zMin;
+    return (v[0] * (1 - fx) + v[1] * fx) * (1 - fy) + (v[2] * (1 - fx) + v[3] * fx) * fy;
+  };
+  ground = { heightAt, zMin, zMax, extent: meta.dsm.extent_site, plane: false };
+}
+
+// Streets lie lower than the roofs around them: the lowest height within 3 m of a point, so
+// a street's line and its figures are not lifted onto an overhanging roof.
+function streetHeight(x, y) {
+  let z = Infinity;
+  for (const [dx, dy] of [[0, 0], [3, 0], [-3, 0], [0, 3], [0, -3]]) z = Math.min(z, ground.heightAt(x + dx, y + dy));
+  return z;
+}
+
+function placeCamera() {
+  const [x0, y0, x1, y1] = ground.extent;
+  const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2, size = Math.max(x1 - x0, y1 - y0);
+  const zc = ground.plane ? 0 : ground.zMin;
+  controls.target.set(cx, cy, zc);
+  camera.position.set(cx - 0.15 * size, cy - 0.85 * size, zc + 0.75 * size);
+  camera.near = Math.max(0.5, size / 2000);
+  camera.far = size * 20;
+  camera.updateProjectionMatrix();
+  controls.update();
+}
+
+// ------------------------------------------------------------------ segments and cameras
+
+const speedColour = kmh => (kmh === undefined || kmh === null ? 0x999999 : kmh >= 50 ? 0x1a9850 : kmh >= 30 ? 0xe0c045 : kmh >= 15 ? 0xfc8d59 : 0xd73027);
+
+// All segments in two draws: observed and unobserved ones solid, inferred ones dashed (each
+// line's own dashes, from its own start), coloured per vertex by speed.
+function drawSegments() {
+  groups.segments.clear();
+  counts.segments = 0;
+  const solid = { pos: [], col: [] }, dashed = { pos: [], col: [], dist: [] };
+  const colour = new THREE.Color();
+  for (const [, s] of data.segments) {
+    if (!s.geometry || s.geometry.type !== 'LineString') continue;
+    const p = s.props || {};
+    const pts = s.geometry.coordinates.map(c => { const [x, y] = toSite(c); return [x, y, streetHeight(x, y) + 0.6]; });
+    const inferred = p.status === 'inferred';
+    colour.set(inferred ? speedColour(p.traffic ? p.traffic.speed_mps * 3.6 : undefined) : p.status === 'observed' ? speedColour(p.speed_kmh) : 0x9a9a9a);
+    const into = inferred ? dashed : solid;
+    let along = 0;
+    for (let k = 0; k + 1 < pts.length; ++k) {
+      const a = pts[k], b = pts[k + 1];
+      into.pos.push(...a, ...b);
+      into.col.push(colour.r, colour.g, colour.b, colour.r, colour.g, colour.b);
+      if (inferred) { into.dist.push(along); along += Math.hypot(b[0] - a[0], b[1] - a[1]); into.dist.push(along); }
+    }
+    counts.segments += 1;
+  }
+  for (const [set, material] of [[solid, new THREE.LineBasicMaterial({ vertexColors: true })],
+                                 [dashed, new THREE.LineDashedMaterial({ vertexColors: true, dashSize: 4, gapSize: 3 })]]) {
+    if (!set.pos.length) continue;
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.Float32BufferAttribute(set.pos, 3));
+    g.setAttribute('color', new THREE.Float32BufferAttribute(set.col, 3));
+    if (set.dist) g.setAttribute('lineDistance', new THREE.Float32BufferAttribute(set.dist, 1));
+    groups.segments.add(new THREE.LineSegments(g, material));
+  }
+}
+
+// A camera's optical axis from its pose: yaw clockwise from north, pitch up from level.
+function cameraAxes(pose) {
+  const yaw = THREE.MathUtils.degToRad(pose.yaw_deg), pitch = THREE.MathUtils.degToRad(pose.pitch_deg);
+  const roll = THREE.MathUtils.degToRad(pose.roll_deg || 0);
+  const f = new THREE.Vector3(Math.sin(yaw) * Math.cos(pitch), Math.cos(yaw) * Math.cos(pitch), Math.sin(pitch));
+  const r0 = new THREE.Vector3(Math.cos(yaw), -Math.sin(yaw), 0);
+  const u0 = new THREE.Vector3().crossVectors(r0, f);
+  const r = r0.clone().multiplyScalar(Math.cos(roll)).addScaledVector(u0, -Math.sin(roll));
+  const u = new THREE.Vector3().crossVectors(r, f);
+  return { f, r, u };
+}
+
+function drawCameras() {
+  groups.cameras.clear();
+  groups.coverage.clear();
+  counts.frusta = 0;
+  counts.coverage = 0;
+  for (const [id, c] of data.cameras) {
+    const geo = c.geometry;
+    if (!geo) continue;
+    const colour = c.online ? 0x08519c : 0x777777;
+    if (geo.pose && geo.hfov_deg > 0) {
+      const [px, py, pz] = geo.pose.position_site_m;
+      const o = new THREE.Vector3(px, py, pz);
+      const { f, r, u } = cameraAxes(geo.pose);
+      const len = 18, th = Math.tan(THREE.MathUtils.degToRad(geo.hfov_deg / 2)), tv = Math.tan(THREE.MathUtils.degToRad((geo.vfov_deg || geo.hfov_deg * 0.6) / 2));
+      const corners = [[1, 1], [-1, 1], [-1, -1], [1, -1]].map(([a, b]) => o.clone().addScaledVector(f, len).addScaledVector(r, a * th * len).addScaledVector(u, b * tv * len));
+      const pts = [];
+      for (const k of corners) pts.push(o, k);
+      for (let i = 0; i < 4; ++i) pts.push(corners[i], corners[(i + 1) % 4]);
+      const frustum = new THREE.LineSegments(new THREE.BufferGeometry().setFromPoints(pts), new THREE.LineBasicMaterial({ color: colour }));
+      frustum.name = `frustum-${id}`;
+      groups.cameras.add(frustum);
+      const body = new THREE.Mesh(new THREE.BoxGeometry(1.2, 1.2, 1.2), new THREE.MeshBasicMaterial({ color: colour }));
+      body.position.copy(o);
+      groups.cameras.add(body);
+      counts.frusta += 1;
+    }
+    const ring = geo.coverage_site_m;
+    if (ring && ring.length >= 3) {
+      const contour = ring.map(([x, y]) => new THREE.Vector2(x, y));
+      const tris = THREE.ShapeUtils.triangulateShape(contour, []);
+      const pos = new Float32Array(contour.length * 3);
+      contour.forEach((v, k) => { pos[3 * k] = v.x; pos[3 * k + 1] = v.y; pos[3 * k + 2] = streetHeight(v.x, v.y) + 0.3; });
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+      g.setIndex(tris.flat());
+      const mesh = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ color: 0x2171b5, transparent: true, opacity: c.online ? 0.22 : 0.1,
+                                                                   side: THREE.DoubleSide, depthWrite: false }));
+      mesh.name = `coverage-${id}`;
+      groups.coverage.add(mesh);
+      counts.coverage += 1;
+    }
+  }
+}
+
+// ------------------------------------------------------------------ live objects
+
+const classColour = { person: 0x6a3d9a, bicycle: 0x1f78b4, car: 0xe31a1c, motorcycle: 0xff7f00, bus: 0x33a02c, truck: 0xb15928, unknown: 0x666666 };
+const MAX_FIGURES = 4096;
+function figureMesh(geometry, opacity) {
+  const m = new THREE.InstancedMesh(geometry, new THREE.MeshBasicMaterial({ transparent: opacity < 1, opacity }), MAX_FIGURES);
+  m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+  m.count = 0;
+  m.frustumCulled = false;
+  return m;
+}
+const boxGeometry = new THREE.BoxGeometry(1, 1, 1).translate(0, 0, 0.5);
+const personGeometry = new THREE.CylinderGeometry(0.5, 0.5, 1, 10).rotateX(Math.PI / 2).translate(0, 0, 0.5);
+const liveVehicles = figureMesh(boxGeometry, 1), livePeople = figureMesh(personGeometry, 1);
+// Synthesized agents: the same figures, light and translucent, apart from the real objects.
+const synthVehicles = figureMesh(boxGeometry, 0.8), synthPeople = figureMesh(personGeometry, 0.8);
+groups.objects.add(liveVehicles, livePeople);
+groups.synth.add(synthVehicles, synthPeople);
+const tracks = new Map();   // object id -> dead-reckoning state
+const DR_HORIZON_MS = 2000, CORRECT_TAU_MS = 300;
+const matrix = new THREE.Matrix4(), quat = new THREE.Quaternion(), zAxis = new THREE.Vector3(0, 0, 1);
+const colourTmp = new THREE.Color();
+const screen = {};           // object id -> [x, y] canvas pixels, last frame
+
+// A record's position and velocity; on each update the figure moves from where it was drawn
+// to the new track over CORRECT_TAU_MS instead of jumping.
+function syncTracks(now) {
+  for (const [id, o] of data.objects) {
+    const f = o.feature, p = f.properties;
+    let tr = tracks.get(id);
+    if (tr && tr.received === o.received) continue;
+    const [x, y] = toSite(f.geometry.coordinates);
+    const h = THREE.MathUtils.degToRad(p.heading_deg || 0);
+    const v = p.speed_mps || 0;
+    const next = { received: o.received, x, y, vx: v * Math.sin(h), vy: v * Math.cos(h), heading: Math.PI / 2 - h, t: now,
+                   ex: 0, ey: 0, cls: p.class, l: Math.max(0.3, p.length_m || 0.5), w: Math.max(0.3, p.width_m || 0.5),
+                   ht: Math.max(0.5, p.height_m || 1.7) };
+    if (tr) { const [dx, dy] = drawn(tr, now); next.ex = dx - x; next.ey = dy - y; }
+    tracks.set(id, next);
+  }
+  for (const id of [...tracks.keys()]) if (!data.objects.has(id)) tracks.delete(id);
+}
+function drawn(tr, now) {
+  const dt = Math.min(now - tr.t, DR_HORIZON_MS);
+  const decay = Math.exp(-(now - tr.t) / CORRECT_TAU_MS);
+  return [tr.x + tr.vx * dt / 1000 + tr.ex * decay, tr.y + tr.vy * dt / 1000 + tr.ey * decay];
+}
+
+function setFigure(mesh, i, x, y, z, heading, l, w, h, colour) {
+  quat.setFromAxisAngle(zAxis, heading);
+  matrix.compose(new THREE.Vector3(x, y, z), quat, new THREE.Vector3(l, w, h));
+  mesh.setMatrixAt(i, matrix);
+  mesh.setColorAt(i, colourTmp.set(colour));
+}
+
+function drawObjects(now) {
+  syncTracks(now);
+  let nv = 0, np = 0;
+  const rect = renderer.domElement;
+  const v3 = new THREE.Vector3();
+  for (const k of Object.keys(screen)) delete screen[k];
+  for (const [id, tr] of tracks) {
+    const [x, y] = drawn(tr, now);
+    const z = streetHeight(x, y);
+    const colour = classColour[tr.cls] || classColour.unknown;
+    if (tr.cls === 'person') { if (np < MAX_FIGURES) setFigure(livePeople, np++, x, y, z, tr.heading, tr.w, tr.w, tr.ht, colour); }
+    else if (nv < MAX_FIGURES) setFigure(liveVehicles, nv++, x, y, z, tr.heading, tr.l, tr.w, tr.ht, colour);
+    v3.set(x, y, z + tr.ht / 2).project(camera);
+    // Canvas pixel, and whether the figure stands in the open (no roof or canopy over it).
+    if (v3.z < 1) screen[id] = [Math.round((v3.x + 1) / 2 * rect.width), Math.round((1 - v3.y) / 2 * rect.height), ground.heightAt(x, y) - z < 1];
+  }
+  for (const [m, n] of [[liveVehicles, nv], [livePeople, np]]) {
+    m.count = n;
+    m.instanceMatrix.needsUpdate = true;
+    if (m.instanceColor) m.instanceColor.needsUpdate = true;
+  }
+}
+
+// ------------------------------------------------------------------ synthesized traffic
+
+let synth = null, synthTargetsAt = 0;
+const debug = {
+  densityScale: 1,
+  // Shows or hides a layer: terrain, segments, cameras, coverage, objects, synth, clouds.
+  layer(name, visible) { groups[name].userData.on = visible; },
+  // Mean time of n renders, each waited for (a one-pixel read), in ms.
+  timeRender(n = 10) {
+    const gl = renderer.getContext();
+    const px = new Uint8Array(4);
+    const sync = () => gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);  // waits for the frame
+    render(); sync();
+    const t0 = performance.now();
+    for (let k = 0; k < n; ++k) { render(); sync(); }
+    return (performance.now() - t0) / n;
+  },
+  // Draws a frame and returns its pixels (RGBA, top row first) with the objects' screen
+  // positions of that same frame.
+  capture(layers = {}) {
+    const saved = {};
+    for (const [name, on] of Object.entries(layers)) { saved[name] = groups[name].userData.on; groups[name].userData.on = on; }
+    const now = performance.now();
+    drawObjects(now);
+    render();
+    for (const [name, on] of Object.entries(saved)) groups[name].userData.on = on;
+    const gl = renderer.getContext();
+    const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+    const raw = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, raw);
+    const rgba = new Uint8Array(w * h * 4);
+    for (let y = 0; y < h; ++y) rgba.set(raw.subarray((h - 1 - y) * w * 4, (h - y) * w * 4), y * w * 4);
+    return { width: w, height: h, rgba, objectScreen: { ...screen } };
+  },
+  pixelRatio(r) { renderer.setPixelRatio(r); resize(); },
+  wire(on) { groups.terrain.children.forEach(m => { m.material.wireframe = on; }); },
+};
+
+function buildSynth() {
+  const segments = [];
+  for (const [id, s] of data.segments) {
+    if (!s.geometry || s.geometry.type !== 'LineString' || !s.props) continue;
+    segments.push({ id, from: s.props.from, to: s.props.to, lanes: s.props.lanes || 1, mode: s.props.mode,
+                    points: s.geometry.coordinates.map(toSite) });
+  }
+  synth = window.LivemapSynth.createTraffic({ segments }, { seed: 1 });
+  setSynthTargets();
+}
+
+// Inferred segments only: density (veh/km) = flow / speed.
+function setSynthTargets() {
+  const targets = new Map();
+  for (const [id, s] of data.segments) {
+    const p = s.props;
+    if (!p || p.status !== 'inferred' || !p.traffic) continue;
+    const { flow_vph: q, speed_mps: v } = p.traffic;
+    if (!(q > 0) || !(v > 0.3)) continue;
+    targets.set(id, { density_per_km: debug.densityScale * q / (v * 3.6), speed_mps: v });
+  }
+  synth.setTargets(targets);
+}
+
+const synthMs = [];
+function drawSynth(dt, now) {
+  if (!synth) return;
+  const t0 = performance.now();
+  if (now - synthTargetsAt > 1000) { setSynthTargets(); synthTargetsAt = now; }
+  synth.step(Math.min(0.1, dt));
+  let nv = 0, np = 0;
+  for (const a of synth.agents) {
+    const z = streetHeight(a.x, a.y);
+    if (a.kind === 'person') { if (np < MAX_FIGURES) setFigure(synthPeople, np++, a.x, a.y, z, a.heading, a.width, a.width, a.height, 0xe6f5ff); }
+    else if (nv < MAX_FIGURES) setFigure(synthVehicles, nv++, a.x, a.y, z, a.heading, a.length, a.width, a.height, 0xd9f0ff);
+  }
+  for (const [m, n] of [[synthVehicles, nv], [synthPeople, np]]) {
+    m.count = n;
+    m.instanceMatrix.needsUpdate = true;
+    if (m.instanceColor) m.instanceColor.needsUpdate = true;
+  }
+  synthMs.push(performance.now() - t0);
+  if (synthMs.length > 600) synthMs.shift();
+}
+
+// ------------------------------------------------------------------ clouds
+
+// Fractal value noise at the cloud layer; a pixel is cloud where the noise passes the
+// threshold the local density sets (density 0.3: 30 % of the sky covered), drifting with the
+// measured motion. The noise is made once, periodic, into a texture (evaluating it per pixel
+// costs a software renderer most of a frame); the layer repeats it every NOISE_M metres.
+// The layer is drawn 150 m above the highest roof, not at the true cloud base (1-2 km): true
+// to scale it would be above any useful view of a district.
+const NOISE_PX = 256, NOISE_M = 1200;
+function noiseTexture() {
+  const out = new Uint8Array(NOISE_PX * NOISE_PX * 4);
+  const rand = (() => { let a = 12345; return () => { a = (a + 0x6D2B79F5) >>> 0; let t = Math.imul(a ^ (a >>> 15), a | 1); t ^= t + Math.imul(t ^ (t >>> 7), t | 61); return ((t ^ (t >>> 14)) >>> 0) / 4294967296; }; })();
+  const octaves = [4, 8, 16, 32, 64].map(n => ({ n, v: Float32Array.from({ length: n * n }, rand) }));
+  const smooth = t => t * t * (3 - 2 * t);
+  const values = new Float32Array(NOISE_PX * NOISE_PX);
+  let lo = Infinity, hi = -Infinity;
+  for (let y = 0; y < NOISE_PX; ++y) {
+    for (let x = 0; x < NOISE_PX; ++x) {
+      let sum = 0, amp = 0.5;
+      for (const { n, v } of octaves) {
+        const fx = x / NOISE_PX * n, fy = y / NOISE_PX * n;
+        const i = Math.floor(fx), j = Math.floor(fy), u = smooth(fx - i), w = smooth(fy - j);
+        const at = (a, b) => v[((b % n) * n) + (a % n)];
+        sum += amp * ((at(i, j) * (1 - u) + at(i + 1, j) * u) * (1 - w) + (at(i, j + 1) * (1 - u) + at(i + 1, j + 1) * u) * w);
+        amp *= 0.5;
+      }
+      values[y * NOISE_PX + x] = sum;
+      lo = Math.min(lo, sum); hi = Math.max(hi, sum);
+    }
+  }
+  // Ranks, so that the share of texels above a threshold t is 1 - t: cover d needs t = 1 - d.
+  const order = Array.from(values.keys()).sort((a, b) => values[a] - values[b]);
+  order.forEach((k, r) => { const b = Math.round(255 * r / (order.length - 1)); out.set([b, b, b, 255], 4 * k); });
+  const t = new THREE.DataTexture(out, NOISE_PX, NOISE_PX, THREE.RGBAFormat);
+  t.wrapS = t.wrapT = THREE.RepeatWrapping;
+  t.magFilter = THREE.LinearFilter;
+  t.needsUpdate = true;
+  return t;
+}
+const cloudUniforms = {
+  uTime: { value: 0 }, uDrift: { value: new THREE.Vector2(0, 0) }, uDensity: { value: null }, uNoise: { value: noiseTexture() },
+  uBox: { value: new THREE.Vector4(0, 0, 1, 1) }, uScale: { value: NOISE_M },
+};
+const cloudMaterial = new THREE.ShaderMaterial({
+  uniforms: cloudUniforms, transparent: true, depthWrite: false, side: THREE.DoubleSide,
+  vertexShader: `varying vec2 vSite; void main() { vec4 w = modelMatrix * vec4(position, 1.0); vSite = w.xy;
+                 gl_Position = projectionMatrix * viewMatrix * w; }`,
+  fragmentShader: `uniform float uTime; uniform vec2 uDrift; uniform sampler2D uDensity; uniform sampler2D uNoise; uniform vec4 uBox;
+    uniform float uScale; varying vec2 vSite;
+    void main() {
+      vec2 uv = clamp((vSite - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
+      float d = texture2D(uDensity, vec2(uv.x, 1.0 - uv.y)).r;
+      float n = texture2D(uNoise, (vSite - uDrift * uTime) / uScale).r;
+      float thr = 1.0 - d;
+      float a = smoothstep(thr - 0.03, thr + 0.08, n) * 0.8;
+      if (a < 0.01) discard;
+      gl_FragColor = vec4(vec3(0.97 - 0.22 * smoothstep(thr, thr + 0.4, n)), a);
+    }`,
+});
+const cloudPlane = new THREE.Mesh(new THREE.PlaneGeometry(1, 1), cloudMaterial);
+cloudPlane.visible = false;
+cloudPlane.renderOrder = 10;
+groups.clouds.add(cloudPlane);
+const cloudState = { cover: null, drift: [0, 0] };
+
+function updateClouds() {
+  const f = data.clouds;
+  if (!f || !ground) return;
+  const g = f.grid;
+  const w = g.width, h = g.height;
+  const tex = new Uint8Array(w * h * 4);
+  f.density.forEach((v, k) => { const b = Math.round(255 * Math.min(1, Math.max(0, v))); tex.set([b, b, b, 255], 4 * k); });
+  if (cloudUniforms.uDensity.value) cloudUniforms.uDensity.value.dispose();
+  const t = new THREE.DataTexture(tex, w, h, THREE.RGBAFormat);
+  t.magFilter = THREE.LinearFilter;
+  t.needsUpdate = true;
+  cloudUniforms.uDensity.value = t;
+  cloudUniforms.uBox.value.set(g.x0_m, g.y0_m, g.x0_m + w * g.cell_m, g.y0_m + h * g.cell_m);
+  const v = f.velocity_mps || [0, 0];
+  cloudUniforms.uDrift.value.set(v[0], v[1]);
+  const [x0, y0, x1, y1] = ground.extent;
+  const size = 4 * Math.max(x1 - x0, y1 - y0);
+  cloudPlane.scale.set(size, size, 1);
+  cloudPlane.position.set((x0 + x1) / 2, (y0 + y1) / 2, (ground.plane ? 0 : ground.zMax) + 150);
+  cloudPlane.visible = true;
+  cloudState.cover = f.cloud_cover;
+  cloudState.drift = v;
+}
+
+// ------------------------------------------------------------------ frame loop
+
+// Layers a caller switched off (debug.layer) stay off.
+function render() {
+  for (const g of Object.keys(groups)) groups[g].visible = groups[g].userData.on !== false;
+  renderer.render(scene3, camera);
+}
+
+const frameTimes = [];
+let last = 0;
+function frame(now) {
+  if (!active) return;
+  requestAnimationFrame(frame);
+  const dt = last ? (now - last) / 1000 : 0;
+  if (last) { frameTimes.push(now - last); if (frameTimes.length > 600) frameTimes.shift(); }
+  last = now;
+  cloudUniforms.uTime.value = now / 1000;
+  drawObjects(now);
+  drawSynth(dt, now);
+  render();
+}
+
+function resize() {
+  const w = container.clientWidth || 800, h = container.clientHeight || 600;
+  renderer.setSize(w, h, false);
+  renderer.domElement.style.width = w + 'px';
+  renderer.domElement.style.height = h + 'px';
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', () => { if (active) resize(); });
+
+async function start() {
+  if (started) return;
+  started = true;
+  container.appendChild(renderer.domElement);
+  while (!data.scene) await new Promise(r => data.events.addEventListener('change', r, { once: true }));
+  toSite = affine(data.scene);
+  await buildGround(data.scene);
+  placeCamera();
+  drawSegments();
+  drawCameras();
+  buildSynth();
+  updateClouds();
+  data.events.addEventListener('change', ev => {
+    if (ev.detail === 'segments') drawSegments();
+    else if (ev.detail === 'cameras') drawCameras();
+    else if (ev.detail === 'clouds') updateClouds();
+  });
+  document.body.dataset.view3d = 'ready';
+}
+
+const percentile = (xs, q) => { if (!xs.length) return null; const s = [...xs].sort((a, b) => a - b); return s[Math.min(s.length - 1, Math.floor(q * s.length))]; };
+
+window.livemap3d = {
+  async show() {
+    const running = active;
+    active = true;
+    resize();
+    await start();
+    last = 0;
+    frameTimes.length = 0;  // a new record of frame times
+    if (!running) requestAnimationFrame(frame);
+  },
+  hide() { active = false; },
+  debug,
+  // What is drawn: for tests (a screenshot is compared against these) and the console.
+  state() {
+    const gl = renderer.getContext();
+    const ext = gl.getExtension('WEBGL_debug_renderer_info');
+    return {
+      active, ready: document.body.dataset.view3d === 'ready', renderer: ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER),
+      canvas: [container.clientWidth, container.clientHeight], drawing_buffer: [renderer.domElement.width, renderer.domElement.height],
+      pixel_ratio: renderer.getPixelRatio(),
+      terrain: { tiles: counts.terrainTiles, vertices: counts.terrainVertices, triangles: counts.terrainTriangles ?? 2, max_error_m: counts.terrainError ?? 0,
+                 level: counts.terrainLevel ?? null, plane: ground ? ground.plane : null },
+      segments: counts.segments, frusta: counts.frusta, coverage: counts.coverage,
+      objects: tracks.size, objectScreen: { ...screen },
+      agents: synth ? synth.agents.length : 0,
+      clouds: { visible: cloudPlane.visible, cover: cloudState.cover, drift_mps: cloudState.drift },
+      frames: frameTimes.length,
+      synthMs: percentile(synthMs, 0.5),
+      frameMs: { p50: percentile(frameTimes, 0.5), p90: percentile(frameTimes, 0.9), p99: percentile(frameTimes, 0.99),
+                 mean: frameTimes.length ? frameTimes.reduce((a, b) => a + b, 0) / frameTimes.length : null },
+    };
+  },
+  // Canvas pixel of a site point (x, y, z), or null behind the camera.
+  project(x, y, z) {
+    const v = new THREE.Vector3(x, y, z).project(camera);
+    if (v.z >= 1) return null;
+    return [Math.round((v.x + 1) / 2 * renderer.domElement.width), Math.round((1 - v.y) / 2 * renderer.domElement.height)];
+  },
+};
+window.dispatchEvent(new Event('livemap3d-ready'));

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# Opt-in browser test of the 3D view (ctest -L browser): a hub over the real Athens DSM
+# (scene.dsm) with a street grid on it, a simulated edge publishing segment windows, moving
+# objects and its CameraInfo over loopback DDS, a sky camera replaying the WSISEG stills, and
+# headless Chromium (WebGL through SwiftShader) opening http://127.0.0.1:PORT/#view=3d.
+# Needs Debian's chromium (LIVEMAP_WITH_BROWSER=1 boards/common/install-deps.sh) and
+# playwright-core from the npm registry (installed here). Screenshots land in WORK.
+set -euo pipefail
+bin="$1"; src="$2"; work="$3"
+[[ -x /usr/bin/chromium ]] || { echo "chromium is not installed (LIVEMAP_WITH_BROWSER=1 boards/common/install-deps.sh)"; exit 1; }
+mkdir -p "$work"
+if [[ ! -d "$work/node_modules/playwright-core" ]]; then
+  (cd "$work" && cp "$src/tests/browser/package.json" "$src/tests/browser/package-lock.json" . && npm ci --no-audit --no-fund)
+fi
+cp "$src/tests/browser/view3d.mjs" "$work/"
+dsm="$src/../shared/data/dsm/athens/DSM.tif"
+tmp=$(mktemp -d)
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+domain=$(( 150 + RANDOM % 50 ))
+python3 - "$tmp" "$port" "$domain" "$src" "$dsm" <<'PY'
+import json, sys
+tmp, port, domain, src, dsm = sys.argv[1:6]
+# A 6 x 6 grid of two-way streets of two lanes each way around the DSM's centre (WGS84),
+# 60 m blocks; the simulated edge observes seg-0..seg-3, the hub infers the rest.
+lon0, lat0, dlon, dlat, side = 23.7380, 38.00305, 0.00068, 0.00054, 6
+feats, n = [], 0
+def street(a, b):
+    global n
+    feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[lon0 + a[0] * dlon, lat0 + a[1] * dlat], [lon0 + b[0] * dlon, lat0 + b[1] * dlat]]},
+                  "properties": {"id": f"seg-{n}", "from": f"n{a[0]}{a[1]}", "to": f"n{b[0]}{b[1]}", "name": f"Street {n}", "oneway": True, "lanes": 2}})
+    n += 1
+for i in range(side):
+    for j in range(side):
+        for di, dj in ((1, 0), (0, 1)):
+            if i + di < side and j + dj < side:
+                street((i, j), (i + di, j + dj)); street((i + di, j + dj), (i, j))
+json.dump({"type": "FeatureCollection", "features": feats}, open(f"{tmp}/roads.geojson", "w"))
+open(f"{tmp}/hub.yaml", "w").write(f"""id: hub-view3d
+site: {{name: athens, crs_epsg: 2100, origin: [477000, 4206050, 100]}}
+http: {{bind_address: 127.0.0.1, port: {port}, anonymous_scope: objects}}
+database: {{path: {tmp}/hub.sqlite3}}
+cameras: [{{id: sim-0, name: Simulated camera, position: [0, -45]}}, {{id: sky-0, role: sky, position: [40, 60]}}]
+road_graph: {tmp}/roads.geojson
+scene: {{dsm: {dsm}}}
+clouds: {{update_period_s: 1, cell_m: 100, margin_m: 1500}}
+traffic: {{update_period_s: 2}}
+dds: {{domain_id: {domain}}}
+""")
+PY
+"$bin/livemap-hub" --config "$tmp/hub.yaml" > "$tmp/hub.log" 2>&1 & hub=$!
+"$bin/livemap-bench" edge-sim --camera sim-0 --domain "$domain" --outbox-dir "$tmp/outbox" --rate 4 --segments 4 --objects 12 > "$tmp/sim.log" 2>&1 & sim=$!
+sky_data="$src/../shared/data/sky/wsiseg"
+"$bin/livemap-edge" --config "$src/config/cameras/wsiseg-sky.yaml" --set id=sky-0 --set "source.uri=$sky_data/images" \
+  --set source.fps_override=4 --set sky.analysis_period_s=0.25 --set sky.window_s=10 --set "sky.valid_mask=$sky_data/mask_cam.png" \
+  --set "outbox.dir=$tmp/outbox" --set "dds.domain_id=$domain" > "$tmp/sky.log" 2>&1 & sky=$!
+trap 'kill $sim $sky $hub 2>/dev/null || true; wait 2>/dev/null || true; cp "$tmp/hub.log" "$work/hub.log" 2>/dev/null || true; rm -rf "$tmp"' EXIT
+for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
+# Wait for the edge's segments, an inference update that fills the rest, and a cloud field.
+for _ in $(seq 150); do
+  [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"inferred"' | wc -l) -ge 8 ]] && break; sleep 0.2
+done
+for _ in $(seq 150); do curl -sf "http://127.0.0.1:$port/api/v1/clouds" >/dev/null && break; sleep 0.2; done
+node "$work/${LIVEMAP_VIEW3D_SCRIPT:-view3d.mjs}" "http://127.0.0.1:$port/" "$work"

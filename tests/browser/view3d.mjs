@@ -1,0 +1,122 @@
+// The 3D view in headless Chromium (WebGL through SwiftShader): terrain from the DSM, live
+// objects at their projected screen positions, camera frusta and coverage, synthesized agents
+// and clouds, checked from the page's state and from a screenshot's pixels; then the frame
+// times at 1400 × 900 with 1000 synthesized agents. Prints one JSON line with the figures.
+import { chromium } from 'playwright-core';
+import assert from 'node:assert/strict';
+
+const [url, work] = process.argv.slice(2);
+const browser = await chromium.launch({
+  executablePath: '/usr/bin/chromium',
+  args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--disable-quic',
+         '--no-first-run', '--disable-background-networking'],
+});
+const out = {};
+try {
+  // The panel is 320 px: the 3D canvas is 1400 × 900.
+  const page = await browser.newPage({ viewport: { width: 1720, height: 900 } });
+  const errors = [];
+  page.on('pageerror', e => { errors.push(String(e)); console.error('page error:', String(e)); });
+  page.on('console', m => {
+    if (process.env.LIVEMAP_DEBUG) console.error('page:', m.text());
+    if (m.type() === 'error' && !m.text().startsWith('Failed to load resource')) errors.push(m.text());
+  });
+  // Failed requests, but for the cloud field before a sky camera's first window (404 by design).
+  page.on('response', r => { if (r.status() >= 400 && !r.url().endsWith('/api/v1/clouds')) errors.push(`${r.status()} ${r.url()}`); });
+  await page.goto(url + '#view=3d');
+  await page.waitForFunction(() => window.livemap3d && window.livemap3d.state().ready, null, { timeout: 60000 });
+  try {
+    await page.waitForFunction(() => {
+      const s = window.livemap3d.state();
+      return s.objects >= 1 && Object.keys(s.objectScreen).length >= 1 && s.agents >= 5 && s.clouds.visible && s.frusta >= 1;
+    }, null, { timeout: 60000 });
+  } catch (e) {
+    console.error('3D view state:', JSON.stringify(await page.evaluate(() => window.livemap3d.state())));
+    throw e;
+  }
+  await page.waitForTimeout(1500);
+  const s = await page.evaluate(() => window.livemap3d.state());
+  out.renderer = s.renderer;
+  out.canvas = s.canvas;
+  out.terrain = s.terrain;
+  out.frusta = s.frusta;
+  out.coverage = s.coverage;
+  out.objects = s.objects;
+  out.agents = s.agents;
+  out.clouds = s.clouds;
+  assert.match(s.renderer, /SwiftShader/i, 'software WebGL');
+  assert.deepEqual(s.canvas, [1400, 900]);
+  assert.equal(s.terrain.plane, false, 'terrain from the DSM');
+  assert.equal(s.terrain.tiles, 16);
+  assert.ok(s.coverage >= 1, 'camera coverage drawn');
+
+  // Pixels of a frame the page draws and reads back at once (gl.readPixels).
+  await page.screenshot({ path: `${work}/view3d.png`, clip: { x: 0, y: 0, width: 1400, height: 900 } });
+  const pix = await page.evaluate(() => {
+    // The objects are checked on a frame without the clouds (which whiten what they cover);
+    // the clouds by how many pixels the same view changes with them.
+    const cap = window.livemap3d.debug.capture({ clouds: false });
+    const withClouds = window.livemap3d.debug.capture({ clouds: true }).rgba;
+    const c = { width: cap.width, height: cap.height }, img = cap.rgba;
+    let clouded = 0, all = 0;
+    for (let i = 0; i < img.length; i += 4 * 97) { all += 1; if (Math.abs(img[i] - withClouds[i]) + Math.abs(img[i + 2] - withClouds[i + 2]) > 12) clouded += 1; }
+    const px = (x, y) => { const i = 4 * (y * c.width + x); return [img[i], img[i + 1], img[i + 2]]; };
+    const near = (a, b, tol) => a.every((v, i) => Math.abs(v - b[i]) <= tol);
+    const bg = [0xcf, 0xd8, 0xe3];
+    let terrain = 0, total = 0;
+    // The middle of the lower half (the view looks down on the DSM's centre).
+    for (let y = Math.round(c.height * 0.5); y < c.height * 0.9; y += 10) {
+      for (let x = Math.round(c.width * 0.25); x < c.width * 0.75; x += 10) { total += 1; if (!near(px(x, y), bg, 6)) terrain += 1; }
+    }
+    // A live object: its class colour (drawn unlit) within 3 px of where the page projects it.
+    const colours = { person: [0x6a, 0x3d, 0x9a], car: [0xe3, 0x1a, 0x1c], bicycle: [0x1f, 0x78, 0xb4], unknown: [0x66, 0x66, 0x66] };
+    // Only figures in the open can be seen from above (the simulated edge's objects drive a
+    // circle that passes under roofs); a building in front may still hide some of those.
+    let onScreen = 0, open = 0, found = 0;
+    const samples = [];
+    for (const [id, [cx, cy, inOpen]] of Object.entries(cap.objectScreen)) {
+      if (cx < 3 || cy < 3 || cx > c.width - 4 || cy > c.height - 4) continue;
+      onScreen += 1;
+      if (!inOpen) continue;
+      open += 1;
+      const cls = window.livemapData.objects.get(id)?.feature.properties.class;
+      const want = colours[cls] || colours.unknown;
+      let hit = false;
+      for (let dy = -3; dy <= 3 && !hit; ++dy) for (let dx = -3; dx <= 3 && !hit; ++dx) if (near(px(cx + dx, cy + dy), want, 40)) hit = true;
+      if (hit) found += 1;
+      else samples.push([cls, cx, cy, px(cx, cy)]);
+    }
+    return { terrainShare: terrain / total, onScreen, open, found, samples: samples.slice(0, 6), clouded: clouded / all };
+  });
+  out.terrain_share_centre = Math.round(pix.terrainShare * 1000) / 1000;
+  out.objects_on_screen = pix.onScreen;
+  out.objects_in_open = pix.open;
+  out.clouded_share = Math.round(pix.clouded * 1000) / 1000;
+  assert.ok(pix.clouded > 0.05, `clouds change only ${pix.clouded} of the pixels`);
+  out.objects_found_in_pixels = pix.found;
+  assert.ok(pix.terrainShare > 0.95, `terrain covers ${pix.terrainShare} of the middle of the lower half`);
+  assert.ok(pix.found >= 1, `no live object found at its projected position (${pix.onScreen} on screen, ${pix.open} in the open; missed: ${JSON.stringify(pix.samples)})`);
+
+  // 1000 synthesized agents: scale the inferred densities until there are, then time frames.
+  const scale = await page.evaluate(async () => {
+    const d = window.livemap3d.debug;
+    for (let k = 0; k < 40; ++k) {
+      const n = window.livemap3d.state().agents;
+      if (n >= 1000) break;
+      d.densityScale *= Math.min(3, Math.max(1.05, 1000 / Math.max(1, n)));
+      await new Promise(r => setTimeout(r, 1200));
+    }
+    return d.densityScale;
+  });
+  await page.evaluate(() => window.livemap3d.show());  // restarts the frame-time record
+  await page.waitForTimeout(6000);
+  const t = await page.evaluate(() => window.livemap3d.state());
+  await page.screenshot({ path: `${work}/view3d-1000-agents.png`, clip: { x: 0, y: 0, width: 1400, height: 900 } });
+  out.load = { density_scale: Math.round(scale * 100) / 100, agents: t.agents, frames: t.frames, frame_ms: t.frameMs,
+               fps_mean: t.frameMs.mean ? Math.round(10000 / t.frameMs.mean) / 10 : null };
+  assert.ok(t.agents >= 900, `only ${t.agents} agents`);
+  assert.deepEqual(errors, [], 'page errors');
+  console.log(JSON.stringify(out));
+} finally {
+  await browser.close();
+}
