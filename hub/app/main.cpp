@@ -17,6 +17,7 @@
 #include "hub/app/backtest_cli.hpp"
 #include "hub/app/backup_cli.hpp"
 #include "hub/app/graph_cli.hpp"
+#include "hub/app/streets_cli.hpp"
 #include "hub/app/hub_runner.hpp"
 #include "hub/app/token_cli.hpp"
 #include "hub/graph/road_graph.hpp"
@@ -30,6 +31,8 @@ int main(int argc, char** argv) {
   auto* backtest_cmd = hub::add_backtest_command(app, backtest);
   hub::GraphCliOptions graph;
   auto* graph_cmd = hub::add_graph_command(app, graph);
+  hub::StreetsCliOptions streets;
+  auto* streets_cmd = hub::add_streets_command(app, streets);
   hub::BackupCliOptions backup;
   auto* backup_cmd = hub::add_backup_command(app, backup);
   hub::TokenCliOptions token;
@@ -38,6 +41,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (backtest_cmd->parsed()) return hub::run_backtest_command(backtest);
   if (graph_cmd->parsed()) return hub::run_graph_command(graph);
+  if (streets_cmd->parsed()) return hub::run_streets_command(streets);
   if (backup_cmd->parsed()) return hub::run_backup_command(backup);
   if (token_cmd->parsed()) return hub::run_token_command(token);
   int exit_code = 0;

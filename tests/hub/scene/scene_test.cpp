@@ -1,6 +1,7 @@
 // hub/scene: the terrain pyramid's geometry and values, the shaded relief's tiles, the lon/lat
 // affine, and the /api/v1/scene routes, on synthetic grids and on the real Athens DSM.
 #include "hub/scene/scene.hpp"
+#include "hub/scene/streets.hpp"
 
 #include <cmath>
 #include <cstring>
@@ -249,6 +250,84 @@ TEST(Scene, ACorruptDsmIsRefusedByName) {
   ASSERT_FALSE(s);
   EXPECT_NE(s.error().message.find("scene.dsm"), std::string::npos) << s.error().message;
   std::filesystem::remove(bad);
+}
+
+}  // namespace
+}  // namespace livemap::hub
+
+namespace livemap::hub {
+namespace {
+
+// A 200 m square at 1 m: 10 m high blocks between four streets each way, 10 m wide, centred on
+// x, y = 25, 75, 125, 175 (site frame, the raster's north-west node at (0, 199)).
+std::pair<geo::Dsm, geo::Dsm> street_grid() {
+  std::vector<float> dsm, dem;
+  auto street = [](double v) { return std::fmod(v, 50.0) >= 20 && std::fmod(v, 50.0) < 30; };
+  for (int j = 0; j < 200; ++j) {
+    for (int i = 0; i < 200; ++i) {
+      const double x = i, y = 199 - j;
+      dem.push_back(2.0f);
+      dsm.push_back(street(x) || street(y) ? 2.3f : 12.0f);
+    }
+  }
+  return {*geo::Dsm::from_grid(200, 200, 0, 199, 1, -1, dsm), *geo::Dsm::from_grid(200, 200, 0, 199, 1, -1, dem)};
+}
+
+TEST(Streets, AGridOfStreetsBetweenBlocksBecomesItsCentreLinesAndCrossings) {
+  auto [dsm, dem] = street_grid();
+  auto g = streets_from_surface(dsm, dem);
+  ASSERT_TRUE(g) << g.error().message;
+  // Four lines each way: 16 crossings, 3 streets between crossings and 2 to the edge per line.
+  EXPECT_EQ(g->streets.size(), 40u);
+  std::vector<int> degree(g->nodes.size(), 0);
+  for (const Street& s : g->streets) {
+    ++degree[static_cast<std::size_t>(s.from)];
+    ++degree[static_cast<std::size_t>(s.to)];
+    EXPECT_NEAR(s.width_m, 10, 2);
+    // Every street runs along a street's centre line.
+    for (const auto& p : s.line) {
+      const double dx = std::fabs(std::fmod(p.x(), 50.0) - 24.5), dy = std::fabs(std::fmod(p.y(), 50.0) - 24.5);
+      EXPECT_LT(std::min(dx, dy), 1.6) << p.transpose();
+    }
+  }
+  int crossings = 0, edge_ends = 0;
+  for (std::size_t n = 0; n < g->nodes.size(); ++n) {
+    if (degree[n] == 4) {
+      ++crossings;
+      const auto& p = g->nodes[n];
+      EXPECT_NEAR(std::fmod(p.x(), 50.0), 24.5, 2) << p.transpose();
+      EXPECT_NEAR(std::fmod(p.y(), 50.0), 24.5, 2) << p.transpose();
+    }
+    if (g->node_at_edge[n]) ++edge_ends;
+  }
+  EXPECT_EQ(crossings, 16);
+  EXPECT_EQ(edge_ends, 16);
+}
+
+TEST(Streets, ACourtyardAndANarrowGapAreNotStreets) {
+  auto [dsm, dem] = street_grid();
+  std::vector<float> z;
+  for (int j = 0; j < 200; ++j) {
+    for (int i = 0; i < 200; ++i) {
+      float v = dsm.node(i, j);
+      // A 12 m courtyard inside the block at x 30-70, y 130-170, and a 2 m gap through a block.
+      if (i >= 44 && i < 56 && 199 - j >= 144 && 199 - j < 156) v = 2.1f;
+      if (i >= 100 && i < 102 && 199 - j >= 30 && 199 - j < 70) v = 2.1f;
+      z.push_back(v);
+    }
+  }
+  auto with = geo::Dsm::from_grid(200, 200, 0, 199, 1, -1, z);
+  auto g = streets_from_surface(*with, dem);
+  ASSERT_TRUE(g);
+  EXPECT_EQ(g->streets.size(), 40u);
+}
+
+TEST(Streets, RastersOnDifferentGridsAreRefused) {
+  auto [dsm, dem] = street_grid();
+  auto other = geo::Dsm::from_grid(100, 100, 0, 99, 1, -1, std::vector<float>(100 * 100, 2.0f));
+  auto g = streets_from_surface(dsm, *other);
+  ASSERT_FALSE(g);
+  EXPECT_NE(g.error().message.find("same grid"), std::string::npos);
 }
 
 }  // namespace
