@@ -60,4 +60,4 @@ for _ in $(seq 150); do
   [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"inferred"' | wc -l) -ge 8 ]] && break; sleep 0.2
 done
 for _ in $(seq 150); do curl -sf "http://127.0.0.1:$port/api/v1/clouds" >/dev/null && break; sleep 0.2; done
-node "$work/${LIVEMAP_VIEW3D_SCRIPT:-view3d.mjs}" "http://127.0.0.1:$port/" "$work"
+node "$work/view3d.mjs" "http://127.0.0.1:$port/" "$work"

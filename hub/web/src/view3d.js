@@ -375,7 +375,6 @@ const debug = {
     return { width: w, height: h, rgba, objectScreen: { ...screen } };
   },
   pixelRatio(r) { renderer.setPixelRatio(r); resize(); },
-  wire(on) { groups.terrain.children.forEach(m => { m.material.wireframe = on; }); },
 };
 
 function buildSynth() {
