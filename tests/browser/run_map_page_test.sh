@@ -35,14 +35,7 @@ traffic: {{update_period_s: 2}}
 dds: {{domain_id: {domain}}}
 """)
 PY
-"$bin/livemap-hub" --config "$tmp/hub.yaml" > "$tmp/hub.log" 2>&1 & hub=$!
-"$bin/livemap-bench" edge-sim --camera sim-0 --domain "$domain" --outbox-dir "$tmp/outbox" --rate 4 --segments 4 --objects 12 > "$tmp/sim.log" 2>&1 & sim=$!
-sky_data="$src/../shared/data/sky/wsiseg"
-"$bin/livemap-edge" --config "$src/config/cameras/wsiseg-sky.yaml" --set id=sky-0 --set "source.uri=$sky_data/images" \
-  --set source.fps_override=4 --set sky.analysis_period_s=0.25 --set sky.window_s=10 --set "sky.valid_mask=$sky_data/mask_cam.png" \
-  --set "outbox.dir=$tmp/outbox" --set "dds.domain_id=$domain" > "$tmp/sky.log" 2>&1 & sky=$!
-trap 'kill $sim $sky $hub 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
-for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
+source "$src/tests/browser/site.sh"
 # Wait until the simulated edge's segments reached the hub.
 for _ in $(seq 150); do
   [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"observed"' | wc -l) -ge 4 ]] && break; sleep 0.2

@@ -29,11 +29,8 @@ const camera = new THREE.PerspectiveCamera(50, 1, 1, 20000);
 const controls = new MapControls(camera, renderer.domElement);
 controls.maxPolarAngle = Math.PI * 0.47;
 controls.enableDamping = false;
-scene3.add(new THREE.HemisphereLight(0xf4f6ff, 0x5b5142, 1.6));
-const sun = new THREE.DirectionalLight(0xffffff, 1.8);
-sun.position.set(-300, -200, 500);
-scene3.add(sun);
-const sunDir = sun.position.clone().normalize();
+// Every material is unlit; the terrain's light (from the south-west, high) is baked in.
+const sunDir = new THREE.Vector3(-300, -200, 500).normalize();
 
 let active = false, started = false;
 let toSite = null;               // [lon, lat] -> [x, y]
@@ -64,7 +61,7 @@ async function buildGround(meta) {
   const [x0, y0, x1, y1] = meta.extent_site;
   if (!meta.available) {
     const g = new THREE.PlaneGeometry(x1 - x0, y1 - y0);
-    const m = new THREE.Mesh(g, new THREE.MeshLambertMaterial({ color: 0xe9e6dc }));
+    const m = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ color: 0xe9e6dc }));
     m.position.set((x0 + x1) / 2, (y0 + y1) / 2, meta.ground_z || 0);
     groups.terrain.add(m);
     counts.terrainTiles = 1;
