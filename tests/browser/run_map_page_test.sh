@@ -36,10 +36,6 @@ dds: {{domain_id: {domain}}}
 """)
 PY
 source "$src/tests/browser/site.sh"
-# Wait until the simulated edge's segments reached the hub.
-for _ in $(seq 150); do
-  [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"observed"' | wc -l) -ge 4 ]] && break; sleep 0.2
-done
-# ... and the sky camera's first window made a cloud field.
-for _ in $(seq 150); do curl -sf "http://127.0.0.1:$port/api/v1/clouds" >/dev/null && break; sleep 0.2; done
+wait_for_segments observed 4   # the edge's segments
+wait_for_clouds
 node "$work/map_page.mjs" "http://127.0.0.1:$port/" "$work/map_page.png"

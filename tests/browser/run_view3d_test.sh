@@ -48,9 +48,6 @@ dds: {{domain_id: {domain}}}
 """)
 PY
 source "$src/tests/browser/site.sh"
-# Wait for the edge's segments, an inference update that fills the rest, and a cloud field.
-for _ in $(seq 150); do
-  [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o '"status":"inferred"' | wc -l) -ge 8 ]] && break; sleep 0.2
-done
-for _ in $(seq 150); do curl -sf "http://127.0.0.1:$port/api/v1/clouds" >/dev/null && break; sleep 0.2; done
+wait_for_segments inferred 8   # the edge's segments and an inference update over the rest
+wait_for_clouds
 node "$work/view3d.mjs" "http://127.0.0.1:$port/" "$work"

@@ -10,3 +10,13 @@ sky_data="$src/../shared/data/sky/wsiseg"
   --set "outbox.dir=$tmp/outbox" --set "dds.domain_id=$domain" > "$tmp/sky.log" 2>&1 & sky=$!
 trap 'kill $sim $sky $hub 2>/dev/null || true; wait 2>/dev/null || true; cp "$tmp/hub.log" "$work/hub.log" 2>/dev/null || true; rm -rf "$tmp"' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
+# Waits (up to 30 s) until at least $2 segments have status $1.
+wait_for_segments() {
+  for _ in $(seq 150); do
+    [[ $(curl -sf "http://127.0.0.1:$port/api/v1/segments" | grep -o "\"status\":\"$1\"" | wc -l) -ge "$2" ]] && return; sleep 0.2
+  done
+}
+# Waits (up to 30 s) for the sky camera's first window to make a cloud field.
+wait_for_clouds() {
+  for _ in $(seq 150); do curl -sf "http://127.0.0.1:$port/api/v1/clouds" >/dev/null && return; sleep 0.2; done
+}
