@@ -7,16 +7,9 @@
 # playwright-core from the npm registry (installed here). Screenshots land in WORK.
 set -euo pipefail
 bin="$1"; src="$2"; work="$3"
-[[ -x /usr/bin/chromium ]] || { echo "chromium is not installed (LIVEMAP_WITH_BROWSER=1 boards/common/install-deps.sh)"; exit 1; }
-mkdir -p "$work"
-if [[ ! -d "$work/node_modules/playwright-core" ]]; then
-  (cd "$work" && cp "$src/tests/browser/package.json" "$src/tests/browser/package-lock.json" . && npm ci --no-audit --no-fund)
-fi
+source "$src/tests/browser/prepare.sh"
 cp "$src/tests/browser/view3d.mjs" "$work/"
 dsm="$src/../shared/data/dsm/athens/DSM.tif"
-tmp=$(mktemp -d)
-port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
-domain=$(( 150 + RANDOM % 50 ))
 python3 - "$tmp" "$port" "$domain" "$src" "$dsm" <<'PY'
 import json, sys
 tmp, port, domain, src, dsm = sys.argv[1:6]

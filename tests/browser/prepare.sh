@@ -1,0 +1,10 @@
+# Sourced first by the browser tests, with $bin, $src and $work set: checks for Debian's
+# Chromium, installs playwright-core into $work (once) and picks a free port and DDS domain.
+[[ -x /usr/bin/chromium ]] || { echo "chromium is not installed (LIVEMAP_WITH_BROWSER=1 boards/common/install-deps.sh)"; exit 1; }
+mkdir -p "$work"
+if [[ ! -d "$work/node_modules/playwright-core" ]]; then
+  (cd "$work" && cp "$src/tests/browser/package.json" "$src/tests/browser/package-lock.json" . && npm ci --no-audit --no-fund)
+fi
+tmp=$(mktemp -d)
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+domain=$(( 150 + RANDOM % 50 ))
