@@ -120,21 +120,16 @@ livemap_test(NAME common/geometry/raycast_test SOURCES common/geometry/raycast_t
 livemap_test(NAME common/pointcloud/las_test SOURCES common/pointcloud/las_test.cpp DEPS livemap_pointcloud)
 livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp DEPS livemap_geometry TIMEOUT 900)
 
-# The scenario simulator (tests/sim): real trajectories through real calibrated cameras.
-livemap_library(NAME livemap_sim
-  SOURCES sim/scene.cpp
-  PUBLIC_DEPS livemap_core livemap_geometry livemap_edge_perception Eigen3::Eigen)
-
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
-    bench/bench_fusion.cpp bench/bench_fusion_load.cpp bench/bench_scene.cpp
-  DEPS livemap_sim livemap_hub_scene livemap_hub_api livemap_hub_fusion livemap_hub_live livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+    bench/bench_fusion.cpp bench/bench_fusion_load.cpp bench/bench_scene.cpp bench/bench_city.cpp
+  DEPS livemap_edge_sim livemap_hub_scene livemap_hub_api livemap_hub_fusion livemap_hub_live livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # fusion-load writes the wire types itself (one participant for every simulated camera).
 target_link_libraries(livemap-bench PRIVATE livemap_wire CycloneDDS::ddsc)
 target_include_directories(livemap-bench PRIVATE ${LIVEMAP_WIRE_INCLUDE})
-add_dependencies(livemap-bench livemap-hub)
+add_dependencies(livemap-bench livemap-hub livemap-edge)
 add_test(NAME bench/georef_smoke COMMAND livemap-bench georef --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif
          --width 320 --height 180 --rays 2000 --reference-rays 100 --repeats 1 --json)
 set_tests_properties(bench/georef_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
@@ -162,7 +157,7 @@ add_test(NAME bench/surfaces_smoke COMMAND livemap-bench surfaces --las ${PROJEC
 set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"icp_million\":\\{.*\"known_motion\":\\{.*\"worst_error_deg\".*\"rasterize\":\\{.*\"rasterize_points_per_s\"")
 livemap_test(NAME hub/fusion/fusion_scene_test SOURCES hub/fusion/fusion_scene_test.cpp
-  DEPS livemap_sim nlohmann_json::nlohmann_json LABELS integration bench dds TIMEOUT 300)
+  DEPS livemap_edge_sim nlohmann_json::nlohmann_json LABELS integration bench dds TIMEOUT 300)
 add_dependencies(test_hub_fusion_fusion_scene_test livemap-bench)
 add_test(NAME bench/fusion_load_smoke COMMAND livemap-bench fusion-load --cameras 4 --objects 10 --seconds 4 --warmup 3 --json)
 set_tests_properties(bench/fusion_load_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120

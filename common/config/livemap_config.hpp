@@ -34,7 +34,7 @@ struct DdsConfig {
   std::filesystem::path security_dir;  // DDS Security identity and documents; empty: unsecured
 };
 
-enum class SourceKind { kFile, kUrl, kImages, kV4l2, kLibcamera };
+enum class SourceKind { kFile, kUrl, kImages, kV4l2, kLibcamera, kSimulated };
 enum class CameraRole { kStreet, kSky };
 
 enum class PixelFormat { kAuto, kYuyv, kMjpeg };
@@ -48,6 +48,8 @@ struct SourceConfig {
   PixelFormat format = PixelFormat::kAuto;  // v4l2: what to ask the driver for
   int width = 0, height = 0;                // v4l2/libcamera: 0 takes the camera's image size
   int buffers = 4;                          // v4l2: mmap buffers
+  std::filesystem::path scenario;           // simulated: the scenario file (ScenarioConfig)
+  double epoch_unix_s = 0;                  // simulated: the scenario's time zero; 0: the start of this UTC hour
 };
 
 struct ImageSize {
@@ -357,6 +359,40 @@ struct SceneConfig {
   std::filesystem::path dsm;   // GeoTIFF in the site CRS; empty: a ground plane
   int tile_samples = 65;       // samples along a terrain tile's side (edges shared with neighbours)
   int relief_cache_tiles = 4096;
+  std::filesystem::path truth_file;  // a simulated city's truth per segment (livemap-bench city); empty: none
+};
+
+// A simulated city (`source.kind: simulated`, `livemap-bench city`): the road graph its
+// vehicles drive and its pedestrians walk (edge/sim/network.hpp), the surfaces they stand on
+// and hide behind, and how a camera's detector sees them.
+struct ScenarioTrafficConfig {
+  double entry_flow_vph = 300;
+  double entry_flow_spread = 0.5;
+  double interior_trips_vph = 600;
+  double trip_end_share = 0.06;
+  double straight_weight = 3;
+  double speed_limit_mps = 13.9;
+  int pedestrians = 150;
+};
+
+struct ScenarioDetectionConfig {
+  double miss_rate = 0.08;
+  double pixel_noise_px = 1.5;
+  double pixel_noise_share = 0.02;
+  double false_alarms_per_frame = 0.05;
+};
+
+struct ScenarioConfig {
+  std::string name;
+  SiteConfig site;
+  std::filesystem::path road_graph;   // GeoJSON, as the hub reads it
+  std::filesystem::path ground;       // DEM GeoTIFF: heights the agents stand on; empty: z = 0
+  std::filesystem::path surface;      // DSM GeoTIFF: what hides them from the cameras; empty: nothing
+  int seed = 1;
+  double step_s = 0.1;
+  double warmup_s = 600;              // simulated before time zero, so that the streets are full at the start
+  ScenarioTrafficConfig traffic;
+  ScenarioDetectionConfig detection;
 };
 
 struct HubConfig {
@@ -406,11 +442,14 @@ const Schema<SiteConfig>& site_schema();
 const Schema<CameraConfig>& camera_schema();
 const Schema<BoardProfile>& board_schema();
 const Schema<HubConfig>& hub_schema();
+const Schema<ScenarioConfig>& scenario_schema();
 
 Result<CameraConfig> load_camera(const std::filesystem::path& file,
                                  const std::vector<std::string>& overrides = {});
 Result<HubConfig> load_hub(const std::filesystem::path& file,
                            const std::vector<std::string>& overrides = {});
+
+Result<ScenarioConfig> load_scenario(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
 
 Result<BoardProfile> load_board(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
 

@@ -55,11 +55,15 @@ const Schema<SourceConfig>& source_schema() {
     s.choice(&SourceConfig::kind,
              ChoiceOpts<SourceKind>{.key = "kind",
                                     .choices = {{"file", SourceKind::kFile}, {"url", SourceKind::kUrl}, {"images", SourceKind::kImages},
-                                                {"v4l2", SourceKind::kV4l2}, {"libcamera", SourceKind::kLibcamera}},
+                                                {"v4l2", SourceKind::kV4l2}, {"libcamera", SourceKind::kLibcamera}, {"simulated", SourceKind::kSimulated}},
                                     .def = SourceKind::kFile,
-                                    .description = "Capture backend: a video file, a stream URL (RTSP/HTTP), a directory of still images (sky cameras; fps_override or 1 Hz), a V4L2 device or a libcamera camera."});
-    s.text(&SourceConfig::uri, {.key = "uri", .required = true, .max_length = 1024,
-                                .description = "File path, stream URL, /dev/videoN, or libcamera camera id. Relative file paths are taken from the config file's directory."});
+                                    .description = "Capture backend: a video file, a stream URL (RTSP/HTTP), a directory of still images (sky cameras; fps_override or 1 Hz), a V4L2 device, a libcamera camera, or a simulated city (`scenario`: the detections this camera's detector would give of the scenario's agents, no pixels)."});
+    s.text(&SourceConfig::uri, {.key = "uri", .def = "", .max_length = 1024,
+                                .description = "File path, stream URL, /dev/videoN, or libcamera camera id (required but for kind simulated)."});
+    s.path(&SourceConfig::scenario, {.key = "scenario", .def = "", .must_exist = true,
+                                     .description = "kind simulated: the scenario file (the scenario reference below)."});
+    s.number(&SourceConfig::epoch_unix_s, {.key = "epoch_unix_s", .unit = "s", .min = 0, .max = 1e11, .def = 0,
+                                           .description = "kind simulated: the scenario's time zero (Unix time); every process of one scenario (its cameras, `livemap-bench city`) must share it. 0: the start of the current UTC hour."});
     s.number(&SourceConfig::fps_override, {.key = "fps_override", .unit = "Hz", .min = 0, .max = 1000, .def = 0,
                                            .description = "Frame rate to assume instead of the source's header (0: trust the source)."});
     s.choice(&SourceConfig::format,
@@ -75,6 +79,13 @@ const Schema<SourceConfig>& source_schema() {
     s.flag(&SourceConfig::loop, {.key = "loop", .def = false, .description = "Files: start again at the end (replay demos)."});
     s.flag(&SourceConfig::real_time, {.key = "real_time", .def = true,
                                       .description = "Files: decode at the frame rate rather than as fast as possible."});
+    s.check([](const SourceConfig& c, const std::string&, const auto& fail) {
+      if (c.kind == SourceKind::kSimulated) {
+        if (c.scenario.empty()) fail("scenario", "is required for kind simulated");
+      } else if (c.uri.empty()) {
+        fail("uri", "is required");
+      }
+    });
     return s;
   }();
   return schema;
@@ -875,6 +886,58 @@ const Schema<NgsiLdConfig>& ngsi_ld_schema() {
   return schema;
 }
 
+const Schema<ScenarioConfig>& scenario_schema() {
+  static const Schema<ScenarioConfig> schema = [] {
+    Schema<ScenarioTrafficConfig> t("traffic", "The simulated traffic (edge/sim/network.hpp).");
+    t.number(&ScenarioTrafficConfig::entry_flow_vph, {.key = "entry_flow_vph", .unit = "veh/h", .min = 0, .max = 5000, .def = 300,
+                                                      .description = "Mean arrival rate of vehicles at each source node of the graph (Poisson)."});
+    t.number(&ScenarioTrafficConfig::entry_flow_spread, {.key = "entry_flow_spread", .min = 0, .max = 2, .def = 0.5,
+                                                         .description = "Log-normal spread of the sources' rates around the mean."});
+    t.number(&ScenarioTrafficConfig::interior_trips_vph, {.key = "interior_trips_vph", .unit = "veh/h", .min = 0, .max = 50000, .def = 600,
+                                                          .description = "Vehicles starting their trip inside the network, in all (at random points, by length)."});
+    t.number(&ScenarioTrafficConfig::trip_end_share, {.key = "trip_end_share", .min = 0, .max = 1, .def = 0.06,
+                                                      .description = "Probability that a trip ends on the segment after each junction passed."});
+    t.number(&ScenarioTrafficConfig::straight_weight, {.key = "straight_weight", .min = 0.01, .max = 100, .def = 3,
+                                                       .description = "How much likelier going straight on (< 30° of turn) is than turning."});
+    t.number(&ScenarioTrafficConfig::speed_limit_mps, {.key = "speed_limit_mps", .unit = "m/s", .min = 1, .max = 40, .def = 13.9,
+                                                       .description = "The fastest segment's desired speed; each segment's is drawn from 0.55-1 (two lanes or more: 0.75-1) of it."});
+    t.number(&ScenarioTrafficConfig::pedestrians, {.key = "pedestrians", .min = 0, .max = 100000, .def = 150,
+                                                   .description = "Pedestrians walking the pavements."});
+    static const auto traffic = t;
+    Schema<ScenarioDetectionConfig> d("detection", "How a simulated camera's detector sees the agents in its view.");
+    d.number(&ScenarioDetectionConfig::miss_rate, {.key = "miss_rate", .min = 0, .max = 1, .def = 0.08,
+                                                   .description = "Share of fully visible agents missed in a frame."});
+    d.number(&ScenarioDetectionConfig::pixel_noise_px, {.key = "pixel_noise_px", .unit = "px", .min = 0, .max = 50, .def = 1.5,
+                                                        .description = "Noise on each box edge (sd), plus pixel_noise_share of the box height."});
+    d.number(&ScenarioDetectionConfig::pixel_noise_share, {.key = "pixel_noise_share", .min = 0, .max = 0.5, .def = 0.02,
+                                                           .description = "Box edge noise (sd) as a share of the box height."});
+    d.number(&ScenarioDetectionConfig::false_alarms_per_frame, {.key = "false_alarms_per_frame", .min = 0, .max = 20, .def = 0.05,
+                                                                .description = "Mean false detections per frame (Poisson), person-sized, at random ground points near the camera."});
+    static const auto detection = d;
+    Schema<ScenarioConfig> s("scenario", "A simulated city: `source.kind: simulated` and `livemap-bench city` read it.");
+    s.text(&ScenarioConfig::name, {.key = "name", .required = true, .max_length = 128, .description = "Scenario name."});
+    s.object(&ScenarioConfig::site, site_schema(), {.key = "site", .required = true, .description = "The site (the hub's and the cameras')."});
+    s.path(&ScenarioConfig::road_graph, {.key = "road_graph", .required = true, .must_exist = true,
+                                         .description = "The road graph (GeoJSON, as the hub's road_graph) the vehicles drive and the pedestrians walk."});
+    s.path(&ScenarioConfig::ground, {.key = "ground", .def = "", .must_exist = true,
+                                     .description = "DEM GeoTIFF in the site's CRS: the height the agents stand on; empty: z = 0."});
+    s.path(&ScenarioConfig::surface, {.key = "surface", .def = "", .must_exist = true,
+                                      .description = "DSM GeoTIFF in the site's CRS: buildings and trees that hide agents from a camera; empty: nothing hides them."});
+    s.number(&ScenarioConfig::seed, {.key = "seed", .min = 0, .max = 2147483647, .def = 1, .description = "Random seed: the same seed gives the same traffic."});
+    s.number(&ScenarioConfig::step_s, {.key = "step_s", .unit = "s", .min = 0.02, .max = 1, .def = 0.1, .description = "Simulation step."});
+    s.number(&ScenarioConfig::warmup_s, {.key = "warmup_s", .unit = "s", .min = 0, .max = 7200, .def = 600,
+                                         .description = "Simulated before time zero, so that the streets are full when the cameras start."});
+    s.object(&ScenarioConfig::traffic, traffic, {.key = "traffic", .description = "Vehicles and pedestrians."});
+    s.object(&ScenarioConfig::detection, detection, {.key = "detection", .description = "The simulated detector."});
+    return s;
+  }();
+  return schema;
+}
+
+Result<ScenarioConfig> load_scenario(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
+  return load_file(scenario_schema(), file, overrides);
+}
+
 Result<BoardProfile> load_board(const std::filesystem::path& file, const std::vector<std::string>& overrides) {
   auto b = load_file(board_schema(), file, overrides);
   if (!b) return b;
@@ -894,6 +957,8 @@ const Schema<SceneConfig>& scene_schema() {
                                           .description = "Height samples along a terrain tile's side; neighbouring tiles share their edge samples."});
     s.number(&SceneConfig::relief_cache_tiles, {.key = "relief_cache_tiles", .min = 16, .max = 1'000'000, .def = 4096,
                                                 .description = "Shaded-relief map tiles kept in memory once rendered (about 20-60 KiB each)."});
+    s.path(&SceneConfig::truth_file, {.key = "truth_file", .def = "",
+                                      .description = "A simulated city's truth per segment, as `livemap-bench city --truth-out` writes it (JSON), served at /api/v1/scene/truth for the map's truth layer; read at each request. Empty: no truth (any real site)."});
     s.check([](const SceneConfig& c, const std::string&, const auto& fail) {
       if ((c.tile_samples - 1) % 8 != 0) fail("tile_samples", "must be 8·k + 1 (9, 17, 33, 65, 129, 257)");
     });
@@ -957,7 +1022,7 @@ Result<HubConfig> load_hub(const std::filesystem::path& file, const std::vector<
 }
 
 std::string reference() {
-  return reference_markdown({&camera_schema(), &hub_schema(), &board_schema()}, "livemap configuration reference");
+  return reference_markdown({&camera_schema(), &hub_schema(), &board_schema(), &scenario_schema()}, "livemap configuration reference");
 }
 
 }  // namespace livemap::config

@@ -1,6 +1,9 @@
 #include "common/core/signals.hpp"
 
+#include <algorithm>
+#include <cerrno>
 #include <csignal>
+#include <ctime>
 
 #include <pthread.h>
 
@@ -29,6 +32,18 @@ int TerminationSignals::wait() const {
   while (sigwait(&set, &signo) != 0) {
   }
   return signo;
+}
+
+std::optional<int> TerminationSignals::wait_for(Duration timeout) const {
+  const sigset_t set = termination_set();
+  const auto ns = std::max<int64_t>(0, timeout.count());
+  const timespec ts{static_cast<time_t>(ns / 1'000'000'000), static_cast<long>(ns % 1'000'000'000)};
+  for (;;) {
+    const int signo = sigtimedwait(&set, nullptr, &ts);
+    if (signo > 0) return signo;
+    if (errno == EAGAIN) return std::nullopt;
+    // EINTR: another signal arrived; wait again (the timeout restarts: a shorter one is not needed here)
+  }
 }
 
 }  // namespace livemap

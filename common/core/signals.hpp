@@ -3,6 +3,10 @@
 // runner, then waits here synchronously and stops the runner when a signal arrives.
 #pragma once
 
+#include <optional>
+
+#include "common/core/time.hpp"
+
 namespace livemap {
 
 class TerminationSignals {
@@ -11,6 +15,8 @@ class TerminationSignals {
   TerminationSignals();
   // Waits until one of them is delivered; returns its number.
   int wait() const;
+  // Waits at most `timeout`; the signal's number, or nullopt when none came.
+  std::optional<int> wait_for(Duration timeout) const;
 };
 
 }  // namespace livemap

@@ -1,11 +1,11 @@
 livemap_library(NAME livemap_edge_app
-  SOURCES edge_runner.cpp coverage.cpp georeferencing.cpp sky_stage.cpp sky_cli.cpp street_pipeline.cpp replay.cpp mot_writer.cpp track_id_rotation.cpp
-  PUBLIC_DEPS CLI11::CLI11 livemap_core livemap_config livemap_records livemap_edge_capture livemap_edge_outbox livemap_geometry livemap_edge_sky livemap_edge_perception livemap_edge_tracking livemap_edge_measure livemap_edge_appliance
+  SOURCES edge_runner.cpp coverage.cpp georeferencing.cpp sky_stage.cpp sky_cli.cpp street_pipeline.cpp replay.cpp segments_cli.cpp mot_writer.cpp track_id_rotation.cpp
+  PUBLIC_DEPS CLI11::CLI11 livemap_core livemap_config livemap_records livemap_edge_capture livemap_edge_outbox livemap_geometry livemap_edge_sky livemap_edge_perception livemap_edge_tracking livemap_edge_measure livemap_edge_appliance livemap_hub_graph
   PRIVATE_DEPS fmt::fmt opencv_imgcodecs nlohmann_json::nlohmann_json)
 
 livemap_executable(NAME livemap-edge
   SOURCES main.cpp
-  DEPS livemap_edge_app livemap_dds livemap_cli)
+  DEPS livemap_edge_app livemap_edge_sim livemap_dds livemap_cli)
 
 # The default cloud classifier: trained at build time on WSISEG's annotated all-sky images
 # when ../shared/data is beside the source tree (the data are not copied into the

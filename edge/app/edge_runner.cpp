@@ -36,6 +36,7 @@ EdgeRunner::EdgeRunner(config::CameraConfig config, std::unique_ptr<FrameSource>
                        const Clock& clock, Backoff backoff, const Outbox* outbox, ReliableSink reliable)
     : config_(std::move(config)),
       source_(std::move(source)),
+      feed_(dynamic_cast<const DetectionFeed*>(source_.get())),
       publisher_(publisher),
       clock_(clock),
       backoff_(backoff),
@@ -72,7 +73,9 @@ Status EdgeRunner::configure_street(std::unique_ptr<Georeferencing> georef) {
 
 void EdgeRunner::on_frame(const Frame& frame) {
   if (street_) {
-    auto out = street_->process(frame);
+    std::vector<Detection> given;
+    if (feed_) given = feed_->detections_of(frame.index);
+    auto out = street_->process(frame, feed_ ? &given : nullptr);
     for (const auto& o : out.objects) {
       if (auto st = publisher_.publish(o); !st) log_->debug("ObjectState not sent: {}", st.error().message);
     }
@@ -182,7 +185,7 @@ void EdgeRunner::capture_loop() {
       stats_.on_frame(frame->t_capture_mono, frame->dropped_before);
       if (state_ != EdgeState::kStopping) state_ = EdgeState::kRunning;
     }
-    if (appliance_ && appliance_->snapshot().has_illuminator &&
+    if (appliance_ && appliance_->snapshot().has_illuminator && !frame->image.empty() &&
         (!last_brightness_ || frame->t_capture_mono - *last_brightness_ >= std::chrono::seconds(1))) {
       // Scene brightness for the illuminator, once a second: mean luma of the frame.
       last_brightness_ = frame->t_capture_mono;

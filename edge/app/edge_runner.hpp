@@ -94,6 +94,7 @@ class EdgeRunner {
 
   config::CameraConfig config_;
   std::unique_ptr<FrameSource> source_;
+  const DetectionFeed* feed_ = nullptr;  // the source, when it gives each frame's detections
   RecordPublisher& publisher_;
   const Clock& clock_;
   Backoff backoff_;

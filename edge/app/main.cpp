@@ -13,11 +13,14 @@
 #include "edge/app/edge_runner.hpp"
 #include "edge/app/georeferencing.hpp"
 #include "edge/app/replay.hpp"
+#include "edge/app/segments_cli.hpp"
 #include "edge/app/sky_cli.hpp"
 #include "edge/appliance/appliance.hpp"
 #include "edge/appliance/board.hpp"
 #include "edge/capture/frame_source.hpp"
 #include "edge/outbox/sender.hpp"
+#include "edge/sim/simulated_source.hpp"
+#include "edge/sim/truth_cli.hpp"
 
 int main(int argc, char** argv) {
   using namespace livemap;
@@ -28,10 +31,16 @@ int main(int argc, char** argv) {
   edge::add_sky_commands(app, sky_commands);
   edge::ReplayCommand replay_command;
   edge::add_replay_command(app, replay_command);
+  edge::SegmentsCommand segments_command;
+  edge::add_segments_command(app, segments_command);
+  edge::sim::TruthCommand truth_command;
+  edge::sim::add_truth_command(app, truth_command);
   app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
   if (const int rc = edge::run_sky_commands(sky_commands); rc >= 0) return rc;
   if (const int rc = edge::run_replay_command(replay_command); rc >= 0) return rc;
+  if (const int rc = edge::run_segments_command(segments_command); rc >= 0) return rc;
+  if (const int rc = edge::sim::run_truth_command(truth_command); rc >= 0) return rc;
   int exit_code = 0;
   auto cfg = cli::load_config<config::CameraConfig>(
       start, "livemap-edge", [](const std::string& p, const std::vector<std::string>& o) { return config::load_camera(p, o); },
@@ -57,7 +66,13 @@ int main(int argc, char** argv) {
   config::SourceConfig source_config = cfg->source;
   if (source_config.width == 0) source_config.width = cfg->image.width;    // capture at the calibrated size
   if (source_config.height == 0) source_config.height = cfg->image.height;
-  auto source = edge::make_frame_source(source_config, clock);
+  auto make_source = [&]() -> Result<std::unique_ptr<edge::FrameSource>> {
+    if (source_config.kind != config::SourceKind::kSimulated) return edge::make_frame_source(source_config, clock);
+    auto simulated = edge::sim::SimulatedSource::create(*cfg, clock);  // a city scenario's detections, no pixels
+    if (!simulated) return std::move(simulated).error();
+    return std::unique_ptr<edge::FrameSource>(std::move(*simulated));
+  };
+  auto source = make_source();
   if (!source) {
     logger->critical("{}", source.error().message);
     return 1;

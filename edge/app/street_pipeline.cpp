@@ -114,13 +114,20 @@ MovableObjectEvent StreetPipeline::to_event(const MovableRegion& r) const {
   return e;
 }
 
-FrameOutput StreetPipeline::process(const Frame& frame) {
+FrameOutput StreetPipeline::process(const Frame& frame, const std::vector<Detection>* given) {
   FrameOutput out;
   const double t_s = seconds(frame.t_capture_mono);
   const double dt = last_t_ ? std::clamp(t_s - *last_t_, 0.0, 5.0 / fps_) : 1.0 / fps_;
   last_t_ = t_s;
 
   auto t0 = std::chrono::steady_clock::now();
+  if (given) {
+    ++frames_;
+    detections_ = *given;
+    if (camera_.detector.check_size) size_prior_.apply(detections_, &dropped_by_size_);
+    times_.background = times_.detect = 0;
+    return track_and_measure(frame, t_s, dt, true, std::move(out));
+  }
   std::vector<cv::Rect> tracked;
   for (const auto& b : tracker_.moving_boxes()) {
     tracked.emplace_back(static_cast<int>(b.left), static_cast<int>(b.top), static_cast<int>(b.width + 1), static_cast<int>(b.height + 1));
@@ -146,8 +153,11 @@ FrameOutput StreetPipeline::process(const Frame& frame) {
     }
   }
   times_.detect = run_detector ? ms_since(t0) : 0;
+  return track_and_measure(frame, t_s, dt, run_detector, std::move(out));
+}
 
-  t0 = std::chrono::steady_clock::now();
+FrameOutput StreetPipeline::track_and_measure(const Frame& frame, double t_s, double dt, bool run_detector, FrameOutput out) {
+  auto t0 = std::chrono::steady_clock::now();
   auto fixes = run_detector ? tracker_.georeference(detections_) : std::vector<GroundFix>{};
   times_.georeference = ms_since(t0);
 

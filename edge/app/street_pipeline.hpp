@@ -39,7 +39,9 @@ class StreetPipeline {
   // `georef` must outlive the pipeline. `fps`: the source's frame rate.
   static Result<std::unique_ptr<StreetPipeline>> create(const config::CameraConfig& camera, const Georeferencing& georef, double fps);
 
-  FrameOutput process(const Frame& frame);
+  // `given`: the frame's detections from a DetectionFeed (a simulated camera); the background
+  // model and the detector are then skipped.
+  FrameOutput process(const Frame& frame, const std::vector<Detection>* given = nullptr);
   // Closes the current window (end of a replay).
   FrameOutput finish(UtcTime now);
 
@@ -56,6 +58,8 @@ class StreetPipeline {
  private:
   StreetPipeline(const config::CameraConfig& camera, const Georeferencing& georef, double fps, std::unique_ptr<Detector> detector);
   MovableObjectEvent to_event(const MovableRegion& r) const;
+  // Georeferencing, tracker, segment meter and the records, after this frame's detections.
+  FrameOutput track_and_measure(const Frame& frame, double t_s, double dt, bool run_detector, FrameOutput out);
 
   config::CameraConfig camera_;
   const Georeferencing& georef_;

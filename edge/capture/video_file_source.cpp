@@ -113,6 +113,8 @@ Result<std::unique_ptr<FrameSource>> make_frame_source(const config::SourceConfi
 #else
       return make_error(ErrorCode::kUnavailable, "source kind libcamera: this livemap-edge was built without libcamera (install libcamera-dev and rebuild); use kind v4l2, file or url");
 #endif
+    case config::SourceKind::kSimulated:
+      return make_error(ErrorCode::kInvalidArgument, "source kind simulated: made from the whole camera config (edge/sim, SimulatedSource), not here");
   }
   return make_error(ErrorCode::kInvalidArgument, "unknown source kind");
 }

@@ -26,6 +26,16 @@ struct Detection {
   Appearance appearance;  // RAM only: see appearance.hpp
 };
 
+// A frame source that knows what the camera's detector finds in each frame it delivers (a
+// simulated camera, edge/sim): the street pipeline takes these detections instead of running
+// the background model and the detector on the frame.
+class DetectionFeed {
+ public:
+  virtual ~DetectionFeed() = default;
+  // The detections of the frame with this index (the last one read); empty for any other.
+  virtual std::vector<Detection> detections_of(uint64_t frame_index) const = 0;
+};
+
 // What a detector may use besides the frame: the background model's foreground mask at its
 // working resolution (empty when there is none).
 struct DetectionInput {

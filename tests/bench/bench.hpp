@@ -225,4 +225,22 @@ struct SceneBenchOptions {
 // routes on a real HTTP server against a trivial route of the same run.
 int run_scene(const SceneBenchOptions& o);
 
+struct CityOptions {
+  std::filesystem::path scenario;            // default: config/sites/athens-scenario.yaml
+  std::filesystem::path hub_config;          // default: config/hub-athens.yaml
+  std::vector<std::filesystem::path> cameras;  // default: config/cameras/athens-*.yaml
+  double seconds = 900;
+  double settle_s = 240;       // scoring starts after this long: discovery, first windows, the filter's start
+  double truth_window_s = 300;
+  double update_period_s = 30; // the hub's traffic.update_period_s
+  std::filesystem::path cache_dir;  // georeferencing tables; empty: a temporary one
+  std::filesystem::path truth_out;  // where the truth for the hub is written; empty: the temporary directory
+  int port = 0;                // 0: a free one
+  int domain = -1;             // -1: from the process id
+  bool json = false;
+};
+// The city demo (a hub, one edge process per simulated camera) scored on the segments no
+// camera sees against the simulation's truth and the network-mean baseline.
+int run_city(const CityOptions& o);
+
 }  // namespace livemap::bench

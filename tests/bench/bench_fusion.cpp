@@ -37,7 +37,7 @@
 #include "edge/tracking/tracker.hpp"
 #include "hub/fusion/fusion.hpp"
 #include "tests/bench/bench.hpp"
-#include "tests/sim/scene.hpp"
+#include "edge/sim/scene.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::bench {

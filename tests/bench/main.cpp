@@ -1,4 +1,7 @@
 // livemap-bench: performance figures of livemap's parts, as JSON.
+#include <algorithm>
+#include <filesystem>
+
 #include <CLI/CLI.hpp>
 
 #include "tests/bench/bench.hpp"
@@ -151,7 +154,35 @@ int main(int argc, char** argv) {
   scene->add_option("--zoom", sc.zoom, "Web Mercator zoom of the relief tiles")->check(CLI::Range(10, 21));
   scene->add_flag("--json", sc.json, "One JSON line");
 
+  livemap::bench::CityOptions ci;
+  auto* city = app.add_subcommand("city", "The Athens city demo: a hub and a simulated camera per edge process; inferred segments vs the simulation's truth");
+  city->add_option("--scenario", ci.scenario, "Scenario file")->check(CLI::ExistingFile);
+  city->add_option("--hub-config", ci.hub_config, "Hub config")->check(CLI::ExistingFile);
+  city->add_option("--camera", ci.cameras, "Camera config (repeatable; default: config/cameras/athens-*.yaml)")->check(CLI::ExistingFile);
+  city->add_option("--seconds", ci.seconds, "How long to run (s)")->check(CLI::Range(10.0, 86400.0));
+  city->add_option("--settle", ci.settle_s, "Scoring starts after this long (s)")->check(CLI::Range(0.0, 86400.0));
+  city->add_option("--truth-window", ci.truth_window_s, "Truth over the last this many seconds at each update (s)")->check(CLI::Range(10.0, 900.0));
+  city->add_option("--update-period", ci.update_period_s, "The hub's traffic update period (s)")->check(CLI::Range(1.0, 3600.0));
+  city->add_option("--cache-dir", ci.cache_dir, "Georeferencing table cache (kept between runs)");
+  city->add_option("--truth-out", ci.truth_out, "Also keep the truth file the hub serves here");
+  city->add_option("--port", ci.port, "The hub's HTTP port (0: a free one)")->check(CLI::Range(0, 65535));
+  city->add_option("--domain", ci.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
+  city->add_flag("--json", ci.json, "One JSON line");
+
   CLI11_PARSE(app, argc, argv);
+  if (city->parsed()) {
+    const std::filesystem::path src = LIVEMAP_SOURCE_DIR;
+    if (ci.scenario.empty()) ci.scenario = src / "config/sites/athens-scenario.yaml";
+    if (ci.hub_config.empty()) ci.hub_config = src / "config/hub-athens.yaml";
+    if (ci.cameras.empty()) {
+      for (const auto& e : std::filesystem::directory_iterator(src / "config/cameras")) {
+        const auto name = e.path().filename().string();
+        if (name.rfind("athens-", 0) == 0 && e.path().extension() == ".yaml") ci.cameras.push_back(e.path());
+      }
+      std::sort(ci.cameras.begin(), ci.cameras.end());
+    }
+    return livemap::bench::run_city(ci);
+  }
   if (scene->parsed()) return livemap::bench::run_scene(sc);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
   if (fusion->parsed()) return livemap::bench::run_fusion(fu);

@@ -4,7 +4,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "tests/sim/scene.hpp"
+#include "edge/sim/scene.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap {

@@ -1,4 +1,4 @@
-#include "tests/sim/scene.hpp"
+#include "edge/sim/scene.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -100,9 +100,39 @@ void place(std::vector<Walker>& walkers, const Eigen::Vector2d& centre) {
 View::View(std::string id, geo::CameraModel camera, ViewOptions options)
     : id_(std::move(id)), camera_(std::move(camera)), options_(options) {}
 
+void View::set_surface(const geo::Dsm* ground, const geo::RayCaster* occluder) {
+  ground_ = ground;
+  occluder_ = occluder;
+}
+
+double View::ground_z(const Eigen::Vector2d& p) const {
+  if (!ground_) return 0;
+  const double z = ground_->elevation(p.x(), p.y());
+  return std::isfinite(z) ? z : 0;
+}
+
+double View::hidden_by_surface(const Walker& w, const Eigen::Vector2d& p) const {
+  if (!occluder_) return 0;
+  const Eigen::Vector3d c = camera_.centre_in_site();
+  const double z0 = ground_z(p);
+  constexpr double kShares[] = {0.2, 0.5, 0.85};
+  int hidden = 0;
+  for (double share : kShares) {
+    const Eigen::Vector3d q(p.x(), p.y(), z0 + share * w.height_m);
+    const Eigen::Vector3d d = q - c;
+    const double range = d.norm();
+    if (range < 1e-6) continue;
+    const auto hit = occluder_->cast({c, d / range}, range);
+    // The surface under or at the walker itself (a kerb, the DSM's own noise) does not hide it.
+    if (hit.hit() && hit.range < range - 1.5) ++hidden;
+  }
+  return hidden / 3.0;
+}
+
 std::optional<geo::BoxPx> View::box_of(const Eigen::Vector2d& foot, double height_m) const {
-  const auto f = camera_.project({foot.x(), foot.y(), 0.0});
-  const auto h = camera_.project({foot.x(), foot.y(), height_m});
+  const double z = ground_z(foot);
+  const auto f = camera_.project({foot.x(), foot.y(), z});
+  const auto h = camera_.project({foot.x(), foot.y(), z + height_m});
   if (!f || !h) return std::nullopt;
   const double height_px = f->y() - h->y();
   if (height_px < 8) return std::nullopt;  // too small or seen from above the head
@@ -115,10 +145,11 @@ std::optional<geo::BoxPx> View::vehicle_box(const Walker& w, double t) const {
   Eigen::Vector2d along = w.velocity(t);
   along = along.norm() > 1e-6 ? along.normalized() : Eigen::Vector2d(0, 1);
   const Eigen::Vector2d across(-along.y(), along.x());
+  const double z = ground_z(p);
   double u0 = 1e18, u1 = -1e18, v0 = 1e18, v1 = -1e18;
   for (int k = 0; k < 8; ++k) {
     const Eigen::Vector2d q = p + along * (k & 1 ? 0.5 : -0.5) * w.length_m + across * (k & 2 ? 0.5 : -0.5) * w.width_m;
-    const auto px = camera_.project({q.x(), q.y(), k & 4 ? w.height_m : 0.0});
+    const auto px = camera_.project({q.x(), q.y(), z + (k & 4 ? w.height_m : 0.0)});
     if (!px) return std::nullopt;  // partly behind the camera
     u0 = std::min(u0, px->x());
     u1 = std::max(u1, px->x());
@@ -139,11 +170,13 @@ std::vector<Sighting> View::sightings(const std::vector<Walker>& walkers, double
     if (!box) continue;
     const double foot_u = box->left + box->width / 2, foot_v = box->top + box->height;
     if (foot_u < 0 || foot_v < 0 || foot_u >= camera_.width() || foot_v >= camera_.height()) continue;
-    out.push_back({w.id, w.object_class, *box, (Eigen::Vector2d(c.x(), c.y()) - p).norm(), 0});
+    const double behind_surface = hidden_by_surface(w, p);
+    if (behind_surface >= 1) continue;  // a building stands between
+    out.push_back({w.id, w.object_class, *box, (Eigen::Vector2d(c.x(), c.y()) - p).norm(), behind_surface});
   }
   std::sort(out.begin(), out.end(), [](const Sighting& a, const Sighting& b) { return a.range_m < b.range_m; });
   for (std::size_t i = 0; i < out.size(); ++i) {
-    double hidden = 0;
+    double hidden = out[i].hidden;
     for (std::size_t j = 0; j < i; ++j) hidden = std::max(hidden, intersection(out[i].box, out[j].box) / area_of(out[i].box));
     out[i].hidden = hidden;
   }

@@ -19,6 +19,7 @@
 
 #include "common/core/result.hpp"
 #include "common/geometry/camera.hpp"
+#include "common/geometry/raycast.hpp"
 #include "edge/perception/detection.hpp"
 
 namespace livemap::sim {
@@ -81,7 +82,7 @@ struct Sighting {
   ObjectClass object_class = ObjectClass::kPerson;
   geo::BoxPx box;                     // exact
   double range_m = 0;
-  double hidden = 0;                  // share of its box behind nearer walkers
+  double hidden = 0;                  // share of its box behind nearer walkers or the surface
 };
 
 class View {
@@ -89,6 +90,10 @@ class View {
   View(std::string id, geo::CameraModel camera, ViewOptions options = {});
   const std::string& id() const { return id_; }
   const geo::CameraModel& camera() const { return camera_; }
+  // A city: walkers stand on `ground` (their foot at its height; null: z = 0) and the
+  // `occluder` surface (a DSM; null: none) hides them where it stands between them and the
+  // camera. Both must outlive the view.
+  void set_surface(const geo::Dsm* ground, const geo::RayCaster* occluder);
   // Walkers whose foot point is in the image and in front, with their occlusion.
   std::vector<Sighting> sightings(const std::vector<Walker>& walkers, double t) const;
   // The detector's output for those sightings; false alarms stand at random ground points of `area`.
@@ -96,11 +101,16 @@ class View {
 
  private:
   std::optional<geo::BoxPx> box_of(const Eigen::Vector2d& foot, double height_m) const;
+  double ground_z(const Eigen::Vector2d& p) const;
+  // The share of the walker's body (points along its height) the surface hides.
+  double hidden_by_surface(const Walker& w, const Eigen::Vector2d& p) const;
   // A vehicle's box: the image extent of its body (a cuboid along its heading).
   std::optional<geo::BoxPx> vehicle_box(const Walker& w, double t) const;
   std::string id_;
   geo::CameraModel camera_;
   ViewOptions options_;
+  const geo::Dsm* ground_ = nullptr;
+  const geo::RayCaster* occluder_ = nullptr;
 };
 
 }  // namespace livemap::sim
