@@ -1,6 +1,8 @@
 // /api/v1/scene: the site's surface for the map page (hub/scene). Public: a DSM holds no one's
 // data. Tiles do not change while the hub runs, so clients may cache them for an hour.
 #include <charconv>
+#include <fstream>
+#include <iterator>
 
 #include "hub/api/api.hpp"
 
@@ -31,6 +33,21 @@ http::Response cached(std::string content_type) {
 }  // namespace
 
 void add_scene_routes(http::Router& router, Scene* scene) {
+  // A simulated city's truth (scene.truth_file), for the map's truth layer: the file as the
+  // simulation last wrote it, checked to be a JSON object.
+  router.add("GET", "/api/v1/scene/truth", [scene](const http::Request& req) {
+    if (!req.query.empty()) return http::error_response(400, "/api/v1/scene/truth takes no query parameters");
+    if (!scene || scene->truth_file().empty()) return http::error_response(404, "this hub knows no simulated truth (scene.truth_file): its site is real");
+    std::ifstream in(scene->truth_file(), std::ios::binary);
+    if (!in) return http::error_response(503, "the simulated truth has not been written yet");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    auto parsed = nlohmann::json::parse(text, nullptr, false);
+    if (parsed.is_discarded() || !parsed.is_object()) return http::error_response(503, "the simulated truth file is being written or is not JSON; try again");
+    http::Response r;
+    r.headers.emplace_back("Cache-Control", "no-store");
+    r.body = std::move(text);
+    return r;
+  });
   router.add("GET", "/api/v1/scene", [scene](const http::Request& req) {
     if (!req.query.empty()) return http::error_response(400, "/api/v1/scene takes no query parameters");
     if (!scene) return http::error_response(404, "this hub serves no scene");

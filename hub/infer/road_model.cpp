@@ -116,10 +116,32 @@ Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMea
   // count's Poisson noise at that rate (variance flow / window length): without it a
   // profile's few-vehicle spread would outweigh every camera's window.
   const double window_h = dt_h > 0 ? dt_h : 1.0 / 60.0;
+  // A segment with no profile: before any history its best guess is a segment like the ones
+  // the cameras see now (empirical Bayes: the mean and spread of this window's measurements,
+  // from three on), else the configured generic prior.
+  double prior_flow = params_.prior_flow_vph, prior_flow_sd = params_.prior_flow_sd_vph;
+  double prior_speed = params_.prior_speed_mps, prior_speed_sd = params_.prior_speed_sd_mps;
+  {
+    std::vector<double> flows, speeds;
+    for (const SegmentMeasurement& m : measurements) {
+      if (m.segment < 0 || m.segment >= n) continue;
+      flows.push_back(m.flow_vph);
+      if (m.speed_mps) speeds.push_back(*m.speed_mps);
+    }
+    auto spread = [](const std::vector<double>& x, double& mean, double& sd, double floor_sd) {
+      double sum = 0, sq = 0;
+      for (double v : x) sum += v;
+      mean = sum / static_cast<double>(x.size());
+      for (double v : x) sq += (v - mean) * (v - mean);
+      sd = std::max(floor_sd, std::sqrt(sq / static_cast<double>(x.size() - 1)));
+    };
+    if (flows.size() >= 3) spread(flows, prior_flow, prior_flow_sd, 0.1 * params_.prior_flow_sd_vph);
+    if (speeds.size() >= 3) spread(speeds, prior_speed, prior_speed_sd, 0.1 * params_.prior_speed_sd_mps);
+  }
   for (int s = 0; s < n; ++s) {
-    background(params_.flow_profile, s, params_.prior_flow_vph, params_.prior_flow_sd_vph, fm[s], fv[s]);
+    background(params_.flow_profile, s, prior_flow, prior_flow_sd, fm[s], fv[s]);
     if (params_.flow_profile.count(s)) fv[s] += std::max(fm[s], 0.0) / window_h;
-    background(params_.speed_profile, s, params_.prior_speed_mps, params_.prior_speed_sd_mps, sm[s], sv[s]);
+    background(params_.speed_profile, s, prior_speed, prior_speed_sd, sm[s], sv[s]);
   }
   std::vector<Observation> fo, so;
   for (const SegmentMeasurement& m : measurements) {

@@ -253,6 +253,7 @@ Scene::~Scene() = default;
 Result<std::unique_ptr<Scene>> Scene::create(const config::SceneConfig& config, const config::SiteConfig& site,
                                              const geometry::SiteProjection& projection, const Eigen::Vector4d& ground_extent) {
   std::unique_ptr<Scene> s(new Scene());
+  s->truth_file_ = config.truth_file;
   const auto t0 = std::chrono::steady_clock::now();
   nlohmann::json meta{{"crs_epsg", site.crs_epsg}, {"origin", site.origin_in_crs}};
   Eigen::Vector4d extent = ground_extent;

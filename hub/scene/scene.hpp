@@ -72,6 +72,8 @@ class Scene {
   Result<std::optional<std::shared_ptr<const std::string>>> relief_tile(int z, int x, int y);
   double build_ms() const { return build_ms_; }
   std::size_t relief_cached() const;
+  // scene.truth_file: empty for a real site.
+  const std::filesystem::path& truth_file() const { return truth_file_; }
 
   struct Relief;
 
@@ -80,6 +82,7 @@ class Scene {
   std::optional<TerrainPyramid> pyramid_;
   nlohmann::json meta_;
   double build_ms_ = 0;
+  std::filesystem::path truth_file_;
   std::unique_ptr<Relief> relief_;
 };
 

@@ -451,6 +451,7 @@ TEST(Api, EveryRouteAnswersEachScopeAsItsTableSays) {
       {"GET /api/v1/scene", http::Scope::kPublic},
       {"GET /api/v1/scene/terrain/{level}/{col}/{row}", http::Scope::kPublic},
       {"GET /api/v1/scene/relief/{z}/{x}/{y}", http::Scope::kPublic},
+      {"GET /api/v1/scene/truth", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/entities", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/entities/{id}", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/types", http::Scope::kPublic},

@@ -162,6 +162,27 @@ TEST(RoadModel, ConservesFlowThroughMergesAndSplitsAndAveragesSpeed) {
   }
 }
 
+TEST(RoadModel, ASegmentWithoutProfileOrNeighboursTakesTheObservedSegmentsMeanAsItsPrior) {
+  // Three observed streets and one no relation ties to them: before any history its best guess
+  // is a street like the ones seen (their mean), not the generic 300 veh/h.
+  const RoadGraph g = graph_of(seg("a", "1", "2") + "," + seg("b", "3", "4") + "," + seg("c", "5", "6") + "," + seg("far", "7", "8"));
+  RoadEstimator est(RoadTopology::from_graph(g), RoadModelParams{});
+  const auto& t = est.topology();
+  auto u = est.update(UtcTime::from_ms(0), {{t.find("a"), 80, 10, 6.0, 0.3}, {t.find("b"), 120, 10, 8.0, 0.3}, {t.find("c"), 100, 10, 10.0, 0.3}});
+  ASSERT_TRUE(u);
+  const auto& far = u->segments[static_cast<std::size_t>(t.find("far"))];
+  EXPECT_FALSE(far.observed);
+  EXPECT_NEAR(far.flow_vph, 100, 1);
+  EXPECT_NEAR(far.speed_mps, 8, 0.05);
+  EXPECT_NEAR(far.flow_sd_vph, 90, 1);     // the spread's floor: a tenth of the generic prior's sd
+  EXPECT_NEAR(far.speed_sd_mps, 2, 0.05);  // the observed speeds' sd
+  // With fewer than three windows the generic prior stands.
+  RoadEstimator few(RoadTopology::from_graph(g), RoadModelParams{});
+  auto v = few.update(UtcTime::from_ms(0), {{t.find("a"), 80, 10, 6.0, 0.3}});
+  ASSERT_TRUE(v);
+  EXPECT_NEAR(v->segments[static_cast<std::size_t>(t.find("far"))].flow_vph, RoadModelParams{}.prior_flow_vph, 1);
+}
+
 TEST(RoadModel, RandomWalkCarriesAnUnobservedWindowAndWidensItsSd) {
   const RoadGraph g = graph_of(seg("a", "1", "2") + "," + seg("b", "2", "3"));
   RoadEstimator est(RoadTopology::from_graph(g), RoadModelParams{});
