@@ -72,9 +72,14 @@ struct Pose {
   std::vector<double> translation_m;  // 3
 };
 
+// Which objects a segment's measurements count: all, vehicles (cars, buses, lorries and
+// two-wheelers: a road, a cycleway) or people (a footway); objects of unknown class count in all.
+enum class SegmentCarries { kAll, kVehicles, kPeople };
+
 struct SegmentConfig {
   std::string id;  // hub road-graph segment id
   std::vector<std::array<double, 2>> polygon_in_site;
+  SegmentCarries carries = SegmentCarries::kAll;
 };
 
 struct CountLineConfig {

@@ -151,6 +151,11 @@ const Schema<SegmentConfig>& segment_schema() {
                                 .description = "The hub road-graph segment this polygon measures."});
     s.points(&SegmentConfig::polygon_in_site, {.key = "polygon", .unit = "m", .min_items = 3, .max_items = 64,
                                                .description = "Polygon in the site frame."});
+    s.choice(&SegmentConfig::carries,
+             ChoiceOpts<SegmentCarries>{.key = "carries",
+                                        .choices = {{"all", SegmentCarries::kAll}, {"vehicles", SegmentCarries::kVehicles}, {"people", SegmentCarries::kPeople}},
+                                        .def = SegmentCarries::kAll,
+                                        .description = "What its counts, flow and speed measure: every object, vehicles only (cars, buses, lorries, two-wheelers: a road; people walking across it are left out) or people only (a footway). Objects of unknown class (the motion detector's) count in each."});
     return s;
   }();
   return schema;

@@ -20,6 +20,7 @@ struct Seen {
   std::string id;
   double from_m = 0, to_m = 0, length_m = 0;
   std::vector<std::array<double, 2>> polygon;
+  const char* carries = "all";
 };
 
 // Position and unit direction at distance s along a polyline.
@@ -115,6 +116,9 @@ int run_segments_command(const SegmentsCommand& c) {
     const double s0 = best_from, s1 = std::min(length, static_cast<double>(best_to));
     if (s1 - s0 < o.min_length_m) continue;
     Seen out{seg.id, s0, s1, length, {}};
+    out.carries = seg.mode == hub::SegmentMode::kRoad || seg.mode == hub::SegmentMode::kCycleway ? "vehicles"
+                  : seg.mode == hub::SegmentMode::kFootway                                      ? "people"
+                                                                                                : "all";
     // The lanes' outline: along the centre line, back along the outer edge, at most 64 points.
     const int steps = std::clamp(static_cast<int>(std::ceil((s1 - s0) / 4.0)), 1, 31);
     std::vector<std::array<double, 2>> outer;
@@ -131,7 +135,7 @@ int run_segments_command(const SegmentsCommand& c) {
   }
   if (o.json) {
     nlohmann::json j = nlohmann::json::array();
-    for (const auto& s : found) j.push_back({{"id", s.id}, {"from_m", s.from_m}, {"to_m", s.to_m}, {"length_m", s.length_m}, {"polygon", s.polygon}});
+    for (const auto& s : found) j.push_back({{"id", s.id}, {"from_m", s.from_m}, {"to_m", s.to_m}, {"length_m", s.length_m}, {"carries", s.carries}, {"polygon", s.polygon}});
     std::printf("%s\n", nlohmann::json{{"camera", cfg->id}, {"segments", j}}.dump().c_str());
     return 0;
   }
@@ -139,7 +143,7 @@ int run_segments_command(const SegmentsCommand& c) {
               o.road_graph.string().c_str(), o.min_length_m, o.min_person_px);
   std::printf("segments:\n");
   for (const auto& s : found) {
-    std::printf("  - id: %s   # %.0f-%.0f m of %.0f m\n    polygon: [", s.id.c_str(), s.from_m, s.to_m, s.length_m);
+    std::printf("  - id: %s   # %.0f-%.0f m of %.0f m\n    carries: %s\n    polygon: [", s.id.c_str(), s.from_m, s.to_m, s.length_m, s.carries);
     for (std::size_t i = 0; i < s.polygon.size(); ++i) std::printf("%s[%.2f, %.2f]", i ? ", " : "", s.polygon[i][0], s.polygon[i][1]);
     std::printf("]\n");
   }

@@ -4,7 +4,8 @@
 // a pixel whose ray meets the surface there (not hidden by a building of the DSM) and a
 // standing person would be at least `--min-person-px` tall. The longest run of seen samples
 // along the segment, at least `--min-length` long, becomes its polygon: the run's stretch of
-// the lanes, 0 to lanes × 3 m right of the centre line.
+// the lanes, 0 to lanes × 3 m right of the centre line; a road (or cycleway) carries vehicles,
+// a footway people, a mixed segment both (its `carries`).
 #pragma once
 
 #include <filesystem>

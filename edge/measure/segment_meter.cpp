@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "common/geometry/polygon.hpp"
+#include "edge/perception/detection.hpp"
 
 namespace livemap::edge {
 namespace {
@@ -50,11 +51,25 @@ int crossing_sign(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eige
   return a_left ? 1 : -1;
 }
 
+namespace {
+
+bool carried(config::SegmentCarries carries, ObjectClass c) {
+  switch (carries) {
+    case config::SegmentCarries::kAll: return true;
+    case config::SegmentCarries::kVehicles: return class_family(c) != 3;
+    case config::SegmentCarries::kPeople: return class_family(c) == 3 || class_family(c) == 0;
+  }
+  return true;
+}
+
+}  // namespace
+
 SegmentMeter::SegmentMeter(const config::CameraConfig& camera)
     : camera_id_(camera.id), window_s_(camera.measure.window_s), lag_s_(camera.measure.count_lag_s) {
   for (const auto& s : camera.segments) {
     Segment seg;
     seg.id = s.id;
+    seg.carries = s.carries;
     for (const auto& p : s.polygon_in_site) seg.polygon.emplace_back(p[0], p[1]);
     seg.length_m = camera.measure.segment_length_m > 0 ? camera.measure.segment_length_m : long_axis(seg.polygon);
     segments_.push_back(std::move(seg));
@@ -109,7 +124,7 @@ void SegmentMeter::observe(const std::vector<Track>& tracks, UtcTime utc, double
     a.observed_s += frame_dt_s;
     bool occupied = false;
     for (const auto& t : tracks) {
-      if (!t.reportable()) continue;
+      if (!t.reportable() || !carried(segments_[i].carries, t.object_class())) continue;
       if (!geo::point_in_polygon(t.position(), segments_[i].polygon)) continue;
       occupied = true;
       a.time_spent_s += frame_dt_s;

@@ -82,6 +82,7 @@ class SegmentMeter {
   struct Segment {
     std::string id;
     std::vector<Eigen::Vector2d> polygon;
+    config::SegmentCarries carries = config::SegmentCarries::kAll;
     double length_m = 0;
   };
   struct Line {

@@ -1,5 +1,6 @@
 // Segment windows from tracks: Edie's definitions against hand-computed values, count lines
 // with direction, UTC-aligned windows.
+#include <map>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -64,6 +65,31 @@ TEST(SegmentMeter, EdieFlowDensityAndSpeedOfSteadyTraffic) {
   EXPECT_EQ(o.counts_by_class[static_cast<std::size_t>(ObjectClass::kCar)], 6u);
   EXPECT_NEAR(o.speed_sd_mps, 0, 1e-9);
   EXPECT_NEAR(o.time_spent_s, 30, 0.5) << "six cars of 5 s each: what the hub ranks count views by";
+}
+
+TEST(SegmentMeter, ARoadCountsVehiclesAndAFootwayPeopleButUnknownObjectsInBoth) {
+  config::CameraConfig c = camera_with_segment(false);
+  c.segments[0].carries = config::SegmentCarries::kVehicles;
+  c.segments.push_back({"pavement", {{0, -2}, {10, -2}, {10, 2}, {0, 2}}, config::SegmentCarries::kPeople});
+  c.segments.push_back({"shared", {{0, -2}, {10, -2}, {10, 2}, {0, 2}}, config::SegmentCarries::kAll});
+  SegmentMeter m(c);
+  Track car = moving(1, {2, 0}, {2, 0});
+  Track walker = moving(2, {5, 1}, {1.2, 0});
+  walker.class_votes = {};
+  walker.class_votes[static_cast<std::size_t>(ObjectClass::kPerson)] = 1;
+  Track blob = moving(3, {8, -1}, {1, 0});  // the motion detector's: no class
+  blob.class_votes = {};
+  std::vector<SegmentObservation> out;
+  for (int f = 0; f < 700; ++f) {
+    const double t = f * 0.1;
+    for (auto& o : m.take_windows(at(t))) out.push_back(o);
+    m.observe({car, walker, blob}, at(t), 0.1);
+  }
+  std::map<std::string, uint32_t> count;
+  for (const auto& o : out) count[o.segment_id] = o.count;
+  EXPECT_EQ(count["road"], 2u);      // the car and the unknown object, not the walker
+  EXPECT_EQ(count["pavement"], 2u);  // the walker and the unknown object, not the car
+  EXPECT_EQ(count["shared"], 3u);
 }
 
 TEST(SegmentMeter, ACountLineGivesDirectCountsAndDirections) {
