@@ -13,6 +13,7 @@ namespace {
 constexpr double kA = 1.4, kB = 2.0, kT = 1.2, kS0 = 2.0;
 constexpr double kLaneWidth = 3.0;
 constexpr std::size_t kHistorySeconds = 900;
+constexpr double kGiveUpS = 120;
 
 double idm(double v, double v0, double gap, double dv) {
   const double s_star = kS0 + std::max(0.0, v * kT + v * dv / (2 * std::sqrt(kA * kB)));
@@ -28,7 +29,9 @@ double turn_angle(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
 double SegmentTruth::speed_mps() const { return time_spent_s > 0 ? distance_m / time_spent_s : std::nan(""); }
 
 Eigen::Vector2d Network::Segment::point(double s) const {
-  s = std::clamp(s, 0.0, length);
+  // Past either end the line runs on straight: a vehicle across a junction is drawn across it.
+  if (s < 0) return line.front() + direction(0) * s;
+  if (s > length) return line.back() + direction(length) * (s - length);
   auto it = std::upper_bound(at.begin(), at.end(), s);
   std::size_t i = it == at.begin() ? 0 : static_cast<std::size_t>(it - at.begin()) - 1;
   i = std::min(i, line.size() - 2);
@@ -142,6 +145,11 @@ Result<Network> Network::create(const hub::RoadGraph& graph, const std::function
   return n;
 }
 
+void Network::release(int node) {
+  Node& n = nodes_[node];
+  if (n.holders > 0 && --n.holders == 0) n.holders_from = -1;
+}
+
 double Network::ground_z(const Eigen::Vector2d& p) const {
   if (!ground_) return 0;
   const double z = ground_->elevation(p.x(), p.y());
@@ -249,13 +257,13 @@ void Network::spawn_entries() {
     const int seg = roads[std::uniform_int_distribution<std::size_t>(0, roads.size() - 1)(rng_)];
     const int lane = roomiest_lane(seg);
     Vehicle v = make_vehicle();
-    if (!room_at_entry(seg, lane, kS0 + v.len)) {
+    if (!room_at_entry(seg, lane, kS0 + 2 * v.len)) {
       --next_id_;  // not entered: the id is taken again next time
       continue;
     }
     v.seg = seg;
     v.lane = lane;
-    v.s = 0;
+    v.s = v.len;  // the whole body in the map
     const auto& l = lane_of(seg, lane);
     v.v = desired_speed(v);
     if (!l.empty()) v.v = std::min(v.v, vehicles_[l.back()].v + 2);
@@ -303,13 +311,14 @@ void Network::advance_to(double t) {
 
 void Network::step() {
   const double dt = options_.step_s;
+  index_lanes();  // the last step moved and removed vehicles
   spawn_entries();
   spawn_interior();
   index_lanes();
   // Junctions: release, then grant to who asked longest among the front vehicles that can go.
   for (auto& v : vehicles_) {
     if (v.holds && segments_[v.seg].from == v.held_node && v.s > v.len + 1) {
-      nodes_[v.held_node].holder = -1;
+      release(v.held_node);
       v.holds = false;
       v.held_node = -1;
     }
@@ -353,20 +362,22 @@ void Network::step() {
     }
   }
   for (auto& [node, who] : asking) {
-    if (nodes_[node].holder >= 0) continue;
     std::sort(who.begin(), who.end(), [&](int a, int b) {
       if (vehicles_[a].asked_since != vehicles_[b].asked_since) return vehicles_[a].asked_since < vehicles_[b].asked_since;
       return vehicles_[a].id < vehicles_[b].id;
     });
     for (int i : who) {
       Vehicle& v = vehicles_[i];
+      Node& N = nodes_[node];
+      // Crossing traffic on it, or a platoon that has had its turn (6 s, as a short green).
+      if (N.holders > 0 && (N.holders_from != v.seg || t_ - N.group_since > 6)) continue;
       if (!room_at_entry(v.next, v.next_lane, kS0 + v.len)) continue;
-      if (v.holds) nodes_[v.held_node].holder = -1;  // still on the junction behind a short segment
-      nodes_[node].holder = static_cast<int>(v.id);
+      if (v.holds) release(v.held_node);  // still on the junction behind a short segment
+      if (N.holders == 0) N.holders_from = v.seg, N.group_since = t_;
+      ++N.holders;
       v.holds = true;
       v.held_node = node;
       v.asked_since = -1;
-      break;
     }
   }
   // Move, and keep the truth.
@@ -375,28 +386,53 @@ void Network::step() {
   for (std::size_t i = 0; i < vehicles_.size(); ++i) {
     Vehicle v = vehicles_[i];
     const double v_new = std::max(0.0, v.v + std::max(accel[i], -9.0) * dt);
-    const double ds = 0.5 * (v.v + v_new) * dt;
+    double ds = 0.5 * (v.v + v_new) * dt;
     v.v = v_new;
     const double s_old = v.s;
     v.s += ds;
     const Segment& S = segments_[v.seg];
+    if (v.s >= S.length && v.next >= 0 && v.end_at < 0 && !(v.holds && v.held_node == S.to)) {
+      // Close behind a leader that just crossed, it reached the stop line in this step without
+      // the junction: it stops there and asks for it.
+      v.s = std::max(s_old, S.length - 0.01);
+      v.v = 0;
+      ds = v.s - s_old;
+    }
     const double on_here = std::min(v.s, S.length) - s_old;
     // Standing still, the whole step is spent where it stands.
     totals_.time_s[v.seg] += ds > 1e-12 ? dt * std::clamp(on_here / ds, 0.0, 1.0) : dt;
     totals_.distance_m[v.seg] += std::max(0.0, on_here);
     if (s_old < S.length / 2 && v.s >= S.length / 2) ++totals_.passed[v.seg];
+    if (v.asked_since >= 0 && t_ - v.asked_since > kGiveUpS) {
+      // Gridlock: queues around a block each waiting for the next. As SUMO's time-to-teleport
+      // does, a vehicle that waited this long for a junction leaves the network.
+      ++left_;
+      ++gave_up_;
+      if (v.holds) release(v.held_node);
+      continue;
+    }
     if (v.end_at >= 0 && v.s >= v.end_at) {
       ++left_;
-      if (v.holds) nodes_[v.held_node].holder = -1;
+      if (v.holds) release(v.held_node);
       continue;  // parked: the trip ends here
     }
     if (v.s >= S.length) {
       if (v.next < 0) {
         ++left_;
-        if (v.holds) nodes_[v.held_node].holder = -1;
+        if (v.holds) release(v.held_node);
         continue;  // left the network
       }
       const double rest = v.s - S.length;
+      if (const auto& nl = lane_of(v.next, v.next_lane); !nl.empty()) {
+        // A hard guard behind IDM's bounded braking: never onto the back of the one ahead.
+        const Vehicle& lead = vehicles_[nl.back()];
+        if (lead.seg == v.next && lead.s - lead.len < rest + 0.5) {
+          v.s = S.length - 0.01;
+          v.v = std::min(v.v, lead.v);
+          kept.push_back(v);
+          continue;
+        }
+      }
       const double rest_time = ds > 0 ? dt * rest / ds : 0;
       v.s = rest;
       v.seg = v.next;
@@ -469,6 +505,8 @@ std::vector<Agent> Network::agents() const {
     a.width_m = v.width;
     a.height_m = v.height;
     a.segment = v.seg;
+    a.lane = v.lane;
+    a.s_m = v.s;
     out.push_back(a);
   }
   for (const auto& p : pedestrians_) {

@@ -16,7 +16,11 @@
 //   - cross a junction one at a time: a vehicle within its braking distance (plus 10 m) of the
 //     stop line asks for the junction; it is given to the vehicle that has asked longest, when
 //     its next segment has room at the entrance; until then the stop line is its leader. It is
-//     released when the holder is a vehicle length into its next segment.
+//     released when the holder is a vehicle length into its next segment; while it crosses,
+//     vehicles behind it on the same approach may follow it in for 6 s (a platoon does not
+//     conflict with itself; then the other approaches have their turn). A vehicle that has
+//     waited two minutes for a junction (gridlock: queues around a block each waiting for the
+//     next) leaves the network, as SUMO's time-to-teleport does; gave_up() counts them.
 //   Desired speed: each segment has a limit drawn from [0.55, 1] × `speed_limit_mps` (wider
 //   streets faster), each vehicle a factor from N(1, 0.08).
 // Pedestrians walk the pavement on the right of a segment (its lanes' width plus 1.5 m from
@@ -69,6 +73,8 @@ struct Agent {
   double speed_mps = 0;
   double length_m = 0, width_m = 0, height_m = 0;
   int segment = -1;                              // index into the network's segments
+  int lane = 0;                                  // vehicles: 0 is the one next to the centre line
+  double s_m = 0;                                // vehicles: its front along the segment
 };
 
 struct SegmentTruth {
@@ -108,7 +114,7 @@ class Network {
     int reverse = -1;                   // the segment back along the same street
     double limit_mps = 0;
     bool road = true;                   // carries vehicles
-    Eigen::Vector2d point(double s) const;
+    Eigen::Vector2d point(double s) const;  // past the ends: straight on
     Eigen::Vector2d direction(double s) const;
   };
   const std::vector<Segment>& segments() const { return segments_; }
@@ -118,11 +124,15 @@ class Network {
   // Vehicles that entered and left so far.
   uint64_t entered() const { return entered_; }
   uint64_t left() const { return left_; }
+  // Of those that left, the ones that waited two minutes for a junction (gridlock) and gave up.
+  uint64_t gave_up() const { return gave_up_; }
 
  private:
   struct Node {
     std::vector<int> out;
-    int holder = -1;                    // vehicle id holding the junction
+    int holders = 0;                    // vehicles crossing the junction now
+    int holders_from = -1;              // the segment they all come from
+    double group_since = 0;             // when the first of them was given it
     bool source = false;
     double rate_per_s = 0;              // arrivals at a source
     double next_arrival = 0;
@@ -163,6 +173,7 @@ class Network {
   bool room_at_entry(int seg, int lane, double need_m) const;
   int roomiest_lane(int seg) const;
   double ground_z(const Eigen::Vector2d& p) const;
+  void release(int node);
 
   NetworkOptions options_;
   const geo::Dsm* ground_ = nullptr;
@@ -177,7 +188,7 @@ class Network {
   std::mt19937_64 rng_;
   double t_ = 0;
   int64_t next_id_ = 1;
-  uint64_t entered_ = 0, left_ = 0;
+  uint64_t entered_ = 0, left_ = 0, gave_up_ = 0;
   Totals totals_;
   std::deque<Totals> history_;  // totals at each whole second, newest last
   double next_snapshot_ = 1;

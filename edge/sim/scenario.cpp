@@ -74,6 +74,8 @@ std::string truth_json(const Network& network, UtcTime t, double window_s) {
                         {"window_s", window_s},
                         {"vehicles", network.vehicles()},
                         {"pedestrians", network.pedestrians()},
+                        {"entered", network.entered()},
+                        {"gave_up", network.gave_up()},
                         {"segments", std::move(segments)}}
       .dump();
 }

@@ -35,6 +35,7 @@ struct Scenario {
 
 // The truth of every segment over the last `window_s` as the hub's truth layer reads it
 // (scene.truth_file, /api/v1/scene/truth): {"t", "window_s", "vehicles", "pedestrians",
+// "entered", "gave_up" (vehicles so far, and those that left a gridlock),
 // "segments": [{"id", "flow_vph", "speed_mps" (null: no vehicle), "density_vpkm", "passed"}]}.
 std::string truth_json(const Network& network, UtcTime t, double window_s);
 // Writes it to `file` through a temporary file and a rename, so a reader never sees half of it.
