@@ -5,7 +5,15 @@
 # build trains its cloud classifier on them), and serves the hub on http://127.0.0.1:8080/
 # until Ctrl-C.
 #   LIVEMAP_DEMO_PORT=8081 bash config/demo.sh    another port
+#
+#   bash config/demo.sh athens    the city demo instead: central Athens on its DSM, six
+#   simulated street cameras on roofs (config/cameras/athens-*.yaml, one livemap-edge each,
+#   source.kind simulated: the scenario's traffic seen through each camera's real coverage,
+#   tracked by the real edge tracker), the hub inferring the streets no camera sees, and the
+#   simulation's truth served for the map's truth layer (livemap-edge truth).
 set -euo pipefail
+demo="${1:-${LIVEMAP_DEMO:-pets}}"
+case "$demo" in pets|athens) ;; *) echo "usage: $0 [pets|athens]" >&2; exit 2 ;; esac
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/boards/common/install-deps.sh"
 build="$(bash "$root/boards/common/build.sh" | tail -n 1)"
@@ -13,6 +21,46 @@ port="${LIVEMAP_DEMO_PORT:-8080}"
 state="$build/demo"
 mkdir -p "$state"
 export CYCLONEDDS_URI="file://$root/config/dds/loopback.xml"
+
+# Waits for the hub (pid $1, log $2) to answer /healthz; shows its log and fails if it exits.
+wait_for_hub() {
+  for _ in $(seq 1 50); do
+    curl -fs "http://127.0.0.1:$port/healthz" >/dev/null 2>&1 && return 0
+    if ! kill -0 "$1" 2>/dev/null; then cat "$2" >&2; exit 1; fi
+    sleep 0.2
+  done
+}
+
+if [ "$demo" = athens ]; then
+  epoch="$(date +%s)"
+  pids=()
+  "$build/bin/livemap-hub" --config "$root/config/hub-athens.yaml" \
+    --set "database.path=$state/hub-athens.sqlite3" --set "http.port=$port" \
+    --set "scene.truth_file=$state/athens-truth.json" >"$state/hub-athens.log" 2>&1 &
+  hub=$!
+  pids+=("$hub")
+  "$build/bin/livemap-edge" truth --scenario "$root/config/sites/athens-scenario.yaml" --epoch-unix-s "$epoch" \
+    -o "$state/athens-truth.json" >"$state/athens-truth.log" 2>&1 &
+  pids+=($!)
+  for cfg in "$root"/config/cameras/athens-*.yaml; do
+    name="$(basename "$cfg" .yaml)"
+    "$build/bin/livemap-edge" --config "$cfg" --set "source.epoch_unix_s=$epoch" \
+      --set "georef.cache_dir=$state/cache" --set "outbox.dir=$state/outbox" >"$state/$name.log" 2>&1 &
+    pids+=($!)
+  done
+  trap 'kill -TERM "${pids[@]}" 2>/dev/null || true; wait "${pids[@]}" 2>/dev/null || true' EXIT INT TERM
+  wait_for_hub "$hub" "$state/hub-athens.log"
+  cat <<MSG
+livemap city demo (Athens) running (logs and database in $state):
+  http://127.0.0.1:$port/                      the live map (Show 3D view; the layer "Simulation truth" shows the simulation)
+  http://127.0.0.1:$port/api/v1/traffic        every segment: observed by a camera or inferred
+  http://127.0.0.1:$port/api/v1/scene/truth    the simulation's truth per segment
+  http://127.0.0.1:$port/api/v1/cameras        the six simulated cameras and their coverage
+Press Ctrl-C to stop.
+MSG
+  wait "$hub"
+  exit 0
+fi
 
 "$build/bin/livemap-hub" --config "$root/config/hub.yaml" \
   --set "database.path=$state/hub.sqlite3" --set "http.port=$port" >"$state/hub.log" 2>&1 &
@@ -34,11 +82,7 @@ stop() {
 }
 trap stop EXIT INT TERM
 
-for _ in $(seq 1 50); do
-  curl -fs "http://127.0.0.1:$port/healthz" >/dev/null 2>&1 && break
-  if ! kill -0 "$hub" 2>/dev/null; then cat "$state/hub.log" >&2; exit 1; fi
-  sleep 0.2
-done
+wait_for_hub "$hub" "$state/hub.log"
 cat <<MSG
 livemap demo running (logs and database in $state):
   http://127.0.0.1:$port/                 the live map

@@ -170,6 +170,13 @@ add_test(NAME bench/scene_smoke COMMAND livemap-bench scene --dsm ${PROJECT_SOUR
   --repeats 1 --passes 1 --zoom 17 --json)
 set_tests_properties(bench/scene_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60
   PASS_REGULAR_EXPRESSION "\"failed_requests\":0,\"levels\":4,.*\"relief_tiles\":[1-9].*\"terrain_tiles\":85,")
+# The city demo for a minute: a hub and the six simulated Athens cameras as edge processes over
+# loopback DDS; every camera online, segments observed and inferred, scored at least once.
+add_test(NAME bench/city_smoke COMMAND livemap-bench city --seconds 75 --settle 40 --update-period 10 --truth-window 60
+  --camera-set measure.window_s=10 --json)
+set_tests_properties(bench/city_smoke PROPERTIES LABELS "integration;bench;dds" TIMEOUT 240
+  PASS_REGULAR_EXPRESSION "\"athens-f\",\"online\":true.*\"cameras\":6,.*\"observed_segments\":[1-9][0-9]*,.*\"samples\":[1-9].*\"unobserved_flow_mae_vph\":[0-9].*\"unobserved_segments\":[1-9][0-9]*,"
+  FAIL_REGULAR_EXPRESSION "\"online\":false")
 add_test(NAME bench/clouds_smoke COMMAND livemap-bench clouds --cameras 4 --grid 50 --json)
 set_tests_properties(bench/clouds_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"cells\":2500,\"samples\":68,\"update_ms\"")
 add_test(NAME bench/mot_smoke COMMAND livemap-bench mot --reference ${PROJECT_SOURCE_DIR}/../shared/data/video/pets2009-s2l1/gt-dev-frames-0-299.txt

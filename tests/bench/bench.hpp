@@ -229,6 +229,7 @@ struct CityOptions {
   std::filesystem::path scenario;            // default: config/sites/athens-scenario.yaml
   std::filesystem::path hub_config;          // default: config/hub-athens.yaml
   std::vector<std::filesystem::path> cameras;  // default: config/cameras/athens-*.yaml
+  std::vector<std::string> camera_overrides;   // key=value for every camera's config
   double seconds = 900;
   double settle_s = 240;       // scoring starts after this long: discovery, first windows, the filter's start
   double truth_window_s = 300;

@@ -69,12 +69,11 @@ int run_city(const CityOptions& o) {
   }
   std::vector<std::unique_ptr<test::Process>> edges;
   for (std::size_t i = 0; i < o.cameras.size(); ++i) {
-    edges.push_back(std::make_unique<test::Process>(
-        self_dir() / "livemap-edge",
-        std::vector<std::string>{"--config", o.cameras[i].string(), "--set", fmt::format("source.epoch_unix_s={}", epoch_s), "--set",
-                                 "outbox.dir=" + (dir / "outbox").string(), "--set", "georef.cache_dir=" + cache.string(), "--set",
-                                 fmt::format("dds.domain_id={}", domain), "--set", "log_level=warn"},
-        dir / fmt::format("edge-{}.log", i)));
+    std::vector<std::string> args{"--config", o.cameras[i].string(), "--set", fmt::format("source.epoch_unix_s={}", epoch_s), "--set",
+                                  "outbox.dir=" + (dir / "outbox").string(), "--set", "georef.cache_dir=" + cache.string(), "--set",
+                                  fmt::format("dds.domain_id={}", domain), "--set", "log_level=warn"};
+    for (const auto& kv : o.camera_overrides) args.insert(args.end(), {"--set", kv});
+    edges.push_back(std::make_unique<test::Process>(self_dir() / "livemap-edge", args, dir / fmt::format("edge-{}.log", i)));
   }
   const auto started = std::chrono::steady_clock::now();
   const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };

@@ -159,6 +159,7 @@ int main(int argc, char** argv) {
   city->add_option("--scenario", ci.scenario, "Scenario file")->check(CLI::ExistingFile);
   city->add_option("--hub-config", ci.hub_config, "Hub config")->check(CLI::ExistingFile);
   city->add_option("--camera", ci.cameras, "Camera config (repeatable; default: config/cameras/athens-*.yaml)")->check(CLI::ExistingFile);
+  city->add_option("--camera-set", ci.camera_overrides, "Override a value in every camera's config: key.path=value (repeatable)");
   city->add_option("--seconds", ci.seconds, "How long to run (s)")->check(CLI::Range(10.0, 86400.0));
   city->add_option("--settle", ci.settle_s, "Scoring starts after this long (s)")->check(CLI::Range(0.0, 86400.0));
   city->add_option("--truth-window", ci.truth_window_s, "Truth over the last this many seconds at each update (s)")->check(CLI::Range(10.0, 900.0));
