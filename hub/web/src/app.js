@@ -346,6 +346,43 @@ async function loadScene() {
   document.body.dataset.relief = 'true';
 }
 
+// A simulated city's truth (GET /api/v1/scene/truth; 404 on a real site): an optional layer
+// of thin lines over the segments, coloured by the simulation's speed, whose tooltips set the
+// truth beside what the hub says, so a user sees how far to trust the inferred segments.
+const truthLayer = L.layerGroup();
+const truthLines = new Map();
+let truthShown = false;
+function truthTooltip(id, t) {
+  const p = segmentProps.get(id);
+  const hub = !p || !p.status || p.status === 'unobserved' ? 'no data'
+    : p.status === 'inferred' && p.traffic ? `inferred ${fixed(p.traffic.flow_vph, 0)} veh/h, ${fixed(p.traffic.speed_mps * 3.6, 1)} km/h`
+    : `observed ${fixed(p.flow_vph, 0)} veh/h, ${fixed(p.speed_kmh, 1)} km/h`;
+  return `<b>${(p && p.name) || id}</b><br>simulation (last ${fixed(t.window_s, 0)} s): ${fixed(t.flow_vph, 0)} veh/h, ` +
+         `${t.speed_mps === null ? '–' : fixed(t.speed_mps * 3.6, 1)} km/h<br>hub: ${hub}`;
+}
+async function loadTruth() {
+  const r = await fetch('/api/v1/scene/truth', authorised);
+  if (!r.ok) return false;
+  const truth = await r.json();
+  for (const t of truth.segments || []) {
+    const seg = livemapData.segments.get(t.id);
+    if (!seg || !seg.geometry) continue;
+    let line = truthLines.get(t.id);
+    const latlngs = seg.geometry.coordinates.map(([lon, lat]) => [lat, lon]);
+    const style = { color: t.speed_mps === null ? '#ffffff' : speedColour(t.speed_mps * 3.6), weight: 2, opacity: 1, dashArray: '2 3' };
+    if (!line) {
+      line = L.polyline(latlngs, style).addTo(truthLayer);
+      truthLines.set(t.id, line);
+    } else {
+      line.setStyle(style);
+    }
+    tip(line, truthTooltip(t.id, t), { sticky: true });
+  }
+  document.body.dataset.truth = String(truthLines.size);
+  return true;
+}
+map.on('overlayadd', e => { if (e.layer === truthLayer) loadTruth().catch(() => {}); });
+
 // 2D / 3D: the 3D view (view3d.js, three.js) draws into #view3d; #view=3d opens it.
 const viewButton = document.getElementById('view-switch');
 function setView(v) {
@@ -362,6 +399,11 @@ window.addEventListener('livemap3d-ready', () => setView(new URLSearchParams(loc
 (async () => {
   try {
     await Promise.all([loadSegments(), loadCameras(), loadObjects(), loadClouds(), loadScene()]);
+    if (await loadTruth().catch(() => false)) {
+      layers.addOverlay(truthLayer, 'Simulation truth (city demo)');
+      document.getElementById('legend-truth').hidden = false;
+      truthShown = true;
+    }
     report();
     fitOnce();
     document.getElementById('status').textContent = 'loaded';
@@ -376,6 +418,7 @@ window.addEventListener('livemap3d-ready', () => setView(new URLSearchParams(loc
   }
   setInterval(() => loadCameras().then(report).catch(() => {}), 5000);
   setInterval(() => loadClouds().catch(() => {}), 30000);
+  setInterval(() => { if (truthShown && map.hasLayer(truthLayer)) loadTruth().catch(() => {}); }, 10000);
   // Inferred segments change every traffic window; without the stream, observed ones too.
   setInterval(() => loadSegments().then(report).catch(() => {}), objectsAllowed ? 15000 : 5000);
 })();
