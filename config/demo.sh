@@ -48,6 +48,13 @@ if [ "$demo" = athens ]; then
       --set "georef.cache_dir=$state/cache" --set "outbox.dir=$state/outbox" >"$state/$name.log" 2>&1 &
     pids+=($!)
   done
+  sky_dir="$root/../shared/data/sky/wsiseg"
+  if [ -d "$sky_dir/images" ]; then
+    "$build/bin/livemap-edge" --config "$root/config/cameras/wsiseg-sky.yaml" --set id=sky-athens --set "site=$root/config/sites/athens.yaml" \
+      --set "source.uri=$sky_dir/images" --set "sky.valid_mask=$sky_dir/mask_cam.png" \
+      --set "outbox.dir=$state/outbox" >"$state/sky-athens.log" 2>&1 &
+    pids+=($!)
+  fi
   trap 'kill -TERM "${pids[@]}" 2>/dev/null || true; wait "${pids[@]}" 2>/dev/null || true' EXIT INT TERM
   wait_for_hub "$hub" "$state/hub-athens.log"
   cat <<MSG

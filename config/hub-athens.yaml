@@ -18,7 +18,12 @@ cameras:
   - {id: athens-d, name: "Athens D (roof at n89, looking south-west)", role: street, position: [11.5, -104.5]}
   - {id: athens-e, name: "Athens E (roof at n59, looking south-east)", role: street, position: [26.5, -36.5]}
   - {id: athens-f, name: "Athens F (roof at n16, looking south)", role: street, position: [147.5, 141.5]}
+  - {id: sky-athens, name: "All-sky camera on a roof (replaying the WSISEG stills)", role: sky, position: [0, 0]}
 road_graph: sites/athens-roads.geojson
+clouds:
+  cell_m: 100
+  margin_m: 1500
+  update_period_s: 10
 traffic:
   update_period_s: 30
 scene:

@@ -11,12 +11,14 @@
 #include <csignal>
 #include <cstdio>
 #include <map>
+#include <set>
 #include <thread>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <unistd.h>
 
+#include "common/config/livemap_config.hpp"
 #include "common/core/time.hpp"
 #include "edge/sim/scenario.hpp"
 #include "tests/bench/bench.hpp"
@@ -66,6 +68,12 @@ int run_city(const CityOptions& o) {
                     dir / "hub.log");
   if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(30))) {
     return fail("the hub did not start: " + test::read_file(dir / "hub.log"));
+  }
+  std::set<std::string> camera_ids;  // of the processes this run starts
+  for (const auto& c : o.cameras) {
+    auto cfg = config::load_camera(c, o.camera_overrides);
+    if (!cfg) return fail(cfg.error().message);
+    camera_ids.insert(cfg->id);
   }
   std::vector<std::unique_ptr<test::Process>> edges;
   for (std::size_t i = 0; i < o.cameras.size(); ++i) {
@@ -172,7 +180,9 @@ int run_city(const CityOptions& o) {
   json cams = json::array();
   const auto cameras = test::http_get(port, "/api/v1/cameras");
   if (const json c = json::parse(cameras.body, nullptr, false); !c.is_discarded() && c.contains("cameras")) {
-    for (const auto& cam : c["cameras"]) cams.push_back({{"id", cam.value("id", "")}, {"online", cam.value("online", false)}});
+    for (const auto& cam : c["cameras"]) {
+      if (camera_ids.count(cam.value("id", ""))) cams.push_back({{"id", cam.value("id", "")}, {"online", cam.value("online", false)}});
+    }
   }
   for (auto& e : edges) e->signal(SIGTERM);
   for (auto& e : edges) e->wait(std::chrono::seconds(10));
