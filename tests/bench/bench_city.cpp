@@ -29,12 +29,23 @@ namespace {
 
 using nlohmann::json;
 
+// Sums over samples of one quantity: the truth, the hub's figure, and the absolute errors of
+// the hub and of the baseline.
+struct Tally {
+  int n = 0;
+  double truth = 0, hub = 0, err = 0, base_err = 0;
+  void add(double t, double h, double base) {
+    ++n;
+    truth += t;
+    hub += h;
+    err += std::fabs(h - t);
+    base_err += std::fabs(base - t);
+  }
+};
+
 struct SegmentScore {
   std::string status;  // observed / inferred at the last sample
-  int samples = 0;
-  double truth_flow = 0, hub_flow = 0, flow_abs_err = 0, baseline_flow_abs_err = 0;
-  int speed_samples = 0;
-  double truth_speed = 0, hub_speed = 0, speed_abs_err = 0, baseline_speed_abs_err = 0;
+  Tally flow, speed;
 };
 
 double mean_of(double sum, int n) { return n > 0 ? sum / n : std::nan(""); }
@@ -87,9 +98,7 @@ int run_city(const CityOptions& o) {
   const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(); };
   std::map<std::string, SegmentScore> scores;
   int samples = 0;
-  double flow_err = 0, speed_err = 0, base_flow_err = 0, base_speed_err = 0;
-  double obs_flow_err = 0, obs_speed_err = 0;
-  int flow_n = 0, speed_n = 0, obs_flow_n = 0, obs_speed_n = 0;
+  Tally flow, speed, obs_flow, obs_speed;  // unobserved and observed segments, over all samples
   std::size_t last_unobserved = 0, last_observed = 0;
   std::string last_t;
   double next_truth = 0;
@@ -137,29 +146,13 @@ int run_city(const CityOptions& o) {
       const double tf = it->second.flow_vph(), tv = it->second.speed_mps();
       if (s.contains("flow_vph") && s["flow_vph"].is_number()) {
         const double hf = s["flow_vph"].get<double>();
-        ++sc.samples;
-        sc.truth_flow += tf;
-        sc.hub_flow += hf;
-        sc.flow_abs_err += std::fabs(hf - tf);
-        sc.baseline_flow_abs_err += std::fabs(base_flow - tf);
-        if (observed) {
-          obs_flow_err += std::fabs(hf - tf), ++obs_flow_n;
-        } else {
-          flow_err += std::fabs(hf - tf), base_flow_err += std::fabs(base_flow - tf), ++flow_n;
-        }
+        sc.flow.add(tf, hf, base_flow);
+        (observed ? obs_flow : flow).add(tf, hf, base_flow);
       }
       if (std::isfinite(tv) && s.contains("speed_mps") && s["speed_mps"].is_number() && std::isfinite(base_speed)) {
         const double hv = s["speed_mps"].get<double>();
-        ++sc.speed_samples;
-        sc.truth_speed += tv;
-        sc.hub_speed += hv;
-        sc.speed_abs_err += std::fabs(hv - tv);
-        sc.baseline_speed_abs_err += std::fabs(base_speed - tv);
-        if (observed) {
-          obs_speed_err += std::fabs(hv - tv), ++obs_speed_n;
-        } else {
-          speed_err += std::fabs(hv - tv), base_speed_err += std::fabs(base_speed - tv), ++speed_n;
-        }
+        sc.speed.add(tv, hv, base_speed);
+        (observed ? obs_speed : speed).add(tv, hv, base_speed);
       }
     }
   }
@@ -167,15 +160,15 @@ int run_city(const CityOptions& o) {
   for (const auto& [id, sc] : scores) {
     per.push_back({{"id", id},
                    {"status", sc.status},
-                   {"samples", sc.samples},
-                   {"truth_flow_vph", num(mean_of(sc.truth_flow, sc.samples), 10)},
-                   {"hub_flow_vph", num(mean_of(sc.hub_flow, sc.samples), 10)},
-                   {"flow_mae_vph", num(mean_of(sc.flow_abs_err, sc.samples), 10)},
-                   {"baseline_flow_mae_vph", num(mean_of(sc.baseline_flow_abs_err, sc.samples), 10)},
-                   {"truth_speed_mps", num(mean_of(sc.truth_speed, sc.speed_samples), 100)},
-                   {"hub_speed_mps", num(mean_of(sc.hub_speed, sc.speed_samples), 100)},
-                   {"speed_mae_mps", num(mean_of(sc.speed_abs_err, sc.speed_samples), 100)},
-                   {"baseline_speed_mae_mps", num(mean_of(sc.baseline_speed_abs_err, sc.speed_samples), 100)}});
+                   {"samples", sc.flow.n},
+                   {"truth_flow_vph", num(mean_of(sc.flow.truth, sc.flow.n), 10)},
+                   {"hub_flow_vph", num(mean_of(sc.flow.hub, sc.flow.n), 10)},
+                   {"flow_mae_vph", num(mean_of(sc.flow.err, sc.flow.n), 10)},
+                   {"baseline_flow_mae_vph", num(mean_of(sc.flow.base_err, sc.flow.n), 10)},
+                   {"truth_speed_mps", num(mean_of(sc.speed.truth, sc.speed.n), 100)},
+                   {"hub_speed_mps", num(mean_of(sc.speed.hub, sc.speed.n), 100)},
+                   {"speed_mae_mps", num(mean_of(sc.speed.err, sc.speed.n), 100)},
+                   {"baseline_speed_mae_mps", num(mean_of(sc.speed.base_err, sc.speed.n), 100)}});
   }
   json cams = json::array();
   const auto cameras = test::http_get(port, "/api/v1/cameras");
@@ -201,14 +194,14 @@ int run_city(const CityOptions& o) {
            {"unobserved_segments", last_unobserved},
            {"vehicles", net.vehicles()},
            {"pedestrians", net.pedestrians()},
-           {"unobserved_flow_mae_vph", num(mean_of(flow_err, flow_n), 10)},
-           {"unobserved_speed_mae_mps", num(mean_of(speed_err, speed_n), 100)},
-           {"baseline_flow_mae_vph", num(mean_of(base_flow_err, flow_n), 10)},
-           {"baseline_speed_mae_mps", num(mean_of(base_speed_err, speed_n), 100)},
-           {"flow_mae_vs_baseline", num(mean_of(flow_err, flow_n) / mean_of(base_flow_err, flow_n), 1000)},
-           {"speed_mae_vs_baseline", num(mean_of(speed_err, speed_n) / mean_of(base_speed_err, speed_n), 1000)},
-           {"observed_flow_mae_vph", num(mean_of(obs_flow_err, obs_flow_n), 10)},
-           {"observed_speed_mae_mps", num(mean_of(obs_speed_err, obs_speed_n), 100)},
+           {"unobserved_flow_mae_vph", num(mean_of(flow.err, flow.n), 10)},
+           {"unobserved_speed_mae_mps", num(mean_of(speed.err, speed.n), 100)},
+           {"baseline_flow_mae_vph", num(mean_of(flow.base_err, flow.n), 10)},
+           {"baseline_speed_mae_mps", num(mean_of(speed.base_err, speed.n), 100)},
+           {"flow_mae_vs_baseline", num(flow.err / flow.base_err, 1000)},
+           {"speed_mae_vs_baseline", num(speed.err / speed.base_err, 1000)},
+           {"observed_flow_mae_vph", num(mean_of(obs_flow.err, obs_flow.n), 10)},
+           {"observed_speed_mae_mps", num(mean_of(obs_speed.err, obs_speed.n), 100)},
            {"camera_status", cams},
            {"per_segment", per}};
   std::printf("%s\n", o.json ? out.dump().c_str() : out.dump(2).c_str());

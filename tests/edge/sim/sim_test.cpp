@@ -127,6 +127,12 @@ TEST(Scenario, BadFilesAreRefusedWithTheFieldAtFault) {
   EXPECT_NE(t.error().message.find("traffic.trip_end_share"), std::string::npos) << t.error().message;
 }
 
+// A camera of the city demo, its table cached in `dir`, on the epoch the tests use.
+Result<config::CameraConfig> athens_camera(const std::string& name, const test::TempDir& dir) {
+  return config::load_camera(test::source_dir() / ("config/cameras/athens-" + name + ".yaml"),
+                             {"georef.cache_dir=" + dir.path().string(), "source.epoch_unix_s=1797900000"});
+}
+
 // A clock stopped at one instant: read() then gives the frame due at it without waiting.
 class StoppedClock final : public Clock {
  public:
@@ -141,8 +147,7 @@ class StoppedClock final : public Clock {
 
 TEST(SimulatedSource, DetectsTheAgentsItsGeoreferencingSeesAndNoneBehindBuildings) {
   test::TempDir dir;
-  auto cfg = config::load_camera(test::source_dir() / "config/cameras/athens-a.yaml",
-                                 {"georef.cache_dir=" + dir.path().string(), "source.epoch_unix_s=1797900000"});
+  auto cfg = athens_camera("a", dir);
   ASSERT_TRUE(cfg) << cfg.error().message;
   auto georef = edge::prepare_georeferencing(*cfg, log::component("test"));
   ASSERT_TRUE(georef) << georef.error().message;
@@ -208,8 +213,7 @@ namespace {
 // segments it sees against the simulation's truth on the same segments.
 TEST(SimulatedSource, TheStreetPipelineMeasuresTheSimulatedTraffic) {
   test::TempDir dir;
-  auto cfg = config::load_camera(test::source_dir() / "config/cameras/athens-e.yaml",
-                                 {"georef.cache_dir=" + dir.path().string(), "source.epoch_unix_s=1797900000"});
+  auto cfg = athens_camera("e", dir);
   ASSERT_TRUE(cfg) << cfg.error().message;
   auto georef = edge::prepare_georeferencing(*cfg, log::component("test"));
   ASSERT_TRUE(georef) << georef.error().message;
