@@ -46,6 +46,21 @@ try {
   const moved = Object.keys(before).filter(k => after[k] && (after[k][0] !== before[k][0] || after[k][1] !== before[k][1]));
   if (moved.length === 0) await fail('no live object moved between stream updates');
   console.log(`${moved.length} objects moved`);
+  // While the 3D view is shown the hidden 2D map is not drawn (its markers stay put), and when
+  // it is shown again it catches up: a marker for every object the page knows, where it is.
+  await page.click('#view-switch');
+  const hiddenBefore = await page.evaluate(() => window.livemapDebug.objectPositions());
+  await page.waitForTimeout(1500);
+  const hiddenAfter = await page.evaluate(() => window.livemapDebug.objectPositions());
+  if (JSON.stringify(hiddenBefore) !== JSON.stringify(hiddenAfter)) await fail('the hidden 2D map was redrawn while the 3D view was shown');
+  const known = await page.evaluate(() => window.livemapDebug.objectData());
+  if (JSON.stringify(known) === JSON.stringify(hiddenAfter)) await fail('no object update reached the page while the 3D view was shown');
+  await page.click('#view-switch');
+  const shown = await page.evaluate(() => ({ markers: window.livemapDebug.objectPositions(), data: window.livemapDebug.objectData() }));
+  const keys = o => Object.keys(o).sort().join(',');
+  if (keys(shown.markers) !== keys(shown.data) || Object.keys(shown.data).some(k => shown.markers[k][0] !== shown.data[k][0] || shown.markers[k][1] !== shown.data[k][1])) {
+    await fail(`the 2D map did not catch up on being shown: ${JSON.stringify(shown)}`);
+  }
   const colours = await page.evaluate(() => window.livemapDebug.segmentColours());
   // No camera sees 'quiet': traffic inference gives it an estimate, drawn dashed and coloured
   // by the inferred speed; the four observed ones are solid.

@@ -45,6 +45,9 @@ const segmentProps = new Map();    // segment id -> properties
 const objectMarkers = new Map();   // fused object id -> circle marker
 const cameraMarkers = new Map();
 const coveragePolygons = new Map();  // camera id -> polygon of the ground it covers
+let mapShown = true;                 // false while the 3D view hides the 2D map
+const staleSegments = new Set();     // segments whose style changed while the map was hidden
+let objectsStale = false;            // objects changed while the map was hidden
 let fitted = false;
 
 // Cloud layer: the interpolated field as an image overlay, its uncertainty as a second one,
@@ -127,7 +130,7 @@ function report() {
   document.body.dataset.segments = String(segmentLayers.size);
   document.body.dataset.observed = String([...segmentProps.values()].filter(p => p && p.status === 'observed').length);
   document.body.dataset.inferred = String([...segmentProps.values()].filter(p => p && p.status === 'inferred').length);
-  document.body.dataset.objects = String(objectMarkers.size);
+  document.body.dataset.objects = String(livemapData.objects.size);
   document.body.dataset.cameras = String(cameraMarkers.size);
   document.body.dataset.coverage = String(coveragePolygons.size);
 }
@@ -152,14 +155,19 @@ function upsertSegment(id, geometry, props) {
     layer = L.polyline(geometry.coordinates.map(c => [c[1], c[0]]), segmentStyle(props)).addTo(map);
     segmentLayers.set(id, layer);
   }
-  if (layer) {
-    layer.setStyle(segmentStyle(props));
-    tip(layer, segmentTooltip(id, props), { sticky: true });
-  }
+  if (!layer) return;
+  if (!mapShown) { staleSegments.add(id); return; }
+  layer.setStyle(segmentStyle(props));
+  tip(layer, segmentTooltip(id, props), { sticky: true });
 }
 
 function upsertObject(f) {
   livemapData.objects.set(f.id, { feature: f, received: performance.now() });
+  if (!mapShown) { objectsStale = true; return; }
+  drawObject(f);
+}
+
+function drawObject(f) {
   const [lon, lat] = f.geometry.coordinates;
   let m = objectMarkers.get(f.id);
   const colour = classColour[f.properties.class] || '#666';
@@ -178,8 +186,26 @@ function upsertObject(f) {
 
 function removeObject(id) {
   livemapData.objects.delete(id);
+  if (!mapShown) { objectsStale = true; return; }
   const m = objectMarkers.get(id);
   if (m) { map.removeLayer(m); objectMarkers.delete(id); }
+}
+
+// While the 3D view is shown the 2D map is hidden, and it is not drawn: every update would
+// repaint its whole canvas (all segments and objects), which costs a software renderer more
+// than the 3D frame itself. The page's data stay current; the map catches up when it is shown.
+function syncMap() {
+  for (const id of staleSegments) {
+    const layer = segmentLayers.get(id), props = segmentProps.get(id);
+    if (!layer) continue;
+    layer.setStyle(segmentStyle(props));
+    tip(layer, segmentTooltip(id, props), { sticky: true });
+  }
+  staleSegments.clear();
+  if (!objectsStale) return;
+  objectsStale = false;
+  for (const [id, m] of [...objectMarkers]) if (!livemapData.objects.has(id)) { map.removeLayer(m); objectMarkers.delete(id); }
+  for (const [, o] of livemapData.objects) drawObject(o.feature);
 }
 
 // A token given as #token=… (the fragment never reaches the server) reads what its scope
@@ -221,13 +247,16 @@ function upsertCoverage(c) {
   const ring = cov.coordinates[0].map(([lon, lat]) => [lat, lon]);
   const style = { pane: 'coverage', color: c.online ? '#2171b5' : '#969696', weight: 1, fillOpacity: c.online ? 0.12 : 0.06,
                   interactive: false };
+  // Cameras are polled every 5 s and rarely change: an unchanged polygon is not redrawn.
+  const key = JSON.stringify([ring, style]);
   if (!poly) {
     poly = L.polygon(ring, style).addTo(coverageLayer);
     coveragePolygons.set(c.id, poly);
-  } else {
+  } else if (poly.livemapKey !== key) {
     poly.setLatLngs(ring);
     poly.setStyle(style);
   }
+  poly.livemapKey = key;
 }
 
 async function loadCameras() {
@@ -323,7 +352,7 @@ function connectStream() {
   // The browser reconnects with Last-Event-ID and the hub sends what it missed; when that is
   // no longer held the hub says reset: the objects are loaded again from scratch.
   es.addEventListener('reset', () => {
-    for (const id of [...objectMarkers.keys()]) removeObject(id);
+    for (const id of [...livemapData.objects.keys()]) removeObject(id);
     loadObjects().then(report).catch(() => {});
     document.body.dataset.resets = String(Number(document.body.dataset.resets || 0) + 1);
   });
@@ -390,8 +419,9 @@ function setView(v) {
   document.body.classList.toggle('view-3d', three);
   viewButton.textContent = three ? 'Show 2D map' : 'Show 3D view';
   document.body.dataset.view = three ? '3d' : '2d';
+  mapShown = !three;
   if (three && window.livemap3d) window.livemap3d.show(); else if (window.livemap3d) window.livemap3d.hide();
-  if (!three) map.invalidateSize();
+  if (!three) { map.invalidateSize(); syncMap(); }
 }
 viewButton.addEventListener('click', () => setView(document.body.dataset.view === '3d' ? '2d' : '3d'));
 window.addEventListener('livemap3d-ready', () => setView(new URLSearchParams(location.hash.slice(1)).get('view') || document.body.dataset.view || '2d'));
@@ -426,6 +456,8 @@ window.addEventListener('livemap3d-ready', () => setView(new URLSearchParams(loc
 // Read-only views for tests and for operators poking at the page from the console.
 window.livemapDebug = {
   objectPositions: () => Object.fromEntries([...objectMarkers].map(([id, m]) => [id, [m.getLatLng().lat, m.getLatLng().lng]])),
+  // What the page knows of the objects (drawn on the 2D map only while it is shown).
+  objectData: () => Object.fromEntries([...livemapData.objects].map(([id, o]) => [id, [o.feature.geometry.coordinates[1], o.feature.geometry.coordinates[0]]])),
   segmentColours: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.color])),
   segmentDashes: () => Object.fromEntries([...segmentLayers].map(([id, l]) => [id, l.options.dashArray])),
   segmentModes: () => Object.fromEntries([...segmentProps].map(([id, p]) => [id, p && p.mode])),
