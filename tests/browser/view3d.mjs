@@ -97,24 +97,41 @@ try {
   assert.ok(pix.terrainShare > 0.95, `terrain covers ${pix.terrainShare} of the middle of the lower half`);
   assert.ok(pix.found >= 1, `no live object found at its projected position (${pix.onScreen} on screen, ${pix.open} in the open; missed: ${JSON.stringify(pix.samples)})`);
 
-  // 1000 synthesized agents: scale the inferred densities until there are, then time frames.
-  const scale = await page.evaluate(async () => {
+  // 1000 synthesized agents: every 2 s the inferred densities are scaled up, by at most 1.6, until
+  // 1000 agents run; then the targets are held (a traffic update would move them) while the
+  // frames are timed, and the count is sampled. Agents are spawned towards their targets over
+  // tens of seconds, so by then the targets ask for more and the count goes on rising while
+  // timed (to 1500–2000): the frame times are those of at least 1000 agents, an upper bound.
+  // (Cutting the targets back undershoots: where they pass what a street holds they are
+  // capped, so the count does not follow them in proportion.)
+  await page.evaluate(() => {
     const d = window.livemap3d.debug;
-    for (let k = 0; k < 40; ++k) {
-      const n = window.livemap3d.state().agents;
-      if (n >= 1000) break;
-      d.densityScale *= Math.min(3, Math.max(1.05, 1000 / Math.max(1, n)));
-      await new Promise(r => setTimeout(r, 1200));
-    }
-    return d.densityScale;
+    window.holdAgents = { samples: [], held: false, log: [] };
+    window.holdAgents.timer = setInterval(() => {
+      const h = window.holdAgents, n = window.livemap3d.state().agents;
+      h.samples.push(n);
+      if (h.held) return;
+      const asked = d.synthTargetCount();
+      h.log = [...h.log.slice(-30), [n, asked, Math.round(d.densityScale * 100) / 100]];
+      if (n >= 1000) { h.held = true; d.holdTargets = true; return; }
+      d.densityScale *= Math.min(1.6, Math.max(1.05, 1000 / Math.max(1, n)));
+    }, 2000);
   });
-  await page.evaluate(() => window.livemap3d.show());  // restarts the frame-time record
+  try {
+    await page.waitForFunction(() => window.holdAgents.held, null, { timeout: 150000, polling: 500 });
+  } catch (e) {
+    throw new Error(`the synthesized agents did not reach 1000 ([agents, asked by the targets, scale] every 2 s: ${JSON.stringify(await page.evaluate(() => window.holdAgents.log))})`);
+  }
+  await page.evaluate(() => { window.holdAgents.samples = []; window.livemap3d.show(); });  // restarts the frame-time record
   await page.waitForTimeout(6000);
   const t = await page.evaluate(() => window.livemap3d.state());
+  const held = await page.evaluate(() => { clearInterval(window.holdAgents.timer); return { samples: window.holdAgents.samples, scale: window.livemap3d.debug.densityScale }; });
   await page.screenshot({ path: `${work}/view3d-1000-agents.png`, clip: { x: 0, y: 0, width: 1400, height: 900 } });
-  out.load = { density_scale: Math.round(scale * 100) / 100, agents: t.agents, frames: t.frames, frame_ms: t.frameMs,
+  const meanAgents = held.samples.reduce((a, b) => a + b, 0) / Math.max(1, held.samples.length);
+  out.load = { density_scale: Math.round(held.scale * 100) / 100, agents: t.agents, agents_mean: Math.round(meanAgents),
+               agents_min: Math.min(...held.samples), agents_max: Math.max(...held.samples), frames: t.frames, frame_ms: t.frameMs,
                fps_mean: t.frameMs.mean ? Math.round(10000 / t.frameMs.mean) / 10 : null };
-  assert.ok(t.agents >= 900, `only ${t.agents} agents`);
+  assert.ok(meanAgents >= 950, `${Math.round(meanAgents)} agents on average while timed, fewer than 1000`);
   assert.deepEqual(errors, [], 'page errors');
   console.log(JSON.stringify(out));
 } finally {

@@ -74,12 +74,13 @@ async function buildGround(meta) {
   // for another): its tiles are put together into one height grid, and one mesh is made of
   // it by greedy insertion (Garland and Heckbert's, in Delatin): the point of largest error
   // is added until the mesh holds its triangle budget (#terrain_triangles=N), so flat roofs
-  // and streets take few triangles and walls many. The budget is what a software renderer
-  // (SwiftShader, 2 cores) draws at 20 frames/s with a thousand agents.
+  // and streets take few triangles and walls many. The default budget, 16 000, holds the
+  // largest height error near 5 m (at walls) over central Athens; a software renderer
+  // (SwiftShader, 2 cores) spends about half its frame on it.
   let level = 0;
   while (level + 1 < t.levels && (1 << (level + 1)) * (t.samples - 1) + 1 <= 257) ++level;
   if (hashParams.has('terrain_level')) level = Math.min(t.levels - 1, Math.max(0, Number(hashParams.get('terrain_level'))));
-  const budget = Number(hashParams.get('terrain_triangles') || 24000);
+  const budget = Number(hashParams.get('terrain_triangles') || 16000);
   const n = t.samples, per = 1 << level, d = t.spacing_m[level];
   const side = per * (n - 1) + 1;
   const grid = new Float32Array(side * side).fill(NaN);
@@ -167,12 +168,22 @@ function placeCamera() {
 
 // ------------------------------------------------------------------ segments and cameras
 
+// Empties a group and frees what its children held on the GPU (their buffers and materials):
+// segments and cameras are redrawn as their data change, for as long as the page is open.
+function clearGroup(group) {
+  for (const child of group.children) {
+    child.geometry?.dispose();
+    child.material?.dispose();
+  }
+  group.clear();
+}
+
 const speedColour = kmh => (kmh === undefined || kmh === null ? 0x999999 : kmh >= 50 ? 0x1a9850 : kmh >= 30 ? 0xe0c045 : kmh >= 15 ? 0xfc8d59 : 0xd73027);
 
 // All segments in two draws: observed and unobserved ones solid, inferred ones dashed (each
 // line's own dashes, from its own start), coloured per vertex by speed.
 function drawSegments() {
-  groups.segments.clear();
+  clearGroup(groups.segments);
   counts.segments = 0;
   const solid = { pos: [], col: [] }, dashed = { pos: [], col: [], dist: [] };
   const colour = new THREE.Color();
@@ -215,9 +226,15 @@ function cameraAxes(pose) {
   return { f, r, u };
 }
 
+let camerasDrawn = '';
 function drawCameras() {
-  groups.cameras.clear();
-  groups.coverage.clear();
+  // The cameras are polled every 5 s and rarely change: redrawn only when they did.
+  const key = JSON.stringify([...data.cameras].map(([id, c]) => [id, c.online, c.geometry && c.geometry.geometry_hash,
+                                                                  c.geometry && c.geometry.coverage_site_m]));
+  if (key === camerasDrawn) return;
+  camerasDrawn = key;
+  clearGroup(groups.cameras);
+  clearGroup(groups.coverage);
   counts.frusta = 0;
   counts.coverage = 0;
   for (const [id, c] of data.cameras) {
@@ -263,24 +280,93 @@ function drawCameras() {
 
 const classColour = { person: 0x6a3d9a, bicycle: 0x1f78b4, car: 0xe31a1c, motorcycle: 0xff7f00, bus: 0x33a02c, truck: 0xb15928, unknown: 0x666666 };
 const MAX_FIGURES = 4096;
-function figureMesh(geometry, opacity) {
-  const m = new THREE.InstancedMesh(geometry, new THREE.MeshBasicMaterial({ transparent: opacity < 1, opacity }), MAX_FIGURES);
-  m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
-  m.count = 0;
-  m.frustumCulled = false;
-  return m;
+
+// Figures in one batch: every figure's vertices are placed on the CPU into one buffer drawn in
+// one call, rather than as instances of a mesh. A software renderer (SwiftShader) runs each
+// instance of an instanced draw as a draw of its own, about 25 µs apiece, so a thousand
+// instanced boxes cost it more than the whole terrain; a thousand boxes in one buffer cost it
+// a few ms. Shapes are unit-sized, standing on z = 0, facing +x: a box (top and four sides,
+// no bottom) and a hexagonal prism for people; each face has a fixed shade (top lightest), so
+// figures read as solids under an unlit material.
+function shapeBox() {
+  const v = [], shade = [], idx = [];
+  const quad = (a, b, c, d, k) => { const o = v.length / 3; v.push(...a, ...b, ...c, ...d); shade.push(k, k, k, k); idx.push(o, o + 1, o + 2, o, o + 2, o + 3); };
+  const x0 = -0.5, x1 = 0.5, y0 = -0.5, y1 = 0.5;
+  quad([x0, y0, 1], [x1, y0, 1], [x1, y1, 1], [x0, y1, 1], 1.0);   // top
+  quad([x1, y0, 0], [x1, y1, 0], [x1, y1, 1], [x1, y0, 1], 0.82);  // front
+  quad([x0, y1, 0], [x0, y0, 0], [x0, y0, 1], [x0, y1, 1], 0.7);   // back
+  quad([x0, y0, 0], [x1, y0, 0], [x1, y0, 1], [x0, y0, 1], 0.76);  // right
+  quad([x1, y1, 0], [x0, y1, 0], [x0, y1, 1], [x1, y1, 1], 0.64);  // left
+  return { v, shade, idx };
 }
-const boxGeometry = new THREE.BoxGeometry(1, 1, 1).translate(0, 0, 0.5);
-const personGeometry = new THREE.CylinderGeometry(0.5, 0.5, 1, 10).rotateX(Math.PI / 2).translate(0, 0, 0.5);
-const liveVehicles = figureMesh(boxGeometry, 1), livePeople = figureMesh(personGeometry, 1);
+function shapePrism(sides = 6) {
+  const v = [], shade = [], idx = [];
+  const at = k => [0.5 * Math.cos(2 * Math.PI * k / sides), 0.5 * Math.sin(2 * Math.PI * k / sides)];
+  for (let k = 0; k < sides; ++k) {
+    const [ax, ay] = at(k), [bx, by] = at(k + 1), o = v.length / 3, s = 0.66 + 0.18 * Math.abs(Math.cos(Math.PI * (k + 0.5) / sides));
+    v.push(ax, ay, 0, bx, by, 0, bx, by, 1, ax, ay, 1);
+    shade.push(s, s, s, s);
+    idx.push(o, o + 1, o + 2, o, o + 2, o + 3);
+  }
+  const top = v.length / 3;
+  for (let k = 0; k < sides; ++k) { v.push(...at(k), 1); shade.push(1); }
+  for (let k = 1; k + 1 < sides; ++k) idx.push(top, top + k, top + k + 1);
+  return { v, shade, idx };
+}
+class FigureBatch {
+  constructor(shape, opacity) {
+    this.shape = shape;
+    const nv = shape.v.length / 3, ni = shape.idx.length;
+    this.nv = nv;
+    this.ni = ni;
+    this.pos = new Float32Array(MAX_FIGURES * nv * 3);
+    this.col = new Float32Array(MAX_FIGURES * nv * 3);
+    const index = new Uint32Array(MAX_FIGURES * ni);
+    for (let f = 0; f < MAX_FIGURES; ++f) for (let k = 0; k < ni; ++k) index[f * ni + k] = f * nv + shape.idx[k];
+    const g = new THREE.BufferGeometry();
+    this.posAttr = new THREE.BufferAttribute(this.pos, 3).setUsage(THREE.DynamicDrawUsage);
+    this.colAttr = new THREE.BufferAttribute(this.col, 3).setUsage(THREE.DynamicDrawUsage);
+    g.setAttribute('position', this.posAttr);
+    g.setAttribute('color', this.colAttr);
+    g.setIndex(new THREE.BufferAttribute(index, 1));
+    g.setDrawRange(0, 0);
+    this.mesh = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ vertexColors: true, transparent: opacity < 1, opacity }));
+    this.mesh.frustumCulled = false;
+    this.count = 0;
+  }
+  // Figure `count`: at (x, y, z), turned by heading (radians from +x), l × w × h metres.
+  add(x, y, z, heading, l, w, h, colour) {
+    if (this.count >= MAX_FIGURES) return;
+    const c = Math.cos(heading), s = Math.sin(heading), { v, shade } = this.shape;
+    const r = ((colour >> 16) & 255) / 255, g = ((colour >> 8) & 255) / 255, b = (colour & 255) / 255;
+    let o = this.count * this.nv * 3;
+    for (let k = 0; k < this.nv; ++k, o += 3) {
+      const lx = v[3 * k] * l, ly = v[3 * k + 1] * w;
+      this.pos[o] = x + c * lx - s * ly;
+      this.pos[o + 1] = y + s * lx + c * ly;
+      this.pos[o + 2] = z + v[3 * k + 2] * h;
+      this.col[o] = r * shade[k]; this.col[o + 1] = g * shade[k]; this.col[o + 2] = b * shade[k];
+    }
+    ++this.count;
+  }
+  // Sends the figures added since begin() to the GPU (only their part of the buffers).
+  begin() { this.count = 0; }
+  finish() {
+    this.mesh.geometry.setDrawRange(0, this.count * this.ni);
+    for (const a of [this.posAttr, this.colAttr]) {
+      a.clearUpdateRanges();
+      a.addUpdateRange(0, Math.max(1, this.count) * this.nv * 3);
+      a.needsUpdate = true;
+    }
+  }
+}
+const liveVehicles = new FigureBatch(shapeBox(), 1), livePeople = new FigureBatch(shapePrism(), 1);
 // Synthesized agents: the same figures, light and translucent, apart from the real objects.
-const synthVehicles = figureMesh(boxGeometry, 0.8), synthPeople = figureMesh(personGeometry, 0.8);
-groups.objects.add(liveVehicles, livePeople);
-groups.synth.add(synthVehicles, synthPeople);
+const synthVehicles = new FigureBatch(shapeBox(), 0.8), synthPeople = new FigureBatch(shapePrism(), 0.8);
+groups.objects.add(liveVehicles.mesh, livePeople.mesh);
+groups.synth.add(synthVehicles.mesh, synthPeople.mesh);
 const tracks = new Map();   // object id -> dead-reckoning state
 const DR_HORIZON_MS = 2000, CORRECT_TAU_MS = 300;
-const matrix = new THREE.Matrix4(), quat = new THREE.Quaternion(), zAxis = new THREE.Vector3(0, 0, 1);
-const colourTmp = new THREE.Color();
 const screen = {};           // object id -> [x, y] canvas pixels, last frame
 
 // A record's position and velocity; on each update the figure moves from where it was drawn
@@ -307,16 +393,10 @@ function drawn(tr, now) {
   return [tr.x + tr.vx * dt / 1000 + tr.ex * decay, tr.y + tr.vy * dt / 1000 + tr.ey * decay];
 }
 
-function setFigure(mesh, i, x, y, z, heading, l, w, h, colour) {
-  quat.setFromAxisAngle(zAxis, heading);
-  matrix.compose(new THREE.Vector3(x, y, z), quat, new THREE.Vector3(l, w, h));
-  mesh.setMatrixAt(i, matrix);
-  mesh.setColorAt(i, colourTmp.set(colour));
-}
-
 function drawObjects(now) {
   syncTracks(now);
-  let nv = 0, np = 0;
+  liveVehicles.begin();
+  livePeople.begin();
   const rect = renderer.domElement;
   const v3 = new THREE.Vector3();
   for (const k of Object.keys(screen)) delete screen[k];
@@ -324,17 +404,14 @@ function drawObjects(now) {
     const [x, y] = drawn(tr, now);
     const z = streetHeight(x, y);
     const colour = classColour[tr.cls] || classColour.unknown;
-    if (tr.cls === 'person') { if (np < MAX_FIGURES) setFigure(livePeople, np++, x, y, z, tr.heading, tr.w, tr.w, tr.ht, colour); }
-    else if (nv < MAX_FIGURES) setFigure(liveVehicles, nv++, x, y, z, tr.heading, tr.l, tr.w, tr.ht, colour);
+    if (tr.cls === 'person') livePeople.add(x, y, z, tr.heading, tr.w, tr.w, tr.ht, colour);
+    else liveVehicles.add(x, y, z, tr.heading, tr.l, tr.w, tr.ht, colour);
     v3.set(x, y, z + tr.ht / 2).project(camera);
     // Canvas pixel, and whether the figure stands in the open (no roof or canopy over it).
     if (v3.z < 1) screen[id] = [Math.round((v3.x + 1) / 2 * rect.width), Math.round((1 - v3.y) / 2 * rect.height), ground.heightAt(x, y) - z < 1];
   }
-  for (const [m, n] of [[liveVehicles, nv], [livePeople, np]]) {
-    m.count = n;
-    m.instanceMatrix.needsUpdate = true;
-    if (m.instanceColor) m.instanceColor.needsUpdate = true;
-  }
+  liveVehicles.finish();
+  livePeople.finish();
 }
 
 // ------------------------------------------------------------------ synthesized traffic
@@ -342,6 +419,8 @@ function drawObjects(now) {
 let synth = null, synthTargetsAt = 0;
 const debug = {
   densityScale: 1,
+  // true: the synthesized traffic keeps its targets (for timing frames at a steady load).
+  holdTargets: false,
   // Shows or hides a layer: terrain, segments, cameras, coverage, objects, synth, clouds.
   layer(name, visible) { groups[name].userData.on = visible; },
   // Mean time of n renders, each waited for (a one-pixel read), in ms.
@@ -372,6 +451,13 @@ const debug = {
     return { width: w, height: h, rgba, objectScreen: { ...screen } };
   },
   pixelRatio(r) { renderer.setPixelRatio(r); resize(); },
+  // How many synthesized agents the current targets ask for (densityScale included).
+  synthTargetCount() {
+    if (!synth) return 0;
+    let n = 0;
+    for (const [, st] of synth.stats()) n += st.target_count;
+    return n;
+  },
 };
 
 function buildSynth() {
@@ -402,19 +488,17 @@ const synthMs = [];
 function drawSynth(dt, now) {
   if (!synth) return;
   const t0 = performance.now();
-  if (now - synthTargetsAt > 1000) { setSynthTargets(); synthTargetsAt = now; }
+  if (now - synthTargetsAt > 1000 && !debug.holdTargets) { setSynthTargets(); synthTargetsAt = now; }
   synth.step(Math.min(0.1, dt));
-  let nv = 0, np = 0;
+  synthVehicles.begin();
+  synthPeople.begin();
   for (const a of synth.agents) {
     const z = streetHeight(a.x, a.y);
-    if (a.kind === 'person') { if (np < MAX_FIGURES) setFigure(synthPeople, np++, a.x, a.y, z, a.heading, a.width, a.width, a.height, 0xe6f5ff); }
-    else if (nv < MAX_FIGURES) setFigure(synthVehicles, nv++, a.x, a.y, z, a.heading, a.length, a.width, a.height, 0xd9f0ff);
+    if (a.kind === 'person') synthPeople.add(a.x, a.y, z, a.heading, a.width, a.width, a.height, 0xe6f5ff);
+    else synthVehicles.add(a.x, a.y, z, a.heading, a.length, a.width, a.height, 0xd9f0ff);
   }
-  for (const [m, n] of [[synthVehicles, nv], [synthPeople, np]]) {
-    m.count = n;
-    m.instanceMatrix.needsUpdate = true;
-    if (m.instanceColor) m.instanceColor.needsUpdate = true;
-  }
+  synthVehicles.finish();
+  synthPeople.finish();
   synthMs.push(performance.now() - t0);
   if (synthMs.length > 600) synthMs.shift();
 }
@@ -464,13 +548,17 @@ const cloudUniforms = {
 };
 const cloudMaterial = new THREE.ShaderMaterial({
   uniforms: cloudUniforms, transparent: true, depthWrite: false, side: THREE.DoubleSide,
-  vertexShader: `varying vec2 vSite; void main() { vec4 w = modelMatrix * vec4(position, 1.0); vSite = w.xy;
-                 gl_Position = projectionMatrix * viewMatrix * w; }`,
-  fragmentShader: `uniform float uTime; uniform vec2 uDrift; uniform sampler2D uDensity; uniform sampler2D uNoise; uniform vec4 uBox;
-    uniform float uScale; varying vec2 vSite;
+  // The density field is smooth (cells of 100 m or more): it is read at the plane's vertices
+  // (two a cell, see updateClouds) and interpolated, so each pixel reads only the noise.
+  vertexShader: `uniform sampler2D uDensity; uniform vec4 uBox; varying vec2 vSite; varying float vDensity;
+    void main() { vec4 w = modelMatrix * vec4(position, 1.0); vSite = w.xy;
+      vec2 uv = clamp((w.xy - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
+      vDensity = texture2D(uDensity, vec2(uv.x, 1.0 - uv.y)).r;
+      gl_Position = projectionMatrix * viewMatrix * w; }`,
+  fragmentShader: `uniform float uTime; uniform vec2 uDrift; uniform sampler2D uNoise;
+    uniform float uScale; varying vec2 vSite; varying float vDensity;
     void main() {
-      vec2 uv = clamp((vSite - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
-      float d = texture2D(uDensity, vec2(uv.x, 1.0 - uv.y)).r;
+      float d = vDensity;
       float n = texture2D(uNoise, (vSite - uDrift * uTime) / uScale).r;
       float thr = 1.0 - d;
       float a = smoothstep(thr - 0.03, thr + 0.08, n) * 0.8;
@@ -501,6 +589,11 @@ function updateClouds() {
   cloudUniforms.uDrift.value.set(v[0], v[1]);
   const [x0, y0, x1, y1] = ground.extent;
   const size = 4 * Math.max(x1 - x0, y1 - y0);
+  const cells = Math.min(64, Math.max(2, Math.ceil(2 * size / g.cell_m)));
+  if (cloudPlane.geometry.parameters.widthSegments !== cells) {
+    cloudPlane.geometry.dispose();
+    cloudPlane.geometry = new THREE.PlaneGeometry(1, 1, cells, cells);
+  }
   cloudPlane.scale.set(size, size, 1);
   cloudPlane.position.set((x0 + x1) / 2, (y0 + y1) / 2, (ground.plane ? 0 : ground.zMax) + 150);
   cloudPlane.visible = true;
@@ -517,10 +610,10 @@ function render() {
 }
 
 const frameTimes = [];
-let last = 0;
+let last = 0, rafId = 0;
 function frame(now) {
   if (!active) return;
-  requestAnimationFrame(frame);
+  rafId = requestAnimationFrame(frame);
   const dt = last ? (now - last) / 1000 : 0;
   if (last) { frameTimes.push(now - last); if (frameTimes.length > 600) frameTimes.shift(); }
   last = now;
@@ -570,9 +663,10 @@ window.livemap3d = {
     await start();
     last = 0;
     frameTimes.length = 0;  // a new record of frame times
-    if (!running) requestAnimationFrame(frame);
+    if (!running) rafId = requestAnimationFrame(frame);
   },
-  hide() { active = false; },
+  // The pending frame is cancelled: a show() soon after must not start a second loop.
+  hide() { active = false; cancelAnimationFrame(rafId); },
   debug,
   // What is drawn: for tests (a screenshot is compared against these) and the console.
   state() {
