@@ -1,7 +1,8 @@
 // The 3D view in headless Chromium (WebGL through SwiftShader): terrain from the DSM, live
 // objects at their projected screen positions, camera frusta and coverage, synthesized agents
 // and clouds, checked from the page's state and from a screenshot's pixels; then the frame
-// times at 1400 × 900 with 1000 synthesized agents. Prints one JSON line with the figures.
+// times at 1400 × 900 with 1000 synthesized agents, and the clouds' shadows (opt-in) in a
+// second page. Prints one JSON line with the figures.
 import { chromium } from 'playwright-core';
 import assert from 'node:assert/strict';
 
@@ -132,6 +133,34 @@ try {
                agents_min: Math.min(...held.samples), agents_max: Math.max(...held.samples), frames: t.frames, frame_ms: t.frameMs,
                fps_mean: t.frameMs.mean ? Math.round(10000 / t.frameMs.mean) / 10 : null };
   assert.ok(meanAgents >= 950, `${Math.round(meanAgents)} agents on average while timed, fewer than 1000`);
+
+  // Cloud shadows (#cloud_shadows=1): the same view of the terrain alone, drawn by a second
+  // page with shadows on, is darker where the clouds' shadows fall and nowhere lighter.
+  const terrainOnly = { segments: false, cameras: false, coverage: false, objects: false, synth: false, clouds: false };
+  const luminance = (layers) => {
+    const cap = window.livemap3d.debug.capture(layers);
+    const out = [];
+    for (let y = 0; y < cap.height; y += 4) for (let x = 0; x < cap.width; x += 4) {
+      const k = 4 * (y * cap.width + x);
+      out.push(0.299 * cap.rgba[k] + 0.587 * cap.rgba[k + 1] + 0.114 * cap.rgba[k + 2]);
+    }
+    return out;
+  };
+  const plain = await page.evaluate(luminance, terrainOnly);
+  const shadowPage = await browser.newPage({ viewport: { width: 1720, height: 900 } });
+  shadowPage.on('pageerror', e => errors.push(String(e)));
+  await shadowPage.goto(url + '#view=3d&cloud_shadows=1');
+  await shadowPage.waitForFunction(() => window.livemap3d && window.livemap3d.state().ready && window.livemap3d.state().clouds.visible, null, { timeout: 60000 });
+  const shaded = await shadowPage.evaluate(luminance, terrainOnly);
+  const shadowState = await shadowPage.evaluate(() => window.livemap3d.state().clouds);
+  await shadowPage.screenshot({ path: `${work}/view3d-cloud-shadows.png`, clip: { x: 0, y: 0, width: 1400, height: 900 } });
+  let darker = 0, lighter = 0;
+  plain.forEach((v, k) => { if (shaded[k] < 0.93 * v) ++darker; else if (shaded[k] > 1.02 * v + 1) ++lighter; });
+  out.cloud_shadows = { shadows: shadowState.shadows, cover: shadowState.cover, darker_share: Math.round(1000 * darker / plain.length) / 1000,
+                        lighter_share: Math.round(1000 * lighter / plain.length) / 1000 };
+  assert.equal(shadowState.shadows, true);
+  assert.ok(darker / plain.length > 0.01, `cloud shadows darken ${darker} of ${plain.length} sampled pixels under ${shadowState.cover} cover`);
+  assert.ok(lighter / plain.length < 0.001, `cloud shadows lighten ${lighter} sampled pixels`);
   assert.deepEqual(errors, [], 'page errors');
   console.log(JSON.stringify(out));
 } finally {

@@ -61,7 +61,7 @@ async function buildGround(meta) {
   const [x0, y0, x1, y1] = meta.extent_site;
   if (!meta.available) {
     const g = new THREE.PlaneGeometry(x1 - x0, y1 - y0);
-    const m = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ color: 0xe9e6dc }));
+    const m = new THREE.Mesh(g, withCloudShadows(new THREE.MeshBasicMaterial({ color: 0xe9e6dc })));
     m.position.set((x0 + x1) / 2, (y0 + y1) / 2, meta.ground_z || 0);
     groups.terrain.add(m);
     counts.terrainTiles = 1;
@@ -126,7 +126,7 @@ async function buildGround(meta) {
     col3[3 * k] = Math.min(1, colour.r * shade); col3[3 * k + 1] = Math.min(1, colour.g * shade); col3[3 * k + 2] = Math.min(1, colour.b * shade);
   }
   g.setAttribute('color', new THREE.BufferAttribute(col3, 3));
-  const terrainMesh = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ vertexColors: true }));
+  const terrainMesh = new THREE.Mesh(g, withCloudShadows(new THREE.MeshBasicMaterial({ vertexColors: true })));
   terrainMesh.name = `terrain-${level}`;
   groups.terrain.add(terrainMesh);
   counts.terrainVertices = nv;
@@ -566,6 +566,38 @@ const cloudMaterial = new THREE.ShaderMaterial({
       gl_FragColor = vec4(vec3(0.97 - 0.22 * smoothstep(thr, thr + 0.4, n)), a);
     }`,
 });
+// Cloud shadows on the ground (#cloud_shadows=1; off by default: they cost the terrain one
+// more texture read per pixel): each ground point looks towards the sun (the direction its
+// light is baked from) to where that ray meets the cloud layer, and is darkened by the cloud
+// there, with the same density, noise, threshold and drift as the layer itself.
+const cloudShadows = hashParams.get('cloud_shadows') === '1';
+cloudUniforms.uCloudZ = { value: 0 };
+cloudUniforms.uSun = { value: sunDir };
+cloudUniforms.uShadow = { value: 0 };  // 0 until the cloud field has come
+function withCloudShadows(material) {
+  if (!cloudShadows) return material;
+  material.onBeforeCompile = shader => {
+    for (const k of ['uTime', 'uDrift', 'uDensity', 'uNoise', 'uBox', 'uScale', 'uCloudZ', 'uSun', 'uShadow']) shader.uniforms[k] = cloudUniforms[k];
+    shader.vertexShader = shader.vertexShader
+      .replace('#include <common>', `#include <common>
+        uniform sampler2D uDensity; uniform vec4 uBox; uniform float uCloudZ; uniform vec3 uSun;
+        varying vec2 vShadowAt; varying float vShadowDensity;`)
+      .replace('#include <project_vertex>', `#include <project_vertex>
+        { vec4 wp = modelMatrix * vec4(transformed, 1.0);
+          vShadowAt = wp.xy + uSun.xy * (uCloudZ - wp.z) / uSun.z;
+          vec2 suv = clamp((vShadowAt - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
+          vShadowDensity = texture2D(uDensity, vec2(suv.x, 1.0 - suv.y)).r; }`);
+    shader.fragmentShader = shader.fragmentShader
+      .replace('#include <common>', `#include <common>
+        uniform float uTime; uniform vec2 uDrift; uniform sampler2D uNoise; uniform float uScale; uniform float uShadow;
+        varying vec2 vShadowAt; varying float vShadowDensity;`)
+      .replace('#include <color_fragment>', `#include <color_fragment>
+        { float n = texture2D(uNoise, (vShadowAt - uDrift * uTime) / uScale).r;
+          float thr = 1.0 - vShadowDensity;
+          diffuseColor.rgb *= 1.0 - uShadow * 0.35 * smoothstep(thr - 0.03, thr + 0.08, n); }`);
+  };
+  return material;
+}
 const cloudPlane = new THREE.Mesh(new THREE.PlaneGeometry(1, 1), cloudMaterial);
 cloudPlane.visible = false;
 cloudPlane.renderOrder = 10;
@@ -596,6 +628,8 @@ function updateClouds() {
   }
   cloudPlane.scale.set(size, size, 1);
   cloudPlane.position.set((x0 + x1) / 2, (y0 + y1) / 2, (ground.plane ? 0 : ground.zMax) + 150);
+  cloudUniforms.uCloudZ.value = cloudPlane.position.z;
+  cloudUniforms.uShadow.value = 1;
   cloudPlane.visible = true;
   cloudState.cover = f.cloud_cover;
   cloudState.drift = v;
@@ -681,7 +715,7 @@ window.livemap3d = {
       segments: counts.segments, frusta: counts.frusta, coverage: counts.coverage,
       objects: tracks.size, objectScreen: { ...screen },
       agents: synth ? synth.agents.length : 0,
-      clouds: { visible: cloudPlane.visible, cover: cloudState.cover, drift_mps: cloudState.drift },
+      clouds: { visible: cloudPlane.visible, cover: cloudState.cover, drift_mps: cloudState.drift, shadows: cloudShadows },
       frames: frameTimes.length,
       synthMs: percentile(synthMs, 0.5),
       frameMs: { p50: percentile(frameTimes, 0.5), p90: percentile(frameTimes, 0.9), p99: percentile(frameTimes, 0.99),
