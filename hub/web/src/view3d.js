@@ -349,7 +349,8 @@ class FigureBatch {
     }
     ++this.count;
   }
-  // Sends the figures added since begin() to the GPU (only their part of the buffers).
+  // A frame's figures: begin(), add() each, then finish() sends them to the GPU (only their
+  // part of the buffers).
   begin() { this.count = 0; }
   finish() {
     this.mesh.geometry.setDrawRange(0, this.count * this.ni);
@@ -546,23 +547,30 @@ const cloudUniforms = {
   uTime: { value: 0 }, uDrift: { value: new THREE.Vector2(0, 0) }, uDensity: { value: null }, uNoise: { value: noiseTexture() },
   uBox: { value: new THREE.Vector4(0, 0, 1, 1) }, uScale: { value: NOISE_M },
 };
+// GLSL shared by the cloud layer and the shadows it casts: the field's density at a site
+// point (vertex stage), and a cloud's opacity (0–1) from the noise and the local density.
+const CLOUD_DENSITY_GLSL = `uniform sampler2D uDensity; uniform vec4 uBox;
+  float cloudDensity(vec2 site) {
+    vec2 uv = clamp((site - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
+    return texture2D(uDensity, vec2(uv.x, 1.0 - uv.y)).r;
+  }`;
+const CLOUD_COVER_GLSL = `uniform float uTime; uniform vec2 uDrift; uniform sampler2D uNoise; uniform float uScale;
+  float cloudNoise(vec2 site) { return texture2D(uNoise, (site - uDrift * uTime) / uScale).r; }
+  float cloudCover(float n, float density) { float thr = 1.0 - density; return smoothstep(thr - 0.03, thr + 0.08, n); }`;
 const cloudMaterial = new THREE.ShaderMaterial({
   uniforms: cloudUniforms, transparent: true, depthWrite: false, side: THREE.DoubleSide,
   // The density field is smooth (cells of 100 m or more): it is read at the plane's vertices
   // (two a cell, see updateClouds) and interpolated, so each pixel reads only the noise.
-  vertexShader: `uniform sampler2D uDensity; uniform vec4 uBox; varying vec2 vSite; varying float vDensity;
+  vertexShader: `${CLOUD_DENSITY_GLSL} varying vec2 vSite; varying float vDensity;
     void main() { vec4 w = modelMatrix * vec4(position, 1.0); vSite = w.xy;
-      vec2 uv = clamp((w.xy - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
-      vDensity = texture2D(uDensity, vec2(uv.x, 1.0 - uv.y)).r;
+      vDensity = cloudDensity(w.xy);
       gl_Position = projectionMatrix * viewMatrix * w; }`,
-  fragmentShader: `uniform float uTime; uniform vec2 uDrift; uniform sampler2D uNoise;
-    uniform float uScale; varying vec2 vSite; varying float vDensity;
+  fragmentShader: `${CLOUD_COVER_GLSL} varying vec2 vSite; varying float vDensity;
     void main() {
-      float d = vDensity;
-      float n = texture2D(uNoise, (vSite - uDrift * uTime) / uScale).r;
-      float thr = 1.0 - d;
-      float a = smoothstep(thr - 0.03, thr + 0.08, n) * 0.8;
+      float n = cloudNoise(vSite);
+      float a = cloudCover(n, vDensity) * 0.8;
       if (a < 0.01) discard;
+      float thr = 1.0 - vDensity;
       gl_FragColor = vec4(vec3(0.97 - 0.22 * smoothstep(thr, thr + 0.4, n)), a);
     }`,
 });
@@ -580,21 +588,18 @@ function withCloudShadows(material) {
     for (const k of ['uTime', 'uDrift', 'uDensity', 'uNoise', 'uBox', 'uScale', 'uCloudZ', 'uSun', 'uShadow']) shader.uniforms[k] = cloudUniforms[k];
     shader.vertexShader = shader.vertexShader
       .replace('#include <common>', `#include <common>
-        uniform sampler2D uDensity; uniform vec4 uBox; uniform float uCloudZ; uniform vec3 uSun;
+        ${CLOUD_DENSITY_GLSL} uniform float uCloudZ; uniform vec3 uSun;
         varying vec2 vShadowAt; varying float vShadowDensity;`)
       .replace('#include <project_vertex>', `#include <project_vertex>
         { vec4 wp = modelMatrix * vec4(transformed, 1.0);
           vShadowAt = wp.xy + uSun.xy * (uCloudZ - wp.z) / uSun.z;
-          vec2 suv = clamp((vShadowAt - uBox.xy) / (uBox.zw - uBox.xy), 0.0, 1.0);
-          vShadowDensity = texture2D(uDensity, vec2(suv.x, 1.0 - suv.y)).r; }`);
+          vShadowDensity = cloudDensity(vShadowAt); }`);
     shader.fragmentShader = shader.fragmentShader
       .replace('#include <common>', `#include <common>
-        uniform float uTime; uniform vec2 uDrift; uniform sampler2D uNoise; uniform float uScale; uniform float uShadow;
+        ${CLOUD_COVER_GLSL} uniform float uShadow;
         varying vec2 vShadowAt; varying float vShadowDensity;`)
       .replace('#include <color_fragment>', `#include <color_fragment>
-        { float n = texture2D(uNoise, (vShadowAt - uDrift * uTime) / uScale).r;
-          float thr = 1.0 - vShadowDensity;
-          diffuseColor.rgb *= 1.0 - uShadow * 0.35 * smoothstep(thr - 0.03, thr + 0.08, n); }`);
+        diffuseColor.rgb *= 1.0 - uShadow * 0.35 * cloudCover(cloudNoise(vShadowAt), vShadowDensity);`);
   };
   return material;
 }
