@@ -20,6 +20,7 @@ const char* to_string(RejectReason r) {
     case RejectReason::kBadSequence: return "bad_sequence";
     case RejectReason::kStoreUnavailable: return "store_unavailable";
     case RejectReason::kImpersonation: return "impersonation";
+    case RejectReason::kTrackIdAge: return "track_id_age";
     case RejectReason::kCount_: break;
   }
   return "unknown";
@@ -284,10 +285,17 @@ void Ingest::on_record(const ObjectState& in) {
     reject(r.camera_id, RejectReason::kOutOfRange, "ObjectState: " + ll.error().message);
     return;
   }
-  if (!live_.on_object(r, ll->x(), ll->y(), now, clock_.mono_now())) {
-    reject(r.camera_id, RejectReason::kOutOfRange,
-           fmt::format("ObjectState: the camera has {} live objects already (ingest.max_objects_per_camera)", cfg_.max_objects_per_camera));
-    return;
+  switch (live_.on_object(r, ll->x(), ll->y(), now, clock_.mono_now())) {
+    case LiveMap::Admission::kAccepted: break;
+    case LiveMap::Admission::kCameraFull:
+      reject(r.camera_id, RejectReason::kOutOfRange,
+             fmt::format("ObjectState: the camera has {} live objects already (ingest.max_objects_per_camera)", cfg_.max_objects_per_camera));
+      return;
+    case LiveMap::Admission::kTrackIdRetired:
+      reject(r.camera_id, RejectReason::kTrackIdAge,
+             "ObjectState: its track id was seen longer than hub_privacy.max_track_id_age_s (the edge must give a tracked object a new "
+             "random id before then; see privacy.max_track_id_age_s in its config)");
+      return;
   }
   count(RecordKind::kObject);
 }

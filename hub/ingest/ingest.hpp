@@ -33,6 +33,7 @@ enum class RejectReason : uint8_t {
   kBadSequence,
   kStoreUnavailable,
   kImpersonation,  // a camera_id its sender may not speak as (another camera's partition)
+  kTrackIdAge,     // a live object whose track id is past hub_privacy.max_track_id_age_s
   kCount_
 };
 const char* to_string(RejectReason r);

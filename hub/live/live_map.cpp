@@ -103,13 +103,13 @@ bool LiveMap::on_segment(const SegmentObservation& o, UtcTime received) {
   return true;
 }
 
-bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono) {
+LiveMap::Admission LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono) {
   std::lock_guard lock(mu_);
   const ObjectKey key{s.camera_id, s.track_id};
-  if (max_track_id_age_ > Duration::zero() && retired_.count(key)) return false;
+  if (max_track_id_age_ > Duration::zero() && retired_.count(key)) return Admission::kTrackIdRetired;
   auto it = objects_.find(key);
   if (it != objects_.end()) {
-    if (it->second.state.t_capture > s.t_capture) return true;  // out of order
+    if (it->second.state.t_capture > s.t_capture) return Admission::kAccepted;  // out of order
     const UtcTime first = it->second.t_first;
     if (max_track_id_age_ > Duration::zero() && s.t_capture - first > max_track_id_age_) {
       // Kept no longer: the map and the stream drop it at the next expiry pass.
@@ -124,7 +124,7 @@ bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime re
       it->second.received_mono = MonoTime{};  // expired
       fusion_.forget(key.first, key.second);
       ++version_;
-      return false;
+      return Admission::kTrackIdRetired;
     }
     it->second = LiveObject{s, lon, lat, received, received_mono, first};
     fusion_.observe(s, received);
@@ -132,14 +132,14 @@ bool LiveMap::on_object(const ObjectState& s, double lon, double lat, UtcTime re
     std::size_t& n = objects_per_camera_[s.camera_id];
     if (n >= max_objects_per_camera_) {
       ++objects_refused_;
-      return false;
+      return Admission::kCameraFull;
     }
     ++n;
     objects_.emplace(key, LiveObject{s, lon, lat, received, received_mono, s.t_capture});
     fusion_.observe(s, received);
   }
   ++version_;
-  return true;
+  return Admission::kAccepted;
 }
 
 uint64_t LiveMap::objects_over_age() const {

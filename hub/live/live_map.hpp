@@ -93,8 +93,13 @@ class LiveMap {
   // An observation newer than the camera's current one for that segment replaces it; an
   // older one (a replay) is ignored. Returns whether it changed the live state.
   bool on_segment(const SegmentObservation& o, UtcTime received);
-  // Returns false when the camera is at its bound and the track is new (refused).
-  bool on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono);
+  // What became of a live-object sample.
+  enum class Admission : uint8_t {
+    kAccepted,        // on the map (or an out-of-order sample of a known track, ignored)
+    kCameraFull,      // a new track of a camera at its bound (ingest.max_objects_per_camera)
+    kTrackIdRetired,  // its track id is older than hub_privacy.max_track_id_age_s
+  };
+  Admission on_object(const ObjectState& s, double lon, double lat, UtcTime received, MonoTime received_mono);
   uint64_t objects_refused() const;
   uint64_t objects_over_age() const;  // track ids retired for their age
 

@@ -126,7 +126,7 @@ struct IngestFixture {
   FakeClock clock;
   CameraRegistry registry;
   std::unique_ptr<Store> store;
-  LiveMap live;
+  LiveMap live{std::chrono::seconds(3), 2000, std::chrono::seconds(60)};
   RoadGraph graph;
   std::optional<geometry::SiteProjection> projection;
   std::optional<Ingest> ingest;
@@ -179,6 +179,31 @@ TEST(Ingest, AcceptedRecordsReachTheStoreAndTheLiveMap) {
   f.clock.advance(std::chrono::seconds(4));
   EXPECT_TRUE(f.live.objects(f.clock.mono_now()).empty()) << "objects expire after object_ttl";
   EXPECT_EQ(ingest.counters().accepted_total(), 5u);
+}
+
+TEST(Ingest, ALiveObjectIsRefusedForItsReasonACameraAtItsBoundOrATrackIdPastItsAge) {
+  IngestFixture f;
+  Ingest& ingest = *f.ingest;
+  auto object = [&](uint64_t track) {
+    return ObjectState{.camera_id = "cam-a", .track_id = track, .t_capture = f.clock.utc_now(), .position_in_site_m = {10, 20, 0}, .confidence = 0.5};
+  };
+  auto rejected = [&](RejectReason r) { return ingest.counters().rejected[static_cast<std::size_t>(r)]; };
+  // One track for 61 s at 5 Hz (an edge that never rotates its ids), another from 30 s on.
+  for (int i = 0; i <= 305; ++i) {
+    ingest.on_record(object(1));
+    if (i >= 150) ingest.on_record(object(2));
+    f.clock.advance(std::chrono::milliseconds(200));
+  }
+  EXPECT_GE(rejected(RejectReason::kTrackIdAge), 1u) << "track 1 is past hub_privacy.max_track_id_age_s";
+  EXPECT_EQ(rejected(RejectReason::kOutOfRange), 0u) << "not reported as a camera at its bound";
+  EXPECT_EQ(ingest.counters().accepted[static_cast<std::size_t>(RecordKind::kObject)], 301u + 156u)
+      << "track 1 until its 60 s, track 2 throughout";
+  // The expiry pass drops retired track 1; track 2 stays live. 2000 new tracks: the camera
+  // reaches its bound with the 1999th, and the last is refused for that.
+  (void)f.live.take_changes(f.clock.mono_now());
+  for (uint64_t t = 100; t < 2100; ++t) ingest.on_record(object(t));
+  EXPECT_EQ(rejected(RejectReason::kOutOfRange), 1u) << "2000 live (track 2 among them): one refused";
+  EXPECT_EQ(std::string(to_string(RejectReason::kTrackIdAge)), "track_id_age");
 }
 
 TEST(Ingest, ACamerasGeometryReachesTheRegistryTheStoreAndFusionAndBadGeometryIsRefused) {

@@ -143,16 +143,16 @@ TEST(LiveMap, EachCameraHoldsAtMostItsBoundOfLiveObjects) {
   };
   // A flood of invented tracks from one camera.
   std::size_t refused = 0;
-  for (uint64_t t = 1; t <= 5000; ++t) refused += live.on_object(obj("flood", t), 0, 0, clock.utc_now(), clock.mono_now()) ? 0 : 1;
+  for (uint64_t t = 1; t <= 5000; ++t) refused += live.on_object(obj("flood", t), 0, 0, clock.utc_now(), clock.mono_now()) == LiveMap::Admission::kCameraFull ? 1 : 0;
   EXPECT_EQ(refused, 4900u);
   EXPECT_EQ(live.objects_refused(), 4900u);
-  EXPECT_TRUE(live.on_object(obj("quiet", 1), 0, 0, clock.utc_now(), clock.mono_now())) << "other cameras are untouched";
-  EXPECT_TRUE(live.on_object(obj("flood", 7), 0, 0, clock.utc_now(), clock.mono_now())) << "a known track still updates";
+  EXPECT_EQ(live.on_object(obj("quiet", 1), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kAccepted) << "other cameras are untouched";
+  EXPECT_EQ(live.on_object(obj("flood", 7), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kAccepted) << "a known track still updates";
   EXPECT_EQ(live.objects(clock.mono_now()).size(), 101u);
   // Once the old ones expire, new tracks are taken again.
   clock.advance(std::chrono::seconds(3));
   (void)live.take_changes(clock.mono_now());
-  EXPECT_TRUE(live.on_object(obj("flood", 6000), 0, 0, clock.utc_now(), clock.mono_now()));
+  EXPECT_EQ(live.on_object(obj("flood", 6000), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kAccepted);
 }
 
 
@@ -163,11 +163,11 @@ TEST(LiveMap, ATrackIdOlderThanTheLimitLeavesTheMapForGood) {
     return ObjectState{.camera_id = "old-edge", .track_id = track, .t_capture = clock.utc_now(), .confidence = 0.5};
   };
   for (int i = 0; i <= 61 * 5; ++i) {
-    ASSERT_TRUE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "within the limit, at " << i / 5.0 << " s";
-    EXPECT_TRUE(live.on_object(obj(2), 0, 0, clock.utc_now(), clock.mono_now()));
+    ASSERT_EQ(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kAccepted) << "within the limit, at " << i / 5.0 << " s";
+    EXPECT_EQ(live.on_object(obj(2), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kAccepted);
     clock.advance(std::chrono::milliseconds(200));
   }
-  EXPECT_FALSE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "61.2 s: retired";
+  EXPECT_EQ(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kTrackIdRetired) << "61.2 s: retired";
   EXPECT_EQ(live.objects_over_age(), 1u);
   const auto now = live.objects(clock.mono_now());
   ASSERT_EQ(now.size(), 1u) << "it is gone from the map at once";
@@ -175,8 +175,8 @@ TEST(LiveMap, ATrackIdOlderThanTheLimitLeavesTheMapForGood) {
   ASSERT_EQ(live.fused_objects().size(), 1u) << "nor does the map fuse it any longer";
   clock.advance(std::chrono::seconds(10));
   (void)live.take_changes(clock.mono_now());
-  EXPECT_FALSE(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now())) << "the id is not taken again after it expired";
-  EXPECT_TRUE(live.on_object(obj(3), 0, 0, clock.utc_now(), clock.mono_now())) << "a new id is";
+  EXPECT_EQ(live.on_object(obj(1), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kTrackIdRetired) << "the id is not taken again after it expired";
+  EXPECT_EQ(live.on_object(obj(3), 0, 0, clock.utc_now(), clock.mono_now()), LiveMap::Admission::kAccepted) << "a new id is";
 }
 
 }  // namespace
