@@ -271,27 +271,82 @@ json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime 
   return json{{"type", "Feature"}, {"id", seg.id}, {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}, {"properties", props}};
 }
 
-json object_feature(const LiveFused& f) {
+namespace {
+
+// JSON text straight into a string, for the documents written for every live object at every
+// stream period and /api/v1/objects request: nlohmann's DOM costs a map node and an allocation
+// per field, which at city load was most of the hub's CPU (livemap-bench capacity).
+void append_escaped(std::string& out, std::string_view v) {
+  out += '"';
+  for (const char ch : v) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (c < 0x20) {
+      fmt::format_to(std::back_inserter(out), "\\u{:04x}", c);
+    } else {
+      out += ch;
+    }
+  }
+  out += '"';
+}
+
+void append_number(std::string& out, double v) {
+  if (std::isfinite(v)) {
+    fmt::format_to(std::back_inserter(out), "{}", v);  // shortest round-trip form
+  } else {
+    out += "null";
+  }
+}
+
+void append_strings(std::string& out, const std::vector<std::string>& v) {
+  out += '[';
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (i) out += ',';
+    append_escaped(out, v[i]);
+  }
+  out += ']';
+}
+
+}  // namespace
+
+void append_object_feature(std::string& out, const LiveFused& f) {
   const fusion::FusedObject& o = f.object;
   const ErrorEllipse sd = error_ellipse(o.covariance(0, 0), o.covariance(0, 1), o.covariance(1, 1));
-  return json{{"type", "Feature"},
-              {"id", hex64(o.id)},
-              {"geometry", {{"type", "Point"}, {"coordinates", lonlat_json({f.lon, f.lat})}}},
-              {"properties",
-               {{"cameras", o.cameras},
-                {"cameras_expected", o.cameras_expected},
-                {"class", to_string(o.object_class)},
-                {"speed_mps", round_to(o.velocity.norm(), 0.01)},
-                {"heading_deg", round_to(o.heading_deg, 0.1)},
-                {"length_m", round_to(o.length_m, 0.01)},
-                {"width_m", round_to(o.width_m, 0.01)},
-                {"height_m", round_to(o.height_m, 0.01)},
-                {"confidence", round_to(o.confidence, 0.01)},
-                {"position_sd_m", {{"major", round_to(sd.sd_major_m, 0.01)}, {"minor", round_to(sd.sd_minor_m, 0.01)},
-                                   {"bearing_deg", round_to(sd.bearing_deg, 0.1)}}},
-                {"segment", o.segment_id.empty() ? json(nullptr) : json(o.segment_id)},
-                {"t", o.t.iso8601()},
-                {"first_seen", o.t_first.iso8601()}}}};
+  out += R"({"type":"Feature","id":")";
+  out += hex64(o.id);
+  out += R"(","geometry":{"type":"Point","coordinates":[)";
+  append_number(out, std::round(f.lon * 1e7) / 1e7);  // 7 decimals: about a centimetre
+  out += ',';
+  append_number(out, std::round(f.lat * 1e7) / 1e7);
+  out += R"(]},"properties":{"cameras":)";
+  append_strings(out, o.cameras);
+  out += R"(,"cameras_expected":)";
+  append_strings(out, o.cameras_expected);
+  out += R"(,"class":")";
+  out += to_string(o.object_class);
+  const std::pair<const char*, double> numbers[] = {
+      {R"(","speed_mps":)", round_to(o.velocity.norm(), 0.01)}, {R"(,"heading_deg":)", round_to(o.heading_deg, 0.1)},
+      {R"(,"length_m":)", round_to(o.length_m, 0.01)},          {R"(,"width_m":)", round_to(o.width_m, 0.01)},
+      {R"(,"height_m":)", round_to(o.height_m, 0.01)},          {R"(,"confidence":)", round_to(o.confidence, 0.01)},
+      {R"(,"position_sd_m":{"major":)", round_to(sd.sd_major_m, 0.01)}, {R"(,"minor":)", round_to(sd.sd_minor_m, 0.01)},
+      {R"(,"bearing_deg":)", round_to(sd.bearing_deg, 0.1)}};
+  for (const auto& [key, v] : numbers) {
+    out += key;
+    append_number(out, v);
+  }
+  out += R"(},"segment":)";
+  if (o.segment_id.empty()) {
+    out += "null";
+  } else {
+    append_escaped(out, o.segment_id);
+  }
+  out += R"(,"t":")";
+  out += o.t.iso8601();
+  out += R"(","first_seen":")";
+  out += o.t_first.iso8601();
+  out += R"("}})";
 }
 
 json camera_check_json(const fusion::CameraCheck& c) {
@@ -330,17 +385,32 @@ json segment_features(const RoadGraph& graph, const std::map<std::string, Segmen
 }
 
 std::string stream_message(const LiveChanges& changes, UtcTime now) {
-  json segs = json::array();
-  for (const auto& s : changes.segments) {
+  std::string out;
+  out.reserve(256 + 480 * changes.objects.size() + 20 * changes.objects_gone.size() + 300 * changes.segments.size());
+  out += R"({"type":"update","t":")";
+  out += now.iso8601();
+  fmt::format_to(std::back_inserter(out), R"(","t_ms":{},"segments":[)", now.ms());
+  for (std::size_t i = 0; i < changes.segments.size(); ++i) {
+    const SegmentState& s = changes.segments[i];
     json j = segment_state_json(s, now);
     j["id"] = s.segment_id;
-    segs.push_back(std::move(j));
+    if (i) out += ',';
+    out += j.dump();
   }
-  json objs = json::array();
-  for (const auto& o : changes.objects) objs.push_back(object_feature(o));
-  json gone = json::array();
-  for (uint64_t id : changes.objects_gone) gone.push_back(hex64(id));
-  return json{{"type", "update"}, {"t", now.iso8601()}, {"t_ms", now.ms()}, {"segments", segs}, {"objects", objs}, {"objects_gone", gone}}.dump();
+  out += R"(],"objects":[)";
+  for (std::size_t i = 0; i < changes.objects.size(); ++i) {
+    if (i) out += ',';
+    append_object_feature(out, changes.objects[i]);
+  }
+  out += R"(],"objects_gone":[)";
+  for (std::size_t i = 0; i < changes.objects_gone.size(); ++i) {
+    if (i) out += ',';
+    out += '"';
+    out += hex64(changes.objects_gone[i]);
+    out += '"';
+  }
+  out += "]}";
+  return out;
 }
 
 namespace {
@@ -793,13 +863,16 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
     }
     auto limit = parse_count(req, "limit", ctx->limits.max_objects, ctx->limits.max_objects);
     if (!limit) return http::error_response(400, limit.error().message);
-    json features = json::array();
+    http::Response r;
+    r.body = R"({"type":"FeatureCollection","features":[)";
+    std::size_t n = 0;
     for (const LiveFused& o : ctx->live.fused_objects()) {
       if (bbox && (o.lon < (*bbox)[0] || o.lon > (*bbox)[2] || o.lat < (*bbox)[1] || o.lat > (*bbox)[3])) continue;
-      if (features.size() >= *limit) break;
-      features.push_back(object_feature(o));
+      if (n >= *limit) break;
+      if (n++) r.body += ',';
+      append_object_feature(r.body, o);
     }
-    http::Response r = json_response(json{{"type", "FeatureCollection"}, {"features", features}, {"generated", ctx->clock.utc_now().iso8601()}});
+    r.body += R"(],"generated":")" + ctx->clock.utc_now().iso8601() + "\"}";
     r.content_type = "application/geo+json";
     return r;
   }, {.scope = http::Scope::kObjects});

@@ -77,7 +77,9 @@ nlohmann::json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floo
 nlohmann::json segment_state_json(const SegmentState& s, UtcTime now, int floor_k = 0);
 // Whether a window's count is under the floor: 1..k-1 (an empty street is no one's secret).
 inline bool below_floor(uint32_t count, int floor_k) { return floor_k > 0 && count > 0 && count < static_cast<uint32_t>(floor_k); }
-nlohmann::json object_feature(const LiveFused& o);
+// A live fused object as a GeoJSON Feature (the members of /api/v1/objects and of the stream's
+// "objects"), appended to `out` as JSON text.
+void append_object_feature(std::string& out, const LiveFused& o);
 nlohmann::json camera_check_json(const fusion::CameraCheck& c);
 
 // The cloud field as JSON (grid, georeference, density and sd), and as a PNG overlay.

@@ -427,6 +427,36 @@ TEST(StreamMessage, CarriesSegmentsObjectsAndExpiries) {
   EXPECT_EQ(m["segments"][0]["id"], "s1");
   EXPECT_DOUBLE_EQ(m["segments"][0]["speed_kmh"].get<double>(), 36.0);
   EXPECT_EQ(m["objects_gone"][0], "00000000000000ff") << "fused ids, which carry no camera";
+  EXPECT_TRUE(m["objects"].is_array() && m["objects"].empty());
+}
+
+TEST(StreamMessage, ObjectsAreTheFeaturesOfTheObjectsRouteWithTheirTextEscaped) {
+  Api api;
+  api.ingest->on_record(ObjectState{.camera_id = "cam-a", .track_id = 5, .t_capture = api.clock.utc_now(),
+                                    .object_class = ObjectClass::kPerson, .position_in_site_m = {10, 20, 0},
+                                    .velocity_in_site_mps = {0.3, 0.4}, .length_m = 0.5, .width_m = 0.4, .height_m = 1.75,
+                                    .confidence = 0.9, .position_sd = ErrorEllipse{0.8, 0.2, 90}});
+  api.fuse();
+  const json route = Api::body(api.get("/api/v1/objects"));
+  ASSERT_EQ(route["features"].size(), 1u);
+  LiveChanges c;
+  c.objects = api.live.fused_objects();
+  ASSERT_EQ(c.objects.size(), 1u);
+  json m = json::parse(stream_message(c, api.clock.utc_now()));
+  ASSERT_EQ(m["objects"].size(), 1u);
+  EXPECT_EQ(m["objects"][0], route["features"][0]) << "one writer for both";
+  const json& p = m["objects"][0]["properties"];
+  EXPECT_EQ(p["class"], "person");
+  EXPECT_NEAR(p["speed_mps"].get<double>(), 0.5, 1e-9);
+  EXPECT_NEAR(p["height_m"].get<double>(), 1.75, 1e-9);
+  EXPECT_EQ(p["cameras"], json::array({"cam-a"}));
+  EXPECT_NEAR(m["objects"][0]["geometry"]["coordinates"][0].get<double>(), -0.942357172, 1e-7);
+  // A segment id with a quote, a backslash and a control character stays one JSON string.
+  c.objects[0].object.segment_id = "a\"b\\c\n\x01";
+  c.objects[0].object.cameras = {"cam \"x\""};
+  m = json::parse(stream_message(c, api.clock.utc_now()));
+  EXPECT_EQ(m["objects"][0]["properties"]["segment"], "a\"b\\c\n\x01");
+  EXPECT_EQ(m["objects"][0]["properties"]["cameras"][0], "cam \"x\"");
 }
 
 
