@@ -120,6 +120,7 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
 }
 
 void Fusion::set_coverage(const std::string& camera, std::vector<Eigen::Vector2d> ring) {
+  coverage_index_stale_ = true;
   if (ring.size() < 3) {
     coverage_.erase(camera);
     return;
@@ -133,12 +134,45 @@ void Fusion::set_coverage(const std::string& camera, std::vector<Eigen::Vector2d
   coverage_[camera] = std::move(c);
 }
 
+namespace {
+
+int64_t coverage_cell(int64_t ix, int64_t iy) { return (ix << 32) ^ (iy & 0xffffffff); }
+
+}  // namespace
+
+void Fusion::index_coverage() {
+  coverage_cells_.clear();
+  coverage_large_.clear();
+  coverage_list_.assign(coverage_.begin(), coverage_.end());
+  for (uint32_t k = 0; k < coverage_list_.size(); ++k) {
+    const Coverage& c = coverage_list_[k].second;
+    const auto x0 = static_cast<int64_t>(std::floor(c.lo.x() / kCoverageCell)), x1 = static_cast<int64_t>(std::floor(c.hi.x() / kCoverageCell));
+    const auto y0 = static_cast<int64_t>(std::floor(c.lo.y() / kCoverageCell)), y1 = static_cast<int64_t>(std::floor(c.hi.y() / kCoverageCell));
+    if ((x1 - x0 + 1) * (y1 - y0 + 1) > kMaxCoverageCells) {
+      coverage_large_.push_back(k);
+      continue;
+    }
+    for (int64_t ix = x0; ix <= x1; ++ix) {
+      for (int64_t iy = y0; iy <= y1; ++iy) coverage_cells_[coverage_cell(ix, iy)].push_back(k);
+    }
+  }
+  coverage_index_stale_ = false;
+}
+
 void Fusion::expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>& out) const {
   out.clear();
-  for (const auto& [camera, c] : coverage_) {
-    if (p.x() < c.lo.x() || p.x() > c.hi.x() || p.y() < c.lo.y() || p.y() > c.hi.y()) continue;
+  auto test = [&](uint32_t k) {
+    const auto& [camera, c] = coverage_list_[k];
+    if (p.x() < c.lo.x() || p.x() > c.hi.x() || p.y() < c.lo.y() || p.y() > c.hi.y()) return;
     if (geo::signed_distance_to_ring(p, c.ring) <= -config_.coverage_inner_m) out.push_back(camera);
+  };
+  for (uint32_t k : coverage_large_) test(k);
+  const auto cell = coverage_cells_.find(coverage_cell(static_cast<int64_t>(std::floor(p.x() / kCoverageCell)),
+                                                       static_cast<int64_t>(std::floor(p.y() / kCoverageCell))));
+  if (cell != coverage_cells_.end()) {
+    for (uint32_t k : cell->second) test(k);
   }
+  std::sort(out.begin(), out.end());
 }
 
 void Fusion::forget(const std::string& camera, uint64_t track) {
@@ -686,6 +720,7 @@ std::vector<CameraCheck> Fusion::camera_checks() const {
 }
 
 void Fusion::update(UtcTime now) {
+  if (coverage_index_stale_) index_coverage();
   // Ended tracks leave; indices are rebuilt.
   {
     std::vector<Local> kept;

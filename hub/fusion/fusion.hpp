@@ -241,7 +241,18 @@ class Fusion {
   };
   std::map<std::string, Coverage> coverage_;
   std::map<std::string, CoverageCheck> coverage_checks_;
-  // The cameras whose coverage holds p at least `inside` m within.
+  // The coverages by square cell of kCoverageCell m that their bounding box touches, so that
+  // an object is tested against the few cameras near it, not every camera of the site; a
+  // coverage over more than kMaxCoverageCells cells is tested for every object instead.
+  // Rebuilt at the next update after a coverage changes.
+  static constexpr double kCoverageCell = 50;
+  static constexpr int64_t kMaxCoverageCells = 4096;
+  std::vector<std::pair<std::string, Coverage>> coverage_list_;  // coverage_ at the last indexing
+  std::unordered_map<int64_t, std::vector<uint32_t>> coverage_cells_;  // indices into coverage_list_
+  std::vector<uint32_t> coverage_large_;
+  bool coverage_index_stale_ = true;
+  void index_coverage();
+  // The cameras whose coverage holds p at least `inside` m within, sorted by id.
   void expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>& out) const;
   FusionStats stats_;
   uint64_t id_key_ = 0, id_counter_ = 0;
