@@ -122,12 +122,12 @@ LiveMap::Admission LiveMap::on_object(const ObjectState& s, double lon, double l
         retired_order_.pop_front();
       }
       it->second.received_mono = MonoTime{};  // expired
-      fusion_.forget(key.first, key.second);
+      queue_for_fusion(Forget{key.first, key.second});
       ++version_;
       return Admission::kTrackIdRetired;
     }
     it->second = LiveObject{s, lon, lat, received, received_mono, first};
-    fusion_.observe(s, received);
+    queue_for_fusion(std::pair{s, received});
   } else {
     std::size_t& n = objects_per_camera_[s.camera_id];
     if (n >= max_objects_per_camera_) {
@@ -136,7 +136,7 @@ LiveMap::Admission LiveMap::on_object(const ObjectState& s, double lon, double l
     }
     ++n;
     objects_.emplace(key, LiveObject{s, lon, lat, received, received_mono, s.t_capture});
-    fusion_.observe(s, received);
+    queue_for_fusion(std::pair{s, received});
   }
   ++version_;
   return Admission::kAccepted;
@@ -206,16 +206,53 @@ LiveChanges LiveMap::take_changes(MonoTime now) {
   return c;
 }
 
+void LiveMap::queue_for_fusion(FusionInput in) {
+  // Bounded even when nothing calls fuse(): past the bound the queue is applied here, if
+  // fusion is free (never waiting for it: fuse() holds it while it takes mu_).
+  constexpr std::size_t kMaxPending = 200'000;
+  bool full = false;
+  {
+    std::lock_guard lock(pending_mu_);
+    pending_.push_back(std::move(in));
+    full = pending_.size() > kMaxPending;
+  }
+  if (full) {
+    std::unique_lock fusion_lock(fusion_mu_, std::try_to_lock);
+    if (fusion_lock.owns_lock()) drain_fusion_input();
+  }
+}
+
+void LiveMap::drain_fusion_input() const {
+  std::vector<FusionInput> in;
+  {
+    std::lock_guard lock(pending_mu_);
+    in.swap(pending_);
+  }
+  for (auto& item : in) {
+    if (auto* o = std::get_if<std::pair<ObjectState, UtcTime>>(&item)) {
+      fusion_.observe(o->first, o->second);
+    } else if (auto* f = std::get_if<Forget>(&item)) {
+      fusion_.forget(f->camera, f->track);
+    } else if (auto* c = std::get_if<Coverage>(&item)) {
+      fusion_.set_coverage(c->camera, std::move(c->ring));
+    }
+  }
+}
+
 void LiveMap::fuse(UtcTime now, const LonLatFn& lonlat) {
-  std::lock_guard lock(mu_);
+  std::lock_guard fusion_lock(fusion_mu_);
+  drain_fusion_input();
   fusion_.update(now);
   std::map<uint64_t, LiveFused> next;
   for (const auto& o : fusion_.objects()) {
     const auto ll = lonlat(o.position.x(), o.position.y());
     if (!ll) continue;
-    next.emplace(o.id, LiveFused{o, ll->first, ll->second});
-    dirty_fused_.insert(o.id);
-    gone_fused_.erase(o.id);
+    next.emplace_hint(next.end(), o.id, LiveFused{o, ll->first, ll->second});
+  }
+  std::lock_guard lock(mu_);
+  for (const auto& [id, f] : next) {
+    dirty_fused_.insert(id);
+    gone_fused_.erase(id);
   }
   for (const auto& [id, f] : fused_) {
     if (!next.count(id)) {
@@ -236,7 +273,8 @@ std::vector<LiveFused> LiveMap::fused_objects() const {
 }
 
 std::vector<fusion::CameraCheck> LiveMap::camera_checks() const {
-  std::lock_guard lock(mu_);
+  std::lock_guard lock(fusion_mu_);
+  drain_fusion_input();
   return fusion_.camera_checks();
 }
 
@@ -244,22 +282,24 @@ void LiveMap::set_camera_coverage(const std::string& camera, const std::vector<V
   std::vector<Eigen::Vector2d> r;
   r.reserve(ring.size());
   for (const Vec2& v : ring) r.emplace_back(v.x, v.y);
-  std::lock_guard lock(mu_);
-  fusion_.set_coverage(camera, std::move(r));
+  queue_for_fusion(Coverage{camera, std::move(r)});
 }
 
 std::map<std::string, fusion::CoverageCheck> LiveMap::coverage_checks() const {
-  std::lock_guard lock(mu_);
+  std::lock_guard lock(fusion_mu_);
+  drain_fusion_input();
   return fusion_.coverage_checks();
 }
 
 std::map<std::string, fusion::CameraInputStats> LiveMap::fusion_input_stats() const {
-  std::lock_guard lock(mu_);
+  std::lock_guard lock(fusion_mu_);
+  drain_fusion_input();
   return fusion_.input_stats();
 }
 
 fusion::FusionStats LiveMap::fusion_stats() const {
-  std::lock_guard lock(mu_);
+  std::lock_guard lock(fusion_mu_);
+  drain_fusion_input();
   return fusion_.stats();
 }
 

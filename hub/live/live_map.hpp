@@ -12,6 +12,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include "common/core/time.hpp"
@@ -136,7 +137,25 @@ class LiveMap {
   uint64_t objects_over_age_ = 0;
   std::set<std::string> dirty_segments_;
   std::map<std::string, std::string> count_views_;  // segment → camera whose counts it takes
-  fusion::Fusion fusion_;
+  // Fusion has its own lock: an update (tens of ms with thousands of objects) must not hold
+  // up ingest, which only queues what fusion is to see in `pending_` (under its own short
+  // lock) and is applied, in order, before fusion is next read or updated. Lock order:
+  // fusion_mu_, then mu_; pending_mu_ is taken alone or last.
+  struct Forget {
+    std::string camera;
+    uint64_t track = 0;
+  };
+  struct Coverage {
+    std::string camera;
+    std::vector<Eigen::Vector2d> ring;
+  };
+  using FusionInput = std::variant<std::pair<ObjectState, UtcTime>, Forget, Coverage>;
+  void queue_for_fusion(FusionInput in);
+  void drain_fusion_input() const;  // with fusion_mu_ held
+  mutable std::mutex fusion_mu_;
+  mutable fusion::Fusion fusion_;
+  mutable std::mutex pending_mu_;
+  mutable std::vector<FusionInput> pending_;
   std::map<uint64_t, LiveFused> fused_;
   std::set<uint64_t> dirty_fused_, gone_fused_;
   uint64_t version_ = 0;
