@@ -124,7 +124,7 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
   SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
-    bench/bench_fusion.cpp bench/bench_fusion_load.cpp bench/bench_scene.cpp bench/bench_city.cpp
+    bench/bench_fusion.cpp bench/bench_fusion_load.cpp bench/bench_scene.cpp bench/bench_city.cpp bench/bench_capacity.cpp
   DEPS livemap_edge_sim livemap_hub_scene livemap_hub_api livemap_hub_fusion livemap_hub_live livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # fusion-load writes the wire types itself (one participant for every simulated camera).
@@ -163,6 +163,10 @@ add_dependencies(test_hub_fusion_fusion_scene_test livemap-bench)
 add_test(NAME bench/fusion_load_smoke COMMAND livemap-bench fusion-load --cameras 4 --objects 10 --seconds 4 --warmup 3 --json)
 set_tests_properties(bench/fusion_load_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"ok\":true.*\"p99_latency_ms\"")
+add_test(NAME bench/capacity_smoke COMMAND livemap-bench capacity --start 4 --step 4 --max-cameras 8 --per-loader 4 --objects 5
+         --segment-period 2 --hold 4 --warmup 2 --update-period 2 --stream-clients 2 --json)
+set_tests_properties(bench/capacity_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 180
+                     PASS_REGULAR_EXPRESSION "\"cameras_held\":8,.*\"p99_ack_latency_ms\".*\"records_per_s\"")
 add_test(NAME bench/fusion_smoke COMMAND livemap-bench fusion --link in-process --seconds 10 --check-seconds 10 --json)
 set_tests_properties(bench/fusion_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"bias_error_m\":[0-9.]+.*\"duplicate_fraction\":[0-9.e-]+.*\"fused_idf1\":[0-9.]+,\"fused_mota\":[0-9.e-]+")

@@ -82,6 +82,32 @@ struct ApiOptions {
 // GET /api/v1/segments under wrk (with /healthz as the same-run baseline) on a hub whose road
 // graph has N observed segments, then N live-stream clients receiving every update.
 int run_api(const ApiOptions& o);
+// A connected grid of two-way streets as a road-graph GeoJSON of `segments` segments (seg-0 …,
+// one more when odd) near the Reading site origin, plus a way in ("probe") and out ("exit").
+void write_grid(const std::filesystem::path& file, int segments);
+
+// livemap-bench capacity: simulated cameras over loopback DDS in a few loader processes, their
+// number raised by `step` until the hub falls behind; the largest number held for `hold_s`.
+struct CapacityOptions {
+  int start = 50, step = 50, max_cameras = 2000;
+  int per_loader = 250;        // cameras per loader process
+  int objects = 20;            // live objects per camera
+  double hz = 5;               // their update rate
+  int segments_per_camera = 4; // segment windows per camera per period
+  double segment_period_s = 60;
+  double hold_s = 60, warmup_s = 10;
+  double update_period_s = 60;  // the hub's traffic inference
+  int stream_clients = 10;
+  int domain = -1;
+  bool json = false;
+};
+int run_capacity(const CapacityOptions& o);
+struct CapacityLoaderOptions {
+  int domain = 0, first = 0, count = 1, objects = 20, segments_per_camera = 4;
+  double hz = 5, segment_period_s = 60, seconds = 0;
+  std::filesystem::path out;
+};
+int run_capacity_loader(const CapacityLoaderOptions& o);
 
 }  // namespace livemap::bench
 

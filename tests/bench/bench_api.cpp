@@ -9,16 +9,13 @@
 
 #include <utility>
 
-#include <boost/asio/connect.hpp>
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/tcp.hpp>
-#include <boost/asio/write.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "common/core/log.hpp"
 #include "common/dds/link.hpp"
 #include "tests/bench/bench.hpp"
+#include "tests/bench/sse_clients.hpp"
 #include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
 #include "tests/support/tls.hpp"
@@ -26,11 +23,7 @@
 namespace livemap::bench {
 
 namespace fs = std::filesystem;
-namespace asio = boost::asio;
 using nlohmann::json;
-
-namespace {
-
 
 // A city-like grid of two-way streets near the site origin, one feature per direction. Streets
 // are added in both directions at once, row by row from one corner, so every prefix of the
@@ -69,6 +62,8 @@ void write_grid(const fs::path& file, int segments) {
   std::ofstream(file) << json{{"type", "FeatureCollection"}, {"features", features}}.dump();
 }
 
+namespace {
+
 struct WrkResult {
   double rps = 0, p50_ms = 0, p99_ms = 0;
   std::string raw;
@@ -102,81 +97,6 @@ SegmentObservation observation(const std::string& camera, uint64_t seq, const st
                                    {.flow_vph = 1080, .speed_mps = 4 + static_cast<double>(seq % 15), .speed_sd_mps = 1.5, .count = 3,
                                     .window = std::chrono::seconds(10)});
 }
-
-// Live-stream clients on raw sockets: each records when it saw each probe update.
-class StreamClients {
- public:
-  StreamClients(uint16_t port, int n) : port_(port) {
-    for (int i = 0; i < n; ++i) clients_.push_back(std::make_unique<Client>(ioc_));
-  }
-  void start() {
-    for (auto& c : clients_) connect(*c);
-    thread_ = std::thread([this] { ioc_.run(); });
-  }
-  void stop() {
-    ioc_.stop();
-    if (thread_.joinable()) thread_.join();
-  }
-  std::size_t connected() const { return connected_; }
-  // delays_ms per client, by probe window_start_ms.
-  std::vector<std::map<int64_t, double>> seen() {
-    std::lock_guard l(mu_);
-    std::vector<std::map<int64_t, double>> out;
-    for (auto& c : clients_) out.push_back(c->seen);
-    return out;
-  }
-
- private:
-  struct Client {
-    explicit Client(asio::io_context& ioc) : socket(ioc) {}
-    asio::ip::tcp::socket socket;
-    std::array<char, 16384> buf{};
-    std::string pending;
-    std::map<int64_t, double> seen;
-  };
-  void connect(Client& c) {
-    c.socket.async_connect({asio::ip::make_address("127.0.0.1"), port_}, [this, &c](boost::system::error_code ec) {
-      if (ec) return;
-      auto req = std::make_shared<std::string>("GET /api/v1/stream HTTP/1.1\r\nHost: 127.0.0.1\r\nAccept: text/event-stream\r\n\r\n");
-      asio::async_write(c.socket, asio::buffer(*req), [this, &c, req](boost::system::error_code e, std::size_t) {
-        if (e) return;
-        ++connected_;
-        read(c);
-      });
-    });
-  }
-  void read(Client& c) {
-    c.socket.async_read_some(asio::buffer(c.buf), [this, &c](boost::system::error_code ec, std::size_t n) {
-      if (ec) return;
-      const int64_t now = SystemClock().utc_now().ms();
-      c.pending.append(c.buf.data(), n);
-      for (std::size_t end; (end = c.pending.find("\n\n")) != std::string::npos;) {
-        const std::string event = c.pending.substr(0, end);
-        c.pending.erase(0, end + 2);
-        const auto data = event.find("data: ");
-        if (data == std::string::npos) continue;
-        try {
-          const json j = json::parse(event.substr(data + 6));
-          for (const auto& s : j.at("segments")) {
-            if (s.at("id") == "probe") {
-              const int64_t t = s.at("window_start_ms").get<int64_t>();
-              std::lock_guard l(mu_);
-              c.seen.emplace(t, static_cast<double>(now - t));
-            }
-          }
-        } catch (const json::exception&) {
-        }
-      }
-      read(c);
-    });
-  }
-  asio::io_context ioc_;
-  uint16_t port_;
-  std::vector<std::unique_ptr<Client>> clients_;
-  std::thread thread_;
-  std::atomic<std::size_t> connected_{0};
-  std::mutex mu_;
-};
 
 double pct(std::vector<double> v, double p) {
   if (v.empty()) return 0;
@@ -264,9 +184,24 @@ int run_api(const ApiOptions& o) {
 
   // The stream clients speak plain HTTP: with --tls they are not run.
   const int stream_clients = o.tls ? 0 : o.stream_clients;
-  StreamClients clients(port, stream_clients);
+  // Per client: when it saw each probe update (delay ms by probe window_start_ms).
+  std::mutex seen_mu;
+  std::vector<std::map<int64_t, double>> seen_by(static_cast<std::size_t>(stream_clients));
+  SseClients clients(port, stream_clients, [&](std::size_t client, std::string_view event) {
+    const int64_t now = SystemClock().utc_now().ms();
+    const auto data = event.find("data: ");
+    if (data == std::string_view::npos) return;
+    const json j = json::parse(event.substr(data + 6), nullptr, false);
+    if (!j.is_object() || !j.contains("segments")) return;
+    for (const auto& s : j["segments"]) {
+      if (s.value("id", "") != "probe" || !s.contains("window_start_ms")) continue;
+      const int64_t t = s["window_start_ms"].get<int64_t>();
+      std::lock_guard l(seen_mu);
+      seen_by[client].emplace(t, static_cast<double>(now - t));
+    }
+  });
   clients.start();
-  test::eventually([&] { return clients.connected() == static_cast<std::size_t>(stream_clients); }, std::chrono::seconds(30));
+  test::eventually([&] { return clients.connected() == stream_clients; }, std::chrono::seconds(30));
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   std::vector<int64_t> probes;
   for (int k = 0; k < (o.tls ? 0 : o.stream_updates); ++k) {
@@ -281,7 +216,7 @@ int run_api(const ApiOptions& o) {
   clients.stop();
   std::vector<double> delays;
   std::size_t complete_clients = 0, missing = 0;
-  for (const auto& seen : clients.seen()) {
+  for (const auto& seen : seen_by) {
     std::size_t got = 0;
     for (int64_t p : probes) {
       auto it = seen.find(p);

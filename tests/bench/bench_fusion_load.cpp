@@ -30,6 +30,7 @@
 #include "common/dds/link.hpp"
 #include "common/geometry/crs.hpp"
 #include "tests/bench/bench.hpp"
+#include "tests/bench/sse_clients.hpp"
 #include "tests/support/support.hpp"
 
 namespace livemap::bench {
@@ -45,13 +46,6 @@ constexpr double kProbeDx = 30, kProbeDy = -40;  // the probe's place in its squ
 constexpr int kPairsPerRow = 10;
 
 Eigen::Vector2d cell_centre(int pair) { return {(pair % kPairsPerRow) * kCell, (pair / kPairsPerRow) * kCell + kCell}; }
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const auto k = static_cast<std::size_t>(std::min<double>(static_cast<double>(v.size() - 1), std::ceil(q * static_cast<double>(v.size())) - 1));
-  return v[k];
-}
 
 // Writers for every simulated camera in one participant.
 struct Loader {
@@ -341,7 +335,7 @@ int run_fusion_load(const FusionLoadOptions& o) {
     }
   }
   const double updates = updates1 - updates0;
-  const double p99 = percentile(latencies, 0.99);
+  const double p99 = nearest_rank(latencies, 0.99);
   const double expected_objects = pairs * o.objects + probes;
   const bool good = !latencies.empty() && missed <= static_cast<int64_t>(latencies.size() / 20) && publish_failures == 0 && polls > 0 &&
                     std::abs(live_objects - expected_objects) <= 0.05 * expected_objects + 2;
@@ -358,9 +352,9 @@ int run_fusion_load(const FusionLoadOptions& o) {
               {"refused_outside_coverage", rejected_outside},
               {"latency_samples", latencies.size()},
               {"missed_steps", missed},
-              {"p50_latency_ms", percentile(latencies, 0.5)},
+              {"p50_latency_ms", nearest_rank(latencies, 0.5)},
               {"p99_latency_ms", p99},
-              {"max_latency_ms", percentile(latencies, 1.0)},
+              {"max_latency_ms", nearest_rank(latencies, 1.0)},
               {"poll_period_ms", o.poll_ms},
               {"polls", polls.load()},
               {"poll_failures", poll_failures.load()},

@@ -129,6 +129,34 @@ int main(int argc, char** argv) {
   fusion_load->add_option("--poll-ms", fl.poll_ms, "/api/v1/objects polling period (ms)")->check(CLI::Range(5.0, 1000.0));
   fusion_load->add_option("--domain", fl.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
   fusion_load->add_flag("--json", fl.json, "One JSON line");
+  livemap::bench::CapacityOptions ca;
+  auto* capacity = app.add_subcommand("capacity", "Cameras one hub holds: simulated cameras over DDS raised step by step until ack latency, live objects or the stream fall behind");
+  capacity->add_option("--start", ca.start, "Cameras of the first step")->check(CLI::Range(1, 100000));
+  capacity->add_option("--step", ca.step, "Cameras added per step")->check(CLI::Range(1, 100000));
+  capacity->add_option("--max-cameras", ca.max_cameras, "Stop after the step with this many")->check(CLI::Range(1, 100000));
+  capacity->add_option("--per-loader", ca.per_loader, "Cameras per loader process")->check(CLI::Range(1, 100000));
+  capacity->add_option("--objects", ca.objects, "Live objects per camera")->check(CLI::Range(0, 1000));
+  capacity->add_option("--hz", ca.hz, "Their update rate")->check(CLI::Range(0.5, 30.0));
+  capacity->add_option("--segments-per-camera", ca.segments_per_camera, "Segment windows per camera and period")->check(CLI::Range(1, 100));
+  capacity->add_option("--segment-period", ca.segment_period_s, "A camera's segment window (s)")->check(CLI::Range(0.5, 3600.0));
+  capacity->add_option("--hold", ca.hold_s, "Each step is held this long (s)")->check(CLI::Range(1.0, 3600.0));
+  capacity->add_option("--warmup", ca.warmup_s, "Before each step's hold (s)")->check(CLI::Range(0.0, 600.0));
+  capacity->add_option("--update-period", ca.update_period_s, "The hub's traffic update period (s)")->check(CLI::Range(1.0, 3600.0));
+  capacity->add_option("--stream-clients", ca.stream_clients, "Live-stream clients reading every update")->check(CLI::Range(0, 10000));
+  capacity->add_option("--domain", ca.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
+  capacity->add_flag("--json", ca.json, "One JSON line");
+  livemap::bench::CapacityLoaderOptions cl;
+  auto* capacity_loader = app.add_subcommand("capacity-loader", "One loader process of capacity");
+  capacity_loader->group("");  // internal
+  capacity_loader->add_option("--domain", cl.domain)->required();
+  capacity_loader->add_option("--first", cl.first)->required();
+  capacity_loader->add_option("--count", cl.count)->required();
+  capacity_loader->add_option("--objects", cl.objects);
+  capacity_loader->add_option("--hz", cl.hz);
+  capacity_loader->add_option("--segments-per-camera", cl.segments_per_camera);
+  capacity_loader->add_option("--segment-period", cl.segment_period_s);
+  capacity_loader->add_option("--seconds", cl.seconds);
+  capacity_loader->add_option("--out", cl.out)->required();
   livemap::bench::SurfacesOptions su;
   auto* surfaces = app.add_subcommand("surfaces", "LAS rasterising points/s, known motions registered back, ICP on 1M points");
   surfaces->add_option("--las", su.las, "LAS cloud (tiled to --raster-points; moved in the trials)")->required()->check(CLI::ExistingFile);
@@ -184,6 +212,8 @@ int main(int argc, char** argv) {
     }
     return livemap::bench::run_city(ci);
   }
+  if (capacity->parsed()) return livemap::bench::run_capacity(ca);
+  if (capacity_loader->parsed()) return livemap::bench::run_capacity_loader(cl);
   if (scene->parsed()) return livemap::bench::run_scene(sc);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);
   if (fusion->parsed()) return livemap::bench::run_fusion(fu);
