@@ -194,7 +194,7 @@ int run_capacity_loader(const CapacityLoaderOptions& o) {
     cam.phase_s = std::uniform_real_distribution<double>(0, o.segment_period_s)(rng);
     for (int k = 0; k < o.objects; ++k) {
       cam.track_ids.push_back(rng());
-      cam.id_since.push_back(-kIdLife * k / std::max(1, o.objects));
+      cam.id_since.push_back(-std::uniform_real_distribution<double>(0, kIdLife)(rng));  // rotations spread over cameras and objects
     }
     by_id.emplace(cam.id, cams.size());
     cams.push_back(std::move(cam));
