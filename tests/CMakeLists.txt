@@ -4,8 +4,8 @@
 find_package(GTest REQUIRED)
 
 livemap_library(NAME livemap_test_support
-  SOURCES support/support.cpp
-  PUBLIC_DEPS Boost::boost Threads::Threads)
+  SOURCES support/support.cpp support/grid.cpp
+  PUBLIC_DEPS Boost::boost Threads::Threads PRIVATE_DEPS nlohmann_json::nlohmann_json fmt::fmt)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(TEST_MOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
 livemap_library(NAME livemap_test_mqtt
@@ -72,6 +72,7 @@ livemap_test(NAME hub/fusion/fusion_test SOURCES hub/fusion/fusion_test.cpp DEPS
 livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS livemap_hub_live)
 livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
 livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)
+livemap_test(NAME hub/infer/district_test SOURCES hub/infer/district_test.cpp DEPS livemap_hub_infer)
 livemap_test(NAME hub/mqtt/mqtt_publisher_test SOURCES hub/mqtt/mqtt_publisher_test.cpp
   DEPS livemap_hub_mqtt livemap_test_mqtt LABELS unit mqtt)
 livemap_test(NAME hub/ngsi/ngsi_push_test SOURCES hub/ngsi/ngsi_push_test.cpp DEPS livemap_hub_ngsi livemap_hub_http)

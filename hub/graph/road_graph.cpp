@@ -93,7 +93,8 @@ Result<RoadGraph> RoadGraph::parse_geojson_checked(const std::string& text, cons
       return ok();
     };
     for (auto [key, required, out] : {std::tuple{"id", true, &s.id}, std::tuple{"from", true, &s.from_node},
-                                      std::tuple{"to", true, &s.to_node}, std::tuple{"name", false, &s.name}}) {
+                                      std::tuple{"to", true, &s.to_node}, std::tuple{"name", false, &s.name},
+                                      std::tuple{"district", false, &s.district}}) {
       if (auto st = text_prop(key, required, *out); !st) return std::move(st).error();
     }
     const json coords = geom.value("coordinates", json::array());
@@ -167,6 +168,7 @@ const char* flow_unit(SegmentMode m) {
 Status RoadGraph::insert(RoadSegment s, const std::string& where) {
   auto bad = [](const std::string& what) { return make_error(ErrorCode::kInvalidArgument, what); };
   if (s.id.size() > 31) return bad(fmt::format("{}.properties.id: \"{}\" is longer than 31 characters (the wire's limit)", where, s.id));
+  if (s.district.size() > 31) return bad(fmt::format("{}.properties.district: \"{}\" is longer than 31 characters (the wire's limit)", where, s.district));
   if (by_id_.count(s.id)) return bad(fmt::format("{}.properties.id: \"{}\" appears twice", where, s.id));
   if (s.from_node == s.to_node) return bad(fmt::format("{}: segment \"{}\" starts and ends at node \"{}\"", where, s.id, s.from_node));
   if (!(s.length_m > 0) || !std::isfinite(s.length_m)) {
@@ -190,8 +192,32 @@ std::string RoadGraph::to_geojson() const {
                         {"properties", {{"id", seg.id}, {"from", seg.from_node}, {"to", seg.to_node}, {"length_m", seg.length_m},
                                         {"lanes", seg.lanes}, {"oneway", seg.oneway}, {"name", seg.name}, {"mode", to_string(seg.mode)}}},
                         {"geometry", {{"type", "LineString"}, {"coordinates", coords}}}});
+    if (!seg.district.empty()) features.back()["properties"]["district"] = seg.district;
   }
   return json{{"type", "FeatureCollection"}, {"features", features}}.dump();
+}
+
+std::vector<std::string> RoadGraph::districts() const {
+  std::set<std::string> d;
+  for (const RoadSegment& s : segments_) {
+    if (!s.district.empty()) d.insert(s.district);
+  }
+  return {d.begin(), d.end()};
+}
+
+Result<RoadGraph> RoadGraph::district_graph(const std::string& district) const {
+  std::set<std::string> nodes;
+  for (const RoadSegment& s : segments_) {
+    if (s.district == district) nodes.insert(s.from_node), nodes.insert(s.to_node);
+  }
+  if (nodes.empty()) return make_error(ErrorCode::kInvalidArgument, "road graph: no segment belongs to district \"" + district + "\"");
+  RoadGraph g;
+  for (const RoadSegment& s : segments_) {
+    if (s.district == district || nodes.count(s.from_node) || nodes.count(s.to_node)) {
+      if (auto st = g.insert(s, "segment " + s.id); !st) return std::move(st).error();
+    }
+  }
+  return g;
 }
 
 const RoadSegment* RoadGraph::find(const std::string& id) const {

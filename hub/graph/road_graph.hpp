@@ -35,6 +35,8 @@ struct RoadSegment {
   std::string name;
   std::vector<LonLat> geometry;  // at least two points, from → to
   SegmentMode mode = SegmentMode::kRoad;
+  // The district hub that owns the segment in a federated city (empty: not federated).
+  std::string district;
 };
 
 // What reading an OpenStreetMap extract skipped, and the problems found.
@@ -63,7 +65,8 @@ class RoadGraph {
   // GeoJSON FeatureCollection; each feature a LineString with properties
   //   id (string, required), from, to (node ids, required), length_m (number > 0; computed
   //   from the geometry on the WGS84 ellipsoid when absent), lanes (integer ≥ 1, default 1),
-  //   oneway (boolean, default true), name (string).
+  //   oneway (boolean, default true), name (string), mode, district (string: the district hub
+  //   owning it in a federated city).
   static Result<RoadGraph> load_geojson(const std::filesystem::path& file);
   static Result<RoadGraph> parse_geojson(const std::string& text, const std::string& origin);
 
@@ -77,6 +80,12 @@ class RoadGraph {
   // never leave (or leave but never enter), named by their segment ids.
   std::vector<std::string> problems() const;
   GraphSummary summary() const;
+  // Federation: the districts the segments name (sorted), and one district's share — the
+  // segments it owns and every segment that meets one of them at a node (its halo, which it
+  // needs to state flow conservation at the junctions on its border). Fails when no segment
+  // names the district.
+  std::vector<std::string> districts() const;
+  Result<RoadGraph> district_graph(const std::string& district) const;
   // The graph as the GeoJSON load_geojson reads.
   std::string to_geojson() const;
 

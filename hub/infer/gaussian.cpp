@@ -150,6 +150,11 @@ Result<Marginals> ExactSolver::solve(const Eigen::SparseMatrix<double>& J, const
   return out;
 }
 
+Eigen::MatrixXd ExactSolver::solve_more(const Eigen::MatrixXd& B) const {
+  if (!impl_->analysed || impl_->ldlt.info() != Eigen::Success) throw std::logic_error("ExactSolver::solve_more before a successful solve");
+  return impl_->ldlt.solve(B);
+}
+
 // ---- Gaussian belief propagation --------------------------------------------------------
 
 GabpResult solve_gabp(const Eigen::SparseMatrix<double>& Jin, const Eigen::VectorXd& h, const GabpOptions& options) {

@@ -69,6 +69,8 @@ class ExactSolver {
 
   // Fails when J is not positive definite (a variable no factor constrains, or a broken model).
   Result<Marginals> solve(const Eigen::SparseMatrix<double>& J, const Eigen::VectorXd& h, bool variances = true);
+  // J⁻¹ B with the factor of the last successful solve (B has J's row count).
+  Eigen::MatrixXd solve_more(const Eigen::MatrixXd& B) const;
   // Nonzeros of the last factor (diagnostics and benchmarks).
   std::int64_t factor_nonzeros() const { return factor_nnz_; }
 

@@ -29,9 +29,8 @@ void GraphFilter::reset() {
   evidence_.reset();
 }
 
-Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>& observations,
-                                     const std::vector<double>& background_mean, const std::vector<double>& background_var,
-                                     SolveMethod method, bool variances) {
+PreparedWindow GraphFilter::prepare(double dt_h, const std::vector<Observation>& observations,
+                                    const std::vector<double>& background_mean, const std::vector<double>& background_var) const {
   GaussianModel model(n_);  // the window's unary factors
   // What a carried node knows by itself — its background and its own observations, filtered
   // over time — is kept apart from what the relations add. Each window predicts that
@@ -64,30 +63,52 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
       ev_p[k] = 1.0 / background_var[i];
     }
   }
-  FilterStep out;
-  out.observed.assign(static_cast<std::size_t>(n_), false);
+  PreparedWindow w;
+  w.observed.assign(static_cast<std::size_t>(n_), false);
   for (const Observation& o : observations) {
     if (o.var < 0 || o.var >= n_ || !std::isfinite(o.value) || !(o.variance > 0)) continue;
     const auto k = static_cast<std::size_t>(o.var);
-    const double w = 1.0 / o.variance;
-    ev_m[k] = (ev_m[k] * ev_p[k] + o.value * w) / (ev_p[k] + w);
-    ev_p[k] += w;
-    out.observed[k] = true;
+    const double weight = 1.0 / o.variance;
+    ev_m[k] = (ev_m[k] * ev_p[k] + o.value * weight) / (ev_p[k] + weight);
+    ev_p[k] += weight;
+    w.observed[k] = true;
   }
-  Marginals evidence;
-  evidence.mean = Eigen::VectorXd::Zero(n_);
-  evidence.variance = Eigen::VectorXd::Constant(n_, std::numeric_limits<double>::infinity());
+  w.evidence.mean = Eigen::VectorXd::Zero(n_);
+  w.evidence.variance = Eigen::VectorXd::Constant(n_, std::numeric_limits<double>::infinity());
   for (int i = 0; i < n_; ++i) {
     const auto k = static_cast<std::size_t>(i);
     if (ev_p[k] <= 0) continue;
     model.add_unary(i, ev_m[k], ev_p[k]);
-    evidence.mean[i] = ev_m[k];
-    evidence.variance[i] = 1.0 / ev_p[k];
+    w.evidence.mean[i] = ev_m[k];
+    w.evidence.variance[i] = 1.0 / ev_p[k];
   }
-  const Eigen::VectorXd& unary = model.diagonal();
-  const auto& h = model.information_vector();
+  w.unary = model.diagonal();
+  w.h = model.information_vector();
+  // J = the relations' fixed part plus this window's unary precisions on the diagonal.
+  w.J = relations_J_;
+  for (int i = 0; i < n_; ++i) w.J.valuePtr()[diagonal_slot_[static_cast<std::size_t>(i)]] += w.unary[i];
+  return w;
+}
+
+void GraphFilter::commit(PreparedWindow window, Marginals state) {
+  if (state.variance.size() != n_) {
+    // Without variances the filter carries the predicted ones (it stays consistent, if loose).
+    Eigen::VectorXd v(n_);
+    for (int i = 0; i < n_; ++i) v[i] = state_ ? state_->variance[i] : 1e6;
+    state.variance = v;
+  }
+  state_ = std::move(state);
+  evidence_ = std::move(window.evidence);
+}
+
+Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>& observations,
+                                     const std::vector<double>& background_mean, const std::vector<double>& background_var,
+                                     SolveMethod method, bool variances) {
+  PreparedWindow w = prepare(dt_h, observations, background_mean, background_var);
+  FilterStep out;
+  out.observed = w.observed;
   if (method == SolveMethod::kBeliefPropagation) {
-    GabpResult bp = solve_factor_gabp(n_, relations_, unary, h, {.max_iterations = 500, .tolerance = 1e-6, .damping = 0.0});
+    GabpResult bp = solve_factor_gabp(n_, relations_, w.unary, w.h, {.max_iterations = 500, .tolerance = 1e-6, .damping = 0.0});
     out.bp_iterations = bp.iterations;
     if (bp.converged) {
       out.state = std::move(bp.marginals);
@@ -97,21 +118,12 @@ Result<FilterStep> GraphFilter::step(double dt_h, const std::vector<Observation>
     }
   }
   if (!out.used_bp) {
-    // J = the relations' fixed part plus this window's unary precisions on the diagonal.
-    Eigen::SparseMatrix<double> J = relations_J_;
-    for (int i = 0; i < n_; ++i) J.valuePtr()[diagonal_slot_[static_cast<std::size_t>(i)]] += unary[i];
-    auto exact = exact_.solve(J, h, variances);
+    auto exact = exact_.solve(w.J, w.h, variances);
     if (!exact) return std::move(exact).error();
     out.state = std::move(*exact);
   }
-  if (out.state.variance.size() != n_) {
-    // Without variances the filter carries the predicted ones (it stays consistent, if loose).
-    Eigen::VectorXd v(n_);
-    for (int i = 0; i < n_; ++i) v[i] = state_ ? state_->variance[i] : 1e6;
-    out.state.variance = v;
-  }
-  state_ = out.state;
-  evidence_ = std::move(evidence);
+  commit(std::move(w), out.state);
+  out.state = *state_;
   return out;
 }
 

@@ -38,6 +38,16 @@ struct FilterStep {
   int bp_iterations = 0;
 };
 
+// One window's model before it is solved: J and h of the relations and the window's unary
+// factors, and what each node knows by itself (kept as the filter's evidence on commit).
+struct PreparedWindow {
+  Eigen::SparseMatrix<double> J;
+  Eigen::VectorXd h;
+  Eigen::VectorXd unary;  // J's unary part (the diagonal the relations do not give)
+  Marginals evidence;
+  std::vector<bool> observed;
+};
+
 class GraphFilter {
  public:
   // q_per_h: random-walk variance added per hour; infinity makes every window independent.
@@ -52,8 +62,17 @@ class GraphFilter {
   Result<FilterStep> step(double dt_h, const std::vector<Observation>& observations, const std::vector<double>& background_mean,
                           const std::vector<double>& background_var, SolveMethod method = SolveMethod::kExact,
                           bool variances = true);
+  // step() in two halves, for a solver outside the filter (a district's share of a city):
+  // the window's model, and the posterior that solved it.
+  PreparedWindow prepare(double dt_h, const std::vector<Observation>& observations, const std::vector<double>& background_mean,
+                         const std::vector<double>& background_var) const;
+  void commit(PreparedWindow window, Marginals state);
+  const std::vector<Relation>& relations() const { return relations_; }
   void reset();
   const std::optional<Marginals>& last() const { return state_; }
+  // What each node knows by itself after the last window (mean, variance; +inf: nothing).
+  const std::optional<Marginals>& evidence() const { return evidence_; }
+  void set_evidence(Marginals evidence) { evidence_ = std::move(evidence); }
 
  private:
   int n_, carried_;

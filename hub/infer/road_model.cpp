@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include <fmt/format.h>
@@ -96,19 +97,60 @@ RoadEstimator::RoadEstimator(RoadTopology topo, RoadModelParams params)
       speed_(road_variables(topo_), road_relations(topo_, params_, Quantity::kSpeed),
              params_.speed_rw_sd_mps_per_sqrt_h * params_.speed_rw_sd_mps_per_sqrt_h, topo_.size()) {}
 
-Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method) {
-  const int n = topo_.size();
-  const double dt_h = last_ ? std::max(0.0, std::chrono::duration<double>(t - *last_).count() / 3600.0) : 0.0;
+MeasurementSums& MeasurementSums::operator+=(const MeasurementSums& o) {
+  flows += o.flows;
+  speeds += o.speeds;
+  flow_sum += o.flow_sum;
+  flow_sq += o.flow_sq;
+  speed_sum += o.speed_sum;
+  speed_sq += o.speed_sq;
+  return *this;
+}
+
+MeasurementSums measurement_sums(const std::vector<SegmentMeasurement>& measurements, int segments, const std::vector<bool>* counted) {
+  MeasurementSums s;
+  for (const SegmentMeasurement& m : measurements) {
+    if (m.segment < 0 || m.segment >= segments) continue;
+    if (counted && !(*counted)[static_cast<std::size_t>(m.segment)]) continue;
+    ++s.flows;
+    s.flow_sum += m.flow_vph;
+    s.flow_sq += m.flow_vph * m.flow_vph;
+    if (m.speed_mps) {
+      ++s.speeds;
+      s.speed_sum += *m.speed_mps;
+      s.speed_sq += *m.speed_mps * *m.speed_mps;
+    }
+  }
+  return s;
+}
+
+WindowPrior window_prior(const RoadModelParams& params, const MeasurementSums& sums) {
+  WindowPrior p{params.prior_flow_vph, params.prior_flow_sd_vph, params.prior_speed_mps, params.prior_speed_sd_mps};
+  auto spread = [](int n, double sum, double sq, double& mean, double& sd, double floor_sd) {
+    mean = sum / n;
+    const double ss = std::max(0.0, sq - n * mean * mean);  // Σ (x − mean)²
+    sd = std::max(floor_sd, std::sqrt(ss / (n - 1)));
+  };
+  if (sums.flows >= 3) spread(sums.flows, sums.flow_sum, sums.flow_sq, p.flow_vph, p.flow_sd_vph, 0.1 * params.prior_flow_sd_vph);
+  if (sums.speeds >= 3) spread(sums.speeds, sums.speed_sum, sums.speed_sq, p.speed_mps, p.speed_sd_mps, 0.1 * params.prior_speed_sd_mps);
+  return p;
+}
+
+WindowInputs window_inputs(const RoadModelParams& params, const WindowPrior& prior, UtcTime t, double dt_h, int n,
+                           const std::vector<SegmentMeasurement>& measurements, const std::vector<bool>* include) {
   const int bin = profile_bin(t);
-  std::vector<double> fm(n), fv(n), sm(n), sv(n);
-  auto background = [&](const std::map<int, Profile>& profiles, int s, double prior, double prior_sd, double& m, double& v) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  WindowInputs w;
+  w.flow_mean.assign(static_cast<std::size_t>(n), nan);
+  w.flow_var = w.speed_mean = w.speed_var = w.flow_mean;
+  auto background = [&](const std::map<int, Profile>& profiles, int s, double prior_mean, double prior_sd, double& m, double& v) {
     auto it = profiles.find(s);
     if (it != profiles.end() && it->second.has(bin)) {
       m = it->second.mean[bin];
-      const double sd = std::max(params_.profile_sd_scale * it->second.sd[bin], 0.05 * prior_sd);
+      const double sd = std::max(params.profile_sd_scale * it->second.sd[bin], 0.05 * prior_sd);
       v = sd * sd;
     } else {
-      m = prior;
+      m = prior_mean;
       v = prior_sd * prior_sd;
     }
   };
@@ -116,39 +158,31 @@ Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMea
   // count's Poisson noise at that rate (variance flow / window length): without it a
   // profile's few-vehicle spread would outweigh every camera's window.
   const double window_h = dt_h > 0 ? dt_h : 1.0 / 60.0;
-  // A segment with no profile: before any history its best guess is a segment like the ones
-  // the cameras see now (empirical Bayes: the mean and spread of this window's measurements,
-  // from three on), else the configured generic prior.
-  double prior_flow = params_.prior_flow_vph, prior_flow_sd = params_.prior_flow_sd_vph;
-  double prior_speed = params_.prior_speed_mps, prior_speed_sd = params_.prior_speed_sd_mps;
-  {
-    std::vector<double> flows, speeds;
-    for (const SegmentMeasurement& m : measurements) {
-      if (m.segment < 0 || m.segment >= n) continue;
-      flows.push_back(m.flow_vph);
-      if (m.speed_mps) speeds.push_back(*m.speed_mps);
-    }
-    auto spread = [](const std::vector<double>& x, double& mean, double& sd, double floor_sd) {
-      double sum = 0, sq = 0;
-      for (double v : x) sum += v;
-      mean = sum / static_cast<double>(x.size());
-      for (double v : x) sq += (v - mean) * (v - mean);
-      sd = std::max(floor_sd, std::sqrt(sq / static_cast<double>(x.size() - 1)));
-    };
-    if (flows.size() >= 3) spread(flows, prior_flow, prior_flow_sd, 0.1 * params_.prior_flow_sd_vph);
-    if (speeds.size() >= 3) spread(speeds, prior_speed, prior_speed_sd, 0.1 * params_.prior_speed_sd_mps);
-  }
   for (int s = 0; s < n; ++s) {
-    background(params_.flow_profile, s, prior_flow, prior_flow_sd, fm[s], fv[s]);
-    if (params_.flow_profile.count(s)) fv[s] += std::max(fm[s], 0.0) / window_h;
-    background(params_.speed_profile, s, prior_speed, prior_speed_sd, sm[s], sv[s]);
+    const auto k = static_cast<std::size_t>(s);
+    if (include && !(*include)[k]) continue;
+    background(params.flow_profile, s, prior.flow_vph, prior.flow_sd_vph, w.flow_mean[k], w.flow_var[k]);
+    if (params.flow_profile.count(s)) w.flow_var[k] += std::max(w.flow_mean[k], 0.0) / window_h;
+    background(params.speed_profile, s, prior.speed_mps, prior.speed_sd_mps, w.speed_mean[k], w.speed_var[k]);
   }
-  std::vector<Observation> fo, so;
   for (const SegmentMeasurement& m : measurements) {
-    if (m.segment < 0 || m.segment >= n) continue;
-    fo.push_back({m.segment, m.flow_vph, std::max(m.flow_sd_vph * m.flow_sd_vph, 1.0)});
-    if (m.speed_mps) so.push_back({m.segment, *m.speed_mps, std::max(m.speed_sd_mps * m.speed_sd_mps, 0.01)});
+    if (m.segment < 0 || m.segment >= n || (include && !(*include)[static_cast<std::size_t>(m.segment)])) continue;
+    w.flow_obs.push_back({m.segment, m.flow_vph, std::max(m.flow_sd_vph * m.flow_sd_vph, 1.0)});
+    if (m.speed_mps) w.speed_obs.push_back({m.segment, *m.speed_mps, std::max(m.speed_sd_mps * m.speed_sd_mps, 0.01)});
   }
+  return w;
+}
+
+Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method) {
+  const int n = topo_.size();
+  const double dt_h = last_ ? std::max(0.0, std::chrono::duration<double>(t - *last_).count() / 3600.0) : 0.0;
+  const WindowInputs in = window_inputs(params_, window_prior(params_, measurement_sums(measurements, n)), t, dt_h, n, measurements);
+  const std::vector<double>& fm = in.flow_mean;
+  const std::vector<double>& fv = in.flow_var;
+  const std::vector<double>& sm = in.speed_mean;
+  const std::vector<double>& sv = in.speed_var;
+  const std::vector<Observation>& fo = in.flow_obs;
+  const std::vector<Observation>& so = in.speed_obs;
   auto f = flow_.step(dt_h, fo, fm, fv, method);
   if (!f) return std::move(f).error().with_context("flow");
   auto v = speed_.step(dt_h, so, sm, sv, method);

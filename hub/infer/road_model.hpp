@@ -86,6 +86,35 @@ struct SegmentEstimate {
   bool observed = false;
 };
 
+// The sums a window's empirical-Bayes prior is drawn from: a single hub takes them over all
+// its measurements, a city adds its districts'.
+struct MeasurementSums {
+  int flows = 0, speeds = 0;
+  double flow_sum = 0, flow_sq = 0, speed_sum = 0, speed_sq = 0;
+  MeasurementSums& operator+=(const MeasurementSums& o);
+};
+// Over the measurements of segments 0..segments−1 (and, with `counted`, only those it marks).
+MeasurementSums measurement_sums(const std::vector<SegmentMeasurement>& measurements, int segments,
+                                 const std::vector<bool>* counted = nullptr);
+
+// The prior of a segment with no profile in one window: before any history its best guess is
+// a segment like the ones the cameras see now (the mean and spread of the window's
+// measurements, from three on), else the configured generic prior.
+struct WindowPrior {
+  double flow_vph = 0, flow_sd_vph = 0, speed_mps = 0, speed_sd_mps = 0;
+};
+WindowPrior window_prior(const RoadModelParams& params, const MeasurementSums& sums);
+
+// One window's background per segment (mean and variance of flow and speed) and the
+// measurements as observations: what RoadEstimator and a district's share of it feed their
+// filters. `include` (when given) limits backgrounds and observations to the segments it marks.
+struct WindowInputs {
+  std::vector<double> flow_mean, flow_var, speed_mean, speed_var;
+  std::vector<Observation> flow_obs, speed_obs;
+};
+WindowInputs window_inputs(const RoadModelParams& params, const WindowPrior& prior, UtcTime t, double dt_h, int segments,
+                           const std::vector<SegmentMeasurement>& measurements, const std::vector<bool>* include = nullptr);
+
 struct RoadUpdate {
   std::vector<SegmentEstimate> segments;
   bool used_bp = false, fell_back = false;

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "tests/support/grid.hpp"
+
 namespace livemap::bench {
 
 // The directory of this binary (livemap-hub is built beside it).
@@ -82,9 +84,7 @@ struct ApiOptions {
 // GET /api/v1/segments under wrk (with /healthz as the same-run baseline) on a hub whose road
 // graph has N observed segments, then N live-stream clients receiving every update.
 int run_api(const ApiOptions& o);
-// A connected grid of two-way streets as a road-graph GeoJSON of `segments` segments (seg-0 …,
-// one more when odd) near the Reading site origin, plus a way in ("probe") and out ("exit").
-void write_grid(const std::filesystem::path& file, int segments);
+using test::write_grid;  // tests/support/grid.hpp
 
 // livemap-bench capacity: simulated cameras over loopback DDS in a few loader processes, their
 // number raised by `step` until the hub falls behind; the largest number held for `hold_s`.

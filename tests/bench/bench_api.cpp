@@ -17,6 +17,7 @@
 #include "tests/bench/bench.hpp"
 #include "tests/bench/sse_clients.hpp"
 #include "tests/support/records.hpp"
+#include "tests/support/grid.hpp"
 #include "tests/support/support.hpp"
 #include "tests/support/tls.hpp"
 
@@ -24,43 +25,6 @@ namespace livemap::bench {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-// A city-like grid of two-way streets near the site origin, one feature per direction. Streets
-// are added in both directions at once, row by row from one corner, so every prefix of the
-// grid is connected and the road-graph loader's check (no one-way trap) holds at any size; an
-// odd count gets one segment more than asked. The probe leads in and the exit out.
-void write_grid(const fs::path& file, int segments) {
-  const int side = std::max(2, static_cast<int>(std::ceil(std::sqrt(segments / 4.0))) + 1);
-  json features = json::array();
-  const double lon0 = -0.9425, lat0 = 51.4388, d = 0.0012;
-  int n = 0;
-  auto street = [&](int i, int j, int i2, int j2) {
-    features.push_back({{"type", "Feature"},
-                        {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 + i * d, lat0 + j * d}, {lon0 + i2 * d, lat0 + j2 * d}}}}},
-                        {"properties", {{"id", "seg-" + std::to_string(n)}, {"from", fmt::format("n{}_{}", i, j)},
-                                        {"to", fmt::format("n{}_{}", i2, j2)}, {"lanes", 1 + n % 2}, {"name", fmt::format("Street {}", n % 97)}}}});
-    ++n;
-  };
-  for (int i = 0; i < side && n < segments; ++i) {
-    for (int j = 0; j < side && n < segments; ++j) {
-      for (auto [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
-        const int i2 = i + di, j2 = j + dj;
-        if (n >= segments || i2 >= side || j2 >= side) continue;
-        street(i, j, i2, j2);
-        street(i2, j2, i, j);
-      }
-    }
-  }
-  // The grid's way in (the probe the stream latency is timed on) and out: a city's streets
-  // cross the map's edge, and a closed island of one-way segments is refused by the loader.
-  features.push_back({{"type", "Feature"},
-                      {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0 - d, lat0}, {lon0, lat0}}}}},
-                      {"properties", {{"id", "probe"}, {"from", "p0"}, {"to", "n0_0"}}}});
-  features.push_back({{"type", "Feature"},
-                      {"geometry", {{"type", "LineString"}, {"coordinates", {{lon0, lat0}, {lon0 - d, lat0 - d}}}}},
-                      {"properties", {{"id", "exit"}, {"from", "n0_0"}, {"to", "p1"}}}});
-  std::ofstream(file) << json{{"type", "FeatureCollection"}, {"features", features}}.dump();
-}
 
 namespace {
 
