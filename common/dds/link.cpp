@@ -15,20 +15,11 @@
 
 #include "common/dds/adapters.hpp"
 #include "common/dds/cyclone.hpp"
+#include "common/dds/detail.hpp"
 
 namespace livemap::dds {
-namespace {
-
-template <class W>
-struct TopicTraits;
-
-#define LIVEMAP_TOPIC(WIRE, NAME, QOS)                                          \
-  template <>                                                                   \
-  struct TopicTraits<WIRE> {                                                    \
-    static const dds_topic_descriptor_t* descriptor() { return &WIRE##_desc; }  \
-    static constexpr const char* name = NAME;                                   \
-    static constexpr TopicQos qos = QOS;                                        \
-  };
+// The edge topics (detail.hpp).
+namespace detail {
 LIVEMAP_TOPIC(livemap_wire_ObjectState, kTopicObjectState, TopicQos::kLive)
 LIVEMAP_TOPIC(livemap_wire_SegmentObservation, kTopicSegmentObservation, TopicQos::kEvent)
 LIVEMAP_TOPIC(livemap_wire_SkyObservation, kTopicSkyObservation, TopicQos::kEvent)
@@ -37,112 +28,8 @@ LIVEMAP_TOPIC(livemap_wire_EdgeHealth, kTopicEdgeHealth, TopicQos::kState)
 LIVEMAP_TOPIC(livemap_wire_CameraInfo, kTopicCameraInfo, TopicQos::kState)
 LIVEMAP_TOPIC(livemap_wire_HubAck, kTopicHubAck, TopicQos::kState)
 #undef LIVEMAP_TOPIC
-
-template <class W>
-Result<dds_entity_t> make_topic(dds_entity_t participant) {
-  using T = TopicTraits<W>;
-  auto qos = make_qos(T::qos);
-  return check_entity(dds_create_topic(participant, T::descriptor(), T::name, qos.get(), nullptr),
-                      std::string("creating topic ") + T::name);
-}
-
-// A publisher or subscriber in one DDS partition.
-Result<Entity> make_group(dds_entity_t participant, bool publisher, const std::string& partition) {
-  QosPtr qos(dds_create_qos());
-  dds_qset_partition1(qos.get(), partition.c_str());
-  auto e = check_entity(publisher ? dds_create_publisher(participant, qos.get(), nullptr) : dds_create_subscriber(participant, qos.get(), nullptr),
-                        (publisher ? "creating publisher in partition " : "creating subscriber in partition ") + partition);
-  if (!e) return std::move(e).error();
-  return Entity(*e);
-}
-
-SecurityProperties security_properties(const SecurityFiles& f) {
-  return {f.identity_ca.string(), f.identity_certificate.string(), f.private_key.string(), f.permissions_ca.string(),
-          f.governance.string(),  f.permissions.string(),          f.crl.string()};
-}
-
-Result<std::unique_ptr<Participant>> open_participant(const LinkOptions& options) {
-  if (!options.security.enabled()) return Participant::create(options.domain_id, options.config_xml);
-  const SecurityProperties props = security_properties(options.security);
-  return Participant::create(options.domain_id, options.config_xml, &props);
-}
-
-template <class W>
-Result<Entity> make_writer(dds_entity_t participant, dds_entity_t publisher) {
-  auto topic = make_topic<W>(participant);
-  if (!topic) return std::move(topic).error();
-  auto qos = make_qos(TopicTraits<W>::qos);
-  auto w = check_entity(dds_create_writer(publisher, *topic, qos.get(), nullptr),
-                        std::string("creating writer for ") + TopicTraits<W>::name);
-  if (!w) return std::move(w).error();
-  return Entity(*w);
-}
-
-template <class W>
-Result<Entity> make_reader(dds_entity_t participant, dds_entity_t subscriber) {
-  auto topic = make_topic<W>(participant);
-  if (!topic) return std::move(topic).error();
-  auto qos = make_qos(TopicTraits<W>::qos);
-  if (TopicTraits<W>::qos == TopicQos::kEvent) {
-    // The hub's reader holds what its store has not drained yet.
-    dds_qset_resource_limits(qos.get(), 200'000, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
-  }
-  if (TopicTraits<W>::qos == TopicQos::kLive) {
-    // One instance per live track; edges unregister ended tracks (EdgeLink), so this bounds
-    // only what a peer inventing track ids can make the hub hold (about 450 bytes each).
-    dds_qset_resource_limits(qos.get(), kMaxLiveInstances, kMaxLiveInstances, 1);
-  }
-  auto r = check_entity(dds_create_reader(subscriber, *topic, qos.get(), nullptr),
-                        std::string("creating reader for ") + TopicTraits<W>::name);
-  if (!r) return std::move(r).error();
-  return Entity(*r);
-}
-
-// Takes every available sample with loans and hands each valid one to f.
-template <class W, class F>
-void take_all(dds_entity_t reader, F&& f) {
-  constexpr int kBatch = 256;
-  std::array<void*, kBatch> samples{};
-  std::array<dds_sample_info_t, kBatch> infos{};
-  for (;;) {
-    samples[0] = nullptr;
-    const dds_return_t n = dds_take(reader, samples.data(), infos.data(), kBatch, kBatch);
-    if (n <= 0) return;
-    for (dds_return_t i = 0; i < n; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      if (infos[k].valid_data) {
-        if constexpr (std::is_invocable_v<F, const W&, const dds_sample_info_t&>) {
-          f(*static_cast<const W*>(samples[k]), infos[k]);
-        } else {
-          f(*static_cast<const W*>(samples[k]));
-        }
-      }
-    }
-    dds_return_loan(reader, samples.data(), n);
-    if (n < kBatch) return;
-  }
-}
-
-template <class W>
-Status write(dds_entity_t writer, const W& sample, const char* topic) {
-  return check(dds_write(writer, &sample), std::string("writing ") + topic);
-}
-
-Status assign(Entity& slot, Result<Entity> r) {
-  if (!r) return std::move(r).error();
-  slot = std::move(*r);
-  return ok();
-}
-
-// The first failure of a list of set-up steps.
-Status first_failure(std::initializer_list<Status> steps) {
-  for (const Status& st : steps) {
-    if (!st) return st;
-  }
-  return ok();
-}
-
-}  // namespace
+}  // namespace detail
+using namespace detail;
 
 struct EdgeLink::Impl {
   // Live tracks by id with the time of their last sample: a track silent for kRetireAfter is

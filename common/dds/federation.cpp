@@ -1,0 +1,397 @@
+#include "common/dds/federation.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "common/dds/cyclone.hpp"
+#include "common/dds/detail.hpp"
+#include "common/dds/livemap_federation.h"
+
+namespace livemap::dds {
+namespace detail {
+LIVEMAP_TOPIC(livemap_federation_DistrictHealth, kTopicDistrictHealth, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_federation_DistrictTraffic, kTopicDistrictTraffic, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_federation_WindowSums, kTopicWindowSums, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_federation_WindowPrior, kTopicWindowPrior, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_federation_SeparatorShare, kTopicSeparatorShare, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_federation_SeparatorBelief, kTopicSeparatorBelief, TopicQos::kState)
+#undef LIVEMAP_TOPIC
+}  // namespace detail
+
+using namespace detail;
+namespace fed = livemap::federation;
+
+namespace {
+
+constexpr uint16_t kSchema = 1;
+
+Status put_id(const std::string& in, char (&out)[32], const char* field) {
+  if (in.size() > 31) return make_error(ErrorCode::kOutOfRange, fmt::format("{} \"{}\" is longer than 31 characters", field, in));
+  std::memcpy(out, in.data(), in.size());
+  out[in.size()] = '\0';
+  return ok();
+}
+
+Result<std::string> get_id(const char (&in)[32], const char* field) {
+  const std::size_t len = strnlen(in, 32);
+  if (len == 32) return make_error(ErrorCode::kInvalidArgument, fmt::format("{} is not terminated", field));
+  return std::string(in, len);
+}
+
+template <class Seq, class T>
+void point(Seq& seq, std::vector<T>& v) {
+  seq._maximum = seq._length = static_cast<uint32_t>(v.size());
+  seq._buffer = v.data();
+  seq._release = false;
+}
+
+template <class Seq>
+std::vector<double> doubles(const Seq& seq) {
+  return std::vector<double>(seq._buffer, seq._buffer + seq._length);
+}
+
+Result<std::vector<std::string>> ids(const dds_sequence_livemap_federation_Id& seq, const char* field) {
+  std::vector<std::string> out;
+  out.reserve(seq._length);
+  for (uint32_t i = 0; i < seq._length; ++i) {
+    auto id = get_id(seq._buffer[i], field);
+    if (!id) return std::move(id).error();
+    out.push_back(std::move(*id));
+  }
+  return out;
+}
+
+// Ids for a sequence<Id>: the wire's element is char[32], which a std::vector cannot hold.
+struct IdArray {
+  std::vector<char> bytes;
+  std::size_t size = 0;
+  livemap_federation_Id* data() { return reinterpret_cast<livemap_federation_Id*>(bytes.data()); }
+};
+
+Status put_ids(const std::vector<std::string>& in, IdArray& out) {
+  if (in.size() > fed::kMaxSeparator) return make_error(ErrorCode::kOutOfRange, fmt::format("{} separator keys, the wire holds {}", in.size(), fed::kMaxSeparator));
+  out.bytes.assign(in.size() * sizeof(livemap_federation_Id), '\0');
+  out.size = in.size();
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    if (auto st = put_id(in[i], out.data()[i], "separator key"); !st) return st;
+  }
+  return ok();
+}
+
+void point(dds_sequence_livemap_federation_Id& seq, IdArray& ids) {
+  seq._maximum = seq._length = static_cast<uint32_t>(ids.size);
+  seq._buffer = ids.data();
+  seq._release = false;
+}
+
+std::size_t triangle(std::size_t n) { return n * (n + 1) / 2; }
+
+float to_float(double v) { return std::isfinite(v) ? static_cast<float>(v) : -1.0f; }
+
+}  // namespace
+
+// ---- district side ------------------------------------------------------------------------
+
+struct DistrictLink::Impl {
+  std::string district_id;
+  DistrictHandlers handlers;
+  std::unique_ptr<Participant> participant;
+  Entity publisher, subscriber;
+  Entity health, traffic, sums, shares, priors, beliefs;
+  std::unique_ptr<ReaderLoop> loop;
+};
+
+DistrictLink::DistrictLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DistrictLink::~DistrictLink() { stop(); }
+
+Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& options, std::string district_id, DistrictHandlers handlers) {
+  auto impl = std::make_unique<Impl>();
+  impl->district_id = std::move(district_id);
+  impl->handlers = std::move(handlers);
+  auto p = open_participant(options);
+  if (!p) return std::move(p).error();
+  impl->participant = std::move(*p);
+  const dds_entity_t pp = impl->participant->get();
+  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, kCityPartition)),
+                               assign(impl->subscriber, make_group(pp, false, kCityPartition))});
+      !st) {
+    return std::move(st).error();
+  }
+  const dds_entity_t pub = impl->publisher.get(), sub = impl->subscriber.get();
+  if (auto st = first_failure({assign(impl->health, make_writer<livemap_federation_DistrictHealth>(pp, pub)),
+                               assign(impl->traffic, make_writer<livemap_federation_DistrictTraffic>(pp, pub)),
+                               assign(impl->sums, make_writer<livemap_federation_WindowSums>(pp, pub)),
+                               assign(impl->shares, make_writer<livemap_federation_SeparatorShare>(pp, pub)),
+                               assign(impl->priors, make_reader<livemap_federation_WindowPrior>(pp, sub)),
+                               assign(impl->beliefs, make_reader<livemap_federation_SeparatorBelief>(pp, sub))});
+      !st) {
+    return std::move(st).error();
+  }
+  impl->loop = std::make_unique<ReaderLoop>(pp);
+  Impl* raw = impl.get();
+  if (auto st = impl->loop->attach(impl->priors.get(), [raw] {
+        take_all<livemap_federation_WindowPrior>(raw->priors.get(), [raw](const livemap_federation_WindowPrior& w) {
+          auto city = get_id(w.city_id, "city_id");
+          if (!city || w.t_ms <= 0 || !raw->handlers.on_prior) return;
+          raw->handlers.on_prior({*city, UtcTime::from_ms(w.t_ms), w.flow_vph, w.flow_sd_vph, w.speed_mps, w.speed_sd_mps});
+        });
+      });
+      !st) {
+    return std::move(st).error();
+  }
+  if (auto st = impl->loop->attach(impl->beliefs.get(), [raw] {
+        take_all<livemap_federation_SeparatorBelief>(raw->beliefs.get(), [raw](const livemap_federation_SeparatorBelief& w) {
+          auto district = get_id(w.district_id, "district_id");
+          if (!district || *district != raw->district_id || !raw->handlers.on_belief) return;
+          auto keys = ids(w.keys, "keys");
+          if (!keys) return;
+          const std::size_t n = keys->size();
+          if (w.flow_mean._length != n || w.speed_mean._length != n || w.flow_cov._length != triangle(n) || w.speed_cov._length != triangle(n)) return;
+          raw->handlers.on_belief({*district, UtcTime::from_ms(w.t_ms), std::move(*keys), doubles(w.flow_mean), doubles(w.flow_cov),
+                                   doubles(w.speed_mean), doubles(w.speed_cov)});
+        });
+      });
+      !st) {
+    return std::move(st).error();
+  }
+  return std::unique_ptr<DistrictLink>(new DistrictLink(std::move(impl)));
+}
+
+Status DistrictLink::start() { return impl_->loop->start(); }
+void DistrictLink::stop() {
+  if (impl_ && impl_->loop) impl_->loop->stop();
+}
+
+Status DistrictLink::publish(const fed::DistrictHealth& r) {
+  livemap_federation_DistrictHealth w{};
+  if (auto st = first_failure({put_id(r.district_id, w.district_id, "district_id"), put_id(r.hub_id, w.hub_id, "hub_id")}); !st) return st;
+  w.schema_version = kSchema;
+  w.t_sent_ms = r.t_sent.ms();
+  w.segments = r.segments;
+  w.cameras_online = r.cameras_online;
+  w.last_window_ms = r.last_window_ms;
+  return write(impl_->health.get(), w, kTopicDistrictHealth);
+}
+
+Status DistrictLink::publish(const fed::DistrictTraffic& r) {
+  if (r.segments.size() > fed::kMaxDistrictSegments) {
+    return make_error(ErrorCode::kOutOfRange, fmt::format("{} segments, the wire holds {}", r.segments.size(), fed::kMaxDistrictSegments));
+  }
+  livemap_federation_DistrictTraffic w{};
+  if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
+  if (r.solver.size() > 15) return make_error(ErrorCode::kOutOfRange, "solver \"" + r.solver + "\" is longer than 15 characters");
+  std::memcpy(w.solver, r.solver.data(), r.solver.size());
+  w.solver[r.solver.size()] = '\0';
+  w.schema_version = kSchema;
+  w.t_ms = r.t.ms();
+  w.period_ms = static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::milliseconds>(r.period).count());
+  std::vector<livemap_federation_SegmentEstimate> segs(r.segments.size());
+  for (std::size_t i = 0; i < r.segments.size(); ++i) {
+    const fed::SegmentEstimate& e = r.segments[i];
+    auto& o = segs[i];
+    if (auto st = put_id(e.segment_id, o.segment_id, "segment_id"); !st) return st;
+    o.flow_vph = to_float(e.flow_vph);
+    o.flow_sd_vph = to_float(e.flow_sd_vph);
+    o.speed_mps = to_float(e.speed_mps);
+    o.speed_sd_mps = to_float(e.speed_sd_mps);
+    o.observed = e.observed;
+    o.flow_evidence_vph = to_float(e.flow_evidence_vph);
+    o.flow_evidence_sd_vph = to_float(e.flow_evidence_sd_vph);
+    o.speed_evidence_mps = to_float(e.speed_evidence_mps);
+    o.speed_evidence_sd_mps = to_float(e.speed_evidence_sd_mps);
+  }
+  point(w.segments, segs);
+  return write(impl_->traffic.get(), w, kTopicDistrictTraffic);
+}
+
+Status DistrictLink::publish(const fed::WindowSums& r) {
+  livemap_federation_WindowSums w{};
+  if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
+  w.schema_version = kSchema;
+  w.t_ms = r.t.ms();
+  w.flows = r.flows;
+  w.flow_sum = r.flow_sum;
+  w.flow_sq = r.flow_sq;
+  w.speeds = r.speeds;
+  w.speed_sum = r.speed_sum;
+  w.speed_sq = r.speed_sq;
+  return write(impl_->sums.get(), w, kTopicWindowSums);
+}
+
+Status DistrictLink::publish(const fed::SeparatorShare& r) {
+  const std::size_t n = r.keys.size();
+  if (r.flow_g.size() != n || r.speed_g.size() != n || r.flow_s.size() != triangle(n) || r.speed_s.size() != triangle(n)) {
+    return make_error(ErrorCode::kInvalidArgument, "separator share: sizes disagree with its keys");
+  }
+  livemap_federation_SeparatorShare w{};
+  if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
+  IdArray keys;
+  if (auto st = put_ids(r.keys, keys); !st) return st;
+  std::vector<double> fs = r.flow_s, fg = r.flow_g, ss = r.speed_s, sg = r.speed_g;
+  w.schema_version = kSchema;
+  w.t_ms = r.t.ms();
+  point(w.keys, keys);
+  point(w.flow_s, fs);
+  point(w.flow_g, fg);
+  point(w.speed_s, ss);
+  point(w.speed_g, sg);
+  return write(impl_->shares.get(), w, kTopicSeparatorShare);
+}
+
+bool DistrictLink::city_connected() const {
+  dds_publication_matched_status_t st{};
+  if (dds_get_publication_matched_status(impl_->shares.get(), &st) < 0) return false;
+  return st.current_count > 0;
+}
+
+// ---- city side ----------------------------------------------------------------------------
+
+struct CityLink::Impl {
+  std::string city_id;
+  CityHandlers handlers;
+  std::unique_ptr<Participant> participant;
+  Entity publisher, subscriber;
+  Entity health, traffic, sums, shares, priors, beliefs;
+  std::unique_ptr<ReaderLoop> loop;
+  void malformed(const char* topic, const Error& e) const {
+    if (handlers.on_malformed) handlers.on_malformed(topic, e);
+  }
+};
+
+CityLink::CityLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+CityLink::~CityLink() { stop(); }
+
+Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std::string city_id, CityHandlers handlers) {
+  auto impl = std::make_unique<Impl>();
+  impl->city_id = std::move(city_id);
+  impl->handlers = std::move(handlers);
+  auto p = open_participant(options);
+  if (!p) return std::move(p).error();
+  impl->participant = std::move(*p);
+  const dds_entity_t pp = impl->participant->get();
+  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, kCityPartition)),
+                               assign(impl->subscriber, make_group(pp, false, kCityPartition))});
+      !st) {
+    return std::move(st).error();
+  }
+  const dds_entity_t pub = impl->publisher.get(), sub = impl->subscriber.get();
+  if (auto st = first_failure({assign(impl->priors, make_writer<livemap_federation_WindowPrior>(pp, pub)),
+                               assign(impl->beliefs, make_writer<livemap_federation_SeparatorBelief>(pp, pub)),
+                               assign(impl->health, make_reader<livemap_federation_DistrictHealth>(pp, sub)),
+                               assign(impl->traffic, make_reader<livemap_federation_DistrictTraffic>(pp, sub)),
+                               assign(impl->sums, make_reader<livemap_federation_WindowSums>(pp, sub)),
+                               assign(impl->shares, make_reader<livemap_federation_SeparatorShare>(pp, sub))});
+      !st) {
+    return std::move(st).error();
+  }
+  impl->loop = std::make_unique<ReaderLoop>(pp);
+  Impl* raw = impl.get();
+  auto on = [&](const Entity& reader, std::function<void()> f) { return impl->loop->attach(reader.get(), std::move(f)); };
+  Status st = first_failure({
+      on(impl->health,
+         [raw] {
+           take_all<livemap_federation_DistrictHealth>(raw->health.get(), [raw](const livemap_federation_DistrictHealth& w) {
+             auto d = get_id(w.district_id, "district_id");
+             auto hub = get_id(w.hub_id, "hub_id");
+             if (!d || !hub) return raw->malformed(kTopicDistrictHealth, (d ? hub : d).error());
+             if (raw->handlers.on_health) {
+               raw->handlers.on_health({*d, *hub, UtcTime::from_ms(w.t_sent_ms), w.segments, w.cameras_online, w.last_window_ms});
+             }
+           });
+         }),
+      on(impl->traffic,
+         [raw] {
+           take_all<livemap_federation_DistrictTraffic>(raw->traffic.get(), [raw](const livemap_federation_DistrictTraffic& w) {
+             auto d = get_id(w.district_id, "district_id");
+             if (!d) return raw->malformed(kTopicDistrictTraffic, d.error());
+             fed::DistrictTraffic t;
+             t.district_id = *d;
+             t.t = UtcTime::from_ms(w.t_ms);
+             t.period = std::chrono::milliseconds(w.period_ms);
+             t.solver.assign(w.solver, strnlen(w.solver, sizeof w.solver));
+             t.segments.reserve(w.segments._length);
+             for (uint32_t i = 0; i < w.segments._length; ++i) {
+               const auto& s = w.segments._buffer[i];
+               auto id = get_id(s.segment_id, "segment_id");
+               if (!id) return raw->malformed(kTopicDistrictTraffic, id.error());
+               t.segments.push_back({*id, s.flow_vph, s.flow_sd_vph, s.speed_mps, s.speed_sd_mps, s.observed, s.flow_evidence_vph,
+                                     s.flow_evidence_sd_vph, s.speed_evidence_mps, s.speed_evidence_sd_mps});
+             }
+             if (raw->handlers.on_traffic) raw->handlers.on_traffic(t);
+           });
+         }),
+      on(impl->sums,
+         [raw] {
+           take_all<livemap_federation_WindowSums>(raw->sums.get(), [raw](const livemap_federation_WindowSums& w) {
+             auto d = get_id(w.district_id, "district_id");
+             if (!d) return raw->malformed(kTopicWindowSums, d.error());
+             if (raw->handlers.on_sums) {
+               raw->handlers.on_sums({*d, UtcTime::from_ms(w.t_ms), w.flows, w.speeds, w.flow_sum, w.flow_sq, w.speed_sum, w.speed_sq});
+             }
+           });
+         }),
+      on(impl->shares,
+         [raw] {
+           take_all<livemap_federation_SeparatorShare>(raw->shares.get(), [raw](const livemap_federation_SeparatorShare& w) {
+             auto d = get_id(w.district_id, "district_id");
+             if (!d) return raw->malformed(kTopicSeparatorShare, d.error());
+             auto keys = ids(w.keys, "keys");
+             if (!keys) return raw->malformed(kTopicSeparatorShare, keys.error());
+             const std::size_t n = keys->size();
+             if (w.flow_g._length != n || w.speed_g._length != n || w.flow_s._length != triangle(n) || w.speed_s._length != triangle(n)) {
+               return raw->malformed(kTopicSeparatorShare,
+                                     Error{ErrorCode::kInvalidArgument, fmt::format("district {}: share sizes disagree with its {} keys", *d, n)});
+             }
+             if (raw->handlers.on_share) {
+               raw->handlers.on_share({*d, UtcTime::from_ms(w.t_ms), std::move(*keys), doubles(w.flow_s), doubles(w.flow_g),
+                                       doubles(w.speed_s), doubles(w.speed_g)});
+             }
+           });
+         }),
+  });
+  if (!st) return std::move(st).error();
+  return std::unique_ptr<CityLink>(new CityLink(std::move(impl)));
+}
+
+Status CityLink::start() { return impl_->loop->start(); }
+void CityLink::stop() {
+  if (impl_ && impl_->loop) impl_->loop->stop();
+}
+
+Status CityLink::publish(const fed::WindowPrior& r) {
+  livemap_federation_WindowPrior w{};
+  if (auto st = put_id(r.city_id, w.city_id, "city_id"); !st) return st;
+  w.schema_version = kSchema;
+  w.t_ms = r.t.ms();
+  w.flow_vph = r.flow_vph;
+  w.flow_sd_vph = r.flow_sd_vph;
+  w.speed_mps = r.speed_mps;
+  w.speed_sd_mps = r.speed_sd_mps;
+  return write(impl_->priors.get(), w, kTopicWindowPrior);
+}
+
+Status CityLink::publish(const fed::SeparatorBelief& r) {
+  const std::size_t n = r.keys.size();
+  if (r.flow_mean.size() != n || r.speed_mean.size() != n || r.flow_cov.size() != triangle(n) || r.speed_cov.size() != triangle(n)) {
+    return make_error(ErrorCode::kInvalidArgument, "separator belief: sizes disagree with its keys");
+  }
+  livemap_federation_SeparatorBelief w{};
+  if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
+  IdArray keys;
+  if (auto st = put_ids(r.keys, keys); !st) return st;
+  std::vector<double> fm = r.flow_mean, fc = r.flow_cov, sm = r.speed_mean, sc = r.speed_cov;
+  w.schema_version = kSchema;
+  w.t_ms = r.t.ms();
+  point(w.keys, keys);
+  point(w.flow_mean, fm);
+  point(w.flow_cov, fc);
+  point(w.speed_mean, sm);
+  point(w.speed_cov, sc);
+  return write(impl_->beliefs.get(), w, kTopicSeparatorBelief);
+}
+
+}  // namespace livemap::dds

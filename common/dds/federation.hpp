@@ -1,0 +1,76 @@
+// DDS links between district hubs and a city hub (common/dds/livemap_federation.idl), in the
+// partition "city" of the federation's domain. Callers see the domain types of
+// common/records/federation.hpp only. Handlers run on the link's reader thread.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "common/core/result.hpp"
+#include "common/dds/link.hpp"
+#include "common/records/federation.hpp"
+
+namespace livemap::dds {
+
+inline constexpr const char* kCityPartition = "city";
+
+inline constexpr const char* kTopicDistrictHealth = "livemap_DistrictHealth";
+inline constexpr const char* kTopicDistrictTraffic = "livemap_DistrictTraffic";
+inline constexpr const char* kTopicWindowSums = "livemap_WindowSums";
+inline constexpr const char* kTopicWindowPrior = "livemap_WindowPrior";
+inline constexpr const char* kTopicSeparatorShare = "livemap_SeparatorShare";
+inline constexpr const char* kTopicSeparatorBelief = "livemap_SeparatorBelief";
+
+struct DistrictHandlers {
+  std::function<void(const federation::WindowPrior&)> on_prior;
+  std::function<void(const federation::SeparatorBelief&)> on_belief;  // this district's only
+};
+
+class DistrictLink {
+ public:
+  static Result<std::unique_ptr<DistrictLink>> open(const LinkOptions& options, std::string district_id, DistrictHandlers handlers);
+  ~DistrictLink();
+  Status start();
+  void stop();
+  Status publish(const federation::DistrictHealth& r);
+  Status publish(const federation::DistrictTraffic& r);
+  Status publish(const federation::WindowSums& r);
+  Status publish(const federation::SeparatorShare& r);
+  // True while a city hub reads this district's shares.
+  bool city_connected() const;
+
+  struct Impl;
+
+ private:
+  explicit DistrictLink(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+struct CityHandlers {
+  std::function<void(const federation::DistrictHealth&)> on_health;
+  std::function<void(const federation::DistrictTraffic&)> on_traffic;
+  std::function<void(const federation::WindowSums&)> on_sums;
+  std::function<void(const federation::SeparatorShare&)> on_share;
+  // A sample that cannot be converted (an unterminated id, sizes that disagree).
+  std::function<void(std::string_view topic, const Error& why)> on_malformed;
+};
+
+class CityLink {
+ public:
+  static Result<std::unique_ptr<CityLink>> open(const LinkOptions& options, std::string city_id, CityHandlers handlers);
+  ~CityLink();
+  Status start();
+  void stop();
+  Status publish(const federation::WindowPrior& r);
+  Status publish(const federation::SeparatorBelief& r);
+
+  struct Impl;
+
+ private:
+  explicit CityLink(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace livemap::dds
