@@ -124,7 +124,7 @@ livemap_test(NAME common/geometry/lut_test SOURCES common/geometry/lut_test.cpp 
 
 # livemap-bench: the benchmarks, one binary with a subcommand per part.
 livemap_executable(NAME livemap-bench
-  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
+  SOURCES bench/main.cpp bench/bench_georef.cpp bench/bench_ingest.cpp bench/bench_api.cpp bench/bench_sky.cpp bench/bench_infer.cpp bench/bench_federation.cpp bench/bench_edge.cpp bench/bench_surfaces.cpp
     bench/bench_fusion.cpp bench/bench_fusion_load.cpp bench/bench_scene.cpp bench/bench_city.cpp bench/bench_capacity.cpp
   DEPS livemap_edge_sim livemap_hub_scene livemap_hub_api livemap_hub_fusion livemap_hub_live livemap_tracking livemap_edge_app livemap_edge_calib livemap_pointcloud livemap_edge_sky livemap_hub_clouds livemap_hub_infer opencv_imgcodecs livemap_geometry livemap_dds livemap_edge_outbox livemap_edge_provision livemap_test_support livemap_test_tls SQLite::SQLite3 CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(livemap-bench PRIVATE LIVEMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -299,3 +299,8 @@ set_tests_properties(integration/view3d_browser_test PROPERTIES ENVIRONMENT "${L
 if(LIVEMAP_FUZZ)
   add_subdirectory(fuzz)
 endif()
+# District hubs and a city hub against one hub over every camera, a district killed and
+# restarted (issue 24): a small grid; `livemap-bench federation` (30 000 segments) is the figure.
+add_test(NAME bench/federation_smoke COMMAND livemap-bench federation --segments 600 --windows 3 --outage-windows 3 --period 10
+         --cameras-per-district 1 --observed-per-camera 20 --json)
+set_tests_properties(bench/federation_smoke PROPERTIES LABELS "integration;bench;dds" TIMEOUT 300 PASS_REGULAR_EXPRESSION "\"ok\":true")

@@ -400,6 +400,18 @@ struct ScenarioConfig {
   ScenarioDetectionConfig detection;
 };
 
+// A hub in a federated city (issue 24): a district hub serves its cameras and solves its
+// share of the city's traffic with the city hub; a city hub serves the whole city.
+enum class FederationRole { kNone, kDistrict, kCity };
+struct FederationConfig {
+  FederationRole role = FederationRole::kNone;
+  std::string district;              // district role: the district this hub is (road_graph names it)
+  int domain_id = -1;                // the federation's DDS domain; -1: dds.domain_id
+  double exchange_timeout_s = 10;    // how long a window waits for the other side's answer
+  double stale_after_s = 5;          // city: a district silent this long is stale
+  double health_period_s = 1;        // district: heartbeat period
+};
+
 struct HubConfig {
   std::string id;
   SiteConfig site;
@@ -416,6 +428,7 @@ struct HubConfig {
   NgsiLdConfig ngsi_ld;
   HubFusionConfig fusion;
   SceneConfig scene;
+  FederationConfig federation;
   std::string log_level;
 };
 

@@ -972,6 +972,29 @@ const Schema<SceneConfig>& scene_schema() {
   return schema;
 }
 
+const Schema<FederationConfig>& federation_schema() {
+  static const Schema<FederationConfig> schema = [] {
+    Schema<FederationConfig> s("federation", "District hubs and a city hub: traffic inference split across hubs over DDS.");
+    s.choice(&FederationConfig::role,
+             ChoiceOpts<FederationRole>{.key = "role",
+                                        .choices = {{"none", FederationRole::kNone}, {"district", FederationRole::kDistrict}, {"city", FederationRole::kCity}},
+                                        .def = FederationRole::kNone,
+                                        .description = "none: a hub on its own; district: serves its cameras and solves its share of the city's traffic with the city hub; city: serves the whole city from its districts."});
+    s.text(&FederationConfig::district, {.key = "district", .def = "", .max_length = kMaxIdLength, .allowed_chars = kIdChars,
+                                         .description = "District role: this hub's district, as the road graph's segments name it (property `district`)."});
+    s.number(&FederationConfig::domain_id, {.key = "domain_id", .min = -1, .max = 232, .def = -1,
+                                            .description = "DDS domain of the hubs' records (partition \"city\"); -1: dds.domain_id."});
+    s.number(&FederationConfig::exchange_timeout_s, {.key = "exchange_timeout_s", .unit = "s", .min = 0.1, .max = 600, .def = 10,
+                                                     .description = "How long a window waits for the other side: a district then solves alone, a city stands in for the districts that did not answer."});
+    s.number(&FederationConfig::stale_after_s, {.key = "stale_after_s", .unit = "s", .min = 0.5, .max = 3600, .def = 5,
+                                                .description = "City: a district silent this long is stale; its segments are inferred from its last state and its neighbours, with growing uncertainty."});
+    s.number(&FederationConfig::health_period_s, {.key = "health_period_s", .unit = "s", .min = 0.1, .max = 60, .def = 1,
+                                                  .description = "District: how often its heartbeat is sent."});
+    return s;
+  }();
+  return schema;
+}
+
 const Schema<HubConfig>& hub_schema() {
   static const Schema<HubConfig> schema = [] {
     Schema<HubConfig> s("hub", "The hub: `livemap-hub --config FILE`.");
@@ -993,9 +1016,16 @@ const Schema<HubConfig>& hub_schema() {
     s.object(&HubConfig::ngsi_ld, ngsi_ld_schema(), {.key = "ngsi_ld", .description = "NGSI-LD broker push (off unless ngsi_ld.broker_url is set)."});
     s.object(&HubConfig::fusion, hub_fusion_schema(), {.key = "fusion", .description = "Multi-camera fusion of live objects."});
     s.object(&HubConfig::scene, scene_schema(), {.key = "scene", .description = "The site's surface: 3D terrain and 2D relief from a DSM."});
+    s.object(&HubConfig::federation, federation_schema(), {.key = "federation", .description = "District and city hubs (off by default)."});
     s.text(&HubConfig::log_level, {.key = "log_level", .def = "info", .max_length = 16, .description = "Log level: " + kLogLevels + "."});
     s.check([](const HubConfig& h, const std::string&, const auto& fail) {
       check_log_level(h.log_level, fail);
+      if (h.federation.role == FederationRole::kDistrict && h.federation.district.empty()) {
+        fail("federation.district", "required when federation.role is district");
+      }
+      if (h.federation.role != FederationRole::kNone && h.road_graph.empty()) {
+        fail("road_graph", "required when federation.role is district or city (the city's road graph, every segment naming its district)");
+      }
       for (std::size_t i = 0; i < h.cameras.size(); ++i) {
         for (std::size_t j = 0; j < i; ++j) {
           if (h.cameras[i].id == h.cameras[j].id) {

@@ -247,12 +247,17 @@ json segment_state_json(const SegmentState& s, UtcTime now, int floor_k) {
 json traffic_json(const infer::SegmentEstimate& e, UtcTime t, int floor_k) {
   // A flow under k objects a minute could be a count of one or two: withheld like one.
   if (floor_k > 0 && e.flow_vph > 0 && e.flow_vph < 60.0 * floor_k) {
-    return json{{"flow_vph", nullptr}, {"flow_below_vph", 60 * floor_k}, {"flow_sd_vph", nullptr}, {"speed_mps", nullptr},
-                {"speed_sd_mps", nullptr}, {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
+    json j{{"flow_vph", nullptr}, {"flow_below_vph", 60 * floor_k}, {"flow_sd_vph", nullptr}, {"speed_mps", nullptr},
+           {"speed_sd_mps", nullptr}, {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
+    if (e.stale) j["stale"] = true;
+    return j;
   }
-  return json{{"flow_vph", round_to(e.flow_vph, 0.1)},   {"flow_sd_vph", round_to(e.flow_sd_vph, 0.1)},
-              {"speed_mps", round_to(e.speed_mps, 0.01)}, {"speed_sd_mps", round_to(e.speed_sd_mps, 0.01)},
-              {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
+  json j{{"flow_vph", round_to(e.flow_vph, 0.1)},   {"flow_sd_vph", round_to(e.flow_sd_vph, 0.1)},
+         {"speed_mps", round_to(e.speed_mps, 0.01)}, {"speed_sd_mps", round_to(e.speed_sd_mps, 0.01)},
+         {"source", e.observed ? "observed" : "inferred"}, {"t", t.iso8601()}};
+  // A federated city's segment whose district hub is silent: inferred without its cameras.
+  if (e.stale) j["stale"] = true;
+  return j;
 }
 
 json segment_feature(const RoadSegment& seg, const SegmentState* state, UtcTime now, const infer::SegmentEstimate* estimate,
@@ -991,6 +996,13 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
                               {"duplicates", s.duplicates}, {"lost_at_edge", s.lost_at_edge}, {"floors_held", s.floors_held}, {"batches", s.batches},
                               {"queue_depth", s.queue_depth}, {"retention_deleted", s.retention_deleted}, {"acked_seq", acks}});
   }, {.scope = http::Scope::kAdmin});
+
+  // A federated hub's districts (city) or its exchange with the city (district).
+  router.add("GET", "/api/v1/federation", [ctx](const http::Request& req) {
+    if (!req.query.empty()) return http::error_response(400, "/api/v1/federation takes no query parameters");
+    if (!ctx->federation) return http::error_response(404, "this hub is not federated (federation.role is none)");
+    return json_response(ctx->federation());
+  });
 
   // Inferred traffic of every road segment: the latest update, or the stored one at `at`.
   router.add("GET", "/api/v1/traffic", [ctx](const http::Request& req) {

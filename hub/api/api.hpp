@@ -50,7 +50,9 @@ struct ApiContext {
   const clouds::CloudService* clouds = nullptr;  // null: no cloud field
   config::SiteConfig site = {};                   // for the cloud grid's georeference
   ApiLimits limits = {};
-  const TrafficService* traffic = nullptr;        // null: no traffic inference
+  const TrafficSource* traffic = nullptr;         // null: no traffic inference
+  // federation.role district or city: the body of /api/v1/federation; empty: not federated.
+  std::function<nlohmann::json()> federation;
   // DDS writers on edge topics the hub's readers do not match (HubRunner's discovery check).
   const std::atomic<std::size_t>* dds_unmatched_writers = nullptr;
   // privacy.min_count: callers below scope objects see windows counting 1..k-1 objects (and

@@ -126,6 +126,15 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     if (report.ways) h->log_->info("road graph from OpenStreetMap: {}", report.summary());
     for (const auto& w : report.warnings) h->log_->warn("road graph: {}", w);
   }
+  if (config.federation.role == config::FederationRole::kDistrict) {
+    // A district hub holds its share of the city's graph: its segments and their halo.
+    auto share = h->graph_.district_graph(config.federation.district);
+    if (!share) return std::move(share).error().with_context("federation.district");
+    const std::size_t city_segments = h->graph_.segments().size();
+    h->graph_ = std::move(*share);
+    h->log_->info("district {}: {} of the city's {} road segments, with their halo", config.federation.district,
+                  h->graph_.segments().size(), city_segments);
+  }
   for (std::size_t i = 0; i < config.fusion.count_views.size(); ++i) {
     const auto& v = config.fusion.count_views[i];
     if (!h->graph_.find(v.segment)) {
@@ -186,7 +195,33 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   if (auto st = h->clouds_->restore(); !st) return std::move(st).error().with_context("cloud field");
   h->ingest_->set_sky_listener([c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); });
 
-  h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
+  const config::FederationConfig& fc = config.federation;
+  const auto fed_timeout = from_seconds(fc.exchange_timeout_s);
+  if (fc.role == config::FederationRole::kDistrict) {
+    auto x = federation::DistrictExchange::open({.district = fc.district, .hub_id = config.id, .timeout = fed_timeout,
+                                                 .health_period = from_seconds(fc.health_period_s), .link = h->federation_link_options()},
+                                                clock, [reg = h->registry_.get(), &clock] {
+                                                  uint32_t n = 0;
+                                                  for (const CameraView& v : reg->snapshot(clock.mono_now())) n += v.online;
+                                                  return n;
+                                                });
+    if (!x) return std::move(x).error();
+    h->district_ = std::move(*x);
+    h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock, fc.district, *h->district_);
+  } else if (fc.role == config::FederationRole::kCity) {
+    auto c = federation::CityTraffic::open({.city_id = config.id, .timeout = fed_timeout, .stale_after = from_seconds(fc.stale_after_s),
+                                            .store_period = from_seconds(config.traffic.store_period_s), .link = h->federation_link_options()},
+                                           h->graph_, *h->store_, clock);
+    if (!c) return std::move(c).error();
+    h->city_ = std::move(*c);
+  } else {
+    h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
+  }
+  h->traffic_source_ = h->traffic_ ? static_cast<const TrafficSource*>(h->traffic_.get()) : h->city_.get();
+  if (fc.role != config::FederationRole::kNone) {
+    h->log_->warn("the federation link (DDS domain {}, partition \"{}\") is UNSECURED: district and city hubs exchange traffic "
+                  "aggregates without authentication", h->federation_link_options().domain_id, dds::kCityPartition);
+  }
 
   // The map's surface: the DSM's, else a ground plane around the road graph and the cameras.
   Eigen::Vector4d ground(1e300, 1e300, -1e300, -1e300);
@@ -256,7 +291,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   h->api_.reset(new ApiContext{.hub_id = config.id, .cameras = *h->registry_, .store = *h->store_, .ingest = *h->ingest_,
                                .live = *h->live_, .graph = h->graph_, .projection = *h->projection_, .clock = clock,
                                .metrics = *h->metrics_, .web_root = web_root, .clouds = h->clouds_.get(), .site = config.site,
-                               .traffic = h->traffic_.get(), .dds_unmatched_writers = &h->unmatched_writers_,
+                               .traffic = h->traffic_source_, .dds_unmatched_writers = &h->unmatched_writers_,
                                .min_count = config.privacy.min_count, .scene = h->scene_.get()});
   if (!config.mqtt.host.empty()) {
     auto publisher = mqtt::Publisher::create(config.mqtt, mqtt::topic_prefix(config), mqtt::client_id(config),
@@ -269,7 +304,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     auto pusher = ngsi::Pusher::create(
         config.ngsi_ld,
         {.entities = [ctx = h->api_.get(), k = config.privacy.min_count] { return ngsi_entities(*ctx, k); },
-         .traffic_version = [t = h->traffic_.get()] {
+         .traffic_version = [t = h->traffic_source_] {
            const auto snap = t->latest();
            return snap ? static_cast<uint64_t>(snap->t.ms()) : uint64_t{0};
          },
@@ -304,6 +339,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     }
     return out;
   };
+  if (fc.role != config::FederationRole::kNone) h->api_->federation = [raw = h.get()] { return raw->federation_json(); };
   add_api_routes(router, *h->api_, h->stream_);
   HubMetrics* metrics = h->metrics_.get();
   auto server = http::Server::create({.bind_address = config.http.bind_address,
@@ -465,6 +501,30 @@ dds::LinkOptions HubRunner::link_options() const {
   return {config_.dds.domain_id, config_.dds.config, false, dds::SecurityFiles::in_dir(config_.dds.security_dir)};
 }
 
+dds::LinkOptions HubRunner::federation_link_options() const {
+  const int domain = config_.federation.domain_id >= 0 ? config_.federation.domain_id : config_.dds.domain_id;
+  return {domain, config_.dds.config, false, {}};
+}
+
+nlohmann::json HubRunner::federation_json() const {
+  using nlohmann::json;
+  if (district_) {
+    const auto s = district_->stats();
+    return json{{"role", "district"}, {"district", config_.federation.district}, {"segments", graph_.segments().size()},
+                {"windows_with_city", s.windows_with_city}, {"windows_alone", s.windows_alone}};
+  }
+  json ds = json::array();
+  for (const federation::DistrictStatus& d : city_->districts()) {
+    ds.push_back({{"id", d.id}, {"hub_id", d.hub_id}, {"live", d.live}, {"stand_in", d.stand_in}, {"segments", d.segments},
+                  {"cameras_online", d.cameras_online}, {"solver", d.solver},
+                  {"last_window", d.last_window_ms ? json(UtcTime::from_ms(d.last_window_ms).iso8601()) : json(nullptr)},
+                  {"last_heartbeat", d.last_health ? json(d.last_health->iso8601()) : json(nullptr)}});
+  }
+  const auto s = city_->stats();
+  return json{{"role", "city"}, {"districts", ds}, {"windows", s.windows}, {"stand_in_windows", s.stand_in_windows},
+              {"malformed", s.malformed}, {"separator_size", s.separator_size}, {"last_solve_ms", s.last_solve_ms}};
+}
+
 bool HubRunner::alive(MonoTime now, Duration within) const {
   if (!running_) return false;
   const int64_t tick = stream_tick_ns_.load(std::memory_order_relaxed);
@@ -484,7 +544,13 @@ Status HubRunner::start() {
   }
   stream_thread_ = std::thread([this] { stream_loop(); });
   clouds_->start();
-  traffic_->start();
+  if (district_) {
+    if (auto st = district_->start(); !st) return st;
+  }
+  if (city_) {
+    if (auto st = city_->start(); !st) return st;
+  }
+  if (traffic_) traffic_->start();
   if (mqtt_) {
     if (auto st = mqtt_->start(); !st) return st;
   }
@@ -507,7 +573,9 @@ void HubRunner::stop() {
   if (mqtt_) mqtt_->stop();
   if (ngsi_) ngsi_->stop();
   clouds_->stop();
-  traffic_->stop();
+  if (traffic_) traffic_->stop();
+  if (district_) district_->stop();
+  if (city_) city_->stop();
   server_->stop();
   {
     std::lock_guard lock(link_mu_);

@@ -22,6 +22,10 @@
 #include "hub/mqtt/mqtt_publisher.hpp"
 #include "hub/ngsi/ngsi_push.hpp"
 #include "hub/clouds/cloud_service.hpp"
+#include <nlohmann/json.hpp>
+
+#include "hub/federation/city_traffic.hpp"
+#include "hub/federation/district_exchange.hpp"
 #include "hub/traffic/traffic_service.hpp"
 #include "hub/graph/road_graph.hpp"
 #include "hub/http/http.hpp"
@@ -67,6 +71,8 @@ class HubRunner {
   void reload_revocations();
   std::optional<std::filesystem::file_time_type> crl_time() const;
   dds::LinkOptions link_options() const;
+  dds::LinkOptions federation_link_options() const;
+  nlohmann::json federation_json() const;
   // HTTP: a changed token file replaces the token set; a changed certificate or key, the TLS
   // context of new connections. A file that does not load is logged and the old one kept.
   void reload_http_files();
@@ -81,7 +87,10 @@ class HubRunner {
   std::unique_ptr<LiveMap> live_;
   std::unique_ptr<Ingest> ingest_;
   std::unique_ptr<clouds::CloudService> clouds_;
-  std::unique_ptr<TrafficService> traffic_;
+  std::unique_ptr<federation::DistrictExchange> district_;  // federation.role district
+  std::unique_ptr<federation::CityTraffic> city_;           // federation.role city
+  std::unique_ptr<TrafficService> traffic_;                 // null on a city hub
+  const TrafficSource* traffic_source_ = nullptr;           // what the API reads
   std::unique_ptr<Scene> scene_;
   std::unique_ptr<HubMetrics> metrics_;
   std::shared_ptr<http::Broadcaster> stream_;

@@ -51,6 +51,7 @@ class DistrictEstimator {
 
   const std::string& district() const { return district_; }
   const RoadTopology& topology() const { return topo_; }
+  const RoadModelParams& params() const { return params_; }
   bool owns(int segment) const { return owned_[static_cast<std::size_t>(segment)]; }
   int owned_count() const { return owned_count_; }
   int separator_count() const { return separators_; }

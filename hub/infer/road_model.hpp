@@ -84,6 +84,7 @@ struct SegmentEstimate {
   double flow_vph = 0, flow_sd_vph = 0;
   double speed_mps = 0, speed_sd_mps = 0;
   bool observed = false;
+  bool stale = false;  // federated city: its district is silent; the city infers it without its cameras
 };
 
 // The sums a window's empirical-Bayes prior is drawn from: a single hub takes them over all

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <map>
 
 namespace livemap::hub {
@@ -22,6 +23,13 @@ TrafficService::TrafficService(config::TrafficConfig config, const RoadGraph& gr
             [&](int a, int b) { return topo_.ids[static_cast<std::size_t>(a)] < topo_.ids[static_cast<std::size_t>(b)]; });
 }
 
+TrafficService::TrafficService(config::TrafficConfig config, const RoadGraph& graph, Store& store, const LiveMap& live, const Clock& clock,
+                               std::string district, WindowExchange& exchange)
+    : TrafficService(config, graph, store, live, clock) {
+  district_ = std::move(district);
+  exchange_ = &exchange;
+}
+
 TrafficService::~TrafficService() { stop(); }
 
 Status TrafficService::fit(UtcTime now) {
@@ -39,6 +47,11 @@ Status TrafficService::fit(UtcTime now) {
   }
   infer::FitReport report;
   auto params = infer::fit_road_model(topo_, history, infer::RoadModelParams{}, std::chrono::minutes(15), &report);
+  if (!district_.empty()) {
+    auto d = infer::DistrictEstimator::create(graph_, district_, params);
+    if (!d) return std::move(d).error();
+    district_estimator_ = std::make_unique<infer::DistrictEstimator>(std::move(*d));
+  }
   auto est = std::make_unique<infer::RoadEstimator>(topo_, std::move(params));
   {
     std::lock_guard lock(mu_);
@@ -52,6 +65,12 @@ Status TrafficService::fit(UtcTime now) {
 
 Status TrafficService::update(UtcTime now) {
   if (topo_.size() == 0) return ok();
+  if (!district_.empty()) {
+    // Every district names a window by its scheduled update time, whatever the scheduler's
+    // jitter: the latest multiple of the period plus the grace at or before now.
+    const auto period = from_seconds(config_.update_period_s);
+    now = next_traffic_update(now - period, period, from_seconds(std::min(config_.update_grace_s, config_.update_period_s * 0.9)));
+  }
   const auto refit = from_seconds(config_.refit_period_h * 3600.0);
   if (!estimator_ || (last_fit_ && now - *last_fit_ >= refit)) {
     if (auto st = fit(now); !st) return st;
@@ -75,22 +94,24 @@ Status TrafficService::update(UtcTime now) {
     }
     seen.emplace(idx, std::move(s));
   }
-  const auto method = config_.solver == config::TrafficSolver::kBeliefPropagation ? infer::SolveMethod::kBeliefPropagation
-                                                                                  : infer::SolveMethod::kExact;
   const auto t0 = std::chrono::steady_clock::now();
-  auto u = estimator_->update(now, meas, method);
+  std::string solver;
+  auto u = solve(now, meas, solver);
   if (!u) return std::move(u).error().with_context("traffic update");
   auto snap = std::make_shared<TrafficSnapshot>();
   snap->update_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   snap->t = now;
   snap->period = std::chrono::duration_cast<Duration>(std::chrono::duration<double>(config_.update_period_s));
-  snap->solver = method == infer::SolveMethod::kExact ? "exact" : (u->used_bp ? "bp" : "bp→exact");
+  snap->solver = solver;
   StoredTrafficState stored;
   stored.t = now;
   snap->ids.reserve(by_id_.size());
   snap->segments.reserve(by_id_.size());
   for (int i : by_id_) {
     auto e = u->segments[static_cast<std::size_t>(i)];
+    // A district solves its own segments and the halo segments its junctions share; the rest
+    // of its halo is another district's to say.
+    if (district_estimator_ && !district_estimator_->owns(i) && !std::isfinite(e.flow_sd_vph)) continue;
     // One truth per segment: a segment a camera sees carries the camera's numbers (and their
     // standard errors) here as everywhere else. The inference used them as measurements for
     // the segments around it; its posterior for the seen segment itself is shrunk towards the
@@ -110,6 +131,7 @@ Status TrafficService::update(UtcTime now) {
     snap->observed += e.observed;
     stored.segments.push_back({topo_.ids[static_cast<std::size_t>(i)], e.flow_vph, e.flow_sd_vph, e.speed_mps, e.speed_sd_mps, e.observed});
   }
+  if (exchange_) exchange_->published(*snap, district_estimator_->evidence(), with_city_);
   {
     std::lock_guard lock(mu_);
     snapshot_ = std::move(snap);
@@ -121,6 +143,27 @@ Status TrafficService::update(UtcTime now) {
   if (last_stored_ && now - *last_stored_ + slack < store_period) return ok();
   last_stored_ = now;
   return store_.put(stored);
+}
+
+Result<infer::RoadUpdate> TrafficService::solve(UtcTime now, const std::vector<infer::SegmentMeasurement>& meas, std::string& solver) {
+  if (!district_estimator_) {
+    const auto method = config_.solver == config::TrafficSolver::kBeliefPropagation ? infer::SolveMethod::kBeliefPropagation
+                                                                                    : infer::SolveMethod::kExact;
+    auto u = estimator_->update(now, meas, method);
+    if (u) solver = method == infer::SolveMethod::kExact ? "exact" : (u->used_bp ? "bp" : "bp→exact");
+    return u;
+  }
+  // A district's window with its city (hub/infer/district.hpp): the city-wide prior, the
+  // separator share, the separator's belief; alone when the city does not answer in time.
+  infer::DistrictEstimator& d = *district_estimator_;
+  const infer::MeasurementSums sums = d.sums(meas);
+  auto prior = exchange_->prior(now, sums);
+  auto schur = d.eliminate(now, meas, prior ? *prior : infer::window_prior(d.params(), sums));
+  if (!schur) return std::move(schur).error();
+  auto beliefs = prior ? exchange_->beliefs(now, *schur) : std::nullopt;
+  with_city_ = beliefs.has_value();
+  solver = with_city_ ? "exact, with the city" : "exact, alone";
+  return with_city_ ? d.complete(beliefs->first, beliefs->second) : d.complete_alone();
 }
 
 void TrafficService::start() {

@@ -9,11 +9,14 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
+#include <utility>
 
 #include "common/config/livemap_config.hpp"
 #include "common/core/log.hpp"
 #include "hub/graph/road_graph.hpp"
+#include "hub/infer/district.hpp"
 #include "hub/infer/road_model.hpp"
 #include "hub/live/live_map.hpp"
 #include "hub/store/store.hpp"
@@ -31,12 +34,36 @@ struct TrafficSnapshot {
   const infer::SegmentEstimate* find(const std::string& id) const;
 };
 
+// What the API reads traffic from: a hub's own inference, or a city hub's view of its districts.
+class TrafficSource {
+ public:
+  virtual ~TrafficSource() = default;
+  virtual std::shared_ptr<const TrafficSnapshot> latest() const = 0;
+  virtual infer::FitReport last_fit() const = 0;
+};
+
+// A district hub's side of a federated window (hub/federation): the city's answers to the
+// district's sums and separator share, each awaited for at most the exchange timeout.
+class WindowExchange {
+ public:
+  virtual ~WindowExchange() = default;
+  virtual std::optional<infer::WindowPrior> prior(UtcTime t, const infer::MeasurementSums& sums) = 0;
+  virtual std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> beliefs(UtcTime t, const infer::DistrictSchur& schur) = 0;
+  // The window's result, and whether it was solved with the city (false: alone).
+  virtual void published(const TrafficSnapshot& snapshot, const infer::DistrictEvidence& evidence, bool with_city) = 0;
+};
+
 // When the update after `now` runs: `grace` after the next multiple of `period` (UTC).
 UtcTime next_traffic_update(UtcTime now, Duration period, Duration grace);
 
-class TrafficService {
+class TrafficService final : public TrafficSource {
  public:
   TrafficService(config::TrafficConfig config, const RoadGraph& graph, Store& store, const LiveMap& live, const Clock& clock);
+  // A district hub: `graph` is its share of the city's graph (RoadGraph::district_graph), and
+  // each window is solved with the city through `exchange` (alone when it does not answer).
+  // The snapshot holds the segments the district owns and the halo segments it solved.
+  TrafficService(config::TrafficConfig config, const RoadGraph& graph, Store& store, const LiveMap& live, const Clock& clock,
+                 std::string district, WindowExchange& exchange);
   ~TrafficService();
   // Learns the parameters from the store's history.
   Status fit(UtcTime now);
@@ -44,8 +71,8 @@ class TrafficService {
   Status update(UtcTime now);
   void start();
   void stop();
-  std::shared_ptr<const TrafficSnapshot> latest() const;
-  infer::FitReport last_fit() const;
+  std::shared_ptr<const TrafficSnapshot> latest() const override;
+  infer::FitReport last_fit() const override;
 
  private:
   void loop();
@@ -58,7 +85,12 @@ class TrafficService {
   infer::RoadTopology topo_;
   std::vector<int> by_id_;  // segment indices in id order
   mutable std::mutex mu_;
+  Result<infer::RoadUpdate> solve(UtcTime now, const std::vector<infer::SegmentMeasurement>& meas, std::string& solver);
   std::unique_ptr<infer::RoadEstimator> estimator_;  // used by update() only
+  std::string district_;                            // federated: this district (else empty)
+  WindowExchange* exchange_ = nullptr;
+  std::unique_ptr<infer::DistrictEstimator> district_estimator_;
+  bool with_city_ = false;
   std::shared_ptr<const TrafficSnapshot> snapshot_;
   infer::FitReport fit_report_;
   std::optional<UtcTime> last_fit_, last_stored_;

@@ -270,4 +270,19 @@ struct CityOptions {
 // camera sees against the simulation's truth and the network-mean baseline.
 int run_city(const CityOptions& o);
 
+// Federation: district hubs and a city hub on a grid split in districts, against one hub
+// over every camera (the same windows over both), then a district killed and restarted.
+struct FederationOptions {
+  int segments = 30'000;
+  int districts = 3;
+  int cameras_per_district = 2;
+  int observed_per_camera = 40;   // segments each camera measures (its district's own)
+  int windows = 4;                // compared windows
+  int outage_windows = 4;         // windows while one district is down
+  double period_s = 10;           // traffic.update_period_s of every hub
+  int domain = -1;                // first of six DDS domains (default: from the process id)
+  bool json = false;
+};
+int run_federation(const FederationOptions& o);
+
 }  // namespace livemap::bench

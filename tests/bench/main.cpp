@@ -146,6 +146,18 @@ int main(int argc, char** argv) {
   capacity->add_option("--domain", ca.domain, "DDS domain (default: from the process id)")->check(CLI::Range(0, 230));
   capacity->add_flag("--json", ca.json, "One JSON line");
   livemap::bench::CapacityLoaderOptions cl;
+  livemap::bench::FederationOptions fo;
+  auto* federation = app.add_subcommand("federation", "District hubs and a city hub against one hub over every camera; a district killed and restarted");
+  federation->add_option("--segments", fo.segments, "Road segments of the city grid")->check(CLI::Range(20, 1'000'000));
+  federation->add_option("--districts", fo.districts, "District hubs (bands of grid columns)")->check(CLI::Range(2, 20));
+  federation->add_option("--cameras-per-district", fo.cameras_per_district, "Simulated cameras per district")->check(CLI::Range(1, 100));
+  federation->add_option("--observed-per-camera", fo.observed_per_camera, "Segments each camera measures")->check(CLI::Range(1, 1000));
+  federation->add_option("--windows", fo.windows, "Windows before the comparison")->check(CLI::Range(1, 1000));
+  federation->add_option("--outage-windows", fo.outage_windows, "Windows while a district is down")->check(CLI::Range(2, 1000));
+  federation->add_option("--period", fo.period_s, "Every hub's traffic update period (s)")->check(CLI::Range(1.0, 3600.0));
+  federation->add_option("--domain", fo.domain, "First of the run's DDS domains (default: from the process id)")->check(CLI::Range(0, 200));
+  federation->add_flag("--json", fo.json, "One JSON line");
+
   auto* capacity_loader = app.add_subcommand("capacity-loader", "One loader process of capacity");
   capacity_loader->group("");  // internal
   capacity_loader->add_option("--domain", cl.domain)->required();
@@ -213,6 +225,7 @@ int main(int argc, char** argv) {
     return livemap::bench::run_city(ci);
   }
   if (capacity->parsed()) return livemap::bench::run_capacity(ca);
+  if (federation->parsed()) return livemap::bench::run_federation(fo);
   if (capacity_loader->parsed()) return livemap::bench::run_capacity_loader(cl);
   if (scene->parsed()) return livemap::bench::run_scene(sc);
   if (surfaces->parsed()) return livemap::bench::run_surfaces(su);

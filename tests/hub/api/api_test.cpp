@@ -482,6 +482,7 @@ TEST(Api, EveryRouteAnswersEachScopeAsItsTableSays) {
       {"GET /api/v1/scene/terrain/{level}/{col}/{row}", http::Scope::kPublic},
       {"GET /api/v1/scene/relief/{z}/{x}/{y}", http::Scope::kPublic},
       {"GET /api/v1/scene/truth", http::Scope::kPublic},
+      {"GET /api/v1/federation", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/entities", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/entities/{id}", http::Scope::kPublic},
       {"GET /ngsi-ld/v1/types", http::Scope::kPublic},
@@ -592,6 +593,25 @@ TEST(Api, WindowsBelowTheFloorShowAsFewerThanKOnPublicRoutes) {
   EXPECT_EQ(Api::body(api.get("/api/v1/segments/s1"))["properties"]["count"], 5);
   api.ingest->on_record(test::segment_observation("cam-a", 3, "s1", t + std::chrono::seconds(120), {.speed_mps = 0, .count = 0}));
   EXPECT_EQ(Api::body(api.get("/api/v1/segments/s1"))["properties"]["count"], 0);
+}
+
+}  // namespace
+}  // namespace livemap::hub
+
+namespace livemap::hub {
+namespace {
+
+TEST(Federation, TheRouteIsRefusedByNameOnAHubOnItsOwnAndAStaleSegmentSaysSo) {
+  Api api(http::Scope::kPublic);
+  const auto r = api.get("/api/v1/federation");
+  EXPECT_EQ(r.status, 404);
+  EXPECT_NE(r.body.find("not federated"), std::string::npos) << r.body;
+  infer::SegmentEstimate e{.flow_vph = 420, .flow_sd_vph = 80, .speed_mps = 9, .speed_sd_mps = 1};
+  EXPECT_FALSE(traffic_json(e, UtcTime::from_ms(1)).contains("stale"));
+  e.stale = true;
+  const auto j = traffic_json(e, UtcTime::from_ms(1));
+  EXPECT_EQ(j.value("stale", false), true) << j.dump();
+  EXPECT_EQ(j["source"], "inferred");
 }
 
 }  // namespace

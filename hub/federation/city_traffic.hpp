@@ -1,0 +1,107 @@
+// The city hub's traffic (federation): it coordinates every district's window — the
+// city-wide prior from their sums, the separator system from their shares, each district's
+// belief back — stands in for a district that is silent (stale) or late, from that
+// district's last evidence and with no cameras (its uncertainty grows), and assembles the
+// city's snapshot from the districts' results, which the API serves and the store keeps
+// (segment_state, every traffic.store_period_s, stand-in windows included: no gaps).
+#pragma once
+
+#include <condition_variable>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include "common/config/livemap_config.hpp"
+#include "common/core/log.hpp"
+#include "common/dds/federation.hpp"
+#include "hub/graph/road_graph.hpp"
+#include "hub/infer/district.hpp"
+#include "hub/store/store.hpp"
+#include "hub/traffic/traffic_service.hpp"
+
+namespace livemap::hub::federation {
+
+struct CityTrafficOptions {
+  std::string city_id;
+  Duration timeout = std::chrono::seconds(10);
+  Duration stale_after = std::chrono::seconds(5);
+  Duration store_period = std::chrono::seconds(60);
+  dds::LinkOptions link;
+};
+
+struct DistrictStatus {
+  std::string id, hub_id;
+  bool live = false;
+  bool stand_in = false;                 // the city infers its segments itself now
+  std::optional<UtcTime> last_health;    // the district's clock
+  int64_t last_window_ms = 0;            // its last own DistrictTraffic
+  std::string solver;                    // of that window
+  uint32_t cameras_online = 0;
+  int segments = 0;                      // owned, from the city's graph
+};
+
+struct CityStats {
+  uint64_t windows = 0, stand_in_windows = 0, malformed = 0;
+  double last_solve_ms = 0;
+  int separator_size = 0;
+};
+
+class CityTraffic final : public TrafficSource {
+ public:
+  // `graph`: the city's road graph, every segment naming its district.
+  static Result<std::unique_ptr<CityTraffic>> open(CityTrafficOptions options, const RoadGraph& graph, Store& store, const Clock& clock);
+  ~CityTraffic() override;
+  Status start();
+  void stop();
+  std::shared_ptr<const TrafficSnapshot> latest() const override;
+  infer::FitReport last_fit() const override { return {}; }
+  std::vector<DistrictStatus> districts() const;
+  CityStats stats() const;
+
+ private:
+  CityTraffic(CityTrafficOptions options, const RoadGraph& graph, Store& store, const Clock& clock);
+  struct Window {
+    std::map<std::string, livemap::federation::WindowSums> sums;
+    std::map<std::string, livemap::federation::SeparatorShare> shares;
+    MonoTime first{};
+    MonoTime prior_sent{};
+    std::optional<infer::WindowPrior> prior;
+    bool solved = false;
+  };
+  struct District {
+    DistrictStatus status;
+    std::optional<MonoTime> last_heard;
+    std::optional<livemap::federation::DistrictTraffic> own;      // its last own window
+    std::optional<livemap::federation::DistrictTraffic> standin;  // the city's, while it stands in
+    std::unique_ptr<infer::DistrictEstimator> estimator;          // the stand-in
+    RoadGraph graph;                                              // its share of the city's graph
+  };
+  void loop();
+  void step(MonoTime now);                                        // under mu_
+  bool live(const District& d, MonoTime now) const;
+  void solve(UtcTime t, Window& w);                               // under mu_
+  void rebuild();                                                 // under mu_
+  CityTrafficOptions options_;
+  const RoadGraph& graph_;
+  Store& store_;
+  const Clock& clock_;
+  log::Logger log_;
+  std::unique_ptr<dds::CityLink> link_;
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  bool stopping_ = false, dirty_ = false;
+  std::map<std::string, District> districts_;
+  std::map<int64_t, Window> windows_;   // by window end (ms)
+  std::vector<std::string> ids_;        // the city's segments, sorted
+  std::vector<std::string> owner_;      // in ids_' order
+  std::shared_ptr<const TrafficSnapshot> snapshot_;
+  std::optional<UtcTime> last_stored_;
+  CityStats stats_;
+  std::thread thread_;
+};
+
+}  // namespace livemap::hub::federation

@@ -1,0 +1,144 @@
+#include "hub/federation/district_exchange.hpp"
+
+#include <cmath>
+
+#include "hub/federation/shares.hpp"
+
+namespace livemap::hub::federation {
+
+namespace fed = livemap::federation;
+
+DistrictExchange::DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online)
+    : options_(std::move(options)), clock_(clock), cameras_online_(std::move(cameras_online)), log_(log::component("hub.district")) {}
+
+DistrictExchange::~DistrictExchange() { stop(); }
+
+Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchangeOptions options, const Clock& clock,
+                                                                 std::function<uint32_t()> cameras_online) {
+  std::unique_ptr<DistrictExchange> x(new DistrictExchange(std::move(options), clock, std::move(cameras_online)));
+  DistrictExchange* raw = x.get();
+  auto link = dds::DistrictLink::open(
+      x->options_.link, x->options_.district,
+      {.on_prior =
+           [raw](const fed::WindowPrior& p) {
+             {
+               std::lock_guard lock(raw->mu_);
+               raw->priors_[p.t.ms()] = p;
+               while (raw->priors_.size() > 8) raw->priors_.erase(raw->priors_.begin());
+             }
+             raw->cv_.notify_all();
+           },
+       .on_belief =
+           [raw](const fed::SeparatorBelief& b) {
+             {
+               std::lock_guard lock(raw->mu_);
+               raw->beliefs_[b.t.ms()] = b;
+               while (raw->beliefs_.size() > 8) raw->beliefs_.erase(raw->beliefs_.begin());
+             }
+             raw->cv_.notify_all();
+           }});
+  if (!link) return std::move(link).error().with_context("federation link");
+  x->link_ = std::move(*link);
+  return x;
+}
+
+Status DistrictExchange::start() {
+  if (auto st = link_->start(); !st) return st;
+  {
+    std::lock_guard lock(mu_);
+    stopping_ = false;
+  }
+  health_ = std::thread([this] { health_loop(); });
+  return ok();
+}
+
+void DistrictExchange::stop() {
+  {
+    std::lock_guard lock(mu_);
+    stopping_ = true;
+  }
+  cv_.notify_all();
+  if (health_.joinable()) health_.join();
+  if (link_) link_->stop();
+}
+
+void DistrictExchange::health_loop() {
+  for (;;) {
+    fed::DistrictHealth h{.district_id = options_.district, .hub_id = options_.hub_id, .t_sent = clock_.utc_now(),
+                          .segments = owned_.load(), .cameras_online = cameras_online_ ? cameras_online_() : 0,
+                          .last_window_ms = last_window_ms_.load()};
+    if (auto st = link_->publish(h); !st) log_->warn("district heartbeat not sent: {}", st.error().message);
+    std::unique_lock lock(mu_);
+    if (cv_.wait_for(lock, options_.health_period, [this] { return stopping_; })) return;
+  }
+}
+
+std::optional<infer::WindowPrior> DistrictExchange::prior(UtcTime t, const infer::MeasurementSums& s) {
+  if (!link_->city_connected()) return std::nullopt;
+  fed::WindowSums w{.district_id = options_.district, .t = t, .flows = static_cast<uint32_t>(s.flows), .speeds = static_cast<uint32_t>(s.speeds),
+                    .flow_sum = s.flow_sum, .flow_sq = s.flow_sq, .speed_sum = s.speed_sum, .speed_sq = s.speed_sq};
+  if (auto st = link_->publish(w); !st) {
+    log_->warn("window {}: sums not sent: {}", t.iso8601(), st.error().message);
+    return std::nullopt;
+  }
+  std::unique_lock lock(mu_);
+  if (!cv_.wait_for(lock, options_.timeout, [&] { return stopping_ || priors_.count(t.ms()); }) || stopping_) {
+    log_->warn("window {}: no prior from the city hub within {:.1f} s; solving alone", t.iso8601(), std::chrono::duration<double>(options_.timeout).count());
+    return std::nullopt;
+  }
+  const fed::WindowPrior& p = priors_.at(t.ms());
+  return infer::WindowPrior{p.flow_vph, p.flow_sd_vph, p.speed_mps, p.speed_sd_mps};
+}
+
+std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> DistrictExchange::beliefs(UtcTime t, const infer::DistrictSchur& schur) {
+  if (schur.flow.keys.size() > fed::kMaxSeparator) {
+    log_->error("window {}: {} separator segments, a share holds at most {}; solving alone", t.iso8601(), schur.flow.keys.size(), fed::kMaxSeparator);
+    return std::nullopt;
+  }
+  if (auto st = link_->publish(to_share(options_.district, t, schur)); !st) {
+    log_->warn("window {}: separator share not sent: {}", t.iso8601(), st.error().message);
+    return std::nullopt;
+  }
+  std::unique_lock lock(mu_);
+  if (!cv_.wait_for(lock, options_.timeout, [&] { return stopping_ || beliefs_.count(t.ms()); }) || stopping_) {
+    log_->warn("window {}: no separator belief from the city hub within {:.1f} s; solving alone", t.iso8601(), std::chrono::duration<double>(options_.timeout).count());
+    return std::nullopt;
+  }
+  const fed::SeparatorBelief b = beliefs_.at(t.ms());
+  lock.unlock();
+  if (b.keys != schur.flow.keys) {
+    log_->warn("window {}: the city's belief names other separator segments than this district's share; solving alone", t.iso8601());
+    return std::nullopt;
+  }
+  return from_belief(b);
+}
+
+void DistrictExchange::published(const TrafficSnapshot& snap, const infer::DistrictEvidence& ev, bool with_city) {
+  fed::DistrictTraffic out;
+  out.district_id = options_.district;
+  out.t = snap.t;
+  out.period = snap.period;
+  out.solver = with_city ? "city" : "alone";
+  out.segments.reserve(ev.ids.size());
+  auto sd = [](double var) { return std::isfinite(var) && var >= 0 ? std::sqrt(var) : -1.0; };
+  for (std::size_t i = 0; i < ev.ids.size(); ++i) {
+    const infer::SegmentEstimate* e = snap.find(ev.ids[i]);
+    if (!e) continue;
+    out.segments.push_back({ev.ids[i], e->flow_vph, e->flow_sd_vph, e->speed_mps, e->speed_sd_mps, e->observed, ev.flow_mean[i],
+                            sd(ev.flow_var[i]), ev.speed_mean[i], sd(ev.speed_var[i])});
+  }
+  owned_ = static_cast<uint32_t>(out.segments.size());
+  last_window_ms_ = snap.t.ms();
+  {
+    std::lock_guard lock(mu_);
+    (with_city ? stats_.windows_with_city : stats_.windows_alone)++;
+  }
+  if (auto st = link_->publish(out); !st) log_->warn("window {}: district traffic not sent: {}", snap.t.iso8601(), st.error().message);
+}
+
+DistrictExchangeStats DistrictExchange::stats() const {
+  std::lock_guard lock(mu_);
+  return stats_;
+}
+
+}  // namespace livemap::hub::federation

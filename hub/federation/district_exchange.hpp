@@ -1,0 +1,63 @@
+// A district hub's link to its city hub: each traffic window's exchange (WindowExchange, on the
+// traffic thread, waiting at most the exchange timeout for each answer), its results as
+// DistrictTraffic, and a heartbeat every health period.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "common/core/log.hpp"
+#include "common/dds/federation.hpp"
+#include "hub/traffic/traffic_service.hpp"
+
+namespace livemap::hub::federation {
+
+struct DistrictExchangeOptions {
+  std::string district, hub_id;
+  Duration timeout = std::chrono::seconds(10);
+  Duration health_period = std::chrono::seconds(1);
+  dds::LinkOptions link;
+};
+
+struct DistrictExchangeStats {
+  uint64_t windows_with_city = 0, windows_alone = 0;
+};
+
+class DistrictExchange final : public WindowExchange {
+ public:
+  static Result<std::unique_ptr<DistrictExchange>> open(DistrictExchangeOptions options, const Clock& clock,
+                                                        std::function<uint32_t()> cameras_online);
+  ~DistrictExchange() override;
+  Status start();
+  void stop();
+
+  std::optional<infer::WindowPrior> prior(UtcTime t, const infer::MeasurementSums& sums) override;
+  std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> beliefs(UtcTime t, const infer::DistrictSchur& schur) override;
+  void published(const TrafficSnapshot& snapshot, const infer::DistrictEvidence& evidence, bool with_city) override;
+  DistrictExchangeStats stats() const;
+
+ private:
+  DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online);
+  void health_loop();
+  DistrictExchangeOptions options_;
+  const Clock& clock_;
+  std::function<uint32_t()> cameras_online_;
+  log::Logger log_;
+  std::unique_ptr<dds::DistrictLink> link_;
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  std::map<int64_t, livemap::federation::WindowPrior> priors_;       // by window end (ms)
+  std::map<int64_t, livemap::federation::SeparatorBelief> beliefs_;
+  bool stopping_ = false;
+  std::atomic<int64_t> last_window_ms_{0};
+  std::atomic<uint32_t> owned_{0};
+  DistrictExchangeStats stats_;
+  std::thread health_;
+};
+
+}  // namespace livemap::hub::federation

@@ -1,0 +1,363 @@
+// livemap-bench federation: district hubs and a city hub (issue 24) as separate processes
+// over loopback DDS, against one hub over every camera. Every camera's windows go to its
+// district hub and, with the same values, to the single hub; the city's traffic is compared
+// with the single hub's segment by segment. Then one district hub is killed: how long until
+// the city marks it stale, how its segments' uncertainty grows while the city stands in, how
+// long until it is back after a restart, and whether the city stored a state for every window
+// meanwhile. Exits 1 when a check fails (the smoke test in the default suite relies on it).
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <random>
+#include <set>
+#include <thread>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "common/dds/link.hpp"
+#include "hub/api/api.hpp"
+#include "hub/graph/road_graph.hpp"
+#include "tests/bench/bench.hpp"
+#include "tests/support/records.hpp"
+#include "tests/support/support.hpp"
+
+namespace livemap::bench {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+namespace {
+
+double wall_s() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
+
+void sleep_until_wall(double t) {
+  const double d = t - wall_s();
+  if (d > 0) std::this_thread::sleep_for(std::chrono::duration<double>(d));
+}
+
+struct Hub {
+  std::string name;
+  fs::path config, log;
+  uint16_t port = 0;
+  std::unique_ptr<test::Process> process;
+  bool start(std::chrono::seconds timeout = 60s) {
+    process = std::make_unique<test::Process>(self_dir() / "livemap-hub", std::vector<std::string>{"--config", config.string()}, log);
+    if (test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, timeout)) return true;
+    std::fprintf(stderr, "federation: hub %s did not answer /healthz:\n%s\n", name.c_str(), test::read_file(log).c_str());
+    return false;
+  }
+  json get(const std::string& target) const {
+    auto r = test::http_get(port, target);
+    if (r.status != 200) return json();
+    return json::parse(r.body, nullptr, false);
+  }
+};
+
+struct Camera {
+  std::string id;
+  int district = 0;
+  std::vector<std::string> segments;
+  std::unique_ptr<dds::EdgeLink> to_district, to_single;
+  uint64_t seq_district = 0, seq_single = 0;
+};
+
+// The window index of a traffic snapshot at t: updates run a grace after each period's end.
+int64_t window_of(double t, double period, double grace) { return static_cast<int64_t>(std::floor((t - grace) / period + 1e-6)); }
+
+Result<double> parse_iso(const std::string& s) {
+  auto t = hub::parse_time(s);
+  if (!t) return std::move(t).error();
+  return static_cast<double>(t->ms()) / 1000.0;
+}
+
+}  // namespace
+
+int run_federation(const FederationOptions& o) {
+  ensure_loopback_dds();
+  test::TempDir dir;
+  const int base = o.domain >= 0 ? o.domain : 20 + static_cast<int>(getpid() % 200);
+  const int fed_domain = base + o.districts, city_domain = base + o.districts + 1, single_domain = base + o.districts + 2;
+  write_grid(dir / "city.geojson", o.segments, o.districts);
+  auto graph = hub::RoadGraph::load_geojson(dir / "city.geojson");
+  if (!graph) {
+    std::fprintf(stderr, "federation: %s\n", graph.error().message.c_str());
+    return 1;
+  }
+  const auto names = graph->districts();
+  // Cameras: each measures segments its district owns, spread over the district.
+  std::mt19937 rng(17);
+  std::vector<Camera> cams;
+  std::map<std::string, std::vector<std::string>> owned;
+  for (const auto& s : graph->segments()) owned[s.district].push_back(s.id);
+  for (int d = 0; d < static_cast<int>(names.size()); ++d) {
+    auto pool = owned[names[static_cast<std::size_t>(d)]];
+    std::shuffle(pool.begin(), pool.end(), rng);
+    for (int c = 0; c < o.cameras_per_district; ++c) {
+      Camera cam;
+      cam.id = fmt::format("cam-{}-{}", names[static_cast<std::size_t>(d)], c);
+      cam.district = d;
+      for (int k = 0; k < o.observed_per_camera; ++k) {
+        const std::size_t i = static_cast<std::size_t>(c * o.observed_per_camera + k);
+        if (i < pool.size()) cam.segments.push_back(pool[i]);
+      }
+      cams.push_back(std::move(cam));
+    }
+  }
+  const double grace = std::min(2.0, 0.2 * o.period_s);
+  const double timeout = std::max(1.0, 0.3 * o.period_s);
+  const std::string site = "site: {name: bench, crs_epsg: 27700, origin: [473600, 171600, 0]}\n";
+  const std::string traffic = fmt::format("traffic: {{update_period_s: {}, update_grace_s: {}, store_period_s: {}, max_observation_age_s: {}}}\n",
+                                          o.period_s, grace, o.period_s, std::max(10.0, 3 * o.period_s));
+  auto camera_list = [&](int district) {
+    std::string s = "cameras:\n";
+    for (const Camera& c : cams) {
+      if (district < 0 || c.district == district) s += "  - {id: " + c.id + "}\n";
+    }
+    return s;
+  };
+  std::vector<Hub> hubs;
+  auto add_hub = [&](const std::string& name, int domain, const std::string& extra) {
+    Hub h;
+    h.name = name;
+    h.port = test::free_port();
+    h.config = dir / (name + ".yaml");
+    h.log = dir / (name + ".log");
+    test::write_file(h.config, "id: " + name + "\n" + site + fmt::format("http: {{bind_address: 127.0.0.1, port: {}, rate_limit_per_s: 0, anonymous_scope: objects}}\n", h.port) +
+                                   "database: {path: " + (dir / (name + ".sqlite3")).string() + "}\n" + "road_graph: " +
+                                   (dir / "city.geojson").string() + "\n" + traffic + "ingest: {max_clock_skew_s: 300}\n" +
+                                   fmt::format("dds: {{domain_id: {}}}\n", domain) + extra + "log_level: info\n");
+    hubs.push_back(std::move(h));
+  };
+  add_hub("city", city_domain,
+          fmt::format("cameras: []\nfederation: {{role: city, domain_id: {}, stale_after_s: 3, exchange_timeout_s: {}}}\n", fed_domain, timeout));
+  for (int d = 0; d < static_cast<int>(names.size()); ++d) {
+    add_hub("hub-" + names[static_cast<std::size_t>(d)], base + d,
+            camera_list(d) + fmt::format("federation: {{role: district, district: {}, domain_id: {}, exchange_timeout_s: {}}}\n",
+                                         names[static_cast<std::size_t>(d)], fed_domain, timeout));
+  }
+  add_hub("single", single_domain, camera_list(-1));
+  for (Hub& h : hubs) {
+    if (!h.start()) return 1;
+  }
+  Hub& city = hubs.front();
+  Hub& single = hubs.back();
+  for (Camera& c : cams) {
+    auto a = dds::EdgeLink::open({.domain_id = base + c.district}, c.id, [](const HubAck&) {});
+    auto b = dds::EdgeLink::open({.domain_id = single_domain}, c.id, [](const HubAck&) {});
+    if (!a || !b) {
+      std::fprintf(stderr, "federation: camera link: %s\n", (a ? b.error() : a.error()).message.c_str());
+      return 1;
+    }
+    c.to_district = std::move(*a);
+    c.to_single = std::move(*b);
+    (void)c.to_district->start();
+    (void)c.to_single->start();
+  }
+  if (!test::eventually([&] {
+        return std::all_of(cams.begin(), cams.end(), [](const Camera& c) { return c.to_district->hub_connected() && c.to_single->hub_connected(); });
+      }, 30s)) {
+    std::fprintf(stderr, "federation: the cameras' links did not match their hubs\n");
+    return 1;
+  }
+  std::uniform_real_distribution<double> flow(100, 1500);
+  std::uniform_real_distribution<double> speed(3, 15);
+  // A window ending at k·P for every camera not in `down`, to both hubs; sent a little after
+  // the update at k·P + grace, so every hub takes it in the update at (k+1)·P + grace.
+  // Each window is the minute up to k·P (sliding when P is shorter): counts of a minute, as an
+  // edge's windows carry, rather than the one or two vehicles of a few seconds.
+  const double window_s = std::max(o.period_s, 60.0);
+  auto publish_window = [&](int64_t k, int down) {
+    const UtcTime start = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(k) * o.period_s - window_s) * 1000)));
+    const Duration window = from_seconds(window_s);
+    for (Camera& c : cams) {
+      if (c.district == down) continue;
+      for (const std::string& s : c.segments) {
+        const double f = flow(rng);
+        const auto n = static_cast<uint32_t>(std::max(1L, std::lround(f * window_s / 3600.0)));
+        const test::SegmentSpec spec{.flow_vph = f, .speed_mps = speed(rng), .speed_sd_mps = 1.5, .count = n, .window = window};
+        (void)c.to_district->publish(test::segment_observation(c.id, ++c.seq_district, s, start, spec));
+        (void)c.to_single->publish(test::segment_observation(c.id, ++c.seq_single, s, start, spec));
+      }
+    }
+  };
+  auto next_boundary = [&] { return static_cast<int64_t>(std::floor(wall_s() / o.period_s)) + 1; };
+  int64_t k = next_boundary();
+  sleep_until_wall(static_cast<double>(k) * o.period_s + grace + 0.3 * o.period_s);
+  for (int w = 0; w < o.windows; ++w, ++k) {
+    publish_window(k, -1);
+    sleep_until_wall(static_cast<double>(k + 1) * o.period_s + grace + 0.3 * o.period_s);
+  }
+  // The update that took the last window: both hubs' snapshots of window k.
+  json city_t, single_t;
+  const bool both = test::eventually([&] {
+    city_t = city.get("/api/v1/traffic");
+    single_t = single.get("/api/v1/traffic");
+    if (!city_t.is_object() || !single_t.is_object()) return false;
+    auto a = parse_iso(city_t.value("t", "")), b = parse_iso(single_t.value("t", ""));
+    return a && b && window_of(*a, o.period_s, grace) >= k && window_of(*b, o.period_s, grace) >= k;
+  }, std::chrono::milliseconds(static_cast<int64_t>(o.period_s * 3000)));
+  json report{{"segments", graph->segments().size()}, {"districts", names.size()}, {"cameras", cams.size()},
+              {"observed_segments", cams.size() * static_cast<std::size_t>(o.observed_per_camera)}, {"windows", o.windows}, {"period_s", o.period_s}};
+  bool ok = both;
+  if (both) {
+    std::map<std::string, json> ref;
+    for (const auto& s : single_t["segments"]) ref[s["id"].get<std::string>()] = s;
+    double worst[4] = {0, 0, 0, 0};
+    int violations = 0, compared = 0, missing = 0;
+    const char* keys[4] = {"flow_vph", "speed_mps", "flow_sd_vph", "speed_sd_mps"};
+    const double tol[4] = {0.01, 0.01, 0.05, 0.05};
+    const double unit[4] = {0.05, 0.005, 0.05, 0.005};  // half the API's rounding
+    for (const auto& s : city_t["segments"]) {
+      auto it = ref.find(s["id"].get<std::string>());
+      if (it == ref.end()) {
+        ++missing;
+        continue;
+      }
+      ++compared;
+      for (int q = 0; q < 4; ++q) {
+        if (!s[keys[q]].is_number() || !it->second[keys[q]].is_number()) {
+          ++violations;
+          continue;
+        }
+        const double a = s[keys[q]].get<double>(), b = it->second[keys[q]].get<double>();
+        const double err = std::fabs(a - b);
+        worst[q] = std::max(worst[q], err / std::max(std::fabs(b), 1e-9));
+        if (err > tol[q] * std::fabs(b) + unit[q]) ++violations;
+      }
+    }
+    missing += static_cast<int>(ref.size()) - compared;
+    report["compared_segments"] = compared;
+    report["missing_segments"] = missing;
+    report["flow_max_rel_err"] = worst[0];
+    report["speed_max_rel_err"] = worst[1];
+    report["flow_sd_max_rel_err"] = worst[2];
+    report["speed_sd_max_rel_err"] = worst[3];
+    report["violations"] = violations;
+    report["city_observed"] = city_t.value("observed", -1);
+    report["single_observed"] = single_t.value("observed", -1);
+    report["single_update_ms"] = single_t.value("update_ms", 0.0);
+    ok = ok && violations == 0 && missing == 0 && compared > 0;
+  } else {
+    std::fprintf(stderr, "federation: no snapshot of window %lld on both hubs\ncity: %s\nsingle: %s\n", static_cast<long long>(k),
+                 city_t.dump().c_str(), single_t.dump().c_str());
+  }
+  const json fed = city.get("/api/v1/federation");
+  report["separator_size"] = fed.value("separator_size", 0);
+  report["city_solve_ms"] = fed.value("last_solve_ms", 0.0);
+  json dist_ms = json::object();
+  for (std::size_t h = 1; h + 1 < hubs.size(); ++h) {
+    const json t = hubs[h].get("/api/v1/traffic");
+    dist_ms[hubs[h].name] = t.is_object() ? t.value("update_ms", 0.0) : 0.0;
+  }
+  report["district_update_ms"] = dist_ms;
+
+  // A district dies: SIGKILL the middle one.
+  const int down = static_cast<int>(names.size()) / 2;
+  const std::string down_name = names[static_cast<std::size_t>(down)];
+  Hub& victim = hubs[static_cast<std::size_t>(1 + down)];
+  auto district_live = [&](bool want) {
+    const json f = city.get("/api/v1/federation");
+    if (!f.is_object()) return false;
+    for (const auto& d : f["districts"]) {
+      if (d["id"] == down_name) return d["live"].get<bool>() == want;
+    }
+    return false;
+  };
+  // The segments the silent district's cameras measured: what their windows told the city
+  // is what fades while the district is down (its other segments mostly follow their
+  // neighbours, which keep their cameras).
+  std::set<std::string> down_observed;
+  for (const Camera& c : cams) {
+    if (c.district == down) down_observed.insert(c.segments.begin(), c.segments.end());
+  }
+  auto mean_sd_of_down = [&](bool* stale) {
+    const json t = city.get("/api/v1/traffic");
+    double sum = 0;
+    int n = 0;
+    bool all_stale = true;
+    for (const auto& s : t["segments"]) {
+      const auto* seg = graph->find(s["id"].get<std::string>());
+      if (!seg || seg->district != down_name) continue;
+      all_stale = all_stale && s.value("stale", false);
+      if (!down_observed.count(seg->id)) continue;
+      sum += s.value("flow_sd_vph", 0.0);
+      ++n;
+    }
+    if (stale) *stale = n > 0 && all_stale;
+    return n ? sum / n : 0.0;
+  };
+  const double before_sd = mean_sd_of_down(nullptr);
+  const double t_kill = wall_s();
+  victim.process->signal(SIGKILL);
+  (void)victim.process->wait(10s);
+  const bool detected = test::eventually([&] { return district_live(false); }, 30s, 50ms);
+  const double detect_s = wall_s() - t_kill;
+  report["stale_after_s"] = 3;
+  report["stale_detected_s"] = detected ? json(detect_s) : json(nullptr);
+  ok = ok && detected && detect_s < 10;
+  // Windows go on for the other districts; the city stands in for the dead one.
+  k = next_boundary();
+  const int64_t first_outage = k;
+  sleep_until_wall(static_cast<double>(k) * o.period_s + grace + 0.3 * o.period_s);
+  json sds = json::array({before_sd});
+  bool stale_flags = true;
+  for (int w = 0; w < o.outage_windows; ++w, ++k) {
+    publish_window(k, down);
+    sleep_until_wall(static_cast<double>(k + 1) * o.period_s + grace + 0.3 * o.period_s);
+    bool stale = false;
+    sds.push_back(mean_sd_of_down(&stale));
+    stale_flags = stale_flags && stale;
+  }
+  bool growing = true;
+  for (std::size_t i = 2; i < sds.size(); ++i) growing = growing && sds[i].get<double>() > sds[i - 1].get<double>();
+  report["down_district"] = down_name;
+  report["down_observed_flow_sd_vph"] = sds;  // before the kill (the cameras' own numbers), then per outage window
+  report["down_marked_stale"] = stale_flags;
+  ok = ok && stale_flags && growing;
+  // Back: restart it on its own database.
+  const double t_restart = wall_s();
+  if (!victim.start()) return 1;
+  const bool back = test::eventually([&] { return district_live(true); }, 30s, 50ms);
+  report["back_after_restart_s"] = back ? json(wall_s() - t_restart) : json(nullptr);
+  ok = ok && back;
+  const int64_t last_outage = k - 1;
+  // Every window of the outage has its state in the city's segment_state (no gaps).
+  int gaps = 0;
+  json missing_windows = json::array();
+  for (int64_t w = first_outage - 1; w <= last_outage; ++w) {
+    const double t = static_cast<double>(w) * o.period_s + grace + 0.6 * o.period_s;
+    const std::string at = UtcTime::from_ms(static_cast<int64_t>(t * 1000)).iso8601();
+    const json s = city.get("/api/v1/traffic?at=" + at);
+    auto st = s.is_object() ? parse_iso(s.value("t", "")) : Result<double>(make_error(ErrorCode::kNotFound, "none"));
+    if (!st || window_of(*st, o.period_s, grace) != w) {
+      ++gaps;
+      missing_windows.push_back(at);
+    }
+  }
+  report["outage_windows_stored"] = last_outage - first_outage + 2 - gaps;
+  report["rollup_gaps"] = gaps;
+  if (gaps) report["gap_times"] = missing_windows;
+  ok = ok && gaps == 0;
+  const json fed_after = city.get("/api/v1/federation");
+  report["stand_in_windows"] = fed_after.value("stand_in_windows", 0);
+  report["ok"] = ok;
+  for (Camera& c : cams) {
+    c.to_district->stop();
+    c.to_single->stop();
+  }
+  std::printf("%s\n", o.json ? report.dump().c_str() : report.dump(2).c_str());
+  if (!ok) {
+    for (const Hub& h : hubs) std::fprintf(stderr, "---- %s\n%s\n", h.name.c_str(), test::read_file(h.log).c_str());
+  }
+  return ok ? 0 : 1;
+}
+
+}  // namespace livemap::bench
