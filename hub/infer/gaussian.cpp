@@ -113,6 +113,8 @@ Eigen::VectorXd takahashi_diagonal(const Eigen::SparseMatrix<double>& L, const E
 
 }  // namespace
 
+Eigen::VectorXd selected_inverse_diagonal(const Eigen::SparseMatrix<double>& L, const Eigen::VectorXd& D) { return takahashi_diagonal(L, D); }
+
 Result<Marginals> ExactSolver::solve(const Eigen::SparseMatrix<double>& J, const Eigen::VectorXd& h, bool variances) {
   if (J.rows() != J.cols() || J.rows() != h.size()) return make_error(ErrorCode::kInvalidArgument, "information matrix and vector sizes differ");
   const int n = static_cast<int>(J.rows());

@@ -80,6 +80,11 @@ class ExactSolver {
   std::int64_t factor_nnz_ = 0;
 };
 
+// Every diagonal entry of J⁻¹ from a factor P J Pᵀ = L D Lᵀ (L unit lower triangular, stored
+// strictly below the diagonal, rows sorted in each column, the pattern closed under fill as a
+// symbolic factorisation leaves it), in the factor's order: the Takahashi recursion.
+Eigen::VectorXd selected_inverse_diagonal(const Eigen::SparseMatrix<double>& L, const Eigen::VectorXd& D);
+
 struct GabpOptions {
   int max_iterations = 200;
   double tolerance = 1e-8;  // on the largest change of a mean between sweeps, relative to the means' scale

@@ -5,11 +5,17 @@
 // S = J_SS − J_SI J_II⁻¹ J_IS, g = h_S − J_SI J_II⁻¹ h_I over its separator — a coordinator
 // adds the parts' complements (the interiors of different parts never meet, so the sum is the
 // whole system's complement on the separator) and solves that small dense system for the
-// separator's mean and joint covariance, and each part recovers its interior exactly:
-//   x_I = J_II⁻¹ h_I − B x_S,   Cov_I = J_II⁻¹ + B Σ_S Bᵀ,   B = J_II⁻¹ J_IS,
-// whose diagonal is every interior variable's marginal variance (J_II⁻¹'s diagonal by the
-// Takahashi recursion, the second term through the |S| columns of B). One exchange, no
-// iteration: the answer equals the single solve of the whole system up to rounding.
+// separator's mean μ_S and joint covariance Σ_S, and each part recovers its interior exactly.
+//
+// How a part computes. It factorises its own J once per window with its interior first (in
+// AMD order) and the separator last, P J Pᵀ = L D Lᵀ: the leading block is J_II's factor and the
+// trailing dense block is the Schur complement, S = L_SS D_S L_SSᵀ and g = L_SS y_S with
+// y = L⁻¹ P h. Given the separator's belief, the rest of the city adds to the part's system the
+// information M = Σ_S⁻¹ − S (and Σ_S⁻¹ μ_S − g) on the separator; that changes only the
+// trailing block, which becomes the factor of Σ_S⁻¹. With that block replaced the factor is
+// the factor of the part's posterior, and the Takahashi recursion on it gives every marginal
+// variance, as the single solve does. One exchange, no iteration: the answer equals the single
+// solve of the whole system up to rounding.
 // Pure: no I/O, no clocks, no threads.
 #pragma once
 
@@ -53,17 +59,19 @@ class PartSolver {
   // After eliminate: every used variable's mean and marginal variance given the separator's
   // belief, which must cover this part's keys. Unused variables: mean 0, variance +inf.
   Result<Marginals> complete(const SeparatorBelief& belief) const;
-  int interior_size() const { return static_cast<int>(interior_.size()); }
-  int separator_size() const { return static_cast<int>(separator_.size()); }
+  int interior_size() const { return nI_; }
+  int separator_size() const { return nS_; }
 
  private:
-  ExactSolver solver_;
-  int n_ = 0;
+  int n_ = 0, nI_ = 0, nS_ = 0;
   bool variances_ = true;
-  std::vector<int> interior_, separator_;  // the part's variable indices
-  std::vector<std::string> keys_;          // the separator's, in separator_'s order
-  Eigen::MatrixXd B_;                      // J_II⁻¹ J_IS
-  Eigen::VectorXd x0_, v0_;                // J_II⁻¹ h_I and diag J_II⁻¹
+  std::vector<int> at_;                    // the part's variable → its place in the factor (−1: unused)
+  std::vector<std::string> keys_;          // the separator's, in the factor's order
+  std::vector<int> outer_, inner_;         // J's pattern when the order was made
+  Eigen::SparseMatrix<double> L_;          // unit lower, strictly below the diagonal
+  Eigen::VectorXd D_, hp_;                 // the factor's D and P h
+  Eigen::MatrixXd S_;
+  Eigen::VectorXd g_;
 };
 
 // The coordinator's side: adds the parts' complements and solves the separator system

@@ -140,6 +140,7 @@ struct InferOptions {
   std::vector<int> segments{1000, 10000, 100000};
   double observed_share = 0.1;
   int repeats = 3;
+  int districts = 0;  // > 1: also the update split across this many districts (hub/infer/district.hpp)
   bool json = false;
 };
 int run_infer(const InferOptions& o);

@@ -76,6 +76,7 @@ int main(int argc, char** argv) {
   infer->add_option("--segments", inf.segments, "Graph sizes (segments), one run each")->check(CLI::Range(8, 2'000'000));
   infer->add_option("--observed", inf.observed_share, "Share of segments observed")->check(CLI::Range(0.001, 1.0));
   infer->add_option("--repeats", inf.repeats, "Timed updates per size (the median is reported)")->check(CLI::Range(1, 100));
+  infer->add_option("--districts", inf.districts, "Also split each update across this many districts (exact, Schur complements)")->check(CLI::Range(0, 64));
   infer->add_flag("--json", inf.json, "One JSON line");
   livemap::bench::EdgeOptions eo;
   auto* edge = app.add_subcommand("edge", "Street pipeline end to end on a video file, one core: fps and median stage times");
