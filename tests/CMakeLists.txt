@@ -152,8 +152,8 @@ set_tests_properties(bench/api_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 
 add_test(NAME bench/api_tls_smoke COMMAND livemap-bench api --tls --handshakes 20 --segments 40 --connections 4 --seconds 1 --json)
 set_tests_properties(bench/api_tls_smoke PROPERTIES LABELS "unit;bench;dds;security" TIMEOUT 120
   PASS_REGULAR_EXPRESSION "\"tls\":true.*\"tls_handshake_failures\":0")
-add_test(NAME bench/infer_smoke COMMAND livemap-bench infer --segments 1000 --repeats 2 --json)
-set_tests_properties(bench/infer_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"one_update_flow_and_speed\":\\[\\{\"bp_converged\"")
+add_test(NAME bench/infer_smoke COMMAND livemap-bench infer --segments 1000 --repeats 2 --districts 3 --json)
+set_tests_properties(bench/infer_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 60 PASS_REGULAR_EXPRESSION "\"one_update_flow_and_speed\":\\[\\{\"bp_converged\".*\"max_rel_diff_vs_single\":([0-9.]+e-(0[7-9]|[1-9][0-9])|0\\.0)[,}]")
 add_test(NAME bench/surfaces_smoke COMMAND livemap-bench surfaces --las ${PROJECT_SOURCE_DIR}/../shared/data/dsm/autzen/autzen_trim.las
          --dsm ${PROJECT_SOURCE_DIR}/../shared/data/dsm/athens/DSM.tif --raster-points 300000 --repeats 1 --trials 1 --icp-points 100000 --json)
 set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT 120
