@@ -8,7 +8,9 @@
 #include <fmt/format.h>
 
 #include "common/dds/cyclone.hpp"
+#include "common/dds/adapters.hpp"
 #include "common/dds/detail.hpp"
+#include "common/dds/edge_topics.hpp"
 #include "common/dds/livemap_federation.h"
 
 namespace livemap::dds {
@@ -101,7 +103,7 @@ struct DistrictLink::Impl {
   DistrictHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs;
+  Entity health, traffic, sums, shares, priors, beliefs, sky;
   std::unique_ptr<ReaderLoop> loop;
 };
 
@@ -126,6 +128,7 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
                                assign(impl->traffic, make_writer<livemap_federation_DistrictTraffic>(pp, pub)),
                                assign(impl->sums, make_writer<livemap_federation_WindowSums>(pp, pub)),
                                assign(impl->shares, make_writer<livemap_federation_SeparatorShare>(pp, pub)),
+                               assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp, pub)),
                                assign(impl->priors, make_reader<livemap_federation_WindowPrior>(pp, sub)),
                                assign(impl->beliefs, make_reader<livemap_federation_SeparatorBelief>(pp, sub))});
       !st) {
@@ -242,6 +245,13 @@ Status DistrictLink::publish(const fed::SeparatorShare& r) {
   return write(impl_->shares.get(), w, kTopicSeparatorShare);
 }
 
+Status DistrictLink::publish(const SkyObservation& r) {
+  livemap_wire_SkyObservation w;
+  WireStorage storage;
+  if (auto st = to_wire(r, w, storage); !st) return st;
+  return write(impl_->sky.get(), w, kTopicSkyObservation);
+}
+
 bool DistrictLink::city_connected() const {
   dds_publication_matched_status_t st{};
   if (dds_get_publication_matched_status(impl_->shares.get(), &st) < 0) return false;
@@ -255,7 +265,7 @@ struct CityLink::Impl {
   CityHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs;
+  Entity health, traffic, sums, shares, priors, beliefs, sky;
   std::unique_ptr<ReaderLoop> loop;
   void malformed(const char* topic, const Error& e) const {
     if (handlers.on_malformed) handlers.on_malformed(topic, e);
@@ -284,7 +294,8 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
                                assign(impl->health, make_reader<livemap_federation_DistrictHealth>(pp, sub)),
                                assign(impl->traffic, make_reader<livemap_federation_DistrictTraffic>(pp, sub)),
                                assign(impl->sums, make_reader<livemap_federation_WindowSums>(pp, sub)),
-                               assign(impl->shares, make_reader<livemap_federation_SeparatorShare>(pp, sub))});
+                               assign(impl->shares, make_reader<livemap_federation_SeparatorShare>(pp, sub)),
+                               assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp, sub))});
       !st) {
     return std::move(st).error();
   }
@@ -350,6 +361,14 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
                raw->handlers.on_share({*d, UtcTime::from_ms(w.t_ms), std::move(*keys), doubles(w.flow_s), doubles(w.flow_g),
                                        doubles(w.speed_s), doubles(w.speed_g)});
              }
+           });
+         }),
+      on(impl->sky,
+         [raw] {
+           take_all<livemap_wire_SkyObservation>(raw->sky.get(), [raw](const livemap_wire_SkyObservation& w) {
+             auto o = from_wire(w);
+             if (!o) return raw->malformed(kTopicSkyObservation, o.error());
+             if (raw->handlers.on_sky) raw->handlers.on_sky(*o);
            });
          }),
   });

@@ -11,6 +11,7 @@
 #include "common/core/result.hpp"
 #include "common/dds/link.hpp"
 #include "common/records/federation.hpp"
+#include "common/records/records.hpp"
 
 namespace livemap::dds {
 
@@ -38,6 +39,9 @@ class DistrictLink {
   Status publish(const federation::DistrictTraffic& r);
   Status publish(const federation::WindowSums& r);
   Status publish(const federation::SeparatorShare& r);
+  // A sky camera's window the district accepted, forwarded for the city's cloud field (the
+  // edge topic's type, in the partition "city").
+  Status publish(const SkyObservation& r);
   // True while a city hub reads this district's shares.
   bool city_connected() const;
 
@@ -53,6 +57,7 @@ struct CityHandlers {
   std::function<void(const federation::DistrictTraffic&)> on_traffic;
   std::function<void(const federation::WindowSums&)> on_sums;
   std::function<void(const federation::SeparatorShare&)> on_share;
+  std::function<void(const SkyObservation&)> on_sky;  // forwarded by a district
   // A sample that cannot be converted (an unterminated id, sizes that disagree).
   std::function<void(std::string_view topic, const Error& why)> on_malformed;
 };

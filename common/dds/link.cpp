@@ -16,19 +16,9 @@
 #include "common/dds/adapters.hpp"
 #include "common/dds/cyclone.hpp"
 #include "common/dds/detail.hpp"
+#include "common/dds/edge_topics.hpp"
 
 namespace livemap::dds {
-// The edge topics (detail.hpp).
-namespace detail {
-LIVEMAP_TOPIC(livemap_wire_ObjectState, kTopicObjectState, TopicQos::kLive)
-LIVEMAP_TOPIC(livemap_wire_SegmentObservation, kTopicSegmentObservation, TopicQos::kEvent)
-LIVEMAP_TOPIC(livemap_wire_SkyObservation, kTopicSkyObservation, TopicQos::kEvent)
-LIVEMAP_TOPIC(livemap_wire_MovableObjectEvent, kTopicMovableObjectEvent, TopicQos::kEvent)
-LIVEMAP_TOPIC(livemap_wire_EdgeHealth, kTopicEdgeHealth, TopicQos::kState)
-LIVEMAP_TOPIC(livemap_wire_CameraInfo, kTopicCameraInfo, TopicQos::kState)
-LIVEMAP_TOPIC(livemap_wire_HubAck, kTopicHubAck, TopicQos::kState)
-#undef LIVEMAP_TOPIC
-}  // namespace detail
 using namespace detail;
 
 struct EdgeLink::Impl {

@@ -207,10 +207,16 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                                                 });
     if (!x) return std::move(x).error();
     h->district_ = std::move(*x);
+    // The city's cloud field is its districts' sky cameras.
+    h->ingest_->set_sky_listener([c = h->clouds_.get(), d = h->district_.get()](const SkyObservation& o) {
+      c->on_sky(o);
+      d->forward(o);
+    });
     h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock, fc.district, *h->district_);
   } else if (fc.role == config::FederationRole::kCity) {
     auto c = federation::CityTraffic::open({.city_id = config.id, .timeout = fed_timeout, .stale_after = from_seconds(fc.stale_after_s),
-                                            .store_period = from_seconds(config.traffic.store_period_s), .link = h->federation_link_options()},
+                                            .store_period = from_seconds(config.traffic.store_period_s), .link = h->federation_link_options(),
+                                            .on_sky = [c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); }},
                                            h->graph_, *h->store_, clock);
     if (!c) return std::move(c).error();
     h->city_ = std::move(*c);

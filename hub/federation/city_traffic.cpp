@@ -95,6 +95,10 @@ Result<std::unique_ptr<CityTraffic>> CityTraffic::open(CityTrafficOptions option
              }
              raw->cv_.notify_all();
            },
+       .on_sky =
+           [raw](const SkyObservation& o) {
+             if (raw->options_.on_sky) raw->options_.on_sky(o);
+           },
        .on_malformed =
            [raw](std::string_view topic, const Error& why) {
              std::lock_guard lock(raw->mu_);

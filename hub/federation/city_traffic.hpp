@@ -31,6 +31,7 @@ struct CityTrafficOptions {
   Duration stale_after = std::chrono::seconds(5);
   Duration store_period = std::chrono::seconds(60);
   dds::LinkOptions link;
+  std::function<void(const SkyObservation&)> on_sky;  // the districts' sky windows (the city's cloud field)
 };
 
 struct DistrictStatus {

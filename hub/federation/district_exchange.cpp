@@ -136,6 +136,10 @@ void DistrictExchange::published(const TrafficSnapshot& snap, const infer::Distr
   if (auto st = link_->publish(out); !st) log_->warn("window {}: district traffic not sent: {}", snap.t.iso8601(), st.error().message);
 }
 
+void DistrictExchange::forward(const SkyObservation& o) {
+  if (auto st = link_->publish(o); !st) log_->warn("sky window of {} not forwarded to the city: {}", o.camera_id, st.error().message);
+}
+
 DistrictExchangeStats DistrictExchange::stats() const {
   std::lock_guard lock(mu_);
   return stats_;

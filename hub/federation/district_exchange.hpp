@@ -40,6 +40,8 @@ class DistrictExchange final : public WindowExchange {
   std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> beliefs(UtcTime t, const infer::DistrictSchur& schur) override;
   void published(const TrafficSnapshot& snapshot, const infer::DistrictEvidence& evidence, bool with_city) override;
   DistrictExchangeStats stats() const;
+  // A sky camera's window this district accepted: forwarded for the city's cloud field.
+  void forward(const SkyObservation& o);
 
  private:
   DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online);

@@ -115,12 +115,17 @@ int run_federation(const FederationOptions& o) {
   const double timeout = std::max(1.0, 0.3 * o.period_s);
   const std::string site = "site: {name: bench, crs_epsg: 27700, origin: [473600, 171600, 0]}\n";
   const std::string traffic = fmt::format("traffic: {{update_period_s: {}, update_grace_s: {}, store_period_s: {}, max_observation_age_s: {}}}\n",
-                                          o.period_s, grace, o.period_s, std::max(10.0, 3 * o.period_s));
+                                          o.period_s, grace, o.period_s, std::max(10.0, 3 * o.period_s)) +
+                              "clouds: {update_period_s: 1, store_period_s: 1}\n";
+  // One sky camera per district, at the district's place along the grid: the city's cloud
+  // field is theirs, forwarded by their districts.
+  auto sky_id = [&](int d) { return fmt::format("sky-{}", names[static_cast<std::size_t>(d)]); };
   auto camera_list = [&](int district) {
     std::string s = "cameras:\n";
     for (const Camera& c : cams) {
       if (district < 0 || c.district == district) s += "  - {id: " + c.id + "}\n";
     }
+    if (district >= 0) s += fmt::format("  - {{id: {}, role: sky, position: [{}, 0]}}\n", sky_id(district), 800 * district);
     return s;
   };
   std::vector<Hub> hubs;
@@ -258,6 +263,40 @@ int run_federation(const FederationOptions& o) {
     dist_ms[hubs[h].name] = t.is_object() ? t.value("update_ms", 0.0) : 0.0;
   }
   report["district_update_ms"] = dist_ms;
+
+  // The city's cloud field: each district's sky camera sends one window to its district hub.
+  {
+    std::vector<std::unique_ptr<dds::EdgeLink>> sky;
+    for (int d = 0; d < static_cast<int>(names.size()); ++d) {
+      auto l = dds::EdgeLink::open({.domain_id = base + d}, sky_id(d), [](const HubAck&) {});
+      if (!l) {
+        std::fprintf(stderr, "federation: sky link: %s\n", l.error().message.c_str());
+        return 1;
+      }
+      (void)(*l)->start();
+      sky.push_back(std::move(*l));
+    }
+    (void)test::eventually([&] { return std::all_of(sky.begin(), sky.end(), [](const auto& l) { return l->hub_connected(); }); }, 20s);
+    const UtcTime now = UtcTime::from_ms(static_cast<int64_t>(wall_s() * 1000));
+    for (int d = 0; d < static_cast<int>(sky.size()); ++d) {
+      SkyObservation obs{.camera_id = sky_id(d), .window_start = now - std::chrono::seconds(60), .seq = 1, .window = std::chrono::seconds(60),
+                         .cloud_fraction = 0.2 + 0.2 * d, .cloud_base_m = 1500, .cloud_velocity_mps = {2, 1}};
+      for (int i = 0; i < 17; ++i) {
+        const double a = 2 * M_PI * i / 17;
+        obs.samples.push_back({{800.0 * d + 900 * std::cos(a), 900 * std::sin(a)}, 0.1 + 0.05 * (i % 5) + 0.1 * d});
+      }
+      (void)sky[static_cast<std::size_t>(d)]->publish(obs);
+    }
+    json clouds;
+    const bool field = test::eventually([&] {
+      clouds = city.get("/api/v1/clouds");
+      return clouds.is_object() && clouds.value("cameras", 0) == static_cast<int>(names.size());
+    }, 20s);
+    report["city_cloud_cameras"] = clouds.is_object() ? clouds.value("cameras", 0) : 0;
+    report["city_cloud_samples"] = clouds.is_object() ? clouds.value("samples", 0) : 0;
+    ok = ok && field && report["city_cloud_samples"].get<int>() == 17 * static_cast<int>(names.size());
+    for (auto& l : sky) l->stop();
+  }
 
   // A district dies: SIGKILL the middle one.
   const int down = static_cast<int>(names.size()) / 2;
