@@ -4,6 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
+#include <condition_variable>
 #include <ctime>
 #include <fstream>
 #include <sstream>
@@ -421,50 +422,81 @@ std::string stream_message(const LiveChanges& changes, UtcTime now) {
 namespace {
 
 // The segments FeatureCollection, rebuilt when the live map changed and at most every 100 ms,
-// kept plain and gzipped so requests only point at shared buffers.
+// kept plain and gzipped so requests only point at shared buffers. One request rebuilds it,
+// outside the lock; meanwhile the others are served the previous buffers (only the very first
+// build is waited for): a rebuild of a city's segments takes tens of milliseconds, and every
+// request waiting on it was the API's p99.
 class SegmentsCache {
  public:
   explicit SegmentsCache(const ApiContext& ctx) : ctx_(ctx) {}
 
   // The exact representation, or the one with the aggregation floor applied.
   std::pair<std::shared_ptr<const std::string>, std::shared_ptr<const std::string>> get(bool floored) {
-    std::lock_guard lock(mu_);
+    std::unique_lock lock(mu_);
     // Rebuilt when the live map or the traffic snapshot changed.
     const uint64_t version = ctx_.live.version();
     auto snapshot = ctx_.traffic ? ctx_.traffic->latest() : nullptr;
     const MonoTime now = ctx_.clock.mono_now();
     const bool changed = version != version_ || snapshot != traffic_;
-    if (!plain_ || (changed && now - built_ > std::chrono::milliseconds(100)) || now - built_ > std::chrono::seconds(5)) {
-      rebuild(snapshot);
+    const bool due = !built_.plain || (changed && now - built_at_ > std::chrono::milliseconds(100)) || now - built_at_ > std::chrono::seconds(5);
+    if (due && !building_) {
+      building_ = true;
+      lock.unlock();
+      Buffers fresh;
+      try {
+        fresh = build(snapshot);
+      } catch (...) {
+        lock.lock();
+        building_ = false;
+        ready_.notify_all();
+        throw;
+      }
+      lock.lock();
+      built_ = std::move(fresh);
       version_ = version;
       traffic_ = std::move(snapshot);
-      built_ = now;
+      built_at_ = now;
+      building_ = false;
+      ready_.notify_all();
+    } else if (!built_.plain) {
+      ready_.wait(lock, [&] { return built_.plain != nullptr || !building_; });
+      if (!built_.plain) {
+        lock.unlock();
+        return get(floored);  // the first build failed: this request tries again
+      }
     }
-    return floored ? std::pair{floored_plain_, floored_gz_} : std::pair{plain_, gz_};
+    return floored ? std::pair{built_.floored_plain, built_.floored_gz} : std::pair{built_.plain, built_.gz};
   }
 
  private:
-  void rebuild(const std::shared_ptr<const TrafficSnapshot>& traffic) {
+  struct Buffers {
+    std::shared_ptr<const std::string> plain, gz, floored_plain, floored_gz;
+  };
+  Buffers build(const std::shared_ptr<const TrafficSnapshot>& traffic) const {
     const UtcTime now = ctx_.clock.utc_now();
     const auto states = segment_states(ctx_.live);
-    auto build = [&](int floor_k) {
+    auto one = [&](int floor_k) {
       return std::make_shared<const std::string>(
           json{{"type", "FeatureCollection"}, {"features", segment_features(ctx_.graph, states, traffic.get(), now, floor_k)},
                {"generated", now.iso8601()}}
               .dump());
     };
-    plain_ = build(0);
-    gz_ = std::make_shared<const std::string>(gzip(*plain_));
-    floored_plain_ = ctx_.min_count > 0 ? build(ctx_.min_count) : plain_;
-    floored_gz_ = ctx_.min_count > 0 ? std::make_shared<const std::string>(gzip(*floored_plain_)) : gz_;
+    Buffers b;
+    b.plain = one(0);
+    b.gz = std::make_shared<const std::string>(gzip(*b.plain));
+    b.floored_plain = ctx_.min_count > 0 ? one(ctx_.min_count) : b.plain;
+    b.floored_gz = ctx_.min_count > 0 ? std::make_shared<const std::string>(gzip(*b.floored_plain)) : b.gz;
+    return b;
   }
 
   const ApiContext& ctx_;
   std::mutex mu_;
+  std::condition_variable ready_;
+  bool building_ = false;
   uint64_t version_ = 0;
   std::shared_ptr<const TrafficSnapshot> traffic_;
-  MonoTime built_{};
-  std::shared_ptr<const std::string> plain_, gz_, floored_plain_, floored_gz_;
+  MonoTime built_at_{};
+  Buffers built_;
 };
 
 // The floor for this caller: readers of individual objects see the exact windows anyway.
