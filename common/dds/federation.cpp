@@ -103,7 +103,7 @@ struct DistrictLink::Impl {
   DistrictHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs, sky;
+  Entity health, traffic, sums, shares, priors, beliefs, sky, windows;
   std::unique_ptr<ReaderLoop> loop;
 };
 
@@ -129,6 +129,7 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
                                assign(impl->sums, make_writer<livemap_federation_WindowSums>(pp, pub)),
                                assign(impl->shares, make_writer<livemap_federation_SeparatorShare>(pp, pub)),
                                assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp, pub)),
+                               assign(impl->windows, make_writer<livemap_wire_SegmentObservation>(pp, pub)),
                                assign(impl->priors, make_reader<livemap_federation_WindowPrior>(pp, sub)),
                                assign(impl->beliefs, make_reader<livemap_federation_SeparatorBelief>(pp, sub))});
       !st) {
@@ -252,6 +253,12 @@ Status DistrictLink::publish(const SkyObservation& r) {
   return write(impl_->sky.get(), w, kTopicSkyObservation);
 }
 
+Status DistrictLink::publish(const SegmentObservation& r) {
+  livemap_wire_SegmentObservation w;
+  if (auto st = to_wire(r, w); !st) return st;
+  return write(impl_->windows.get(), w, kTopicSegmentObservation);
+}
+
 bool DistrictLink::city_connected() const {
   dds_publication_matched_status_t st{};
   if (dds_get_publication_matched_status(impl_->shares.get(), &st) < 0) return false;
@@ -265,7 +272,7 @@ struct CityLink::Impl {
   CityHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs, sky;
+  Entity health, traffic, sums, shares, priors, beliefs, sky, windows;
   std::unique_ptr<ReaderLoop> loop;
   void malformed(const char* topic, const Error& e) const {
     if (handlers.on_malformed) handlers.on_malformed(topic, e);
@@ -295,7 +302,8 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
                                assign(impl->traffic, make_reader<livemap_federation_DistrictTraffic>(pp, sub)),
                                assign(impl->sums, make_reader<livemap_federation_WindowSums>(pp, sub)),
                                assign(impl->shares, make_reader<livemap_federation_SeparatorShare>(pp, sub)),
-                               assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp, sub))});
+                               assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp, sub)),
+                               assign(impl->windows, make_reader<livemap_wire_SegmentObservation>(pp, sub))});
       !st) {
     return std::move(st).error();
   }
@@ -369,6 +377,14 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
              auto o = from_wire(w);
              if (!o) return raw->malformed(kTopicSkyObservation, o.error());
              if (raw->handlers.on_sky) raw->handlers.on_sky(*o);
+           });
+         }),
+      on(impl->windows,
+         [raw] {
+           take_all<livemap_wire_SegmentObservation>(raw->windows.get(), [raw](const livemap_wire_SegmentObservation& w) {
+             auto o = from_wire(w);
+             if (!o) return raw->malformed(kTopicSegmentObservation, o.error());
+             if (raw->handlers.on_window) raw->handlers.on_window(*o);
            });
          }),
   });

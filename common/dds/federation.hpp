@@ -42,6 +42,8 @@ class DistrictLink {
   // A sky camera's window the district accepted, forwarded for the city's cloud field (the
   // edge topic's type, in the partition "city").
   Status publish(const SkyObservation& r);
+  // A segment window the district accepted, forwarded for the city's windows and rollups.
+  Status publish(const SegmentObservation& r);
   // True while a city hub reads this district's shares.
   bool city_connected() const;
 
@@ -58,6 +60,7 @@ struct CityHandlers {
   std::function<void(const federation::WindowSums&)> on_sums;
   std::function<void(const federation::SeparatorShare&)> on_share;
   std::function<void(const SkyObservation&)> on_sky;  // forwarded by a district
+  std::function<void(const SegmentObservation&)> on_window;  // forwarded by a district
   // A sample that cannot be converted (an unterminated id, sizes that disagree).
   std::function<void(std::string_view topic, const Error& why)> on_malformed;
 };

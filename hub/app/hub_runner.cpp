@@ -212,11 +212,24 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
       c->on_sky(o);
       d->forward(o);
     });
+    // And its windows: the city stores them, so its rollups have what the district stored,
+    // late windows (an edge's outbox emptying after an outage) included.
+    h->ingest_->set_segment_listener([d = h->district_.get()](const SegmentObservation& o) { d->forward(o); });
     h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock, fc.district, *h->district_);
   } else if (fc.role == config::FederationRole::kCity) {
     auto c = federation::CityTraffic::open({.city_id = config.id, .timeout = fed_timeout, .stale_after = from_seconds(fc.stale_after_s),
                                             .store_period = from_seconds(config.traffic.store_period_s), .link = h->federation_link_options(),
-                                            .on_sky = [c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); }},
+                                            .on_sky = [c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); },
+                                            .on_window =
+                                                [raw = h.get()](const SegmentObservation& o) {
+                                                  // Validated by its district already; duplicates (a replay) are
+                                                  // settled by the store.
+                                                  if (auto st = raw->store_->put(o, Receipt(raw->clock_.utc_now())); !st) {
+                                                    raw->log_->warn("window {}/{} from a district not stored: {}", o.camera_id, o.seq, st.error().message);
+                                                    return;
+                                                  }
+                                                  raw->live_->on_segment(o, raw->clock_.utc_now());
+                                                }},
                                            h->graph_, *h->store_, clock);
     if (!c) return std::move(c).error();
     h->city_ = std::move(*c);

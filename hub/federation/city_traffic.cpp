@@ -99,6 +99,10 @@ Result<std::unique_ptr<CityTraffic>> CityTraffic::open(CityTrafficOptions option
            [raw](const SkyObservation& o) {
              if (raw->options_.on_sky) raw->options_.on_sky(o);
            },
+       .on_window =
+           [raw](const SegmentObservation& o) {
+             if (raw->options_.on_window) raw->options_.on_window(o);
+           },
        .on_malformed =
            [raw](std::string_view topic, const Error& why) {
              std::lock_guard lock(raw->mu_);

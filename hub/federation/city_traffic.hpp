@@ -32,6 +32,7 @@ struct CityTrafficOptions {
   Duration store_period = std::chrono::seconds(60);
   dds::LinkOptions link;
   std::function<void(const SkyObservation&)> on_sky;  // the districts' sky windows (the city's cloud field)
+  std::function<void(const SegmentObservation&)> on_window;  // the districts' segment windows (the city's store and live map)
 };
 
 struct DistrictStatus {

@@ -140,6 +140,12 @@ void DistrictExchange::forward(const SkyObservation& o) {
   if (auto st = link_->publish(o); !st) log_->warn("sky window of {} not forwarded to the city: {}", o.camera_id, st.error().message);
 }
 
+void DistrictExchange::forward(const SegmentObservation& o) {
+  if (auto st = link_->publish(o); !st) {
+    log_->warn("window {}/{} of {} not forwarded to the city: {}", o.camera_id, o.seq, o.segment_id, st.error().message);
+  }
+}
+
 DistrictExchangeStats DistrictExchange::stats() const {
   std::lock_guard lock(mu_);
   return stats_;

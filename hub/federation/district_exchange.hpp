@@ -42,6 +42,8 @@ class DistrictExchange final : public WindowExchange {
   DistrictExchangeStats stats() const;
   // A sky camera's window this district accepted: forwarded for the city's cloud field.
   void forward(const SkyObservation& o);
+  // A segment window this district accepted: forwarded for the city's windows and rollups.
+  void forward(const SegmentObservation& o);
 
  private:
   DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online);

@@ -315,6 +315,7 @@ void Ingest::on_record(const SegmentObservation& in) {
     return;
   }
   live_.on_segment(r, now);
+  if (segment_listener_) segment_listener_(r);
   count(RecordKind::kSegment);
 }
 

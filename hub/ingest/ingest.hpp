@@ -77,6 +77,8 @@ class Ingest final : public RecordSink {
   IngestCounters counters() const;
   // Called with every stored SkyObservation (the cloud field); set before records flow.
   void set_sky_listener(std::function<void(const SkyObservation&)> listener) { sky_listener_ = std::move(listener); }
+  // Every segment window accepted (stored and in the live map), as its clock correction left it.
+  void set_segment_listener(std::function<void(const SegmentObservation&)> listener) { segment_listener_ = std::move(listener); }
 
  private:
   void reject(const std::string& camera, RejectReason reason, const std::string& message);
@@ -98,6 +100,7 @@ class Ingest final : public RecordSink {
   const Clock& clock_;
   log::Logger log_;
   std::function<void(const SkyObservation&)> sky_listener_;
+  std::function<void(const SegmentObservation&)> segment_listener_;
   mutable std::mutex mu_;
   IngestCounters counters_;
   std::set<std::pair<std::string, RejectReason>> logged_;

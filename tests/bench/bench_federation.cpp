@@ -179,16 +179,23 @@ int run_federation(const FederationOptions& o) {
   // Each window is the minute up to k·P (sliding when P is shorter): counts of a minute, as an
   // edge's windows carry, rather than the one or two vehicles of a few seconds.
   const double window_s = std::max(o.period_s, 60.0);
+  // The down district's cameras keep measuring during its outage; their windows wait in their
+  // outboxes (`held`) and go to the district once it is back, as an edge's outbox does.
+  std::vector<std::pair<Camera*, SegmentObservation>> held;
   auto publish_window = [&](int64_t k, int down) {
     const UtcTime start = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(k) * o.period_s - window_s) * 1000)));
     const Duration window = from_seconds(window_s);
     for (Camera& c : cams) {
-      if (c.district == down) continue;
       for (const std::string& s : c.segments) {
         const double f = flow(rng);
         const auto n = static_cast<uint32_t>(std::max(1L, std::lround(f * window_s / 3600.0)));
         const test::SegmentSpec spec{.flow_vph = f, .speed_mps = speed(rng), .speed_sd_mps = 1.5, .count = n, .window = window};
-        (void)c.to_district->publish(test::segment_observation(c.id, ++c.seq_district, s, start, spec));
+        SegmentObservation r = test::segment_observation(c.id, ++c.seq_district, s, start, spec);
+        if (c.district == down) {
+          held.emplace_back(&c, std::move(r));
+          continue;
+        }
+        (void)c.to_district->publish(r);
         (void)c.to_single->publish(test::segment_observation(c.id, ++c.seq_single, s, start, spec));
       }
     }
@@ -368,6 +375,30 @@ int run_federation(const FederationOptions& o) {
   report["back_after_restart_s"] = back ? json(wall_s() - t_restart) : json(nullptr);
   ok = ok && back;
   const int64_t last_outage = k - 1;
+  // The outboxes empty into the district that is back; it forwards the windows to the city,
+  // whose store then holds every window of the outage.
+  for (Camera& c : cams) {
+    if (c.district == down) (void)test::eventually([&] { return c.to_district->hub_connected(); }, 20s);
+  }
+  for (auto& [c, r] : held) (void)c->to_district->publish(r);
+  const Camera* down_cam = nullptr;
+  for (const Camera& c : cams) {
+    if (c.district == down && !c.segments.empty()) down_cam = &c;
+  }
+  int late_at_city = 0;
+  if (down_cam) {
+    const auto from = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(first_outage) * o.period_s - window_s) * 1000)));
+    const auto to = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(last_outage) * o.period_s - window_s) * 1000)));
+    const std::string target = "/api/v1/segments/" + down_cam->segments.front() + "/history?step=raw&from=" + std::to_string(from.ms()) +
+                               "&to=" + std::to_string(to.ms() + 1);
+    (void)test::eventually([&] {
+      const json h = city.get(target);
+      late_at_city = h.is_object() ? static_cast<int>(h["points"].size()) : 0;
+      return late_at_city >= o.outage_windows;
+    }, 20s);
+  }
+  report["outage_windows_of_down_cameras_at_city"] = late_at_city;
+  ok = ok && late_at_city == o.outage_windows;
   // Every window of the outage has its state in the city's segment_state (no gaps).
   int gaps = 0;
   json missing_windows = json::array();
