@@ -259,6 +259,12 @@ Status DistrictLink::publish(const SegmentObservation& r) {
   return write(impl_->windows.get(), w, kTopicSegmentObservation);
 }
 
+uint32_t DistrictLink::city_matches() const {
+  dds_publication_matched_status_t st{};
+  if (dds_get_publication_matched_status(impl_->shares.get(), &st) < 0) return 0;
+  return st.total_count;
+}
+
 bool DistrictLink::city_connected() const {
   dds_publication_matched_status_t st{};
   if (dds_get_publication_matched_status(impl_->shares.get(), &st) < 0) return false;

@@ -46,6 +46,9 @@ class DistrictLink {
   Status publish(const SegmentObservation& r);
   // True while a city hub reads this district's shares.
   bool city_connected() const;
+  // City hub readers matched since the link opened: it grows when a city hub (re)appears, even
+  // before DDS notices that a killed one is gone.
+  uint32_t city_matches() const;
 
   struct Impl;
 

@@ -204,7 +204,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                                                   uint32_t n = 0;
                                                   for (const CameraView& v : reg->snapshot(clock.mono_now())) n += v.online;
                                                   return n;
-                                                });
+                                                },
+                                                h->store_.get());
     if (!x) return std::move(x).error();
     h->district_ = std::move(*x);
     // The city's cloud field is its districts' sky cameras.
@@ -530,7 +531,8 @@ nlohmann::json HubRunner::federation_json() const {
   if (district_) {
     const auto s = district_->stats();
     return json{{"role", "district"}, {"district", config_.federation.district}, {"segments", graph_.segments().size()},
-                {"windows_with_city", s.windows_with_city}, {"windows_alone", s.windows_alone}};
+                {"windows_with_city", s.windows_with_city}, {"windows_alone", s.windows_alone}, {"replays", s.replays},
+                {"windows_replayed", s.windows_replayed}};
   }
   json ds = json::array();
   for (const federation::DistrictStatus& d : city_->districts()) {

@@ -14,8 +14,9 @@ DistrictExchange::DistrictExchange(DistrictExchangeOptions options, const Clock&
 DistrictExchange::~DistrictExchange() { stop(); }
 
 Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchangeOptions options, const Clock& clock,
-                                                                 std::function<uint32_t()> cameras_online) {
+                                                                 std::function<uint32_t()> cameras_online, Store* store) {
   std::unique_ptr<DistrictExchange> x(new DistrictExchange(std::move(options), clock, std::move(cameras_online)));
+  x->store_ = store;
   DistrictExchange* raw = x.get();
   auto link = dds::DistrictLink::open(
       x->options_.link, x->options_.district,
@@ -24,6 +25,7 @@ Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchang
              {
                std::lock_guard lock(raw->mu_);
                raw->priors_[p.t.ms()] = p;
+               raw->last_contact_ms_ = raw->clock_.utc_now().ms();
                while (raw->priors_.size() > 8) raw->priors_.erase(raw->priors_.begin());
              }
              raw->cv_.notify_all();
@@ -33,6 +35,7 @@ Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchang
              {
                std::lock_guard lock(raw->mu_);
                raw->beliefs_[b.t.ms()] = b;
+               raw->last_contact_ms_ = raw->clock_.utc_now().ms();
                while (raw->beliefs_.size() > 8) raw->beliefs_.erase(raw->beliefs_.begin());
              }
              raw->cv_.notify_all();
@@ -62,15 +65,57 @@ void DistrictExchange::stop() {
   if (link_) link_->stop();
 }
 
+void DistrictExchange::heartbeat() {
+  fed::DistrictHealth h{.district_id = options_.district, .hub_id = options_.hub_id, .t_sent = clock_.utc_now(),
+                        .segments = owned_.load(), .cameras_online = cameras_online_ ? cameras_online_() : 0,
+                        .last_window_ms = last_window_ms_.load()};
+  if (auto st = link_->publish(h); !st) log_->warn("district heartbeat not sent: {}", st.error().message);
+}
+
 void DistrictExchange::health_loop() {
+  // Each city hub that matches gets every window received since the city last answered a
+  // window (it may have died just after), less a margin: its store settles the duplicates.
+  constexpr auto kReplayMargin = std::chrono::seconds(30);
+  const UtcTime started = clock_.utc_now();
+  uint32_t matches = 0;
+  bool connected = false;
   for (;;) {
-    fed::DistrictHealth h{.district_id = options_.district, .hub_id = options_.hub_id, .t_sent = clock_.utc_now(),
-                          .segments = owned_.load(), .cameras_online = cameras_online_ ? cameras_online_() : 0,
-                          .last_window_ms = last_window_ms_.load()};
-    if (auto st = link_->publish(h); !st) log_->warn("district heartbeat not sent: {}", st.error().message);
+    heartbeat();
+    const uint32_t now_matches = link_->city_matches();
+    const bool now_connected = link_->city_connected();
+    if (now_matches > matches) {
+      const int64_t contact = last_contact_ms_.load();
+      replay((contact > 0 ? UtcTime::from_ms(contact) : started) - kReplayMargin);
+    }
+    if (!now_connected && connected) log_->warn("the city hub is gone; what arrives meanwhile is replayed to it when it is back");
+    matches = now_matches;
+    connected = now_connected;
     std::unique_lock lock(mu_);
     if (cv_.wait_for(lock, options_.health_period, [this] { return stopping_; })) return;
   }
+}
+
+void DistrictExchange::replay(UtcTime from) {
+  if (!store_) return;
+  constexpr std::size_t kPage = 5000;
+  std::size_t sent = 0;
+  for (std::size_t offset = 0;; offset += kPage) {
+    auto page = store_->segment_observations_received(from, offset, kPage);
+    if (!page) {
+      log_->warn("replay to the city hub stopped: {}", page.error().message);
+      break;
+    }
+    for (const SegmentObservation& o : *page) forward(o);
+    sent += page->size();
+    if (page->size() < kPage) break;
+    heartbeat();  // a long replay must not make the city take this district for silent
+  }
+  {
+    std::lock_guard lock(mu_);
+    ++stats_.replays;
+    stats_.windows_replayed += sent;
+  }
+  if (sent) log_->info("replayed {} windows received since {} to the city hub", sent, from.iso8601());
 }
 
 std::optional<infer::WindowPrior> DistrictExchange::prior(UtcTime t, const infer::MeasurementSums& s) {

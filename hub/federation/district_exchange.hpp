@@ -13,6 +13,7 @@
 
 #include "common/core/log.hpp"
 #include "common/dds/federation.hpp"
+#include "hub/store/store.hpp"
 #include "hub/traffic/traffic_service.hpp"
 
 namespace livemap::hub::federation {
@@ -26,12 +27,14 @@ struct DistrictExchangeOptions {
 
 struct DistrictExchangeStats {
   uint64_t windows_with_city = 0, windows_alone = 0;
+  uint64_t replays = 0, windows_replayed = 0;
 };
 
 class DistrictExchange final : public WindowExchange {
  public:
+  // `store` (may be null): where the windows are replayed from when the city comes back.
   static Result<std::unique_ptr<DistrictExchange>> open(DistrictExchangeOptions options, const Clock& clock,
-                                                        std::function<uint32_t()> cameras_online);
+                                                        std::function<uint32_t()> cameras_online, Store* store = nullptr);
   ~DistrictExchange() override;
   Status start();
   void stop();
@@ -48,9 +51,14 @@ class DistrictExchange final : public WindowExchange {
  private:
   DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online);
   void health_loop();
+  void heartbeat();
+  // Forwards again every stored window received since `from`: what a city hub that was away
+  // (or not yet there) missed. Its store settles the duplicates.
+  void replay(UtcTime from);
   DistrictExchangeOptions options_;
   const Clock& clock_;
   std::function<uint32_t()> cameras_online_;
+  Store* store_ = nullptr;
   log::Logger log_;
   std::unique_ptr<dds::DistrictLink> link_;
   mutable std::mutex mu_;
@@ -59,6 +67,7 @@ class DistrictExchange final : public WindowExchange {
   std::map<int64_t, livemap::federation::SeparatorBelief> beliefs_;
   bool stopping_ = false;
   std::atomic<int64_t> last_window_ms_{0};
+  std::atomic<int64_t> last_contact_ms_{0};  // the city's last answer (a prior or a belief), ms
   std::atomic<uint32_t> owned_{0};
   DistrictExchangeStats stats_;
   std::thread health_;

@@ -270,6 +270,10 @@ ALTER TABLE segment_observation ADD COLUMN time_spent_s REAL NOT NULL DEFAULT 0;
 ALTER TABLE segment_1m  ADD COLUMN time_spent_s REAL NOT NULL DEFAULT 0;
 ALTER TABLE segment_15m ADD COLUMN time_spent_s REAL NOT NULL DEFAULT 0;
 )sql"},
+      {10, "windows by receipt time: a district hub replays to its city hub what it received while the city was away",
+       R"sql(
+CREATE INDEX segment_observation_received ON segment_observation (t_received_ms);
+)sql"},
   };
   return all;
 }

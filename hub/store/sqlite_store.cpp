@@ -443,39 +443,58 @@ class SqliteStore final : public Store {
     return out;
   }
 
+  // The columns every read of segment_observation selects, and one row of them.
+  static constexpr const char* kObservationColumns =
+      "o.camera_id, o.seq, o.segment_id, o.window_start_ms, o.window_ms, o.count, o.flow_vph,"
+      " o.speed_mean_mps, o.speed_sd_mps, o.density_vpkm, o.occupancy, o.samples,"
+      " o.n_unknown, o.n_person, o.n_bicycle, o.n_car, o.n_motorcycle, o.n_bus, o.n_truck, o.time_spent_s";
+  template <class Stmt>
+  static SegmentObservation observation_row(Stmt& s) {
+    SegmentObservation o;
+    o.camera_id = s.column_text(0);
+    o.seq = static_cast<uint64_t>(s.column_int(1));
+    o.segment_id = s.column_text(2);
+    o.window_start = UtcTime::from_ms(s.column_int(3));
+    o.window = std::chrono::milliseconds(s.column_int(4));
+    o.count = static_cast<uint32_t>(s.column_int(5));
+    o.flow_vph = s.column_double(6);
+    o.speed_mean_mps = s.column_double(7);
+    o.speed_sd_mps = s.column_double(8);
+    o.density_vpkm = s.column_double(9);
+    o.occupancy = s.column_double(10);
+    o.samples = static_cast<uint16_t>(s.column_int(11));
+    for (std::size_t c = 0; c < kObjectClassCount; ++c) o.counts_by_class[c] = static_cast<uint32_t>(s.column_int(12 + static_cast<int>(c)));
+    o.time_spent_s = s.column_double(19);
+    return o;
+  }
+
   Result<std::vector<SegmentObservation>> latest_segment_observations(UtcTime since) override {
     std::lock_guard lock(read_mu_);
-    auto s = reader_.prepare(
-        "SELECT o.camera_id, o.seq, o.segment_id, o.window_start_ms, o.window_ms, o.count, o.flow_vph,"
-        " o.speed_mean_mps, o.speed_sd_mps, o.density_vpkm, o.occupancy, o.samples,"
-        " o.n_unknown, o.n_person, o.n_bicycle, o.n_car, o.n_motorcycle, o.n_bus, o.n_truck, o.time_spent_s"
-        " FROM segment_observation o WHERE o.window_start_ms >= ? ORDER BY o.window_start_ms");
+    auto s = reader_.prepare(std::string("SELECT ") + kObservationColumns +
+                             " FROM segment_observation o WHERE o.window_start_ms >= ? ORDER BY o.window_start_ms");
     if (!s) return std::move(s).error();
     s->bind(1, since.ms());
     std::vector<SegmentObservation> out;
     std::map<std::pair<std::string, std::string>, SegmentObservation> latest;  // (segment, camera)
     if (auto st = s->each_row([&] {
-      SegmentObservation o;
-      o.camera_id = s->column_text(0);
-      o.seq = static_cast<uint64_t>(s->column_int(1));
-      o.segment_id = s->column_text(2);
-      o.window_start = UtcTime::from_ms(s->column_int(3));
-      o.window = std::chrono::milliseconds(s->column_int(4));
-      o.count = static_cast<uint32_t>(s->column_int(5));
-      o.flow_vph = s->column_double(6);
-      o.speed_mean_mps = s->column_double(7);
-      o.speed_sd_mps = s->column_double(8);
-      o.density_vpkm = s->column_double(9);
-      o.occupancy = s->column_double(10);
-      o.samples = static_cast<uint16_t>(s->column_int(11));
-      for (std::size_t c = 0; c < kObjectClassCount; ++c) o.counts_by_class[c] = static_cast<uint32_t>(s->column_int(12 + static_cast<int>(c)));
-      o.time_spent_s = s->column_double(19);
-      latest[{o.segment_id, o.camera_id}] = std::move(o);  // rows come in window order: the last one wins
-    });
+          SegmentObservation o = observation_row(*s);
+          latest[{o.segment_id, o.camera_id}] = std::move(o);  // rows come in window order: the last one wins
+        });
         !st) {
       return std::move(st).error();
     }
     for (auto& [key, o] : latest) out.push_back(std::move(o));
+    return out;
+  }
+
+  Result<std::vector<SegmentObservation>> segment_observations_received(UtcTime from, std::size_t offset, std::size_t limit) override {
+    std::lock_guard lock(read_mu_);
+    auto s = reader_.prepare(std::string("SELECT ") + kObservationColumns +
+                             " FROM segment_observation o WHERE o.t_received_ms >= ? ORDER BY o.t_received_ms, o.camera_id, o.seq LIMIT ? OFFSET ?");
+    if (!s) return std::move(s).error();
+    s->bind(1, from.ms()).bind(2, static_cast<int64_t>(limit)).bind(3, static_cast<int64_t>(offset));
+    std::vector<SegmentObservation> out;
+    if (auto st = s->each_row([&] { out.push_back(observation_row(*s)); }); !st) return std::move(st).error();
     return out;
   }
 

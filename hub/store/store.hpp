@@ -166,6 +166,9 @@ class Store {
   // The latest observation of each (segment, camera) with a window starting at or after
   // `since`, to restore live state on start.
   virtual Result<std::vector<SegmentObservation>> latest_segment_observations(UtcTime since) = 0;
+  // Stored windows received at or after `from` (the hub's clock), in receipt order: `limit` of
+  // them after the first `offset`.
+  virtual Result<std::vector<SegmentObservation>> segment_observations_received(UtcTime from, std::size_t offset, std::size_t limit) = 0;
   virtual Result<std::vector<MovableObjectEvent>> movable_events(UtcTime from, UtcTime to, std::size_t limit) = 0;
   virtual Result<std::vector<SkyObservation>> latest_sky_observations() = 0;
   // The stored cloud field at or before `t` (nullopt: none).

@@ -416,8 +416,41 @@ int run_federation(const FederationOptions& o) {
   report["rollup_gaps"] = gaps;
   if (gaps) report["gap_times"] = missing_windows;
   ok = ok && gaps == 0;
-  const json fed_after = city.get("/api/v1/federation");
-  report["stand_in_windows"] = fed_after.value("stand_in_windows", 0);
+  report["stand_in_windows"] = city.get("/api/v1/federation").value("stand_in_windows", 0);
+  // The city hub dies and comes back: each district replays the windows it received since
+  // the city last answered, so the city's store has those of its own outage too.
+  {
+    const Camera* cam = nullptr;
+    for (const Camera& c : cams) {
+      if (c.district != down && !c.segments.empty()) cam = &c;
+    }
+    city.process->signal(SIGKILL);
+    (void)city.process->wait(10s);
+    constexpr int kCityOutageWindows = 2;
+    k = next_boundary();
+    const int64_t first_city_outage = k;
+    sleep_until_wall(static_cast<double>(k) * o.period_s + grace + 0.3 * o.period_s);
+    for (int w = 0; w < kCityOutageWindows; ++w, ++k) {
+      publish_window(k, -1);
+      if (w + 1 < kCityOutageWindows) sleep_until_wall(static_cast<double>(k + 1) * o.period_s + grace + 0.3 * o.period_s);
+    }
+    const int64_t last_city_outage = k - 1;
+    if (!city.start()) return 1;
+    int replayed = 0;
+    if (cam) {
+      const auto from = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(first_city_outage) * o.period_s - window_s) * 1000)));
+      const auto to = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(last_city_outage) * o.period_s - window_s) * 1000)));
+      const std::string target = "/api/v1/segments/" + cam->segments.front() + "/history?step=raw&from=" + std::to_string(from.ms()) +
+                                 "&to=" + std::to_string(to.ms() + 1);
+      (void)test::eventually([&] {
+        const json h = city.get(target);
+        replayed = h.is_object() ? static_cast<int>(h["points"].size()) : 0;
+        return replayed >= kCityOutageWindows;
+      }, 30s);
+    }
+    report["city_outage_windows_at_city_after_restart"] = replayed;
+    ok = ok && replayed == kCityOutageWindows;
+  }
   report["ok"] = ok;
   for (Camera& c : cams) {
     c.to_district->stop();
