@@ -44,10 +44,11 @@ Result<std::string> get_id(const char (&in)[32], const char* field) {
   return std::string(in, len);
 }
 
+// A wire sequence pointing at a vector's elements; dds_write only reads them.
 template <class Seq, class T>
-void point(Seq& seq, std::vector<T>& v) {
+void point(Seq& seq, const std::vector<T>& v) {
   seq._maximum = seq._length = static_cast<uint32_t>(v.size());
-  seq._buffer = v.data();
+  seq._buffer = const_cast<T*>(v.data());
   seq._release = false;
 }
 
@@ -235,14 +236,13 @@ Status DistrictLink::publish(const fed::SeparatorShare& r) {
   if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
   IdArray keys;
   if (auto st = put_ids(r.keys, keys); !st) return st;
-  std::vector<double> fs = r.flow_s, fg = r.flow_g, ss = r.speed_s, sg = r.speed_g;
   w.schema_version = kSchema;
   w.t_ms = r.t.ms();
   point(w.keys, keys);
-  point(w.flow_s, fs);
-  point(w.flow_g, fg);
-  point(w.speed_s, ss);
-  point(w.speed_g, sg);
+  point(w.flow_s, r.flow_s);
+  point(w.flow_g, r.flow_g);
+  point(w.speed_s, r.speed_s);
+  point(w.speed_g, r.speed_g);
   return write(impl_->shares.get(), w, kTopicSeparatorShare);
 }
 
@@ -424,14 +424,13 @@ Status CityLink::publish(const fed::SeparatorBelief& r) {
   if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
   IdArray keys;
   if (auto st = put_ids(r.keys, keys); !st) return st;
-  std::vector<double> fm = r.flow_mean, fc = r.flow_cov, sm = r.speed_mean, sc = r.speed_cov;
   w.schema_version = kSchema;
   w.t_ms = r.t.ms();
   point(w.keys, keys);
-  point(w.flow_mean, fm);
-  point(w.flow_cov, fc);
-  point(w.speed_mean, sm);
-  point(w.speed_cov, sc);
+  point(w.flow_mean, r.flow_mean);
+  point(w.flow_cov, r.flow_cov);
+  point(w.speed_mean, r.speed_mean);
+  point(w.speed_cov, r.speed_cov);
   return write(impl_->beliefs.get(), w, kTopicSeparatorBelief);
 }
 

@@ -225,18 +225,7 @@ void CityTraffic::solve(UtcTime t, Window& w) {
         continue;
       }
       d.estimator = std::make_unique<infer::DistrictEstimator>(std::move(*e));
-      if (d.own) {
-        infer::DistrictEvidence ev;
-        for (const fed::SegmentEstimate& s : d.own->segments) {
-          auto var = [](double sd) { return std::isfinite(sd) && sd >= 0 ? sd * sd : std::numeric_limits<double>::infinity(); };
-          ev.ids.push_back(s.segment_id);
-          ev.flow_mean.push_back(s.flow_evidence_vph);
-          ev.flow_var.push_back(var(s.flow_evidence_sd_vph));
-          ev.speed_mean.push_back(s.speed_evidence_mps);
-          ev.speed_var.push_back(var(s.speed_evidence_sd_mps));
-        }
-        d.estimator->restore(ev, d.own->t);
-      }
+      if (d.own) d.estimator->restore(evidence_of(*d.own), d.own->t);
     }
     auto schur = d.estimator->eliminate(t, {}, *w.prior);
     if (!schur) {
@@ -274,22 +263,17 @@ void CityTraffic::solve(UtcTime t, Window& w) {
       d.estimator.reset();
       continue;
     }
-    const infer::DistrictEvidence ev = d.estimator->evidence();
-    std::unordered_map<std::string, std::size_t> at;
-    for (std::size_t i = 0; i < ev.ids.size(); ++i) at[ev.ids[i]] = i;
+    const infer::DistrictEvidence ev = d.estimator->evidence();  // its own segments, in topology order
     fed::DistrictTraffic out;
     out.district_id = name;
     out.t = t;
     out.period = d.own ? d.own->period : Duration{};
     out.solver = "stand-in";
-    const infer::RoadTopology& topo = d.estimator->topology();
-    for (int s = 0; s < topo.size(); ++s) {
+    for (int s = 0, i = 0; s < d.estimator->topology().size(); ++s) {
       if (!d.estimator->owns(s)) continue;
-      const infer::SegmentEstimate& e = u->segments[static_cast<std::size_t>(s)];
-      const std::size_t i = at.at(topo.ids[static_cast<std::size_t>(s)]);
-      auto sd = [](double var) { return std::isfinite(var) && var >= 0 ? std::sqrt(var) : -1.0; };
-      out.segments.push_back({topo.ids[static_cast<std::size_t>(s)], e.flow_vph, e.flow_sd_vph, e.speed_mps, e.speed_sd_mps, false,
-                              ev.flow_mean[i], sd(ev.flow_var[i]), ev.speed_mean[i], sd(ev.speed_var[i])});
+      infer::SegmentEstimate e = u->segments[static_cast<std::size_t>(s)];
+      e.observed = false;  // none of its cameras
+      out.segments.push_back(segment_record(e, ev, static_cast<std::size_t>(i++)));
     }
     d.standin = std::move(out);
     dirty_ = true;

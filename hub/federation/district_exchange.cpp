@@ -165,12 +165,8 @@ void DistrictExchange::published(const TrafficSnapshot& snap, const infer::Distr
   out.period = snap.period;
   out.solver = with_city ? "city" : "alone";
   out.segments.reserve(ev.ids.size());
-  auto sd = [](double var) { return std::isfinite(var) && var >= 0 ? std::sqrt(var) : -1.0; };
   for (std::size_t i = 0; i < ev.ids.size(); ++i) {
-    const infer::SegmentEstimate* e = snap.find(ev.ids[i]);
-    if (!e) continue;
-    out.segments.push_back({ev.ids[i], e->flow_vph, e->flow_sd_vph, e->speed_mps, e->speed_sd_mps, e->observed, ev.flow_mean[i],
-                            sd(ev.flow_var[i]), ev.speed_mean[i], sd(ev.speed_var[i])});
+    if (const infer::SegmentEstimate* e = snap.find(ev.ids[i])) out.segments.push_back(segment_record(*e, ev, i));
   }
   owned_ = static_cast<uint32_t>(out.segments.size());
   last_window_ms_ = snap.t.ms();

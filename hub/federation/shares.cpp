@@ -1,8 +1,30 @@
 #include "hub/federation/shares.hpp"
 
+#include <cmath>
+#include <limits>
+
 namespace livemap::hub::federation {
 
 namespace fed = livemap::federation;
+
+fed::SegmentEstimate segment_record(const infer::SegmentEstimate& e, const infer::DistrictEvidence& ev, std::size_t i) {
+  auto sd = [](double var) { return std::isfinite(var) && var >= 0 ? std::sqrt(var) : -1.0; };
+  return {ev.ids[i], e.flow_vph, e.flow_sd_vph, e.speed_mps, e.speed_sd_mps, e.observed, ev.flow_mean[i], sd(ev.flow_var[i]),
+          ev.speed_mean[i], sd(ev.speed_var[i])};
+}
+
+infer::DistrictEvidence evidence_of(const fed::DistrictTraffic& t) {
+  auto var = [](double sd) { return std::isfinite(sd) && sd >= 0 ? sd * sd : std::numeric_limits<double>::infinity(); };
+  infer::DistrictEvidence ev;
+  for (const fed::SegmentEstimate& s : t.segments) {
+    ev.ids.push_back(s.segment_id);
+    ev.flow_mean.push_back(s.flow_evidence_vph);
+    ev.flow_var.push_back(var(s.flow_evidence_sd_vph));
+    ev.speed_mean.push_back(s.speed_evidence_mps);
+    ev.speed_var.push_back(var(s.speed_evidence_sd_mps));
+  }
+  return ev;
+}
 
 std::vector<double> upper_triangle(const Eigen::MatrixXd& m) {
   std::vector<double> v;

@@ -16,6 +16,12 @@ livemap::federation::SeparatorBelief to_belief(const std::string& district, UtcT
                                                const infer::SeparatorBelief& speed);
 std::pair<infer::SeparatorBelief, infer::SeparatorBelief> from_belief(const livemap::federation::SeparatorBelief& belief);
 
+// A segment's record: its estimate, and entry i of its district's evidence (what it knows by
+// itself; a variance +inf travels as sd −1).
+livemap::federation::SegmentEstimate segment_record(const infer::SegmentEstimate& e, const infer::DistrictEvidence& evidence, std::size_t i);
+// The evidence a district's traffic carries: where a stand-in for it starts.
+infer::DistrictEvidence evidence_of(const livemap::federation::DistrictTraffic& traffic);
+
 std::vector<double> upper_triangle(const Eigen::MatrixXd& m);
 Eigen::MatrixXd from_upper_triangle(const std::vector<double>& v, int n);
 

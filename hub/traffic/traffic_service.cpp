@@ -47,18 +47,19 @@ Status TrafficService::fit(UtcTime now) {
   }
   infer::FitReport report;
   auto params = infer::fit_road_model(topo_, history, infer::RoadModelParams{}, std::chrono::minutes(15), &report);
+  // A district solves with its district estimator only; a hub on its own with the whole one.
   if (!district_.empty()) {
-    auto d = infer::DistrictEstimator::create(graph_, district_, params);
+    auto d = infer::DistrictEstimator::create(graph_, district_, std::move(params));
     if (!d) return std::move(d).error();
     district_estimator_ = std::make_unique<infer::DistrictEstimator>(std::move(*d));
+  } else {
+    estimator_ = std::make_unique<infer::RoadEstimator>(topo_, std::move(params));
   }
-  auto est = std::make_unique<infer::RoadEstimator>(topo_, std::move(params));
   {
     std::lock_guard lock(mu_);
     fit_report_ = report;
     last_fit_ = now;
   }
-  estimator_ = std::move(est);
   log_->info("traffic model for {} segments, {} junctions: {}", topo_.size(), topo_.junctions.size(), report.summary());
   return ok();
 }
@@ -72,7 +73,7 @@ Status TrafficService::update(UtcTime now) {
     now = next_traffic_update(now - period, period, from_seconds(std::min(config_.update_grace_s, config_.update_period_s * 0.9)));
   }
   const auto refit = from_seconds(config_.refit_period_h * 3600.0);
-  if (!estimator_ || (last_fit_ && now - *last_fit_ >= refit)) {
+  if ((!estimator_ && !district_estimator_) || (last_fit_ && now - *last_fit_ >= refit)) {
     if (auto st = fit(now); !st) return st;
   }
   const auto max_age = from_seconds(config_.max_observation_age_s);
