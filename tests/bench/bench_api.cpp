@@ -75,7 +75,7 @@ int run_api(const ApiOptions& o) {
   log::set_level("warn");
   test::TempDir dir;
   const uint16_t port = test::free_port();
-  const int domain = 100 + static_cast<int>(getpid() % 100);
+  const int domain = test::unique_domain_id();
   write_grid(dir / "roads.geojson", o.segments);
   std::string tls_keys;
   test::TestCertificate cert;

@@ -372,7 +372,7 @@ int run_capacity_loader(const CapacityLoaderOptions& o) {
 
 int run_capacity(const CapacityOptions& o) {
   ensure_loopback_dds();
-  const int domain = o.domain >= 0 ? o.domain : 100 + static_cast<int>(getpid() % 100);
+  const int domain = o.domain >= 0 ? o.domain : test::unique_domain_id();
   test::TempDir dir;
   const uint16_t port = test::free_port();
   // The road grid: every camera's segments, and as many again that no camera sees.

@@ -65,7 +65,7 @@ int run_city(const CityOptions& o) {
   const std::filesystem::path cache = o.cache_dir.empty() ? dir / "cache" : o.cache_dir;
   std::filesystem::create_directories(cache);
   const uint16_t port = o.port > 0 ? static_cast<uint16_t>(o.port) : test::free_port();
-  const int domain = o.domain >= 0 ? o.domain : 120 + static_cast<int>(getpid() % 100);
+  const int domain = o.domain >= 0 ? o.domain : test::unique_domain_id();
   const auto truth_file = o.truth_out.empty() ? dir / "truth.json" : o.truth_out;
   SystemClock clock;
   // Time zero now; the scenario has run warmup_s before it, so the streets are full.

@@ -83,7 +83,7 @@ Result<double> parse_iso(const std::string& s) {
 int run_federation(const FederationOptions& o) {
   ensure_loopback_dds();
   test::TempDir dir;
-  const int base = o.domain >= 0 ? o.domain : 20 + static_cast<int>(getpid() % 200);
+  const int base = o.domain >= 0 ? o.domain : test::claim_domains(o.districts + 3);
   const int fed_domain = base + o.districts, city_domain = base + o.districts + 1, single_domain = base + o.districts + 2;
   write_grid(dir / "city.geojson", o.segments, o.districts);
   auto graph = hub::RoadGraph::load_geojson(dir / "city.geojson");

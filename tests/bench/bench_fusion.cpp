@@ -497,7 +497,7 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
   ensure_loopback_dds();
   RunResult r;
   r.single.resize(scene.cams.size());
-  const int domain = 150 + static_cast<int>(getpid() % 80);
+  const int domain = test::unique_domain_id();
   test::TempDir dir;
   const uint16_t port = test::free_port();
   {

@@ -97,7 +97,7 @@ int run_fusion_load(const FusionLoadOptions& o) {
     std::fprintf(stderr, "livemap-bench fusion-load: --cameras must be even (they come in pairs)\n");
     return 2;
   }
-  const int domain = o.domain >= 0 ? o.domain : 100 + static_cast<int>(getpid() % 100);
+  const int domain = o.domain >= 0 ? o.domain : test::unique_domain_id();
   const int pairs = o.cameras / 2;
   test::TempDir dir;
   const uint16_t port = test::free_port();

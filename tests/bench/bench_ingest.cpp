@@ -264,7 +264,7 @@ int run_ingest(const IngestOptions& o) {
     std::fprintf(stderr, "livemap-bench ingest: with DDS Security the simulated edges share one process, so --cameras must be 1\n");
     return 2;
   }
-  const int domain = o.domain >= 0 ? o.domain : 100 + static_cast<int>(getpid() % 100);
+  const int domain = o.domain >= 0 ? o.domain : test::unique_domain_id();
   json out;
   bool good = true;
   if (o.compare_security) {

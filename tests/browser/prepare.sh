@@ -7,4 +7,11 @@ if [[ ! -d "$work/node_modules/playwright-core" ]]; then
 fi
 tmp=$(mktemp -d)
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
-domain=$(( 150 + RANDOM % 50 ))
+# Claim a DDS domain the way the C++ tests do (tests/support: an flock on its lock file, held
+# by this shell until it exits), so no concurrently running test shares it.
+for _ in $(seq 300); do
+  domain=$(( 10 + RANDOM % 220 ))
+  exec {domain_lock}>"/tmp/livemap-dds-domain-$domain.lock"
+  flock -n "$domain_lock" && break
+  exec {domain_lock}>&-
+done

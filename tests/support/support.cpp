@@ -4,12 +4,15 @@
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
+#include <mutex>
+#include <stdexcept>
 #include <random>
 #include <sstream>
 #include <thread>
 
 #include <fcntl.h>
 #include <spawn.h>
+#include <sys/file.h>
 #include <sys/socket.h>
 #include <sys/time.h>
 #include <sys/wait.h>
@@ -200,12 +203,39 @@ uint16_t free_port() {
   return a.local_endpoint().port();
 }
 
-int unique_domain_id() {
-  // Spread over 10..229 by process id and a random draw: concurrent tests rarely collide,
-  // and a collision only mixes traffic between tests that use distinct camera ids.
+// Each claim holds an advisory lock on /tmp/livemap-dds-domain-<id>.lock for the rest of the
+// process's life; the kernel drops it when the process exits, however it exits. Concurrent test
+// and bench processes therefore never share a domain, and a crashed one frees its domains.
+int claim_domains(int count) {
+  static std::mutex mutex;
+  static std::vector<int> held;  // lock file descriptors, never closed
+  std::lock_guard lock(mutex);
+  constexpr int kFirst = 10, kLast = 229;  // Cyclone's domain ids run to 232
   std::random_device rd;
-  return 10 + static_cast<int>((static_cast<unsigned>(getpid()) * 7919u + rd()) % 220u);
+  const int span = kLast - kFirst + 1 - (count - 1);
+  const int start = static_cast<int>(rd() % static_cast<unsigned>(span));
+  for (int k = 0; k < span; ++k) {
+    const int first = kFirst + (start + k) % span;
+    std::vector<int> fds;
+    for (int d = first; d < first + count; ++d) {
+      const auto path = "/tmp/livemap-dds-domain-" + std::to_string(d) + ".lock";
+      const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0666);
+      if (fd < 0 || ::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+        if (fd >= 0) ::close(fd);
+        break;
+      }
+      fds.push_back(fd);
+    }
+    if (static_cast<int>(fds.size()) == count) {
+      held.insert(held.end(), fds.begin(), fds.end());
+      return first;
+    }
+    for (const int fd : fds) ::close(fd);  // closing drops the partial claim
+  }
+  throw std::runtime_error("no " + std::to_string(count) + " free DDS domain ids in 10..229");
 }
+
+int unique_domain_id() { return claim_domains(1); }
 
 bool eventually(const std::function<bool()>& condition, std::chrono::milliseconds timeout,
                 std::chrono::milliseconds every) {

@@ -76,7 +76,10 @@ double cpu_seconds(pid_t pid);
 
 // A TCP port that was free a moment ago.
 uint16_t free_port();
-// A DDS domain id for this test process (distinct across concurrently running tests).
+// `count` consecutive DDS domain ids, returning the first, held by this process until it exits
+// (an advisory lock file per id): no concurrently running test or bench gets the same ids.
+int claim_domains(int count);
+// One claimed DDS domain id.
 int unique_domain_id();
 
 // Polls `condition` until it holds or `timeout` passes.
