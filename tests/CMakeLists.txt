@@ -52,6 +52,7 @@ livemap_test(NAME common/dds/record_privacy_test SOURCES common/dds/record_priva
   DEPS livemap_wire livemap_leaky_wire CycloneDDS::ddsc LABELS unit dds)
 target_include_directories(test_common_dds_record_privacy_test PRIVATE ${LIVEMAP_WIRE_INCLUDE} ${CMAKE_CURRENT_BINARY_DIR})
 livemap_test(NAME common/dds/link_test SOURCES common/dds/link_test.cpp DEPS livemap_dds LABELS unit dds)
+livemap_test(NAME common/dds/federation_link_test SOURCES common/dds/federation_link_test.cpp DEPS livemap_dds LABELS unit dds)
 livemap_test(NAME edge/capture/capture_test SOURCES edge/capture/capture_test.cpp DEPS livemap_edge_capture)
 livemap_test(NAME edge/sim/sim_test SOURCES edge/sim/sim_test.cpp DEPS livemap_edge_sim livemap_edge_app TIMEOUT 300)
 livemap_test(NAME edge/outbox/outbox_test SOURCES edge/outbox/outbox_test.cpp DEPS livemap_edge_outbox)

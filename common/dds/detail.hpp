@@ -69,11 +69,14 @@ Result<Entity> make_writer(dds_entity_t participant, dds_entity_t publisher) {
   return Entity(*w);
 }
 
+// `ignore_local`: the reader skips samples its own participant's writers publish (a district
+// reading the windows other districts forward on the topic it forwards its own on).
 template <class W>
-Result<Entity> make_reader(dds_entity_t participant, dds_entity_t subscriber) {
+Result<Entity> make_reader(dds_entity_t participant, dds_entity_t subscriber, bool ignore_local = false) {
   auto topic = make_topic<W>(participant);
   if (!topic) return std::move(topic).error();
   auto qos = make_qos(TopicTraits<W>::qos);
+  if (ignore_local) dds_qset_ignorelocal(qos.get(), DDS_IGNORELOCAL_PARTICIPANT);
   if (TopicTraits<W>::qos == TopicQos::kEvent) {
     // The hub's reader holds what its store has not drained yet.
     dds_qset_resource_limits(qos.get(), 200'000, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);

@@ -1,5 +1,6 @@
 #include "common/dds/federation.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -104,7 +105,7 @@ struct DistrictLink::Impl {
   DistrictHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs, sky, windows;
+  Entity health, traffic, sums, shares, priors, beliefs, sky, windows, others_windows, objects;
   std::unique_ptr<ReaderLoop> loop;
 };
 
@@ -131,6 +132,7 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
                                assign(impl->shares, make_writer<livemap_federation_SeparatorShare>(pp, pub)),
                                assign(impl->sky, make_writer<livemap_wire_SkyObservation>(pp, pub)),
                                assign(impl->windows, make_writer<livemap_wire_SegmentObservation>(pp, pub)),
+                               assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp, pub)),
                                assign(impl->priors, make_reader<livemap_federation_WindowPrior>(pp, sub)),
                                assign(impl->beliefs, make_reader<livemap_federation_SeparatorBelief>(pp, sub))});
       !st) {
@@ -138,6 +140,19 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
   }
   impl->loop = std::make_unique<ReaderLoop>(pp);
   Impl* raw = impl.get();
+  if (impl->handlers.on_window) {
+    if (auto st = assign(impl->others_windows, make_reader<livemap_wire_SegmentObservation>(pp, sub, /*ignore_local=*/true)); !st) {
+      return std::move(st).error();
+    }
+    if (auto st = impl->loop->attach(impl->others_windows.get(), [raw] {
+          take_all<livemap_wire_SegmentObservation>(raw->others_windows.get(), [raw](const livemap_wire_SegmentObservation& w) {
+            if (auto o = from_wire(w)) raw->handlers.on_window(*o);  // its district validated it; a malformed one is dropped
+          });
+        });
+        !st) {
+      return std::move(st).error();
+    }
+  }
   if (auto st = impl->loop->attach(impl->priors.get(), [raw] {
         take_all<livemap_federation_WindowPrior>(raw->priors.get(), [raw](const livemap_federation_WindowPrior& w) {
           auto city = get_id(w.city_id, "city_id");
@@ -259,6 +274,20 @@ Status DistrictLink::publish(const SegmentObservation& r) {
   return write(impl_->windows.get(), w, kTopicSegmentObservation);
 }
 
+Status DistrictLink::publish(const ObjectState& r) {
+  livemap_wire_ObjectState w;
+  if (auto st = to_wire(r, w); !st) return st;
+  return write(impl_->objects.get(), w, kTopicObjectState);
+}
+
+void DistrictLink::retire_object(uint64_t track_id) {
+  livemap_wire_ObjectState key{};
+  std::memcpy(key.camera_id, impl_->district_id.data(), std::min(impl_->district_id.size(), sizeof key.camera_id - 1));
+  key.track_id = track_id;
+  key.schema_version = kRecordSchemaVersion;
+  (void)dds_unregister_instance(impl_->objects.get(), &key);
+}
+
 uint32_t DistrictLink::city_matches() const {
   dds_publication_matched_status_t st{};
   if (dds_get_publication_matched_status(impl_->shares.get(), &st) < 0) return 0;
@@ -278,7 +307,7 @@ struct CityLink::Impl {
   CityHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs, sky, windows;
+  Entity health, traffic, sums, shares, priors, beliefs, sky, windows, objects;
   std::unique_ptr<ReaderLoop> loop;
   void malformed(const char* topic, const Error& e) const {
     if (handlers.on_malformed) handlers.on_malformed(topic, e);
@@ -309,7 +338,8 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
                                assign(impl->sums, make_reader<livemap_federation_WindowSums>(pp, sub)),
                                assign(impl->shares, make_reader<livemap_federation_SeparatorShare>(pp, sub)),
                                assign(impl->sky, make_reader<livemap_wire_SkyObservation>(pp, sub)),
-                               assign(impl->windows, make_reader<livemap_wire_SegmentObservation>(pp, sub))});
+                               assign(impl->windows, make_reader<livemap_wire_SegmentObservation>(pp, sub)),
+                               assign(impl->objects, make_reader<livemap_wire_ObjectState>(pp, sub))});
       !st) {
     return std::move(st).error();
   }
@@ -391,6 +421,14 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
              auto o = from_wire(w);
              if (!o) return raw->malformed(kTopicSegmentObservation, o.error());
              if (raw->handlers.on_window) raw->handlers.on_window(*o);
+           });
+         }),
+      on(impl->objects,
+         [raw] {
+           take_all<livemap_wire_ObjectState>(raw->objects.get(), [raw](const livemap_wire_ObjectState& w) {
+             auto o = from_wire(w);
+             if (!o) return raw->malformed(kTopicObjectState, o.error());
+             if (raw->handlers.on_object) raw->handlers.on_object(*o);
            });
          }),
   });

@@ -27,6 +27,9 @@ inline constexpr const char* kTopicSeparatorBelief = "livemap_SeparatorBelief";
 struct DistrictHandlers {
   std::function<void(const federation::WindowPrior&)> on_prior;
   std::function<void(const federation::SeparatorBelief&)> on_belief;  // this district's only
+  // A segment window another district accepted and forwarded (for a segment this district may
+  // own: a camera at the border that sees across it). Not set: the link does not read them.
+  std::function<void(const SegmentObservation&)> on_window;
 };
 
 class DistrictLink {
@@ -44,6 +47,13 @@ class DistrictLink {
   Status publish(const SkyObservation& r);
   // A segment window the district accepted, forwarded for the city's windows and rollups.
   Status publish(const SegmentObservation& r);
+  // One of the district's fused live objects, as a track of the district: camera_id the
+  // district's id, track_id the fused object's (random) id. The edge topic's type and QoS (keep
+  // last, one instance per object), in the partition "city".
+  Status publish(const ObjectState& r);
+  // An object the district no longer holds: its instance is unregistered, so the city's reader
+  // lets it go.
+  void retire_object(uint64_t track_id);
   // True while a city hub reads this district's shares.
   bool city_connected() const;
   // City hub readers matched since the link opened: it grows when a city hub (re)appears, even
@@ -64,6 +74,7 @@ struct CityHandlers {
   std::function<void(const federation::SeparatorShare&)> on_share;
   std::function<void(const SkyObservation&)> on_sky;  // forwarded by a district
   std::function<void(const SegmentObservation&)> on_window;  // forwarded by a district
+  std::function<void(const ObjectState&)> on_object;  // a district's fused object (camera_id: the district)
   // A sample that cannot be converted (an unterminated id, sizes that disagree).
   std::function<void(std::string_view topic, const Error& why)> on_malformed;
 };

@@ -199,7 +199,18 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   const auto fed_timeout = from_seconds(fc.exchange_timeout_s);
   if (fc.role == config::FederationRole::kDistrict) {
     auto x = federation::DistrictExchange::open({.district = fc.district, .hub_id = config.id, .timeout = fed_timeout,
-                                                 .health_period = from_seconds(fc.health_period_s), .link = h->federation_link_options()},
+                                                 .health_period = from_seconds(fc.health_period_s), .link = h->federation_link_options(),
+                                                 .on_border_window =
+                                                     [raw = h.get()](const SegmentObservation& o) {
+                                                       // Live state only: the window is its own district's to store
+                                                       // (and the city's); here it joins this district's cameras'
+                                                       // windows of the segment in fusion and inference.
+                                                       const RoadSegment* s = raw->graph_.find(o.segment_id);
+                                                       if (!s || s->district != raw->config_.federation.district) return false;
+                                                       if (raw->registry_->is_registered(o.camera_id)) return false;
+                                                       raw->live_->on_segment(o, raw->clock_.utc_now());
+                                                       return true;
+                                                     }},
                                                 clock, [reg = h->registry_.get(), &clock] {
                                                   uint32_t n = 0;
                                                   for (const CameraView& v : reg->snapshot(clock.mono_now())) n += v.online;
@@ -230,6 +241,27 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
                                                     return;
                                                   }
                                                   raw->live_->on_segment(o, raw->clock_.utc_now());
+                                                },
+                                            .on_object =
+                                                [raw = h.get()](const ObjectState& o) {
+                                                  // A district's fused object, one track of that district: the
+                                                  // city's fusion merges the tracks two districts hold of one
+                                                  // object at their border. Districts share the city's site frame.
+                                                  const UtcTime now = raw->clock_.utc_now();
+                                                  std::string why;
+                                                  auto ll = raw->projection_->to_lonlat({o.position_in_site_m.x, o.position_in_site_m.y});
+                                                  if (auto bad = validate(o, now, raw->config_.ingest)) {
+                                                    why = bad->second;
+                                                  } else if (!ll) {
+                                                    why = ll.error().message;
+                                                  } else if (raw->live_->on_object(o, ll->x(), ll->y(), now, raw->clock_.mono_now()) !=
+                                                             LiveMap::Admission::kAccepted) {
+                                                    why = "the district has ingest.max_objects_per_camera live objects already";
+                                                  }
+                                                  if (why.empty()) return;
+                                                  // Counted; logged at the 1st, 2nd, 4th, 8th ... refusal.
+                                                  const uint64_t n = ++raw->district_objects_refused_;
+                                                  if ((n & (n - 1)) == 0) raw->log_->warn("live object of district {} refused ({} so far): {}", o.camera_id, n, why);
                                                 }},
                                            h->graph_, *h->store_, clock);
     if (!c) return std::move(c).error();
@@ -495,6 +527,7 @@ void HubRunner::stream_loop() {
     fusion_update_ns_total_.fetch_add(fuse_ns, std::memory_order_relaxed);
     fusion_updates_.fetch_add(1, std::memory_order_relaxed);
     LiveChanges changes = live_->take_changes(now);
+    if (district_) district_->forward(changes.objects, changes.objects_gone);  // the city's live map
     const bool empty = changes.segments.empty() && changes.objects.empty() && changes.objects_gone.empty();
     if (empty && now - last_keepalive < std::chrono::seconds(15)) continue;
     last_keepalive = now;
@@ -532,7 +565,8 @@ nlohmann::json HubRunner::federation_json() const {
     const auto s = district_->stats();
     return json{{"role", "district"}, {"district", config_.federation.district}, {"segments", graph_.segments().size()},
                 {"windows_with_city", s.windows_with_city}, {"windows_alone", s.windows_alone}, {"replays", s.replays},
-                {"windows_replayed", s.windows_replayed}};
+                {"windows_replayed", s.windows_replayed}, {"border_windows", s.border_windows},
+                {"objects_forwarded", s.objects_forwarded}};
   }
   json ds = json::array();
   for (const federation::DistrictStatus& d : city_->districts()) {
@@ -543,7 +577,8 @@ nlohmann::json HubRunner::federation_json() const {
   }
   const auto s = city_->stats();
   return json{{"role", "city"}, {"districts", ds}, {"windows", s.windows}, {"stand_in_windows", s.stand_in_windows},
-              {"malformed", s.malformed}, {"separator_size", s.separator_size}, {"last_solve_ms", s.last_solve_ms}};
+              {"malformed", s.malformed}, {"separator_size", s.separator_size}, {"last_solve_ms", s.last_solve_ms},
+              {"objects_refused", district_objects_refused_.load()}};
 }
 
 bool HubRunner::alive(MonoTime now, Duration within) const {

@@ -108,6 +108,7 @@ class HubRunner {
   std::atomic<int64_t> stream_tick_ns_{0};  // steady_clock time of the stream loop's last turn
   // The fusion stage's updates (stream loop): how many, their total and last duration.
   std::atomic<uint64_t> fusion_updates_{0};
+  std::atomic<uint64_t> district_objects_refused_{0};  // city: districts' live objects refused
   std::atomic<int64_t> fusion_update_ns_total_{0}, fusion_update_ns_last_{0};
   std::atomic<std::size_t> unmatched_writers_{0};
   std::set<std::string> unmatched_seen_;      // writer GUIDs unmatched at the last check

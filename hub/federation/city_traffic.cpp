@@ -103,6 +103,10 @@ Result<std::unique_ptr<CityTraffic>> CityTraffic::open(CityTrafficOptions option
            [raw](const SegmentObservation& o) {
              if (raw->options_.on_window) raw->options_.on_window(o);
            },
+       .on_object =
+           [raw](const ObjectState& o) {
+             if (raw->options_.on_object) raw->options_.on_object(o);
+           },
        .on_malformed =
            [raw](std::string_view topic, const Error& why) {
              std::lock_guard lock(raw->mu_);

@@ -33,6 +33,7 @@ struct CityTrafficOptions {
   dds::LinkOptions link;
   std::function<void(const SkyObservation&)> on_sky;  // the districts' sky windows (the city's cloud field)
   std::function<void(const SegmentObservation&)> on_window;  // the districts' segment windows (the city's store and live map)
+  std::function<void(const ObjectState&)> on_object;  // the districts' fused objects (the city's live map)
 };
 
 struct DistrictStatus {

@@ -39,7 +39,13 @@ Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchang
                while (raw->beliefs_.size() > 8) raw->beliefs_.erase(raw->beliefs_.begin());
              }
              raw->cv_.notify_all();
-           }});
+           },
+       .on_window = !x->options_.on_border_window ? std::function<void(const SegmentObservation&)>()
+                                                  : [raw](const SegmentObservation& o) {
+                                                      if (!raw->options_.on_border_window(o)) return;
+                                                      std::lock_guard lock(raw->mu_);
+                                                      ++raw->stats_.border_windows;
+                                                    }});
   if (!link) return std::move(link).error().with_context("federation link");
   x->link_ = std::move(*link);
   return x;
@@ -190,6 +196,46 @@ void DistrictExchange::forward(const SegmentObservation& o) {
 DistrictExchangeStats DistrictExchange::stats() const {
   std::lock_guard lock(mu_);
   return stats_;
+}
+
+}  // namespace livemap::hub::federation
+
+namespace livemap::hub::federation {
+
+// A fused object as one track of its district: what the city's live map fuses with the
+// neighbouring districts' tracks where cameras on both sides of a border see one object.
+ObjectState district_track(const std::string& district, const fusion::FusedObject& f) {
+  ObjectState s;
+  s.camera_id = district;
+  s.track_id = f.id;
+  s.t_capture = f.t;
+  s.object_class = f.object_class;
+  s.position_in_site_m = Vec3{f.position.x(), f.position.y(), f.z};
+  s.velocity_in_site_mps = Vec2{f.velocity.x(), f.velocity.y()};
+  s.heading_deg = f.heading_deg;
+  s.length_m = f.length_m;
+  s.width_m = f.width_m;
+  s.height_m = f.height_m;
+  s.confidence = f.confidence;
+  s.segment_id = f.segment_id;
+  s.position_sd = error_ellipse(f.covariance(0, 0), f.covariance(0, 1), f.covariance(1, 1));
+  return s;
+}
+
+void DistrictExchange::forward(const std::vector<LiveFused>& changed, const std::vector<uint64_t>& gone) {
+  uint64_t sent = 0;
+  std::string first_error;
+  for (const LiveFused& f : changed) {
+    if (auto st = link_->publish(district_track(options_.district, f.object)); st) {
+      ++sent;
+    } else if (first_error.empty()) {
+      first_error = st.error().message;
+    }
+  }
+  for (const uint64_t id : gone) link_->retire_object(id);
+  if (!first_error.empty()) log_->warn("live objects not all forwarded to the city: {}", first_error);
+  std::lock_guard lock(mu_);
+  stats_.objects_forwarded += sent;
 }
 
 }  // namespace livemap::hub::federation

@@ -23,12 +23,20 @@ struct DistrictExchangeOptions {
   Duration timeout = std::chrono::seconds(10);
   Duration health_period = std::chrono::seconds(1);
   dds::LinkOptions link;
+  // A window another district forwarded: the hub takes the ones of segments it owns seen by
+  // cameras not its own (a camera at the border that sees across it) into its live state, so
+  // its inference and fusion have every camera on its segments. Returns whether it took it.
+  std::function<bool(const SegmentObservation&)> on_border_window;
 };
 
 struct DistrictExchangeStats {
   uint64_t windows_with_city = 0, windows_alone = 0;
   uint64_t replays = 0, windows_replayed = 0;
+  uint64_t border_windows = 0;  // other districts' cameras' windows of this district's segments, taken
+  uint64_t objects_forwarded = 0;  // fused-object samples sent to the city
 };
+
+ObjectState district_track(const std::string& district, const fusion::FusedObject& f);
 
 class DistrictExchange final : public WindowExchange {
  public:
@@ -47,6 +55,9 @@ class DistrictExchange final : public WindowExchange {
   void forward(const SkyObservation& o);
   // A segment window this district accepted: forwarded for the city's windows and rollups.
   void forward(const SegmentObservation& o);
+  // The district's fused live objects that changed (each as a track of the district, its
+  // random fused id for a track id) and the ones gone: the city's live map.
+  void forward(const std::vector<LiveFused>& changed, const std::vector<uint64_t>& gone);
 
  private:
   DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online);

@@ -111,6 +111,33 @@ int run_federation(const FederationOptions& o) {
       cams.push_back(std::move(cam));
     }
   }
+  // Border cameras: one per district, on its halo segments another district owns (a camera at
+  // the border seeing across it), half of them segments the owner's cameras measure too. The
+  // owner must take their windows (forwarded over the city domain) and fuse them with its own
+  // exactly as the single hub fuses them all.
+  std::set<std::string> measured;
+  for (const Camera& c : cams) measured.insert(c.segments.begin(), c.segments.end());
+  for (int d = 0; d < static_cast<int>(names.size()) && o.border_segments > 0; ++d) {
+    auto share = graph->district_graph(names[static_cast<std::size_t>(d)]);
+    if (!share) continue;
+    std::vector<std::string> shared, alone;
+    for (const auto& s : share->segments()) {
+      if (s.district == names[static_cast<std::size_t>(d)]) continue;
+      (measured.count(s.id) ? shared : alone).push_back(s.id);
+    }
+    std::shuffle(shared.begin(), shared.end(), rng);
+    std::shuffle(alone.begin(), alone.end(), rng);
+    Camera cam;
+    cam.id = fmt::format("cam-{}-border", names[static_cast<std::size_t>(d)]);
+    cam.district = d;
+    for (int k = 0; k < o.border_segments; ++k) {
+      auto& pool = (k % 2 == 0 && !shared.empty()) || alone.empty() ? shared : alone;
+      if (pool.empty()) break;
+      cam.segments.push_back(pool.back());
+      pool.pop_back();
+    }
+    cams.push_back(std::move(cam));
+  }
   const double grace = std::min(2.0, 0.2 * o.period_s);
   const double timeout = std::max(1.0, 0.3 * o.period_s);
   const std::string site = "site: {name: bench, crs_epsg: 27700, origin: [473600, 171600, 0]}\n";
@@ -217,7 +244,11 @@ int run_federation(const FederationOptions& o) {
     return a && b && window_of(*a, o.period_s, grace) >= k && window_of(*b, o.period_s, grace) >= k;
   }, std::chrono::milliseconds(static_cast<int64_t>(o.period_s * 3000)));
   json report{{"segments", graph->segments().size()}, {"districts", names.size()}, {"cameras", cams.size()},
-              {"observed_segments", cams.size() * static_cast<std::size_t>(o.observed_per_camera)}, {"windows", o.windows}, {"period_s", o.period_s}};
+              {"observed_segments", [&] {
+                 std::set<std::string> all;
+                 for (const Camera& c : cams) all.insert(c.segments.begin(), c.segments.end());
+                 return all.size();
+               }()}, {"windows", o.windows}, {"period_s", o.period_s}};
   bool ok = both;
   if (both) {
     std::map<std::string, json> ref;
@@ -270,6 +301,14 @@ int run_federation(const FederationOptions& o) {
     dist_ms[hubs[h].name] = t.is_object() ? t.value("update_ms", 0.0) : 0.0;
   }
   report["district_update_ms"] = dist_ms;
+  // The border cameras' windows each owner took from its neighbours.
+  uint64_t border_windows = 0;
+  for (std::size_t h = 1; h + 1 < hubs.size(); ++h) border_windows += hubs[h].get("/api/v1/federation").value("border_windows", uint64_t{0});
+  report["border_windows"] = border_windows;
+  if (o.border_segments > 0 && border_windows == 0) {
+    std::fprintf(stderr, "federation: no district took a border camera's window\n");
+    ok = false;
+  }
 
   // The city's cloud field: each district's sky camera sends one window to its district hub.
   {
@@ -303,6 +342,57 @@ int run_federation(const FederationOptions& o) {
     report["city_cloud_samples"] = clouds.is_object() ? clouds.value("samples", 0) : 0;
     ok = ok && field && report["city_cloud_samples"].get<int>() == 17 * static_cast<int>(names.size());
     for (auto& l : sky) l->stop();
+  }
+
+  // The city's live objects: each district forwards its fused objects, and the city fuses the
+  // two districts' views of an object at their border into one. Three people, one of them seen
+  // by a camera of d0 and one of d1 (half a metre apart, as two views of one person are), sent
+  // to the districts and to the single hub alike: both must show three objects.
+  if (names.size() >= 2) {
+    Camera* a = nullptr;
+    Camera* b = nullptr;
+    for (Camera& c : cams) {
+      if (c.district == 0 && !a) a = &c;
+      if (c.district == 1 && !b) b = &c;
+    }
+    struct Walker {
+      Camera* cam;
+      uint64_t track;
+      double x, y;
+    };
+    const std::vector<Walker> walkers{{a, 11, 100.0, 50.0}, {b, 21, 100.3, 49.8}, {a, 12, 400.0, 80.0}, {b, 22, -300.0, 40.0}};
+    auto count_objects = [](const json& fc) { return fc.is_object() && fc.contains("features") ? static_cast<int>(fc["features"].size()) : -1; };
+    json city_objects, single_objects;
+    const double t0 = wall_s();
+    bool settled = false;
+    while (wall_s() - t0 < 15 && !settled) {
+      const double t = wall_s() - t0;
+      const UtcTime now = UtcTime::from_ms(static_cast<int64_t>(wall_s() * 1000));
+      for (const Walker& w : walkers) {
+        ObjectState s{.camera_id = w.cam->id, .track_id = w.track, .t_capture = now, .object_class = ObjectClass::kPerson,
+                      .position_in_site_m = {w.x + 1.2 * t, w.y, 0}, .velocity_in_site_mps = {1.2, 0}, .heading_deg = 90,
+                      .length_m = 0.5, .width_m = 0.5, .height_m = 1.7, .confidence = 0.9, .segment_id = {},
+                      .position_sd = ErrorEllipse{0.5, 0.4, 0}};
+        (void)w.cam->to_district->publish(s);
+        (void)w.cam->to_single->publish(s);
+      }
+      std::this_thread::sleep_for(200ms);
+      if (t > 3) {
+        city_objects = city.get("/api/v1/objects");
+        single_objects = single.get("/api/v1/objects");
+        settled = count_objects(city_objects) == 3 && count_objects(single_objects) == 3 && t > 5;
+      }
+    }
+    uint64_t forwarded = 0;
+    for (std::size_t h = 1; h + 1 < hubs.size(); ++h) forwarded += hubs[h].get("/api/v1/federation").value("objects_forwarded", uint64_t{0});
+    report["city_objects"] = count_objects(city_objects);
+    report["single_objects"] = count_objects(single_objects);
+    report["objects_forwarded"] = forwarded;
+    if (!settled) {
+      std::fprintf(stderr, "federation: live objects: the city shows %d, the single hub %d, of 3 people (%llu samples forwarded)\n",
+                   count_objects(city_objects), count_objects(single_objects), static_cast<unsigned long long>(forwarded));
+      ok = false;
+    }
   }
 
   // A district dies: SIGKILL the middle one.
