@@ -245,6 +245,9 @@ add_dependencies(test_integration_wire_compat_test livemap-test-v1-peer)
 livemap_test(NAME integration/security_test SOURCES integration/security_test.cpp
   DEPS livemap_edge_provision livemap_sqlite LABELS integration dds security TIMEOUT 300)
 add_dependencies(test_integration_security_test livemap-hub livemap-bench)
+livemap_test(NAME integration/federation_security_test SOURCES integration/federation_security_test.cpp
+  DEPS livemap_edge_provision livemap_sqlite LABELS integration dds security TIMEOUT 300)
+add_dependencies(test_integration_federation_security_test livemap-hub livemap-bench)
 add_test(NAME integration/fault_long_outage_test COMMAND test_integration_fault_test --gtest_filter=Fault.HubDownForAWhile*)
 set_tests_properties(integration/fault_long_outage_test PROPERTIES
   ENVIRONMENT "${LIVEMAP_TEST_ENV};LIVEMAP_FAULT_OUTAGE_S=180" LABELS "integration;dds;fault;slow" TIMEOUT 900)

@@ -18,6 +18,7 @@
 #include <openssl/x509.h>
 #include <openssl/x509v3.h>
 
+#include "common/dds/federation.hpp"
 #include "common/dds/link.hpp"
 
 namespace livemap::provision {
@@ -38,6 +39,11 @@ using Pkcs7Ptr = std::unique_ptr<PKCS7, Deleter<PKCS7, PKCS7_free>>;
 // The edge topics (what a unit publishes) and the ack topic, as on the wire.
 const char* const kEdgeTopics[] = {dds::kTopicObjectState, dds::kTopicSegmentObservation, dds::kTopicSkyObservation,
                                    dds::kTopicMovableObjectEvent, dds::kTopicEdgeHealth, dds::kTopicCameraInfo};
+// What hubs exchange in the federation's partition (district and city hubs alike): the
+// federation's own topics and the edge records a district forwards.
+const char* const kFederationTopics[] = {dds::kTopicDistrictHealth,  dds::kTopicDistrictTraffic,  dds::kTopicWindowSums,
+                                         dds::kTopicWindowPrior,     dds::kTopicSeparatorShare,   dds::kTopicSeparatorBelief,
+                                         dds::kTopicSegmentObservation, dds::kTopicSkyObservation, dds::kTopicObjectState};
 
 Error ssl_error(const std::string& what) {
   std::string detail;
@@ -297,6 +303,15 @@ std::string permissions_xml(const std::string& subject, bool hub, const std::str
       hub ? fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", edge_topics, dds::camera_partition("*"))
           : fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", ack_topic,
                         dds::kAckPartition);
+  // A hub is also a district or city hub of a federation: it may publish and read the
+  // federation's topics in its partition. A unit may not.
+  const std::string fed_topics = topics(kFederationTopics);
+  const std::string federation =
+      hub ? fmt::format("\n      <allow_rule>\n        <domains><id_range><min>0</min><max>230</max></id_range></domains>\n"
+                        "        <publish>{0}<partitions><partition>{1}</partition></partitions></publish>\n"
+                        "        <subscribe>{0}<partitions><partition>{1}</partition></partitions></subscribe>\n      </allow_rule>",
+                        fed_topics, dds::kCityPartition)
+          : std::string();
   return fmt::format(R"(<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
      xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_permissions.xsd">
@@ -308,14 +323,14 @@ std::string permissions_xml(const std::string& subject, bool hub, const std::str
         <domains><id_range><min>0</min><max>230</max></id_range></domains>
         {}
         {}
-      </allow_rule>
+      </allow_rule>{}
       <default>DENY</default>
     </grant>
   </permissions>
 </dds>
 )",
                      xml_escape(hub ? "hub" : "camera " + camera_id), xml_escape(subject), xml_time(not_before), xml_time(not_after), publish,
-                     subscribe);
+                     subscribe, federation);
 }
 
 Status init_ca(const CaInit& request) {

@@ -270,9 +270,10 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock);
   }
   h->traffic_source_ = h->traffic_ ? static_cast<const TrafficSource*>(h->traffic_.get()) : h->city_.get();
-  if (fc.role != config::FederationRole::kNone) {
+  if (fc.role != config::FederationRole::kNone && config.dds.security_dir.empty()) {
     h->log_->warn("the federation link (DDS domain {}, partition \"{}\") is UNSECURED: district and city hubs exchange traffic "
-                  "aggregates without authentication", h->federation_link_options().domain_id, dds::kCityPartition);
+                  "aggregates, windows and live objects without authentication (set dds.security_dir to a hub identity)",
+                  h->federation_link_options().domain_id, dds::kCityPartition);
   }
 
   // The map's surface: the DSM's, else a ground plane around the road graph and the cameras.
@@ -556,7 +557,9 @@ dds::LinkOptions HubRunner::link_options() const {
 
 dds::LinkOptions HubRunner::federation_link_options() const {
   const int domain = config_.federation.domain_id >= 0 ? config_.federation.domain_id : config_.dds.domain_id;
-  return {domain, config_.dds.config, false, {}};
+  // The hub's own identity, whose permissions also grant the federation's partition: both of
+  // the hub's participants hold the same documents (Cyclone 0.10 holds one set per process).
+  return {domain, config_.dds.config, false, dds::SecurityFiles::in_dir(config_.dds.security_dir)};
 }
 
 nlohmann::json HubRunner::federation_json() const {
