@@ -74,6 +74,7 @@ livemap_test(NAME hub/live/live_map_test SOURCES hub/live/live_map_test.cpp DEPS
 livemap_test(NAME hub/graph/road_graph_test SOURCES hub/graph/road_graph_test.cpp DEPS livemap_hub_graph)
 livemap_test(NAME hub/infer/infer_test SOURCES hub/infer/infer_test.cpp DEPS livemap_hub_infer TIMEOUT 300)
 livemap_test(NAME hub/infer/district_test SOURCES hub/infer/district_test.cpp DEPS livemap_hub_infer)
+livemap_test(NAME hub/federation/shares_test SOURCES hub/federation/shares_test.cpp DEPS livemap_hub_federation)
 livemap_test(NAME hub/mqtt/mqtt_publisher_test SOURCES hub/mqtt/mqtt_publisher_test.cpp
   DEPS livemap_hub_mqtt livemap_test_mqtt LABELS unit mqtt)
 livemap_test(NAME hub/ngsi/ngsi_push_test SOURCES hub/ngsi/ngsi_push_test.cpp DEPS livemap_hub_ngsi livemap_hub_http)

@@ -22,6 +22,7 @@ LIVEMAP_TOPIC(livemap_federation_WindowSums, kTopicWindowSums, TopicQos::kState)
 LIVEMAP_TOPIC(livemap_federation_WindowPrior, kTopicWindowPrior, TopicQos::kState)
 LIVEMAP_TOPIC(livemap_federation_SeparatorShare, kTopicSeparatorShare, TopicQos::kState)
 LIVEMAP_TOPIC(livemap_federation_SeparatorBelief, kTopicSeparatorBelief, TopicQos::kState)
+LIVEMAP_TOPIC(livemap_federation_DistrictParams, kTopicDistrictParams, TopicQos::kState)
 #undef LIVEMAP_TOPIC
 }  // namespace detail
 
@@ -105,7 +106,7 @@ struct DistrictLink::Impl {
   DistrictHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs, sky, windows, others_windows, objects;
+  Entity health, traffic, sums, shares, priors, beliefs, params, sky, windows, others_windows, objects;
   std::unique_ptr<ReaderLoop> loop;
 };
 
@@ -134,12 +135,46 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
                                assign(impl->windows, make_writer<livemap_wire_SegmentObservation>(pp, pub)),
                                assign(impl->objects, make_writer<livemap_wire_ObjectState>(pp, pub)),
                                assign(impl->priors, make_reader<livemap_federation_WindowPrior>(pp, sub)),
-                               assign(impl->beliefs, make_reader<livemap_federation_SeparatorBelief>(pp, sub))});
+                               assign(impl->beliefs, make_reader<livemap_federation_SeparatorBelief>(pp, sub)),
+                               assign(impl->params, make_reader<livemap_federation_DistrictParams>(pp, sub))});
       !st) {
     return std::move(st).error();
   }
   impl->loop = std::make_unique<ReaderLoop>(pp);
   Impl* raw = impl.get();
+  if (auto st = impl->loop->attach(impl->params.get(), [raw] {
+        take_all<livemap_federation_DistrictParams>(raw->params.get(), [raw](const livemap_federation_DistrictParams& w) {
+          auto district = get_id(w.district_id, "district_id");
+          if (!district || *district != raw->district_id || !raw->handlers.on_params) return;
+          fed::DistrictParams r{.district_id = *district, .t_fit = UtcTime::from_ms(w.t_fit_ms),
+                                .flow_sd_vph_per_sqrt_km = w.flow_sd_vph_per_sqrt_km, .speed_sd_mps_per_sqrt_km = w.speed_sd_mps_per_sqrt_km,
+                                .flow_rw_sd_vph_per_sqrt_h = w.flow_rw_sd_vph_per_sqrt_h, .speed_rw_sd_mps_per_sqrt_h = w.speed_rw_sd_mps_per_sqrt_h,
+                                .prior_flow_vph = w.prior_flow_vph, .prior_flow_sd_vph = w.prior_flow_sd_vph, .prior_speed_mps = w.prior_speed_mps,
+                                .prior_speed_sd_mps = w.prior_speed_sd_mps, .profile_sd_scale = w.profile_sd_scale};
+          for (uint32_t i = 0; i < w.split._length; ++i) {
+            auto id = get_id(w.split._buffer[i].segment_id, "split segment_id");
+            if (!id) return;
+            r.split.emplace_back(std::move(*id), w.split._buffer[i].share);
+          }
+          for (auto [seq, out] : {std::pair{&w.flow_profile, &r.flow_profile}, std::pair{&w.speed_profile, &r.speed_profile}}) {
+            out->reserve(seq->_length);
+            for (uint32_t i = 0; i < seq->_length; ++i) {
+              const livemap_federation_SegmentProfile& in = seq->_buffer[i];
+              auto id = get_id(in.segment_id, "profile segment_id");
+              if (!id) return;
+              fed::SegmentProfile pr{.segment_id = std::move(*id)};
+              std::copy(std::begin(in.mean), std::end(in.mean), pr.mean.begin());
+              std::copy(std::begin(in.sd), std::end(in.sd), pr.sd.begin());
+              std::copy(std::begin(in.n), std::end(in.n), pr.n.begin());
+              out->push_back(std::move(pr));
+            }
+          }
+          raw->handlers.on_params(r);
+        });
+      });
+      !st) {
+    return std::move(st).error();
+  }
   if (impl->handlers.on_window) {
     if (auto st = assign(impl->others_windows, make_reader<livemap_wire_SegmentObservation>(pp, sub, /*ignore_local=*/true)); !st) {
       return std::move(st).error();
@@ -307,7 +342,7 @@ struct CityLink::Impl {
   CityHandlers handlers;
   std::unique_ptr<Participant> participant;
   Entity publisher, subscriber;
-  Entity health, traffic, sums, shares, priors, beliefs, sky, windows, objects;
+  Entity health, traffic, sums, shares, priors, beliefs, params, sky, windows, objects;
   std::unique_ptr<ReaderLoop> loop;
   void malformed(const char* topic, const Error& e) const {
     if (handlers.on_malformed) handlers.on_malformed(topic, e);
@@ -333,6 +368,7 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
   const dds_entity_t pub = impl->publisher.get(), sub = impl->subscriber.get();
   if (auto st = first_failure({assign(impl->priors, make_writer<livemap_federation_WindowPrior>(pp, pub)),
                                assign(impl->beliefs, make_writer<livemap_federation_SeparatorBelief>(pp, pub)),
+                               assign(impl->params, make_writer<livemap_federation_DistrictParams>(pp, pub)),
                                assign(impl->health, make_reader<livemap_federation_DistrictHealth>(pp, sub)),
                                assign(impl->traffic, make_reader<livemap_federation_DistrictTraffic>(pp, sub)),
                                assign(impl->sums, make_reader<livemap_federation_WindowSums>(pp, sub)),
@@ -470,6 +506,47 @@ Status CityLink::publish(const fed::SeparatorBelief& r) {
   point(w.speed_mean, r.speed_mean);
   point(w.speed_cov, r.speed_cov);
   return write(impl_->beliefs.get(), w, kTopicSeparatorBelief);
+}
+
+Status CityLink::publish(const fed::DistrictParams& r) {
+  if (r.split.size() > fed::kMaxDistrictSegments || r.flow_profile.size() > 262'144 || r.speed_profile.size() > 262'144) {
+    return make_error(ErrorCode::kOutOfRange, fmt::format("district {}: more parameters than the wire holds", r.district_id));
+  }
+  livemap_federation_DistrictParams w{};
+  if (auto st = put_id(r.district_id, w.district_id, "district_id"); !st) return st;
+  w.schema_version = kSchema;
+  w.t_fit_ms = r.t_fit.ms();
+  w.flow_sd_vph_per_sqrt_km = r.flow_sd_vph_per_sqrt_km;
+  w.speed_sd_mps_per_sqrt_km = r.speed_sd_mps_per_sqrt_km;
+  w.flow_rw_sd_vph_per_sqrt_h = r.flow_rw_sd_vph_per_sqrt_h;
+  w.speed_rw_sd_mps_per_sqrt_h = r.speed_rw_sd_mps_per_sqrt_h;
+  w.prior_flow_vph = r.prior_flow_vph;
+  w.prior_flow_sd_vph = r.prior_flow_sd_vph;
+  w.prior_speed_mps = r.prior_speed_mps;
+  w.prior_speed_sd_mps = r.prior_speed_sd_mps;
+  w.profile_sd_scale = r.profile_sd_scale;
+  std::vector<livemap_federation_SegmentSplit> split(r.split.size());
+  for (std::size_t i = 0; i < r.split.size(); ++i) {
+    if (auto st = put_id(r.split[i].first, split[i].segment_id, "segment_id"); !st) return st;
+    split[i].share = r.split[i].second;
+  }
+  std::vector<livemap_federation_SegmentProfile> profiles[2];
+  const std::vector<fed::SegmentProfile>* from[2] = {&r.flow_profile, &r.speed_profile};
+  for (int q = 0; q < 2; ++q) {
+    profiles[q].resize(from[q]->size());
+    for (std::size_t i = 0; i < from[q]->size(); ++i) {
+      const fed::SegmentProfile& in = (*from[q])[i];
+      livemap_federation_SegmentProfile& out = profiles[q][i];
+      if (auto st = put_id(in.segment_id, out.segment_id, "segment_id"); !st) return st;
+      std::copy(in.mean.begin(), in.mean.end(), out.mean);
+      std::copy(in.sd.begin(), in.sd.end(), out.sd);
+      std::copy(in.n.begin(), in.n.end(), out.n);
+    }
+  }
+  point(w.split, split);
+  point(w.flow_profile, profiles[0]);
+  point(w.speed_profile, profiles[1]);
+  return write(impl_->params.get(), w, kTopicDistrictParams);
 }
 
 }  // namespace livemap::dds

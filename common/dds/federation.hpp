@@ -23,10 +23,12 @@ inline constexpr const char* kTopicWindowSums = "livemap_WindowSums";
 inline constexpr const char* kTopicWindowPrior = "livemap_WindowPrior";
 inline constexpr const char* kTopicSeparatorShare = "livemap_SeparatorShare";
 inline constexpr const char* kTopicSeparatorBelief = "livemap_SeparatorBelief";
+inline constexpr const char* kTopicDistrictParams = "livemap_DistrictParams";
 
 struct DistrictHandlers {
   std::function<void(const federation::WindowPrior&)> on_prior;
   std::function<void(const federation::SeparatorBelief&)> on_belief;  // this district's only
+  std::function<void(const federation::DistrictParams&)> on_params;    // this district's only
   // A segment window another district accepted and forwarded (for a segment this district may
   // own: a camera at the border that sees across it). Not set: the link does not read them.
   std::function<void(const SegmentObservation&)> on_window;
@@ -87,6 +89,7 @@ class CityLink {
   void stop();
   Status publish(const federation::WindowPrior& r);
   Status publish(const federation::SeparatorBelief& r);
+  Status publish(const federation::DistrictParams& r);
 
   struct Impl;
 

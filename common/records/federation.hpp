@@ -2,8 +2,10 @@
 // district hub and a city hub exchange. Matrices travel as their upper triangle, row by row.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common/core/time.hpp"
@@ -63,5 +65,25 @@ struct SeparatorBelief {
 // The largest separator a record carries (the IDL's bound).
 inline constexpr std::size_t kMaxSeparator = 4096;
 inline constexpr std::size_t kMaxDistrictSegments = 1'048'576;
+
+inline constexpr int kProfileBins = 96;  // as hub/infer's profiles
+
+struct SegmentProfile {
+  std::string segment_id;
+  std::array<double, kProfileBins> mean{}, sd{};
+  std::array<uint32_t, kProfileBins> n{};
+};
+
+// The traffic model's parameters for one district's share, as the city fitted them.
+struct DistrictParams {
+  std::string district_id;
+  UtcTime t_fit;
+  double flow_sd_vph_per_sqrt_km = 0, speed_sd_mps_per_sqrt_km = 0;
+  double flow_rw_sd_vph_per_sqrt_h = 0, speed_rw_sd_mps_per_sqrt_h = 0;
+  double prior_flow_vph = 0, prior_flow_sd_vph = 0, prior_speed_mps = 0, prior_speed_sd_mps = 0;
+  double profile_sd_scale = 0;
+  std::vector<std::pair<std::string, double>> split;  // segment → its share of its junction's inflow
+  std::vector<SegmentProfile> flow_profile, speed_profile;
+};
 
 }  // namespace livemap::federation

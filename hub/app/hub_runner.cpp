@@ -230,7 +230,9 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
     h->traffic_ = std::make_unique<TrafficService>(config.traffic, h->graph_, *h->store_, *h->live_, clock, fc.district, *h->district_);
   } else if (fc.role == config::FederationRole::kCity) {
     auto c = federation::CityTraffic::open({.city_id = config.id, .timeout = fed_timeout, .stale_after = from_seconds(fc.stale_after_s),
-                                            .store_period = from_seconds(config.traffic.store_period_s), .link = h->federation_link_options(),
+                                            .store_period = from_seconds(config.traffic.store_period_s),
+                                            .history_days = config.traffic.history_days,
+                                            .refit_period = from_seconds(config.traffic.refit_period_h * 3600.0), .link = h->federation_link_options(),
                                             .on_sky = [c = h->clouds_.get()](const SkyObservation& o) { c->on_sky(o); },
                                             .on_window =
                                                 [raw = h.get()](const SegmentObservation& o) {
@@ -569,7 +571,11 @@ nlohmann::json HubRunner::federation_json() const {
     return json{{"role", "district"}, {"district", config_.federation.district}, {"segments", graph_.segments().size()},
                 {"windows_with_city", s.windows_with_city}, {"windows_alone", s.windows_alone}, {"replays", s.replays},
                 {"windows_replayed", s.windows_replayed}, {"border_windows", s.border_windows},
-                {"objects_forwarded", s.objects_forwarded}};
+                {"objects_forwarded", s.objects_forwarded},
+                {"city_params_fitted", [&] {
+                   const auto t = district_->city_fit();
+                   return t ? json(t->iso8601()) : json(nullptr);
+                 }()}};
   }
   json ds = json::array();
   for (const federation::DistrictStatus& d : city_->districts()) {

@@ -141,9 +141,49 @@ void CityTraffic::stop() {
 
 bool CityTraffic::live(const District& d, MonoTime now) const { return d.last_heard && now - *d.last_heard < options_.stale_after; }
 
+void CityTraffic::refit(UtcTime now) {
+  // The whole city's topology over the city's store: what one hub over every camera fits.
+  const infer::RoadTopology topo = infer::RoadTopology::from_graph(graph_);
+  infer::FitReport report;
+  auto params = fit_from_store(topo, store_, now, options_.history_days, &report);
+  if (!params) {
+    log_->warn("traffic model not fitted: {}", params.error().message);
+    return;
+  }
+  std::map<std::string, fed::DistrictParams> records;
+  for (const auto& [name, d] : districts_) {  // the names and shares never change after open
+    const RoadGraph& share = d.graph;
+    records[name] = params_record(name, now, *params, topo, [&share](const std::string& id) { return share.find(id) != nullptr; });
+  }
+  for (const auto& [name, r] : records) {
+    if (auto st = link_->publish(r); !st) log_->warn("model parameters for district {} not sent: {}", name, st.error().message);
+  }
+  log_->info("traffic model for the city's {} segments: {}; sent to {} districts", topo.size(), report.summary(), records.size());
+  std::lock_guard lock(mu_);
+  params_ = std::move(records);
+  fit_report_ = report;
+}
+
+infer::RoadModelParams CityTraffic::stand_in_params(const std::string& district, const RoadGraph& share) const {
+  auto it = params_.find(district);
+  return it == params_.end() ? infer::RoadModelParams{} : params_of(it->second, infer::RoadTopology::from_graph(share));
+}
+
+infer::FitReport CityTraffic::last_fit() const {
+  std::lock_guard lock(mu_);
+  return fit_report_;
+}
+
 void CityTraffic::loop() {
   std::unique_lock lock(mu_);
   while (!stopping_) {
+    if (!last_fit_ || clock_.mono_now() - *last_fit_ >= options_.refit_period) {
+      last_fit_ = clock_.mono_now();
+      lock.unlock();
+      refit(clock_.utc_now());
+      lock.lock();
+      continue;
+    }
     step(clock_.mono_now());
     if (dirty_) rebuild();
     cv_.wait_for(lock, std::chrono::milliseconds(100));
@@ -223,7 +263,7 @@ void CityTraffic::solve(UtcTime t, Window& w) {
       continue;
     }
     if (!d.estimator) {
-      auto e = infer::DistrictEstimator::create(d.graph, name, infer::RoadModelParams{});
+      auto e = infer::DistrictEstimator::create(d.graph, name, stand_in_params(name, d.graph));
       if (!e) {
         log_->error("window {}: no stand-in for district {}: {}", t.iso8601(), name, e.error().message);
         continue;

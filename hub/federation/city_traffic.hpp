@@ -30,6 +30,10 @@ struct CityTrafficOptions {
   Duration timeout = std::chrono::seconds(10);
   Duration stale_after = std::chrono::seconds(5);
   Duration store_period = std::chrono::seconds(60);
+  // The model's parameters: fitted from the city's store (every district's windows) at start
+  // and every refit period, and sent to each district for its share.
+  double history_days = 7;
+  Duration refit_period = std::chrono::hours(24);
   dds::LinkOptions link;
   std::function<void(const SkyObservation&)> on_sky;  // the districts' sky windows (the city's cloud field)
   std::function<void(const SegmentObservation&)> on_window;  // the districts' segment windows (the city's store and live map)
@@ -61,7 +65,7 @@ class CityTraffic final : public TrafficSource {
   Status start();
   void stop();
   std::shared_ptr<const TrafficSnapshot> latest() const override;
-  infer::FitReport last_fit() const override { return {}; }
+  infer::FitReport last_fit() const override;
   std::vector<DistrictStatus> districts() const;
   CityStats stats() const;
 
@@ -88,6 +92,8 @@ class CityTraffic final : public TrafficSource {
   bool live(const District& d, MonoTime now) const;
   void solve(UtcTime t, Window& w);                               // under mu_
   void rebuild();                                                 // under mu_
+  void refit(UtcTime now);                                        // without mu_
+  infer::RoadModelParams stand_in_params(const std::string& district, const RoadGraph& share) const;  // under mu_
   CityTrafficOptions options_;
   const RoadGraph& graph_;
   Store& store_;
@@ -103,6 +109,9 @@ class CityTraffic final : public TrafficSource {
   std::vector<std::string> owner_;      // in ids_' order
   std::shared_ptr<const TrafficSnapshot> snapshot_;
   std::optional<UtcTime> last_stored_;
+  std::optional<MonoTime> last_fit_;
+  infer::FitReport fit_report_;
+  std::map<std::string, livemap::federation::DistrictParams> params_;  // by district, as sent
   CityStats stats_;
   std::thread thread_;
 };

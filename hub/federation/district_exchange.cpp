@@ -40,6 +40,11 @@ Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchang
              }
              raw->cv_.notify_all();
            },
+       .on_params =
+           [raw](const fed::DistrictParams& p) {
+             std::lock_guard lock(raw->mu_);
+             if (!raw->params_ || raw->params_->t_fit < p.t_fit) raw->params_ = p;
+           },
        .on_window = !x->options_.on_border_window ? std::function<void(const SegmentObservation&)>()
                                                   : [raw](const SegmentObservation& o) {
                                                       if (!raw->options_.on_border_window(o)) return;
@@ -204,6 +209,17 @@ namespace livemap::hub::federation {
 
 // A fused object as one track of its district: what the city's live map fuses with the
 // neighbouring districts' tracks where cameras on both sides of a border see one object.
+std::optional<UtcTime> DistrictExchange::city_fit() const {
+  std::lock_guard lock(mu_);
+  return params_ ? std::optional<UtcTime>(params_->t_fit) : std::nullopt;
+}
+
+std::optional<infer::RoadModelParams> DistrictExchange::city_params(const infer::RoadTopology& topo) const {
+  std::lock_guard lock(mu_);
+  if (!params_) return std::nullopt;
+  return params_of(*params_, topo);
+}
+
 ObjectState district_track(const std::string& district, const fusion::FusedObject& f) {
   ObjectState s;
   s.camera_id = district;

@@ -50,6 +50,8 @@ class DistrictExchange final : public WindowExchange {
   std::optional<infer::WindowPrior> prior(UtcTime t, const infer::MeasurementSums& sums) override;
   std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> beliefs(UtcTime t, const infer::DistrictSchur& schur) override;
   void published(const TrafficSnapshot& snapshot, const infer::DistrictEvidence& evidence, bool with_city) override;
+  std::optional<UtcTime> city_fit() const override;
+  std::optional<infer::RoadModelParams> city_params(const infer::RoadTopology& topo) const override;
   DistrictExchangeStats stats() const;
   // A sky camera's window this district accepted: forwarded for the city's cloud field.
   void forward(const SkyObservation& o);
@@ -76,6 +78,7 @@ class DistrictExchange final : public WindowExchange {
   std::condition_variable cv_;
   std::map<int64_t, livemap::federation::WindowPrior> priors_;       // by window end (ms)
   std::map<int64_t, livemap::federation::SeparatorBelief> beliefs_;
+  std::optional<livemap::federation::DistrictParams> params_;        // the city's latest fit for this district
   bool stopping_ = false;
   std::atomic<int64_t> last_window_ms_{0};
   std::atomic<int64_t> last_contact_ms_{0};  // the city's last answer (a prior or a belief), ms

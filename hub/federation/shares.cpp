@@ -1,5 +1,6 @@
 #include "hub/federation/shares.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -91,6 +92,59 @@ std::pair<infer::SeparatorBelief, infer::SeparatorBelief> from_belief(const fed:
   flow.cov = from_upper_triangle(b.flow_cov, n);
   speed.cov = from_upper_triangle(b.speed_cov, n);
   return {std::move(flow), std::move(speed)};
+}
+
+static_assert(fed::kProfileBins == infer::kProfileBins);
+
+fed::DistrictParams params_record(const std::string& district, UtcTime t_fit, const infer::RoadModelParams& p, const infer::RoadTopology& topo,
+                                  const std::function<bool(const std::string&)>& in_share) {
+  fed::DistrictParams r{.district_id = district, .t_fit = t_fit, .flow_sd_vph_per_sqrt_km = p.flow_sd_vph_per_sqrt_km,
+                        .speed_sd_mps_per_sqrt_km = p.speed_sd_mps_per_sqrt_km, .flow_rw_sd_vph_per_sqrt_h = p.flow_rw_sd_vph_per_sqrt_h,
+                        .speed_rw_sd_mps_per_sqrt_h = p.speed_rw_sd_mps_per_sqrt_h, .prior_flow_vph = p.prior_flow_vph,
+                        .prior_flow_sd_vph = p.prior_flow_sd_vph, .prior_speed_mps = p.prior_speed_mps, .prior_speed_sd_mps = p.prior_speed_sd_mps,
+                        .profile_sd_scale = p.profile_sd_scale};
+  auto id_of = [&](int s) -> const std::string& { return topo.ids[static_cast<std::size_t>(s)]; };
+  for (const auto& [s, share] : p.split) {
+    if (in_share(id_of(s))) r.split.emplace_back(id_of(s), share);
+  }
+  for (auto [from, to] : {std::pair{&p.flow_profile, &r.flow_profile}, std::pair{&p.speed_profile, &r.speed_profile}}) {
+    for (const auto& [s, pr] : *from) {
+      if (!in_share(id_of(s))) continue;
+      fed::SegmentProfile out{.segment_id = id_of(s)};
+      std::copy(pr.mean.begin(), pr.mean.end(), out.mean.begin());
+      std::copy(pr.sd.begin(), pr.sd.end(), out.sd.begin());
+      for (int b = 0; b < infer::kProfileBins; ++b) out.n[static_cast<std::size_t>(b)] = static_cast<uint32_t>(std::max(pr.n[static_cast<std::size_t>(b)], 0));
+      to->push_back(std::move(out));
+    }
+  }
+  return r;
+}
+
+infer::RoadModelParams params_of(const fed::DistrictParams& r, const infer::RoadTopology& topo) {
+  infer::RoadModelParams p;
+  p.flow_sd_vph_per_sqrt_km = r.flow_sd_vph_per_sqrt_km;
+  p.speed_sd_mps_per_sqrt_km = r.speed_sd_mps_per_sqrt_km;
+  p.flow_rw_sd_vph_per_sqrt_h = r.flow_rw_sd_vph_per_sqrt_h;
+  p.speed_rw_sd_mps_per_sqrt_h = r.speed_rw_sd_mps_per_sqrt_h;
+  p.prior_flow_vph = r.prior_flow_vph;
+  p.prior_flow_sd_vph = r.prior_flow_sd_vph;
+  p.prior_speed_mps = r.prior_speed_mps;
+  p.prior_speed_sd_mps = r.prior_speed_sd_mps;
+  p.profile_sd_scale = r.profile_sd_scale;
+  for (const auto& [id, share] : r.split) {
+    if (const int s = topo.find(id); s >= 0) p.split[s] = share;
+  }
+  for (auto [from, to] : {std::pair{&r.flow_profile, &p.flow_profile}, std::pair{&r.speed_profile, &p.speed_profile}}) {
+    for (const fed::SegmentProfile& in : *from) {
+      const int s = topo.find(in.segment_id);
+      if (s < 0) continue;
+      infer::Profile& pr = (*to)[s];
+      std::copy(in.mean.begin(), in.mean.end(), pr.mean.begin());
+      std::copy(in.sd.begin(), in.sd.end(), pr.sd.begin());
+      for (int b = 0; b < infer::kProfileBins; ++b) pr.n[static_cast<std::size_t>(b)] = static_cast<int>(in.n[static_cast<std::size_t>(b)]);
+    }
+  }
+  return p;
 }
 
 }  // namespace livemap::hub::federation

@@ -32,21 +32,28 @@ TrafficService::TrafficService(config::TrafficConfig config, const RoadGraph& gr
 
 TrafficService::~TrafficService() { stop(); }
 
-Status TrafficService::fit(UtcTime now) {
+Result<infer::RoadModelParams> fit_from_store(const infer::RoadTopology& topo, Store& store, UtcTime now, double history_days,
+                                              infer::FitReport* report) {
   std::vector<infer::HistoryPoint> history;
-  const UtcTime from = now - from_seconds(config_.history_days * 86400.0);
-  for (int s = 0; s < topo_.size(); ++s) {
-    auto points = store_.segment_series(topo_.ids[static_cast<std::size_t>(s)], from, now, SeriesSource::kRollup15m,
-                                        std::chrono::minutes(15), 100'000);
-    if (!points) return std::move(points).error().with_context("traffic history of " + topo_.ids[static_cast<std::size_t>(s)]);
+  const UtcTime from = now - from_seconds(history_days * 86400.0);
+  for (int s = 0; s < topo.size(); ++s) {
+    auto points = store.segment_series(topo.ids[static_cast<std::size_t>(s)], from, now, SeriesSource::kRollup15m,
+                                       std::chrono::minutes(15), 100'000);
+    if (!points) return std::move(points).error().with_context("traffic history of " + topo.ids[static_cast<std::size_t>(s)]);
     for (const SegmentPoint& p : *points) {
       infer::HistoryPoint h{s, p.t, p.flow_vph, std::nullopt};
       if (p.samples > 0) h.speed_mps = p.speed_mean_mps;
       history.push_back(h);
     }
   }
+  return infer::fit_road_model(topo, history, infer::RoadModelParams{}, std::chrono::minutes(15), report);
+}
+
+Status TrafficService::fit(UtcTime now) {
   infer::FitReport report;
-  auto params = infer::fit_road_model(topo_, history, infer::RoadModelParams{}, std::chrono::minutes(15), &report);
+  auto fitted = fit_from_store(topo_, store_, now, config_.history_days, &report);
+  if (!fitted) return std::move(fitted).error();
+  infer::RoadModelParams params = std::move(*fitted);
   // A district solves with its district estimator only; a hub on its own with the whole one.
   if (!district_.empty()) {
     auto d = infer::DistrictEstimator::create(graph_, district_, std::move(params));
@@ -64,6 +71,20 @@ Status TrafficService::fit(UtcTime now) {
   return ok();
 }
 
+Status TrafficService::adopt_city_params() {
+  const auto t = exchange_->city_fit();
+  if (!t || (city_fit_used_ && *city_fit_used_ == *t)) return ok();
+  auto params = exchange_->city_params(topo_);
+  if (!params) return ok();
+  // As a refit: the filters start again, as the single hub's do when it refits.
+  auto d = infer::DistrictEstimator::create(graph_, district_, std::move(*params));
+  if (!d) return std::move(d).error();
+  district_estimator_ = std::make_unique<infer::DistrictEstimator>(std::move(*d));
+  city_fit_used_ = *t;
+  log_->info("traffic model of district {}: the city's parameters, fitted at {}", district_, t->iso8601());
+  return ok();
+}
+
 Status TrafficService::update(UtcTime now) {
   if (topo_.size() == 0) return ok();
   if (!district_.empty()) {
@@ -72,8 +93,11 @@ Status TrafficService::update(UtcTime now) {
     const auto period = from_seconds(config_.update_period_s);
     now = next_traffic_update(now - period, period, from_seconds(std::min(config_.update_grace_s, config_.update_period_s * 0.9)));
   }
+  if (exchange_) {
+    if (auto st = adopt_city_params(); !st) log_->warn("model parameters from the city not used: {}", st.error().message);
+  }
   const auto refit = from_seconds(config_.refit_period_h * 3600.0);
-  if ((!estimator_ && !district_estimator_) || (last_fit_ && now - *last_fit_ >= refit)) {
+  if ((!estimator_ && !district_estimator_) || (last_fit_ && now - *last_fit_ >= refit && !city_fit_used_)) {
     if (auto st = fit(now); !st) return st;
   }
   const auto max_age = from_seconds(config_.max_observation_age_s);

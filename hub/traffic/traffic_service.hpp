@@ -51,7 +51,16 @@ class WindowExchange {
   virtual std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> beliefs(UtcTime t, const infer::DistrictSchur& schur) = 0;
   // The window's result, and whether it was solved with the city (false: alone).
   virtual void published(const TrafficSnapshot& snapshot, const infer::DistrictEvidence& evidence, bool with_city) = 0;
+  // When the city last fitted the model's parameters (nullopt: none heard yet), and those
+  // parameters on the district's topology.
+  virtual std::optional<UtcTime> city_fit() const = 0;
+  virtual std::optional<infer::RoadModelParams> city_params(const infer::RoadTopology& topo) const = 0;
 };
+
+// The model's parameters learned from the store's 15-minute rollups of the last
+// `history_days` (hub/infer's fit_road_model over the topology's segments).
+Result<infer::RoadModelParams> fit_from_store(const infer::RoadTopology& topo, Store& store, UtcTime now, double history_days,
+                                              infer::FitReport* report = nullptr);
 
 // When the update after `now` runs: `grace` after the next multiple of `period` (UTC).
 UtcTime next_traffic_update(UtcTime now, Duration period, Duration grace);
@@ -67,6 +76,9 @@ class TrafficService final : public TrafficSource {
   ~TrafficService();
   // Learns the parameters from the store's history.
   Status fit(UtcTime now);
+  // A district: solves with the parameters the city fitted over the whole city, once they
+  // arrive and whenever the city refits (the district's own fit is the fallback until then).
+  Status adopt_city_params();
   // One inference window at `now`; stores it when traffic.store_period_s has passed.
   Status update(UtcTime now);
   void start();
@@ -94,6 +106,7 @@ class TrafficService final : public TrafficSource {
   std::shared_ptr<const TrafficSnapshot> snapshot_;
   infer::FitReport fit_report_;
   std::optional<UtcTime> last_fit_, last_stored_;
+  std::optional<UtcTime> city_fit_used_;  // a district: the city's fit it solves with
   std::map<int, UtcTime> used_window_end_, used_updated_;  // per segment: the live state last given to the filter
   std::condition_variable wake_;
   bool stopping_ = false;

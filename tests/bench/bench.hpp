@@ -279,6 +279,7 @@ struct FederationOptions {
   int cameras_per_district = 2;
   int observed_per_camera = 40;   // segments each camera measures (its district's own)
   int border_segments = 8;        // per district, a border camera's segments owned by a neighbour (0: none)
+  double history_days = 2;        // of 15-minute windows in every hub's store before start (0: none)
   int windows = 4;                // compared windows
   int outage_windows = 4;         // windows while one district is down
   double period_s = 10;           // traffic.update_period_s of every hub

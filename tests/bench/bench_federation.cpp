@@ -24,6 +24,7 @@
 #include "common/dds/link.hpp"
 #include "hub/api/api.hpp"
 #include "hub/graph/road_graph.hpp"
+#include "hub/store/store.hpp"
 #include "tests/bench/bench.hpp"
 #include "tests/support/records.hpp"
 #include "tests/support/support.hpp"
@@ -176,6 +177,69 @@ int run_federation(const FederationOptions& o) {
                                          names[static_cast<std::size_t>(d)], fed_domain, timeout));
   }
   add_hub("single", single_domain, camera_list(-1));
+  // History: --history-days of 15-minute windows of every camera's segments (a daily profile
+  // with noise), in the store of every hub that would have received them: each district its
+  // own cameras', the city (forwarded) and the single hub all. Every hub fits the model from it
+  // at start, so the comparison below holds for fitted parameters, not only the defaults: the
+  // districts must solve with the city's fit, the single hub's over the same history.
+  if (o.history_days > 0) {
+    const int64_t bin_ms = 15 * 60 * 1000;
+    const int64_t end_ms = static_cast<int64_t>(wall_s() * 1000) / bin_ms * bin_ms - bin_ms;
+    const int64_t n_bins = static_cast<int64_t>(o.history_days * 96);
+    std::vector<std::vector<SegmentObservation>> history(cams.size());
+    std::mt19937 hrng(29);
+    std::normal_distribution<double> noise(0, 1);
+    for (std::size_t c = 0; c < cams.size(); ++c) {
+      uint64_t seq = 0;
+      for (const std::string& seg : cams[c].segments) {
+        const double level = std::uniform_real_distribution<double>(200, 900)(hrng);
+        for (int64_t k = n_bins; k >= 1; --k) {
+          const int64_t start = end_ms - k * bin_ms;
+          const double day = std::sin(M_PI * static_cast<double>((start / bin_ms) % 96) / 96.0);
+          const double f = std::max(20.0, level * (0.3 + day * day) + 60 * noise(hrng));
+          const double v = std::clamp(13.0 - 6 * day * day + noise(hrng), 2.0, 20.0);
+          const auto n = static_cast<uint32_t>(std::max(1L, std::lround(f / 4)));
+          history[c].push_back(test::segment_observation(
+              cams[c].id, ++seq, seg, UtcTime::from_ms(start),
+              test::SegmentSpec{.flow_vph = f, .speed_mps = v, .speed_sd_mps = 1.5, .count = n, .window = std::chrono::minutes(15)}));
+        }
+      }
+      cams[c].seq_district = cams[c].seq_single = seq;
+    }
+    SystemClock clock;
+    for (std::size_t h = 0; h < hubs.size(); ++h) {
+      auto store = hub::open_sqlite_store({.path = dir / (hubs[h].name + ".sqlite3")}, clock);
+      if (!store) {
+        std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), store.error().message.c_str());
+        return 1;
+      }
+      if (auto st = (*store)->start(); !st) {
+        std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), st.error().message.c_str());
+        return 1;
+      }
+      const bool all = h == 0 || h + 1 == hubs.size();  // the city and the single hub
+      for (std::size_t c = 0; c < cams.size(); ++c) {
+        if (!all && cams[c].district != static_cast<int>(h) - 1) continue;
+        for (const SegmentObservation& r : history[c]) {
+          Status st{};
+          for (int attempt = 0; attempt < 1000; ++attempt) {  // back-pressure: the store's queue is bounded
+            st = (*store)->put(r, hub::Receipt(UtcTime::from_ms(static_cast<int64_t>(wall_s() * 1000))));
+            if (st) break;
+            std::this_thread::sleep_for(5ms);
+          }
+          if (!st) {
+            std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), st.error().message.c_str());
+            return 1;
+          }
+        }
+      }
+      if (auto st = (*store)->flush(); !st) {
+        std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), st.error().message.c_str());
+        return 1;
+      }
+      (*store)->stop();
+    }
+  }
   for (Hub& h : hubs) {
     if (!h.start()) return 1;
   }
@@ -301,6 +365,24 @@ int run_federation(const FederationOptions& o) {
     dist_ms[hubs[h].name] = t.is_object() ? t.value("update_ms", 0.0) : 0.0;
   }
   report["district_update_ms"] = dist_ms;
+  // The model both solved with: fitted from the seeded history by the single hub, and by the
+  // city, whose fit every district took.
+  if (both) {
+    report["single_model"] = single_t.value("model", json());
+    report["city_model"] = city_t.value("model", json());
+  }
+  int districts_on_city_params = 0;
+  for (std::size_t h = 1; h + 1 < hubs.size(); ++h) districts_on_city_params += hubs[h].get("/api/v1/federation").value("city_params_fitted", json()).is_string();
+  report["districts_on_city_params"] = districts_on_city_params;
+  if (o.history_days > 0) {
+    const int profiles = report.value("single_model", json::object()).value("segments_with_profile", 0);
+    if (profiles == 0 || report.value("city_model", json::object()).value("segments_with_profile", -1) != profiles ||
+        districts_on_city_params != static_cast<int>(names.size())) {
+      std::fprintf(stderr, "federation: the model was not fitted from the history alike (single %s, city %s, %d districts on the city's)\n",
+                   report.value("single_model", json()).dump().c_str(), report.value("city_model", json()).dump().c_str(), districts_on_city_params);
+      ok = false;
+    }
+  }
   // The border cameras' windows each owner took from its neighbours.
   uint64_t border_windows = 0;
   for (std::size_t h = 1; h + 1 < hubs.size(); ++h) border_windows += hubs[h].get("/api/v1/federation").value("border_windows", uint64_t{0});
@@ -473,7 +555,7 @@ int run_federation(const FederationOptions& o) {
   for (auto& [c, r] : held) (void)c->to_district->publish(r);
   const Camera* down_cam = nullptr;
   for (const Camera& c : cams) {
-    if (c.district == down && !c.segments.empty()) down_cam = &c;
+    if (c.district == down && !c.segments.empty() && c.id.find("-border") == std::string::npos) down_cam = &c;
   }
   int late_at_city = 0;
   if (down_cam) {
@@ -511,8 +593,8 @@ int run_federation(const FederationOptions& o) {
   // the city last answered, so the city's store has those of its own outage too.
   {
     const Camera* cam = nullptr;
-    for (const Camera& c : cams) {
-      if (c.district != down && !c.segments.empty()) cam = &c;
+    for (const Camera& c : cams) {  // a camera of its own district's segments: the only one on its first
+      if (c.district != down && !c.segments.empty() && c.id.find("-border") == std::string::npos) cam = &c;
     }
     city.process->signal(SIGKILL);
     (void)city.process->wait(10s);

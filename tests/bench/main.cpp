@@ -154,6 +154,7 @@ int main(int argc, char** argv) {
   federation->add_option("--cameras-per-district", fo.cameras_per_district, "Simulated cameras per district")->check(CLI::Range(1, 100));
   federation->add_option("--observed-per-camera", fo.observed_per_camera, "Segments each camera measures")->check(CLI::Range(1, 1000));
   federation->add_option("--border-segments", fo.border_segments, "Per district, segments a border camera measures across the border (0: none)")->check(CLI::Range(0, 1000));
+  federation->add_option("--history-days", fo.history_days, "Days of 15-minute history in every hub's store before start (0: none)")->check(CLI::Range(0.0, 30.0));
   federation->add_option("--windows", fo.windows, "Windows before the comparison")->check(CLI::Range(1, 1000));
   federation->add_option("--outage-windows", fo.outage_windows, "Windows while a district is down")->check(CLI::Range(2, 1000));
   federation->add_option("--period", fo.period_s, "Every hub's traffic update period (s)")->check(CLI::Range(1.0, 3600.0));
