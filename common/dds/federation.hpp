@@ -24,6 +24,12 @@ inline constexpr const char* kTopicWindowPrior = "livemap_WindowPrior";
 inline constexpr const char* kTopicSeparatorShare = "livemap_SeparatorShare";
 inline constexpr const char* kTopicSeparatorBelief = "livemap_SeparatorBelief";
 inline constexpr const char* kTopicDistrictParams = "livemap_DistrictParams";
+// Every topic of the partition "city": the federation's own and the edge records a district
+// forwards. A hub identity's permissions grant exactly these (edge/provision/site_ca.cpp).
+inline constexpr const char* kFederationTopics[] = {kTopicDistrictHealth,   kTopicDistrictTraffic,   kTopicWindowSums,
+                                                    kTopicWindowPrior,      kTopicSeparatorShare,    kTopicSeparatorBelief,
+                                                    kTopicDistrictParams,   kTopicSegmentObservation, kTopicSkyObservation,
+                                                    kTopicObjectState};
 
 struct DistrictHandlers {
   std::function<void(const federation::WindowPrior&)> on_prior;

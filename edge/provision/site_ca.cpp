@@ -39,11 +39,6 @@ using Pkcs7Ptr = std::unique_ptr<PKCS7, Deleter<PKCS7, PKCS7_free>>;
 // The edge topics (what a unit publishes) and the ack topic, as on the wire.
 const char* const kEdgeTopics[] = {dds::kTopicObjectState, dds::kTopicSegmentObservation, dds::kTopicSkyObservation,
                                    dds::kTopicMovableObjectEvent, dds::kTopicEdgeHealth, dds::kTopicCameraInfo};
-// What hubs exchange in the federation's partition (district and city hubs alike): the
-// federation's own topics and the edge records a district forwards.
-const char* const kFederationTopics[] = {dds::kTopicDistrictHealth,  dds::kTopicDistrictTraffic,  dds::kTopicWindowSums,
-                                         dds::kTopicWindowPrior,     dds::kTopicSeparatorShare,   dds::kTopicSeparatorBelief,
-                                         dds::kTopicSegmentObservation, dds::kTopicSkyObservation, dds::kTopicObjectState};
 
 Error ssl_error(const std::string& what) {
   std::string detail;
@@ -305,7 +300,7 @@ std::string permissions_xml(const std::string& subject, bool hub, const std::str
                         dds::kAckPartition);
   // A hub is also a district or city hub of a federation: it may publish and read the
   // federation's topics in its partition. A unit may not.
-  const std::string fed_topics = topics(kFederationTopics);
+  const std::string fed_topics = topics(dds::kFederationTopics);
   const std::string federation =
       hub ? fmt::format("\n      <allow_rule>\n        <domains><id_range><min>0</min><max>230</max></id_range></domains>\n"
                         "        <publish>{0}<partitions><partition>{1}</partition></partitions></publish>\n"
