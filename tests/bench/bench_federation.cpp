@@ -559,13 +559,22 @@ int run_federation(const FederationOptions& o) {
   }
   int late_at_city = 0;
   if (down_cam) {
-    const auto from = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(first_outage) * o.period_s - window_s) * 1000)));
-    const auto to = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(last_outage) * o.period_s - window_s) * 1000)));
-    const std::string target = "/api/v1/segments/" + down_cam->segments.front() + "/history?step=raw&from=" + std::to_string(from.ms()) +
-                               "&to=" + std::to_string(to.ms() + 1);
+    // Every outage window's start must be among the points of one of its segments: the
+    // distinct starts (a border camera's windows on the same segment add points of their own).
+    std::set<int64_t> expected;
+    for (int64_t w = first_outage; w <= last_outage; ++w) {
+      expected.insert(std::llround((static_cast<double>(w) * o.period_s - window_s) * 1000));
+    }
+    const std::string target = "/api/v1/segments/" + down_cam->segments.front() + "/history?step=raw&from=" +
+                               std::to_string(*expected.begin()) + "&to=" + std::to_string(*expected.rbegin() + 1);
     (void)test::eventually([&] {
       const json h = city.get(target);
-      late_at_city = h.is_object() ? static_cast<int>(h["points"].size()) : 0;
+      if (!h.is_object() || !h.contains("points")) return false;
+      std::set<int64_t> seen;
+      for (const auto& p : h["points"]) {
+        if (expected.count(p.value("t_ms", int64_t{-1}))) seen.insert(p["t_ms"].get<int64_t>());
+      }
+      late_at_city = static_cast<int>(seen.size());
       return late_at_city >= o.outage_windows;
     }, 20s);
   }
@@ -610,13 +619,20 @@ int run_federation(const FederationOptions& o) {
     if (!city.start()) return 1;
     int replayed = 0;
     if (cam) {
-      const auto from = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(first_city_outage) * o.period_s - window_s) * 1000)));
-      const auto to = UtcTime::from_ms(static_cast<int64_t>(std::llround((static_cast<double>(last_city_outage) * o.period_s - window_s) * 1000)));
-      const std::string target = "/api/v1/segments/" + cam->segments.front() + "/history?step=raw&from=" + std::to_string(from.ms()) +
-                                 "&to=" + std::to_string(to.ms() + 1);
+      std::set<int64_t> expected;
+      for (int64_t w = first_city_outage; w <= last_city_outage; ++w) {
+        expected.insert(std::llround((static_cast<double>(w) * o.period_s - window_s) * 1000));
+      }
+      const std::string target = "/api/v1/segments/" + cam->segments.front() + "/history?step=raw&from=" +
+                                 std::to_string(*expected.begin()) + "&to=" + std::to_string(*expected.rbegin() + 1);
       (void)test::eventually([&] {
         const json h = city.get(target);
-        replayed = h.is_object() ? static_cast<int>(h["points"].size()) : 0;
+        if (!h.is_object() || !h.contains("points")) return false;
+        std::set<int64_t> seen;
+        for (const auto& p : h["points"]) {
+          if (expected.count(p.value("t_ms", int64_t{-1}))) seen.insert(p["t_ms"].get<int64_t>());
+        }
+        replayed = static_cast<int>(seen.size());
         return replayed >= kCityOutageWindows;
       }, 30s);
     }
