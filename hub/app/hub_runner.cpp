@@ -575,6 +575,10 @@ nlohmann::json HubRunner::federation_json() const {
                 {"city_params_fitted", [&] {
                    const auto t = district_->city_fit();
                    return t ? json(t->iso8601()) : json(nullptr);
+                 }()},
+                {"city_params_used", [&] {
+                   const auto t = traffic_ ? traffic_->city_fit_used() : std::nullopt;
+                   return t ? json(t->iso8601()) : json(nullptr);
                  }()}};
   }
   json ds = json::array();

@@ -80,9 +80,17 @@ Status TrafficService::adopt_city_params() {
   auto d = infer::DistrictEstimator::create(graph_, district_, std::move(*params));
   if (!d) return std::move(d).error();
   district_estimator_ = std::make_unique<infer::DistrictEstimator>(std::move(*d));
-  city_fit_used_ = *t;
+  {
+    std::lock_guard lock(mu_);
+    city_fit_used_ = *t;
+  }
   log_->info("traffic model of district {}: the city's parameters, fitted at {}", district_, t->iso8601());
   return ok();
+}
+
+std::optional<UtcTime> TrafficService::city_fit_used() const {
+  std::lock_guard lock(mu_);
+  return city_fit_used_;
 }
 
 Status TrafficService::update(UtcTime now) {

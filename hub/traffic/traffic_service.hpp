@@ -79,6 +79,9 @@ class TrafficService final : public TrafficSource {
   // A district: solves with the parameters the city fitted over the whole city, once they
   // arrive and whenever the city refits (the district's own fit is the fallback until then).
   Status adopt_city_params();
+  // A district: the city's fit its traffic model solves with since its last update (empty
+  // while it still solves with its own fit).
+  std::optional<UtcTime> city_fit_used() const;
   // One inference window at `now`; stores it when traffic.store_period_s has passed.
   Status update(UtcTime now);
   void start();

@@ -207,17 +207,12 @@ int run_federation(const FederationOptions& o) {
       cams[c].seq_district = cams[c].seq_single = seq;
     }
     SystemClock clock;
-    for (std::size_t h = 0; h < hubs.size(); ++h) {
+    // One hub's store: its cameras' history (every camera's for the city and the single hub).
+    auto seed = [&](std::size_t h) -> Status {
       auto store = hub::open_sqlite_store({.path = dir / (hubs[h].name + ".sqlite3")}, clock);
-      if (!store) {
-        std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), store.error().message.c_str());
-        return 1;
-      }
-      if (auto st = (*store)->start(); !st) {
-        std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), st.error().message.c_str());
-        return 1;
-      }
-      const bool all = h == 0 || h + 1 == hubs.size();  // the city and the single hub
+      if (!store) return std::move(store).error();
+      if (auto st = (*store)->start(); !st) return st;
+      const bool all = h == 0 || h + 1 == hubs.size();
       for (std::size_t c = 0; c < cams.size(); ++c) {
         if (!all && cams[c].district != static_cast<int>(h) - 1) continue;
         for (const SegmentObservation& r : history[c]) {
@@ -227,17 +222,18 @@ int run_federation(const FederationOptions& o) {
             if (st) break;
             std::this_thread::sleep_for(5ms);
           }
-          if (!st) {
-            std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), st.error().message.c_str());
-            return 1;
-          }
+          if (!st) return st;
         }
       }
-      if (auto st = (*store)->flush(); !st) {
+      auto st = (*store)->flush();
+      (*store)->stop();
+      return st;
+    };
+    for (std::size_t h = 0; h < hubs.size(); ++h) {
+      if (auto st = seed(h); !st) {
         std::fprintf(stderr, "federation: history for %s: %s\n", hubs[h].name.c_str(), st.error().message.c_str());
         return 1;
       }
-      (*store)->stop();
     }
   }
   for (Hub& h : hubs) {
@@ -263,6 +259,27 @@ int run_federation(const FederationOptions& o) {
     std::fprintf(stderr, "federation: the cameras' links did not match their hubs\n");
     return 1;
   }
+  // The federation solves what one hub solves once every district is on the city's model: a
+  // district that took it after the windows began restarted its filters where the single hub's
+  // kept going. On a loaded machine a district may discover the city a few windows late.
+  const double params_wait_t0 = wall_s();
+  if (!test::eventually([&] {
+        for (std::size_t h = 1; h + 1 < hubs.size(); ++h) {
+          if (!hubs[h].get("/api/v1/federation").value("city_params_used", json()).is_string()) return false;
+        }
+        return true;
+      }, std::chrono::milliseconds(static_cast<int64_t>(std::max(60.0, 6 * o.period_s) * 1000)))) {
+    std::fprintf(stderr, "federation: not every district took the city's model parameters\n");
+    return 1;
+  }
+  const double params_wait_s = wall_s() - params_wait_t0;
+  // Windows a district solved without the city's separator belief while the compared windows ran.
+  auto windows_alone = [&] {
+    json a = json::object();
+    for (std::size_t h = 1; h + 1 < hubs.size(); ++h) a[hubs[h].name] = hubs[h].get("/api/v1/federation").value("windows_alone", -1);
+    return a;
+  };
+  const json alone_before = windows_alone();
   std::uniform_real_distribution<double> flow(100, 1500);
   std::uniform_real_distribution<double> speed(3, 15);
   // A window ending at k·P for every camera not in `down`, to both hubs; sent a little after
@@ -312,7 +329,13 @@ int run_federation(const FederationOptions& o) {
                  std::set<std::string> all;
                  for (const Camera& c : cams) all.insert(c.segments.begin(), c.segments.end());
                  return all.size();
-               }()}, {"windows", o.windows}, {"period_s", o.period_s}};
+               }()}, {"windows", o.windows}, {"period_s", o.period_s}, {"params_wait_s", params_wait_s}};
+  {
+    const json alone_after = windows_alone();
+    int alone = 0;
+    for (const auto& [name, n] : alone_after.items()) alone += n.get<int>() - alone_before.value(name, 0);
+    report["windows_alone_compared"] = alone;
+  }
   bool ok = both;
   if (both) {
     std::map<std::string, json> ref;
@@ -337,7 +360,11 @@ int run_federation(const FederationOptions& o) {
         const double a = s[keys[q]].get<double>(), b = it->second[keys[q]].get<double>();
         const double err = std::fabs(a - b);
         worst[q] = std::max(worst[q], err / std::max(std::fabs(b), 1e-9));
-        if (err > tol[q] * std::fabs(b) + unit[q]) ++violations;
+        if (err > tol[q] * std::fabs(b) + unit[q]) {
+          if (++violations <= 5) {
+            std::fprintf(stderr, "federation: segment %s %s: city %g, single hub %g\n", s["id"].get<std::string>().c_str(), keys[q], a, b);
+          }
+        }
       }
     }
     missing += static_cast<int>(ref.size()) - compared;
