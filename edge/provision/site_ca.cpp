@@ -251,6 +251,17 @@ Status copy_into(const fs::path& from, const fs::path& to) {
 
 std::string governance_xml() {
   // Domain ids 0..230 (the DDS Security schema's range): the site's rules do not depend on its domain id.
+  //
+  // Each livemap topic is protected at the submessage level (metadata_protection_kind ENCRYPT):
+  // every DATA, HEARTBEAT, GAP and ACKNACK of its endpoints is AES-GCM encrypted and
+  // authenticated with the writer's (or reader's) own keys, which go only to the matched
+  // endpoints access control allowed. That covers the payload, the sequence numbers and the
+  // inline QoS. Payload protection on top (data_protection_kind) would only add value through a
+  // relay or persistence service that must not read the data, which a site does not have; it
+  // costs a second key derivation and cipher pass per sample in Cyclone 0.10 (secured ingest
+  // 0.47 of the plain rate with it, 0.56-0.58 without). RTPS-message protection would be
+  // cheaper still, but its key is the participant's, shared with every participant that
+  // authenticates (every unit), so a unit on the same network could read another's records.
   return R"(<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
      xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_governance.xsd">
@@ -271,8 +282,8 @@ std::string governance_xml() {
           <enable_liveliness_protection>true</enable_liveliness_protection>
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
-          <metadata_protection_kind>SIGN</metadata_protection_kind>
-          <data_protection_kind>ENCRYPT</data_protection_kind>
+          <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
+          <data_protection_kind>NONE</data_protection_kind>
         </topic_rule>
       </topic_access_rules>
     </domain_rule>
