@@ -106,8 +106,14 @@ Result<UtcTime> parse_time(const std::string& text) {
 }
 
 std::string gzip(const std::string& data) {
+  // Bodies are compressed once per rebuild and sent to every client until the next, so bytes
+  // on the wire (and through TLS) cost more than compression time: the best compression while
+  // a body compresses within about the 100 ms between rebuilds (4 MiB of GeoJSON, 1 000
+  // segments being 0.6 MiB), the default level above. `livemap-bench api --tls`: /api/v1/segments
+  // at 10 000-11 900 requests/s with level 1, 14 400-15 100 with level 9.
+  constexpr std::size_t kBestUpTo = 4u << 20;
   z_stream z{};
-  deflateInit2(&z, Z_BEST_SPEED, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY);
+  deflateInit2(&z, data.size() <= kBestUpTo ? Z_BEST_COMPRESSION : Z_DEFAULT_COMPRESSION, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY);
   std::string out(deflateBound(&z, data.size()) + 32, '\0');
   z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(data.data()));
   z.avail_in = static_cast<uInt>(data.size());
