@@ -589,7 +589,7 @@ nlohmann::json HubRunner::federation_json() const {
                   {"last_heartbeat", d.last_health ? json(d.last_health->iso8601()) : json(nullptr)}});
   }
   const auto s = city_->stats();
-  return json{{"role", "city"}, {"districts", ds}, {"windows", s.windows}, {"stand_in_windows", s.stand_in_windows},
+  return json{{"role", "city"}, {"districts", ds}, {"windows", s.windows}, {"stand_in_windows", s.stand_in_windows}, {"partial_priors", s.partial_priors},
               {"malformed", s.malformed}, {"separator_size", s.separator_size}, {"last_solve_ms", s.last_solve_ms},
               {"objects_refused", district_objects_refused_.load()}};
 }

@@ -216,6 +216,7 @@ void CityTraffic::step(MonoTime now) {
         if (d.status.live && !w.sums.count(name)) all = false;
       }
       if (!all && now - w.first < phase) continue;
+      if (!all) ++stats_.partial_priors;
       infer::MeasurementSums total;
       for (const auto& [name, s] : w.sums) {
         total += infer::MeasurementSums{static_cast<int>(s.flows), static_cast<int>(s.speeds), s.flow_sum, s.flow_sq, s.speed_sum, s.speed_sq};

@@ -53,6 +53,9 @@ struct DistrictStatus {
 
 struct CityStats {
   uint64_t windows = 0, stand_in_windows = 0, malformed = 0;
+  // Windows whose prior went out before every live district's sums had come (a district
+  // answering later than the city's phase): their empirical-Bayes prior leaves it out.
+  uint64_t partial_priors = 0;
   double last_solve_ms = 0;
   int separator_size = 0;
 };

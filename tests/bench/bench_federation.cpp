@@ -273,13 +273,16 @@ int run_federation(const FederationOptions& o) {
     return 1;
   }
   const double params_wait_s = wall_s() - params_wait_t0;
-  // Windows a district solved without the city's separator belief while the compared windows ran.
-  auto windows_alone = [&] {
-    json a = json::object();
-    for (std::size_t h = 1; h + 1 < hubs.size(); ++h) a[hubs[h].name] = hubs[h].get("/api/v1/federation").value("windows_alone", -1);
-    return a;
+  // Windows the timing of the exchange disturbed: a district that solved alone (the city's
+  // answer came too late), a prior sent before every district's sums, a district the city
+  // stood in for. Such a window is not the single hub's solve, by design; on a loaded machine
+  // (CI runs tests side by side) a process may be starved for a second or more.
+  auto disturbances = [&] {
+    int64_t n = 0;
+    for (std::size_t h = 1; h + 1 < hubs.size(); ++h) n += hubs[h].get("/api/v1/federation").value("windows_alone", 0);
+    const json c = city.get("/api/v1/federation");
+    return n + c.value("partial_priors", 0) + c.value("stand_in_windows", 0);
   };
-  const json alone_before = windows_alone();
   std::uniform_real_distribution<double> flow(100, 1500);
   std::uniform_real_distribution<double> speed(3, 15);
   // A window ending at k·P for every camera not in `down`, to both hubs; sent a little after
@@ -309,35 +312,44 @@ int run_federation(const FederationOptions& o) {
     }
   };
   auto next_boundary = [&] { return static_cast<int64_t>(std::floor(wall_s() / o.period_s)) + 1; };
-  int64_t k = next_boundary();
-  sleep_until_wall(static_cast<double>(k) * o.period_s + grace + 0.3 * o.period_s);
-  for (int w = 0; w < o.windows; ++w, ++k) {
-    publish_window(k, -1);
-    sleep_until_wall(static_cast<double>(k + 1) * o.period_s + grace + 0.3 * o.period_s);
-  }
-  // The update that took the last window: both hubs' snapshots of window k.
-  json city_t, single_t;
-  const bool both = test::eventually([&] {
-    city_t = city.get("/api/v1/traffic");
-    single_t = single.get("/api/v1/traffic");
-    if (!city_t.is_object() || !single_t.is_object()) return false;
-    auto a = parse_iso(city_t.value("t", "")), b = parse_iso(single_t.value("t", ""));
-    return a && b && window_of(*a, o.period_s, grace) >= k && window_of(*b, o.period_s, grace) >= k;
-  }, std::chrono::milliseconds(static_cast<int64_t>(o.period_s * 3000)));
+  int64_t k = 0;
   json report{{"segments", graph->segments().size()}, {"districts", names.size()}, {"cameras", cams.size()},
               {"observed_segments", [&] {
                  std::set<std::string> all;
                  for (const Camera& c : cams) all.insert(c.segments.begin(), c.segments.end());
                  return all.size();
                }()}, {"windows", o.windows}, {"period_s", o.period_s}, {"params_wait_s", params_wait_s}};
-  {
-    const json alone_after = windows_alone();
-    int alone = 0;
-    for (const auto& [name, n] : alone_after.items()) alone += n.get<int>() - alone_before.value(name, 0);
-    report["windows_alone_compared"] = alone;
-  }
-  bool ok = both;
-  if (both) {
+  // `o.windows` windows to both, then the city's traffic against the single hub's. A run the
+  // exchange's timing disturbed and that differs is run again on new windows (at most three
+  // runs); one that differs undisturbed fails at once.
+  bool ok = false;
+  int attempts = 0, disturbed_runs = 0;
+  for (bool again = true; again && attempts < 3;) {
+    ++attempts;
+    again = false;
+    const int64_t disturbed_before = disturbances();
+    k = next_boundary();
+    sleep_until_wall(static_cast<double>(k) * o.period_s + grace + 0.3 * o.period_s);
+    for (int w = 0; w < o.windows; ++w, ++k) {
+      publish_window(k, -1);
+      sleep_until_wall(static_cast<double>(k + 1) * o.period_s + grace + 0.3 * o.period_s);
+    }
+    // The update that took the last window: both hubs' snapshots of window k.
+    json city_t, single_t;
+    const bool both = test::eventually([&] {
+      city_t = city.get("/api/v1/traffic");
+      single_t = single.get("/api/v1/traffic");
+      if (!city_t.is_object() || !single_t.is_object()) return false;
+      auto a = parse_iso(city_t.value("t", "")), b = parse_iso(single_t.value("t", ""));
+      return a && b && window_of(*a, o.period_s, grace) >= k && window_of(*b, o.period_s, grace) >= k;
+    }, std::chrono::milliseconds(static_cast<int64_t>(o.period_s * 3000)));
+    const int64_t disturbed = disturbances() - disturbed_before;
+    disturbed_runs += disturbed > 0;
+    if (!both) {
+      std::fprintf(stderr, "federation: no snapshot of window %lld on both hubs\ncity: %s\nsingle: %s\n", static_cast<long long>(k),
+                   city_t.dump().c_str(), single_t.dump().c_str());
+      break;
+    }
     std::map<std::string, json> ref;
     for (const auto& s : single_t["segments"]) ref[s["id"].get<std::string>()] = s;
     double worst[4] = {0, 0, 0, 0};
@@ -362,7 +374,8 @@ int run_federation(const FederationOptions& o) {
         worst[q] = std::max(worst[q], err / std::max(std::fabs(b), 1e-9));
         if (err > tol[q] * std::fabs(b) + unit[q]) {
           if (++violations <= 5) {
-            std::fprintf(stderr, "federation: segment %s %s: city %g, single hub %g\n", s["id"].get<std::string>().c_str(), keys[q], a, b);
+            std::fprintf(stderr, "federation: run %d: segment %s %s: city %g, single hub %g\n", attempts, s["id"].get<std::string>().c_str(),
+                         keys[q], a, b);
           }
         }
       }
@@ -378,11 +391,17 @@ int run_federation(const FederationOptions& o) {
     report["city_observed"] = city_t.value("observed", -1);
     report["single_observed"] = single_t.value("observed", -1);
     report["single_update_ms"] = single_t.value("update_ms", 0.0);
-    ok = ok && violations == 0 && missing == 0 && compared > 0;
-  } else {
-    std::fprintf(stderr, "federation: no snapshot of window %lld on both hubs\ncity: %s\nsingle: %s\n", static_cast<long long>(k),
-                 city_t.dump().c_str(), single_t.dump().c_str());
+    report["single_model"] = single_t.value("model", json());
+    report["city_model"] = city_t.value("model", json());
+    ok = violations == 0 && missing == 0 && compared > 0;
+    if (!ok && disturbed > 0) {
+      std::fprintf(stderr, "federation: run %d: %lld windows disturbed by the exchange's timing; running again\n", attempts,
+                   static_cast<long long>(disturbed));
+      again = true;
+    }
   }
+  report["compare_runs"] = attempts;
+  report["disturbed_runs"] = disturbed_runs;
   const json fed = city.get("/api/v1/federation");
   report["separator_size"] = fed.value("separator_size", 0);
   report["city_solve_ms"] = fed.value("last_solve_ms", 0.0);
@@ -392,12 +411,8 @@ int run_federation(const FederationOptions& o) {
     dist_ms[hubs[h].name] = t.is_object() ? t.value("update_ms", 0.0) : 0.0;
   }
   report["district_update_ms"] = dist_ms;
-  // The model both solved with: fitted from the seeded history by the single hub, and by the
-  // city, whose fit every district took.
-  if (both) {
-    report["single_model"] = single_t.value("model", json());
-    report["city_model"] = city_t.value("model", json());
-  }
+  // The model both solved with (single_model, city_model above): fitted from the seeded history
+  // by the single hub, and by the city, whose fit every district took.
   int districts_on_city_params = 0;
   for (std::size_t h = 1; h + 1 < hubs.size(); ++h) districts_on_city_params += hubs[h].get("/api/v1/federation").value("city_params_fitted", json()).is_string();
   report["districts_on_city_params"] = districts_on_city_params;
