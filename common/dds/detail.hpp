@@ -7,6 +7,7 @@
 #include <initializer_list>
 #include <string>
 #include <type_traits>
+#include <unordered_map>
 
 #include <dds/dds.h>
 
@@ -91,6 +92,19 @@ Result<Entity> make_reader(dds_entity_t participant, dds_entity_t subscriber, bo
   if (!r) return std::move(r).error();
   return Entity(*r);
 }
+
+// The partition each matched writer publishes in, by its publication handle: looked up once
+// per writer (dds_get_matched_publication_data), not per sample. With DDS Security the
+// permissions say which partitions an identity may publish in, so the partition names the
+// sender. Empty: a writer in no partition or in several (none of livemap's). Used by one
+// reader thread.
+class WriterPartitions {
+ public:
+  const std::string& of(dds_entity_t reader, dds_instance_handle_t writer);
+
+ private:
+  std::unordered_map<dds_instance_handle_t, std::string> by_writer_;
+};
 
 // Takes every available sample with loans and hands each valid one to f.
 template <class W, class F>

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <unordered_map>
 #include <vector>
 
 #include <fmt/format.h>
@@ -99,13 +100,15 @@ float to_float(double v) { return std::isfinite(v) ? static_cast<float>(v) : -1.
 
 }  // namespace
 
+std::string district_partition(const std::string& district_id) { return "city/d/" + district_id; }
+
 // ---- district side ------------------------------------------------------------------------
 
 struct DistrictLink::Impl {
   std::string district_id;
   DistrictHandlers handlers;
   std::unique_ptr<Participant> participant;
-  Entity publisher, subscriber;
+  Entity publisher, subscriber, districts_subscriber;
   Entity health, traffic, sums, shares, priors, beliefs, params, sky, windows, others_windows, objects;
   std::unique_ptr<ReaderLoop> loop;
 };
@@ -121,8 +124,8 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
   const dds_entity_t pp = impl->participant->get();
-  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, kCityPartition)),
-                               assign(impl->subscriber, make_group(pp, false, kCityPartition))});
+  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, district_partition(impl->district_id))),
+                               assign(impl->subscriber, make_group(pp, false, kCityHubPartition))});
       !st) {
     return std::move(st).error();
   }
@@ -176,7 +179,10 @@ Result<std::unique_ptr<DistrictLink>> DistrictLink::open(const LinkOptions& opti
     return std::move(st).error();
   }
   if (impl->handlers.on_window) {
-    if (auto st = assign(impl->others_windows, make_reader<livemap_wire_SegmentObservation>(pp, sub, /*ignore_local=*/true)); !st) {
+    if (auto st = first_failure({assign(impl->districts_subscriber, make_group(pp, false, kDistrictPartitions)),
+                                 assign(impl->others_windows, make_reader<livemap_wire_SegmentObservation>(pp, impl->districts_subscriber.get(),
+                                                                                                            /*ignore_local=*/true))});
+        !st) {
       return std::move(st).error();
     }
     if (auto st = impl->loop->attach(impl->others_windows.get(), [raw] {
@@ -344,8 +350,31 @@ struct CityLink::Impl {
   Entity publisher, subscriber;
   Entity health, traffic, sums, shares, priors, beliefs, params, sky, windows, objects;
   std::unique_ptr<ReaderLoop> loop;
+  // The reader loop's thread only.
+  WriterPartitions partitions;
+  std::unordered_map<std::string, std::string> camera_district;  // forwarded cameras: the partition that first forwarded each
   void malformed(const char* topic, const Error& e) const {
     if (handlers.on_malformed) handlers.on_malformed(topic, e);
+  }
+  // Whether a sample claiming `district` came from that district's partition; refused if not.
+  bool from(const char* topic, const std::string& district, dds_entity_t reader, const dds_sample_info_t& info) {
+    const std::string& partition = partitions.of(reader, info.publication_handle);
+    if (partition == district_partition(district)) return true;
+    if (handlers.on_impersonation) handlers.on_impersonation(topic, district, partition);
+    return false;
+  }
+  // A forwarded edge record: its camera belongs to the district that first forwarded it.
+  bool forwarded(const char* topic, const std::string& camera, dds_entity_t reader, const dds_sample_info_t& info) {
+    const std::string& partition = partitions.of(reader, info.publication_handle);
+    if (partition.rfind("city/d/", 0) != 0) {
+      if (handlers.on_impersonation) handlers.on_impersonation(topic, camera, partition);
+      return false;
+    }
+    if (camera_district.size() >= 1'000'000) camera_district.clear();  // bounded; re-learnt
+    const auto [it, fresh] = camera_district.emplace(camera, partition);
+    if (fresh || it->second == partition) return true;
+    if (handlers.on_impersonation) handlers.on_impersonation(topic, camera, partition);
+    return false;
   }
 };
 
@@ -360,8 +389,8 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
   if (!p) return std::move(p).error();
   impl->participant = std::move(*p);
   const dds_entity_t pp = impl->participant->get();
-  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, kCityPartition)),
-                               assign(impl->subscriber, make_group(pp, false, kCityPartition))});
+  if (auto st = first_failure({assign(impl->publisher, make_group(pp, true, kCityHubPartition)),
+                               assign(impl->subscriber, make_group(pp, false, kDistrictPartitions))});
       !st) {
     return std::move(st).error();
   }
@@ -385,10 +414,11 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
   Status st = first_failure({
       on(impl->health,
          [raw] {
-           take_all<livemap_federation_DistrictHealth>(raw->health.get(), [raw](const livemap_federation_DistrictHealth& w) {
+           take_all<livemap_federation_DistrictHealth>(raw->health.get(), [raw](const livemap_federation_DistrictHealth& w, const dds_sample_info_t& info) {
              auto d = get_id(w.district_id, "district_id");
              auto hub = get_id(w.hub_id, "hub_id");
              if (!d || !hub) return raw->malformed(kTopicDistrictHealth, (d ? hub : d).error());
+             if (!raw->from(kTopicDistrictHealth, *d, raw->health.get(), info)) return;
              if (raw->handlers.on_health) {
                raw->handlers.on_health({*d, *hub, UtcTime::from_ms(w.t_sent_ms), w.segments, w.cameras_online, w.last_window_ms});
              }
@@ -396,9 +426,10 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
          }),
       on(impl->traffic,
          [raw] {
-           take_all<livemap_federation_DistrictTraffic>(raw->traffic.get(), [raw](const livemap_federation_DistrictTraffic& w) {
+           take_all<livemap_federation_DistrictTraffic>(raw->traffic.get(), [raw](const livemap_federation_DistrictTraffic& w, const dds_sample_info_t& info) {
              auto d = get_id(w.district_id, "district_id");
              if (!d) return raw->malformed(kTopicDistrictTraffic, d.error());
+             if (!raw->from(kTopicDistrictTraffic, *d, raw->traffic.get(), info)) return;
              fed::DistrictTraffic t;
              t.district_id = *d;
              t.t = UtcTime::from_ms(w.t_ms);
@@ -417,9 +448,10 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
          }),
       on(impl->sums,
          [raw] {
-           take_all<livemap_federation_WindowSums>(raw->sums.get(), [raw](const livemap_federation_WindowSums& w) {
+           take_all<livemap_federation_WindowSums>(raw->sums.get(), [raw](const livemap_federation_WindowSums& w, const dds_sample_info_t& info) {
              auto d = get_id(w.district_id, "district_id");
              if (!d) return raw->malformed(kTopicWindowSums, d.error());
+             if (!raw->from(kTopicWindowSums, *d, raw->sums.get(), info)) return;
              if (raw->handlers.on_sums) {
                raw->handlers.on_sums({*d, UtcTime::from_ms(w.t_ms), w.flows, w.speeds, w.flow_sum, w.flow_sq, w.speed_sum, w.speed_sq});
              }
@@ -427,9 +459,10 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
          }),
       on(impl->shares,
          [raw] {
-           take_all<livemap_federation_SeparatorShare>(raw->shares.get(), [raw](const livemap_federation_SeparatorShare& w) {
+           take_all<livemap_federation_SeparatorShare>(raw->shares.get(), [raw](const livemap_federation_SeparatorShare& w, const dds_sample_info_t& info) {
              auto d = get_id(w.district_id, "district_id");
              if (!d) return raw->malformed(kTopicSeparatorShare, d.error());
+             if (!raw->from(kTopicSeparatorShare, *d, raw->shares.get(), info)) return;
              auto keys = ids(w.keys, "keys");
              if (!keys) return raw->malformed(kTopicSeparatorShare, keys.error());
              const std::size_t n = keys->size();
@@ -445,25 +478,28 @@ Result<std::unique_ptr<CityLink>> CityLink::open(const LinkOptions& options, std
          }),
       on(impl->sky,
          [raw] {
-           take_all<livemap_wire_SkyObservation>(raw->sky.get(), [raw](const livemap_wire_SkyObservation& w) {
+           take_all<livemap_wire_SkyObservation>(raw->sky.get(), [raw](const livemap_wire_SkyObservation& w, const dds_sample_info_t& info) {
              auto o = from_wire(w);
              if (!o) return raw->malformed(kTopicSkyObservation, o.error());
+             if (!raw->forwarded(kTopicSkyObservation, o->camera_id, raw->sky.get(), info)) return;
              if (raw->handlers.on_sky) raw->handlers.on_sky(*o);
            });
          }),
       on(impl->windows,
          [raw] {
-           take_all<livemap_wire_SegmentObservation>(raw->windows.get(), [raw](const livemap_wire_SegmentObservation& w) {
+           take_all<livemap_wire_SegmentObservation>(raw->windows.get(), [raw](const livemap_wire_SegmentObservation& w, const dds_sample_info_t& info) {
              auto o = from_wire(w);
              if (!o) return raw->malformed(kTopicSegmentObservation, o.error());
+             if (!raw->forwarded(kTopicSegmentObservation, o->camera_id, raw->windows.get(), info)) return;
              if (raw->handlers.on_window) raw->handlers.on_window(*o);
            });
          }),
       on(impl->objects,
          [raw] {
-           take_all<livemap_wire_ObjectState>(raw->objects.get(), [raw](const livemap_wire_ObjectState& w) {
+           take_all<livemap_wire_ObjectState>(raw->objects.get(), [raw](const livemap_wire_ObjectState& w, const dds_sample_info_t& info) {
              auto o = from_wire(w);
              if (!o) return raw->malformed(kTopicObjectState, o.error());
+             if (!raw->from(kTopicObjectState, o->camera_id, raw->objects.get(), info)) return;  // a district's object: its camera_id is the district
              if (raw->handlers.on_object) raw->handlers.on_object(*o);
            });
          }),

@@ -1,6 +1,11 @@
-// DDS links between district hubs and a city hub (common/dds/livemap_federation.idl), in the
-// partition "city" of the federation's domain. Callers see the domain types of
-// common/records/federation.hpp only. Handlers run on the link's reader thread.
+// DDS links between district hubs and a city hub (common/dds/livemap_federation.idl) in the
+// federation's domain. Each side writes in a partition of its own: a district D in
+// "city/d/D", the city hub in "city/hub"; each reads the other side's. With DDS Security a
+// hub identity's permissions grant exactly its role's partition (edge/provision/site_ca.cpp),
+// so the partition a sample arrives from names its sender, and the city refuses a record that
+// claims another district than its partition's (CityHandlers::on_impersonation). Callers see
+// the domain types of common/records/federation.hpp only. Handlers run on the link's reader
+// thread.
 #pragma once
 
 #include <functional>
@@ -15,7 +20,10 @@
 
 namespace livemap::dds {
 
-inline constexpr const char* kCityPartition = "city";
+// The city hub's partition, and every district's (the city reads them all).
+inline constexpr const char* kCityHubPartition = "city/hub";
+inline constexpr const char* kDistrictPartitions = "city/d/*";
+std::string district_partition(const std::string& district_id);
 
 inline constexpr const char* kTopicDistrictHealth = "livemap_DistrictHealth";
 inline constexpr const char* kTopicDistrictTraffic = "livemap_DistrictTraffic";
@@ -24,12 +32,12 @@ inline constexpr const char* kTopicWindowPrior = "livemap_WindowPrior";
 inline constexpr const char* kTopicSeparatorShare = "livemap_SeparatorShare";
 inline constexpr const char* kTopicSeparatorBelief = "livemap_SeparatorBelief";
 inline constexpr const char* kTopicDistrictParams = "livemap_DistrictParams";
-// Every topic of the partition "city": the federation's own and the edge records a district
-// forwards. A hub identity's permissions grant exactly these (edge/provision/site_ca.cpp).
-inline constexpr const char* kFederationTopics[] = {kTopicDistrictHealth,   kTopicDistrictTraffic,   kTopicWindowSums,
-                                                    kTopicWindowPrior,      kTopicSeparatorShare,    kTopicSeparatorBelief,
-                                                    kTopicDistrictParams,   kTopicSegmentObservation, kTopicSkyObservation,
-                                                    kTopicObjectState};
+// What a district writes (the federation's records and the edge records it forwards), and
+// what the city hub writes. A district also reads the windows other districts forward
+// (SegmentObservation, for its border cameras).
+inline constexpr const char* kDistrictTopics[] = {kTopicDistrictHealth, kTopicDistrictTraffic,    kTopicWindowSums,     kTopicSeparatorShare,
+                                                  kTopicSegmentObservation, kTopicSkyObservation, kTopicObjectState};
+inline constexpr const char* kCityTopics[] = {kTopicWindowPrior, kTopicSeparatorBelief, kTopicDistrictParams};
 
 struct DistrictHandlers {
   std::function<void(const federation::WindowPrior&)> on_prior;
@@ -51,13 +59,13 @@ class DistrictLink {
   Status publish(const federation::WindowSums& r);
   Status publish(const federation::SeparatorShare& r);
   // A sky camera's window the district accepted, forwarded for the city's cloud field (the
-  // edge topic's type, in the partition "city").
+  // edge topic's type, in the district's partition).
   Status publish(const SkyObservation& r);
   // A segment window the district accepted, forwarded for the city's windows and rollups.
   Status publish(const SegmentObservation& r);
   // One of the district's fused live objects, as a track of the district: camera_id the
   // district's id, track_id the fused object's (random) id. The edge topic's type and QoS (keep
-  // last, one instance per object), in the partition "city".
+  // last, one instance per object), in the district's partition.
   Status publish(const ObjectState& r);
   // An object the district no longer holds: its instance is unregistered, so the city's reader
   // lets it go.
@@ -85,6 +93,9 @@ struct CityHandlers {
   std::function<void(const ObjectState&)> on_object;  // a district's fused object (camera_id: the district)
   // A sample that cannot be converted (an unterminated id, sizes that disagree).
   std::function<void(std::string_view topic, const Error& why)> on_malformed;
+  // A sample whose district (or, for a forwarded window, its camera's district: the first
+  // that forwarded the camera) is not the one its writer's partition names: refused.
+  std::function<void(std::string_view topic, const std::string& claimed, const std::string& partition)> on_impersonation;
 };
 
 class CityLink {

@@ -171,27 +171,24 @@ struct HubLink::Impl {
   Entity objects, segments, sky, movable, health, info, acks;
   Entity publications;  // DDS's discovered writers (DCPSPublication)
   std::unique_ptr<ReaderLoop> loop;
-  // The partition of each matched writer, by its publication handle (the reader loop's
-  // thread only): looked up once per writer, not per sample.
-  std::unordered_map<dds_instance_handle_t, std::string> writer_partition;
-  const std::string& partition_of(dds_entity_t reader, dds_instance_handle_t writer);
+  WriterPartitions writer_partitions;  // the reader loop's thread only
 };
 
-const std::string& HubLink::Impl::partition_of(dds_entity_t reader, dds_instance_handle_t writer) {
-  auto it = writer_partition.find(writer);
-  if (it != writer_partition.end()) return it->second;
-  if (writer_partition.size() >= 65'536) writer_partition.clear();  // writers come and go; re-learnt on use
+const std::string& detail::WriterPartitions::of(dds_entity_t reader, dds_instance_handle_t writer) {
+  auto it = by_writer_.find(writer);
+  if (it != by_writer_.end()) return it->second;
+  if (by_writer_.size() >= 65'536) by_writer_.clear();  // writers come and go; re-learnt on use
   std::string partition;
   if (dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader, writer)) {
     uint32_t n = 0;
     char** names = nullptr;
-    // An edge writes in exactly one partition; more than one is not an edge's writer.
+    // A livemap writer is in exactly one partition; one in several is none of livemap's.
     if (ep->qos && dds_qget_partition(ep->qos, &n, &names) && n == 1 && names) partition = names[0];
     for (uint32_t i = 0; names && i < n; ++i) dds_free(names[i]);
     dds_free(names);
     dds_builtintopic_free_endpoint(ep);
   }
-  return writer_partition.emplace(writer, std::move(partition)).first->second;
+  return by_writer_.emplace(writer, std::move(partition)).first->second;
 }
 
 HubLink::HubLink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -226,7 +223,7 @@ Status attach_reader(ReaderLoop& loop, HubLink::Impl& impl, dds_entity_t reader,
     take_all<W>(reader, [&sink, &impl, reader](const W& w, const dds_sample_info_t& info) {
       // A camera speaks only in its own partition: the id in the sample must be the one the
       // partition names (with security, the partition its identity may publish in).
-      const std::string& partition = impl.partition_of(reader, info.publication_handle);
+      const std::string& partition = impl.writer_partitions.of(reader, info.publication_handle);
       const std::size_t len = strnlen(w.camera_id, sizeof w.camera_id);
       if (partition.size() != len + 4 || partition.compare(0, 4, "cam/") != 0 || partition.compare(4, len, w.camera_id, len) != 0) {
         sink.on_impersonation(TopicTraits<W>::name, origin_of(w), partition);

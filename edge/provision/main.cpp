@@ -70,6 +70,10 @@ int main(int argc, char** argv) {
   auto* cam_opt = identity->add_option("--camera", ident.camera_id, "The camera the unit may speak as");
   auto* hub_opt = identity->add_option("--hub", ident.hub_id, "Issue the hub's identity under this hub id");
   cam_opt->excludes(hub_opt);
+  auto* district_opt = identity->add_option("--district", ident.district, "With --hub: the district the hub may speak for in a federation");
+  auto* city_opt = identity->add_flag("--city", ident.city, "With --hub: the federation's city hub");
+  district_opt->needs(hub_opt)->excludes(city_opt);
+  city_opt->needs(hub_opt);
   identity->add_option("-o,--out", ident.out, "Directory to create (the unit's or hub's dds.security_dir)")->required();
   identity->add_option("--days", ident.days, "Validity in days (default 825)")->check(CLI::Range(1, 36500));
 

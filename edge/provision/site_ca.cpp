@@ -293,7 +293,7 @@ std::string governance_xml() {
 }
 
 std::string permissions_xml(const std::string& subject, bool hub, const std::string& camera_id, UtcTime not_before,
-                            UtcTime not_after) {
+                            UtcTime not_after, const std::string& district, bool city) {
   auto topics = [](const auto& names) {
     std::string out = "<topics>";
     for (const char* n : names) out += fmt::format("<topic>{}</topic>", n);
@@ -309,15 +309,26 @@ std::string permissions_xml(const std::string& subject, bool hub, const std::str
       hub ? fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", edge_topics, dds::camera_partition("*"))
           : fmt::format("<subscribe>{}<partitions><partition>{}</partition></partitions></subscribe>", ack_topic,
                         dds::kAckPartition);
-  // A hub is also a district or city hub of a federation: it may publish and read the
-  // federation's topics in its partition. A unit may not.
-  const std::string fed_topics = topics(dds::kFederationTopics);
+  // A hub issued for a federation role: a district writes the district topics only in its own
+  // partition and reads the city hub's and the other districts' forwarded windows; the city
+  // hub writes its topics in its partition and reads every district's. So the partition a
+  // sample comes from names the district that sent it (the city checks the ids against it).
+  const auto part = [](const std::string& p) { return fmt::format("<partitions><partition>{}</partition></partitions>", xml_escape(p)); };
+  std::string fed_rules;
+  if (hub && !district.empty()) {
+    fed_rules = fmt::format("<publish>{}{}</publish>\n        <subscribe>{}{}</subscribe>\n        <subscribe>{}{}</subscribe>",
+                            topics(dds::kDistrictTopics), part(dds::district_partition(district)), topics(dds::kCityTopics),
+                            part(dds::kCityHubPartition), topics(std::initializer_list<const char*>{dds::kTopicSegmentObservation}),
+                            part(dds::kDistrictPartitions));
+  } else if (hub && city) {
+    fed_rules = fmt::format("<publish>{}{}</publish>\n        <subscribe>{}{}</subscribe>", topics(dds::kCityTopics),
+                            part(dds::kCityHubPartition), topics(dds::kDistrictTopics), part(dds::kDistrictPartitions));
+  }
   const std::string federation =
-      hub ? fmt::format("\n      <allow_rule>\n        <domains><id_range><min>0</min><max>230</max></id_range></domains>\n"
-                        "        <publish>{0}<partitions><partition>{1}</partition></partitions></publish>\n"
-                        "        <subscribe>{0}<partitions><partition>{1}</partition></partitions></subscribe>\n      </allow_rule>",
-                        fed_topics, dds::kCityPartition)
-          : std::string();
+      fed_rules.empty() ? std::string()
+                        : fmt::format("\n      <allow_rule>\n        <domains><id_range><min>0</min><max>230</max></id_range></domains>\n"
+                                      "        {}\n      </allow_rule>",
+                                      fed_rules);
   return fmt::format(R"(<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
      xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_permissions.xsd">
@@ -389,6 +400,14 @@ Result<IssuedIdentity> issue_identity(const IdentityRequest& request) {
   if (id.size() > 31 || id.find_first_of(",=+<>#;\\\"/*?") != std::string::npos) {
     return make_error(ErrorCode::kInvalidArgument, "identity \"" + id + "\" must be at most 31 characters without , = + < > # ; \\ \" / * ?");
   }
+  if ((!request.district.empty() || request.city) && !hub) {
+    return make_error(ErrorCode::kInvalidArgument, "a federation role (district or city) is a hub identity's; give a hub id");
+  }
+  if (!request.district.empty() && request.city) return make_error(ErrorCode::kInvalidArgument, "a hub is a district or the city hub, not both");
+  if (request.district.size() > 31 || request.district.find_first_of(",=+<>#;\\\"/*?[]") != std::string::npos) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "district \"" + request.district + "\" must be at most 31 characters without , = + < > # ; \\ \" / * ? [ ]");
+  }
   if (request.out.empty() || fs::exists(request.out)) {
     return make_error(ErrorCode::kInvalidArgument, "identity directory " + request.out.string() + " exists (or none given); refusing to overwrite");
   }
@@ -405,7 +424,7 @@ Result<IssuedIdentity> issue_identity(const IdentityRequest& request) {
   auto cert = make_cert(key.get(), {{"O", org}, {"OU", role}, {"CN", id}}, serial, not_before, not_after, ca->identity_cert.get(),
                         ca->identity_key.get(), false);
   if (!cert) return std::move(cert).error();
-  const std::string perms = permissions_xml(subject, hub, request.camera_id, not_before, not_after);
+  const std::string perms = permissions_xml(subject, hub, request.camera_id, not_before, not_after, request.district, request.city);
   auto signed_perms = smime_sign(perms, ca->permissions_cert.get(), ca->permissions_key.get());
   if (!signed_perms) return std::move(signed_perms).error();
   auto cert_pem = pem([&](BIO* b) { return PEM_write_bio_X509(b, cert->get()); });

@@ -17,12 +17,13 @@
 //     crl.pem                                 (hub identities only: the hub refuses revoked units)
 //
 // Governance: unauthenticated participants refused, join access control on, discovery and
-// liveliness encrypted, every livemap topic's payload encrypted with AES-GCM (which also
-// authenticates it) and its submessages signed (GMAC), read and write access control on.
-// Signing rather than also encrypting the submessages spares a second AES pass per sample;
-// the payload, the only place a record's values are, is encrypted either way. Permissions: a unit may publish
-// the edge topics only in its camera's partition ("cam/<id>") and subscribe only to HubAck in
-// the ack partition; the hub subscribes to the edge topics in "cam/*" and publishes HubAck.
+// liveliness encrypted, every submessage of every livemap topic encrypted and authenticated
+// with AES-GCM under its endpoint's own keys, read and write access control on (why this
+// level: governance_xml). Permissions: a unit may publish the edge topics only in its camera's
+// partition ("cam/<id>") and subscribe only to HubAck in the ack partition; the hub subscribes
+// to the edge topics in "cam/*" and publishes HubAck. A hub issued as a federation's district D
+// also writes the district topics in "city/d/D" and reads "city/hub" (and the windows of
+// "city/d/*"); one issued as the city hub writes "city/hub" and reads "city/d/*".
 #pragma once
 
 #include <filesystem>
@@ -47,6 +48,10 @@ struct IdentityRequest {
   std::filesystem::path ca;
   std::string camera_id;      // a unit's identity ...
   std::string hub_id;         // ... or the hub's (exactly one of the two)
+  // A hub's role in a federation (common/dds/federation.hpp): the district it may speak for,
+  // or the city hub. Neither: the hub may not join a federation's link.
+  std::string district;
+  bool city = false;
   std::filesystem::path out;  // created; must not exist
   int days = 825;             // the identity's validity
   UtcTime now;
@@ -73,8 +78,9 @@ inline constexpr const char* kIdentityFiles[] = {"cert.pem", "key.pem", "identit
                                                  "permissions.p7s", "permissions.xml"};
 
 // The permissions a participant is granted (the XML before signing), for tests and review.
+// `district` / `city`: a hub's federation role (IdentityRequest).
 std::string permissions_xml(const std::string& subject, bool hub, const std::string& camera_id, UtcTime not_before,
-                            UtcTime not_after);
+                            UtcTime not_after, const std::string& district = {}, bool city = false);
 std::string governance_xml();
 
 }  // namespace livemap::provision

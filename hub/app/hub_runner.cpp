@@ -273,9 +273,10 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   }
   h->traffic_source_ = h->traffic_ ? static_cast<const TrafficSource*>(h->traffic_.get()) : h->city_.get();
   if (fc.role != config::FederationRole::kNone && config.dds.security_dir.empty()) {
-    h->log_->warn("the federation link (DDS domain {}, partition \"{}\") is UNSECURED: district and city hubs exchange traffic "
-                  "aggregates, windows and live objects without authentication (set dds.security_dir to a hub identity)",
-                  h->federation_link_options().domain_id, dds::kCityPartition);
+    h->log_->warn("the federation link (DDS domain {}, partitions city/*) is UNSECURED: district and city hubs exchange traffic "
+                  "aggregates, windows and live objects without authentication, and any process may claim a district "
+                  "(set dds.security_dir to a hub identity issued with --district or --city)",
+                  h->federation_link_options().domain_id);
   }
 
   // The map's surface: the DSM's, else a ground plane around the road graph and the cameras.
@@ -589,7 +590,7 @@ nlohmann::json HubRunner::federation_json() const {
                   {"last_heartbeat", d.last_health ? json(d.last_health->iso8601()) : json(nullptr)}});
   }
   const auto s = city_->stats();
-  return json{{"role", "city"}, {"districts", ds}, {"windows", s.windows}, {"stand_in_windows", s.stand_in_windows}, {"partial_priors", s.partial_priors},
+  return json{{"role", "city"}, {"districts", ds}, {"windows", s.windows}, {"stand_in_windows", s.stand_in_windows}, {"partial_priors", s.partial_priors}, {"impersonations", s.impersonations},
               {"malformed", s.malformed}, {"separator_size", s.separator_size}, {"last_solve_ms", s.last_solve_ms},
               {"objects_refused", district_objects_refused_.load()}};
 }

@@ -112,6 +112,15 @@ Result<std::unique_ptr<CityTraffic>> CityTraffic::open(CityTrafficOptions option
              std::lock_guard lock(raw->mu_);
              ++raw->stats_.malformed;
              raw->log_->warn("malformed {} sample: {}", topic, why.message);
+           },
+       .on_impersonation =
+           [raw](std::string_view topic, const std::string& claimed, const std::string& partition) {
+             std::lock_guard lock(raw->mu_);
+             // Logged once per claim and sender; every refusal is counted.
+             if (++raw->stats_.impersonations < 1000 && raw->impersonators_.emplace(claimed + "\n" + partition).second) {
+               raw->log_->warn("refused {} claiming \"{}\" from the partition \"{}\": a district speaks only for itself", topic, claimed,
+                               partition);
+             }
            }});
   if (!link) return std::move(link).error().with_context("federation link");
   c->link_ = std::move(*link);

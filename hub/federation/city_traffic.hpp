@@ -56,6 +56,9 @@ struct CityStats {
   // Windows whose prior went out before every live district's sums had come (a district
   // answering later than the city's phase): their empirical-Bayes prior leaves it out.
   uint64_t partial_priors = 0;
+  // Samples refused because they claimed another district (or a camera another district
+  // forwards) than the partition they came from.
+  uint64_t impersonations = 0;
   double last_solve_ms = 0;
   int separator_size = 0;
 };
@@ -116,6 +119,7 @@ class CityTraffic final : public TrafficSource {
   infer::FitReport fit_report_;
   std::map<std::string, livemap::federation::DistrictParams> params_;  // by district, as sent
   CityStats stats_;
+  std::set<std::string> impersonators_;  // claim and partition pairs already logged
   std::thread thread_;
 };
 

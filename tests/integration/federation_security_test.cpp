@@ -1,6 +1,7 @@
 // The federation link with DDS Security between real hub processes on loopback: district and
 // city hubs with hub identities from `livemap-provision`'s site CA find each other; a district
-// hub without an identity, or with another site's, gets nothing to the city.
+// hub without an identity, or with another site's, gets nothing to the city; a hub whose
+// identity is d0's cannot speak as d1.
 #include <set>
 #include <thread>
 
@@ -23,21 +24,29 @@ using nlohmann::json;
 struct Federation {
   test::TempDir dir;
   UtcTime now = SystemClock().utc_now();
-  int domain = test::claim_domains(5);  // one per hub's cameras, the federation's the last
+  int domain = test::claim_domains(6);  // one per hub's cameras, the federation's the last
 
   Federation() {
     test::write_grid(dir / "city.geojson", 200, 2);
     EXPECT_TRUE(provision::init_ca({.dir = dir / "ca", .site = "test", .now = now}));
     EXPECT_TRUE(provision::init_ca({.dir = dir / "other-ca", .site = "other", .now = now}));
   }
-  fs::path identity(const std::string& ca, const std::string& hub) {
-    auto r = provision::issue_identity({.ca = dir / ca, .hub_id = hub, .out = dir / ("sec-" + hub + "-" + ca), .now = now});
+  // A hub identity for the district `district`, or the city hub's when it is empty.
+  fs::path identity(const std::string& ca, const std::string& hub, const std::string& district) {
+    auto r = provision::issue_identity({.ca = dir / ca, .hub_id = hub, .district = district, .city = district.empty(),
+                                        .out = dir / ("sec-" + hub + "-" + ca), .now = now});
     EXPECT_TRUE(r) << r.error().message;
     return dir / ("sec-" + hub + "-" + ca);
   }
-  // A hub on its own cameras' domain `own`, in the federation's (domain + 4).
+  // A hub on its own cameras' domain `own`, in the federation's (domain + 5).
   std::unique_ptr<test::Process> hub(const std::string& id, int own, const std::string& federation, const fs::path& security, uint16_t port,
                                      const std::string& cameras = "[]") {
+    const fs::path cfg = config(id, own, federation, security, port, cameras);
+    return std::make_unique<test::Process>(test::bin_dir() / "livemap-hub", std::vector<std::string>{"--config", cfg.string()},
+                                           dir / (id + ".log"));
+  }
+  fs::path config(const std::string& id, int own, const std::string& federation, const fs::path& security, uint16_t port,
+                  const std::string& cameras = "[]") {
     const fs::path cfg = dir / (id + ".yaml");
     test::write_file(cfg, "id: " + id + "\nsite: {name: s, crs_epsg: 27700, origin: [473600, 171600, 0]}\n"
                           "http: {bind_address: 127.0.0.1, port: " + std::to_string(port) + "}\n"
@@ -46,10 +55,9 @@ struct Federation {
                           "ingest: {max_clock_skew_s: 300}\n"
                           "dds: {domain_id: " + std::to_string(domain + own) +
                           (security.empty() ? std::string() : ", security_dir: " + security.string()) + "}\n"
-                          "federation: {" + federation + ", domain_id: " + std::to_string(domain + 4) + ", health_period_s: 0.5}\n"
+                          "federation: {" + federation + ", domain_id: " + std::to_string(domain + 5) + ", health_period_s: 0.5}\n"
                           "log_level: info\n");
-    return std::make_unique<test::Process>(test::bin_dir() / "livemap-hub", std::vector<std::string>{"--config", cfg.string()},
-                                           dir / (id + ".log"));
+    return cfg;
   }
   std::string log(const std::string& id) { return test::read_file(dir / (id + ".log")); }
 };
@@ -68,13 +76,21 @@ std::set<std::string> districts_heard(uint16_t port) {
 
 TEST(FederationSecurity, OnlyHubsWithTheSitesHubIdentitiesJoinTheFederation) {
   Federation f;
-  const uint16_t city_port = test::free_port(), d0_port = test::free_port(), d1_port = test::free_port(), rogue_port = test::free_port();
-  auto city = f.hub("hub-city", 0, "role: city", f.identity("ca", "hub-city"), city_port);
-  auto d0 = f.hub("hub-d0", 1, "role: district, district: d0", f.identity("ca", "hub-d0"), d0_port, "[{id: cam-a}]");
+  const uint16_t city_port = test::free_port(), d0_port = test::free_port(), d1_port = test::free_port(), rogue_port = test::free_port(),
+                 insider_port = test::free_port();
+  auto city = f.hub("hub-city", 0, "role: city", f.identity("ca", "hub-city", ""), city_port);
+  auto d0 = f.hub("hub-d0", 1, "role: district, district: d0", f.identity("ca", "hub-d0", "d0"), d0_port, "[{id: cam-a}]");
   // Claims d1 without any identity, and another hub claims it with another site's.
   auto d1 = f.hub("hub-d1", 2, "role: district, district: d1", {}, d1_port);
-  auto rogue = f.hub("hub-rogue", 3, "role: district, district: d1", f.identity("other-ca", "hub-rogue"), rogue_port);
+  auto rogue = f.hub("hub-rogue", 3, "role: district, district: d1", f.identity("other-ca", "hub-rogue", "d1"), rogue_port);
   (void)rogue;  // it may or may not start its own link; either way nothing of it reaches the city
+  // A hub of this site whose identity grants d0 claims d1: its link cannot write in d1's
+  // partition, and the hub says why and stops.
+  auto insider = f.hub("hub-insider", 4, "role: district, district: d1", f.identity("ca", "hub-insider", "d0"), insider_port);
+  const auto insider_rc = insider->wait(60s);
+  ASSERT_TRUE(insider_rc) << "the insider hub stops\n" << f.log("hub-insider");
+  EXPECT_NE(*insider_rc, 0);
+  EXPECT_NE(f.log("hub-insider").find("Not Allowed By Security"), std::string::npos) << f.log("hub-insider");
   for (const uint16_t port : {city_port, d0_port, d1_port}) {
     ASSERT_TRUE(test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, 30s))
         << f.log("hub-city") << f.log("hub-d0") << f.log("hub-d1");

@@ -1,6 +1,9 @@
 // DistrictLink and CityLink over real Cyclone DDS on loopback, in one process: what a district
-// forwards reaches the city and the other districts, never the district itself.
+// forwards reaches the city and the other districts, never the district itself; a district
+// that claims another's id, or another district's camera, is refused.
+#include <algorithm>
 #include <mutex>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -19,6 +22,8 @@ struct Seen {
   std::vector<SegmentObservation> windows;
   std::vector<ObjectState> objects;
   std::vector<federation::WindowPrior> priors;
+  std::vector<federation::WindowSums> sums;
+  std::vector<std::string> refused;  // topic, claim, partition
   template <class F>
   auto with(F f) {
     std::lock_guard l(mu);
@@ -35,8 +40,15 @@ class FederationLink : public ::testing::Test {
  protected:
   void SetUp() override {
     const LinkOptions opts = options();
-    auto c = CityLink::open(opts, "city", {.on_window = [this](const SegmentObservation& o) { city.with([&](Seen& s) { s.windows.push_back(o); }); },
-                                           .on_object = [this](const ObjectState& o) { city.with([&](Seen& s) { s.objects.push_back(o); }); }});
+    auto c = CityLink::open(
+        opts, "city",
+        {.on_sums = [this](const federation::WindowSums& w) { city.with([&](Seen& s) { s.sums.push_back(w); }); },
+         .on_window = [this](const SegmentObservation& o) { city.with([&](Seen& s) { s.windows.push_back(o); }); },
+         .on_object = [this](const ObjectState& o) { city.with([&](Seen& s) { s.objects.push_back(o); }); },
+         .on_impersonation =
+             [this](std::string_view topic, const std::string& claimed, const std::string& partition) {
+               city.with([&](Seen& s) { s.refused.push_back(std::string(topic) + " " + claimed + " " + partition); });
+             }});
     ASSERT_TRUE(c) << c.error().message;
     city_link = std::move(*c);
     ASSERT_TRUE(city_link->start());
@@ -94,6 +106,33 @@ TEST_F(FederationLink, ADistrictsFusedObjectReachesTheCityAsATrackOfTheDistrict)
   });
   // The districts read no objects: live objects go to the city only.
   districts[0]->retire_object(o.track_id);
+}
+
+TEST_F(FederationLink, ADistrictSpeaksOnlyForItselfAndItsOwnCameras) {
+  const UtcTime t = UtcTime::from_ms(1'700'000'060'000);
+  // d1 claims to be d0, then sends its own sums; d0 forwards a camera, then d1 forwards the
+  // same camera; d1 sends an object as d0's.
+  ASSERT_TRUE(districts[1]->publish(federation::WindowSums{.district_id = "d0", .t = t, .flows = 3, .flow_sum = 900}));
+  ASSERT_TRUE(districts[1]->publish(federation::WindowSums{.district_id = "d1", .t = t, .flows = 2, .flow_sum = 400}));
+  ASSERT_TRUE(districts[0]->publish(window("cam-d0-0", 1)));
+  ASSERT_TRUE(test::eventually([&] { return city.with([](Seen& s) { return s.windows.size() == 1; }); }, 10s));
+  ASSERT_TRUE(districts[1]->publish(window("cam-d0-0", 2)));
+  ASSERT_TRUE(districts[1]->publish(ObjectState{.camera_id = "d0", .track_id = 7, .t_capture = t, .object_class = ObjectClass::kPerson,
+                                                       .position_in_site_m = {10, 5, 0}, .length_m = 0.5, .width_m = 0.5, .height_m = 1.7,
+                                                       .confidence = 0.9}));
+  ASSERT_TRUE(test::eventually([&] { return city.with([](Seen& s) { return s.refused.size() >= 3 && !s.sums.empty(); }); }, 10s));
+  std::this_thread::sleep_for(300ms);
+  city.with([](Seen& s) {
+    ASSERT_EQ(s.sums.size(), 1u);
+    EXPECT_EQ(s.sums[0].district_id, "d1");
+    EXPECT_DOUBLE_EQ(s.sums[0].flow_sum, 400);
+    ASSERT_EQ(s.windows.size(), 1u);
+    EXPECT_EQ(s.windows[0].seq, 1u);
+    EXPECT_TRUE(s.objects.empty());
+    std::sort(s.refused.begin(), s.refused.end());
+    EXPECT_EQ(s.refused, (std::vector<std::string>{"livemap_ObjectState d0 city/d/d1", "livemap_SegmentObservation cam-d0-0 city/d/d1",
+                                                    "livemap_WindowSums d0 city/d/d1"}));
+  });
 }
 
 TEST_F(FederationLink, TheCitysPriorReachesEveryDistrict) {

@@ -212,6 +212,35 @@ TEST_F(ProvisionTest, BadInputsAreRefusedNamingWhatIsWrongAndLeaveNoBundle) {
 
 // A LiDAR point cloud as the unit's DSM: the Autzen LAS (international feet) is rasterised into
 // the site's CRS in metres and cropped to what the camera sees, and the table is cast on it.
+TEST_F(ProvisionTest, HubIdentitiesCarryTheirFederationRole) {
+  const std::string ca = (dir / "ca").string();
+  ASSERT_EQ(provision({"identity", "--ca", ca, "--hub", "hub-d1", "--district", "d1", "-o", (dir / "id-hub-d1").string()}).rc, 0);
+  ASSERT_EQ(provision({"identity", "--ca", ca, "--hub", "hub-city", "--city", "-o", (dir / "id-hub-city").string()}).rc, 0);
+  ASSERT_EQ(provision({"identity", "--ca", ca, "--hub", "hub-1", "-o", (dir / "id-hub-1").string()}).rc, 0);
+  const std::string d1 = test::read_file(dir / "id-hub-d1/permissions.xml");
+  const std::string city = test::read_file(dir / "id-hub-city/permissions.xml");
+  const std::string plain = test::read_file(dir / "id-hub-1/permissions.xml");
+  // A district writes its records in its own partition only; the city hub in its own.
+  EXPECT_NE(d1.find("<topic>livemap_WindowSums</topic>"), std::string::npos) << d1;
+  EXPECT_NE(d1.find("<partition>city/d/d1</partition>"), std::string::npos) << d1;
+  EXPECT_EQ(d1.find("<partition>city/d/*</partition></partitions></publish>"), std::string::npos) << d1;
+  EXPECT_NE(city.find("<partition>city/hub</partition></partitions></publish>"), std::string::npos) << city;
+  EXPECT_EQ(city.find("city/d/d1"), std::string::npos) << city;
+  EXPECT_EQ(plain.find("city/"), std::string::npos) << "a hub issued without a role is granted no federation partition\n" << plain;
+  for (const auto& [args, why] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"--camera", "cam-x", "--district", "d1"}, "--district"},
+           {{"--hub", "hub-x", "--district", "d1", "--city"}, "--city"},
+           {{"--hub", "hub-x", "--district", "d*"}, "district \"d*\""}}) {
+    std::vector<std::string> full{"identity", "--ca", ca};
+    full.insert(full.end(), args.begin(), args.end());
+    full.insert(full.end(), {"-o", (dir / "id-refused").string()});
+    const auto r = provision(full);
+    EXPECT_NE(r.rc, 0) << r.out;
+    EXPECT_NE(r.out.find(why), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(dir / "id-refused"));
+  }
+}
+
 TEST_F(ProvisionTest, ALasBecomesTheCamerasDsmTile) {
   const fs::path las = test::shared_data("dsm/autzen/autzen_trim.las");
   if (!fs::exists(las)) GTEST_SKIP() << "no Autzen LAS in ../shared";
