@@ -437,6 +437,15 @@ void HubRunner::reload_revocations() {
   std::lock_guard lock(link_mu_);
   if (link_) link_->stop();
   link_.reset();
+  // The federation's participant too: the same identity, the same list. A district replays its
+  // windows once it meets the city again; the city sends the districts their parameters again.
+  if (district_ || city_) {
+    const Status fst = district_ ? district_->reopen(federation_link_options()) : city_->reopen(federation_link_options());
+    if (!fst) {
+      log_->error("federation link not reopened: {} (retrying in 2 s)", fst.error().message);
+      return;  // crl_time_ unchanged: both are tried again at the next check
+    }
+  }
   auto link = dds::HubLink::open(link_options(), *ingest_);
   if (!link) {
     log_->error("DDS link not reopened: {} (retrying in 2 s)", link.error().message);
@@ -448,7 +457,7 @@ void HubRunner::reload_revocations() {
   }
   link_ = std::move(*link);
   crl_time_ = t;
-  log_->info("DDS link reopened with the new revocation list");
+  log_->info("DDS link{} reopened with the new revocation list", district_ || city_ ? "s (cameras' and federation's)" : "");
 }
 
 void HubRunner::reload_http_files() {

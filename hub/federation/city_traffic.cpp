@@ -37,19 +37,27 @@ Result<std::unique_ptr<CityTraffic>> CityTraffic::open(CityTrafficOptions option
   }
   std::sort(ids.begin(), ids.end());
   for (auto& [id, d] : ids) c->ids_.push_back(id), c->owner_.push_back(d);
-  CityTraffic* raw = c.get();
-  auto heard = [raw](const std::string& d, const char* what) -> District* {
-    auto it = raw->districts_.find(d);
-    if (it == raw->districts_.end()) {
-      ++raw->stats_.malformed;
-      raw->log_->warn("{} from district \"{}\", which the city's road graph does not name: ignored", what, d);
-      return nullptr;
-    }
-    return &it->second;
-  };
-  auto link = dds::CityLink::open(
-      c->options_.link, c->options_.city_id,
-      {.on_health =
+  auto link = dds::CityLink::open(c->options_.link, c->options_.city_id, c->handlers());
+  if (!link) return std::move(link).error().with_context("federation link");
+  c->link_.store(std::shared_ptr<dds::CityLink>(std::move(*link)));
+  c->log_->info("city hub over {} districts ({} segments)", names.size(), c->ids_.size());
+  return c;
+}
+
+CityTraffic::District* CityTraffic::heard(const std::string& d, const char* what) {
+  auto it = districts_.find(d);
+  if (it == districts_.end()) {
+    ++stats_.malformed;
+    log_->warn("{} from district \"{}\", which the city's road graph does not name: ignored", what, d);
+    return nullptr;
+  }
+  return &it->second;
+}
+
+dds::CityHandlers CityTraffic::handlers() {
+  CityTraffic* raw = this;
+  auto heard = [raw](const std::string& d, const char* what) { return raw->heard(d, what); };
+  return {.on_health =
            [raw, heard](const fed::DistrictHealth& h) {
              std::lock_guard lock(raw->mu_);
              District* d = heard(h.district_id, "a heartbeat");
@@ -121,15 +129,30 @@ Result<std::unique_ptr<CityTraffic>> CityTraffic::open(CityTrafficOptions option
                raw->log_->warn("refused {} claiming \"{}\" from the partition \"{}\": a district speaks only for itself", topic, claimed,
                                partition);
              }
-           }});
-  if (!link) return std::move(link).error().with_context("federation link");
-  c->link_ = std::move(*link);
-  c->log_->info("city hub over {} districts ({} segments)", names.size(), c->ids_.size());
-  return c;
+           }};
+}
+
+Status CityTraffic::reopen(const dds::LinkOptions& link) {
+  std::lock_guard reopening(reopen_mu_);
+  if (auto old = link_.exchange(nullptr)) old->stop();  // the old participant goes with its last user
+  auto fresh = dds::CityLink::open(link, options_.city_id, handlers());
+  if (!fresh) return std::move(fresh).error().with_context("federation link");
+  std::shared_ptr<dds::CityLink> l(std::move(*fresh));
+  if (auto st = l->start(); !st) return st;
+  std::map<std::string, fed::DistrictParams> params;
+  {
+    std::lock_guard lock(mu_);
+    params = params_;
+  }
+  for (const auto& [name, r] : params) {
+    if (auto st = l->publish(r); !st) log_->warn("model parameters for district {} not sent: {}", name, st.error().message);
+  }
+  link_.store(std::move(l));
+  return ok();
 }
 
 Status CityTraffic::start() {
-  if (auto st = link_->start(); !st) return st;
+  if (auto st = link_.load()->start(); !st) return st;
   {
     std::lock_guard lock(mu_);
     stopping_ = false;
@@ -145,7 +168,7 @@ void CityTraffic::stop() {
   }
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
-  if (link_) link_->stop();
+  if (auto l = link_.load()) l->stop();
 }
 
 bool CityTraffic::live(const District& d, MonoTime now) const { return d.last_heard && now - *d.last_heard < options_.stale_after; }
@@ -164,8 +187,10 @@ void CityTraffic::refit(UtcTime now) {
     const RoadGraph& share = d.graph;
     records[name] = params_record(name, now, *params, topo, [&share](const std::string& id) { return share.find(id) != nullptr; });
   }
-  for (const auto& [name, r] : records) {
-    if (auto st = link_->publish(r); !st) log_->warn("model parameters for district {} not sent: {}", name, st.error().message);
+  if (const auto link = link_.load()) {  // being reopened: reopen sends them
+    for (const auto& [name, r] : records) {
+      if (auto st = link->publish(r); !st) log_->warn("model parameters for district {} not sent: {}", name, st.error().message);
+    }
   }
   log_->info("traffic model for the city's {} segments: {}; sent to {} districts", topo.size(), report.summary(), records.size());
   std::lock_guard lock(mu_);
@@ -233,7 +258,12 @@ void CityTraffic::step(MonoTime now) {
       w.prior = infer::window_prior(infer::RoadModelParams{}, total);
       w.prior_sent = now;
       const fed::WindowPrior p{options_.city_id, t, w.prior->flow_vph, w.prior->flow_sd_vph, w.prior->speed_mps, w.prior->speed_sd_mps};
-      if (auto st = link_->publish(p); !st) log_->warn("window {}: prior not sent: {}", t.iso8601(), st.error().message);
+      const auto link = link_.load();
+      if (!link) {
+        log_->warn("window {}: prior not sent: the federation link is being reopened", t.iso8601());
+      } else if (auto st = link->publish(p); !st) {
+        log_->warn("window {}: prior not sent: {}", t.iso8601(), st.error().message);
+      }
     }
     bool all = true;
     for (const auto& [name, s] : w.sums) {
@@ -303,7 +333,9 @@ void CityTraffic::solve(UtcTime t, Window& w) {
     auto fb = flow.belief(s.flow.keys);
     auto sb = speed.belief(s.speed.keys);
     if (!fb || !sb) continue;
-    if (auto st = link_->publish(to_belief(name, t, *fb, *sb)); !st) {
+    const auto link = link_.load();
+    if (!link) break;  // being reopened: the districts solve this window alone
+    if (auto st = link->publish(to_belief(name, t, *fb, *sb)); !st) {
       log_->warn("window {}: belief for district {} not sent: {}", t.iso8601(), name, st.error().message);
     }
   }

@@ -6,6 +6,7 @@
 // (segment_state, every traffic.store_period_s, stand-in windows included: no gaps).
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <map>
 #include <memory>
@@ -70,6 +71,11 @@ class CityTraffic final : public TrafficSource {
   ~CityTraffic() override;
   Status start();
   void stop();
+  // Closes the federation link and opens it again with `link` (the hub's new revocation list:
+  // Cyclone reads it when a participant is created), then sends every district its model
+  // parameters again (the new writer holds none). Windows solved meanwhile go without the
+  // districts' answers; the districts replay their windows once they meet the new link.
+  Status reopen(const dds::LinkOptions& link);
   std::shared_ptr<const TrafficSnapshot> latest() const override;
   infer::FitReport last_fit() const override;
   std::vector<DistrictStatus> districts() const;
@@ -93,6 +99,8 @@ class CityTraffic final : public TrafficSource {
     std::unique_ptr<infer::DistrictEstimator> estimator;          // the stand-in
     RoadGraph graph;                                              // its share of the city's graph
   };
+  dds::CityHandlers handlers();
+  District* heard(const std::string& district, const char* what);  // under mu_
   void loop();
   void step(MonoTime now);                                        // under mu_
   bool live(const District& d, MonoTime now) const;
@@ -105,7 +113,9 @@ class CityTraffic final : public TrafficSource {
   Store& store_;
   const Clock& clock_;
   log::Logger log_;
-  std::unique_ptr<dds::CityLink> link_;
+  // Swapped by reopen while the loop publishes on it: each use loads its own reference.
+  std::atomic<std::shared_ptr<dds::CityLink>> link_;
+  std::mutex reopen_mu_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   bool stopping_ = false, dirty_ = false;

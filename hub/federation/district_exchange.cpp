@@ -17,10 +17,15 @@ Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchang
                                                                  std::function<uint32_t()> cameras_online, Store* store) {
   std::unique_ptr<DistrictExchange> x(new DistrictExchange(std::move(options), clock, std::move(cameras_online)));
   x->store_ = store;
-  DistrictExchange* raw = x.get();
-  auto link = dds::DistrictLink::open(
-      x->options_.link, x->options_.district,
-      {.on_prior =
+  auto link = dds::DistrictLink::open(x->options_.link, x->options_.district, x->handlers());
+  if (!link) return std::move(link).error().with_context("federation link");
+  x->link_.store(std::shared_ptr<dds::DistrictLink>(std::move(*link)));
+  return x;
+}
+
+dds::DistrictHandlers DistrictExchange::handlers() {
+  DistrictExchange* raw = this;
+  return {.on_prior =
            [raw](const fed::WindowPrior& p) {
              {
                std::lock_guard lock(raw->mu_);
@@ -45,19 +50,28 @@ Result<std::unique_ptr<DistrictExchange>> DistrictExchange::open(DistrictExchang
              std::lock_guard lock(raw->mu_);
              if (!raw->params_ || raw->params_->t_fit < p.t_fit) raw->params_ = p;
            },
-       .on_window = !x->options_.on_border_window ? std::function<void(const SegmentObservation&)>()
+       .on_window = !options_.on_border_window ? std::function<void(const SegmentObservation&)>()
                                                   : [raw](const SegmentObservation& o) {
                                                       if (!raw->options_.on_border_window(o)) return;
                                                       std::lock_guard lock(raw->mu_);
                                                       ++raw->stats_.border_windows;
-                                                    }});
-  if (!link) return std::move(link).error().with_context("federation link");
-  x->link_ = std::move(*link);
-  return x;
+                                                    }};
+}
+
+Status DistrictExchange::reopen(const dds::LinkOptions& link) {
+  std::lock_guard reopening(reopen_mu_);
+  if (auto old = link_.exchange(nullptr)) old->stop();  // the old participant goes with its last user
+  auto fresh = dds::DistrictLink::open(link, options_.district, handlers());
+  if (!fresh) return std::move(fresh).error().with_context("federation link");
+  std::shared_ptr<dds::DistrictLink> l(std::move(*fresh));
+  if (auto st = l->start(); !st) return st;
+  link_.store(std::move(l));
+  ++link_generation_;
+  return ok();
 }
 
 Status DistrictExchange::start() {
-  if (auto st = link_->start(); !st) return st;
+  if (auto st = link_.load()->start(); !st) return st;
   {
     std::lock_guard lock(mu_);
     stopping_ = false;
@@ -73,14 +87,16 @@ void DistrictExchange::stop() {
   }
   cv_.notify_all();
   if (health_.joinable()) health_.join();
-  if (link_) link_->stop();
+  if (auto l = link_.load()) l->stop();
 }
 
 void DistrictExchange::heartbeat() {
   fed::DistrictHealth h{.district_id = options_.district, .hub_id = options_.hub_id, .t_sent = clock_.utc_now(),
                         .segments = owned_.load(), .cameras_online = cameras_online_ ? cameras_online_() : 0,
                         .last_window_ms = last_window_ms_.load()};
-  if (auto st = link_->publish(h); !st) log_->warn("district heartbeat not sent: {}", st.error().message);
+  const auto l = link_.load();
+  if (!l) return;
+  if (auto st = l->publish(h); !st) log_->warn("district heartbeat not sent: {}", st.error().message);
 }
 
 void DistrictExchange::health_loop() {
@@ -89,11 +105,17 @@ void DistrictExchange::health_loop() {
   constexpr auto kReplayMargin = std::chrono::seconds(30);
   const UtcTime started = clock_.utc_now();
   uint32_t matches = 0;
+  uint64_t generation = link_generation_.load();
   bool connected = false;
   for (;;) {
     heartbeat();
-    const uint32_t now_matches = link_->city_matches();
-    const bool now_connected = link_->city_connected();
+    const auto l = link_.load();
+    if (generation != link_generation_.load()) {
+      generation = link_generation_.load();
+      matches = 0;  // a reopened link: its first city is a city that came back
+    }
+    const uint32_t now_matches = l ? l->city_matches() : 0;
+    const bool now_connected = l && l->city_connected();
     if (now_matches > matches) {
       const int64_t contact = last_contact_ms_.load();
       replay((contact > 0 ? UtcTime::from_ms(contact) : started) - kReplayMargin);
@@ -130,10 +152,11 @@ void DistrictExchange::replay(UtcTime from) {
 }
 
 std::optional<infer::WindowPrior> DistrictExchange::prior(UtcTime t, const infer::MeasurementSums& s) {
-  if (!link_->city_connected()) return std::nullopt;
+  const auto link = link_.load();
+  if (!link || !link->city_connected()) return std::nullopt;
   fed::WindowSums w{.district_id = options_.district, .t = t, .flows = static_cast<uint32_t>(s.flows), .speeds = static_cast<uint32_t>(s.speeds),
                     .flow_sum = s.flow_sum, .flow_sq = s.flow_sq, .speed_sum = s.speed_sum, .speed_sq = s.speed_sq};
-  if (auto st = link_->publish(w); !st) {
+  if (auto st = link->publish(w); !st) {
     log_->warn("window {}: sums not sent: {}", t.iso8601(), st.error().message);
     return std::nullopt;
   }
@@ -151,7 +174,9 @@ std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> Distric
     log_->error("window {}: {} separator segments, a share holds at most {}; solving alone", t.iso8601(), schur.flow.keys.size(), fed::kMaxSeparator);
     return std::nullopt;
   }
-  if (auto st = link_->publish(to_share(options_.district, t, schur)); !st) {
+  const auto link = link_.load();
+  if (!link) return std::nullopt;
+  if (auto st = link->publish(to_share(options_.district, t, schur)); !st) {
     log_->warn("window {}: separator share not sent: {}", t.iso8601(), st.error().message);
     return std::nullopt;
   }
@@ -185,15 +210,21 @@ void DistrictExchange::published(const TrafficSnapshot& snap, const infer::Distr
     std::lock_guard lock(mu_);
     (with_city ? stats_.windows_with_city : stats_.windows_alone)++;
   }
-  if (auto st = link_->publish(out); !st) log_->warn("window {}: district traffic not sent: {}", snap.t.iso8601(), st.error().message);
+  const auto link = link_.load();
+  if (!link) return;
+  if (auto st = link->publish(out); !st) log_->warn("window {}: district traffic not sent: {}", snap.t.iso8601(), st.error().message);
 }
 
 void DistrictExchange::forward(const SkyObservation& o) {
-  if (auto st = link_->publish(o); !st) log_->warn("sky window of {} not forwarded to the city: {}", o.camera_id, st.error().message);
+  const auto link = link_.load();
+  if (!link) return;
+  if (auto st = link->publish(o); !st) log_->warn("sky window of {} not forwarded to the city: {}", o.camera_id, st.error().message);
 }
 
 void DistrictExchange::forward(const SegmentObservation& o) {
-  if (auto st = link_->publish(o); !st) {
+  const auto link = link_.load();
+  if (!link) return;  // being reopened: replayed once the new link meets the city
+  if (auto st = link->publish(o); !st) {
     log_->warn("window {}/{} of {} not forwarded to the city: {}", o.camera_id, o.seq, o.segment_id, st.error().message);
   }
 }
@@ -239,16 +270,18 @@ ObjectState district_track(const std::string& district, const fusion::FusedObjec
 }
 
 void DistrictExchange::forward(const std::vector<LiveFused>& changed, const std::vector<uint64_t>& gone) {
+  const auto link = link_.load();
+  if (!link) return;
   uint64_t sent = 0;
   std::string first_error;
   for (const LiveFused& f : changed) {
-    if (auto st = link_->publish(district_track(options_.district, f.object)); st) {
+    if (auto st = link->publish(district_track(options_.district, f.object)); st) {
       ++sent;
     } else if (first_error.empty()) {
       first_error = st.error().message;
     }
   }
-  for (const uint64_t id : gone) link_->retire_object(id);
+  for (const uint64_t id : gone) link->retire_object(id);
   if (!first_error.empty()) log_->warn("live objects not all forwarded to the city: {}", first_error);
   std::lock_guard lock(mu_);
   stats_.objects_forwarded += sent;

@@ -46,6 +46,10 @@ class DistrictExchange final : public WindowExchange {
   ~DistrictExchange() override;
   Status start();
   void stop();
+  // Closes the federation link and opens it again with `link` (the hub's new revocation list:
+  // Cyclone reads it when a participant is created). What the district sends meanwhile is
+  // not sent; the windows among it are replayed once the new link meets the city.
+  Status reopen(const dds::LinkOptions& link);
 
   std::optional<infer::WindowPrior> prior(UtcTime t, const infer::MeasurementSums& sums) override;
   std::optional<std::pair<infer::SeparatorBelief, infer::SeparatorBelief>> beliefs(UtcTime t, const infer::DistrictSchur& schur) override;
@@ -63,6 +67,7 @@ class DistrictExchange final : public WindowExchange {
 
  private:
   DistrictExchange(DistrictExchangeOptions options, const Clock& clock, std::function<uint32_t()> cameras_online);
+  dds::DistrictHandlers handlers();
   void health_loop();
   void heartbeat();
   // Forwards again every stored window received since `from`: what a city hub that was away
@@ -73,7 +78,10 @@ class DistrictExchange final : public WindowExchange {
   std::function<uint32_t()> cameras_online_;
   Store* store_ = nullptr;
   log::Logger log_;
-  std::unique_ptr<dds::DistrictLink> link_;
+  // Swapped by reopen while other threads publish on it: each use loads its own reference.
+  std::atomic<std::shared_ptr<dds::DistrictLink>> link_;
+  std::atomic<uint64_t> link_generation_{0};
+  std::mutex reopen_mu_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::map<int64_t, livemap::federation::WindowPrior> priors_;       // by window end (ms)

@@ -2,6 +2,7 @@
 // city hubs with hub identities from `livemap-provision`'s site CA find each other; a district
 // hub without an identity, or with another site's, gets nothing to the city; a hub whose
 // identity is d0's cannot speak as d1.
+#include <optional>
 #include <set>
 #include <thread>
 
@@ -122,6 +123,47 @@ TEST(FederationSecurity, OnlyHubsWithTheSitesHubIdentitiesJoinTheFederation) {
       << "cam-a's windows at the city: " << city_windows() << "\n" << test::read_file(f.dir / "edge.log") << f.log("hub-d0");
   for (auto* p : {city.get(), d0.get(), d1.get(), rogue.get()}) p->signal(SIGTERM);
   for (auto* p : {city.get(), d0.get(), d1.get(), rogue.get()}) EXPECT_TRUE(p->wait(30s));
+}
+
+// Whether the city holds district `id` live; nullopt when it does not say.
+std::optional<bool> district_live(uint16_t port, const std::string& id) {
+  const auto r = test::http_get(port, "/api/v1/federation");
+  const json j = json::parse(r.body, nullptr, false);
+  if (r.status != 200 || !j.is_object() || !j.contains("districts")) return std::nullopt;
+  for (const auto& d : j["districts"]) {
+    if (d.value("id", "") == id) return d.value("live", false);
+  }
+  return std::nullopt;
+}
+
+TEST(FederationSecurity, ARevokedDistrictHubIsCutOffWhenTheCityReloadsItsRevocationList) {
+  Federation f;
+  const uint16_t city_port = test::free_port(), d0_port = test::free_port(), d1_port = test::free_port();
+  auto d0_identity = provision::issue_identity({.ca = f.dir / "ca", .hub_id = "hub-d0", .district = "d0", .out = f.dir / "sec-d0", .now = f.now});
+  ASSERT_TRUE(d0_identity) << d0_identity.error().message;
+  const fs::path city_security = f.identity("ca", "hub-city", "");
+  auto city = f.hub("hub-city", 0, "role: city, stale_after_s: 3", city_security, city_port);
+  auto d0 = f.hub("hub-d0", 1, "role: district, district: d0", f.dir / "sec-d0", d0_port);
+  auto d1 = f.hub("hub-d1", 2, "role: district, district: d1", f.identity("ca", "hub-d1", "d1"), d1_port);
+  ASSERT_TRUE(test::eventually([&] { return districts_heard(city_port) == std::set<std::string>{"d0/hub-d0", "d1/hub-d1"}; }, 40s))
+      << f.log("hub-city") << f.log("hub-d0") << f.log("hub-d1");
+  ASSERT_TRUE(test::eventually([&] { return district_live(city_port, "d0") == true && district_live(city_port, "d1") == true; }, 10s));
+
+  // d0's identity revoked; the new list copied to the city hub, as an operator does.
+  auto revoked = provision::revoke_identity(f.dir / "ca", "", d0_identity->serial, f.now);
+  ASSERT_TRUE(revoked) << revoked.error().message;
+  fs::copy_file(f.dir / "ca/crl.pem", city_security / "crl.pem.new", fs::copy_options::overwrite_existing);
+  fs::rename(city_security / "crl.pem.new", city_security / "crl.pem");
+  EXPECT_TRUE(test::eventually([&] { return f.log("hub-city").find("reopened with the new revocation list") != std::string::npos; }, 20s))
+      << f.log("hub-city");
+  EXPECT_TRUE(test::eventually([&] { return district_live(city_port, "d0") == false; }, 30s)) << "the revoked district is cut off\n"
+                                                                                               << f.log("hub-city");
+  // The city's new link still hears the district whose identity stands, and keeps d0 out.
+  std::this_thread::sleep_for(5s);
+  EXPECT_EQ(district_live(city_port, "d1"), std::optional<bool>(true)) << f.log("hub-city") << f.log("hub-d1");
+  EXPECT_EQ(district_live(city_port, "d0"), std::optional<bool>(false)) << f.log("hub-city");
+  for (auto* p : {city.get(), d0.get(), d1.get()}) p->signal(SIGTERM);
+  for (auto* p : {city.get(), d0.get(), d1.get()}) EXPECT_TRUE(p->wait(30s));
 }
 
 }  // namespace
