@@ -136,6 +136,17 @@ std::optional<bool> district_live(uint16_t port, const std::string& id) {
   return std::nullopt;
 }
 
+// The last heartbeat the city heard from district `id` (empty: none).
+std::string heartbeat_of(uint16_t port, const std::string& id) {
+  const auto r = test::http_get(port, "/api/v1/federation");
+  const json j = json::parse(r.body, nullptr, false);
+  if (r.status != 200 || !j.is_object() || !j.contains("districts")) return {};
+  for (const auto& d : j["districts"]) {
+    if (d.value("id", "") == id && d.contains("last_heartbeat") && d["last_heartbeat"].is_string()) return d["last_heartbeat"].get<std::string>();
+  }
+  return {};
+}
+
 TEST(FederationSecurity, ARevokedDistrictHubIsCutOffWhenTheCityReloadsItsRevocationList) {
   Federation f;
   const uint16_t city_port = test::free_port(), d0_port = test::free_port(), d1_port = test::free_port();
@@ -158,9 +169,12 @@ TEST(FederationSecurity, ARevokedDistrictHubIsCutOffWhenTheCityReloadsItsRevocat
       << f.log("hub-city");
   EXPECT_TRUE(test::eventually([&] { return district_live(city_port, "d0") == false; }, 30s)) << "the revoked district is cut off\n"
                                                                                                << f.log("hub-city");
-  // The city's new link still hears the district whose identity stands, and keeps d0 out.
-  std::this_thread::sleep_for(5s);
-  EXPECT_EQ(district_live(city_port, "d1"), std::optional<bool>(true)) << f.log("hub-city") << f.log("hub-d1");
+  // The city's new link still hears the district whose identity stands (its heartbeats, every
+  // 0.5 s, arrive again), and keeps d0 out.
+  const std::string d1_heartbeat = heartbeat_of(city_port, "d1");
+  EXPECT_TRUE(test::eventually([&] { return heartbeat_of(city_port, "d1") != d1_heartbeat && district_live(city_port, "d1") == true; }, 30s))
+      << f.log("hub-city") << f.log("hub-d1");
+  std::this_thread::sleep_for(2s);
   EXPECT_EQ(district_live(city_port, "d0"), std::optional<bool>(false)) << f.log("hub-city");
   for (auto* p : {city.get(), d0.get(), d1.get()}) p->signal(SIGTERM);
   for (auto* p : {city.get(), d0.get(), d1.get()}) EXPECT_TRUE(p->wait(30s));
