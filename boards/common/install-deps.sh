@@ -17,6 +17,10 @@ fi
 if [[ "${LIVEMAP_WITH_DEVICE_TESTS:-0}" == 1 ]]; then
   mapfile -t -O "${#wanted[@]}" wanted < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "$here/debian-packages-device.txt" | grep -v '^$')
 fi
+# The arm64 cross build (boards/common/build-arm64.sh) needs the cross toolchain and QEMU.
+if [[ "${LIVEMAP_WITH_CROSS:-0}" == 1 ]]; then
+  mapfile -t -O "${#wanted[@]}" wanted < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "$here/debian-packages-cross.txt" | grep -v '^$')
+fi
 missing=()
 for pkg in "${wanted[@]}"; do
   status=$(dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null || true)
