@@ -38,6 +38,14 @@ function(livemap_test)
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
   endif()
+  # Cross-built (boards/common/build-arm64.sh): the unit tests of common/, edge/ and hub/ run
+  # under qemu-aarch64 (CMAKE_CROSSCOMPILING_EMULATOR) with label arm64, given ten times the time.
+  if(CMAKE_CROSSCOMPILING)
+    math(EXPR ARG_TIMEOUT "${ARG_TIMEOUT} * 10")
+    if("unit" IN_LIST ARG_LABELS AND ARG_NAME MATCHES "^(common|edge|hub)/")
+      list(APPEND ARG_LABELS arm64)
+    endif()
+  endif()
   set_tests_properties(${ARG_NAME} PROPERTIES ENVIRONMENT "${LIVEMAP_TEST_ENV}" LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT})
 endfunction()
 

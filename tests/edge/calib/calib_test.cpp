@@ -121,12 +121,16 @@ TEST(Extrinsics, NorthEastSurveysAreReadWithAxesNeuAndCaughtWithout) {
   const geo::CameraModel truth = pets_camera();
   std::mt19937 rng(2);
   auto g = gcps_from(truth, kFivePoints, 0.3, rng);
+  auto enu = solve_extrinsics(g, truth.intrinsics(), truth.distortion(), AxisOrder::kEnu);
+  ASSERT_TRUE(enu) << enu.error().message;
+  // 0.3 px on five points: centimetres, with the last digits up to the platform's OpenCV and libm.
+  EXPECT_LT((enu->camera_centre_input_axes - truth.centre_in_site()).norm(), 0.15);
   for (auto& p : g) p.point = {p.point.y(), p.point.x(), p.point.z()};  // the survey's x is north
   auto neu = solve_extrinsics(g, truth.intrinsics(), truth.distortion(), AxisOrder::kNeu);
   ASSERT_TRUE(neu) << neu.error().message;
-  const Eigen::Vector3d c = truth.centre_in_site();
-  EXPECT_LT((neu->camera_centre_input_axes - Eigen::Vector3d(c.y(), c.x(), c.z())).norm(), 0.05)
-      << "the centre is reported in the input's axis order";
+  const Eigen::Vector3d c = enu->camera_centre_input_axes;
+  EXPECT_LT((neu->camera_centre_input_axes - Eigen::Vector3d(c.y(), c.x(), c.z())).norm(), 1e-9)
+      << "the same fit, its centre reported in the input's axis order";
   auto wrong = solve_extrinsics(g, truth.intrinsics(), truth.distortion(), AxisOrder::kEnu);
   ASSERT_FALSE(wrong);
   EXPECT_NE(wrong.error().message.find("fit only mirrored"), std::string::npos) << wrong.error().message;
