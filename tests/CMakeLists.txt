@@ -284,6 +284,13 @@ if(LIVEMAP_HAVE_LIBGPIOD)
     SOURCES device/gpio_probe.cpp DEPS livemap_edge_appliance PkgConfig::LIBGPIOD)
 endif()
 
+# Opt-in (labels device;slow): a real boot of the appliance in a QEMU guest, Debian 12 with
+# systemd as PID 1: first boot installs the bundle, the edge reaches READY, the watchdog kills
+# and restarts a stopped edge, the hardening is in force (tests/device/run_boot_test.sh).
+add_test(NAME systemd/boot_test COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_boot_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/tests/boot_test)
+set_tests_properties(systemd/boot_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 2400 SKIP_RETURN_CODE 77
+  RESOURCE_LOCK system_packages)
+
 # The map page's pure JavaScript modules under node's own test runner.
 find_program(NODE_EXECUTABLE node)
 if(NODE_EXECUTABLE)
