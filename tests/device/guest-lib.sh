@@ -127,6 +127,18 @@ guest_add_module() {
   GUEST_ORDER+=("$path|$params")
 }
 
+# The modules of GUEST_ORDER copied into the initramfs at ROOT; prints the init's lines that
+# load them in order.
+guest_module_init() {
+  local root="$1" m b
+  mkdir -p "$root/lib/modules"
+  for m in "${GUEST_ORDER[@]}"; do
+    b="$(basename "${m%%|*}")"
+    cp "${m%%|*}" "$root/lib/modules/$b"
+    echo "insmod /lib/modules/$b ${m#*|} || echo 'GUEST-INSMOD-FAILED $b'"
+  done
+}
+
 guest_boot() {
   local work="$1" script="$2" log="$3" m name params root b
   shift 3
@@ -147,11 +159,7 @@ guest_boot() {
   {
     echo '#!/bin/sh'
     echo 'mount -t proc proc /proc; mount -t sysfs sys /sys; mount -t devtmpfs dev /dev'
-    for m in "${GUEST_ORDER[@]}"; do
-      b="$(basename "${m%%|*}")"
-      cp "${m%%|*}" "$root/lib/modules/$b"
-      echo "insmod /lib/modules/$b ${m#*|} || echo 'GUEST-INSMOD-FAILED $b'"
-    done
+    guest_module_init "$root"
     # The machine's root, read-only, with the guest's own kernel file systems over it.
     echo 'mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=262144,cache=loose hostroot /host || echo GUEST-NO-HOST-ROOT'
     echo 'mount -t proc proc /host/proc; mount -t sysfs sys /host/sys; mount -t devtmpfs dev /host/dev'

@@ -110,11 +110,7 @@ for b in sh mount insmod switch_root echo; do ln -s busybox "$initramfs/bin/$b";
 mknod -m 600 "$initramfs/dev/console" c 5 1
 {
   echo '#!/bin/sh'
-  for m in "${GUEST_ORDER[@]}"; do
-    b="$(basename "${m%%|*}")"
-    cp "${m%%|*}" "$initramfs/lib/modules/$b"
-    echo "insmod /lib/modules/$b || echo 'GUEST-INSMOD-FAILED $b'"
-  done
+  guest_module_init "$initramfs"
   echo 'mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144,cache=loose,rw guestroot /newroot || echo GUEST-NO-ROOT'
   echo 'echo GUEST-START'
   echo 'exec switch_root /newroot /lib/systemd/systemd'
