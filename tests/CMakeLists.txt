@@ -287,7 +287,13 @@ endif()
 # Opt-in (labels device;slow): a real boot of the appliance in a QEMU guest, Debian 12 with
 # systemd as PID 1: first boot installs the bundle, the edge reaches READY, the watchdog kills
 # and restarts a stopped edge, the hardening is in force (tests/device/run_boot_test.sh).
-add_test(NAME systemd/boot_test COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_boot_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/tests/boot_test)
+# In the arm64 cross build (boards/common/build-arm64.sh) the guest is arm64 and boots its packages.
+if(CMAKE_CROSSCOMPILING)
+  set(LIVEMAP_BOOT_ARCH arm64)
+else()
+  set(LIVEMAP_BOOT_ARCH amd64)
+endif()
+add_test(NAME systemd/boot_test COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_boot_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/tests/boot_test ${LIVEMAP_BOOT_ARCH})
 set_tests_properties(systemd/boot_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 2400 SKIP_RETURN_CODE 77
   RESOURCE_LOCK system_packages)
 
