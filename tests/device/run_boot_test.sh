@@ -165,6 +165,26 @@ if [ "$(cat "$base/.livemap-base" 2>/dev/null || true)" != "$depends" ] && [ "$a
   in_guest "$base" "$work/second-stage.log" '/debootstrap/debootstrap --second-stage && apt-get clean'
   echo "boot test: the arm64 second stage ran ${GUEST_SECONDS} s in the guest"
   echo "$depends" >"$base/.livemap-base"
+  rm -f "$base/.livemap-upgraded"
+fi
+if [ "$arch" = arm64 ] && [ ! -f "$base/.livemap-upgraded" ]; then
+  # debootstrap takes one suite: the root is bookworm as released. A golden image is brought up
+  # to date (the packages are built against the current point release and security updates,
+  # and their shlibs-derived Depends ask for those versions): apt works out the upgrade against
+  # the root's own dpkg status and downloads it here, dpkg installs it in the guest.
+  mapfile -t upgrade < <("${apt_arm64[@]}" -o "Dir::State::status=$base/var/lib/dpkg/status" -s dist-upgrade 2>/dev/null |
+                         sed -n 's/^Inst \([^ ]*\) \[[^]]*\] (\([^ ]*\) .*\[\([a-z0-9]*\)\]).*$/\1_\2_\3.deb/p')
+  if [ ${#upgrade[@]} -gt 0 ]; then
+    "${apt_arm64[@]}" -o "Dir::State::status=$base/var/lib/dpkg/status" --download-only -y dist-upgrade >"$work/upgrade-download.log" 2>&1 ||
+      { tail -n 20 "$work/upgrade-download.log"; guest_die "downloading the arm64 root's updates failed"; }
+    mkdir -p "$base/tmp/updates"
+    for f in "${upgrade[@]}"; do cp "$build/apt/var/cache/apt/archives/${f//:/%3a}" "$base/tmp/updates/"; done
+    # A second pass installs what a pre-dependency held back in the first.
+    in_guest "$base" "$work/upgrade.log" 'export DEBIAN_FRONTEND=noninteractive; dpkg --skip-same-version -i /tmp/updates/*.deb || dpkg --skip-same-version -i /tmp/updates/*.deb'
+    rm -rf "$base/tmp/updates"
+    echo "boot test: ${#upgrade[@]} updates installed in the arm64 root in ${GUEST_SECONDS} s"
+  fi
+  touch "$base/.livemap-upgraded"
 fi
 if [ "$(cat "$base/.livemap-base" 2>/dev/null || true)" != "$depends" ]; then
   echo "boot test: making the base root (debootstrap from $mirror, then the packages' dependencies)"
@@ -184,7 +204,7 @@ fi
 root="$work/root"
 rm -rf "$root" && cp -a "$base" "$root"
 mkdir -p "$root/tmp/debs" && cp "${debs[@]}" "$root/tmp/debs/"
-golden='dpkg -i /tmp/debs/livemap-common_*.deb /tmp/debs/livemap-edge_*.deb && systemctl enable livemap-firstboot.service'
+golden='DEBIAN_FRONTEND=noninteractive dpkg -i /tmp/debs/livemap-common_*.deb /tmp/debs/livemap-edge_*.deb && systemctl enable livemap-firstboot.service'
 if [ "$arch" = amd64 ]; then
   in_root "$root" /bin/sh -c "$golden" >"$work/install.log" 2>&1 || { cat "$work/install.log"; guest_die "installing the packages in the image failed"; }
 else
