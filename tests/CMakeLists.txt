@@ -114,6 +114,8 @@ add_dependencies(test_edge_provision_provision_test livemap-provision)
 # this machine (root only; skipped otherwise).
 add_test(NAME systemd/units_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/units_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
 set_tests_properties(systemd/units_test PROPERTIES LABELS unit SKIP_RETURN_CODE 77 TIMEOUT 120)
+add_test(NAME systemd/update_bundle_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/update_bundle_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+set_tests_properties(systemd/update_bundle_test PROPERTIES LABELS "integration;security" SKIP_RETURN_CODE 77 TIMEOUT 120)
 add_test(NAME systemd/package_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/package_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 set_tests_properties(systemd/package_test PROPERTIES LABELS "integration;package" SKIP_RETURN_CODE 77 TIMEOUT 600
   RESOURCE_LOCK system_packages)

@@ -250,10 +250,19 @@ void EdgeRunner::supervise(MonoTime now) {
   // pinged only while frames keep coming, so a stalled capture gets the unit restarted.
   const Duration gap = from_seconds(config_.appliance.watchdog_frame_gap_s);
   const bool frames_flow = last_frame && now - *last_frame < gap;
+  // The status line (systemctl status, and the update health check, which waits for "hub link
+  // up") follows the hub link from READY on.
+  const auto status_text = [&] {
+    return fmt::format("capturing camera {} from {}; hub link {}", config_.id, source_->describe(), connected ? "up" : "down");
+  };
   if (frames_flow && !ready_sent_) {
     ready_sent_ = true;
-    notifier_->ready(fmt::format("capturing camera {} from {}", config_.id, source_->describe()));
+    status_link_ = connected;
+    notifier_->ready(status_text());
     log_->info("ready: frames are flowing");
+  } else if (ready_sent_ && connected != status_link_) {
+    status_link_ = connected;
+    notifier_->status(status_text());
   }
   if (frames_flow) notifier_->watchdog();
 }

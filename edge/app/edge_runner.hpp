@@ -130,6 +130,7 @@ class EdgeRunner {
   uint32_t hub_outages_ = 0;
   uint32_t last_outage_s_ = 0;
   bool ready_sent_ = false;
+  bool status_link_ = false;  // the hub link the last status line gave
   std::optional<MonoTime> last_brightness_;
 
   std::thread capture_thread_;

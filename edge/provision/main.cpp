@@ -63,6 +63,11 @@ int main(int argc, char** argv) {
   ca_init_cmd->add_option("--dir", ca_init.dir, "CA directory to create")->required();
   ca_init_cmd->add_option("--site", ca_init.site, "Site name, in every subject's O=")->required();
   ca_init_cmd->add_option("--days", ca_init.days, "Validity of the CAs in days (default 3650)")->check(CLI::Range(1, 36500));
+  std::string update_key_dir;
+  int update_key_days = 3650;
+  auto* update_key_cmd = ca->add_subcommand("update-key", "Add the update CA and code-signing key (RAUC bundles) to a CA made without them");
+  update_key_cmd->add_option("--dir", update_key_dir, "CA directory")->required();
+  update_key_cmd->add_option("--days", update_key_days, "Validity in days (default 3650)")->check(CLI::Range(1, 36500));
 
   provision::IdentityRequest ident;
   auto* identity = app.add_subcommand("identity", "Issue a unit's (or the hub's) identity, permissions and the site documents");
@@ -120,6 +125,12 @@ int main(int argc, char** argv) {
     if (auto st = provision::init_ca(ca_init); !st) return fail(st.error());
     std::printf("CA for site \"%s\" in %s: keep it off the units; issue identities with livemap-provision identity --ca %s\n",
                 ca_init.site.c_str(), ca_init.dir.c_str(), ca_init.dir.c_str());
+    return 0;
+  }
+  if (update_key_cmd->parsed()) {
+    if (auto st = provision::init_update_key(update_key_dir, SystemClock().utc_now(), update_key_days); !st) return fail(st.error());
+    std::printf("update keys in %s: update_ca.pem goes into the units' images as RAUC's keyring; update.pem/update.key sign bundles\n",
+                update_key_dir.c_str());
     return 0;
   }
   if (identity->parsed()) {

@@ -139,7 +139,8 @@ bool add_ext(X509* cert, X509* issuer, int nid, const char* value) {
 
 // A certificate for `key` with `subject`, signed by the issuer (itself when null).
 Result<CertPtr> make_cert(EVP_PKEY* key, const std::vector<std::pair<std::string, std::string>>& subject, uint64_t serial,
-                          UtcTime not_before, UtcTime not_after, X509* issuer, EVP_PKEY* issuer_key, bool ca) {
+                          UtcTime not_before, UtcTime not_after, X509* issuer, EVP_PKEY* issuer_key, bool ca,
+                          const char* extended_usage = nullptr) {
   CertPtr cert(X509_new());
   if (!cert || X509_set_version(cert.get(), 2) != 1) return ssl_error("creating a certificate");
   ASN1_INTEGER_set_uint64(X509_get_serialNumber(cert.get()), serial);
@@ -157,8 +158,11 @@ Result<CertPtr> make_cert(EVP_PKEY* key, const std::vector<std::pair<std::string
   const bool exts = ca ? add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:TRUE") &&
                              add_ext(cert.get(), signer, NID_key_usage, "critical,keyCertSign,cRLSign,digitalSignature") &&
                              add_ext(cert.get(), signer, NID_subject_key_identifier, "hash")
-                       : add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:FALSE") &&
-                             add_ext(cert.get(), signer, NID_key_usage, "critical,digitalSignature,keyAgreement");
+                   : extended_usage ? add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:FALSE") &&
+                                          add_ext(cert.get(), signer, NID_key_usage, "critical,digitalSignature") &&
+                                          add_ext(cert.get(), signer, NID_ext_key_usage, extended_usage)
+                                    : add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:FALSE") &&
+                                          add_ext(cert.get(), signer, NID_key_usage, "critical,digitalSignature,keyAgreement");
   if (!exts) return ssl_error("certificate extensions");
   if (X509_sign(cert.get(), issuer_key ? issuer_key : key, EVP_sha256()) == 0) return ssl_error("signing the certificate");
   return cert;
@@ -350,6 +354,30 @@ std::string permissions_xml(const std::string& subject, bool hub, const std::str
                      subscribe, federation);
 }
 
+// The update CA and its code-signing key (site_ca.hpp), written into `dir`.
+Status write_update_keys(const fs::path& dir, const std::string& site, UtcTime now, int days) {
+  const UtcTime from = now - std::chrono::hours(1);
+  const UtcTime until = now + std::chrono::hours(24) * days;
+  KeyPtr ca_key(EVP_EC_gen("P-256"));
+  KeyPtr key(EVP_EC_gen("P-256"));
+  if (!ca_key || !key) return ssl_error("generating the update keys");
+  auto ca = make_cert(ca_key.get(), {{"O", "livemap " + site}, {"CN", "livemap update_ca"}}, random_serial(), from, until, nullptr, nullptr,
+                      true);
+  if (!ca) return std::move(ca).error();
+  auto signer = make_cert(key.get(), {{"O", "livemap " + site}, {"CN", "livemap update signing"}}, random_serial(), from, until, ca->get(),
+                          ca_key.get(), false, "critical,codeSigning");
+  if (!signer) return std::move(signer).error();
+  for (const auto& [name, cert, k] : {std::tuple{"update_ca", ca->get(), ca_key.get()}, std::tuple{"update", signer->get(), key.get()}}) {
+    auto cert_pem = pem([&](BIO* b) { return PEM_write_bio_X509(b, cert); });
+    auto key_pem = pem([&](BIO* b) { return PEM_write_bio_PrivateKey(b, k, nullptr, nullptr, 0, nullptr, nullptr); });
+    if (!cert_pem) return std::move(cert_pem).error();
+    if (!key_pem) return std::move(key_pem).error();
+    if (auto st = write_text(dir / (std::string(name) + ".pem"), *cert_pem); !st) return st;
+    if (auto st = write_text(dir / (std::string(name) + ".key"), *key_pem, 0600); !st) return st;
+  }
+  return ok();
+}
+
 Status init_ca(const CaInit& request) {
   if (request.dir.empty()) return make_error(ErrorCode::kInvalidArgument, "no CA directory");
   if (fs::exists(request.dir)) return make_error(ErrorCode::kInvalidArgument, "CA directory " + request.dir.string() + " exists; refusing to overwrite a CA");
@@ -385,7 +413,8 @@ Status init_ca(const CaInit& request) {
   if (!signed_gov) return std::move(signed_gov).error();
   ca.issued = {{"site", request.site}, {"created", request.now.iso8601()}, {"identities", nlohmann::json::array()}};
   for (const auto& st : {write_text(tmp / "governance.xml", gov), write_text(tmp / "governance.p7s", *signed_gov),
-                         write_text(tmp / "issued.json", ca.issued.dump(2) + "\n"), write_crl(tmp, ca, request.now)}) {
+                         write_text(tmp / "issued.json", ca.issued.dump(2) + "\n"), write_crl(tmp, ca, request.now),
+                         write_update_keys(tmp, request.site, request.now, request.days)}) {
     if (!st) return st;
   }
   fs::rename(tmp, request.dir, ec);
@@ -507,6 +536,15 @@ Result<std::vector<uint64_t>> revoke_identity(const fs::path& dir, const std::st
   if (auto st = write_crl(dir, *ca, now); !st) return st.error();
   if (auto st = write_text(dir / "issued.json", ca->issued.dump(2) + "\n"); !st) return st.error();
   return revoked;
+}
+
+Status init_update_key(const fs::path& dir, UtcTime now, int days) {
+  auto ca = open_ca(dir);
+  if (!ca) return std::move(ca).error();
+  if (fs::exists(dir / "update_ca.pem") || fs::exists(dir / "update.key")) {
+    return make_error(ErrorCode::kInvalidArgument, (dir / "update_ca.pem").string() + " exists; refusing to replace the site's update key");
+  }
+  return write_update_keys(dir, ca->site, now, days);
 }
 
 }  // namespace livemap::provision

@@ -9,6 +9,8 @@
 //     governance.xml, governance.p7s          the site's rules (S/MIME signed)
 //     crl.pem                                 revoked identities, signed by the identity CA
 //     issued.json                             every identity issued: serial, subject, validity, revoked
+//     update_ca.pem, update_ca.key            the update CA: the keyring of RAUC on every unit's image
+//     update.pem, update.key                  signs update bundles (extended key usage codeSigning)
 //
 //   OUT/                         (livemap-provision identity --ca CA --camera ID -o OUT)
 //     cert.pem, key.pem (0600)                the participant's ECDSA P-256 identity
@@ -43,6 +45,13 @@ struct CaInit {
   UtcTime now;
 };
 Status init_ca(const CaInit& request);
+
+// The site's update signing key, for a CA made before `init_ca` wrote one: a separate CA
+// (update_ca.pem, which units trust for updates only) and its code-signing certificate
+// (update.pem/update.key, which signs RAUC bundles: boards/common/update-bundle.sh). Kept
+// apart from the identity CA so that no unit's DDS identity, whose key is on the unit, can
+// sign an update. Refuses to replace existing update keys.
+Status init_update_key(const std::filesystem::path& ca_dir, UtcTime now, int days = 3650);
 
 struct IdentityRequest {
   std::filesystem::path ca;

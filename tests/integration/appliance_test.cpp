@@ -8,8 +8,11 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <csignal>
 #include <cstdlib>
+#include <mutex>
+#include <thread>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -116,6 +119,7 @@ TEST_F(ApplianceTest, EdgeIsReadyOnceFramesFlowPingsTheWatchdogAndSaysStopping) 
   EXPECT_FALSE(has(to_ready, "WATCHDOG=1")) << "no ping before READY: " << joined(to_ready);
   EXPECT_TRUE(has(to_ready, "STATUS=preparing georeferencing"));
   EXPECT_TRUE(has({to_ready.back()}, "STATUS=capturing camera pets-view001")) << to_ready.back();
+  EXPECT_TRUE(has({to_ready.back()}, "; hub link down")) << "no hub runs: " << to_ready.back();
   // WatchdogSec=1: pings at least every half second while the video plays.
   int pings = 0;
   const auto t0 = std::chrono::steady_clock::now();
@@ -169,7 +173,36 @@ TEST_F(ApplianceTest, WithItsHubUnreachableTheEdgeKeepsMeasuringAndReportsTheOut
     args.push_back("--set");
     args.push_back(s);
   }
+  // The edge's notifications, read as systemd reads them: all the time (a full datagram
+  // queue would block the edge's sd_notify).
+  NotifySocket sock(dir / "notify.sock");
+  notify_env(sock, "10000000");
+  std::mutex notified_mu;
+  std::vector<std::string> notified;
+  std::atomic<bool> reading{true};
+  std::thread reader([&] {
+    while (reading) {
+      if (auto m = sock.next(200ms)) {
+        std::lock_guard lock(notified_mu);
+        notified.push_back(*m);
+      }
+    }
+  });
+  struct StopReading {
+    std::atomic<bool>& reading;
+    std::thread& reader;
+    ~StopReading() {
+      reading = false;
+      if (reader.joinable()) reader.join();
+    }
+  } stop_reading{reading, reader};
   test::Process edge(test::bin_dir() / "livemap-edge", args, dir / "edge.log");
+  ::unsetenv("NOTIFY_SOCKET");  // the hub's are not the edge's
+  ::unsetenv("WATCHDOG_USEC");
+  const auto statuses = [&] {
+    std::lock_guard lock(notified_mu);
+    return notified;
+  };
   ASSERT_TRUE(test::eventually([&] { return test::read_file(dir / "edge.log").find("hub link lost") != std::string::npos; }, 60s)) << logs();
   EXPECT_NE(test::read_file(dir / "edge.log").find("-> no-hub-link"), std::string::npos) << "the status pattern says so" << logs();
   // Measuring goes on: segment windows pile up in the outbox.
@@ -185,6 +218,11 @@ TEST_F(ApplianceTest, WithItsHubUnreachableTheEdgeKeepsMeasuringAndReportsTheOut
   const auto t_hub = std::chrono::system_clock::now();
   test::Process hub(test::bin_dir() / "livemap-hub", hub_args(), dir / "hub.log");
   ASSERT_TRUE(test::eventually([&] { return test::read_file(dir / "edge.log").find("hub link back after") != std::string::npos; }, 30s)) << logs();
+  // The unit's status line follows the link (the update health check waits for "hub link up").
+  EXPECT_TRUE(test::eventually([&] { return has(statuses(), "; hub link up"); }, 20s)) << joined(statuses());
+  EXPECT_TRUE(has(statuses(), "READY=1\nSTATUS=capturing camera pets-view001 from ")) << joined(statuses());
+  EXPECT_TRUE(has(statuses(), "; hub link down")) << "READY came with no hub: " << joined(statuses());
+
   // The hub hears of the outage in the next heartbeat, and receives what was measured during it.
   json cam;
   std::string last_body;
