@@ -116,6 +116,8 @@ add_test(NAME systemd/units_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/system
 set_tests_properties(systemd/units_test PROPERTIES LABELS unit SKIP_RETURN_CODE 77 TIMEOUT 120)
 add_test(NAME systemd/update_bundle_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/update_bundle_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
 set_tests_properties(systemd/update_bundle_test PROPERTIES LABELS "integration;security" SKIP_RETURN_CODE 77 TIMEOUT 120)
+add_test(NAME systemd/update_health_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/update_health_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(systemd/update_health_test PROPERTIES LABELS unit TIMEOUT 120)
 add_test(NAME systemd/package_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/systemd/package_test.sh ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 set_tests_properties(systemd/package_test PROPERTIES LABELS "integration;package" SKIP_RETURN_CODE 77 TIMEOUT 600
   RESOURCE_LOCK system_packages)
@@ -298,6 +300,14 @@ endif()
 add_test(NAME systemd/boot_test COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_boot_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/tests/boot_test ${LIVEMAP_BOOT_ARCH})
 set_tests_properties(systemd/boot_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 2400 SKIP_RETURN_CODE 77
   RESOURCE_LOCK system_packages)
+# Signed A/B updates with RAUC on a real boot of an x86-64 unit (UEFI, GRUB, systemd): an
+# update A -> B, bad bundles refused, a power cut during the install, a rollback of a release
+# whose edge is never READY; the outbox and identity kept (tests/device/run_update_test.sh).
+if(NOT CMAKE_CROSSCOMPILING)
+  add_test(NAME systemd/update_test COMMAND ${PROJECT_SOURCE_DIR}/tests/device/run_update_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/tests/update_test)
+  set_tests_properties(systemd/update_test PROPERTIES LABELS "integration;device;slow" TIMEOUT 3600 SKIP_RETURN_CODE 77
+    RESOURCE_LOCK system_packages)
+endif()
 
 # The map page's pure JavaScript modules under node's own test runner.
 find_program(NODE_EXECUTABLE node)

@@ -3,7 +3,8 @@
 #   livemap-common  livemap-config, board profiles, config examples and reference, the livemap
 #                   user (sysusers.d) and its directories (tmpfiles.d)
 #   livemap-edge    livemap-edge, livemap-calib, livemap-provision, livemap-edge@.service,
-#                   livemap-firstboot.service, the GPIO udev rule, the default cloud classifier
+#                   livemap-firstboot.service, livemap-update-health.service and RAUC's
+#                   post-install handler (A/B units), the GPIO udev rule, the default cloud classifier
 #   livemap-hub     livemap-hub, livemap-hub.service, the map page
 #
 # Build them with `cpack -G DEB` in the build directory (boards/common/build.sh --package).
@@ -18,13 +19,18 @@ install(TARGETS livemap-hub RUNTIME DESTINATION bin COMPONENT hub)
 foreach(board rpi4 rpi5 jetson-orin-nano x86-generic)
   install(FILES boards/${board}/profile.yaml DESTINATION share/livemap/boards/${board} COMPONENT common)
 endforeach()
+install(FILES boards/x86-generic/rauc/system.conf boards/x86-generic/rauc/grub.cfg boards/x86-generic/rauc/README.md
+        DESTINATION share/livemap/boards/x86-generic/rauc COMPONENT common)
 install(FILES config/hub.yaml config/REFERENCE.md DESTINATION share/livemap/examples COMPONENT common)
 install(DIRECTORY config/cameras config/sites config/dds DESTINATION share/livemap/examples COMPONENT common)
 install(FILES systemd/livemap.sysusers DESTINATION lib/sysusers.d RENAME livemap.conf COMPONENT common)
 install(FILES systemd/livemap.tmpfiles DESTINATION lib/tmpfiles.d RENAME livemap.conf COMPONENT common)
 install(FILES README.md DESTINATION share/doc/livemap-common COMPONENT common)
 
-install(FILES systemd/livemap-edge@.service systemd/livemap-firstboot.service DESTINATION lib/systemd/system COMPONENT edge)
+install(FILES systemd/livemap-edge@.service systemd/livemap-firstboot.service systemd/livemap-update-health.service
+        DESTINATION lib/systemd/system COMPONENT edge)
+# A/B units updated with RAUC: the health check after boot and RAUC's post-install handler.
+install(PROGRAMS systemd/livemap-update-health systemd/livemap-rauc-post-install DESTINATION lib/livemap COMPONENT edge)
 install(FILES systemd/60-livemap-gpio.rules DESTINATION lib/udev/rules.d COMPONENT edge)
 install(FILES README.md boards/README.md DESTINATION share/doc/livemap-edge COMPONENT edge)
 if(TARGET livemap_sky_model)  # trained at build time when ../shared is present (edge/app)

@@ -8,6 +8,10 @@
 #                                  (tests/device/kmod) out of tree (cached); prints the .ko
 #   guest_result LOG TAG           prints the JSON of the probe's last "TAG {json}" line, or
 #                                  fails showing the end of the console
+#   guest_amd64_base BASE WORK MIRROR "EXTRA PACKAGES" DEB...
+#       a Debian 12 root for a systemd guest (debootstrap minbase with systemd, then the
+#       DEBs' dependencies and the extra packages with apt), made again when those change
+#   guest_in_root DIR COMMAND...   runs COMMAND chrooted in DIR with /proc mounted
 #   guest_boot WORK SCRIPT LOG MODULE[=PARAMS]...
 #       boots with the modules loaded in order (dependencies first), runs SCRIPT (a file on
 #       this machine) with /bin/sh inside the shared root, and powers off. MODULE is a module
@@ -194,4 +198,33 @@ guest_result() {
     exit 1
   fi
   echo "${line#"$tag "}"
+}
+
+guest_in_root() {
+  local dir="$1" rc=0
+  shift
+  mount -t proc proc "$dir/proc"
+  chroot "$dir" "$@" || rc=$?
+  umount "$dir/proc"
+  return $rc
+}
+
+guest_amd64_base() {
+  local base="$1" work="$2" mirror="$3" extra="$4" key
+  shift 4
+  key="$( { for d in "$@"; do dpkg-deb -f "$d" Depends; done; echo "$extra"; } | sha256sum | cut -c1-16)"
+  [ "$(cat "$base/.livemap-base" 2>/dev/null || true)" = "$key" ] && return 0
+  echo "device test: making the base root $base (debootstrap from $mirror, then the packages' dependencies${extra:+ and $extra})"
+  rm -rf "$base"
+  debootstrap --variant=minbase --include=systemd,systemd-sysv,udev,util-linux bookworm "$base" "$mirror" >"$work/debootstrap.log" 2>&1 ||
+    { tail -n 20 "$work/debootstrap.log"; guest_die "debootstrap failed"; }
+  mkdir -p "$base/tmp/debs" && cp "$@" "$base/tmp/debs/"
+  # apt resolves the libraries the packages need; the packages themselves go again (each run
+  # installs them afresh).
+  local names
+  names="$(for d in "$@"; do dpkg-deb -f "$d" Package; done | paste -sd' ')"
+  guest_in_root "$base" /bin/sh -c "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends /tmp/debs/*.deb $extra && dpkg --purge $names && apt-get clean" \
+    >"$work/base-apt.log" 2>&1 || { tail -n 30 "$work/base-apt.log"; guest_die "installing the packages' dependencies failed"; }
+  rm -rf "$base/tmp/debs"
+  echo "$key" >"$base/.livemap-base"
 }

@@ -76,16 +76,6 @@ else
 fi
 echo "boot test: $arch, kernel $GUEST_KVER"
 
-# A command in a root as image builds run it: /proc mounted (systemd-tmpfiles needs it).
-in_root() {
-  local dir="$1" rc=0
-  shift
-  mount -t proc proc "$dir/proc"
-  chroot "$dir" "$@" || rc=$?
-  umount "$dir/proc"
-  return $rc
-}
-
 # The initramfs: 9p's modules, the root over 9p read-write, then systemd, or the program the
 # kernel's command line gives after "--" (a shell script as PID 1 for the arm64 root's setup).
 guest_tools
@@ -186,19 +176,7 @@ if [ "$arch" = arm64 ] && [ ! -f "$base/.livemap-upgraded" ]; then
   fi
   touch "$base/.livemap-upgraded"
 fi
-if [ "$(cat "$base/.livemap-base" 2>/dev/null || true)" != "$depends" ]; then
-  echo "boot test: making the base root (debootstrap from $mirror, then the packages' dependencies)"
-  rm -rf "$base"
-  debootstrap --variant=minbase --include=systemd,systemd-sysv,udev,util-linux bookworm "$base" "$mirror" >"$work/debootstrap.log" 2>&1 ||
-    { tail -n 20 "$work/debootstrap.log"; guest_die "debootstrap failed"; }
-  mkdir -p "$base/tmp/debs" && cp "${debs[@]}" "$base/tmp/debs/"
-  # apt resolves the libraries the packages need; the packages themselves go again, so each
-  # run installs them afresh.
-  in_root "$base" /bin/sh -c 'apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends /tmp/debs/*.deb && dpkg --purge livemap-edge livemap-common && apt-get clean' \
-    >"$work/base-apt.log" 2>&1 || { tail -n 30 "$work/base-apt.log"; guest_die "installing the packages' dependencies failed"; }
-  rm -rf "$base/tmp/debs"
-  echo "$depends" >"$base/.livemap-base"
-fi
+[ "$arch" = amd64 ] && guest_amd64_base "$base" "$work" "$mirror" "" "${debs[@]}"
 
 # This run's root: the golden image (packages installed, first boot enabled), the bundle on /boot.
 root="$work/root"
@@ -206,7 +184,7 @@ rm -rf "$root" && cp -a "$base" "$root"
 mkdir -p "$root/tmp/debs" && cp "${debs[@]}" "$root/tmp/debs/"
 golden='DEBIAN_FRONTEND=noninteractive dpkg -i /tmp/debs/livemap-common_*.deb /tmp/debs/livemap-edge_*.deb && systemctl enable livemap-firstboot.service'
 if [ "$arch" = amd64 ]; then
-  in_root "$root" /bin/sh -c "$golden" >"$work/install.log" 2>&1 || { cat "$work/install.log"; guest_die "installing the packages in the image failed"; }
+  guest_in_root "$root" /bin/sh -c "$golden" >"$work/install.log" 2>&1 || { cat "$work/install.log"; guest_die "installing the packages in the image failed"; }
 else
   in_guest "$root" "$work/install.log" "$golden"
 fi

@@ -29,7 +29,9 @@ dpkg-deb -f "$work/pkg/livemap-edge_"*.deb Depends | grep -q "libopencv-core" ||
 dpkg -i "$work"/pkg/livemap-common_*.deb "$work"/pkg/livemap-edge_*.deb "$work"/pkg/livemap-hub_*.deb >"$work/dpkg.log" 2>&1 || { cat "$work/dpkg.log"; fail "dpkg -i"; }
 for f in /usr/bin/livemap-edge /usr/bin/livemap-hub /usr/bin/livemap-provision /usr/bin/livemap-config /usr/bin/livemap-calib \
          /usr/lib/systemd/system/livemap-edge@.service /usr/lib/systemd/system/livemap-hub.service \
-         /usr/lib/systemd/system/livemap-firstboot.service /usr/lib/sysusers.d/livemap.conf /usr/lib/tmpfiles.d/livemap.conf \
+         /usr/lib/systemd/system/livemap-firstboot.service /usr/lib/systemd/system/livemap-update-health.service \
+         /usr/lib/livemap/livemap-update-health /usr/lib/livemap/livemap-rauc-post-install \
+         /usr/share/livemap/boards/x86-generic/rauc/system.conf /usr/lib/sysusers.d/livemap.conf /usr/lib/tmpfiles.d/livemap.conf \
          /usr/lib/udev/rules.d/60-livemap-gpio.rules /usr/share/livemap/boards/rpi4/profile.yaml /usr/share/livemap/web/index.html \
          /usr/share/livemap/examples/hub.yaml; do
   [ -e "$f" ] || fail "$f not installed"

@@ -12,10 +12,11 @@ trap 'rm -rf "$work"' EXIT
 sed "s|/usr/bin/|$bin/|g" "$src/systemd/livemap-edge@.service" > "$work/livemap-edge@cam-1.service"
 sed "s|/usr/bin/|$bin/|g" "$src/systemd/livemap-hub.service" > "$work/livemap-hub.service"
 sed "s|/usr/bin/|$bin/|g" "$src/systemd/livemap-firstboot.service" > "$work/livemap-firstboot.service"
+sed "s|/usr/lib/livemap/|$src/systemd/|g" "$src/systemd/livemap-update-health.service" > "$work/livemap-update-health.service"
 cmp -s <(sed "s|$bin/|/usr/bin/|g" "$work/livemap-hub.service") "$src/systemd/livemap-hub.service" || { echo "copy differs beyond ExecStart"; exit 1; }
 status=0
 cd "$work"
-for unit in livemap-edge@cam-1.service livemap-hub.service livemap-firstboot.service; do
+for unit in livemap-edge@cam-1.service livemap-hub.service livemap-firstboot.service livemap-update-health.service; do
   out=$(systemd-analyze verify --man=no "$work/$unit" 2>&1) || { echo "verify $unit failed: $out"; status=1; }
   if [ -n "$out" ]; then echo "verify $unit warns: $out"; status=1; else echo "verify $unit: clean"; fi
 done
