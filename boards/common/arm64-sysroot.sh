@@ -13,7 +13,7 @@
 # sysroot, for the linker and for qemu-aarch64 -L alike.
 #
 # DIR/sysroot/var/lib/livemap-sysroot/ records what was unpacked: packages (name, version,
-# architecture) and shlibs (every package's shlibs file), from which boards/common/arm64-depends.sh
+# architecture), shlibs and symbols (every package's shlibs and symbols files), from which boards/common/arm64-depends.sh
 # writes the arm64 packages' Depends.
 #
 # A second run with the same package list does nothing; a changed list makes the sysroot anew
@@ -25,8 +25,9 @@ out="$(mkdir -p "$1" && cd "$1" && pwd)"
 list="$here/debian-packages-arm64.txt"
 root="$out/sysroot"
 record="$root/var/lib/livemap-sysroot"
+# A sysroot made before symbols files were recorded is made again.
 hash="$(sha256sum "$list" | cut -c1-64)"
-if [[ -f "$record/list-sha256" && "$(cat "$record/list-sha256")" == "$hash" ]]; then
+if [[ -f "$record/list-sha256" && "$(cat "$record/list-sha256")" == "$hash" && -f "$record/symbols" ]]; then
   echo "livemap: arm64 sysroot up to date: $root"
   exit 0
 fi
@@ -69,6 +70,7 @@ control="$(mktemp -d)"
 trap 'rm -rf "$control"' EXIT
 : > "$record/packages"
 : > "$record/shlibs"
+: > "$record/symbols"
 for entry in "${plan[@]}"; do
   read -r name version arch <<<"$entry"
   deb="$a/var/cache/apt/archives/${name}_${version//:/%3a}_${arch}.deb"
@@ -77,6 +79,7 @@ for entry in "${plan[@]}"; do
   rm -rf "$control"/*
   dpkg-deb --control "$deb" "$control"
   [[ -f "$control/shlibs" ]] && grep -v '^[[:space:]]*\(#\|$\)' "$control/shlibs" >> "$record/shlibs" || true
+  [[ -f "$control/symbols" ]] && cat "$control/symbols" >> "$record/symbols" || true
   echo "$name $version $arch" >> "$record/packages"
 done
 # Absolute links point into the sysroot, relative to where they are (no link is followed on the
