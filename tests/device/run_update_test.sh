@@ -335,7 +335,8 @@ want(bundle_version(r[3], "A") == bundle_version(r[2], "A"), "boot 3: slot A's s
 # 4-5. The power cut during the install into A leaves B booting.
 want(r[5]["slot"] == "B" and "2.0" in r[5]["release"], f"boot 5 (after the power cut): slot {r[5]['slot']} {r[5]['release']}")
 want(r[5]["health_state"] == "active", f"boot 5: {r[5]['health_log']}")
-want("A_OK=0" in r[5]["grubenv"] and "ORDER=B A" in r[5]["grubenv"], f"boot 5: the half-written slot A may boot: {r[5]['grubenv']}")
+want("A_OK=0" in r[5]["grubenv_before"] and "ORDER=B A" in r[5]["grubenv_before"], f"boot 5: the half-written slot A may boot: {r[5]['grubenv_before']}")
+want("ORDER=A B" in r[5]["grubenv"] and "A_OK=1" in r[5]["grubenv"], f"boot 5: the broken release is not primary: {r[5]['grubenv']}")
 want(r[5]["action_rc"] == 0, f"boot 5: installing the broken release failed: {r[5]['action_out']}")
 # 6. A on trial never healthy: marked bad, reboot.
 want("slot A marked bad" in health6, f"boot 6: {health6!r}")

@@ -38,11 +38,14 @@ ready_us="$(show "$unit" ActiveEnterTimestampMonotonic)"
 outbox=/var/lib/livemap/outbox/$cam.sqlite3
 hubdb=/var/lib/livemap/hub.sqlite3
 meta() { sqlite3 -readonly "$outbox" "SELECT COALESCE((SELECT value FROM outbox_meta WHERE key='$1'), 0)" 2>/dev/null || echo 0; }
+# The last seq assigned, as the outbox itself works it out: its record, or a record still held
+# past it (edge/outbox/outbox.cpp, load_state).
+last_seq() { sqlite3 -readonly "$outbox" "SELECT MAX(COALESCE((SELECT value FROM outbox_meta WHERE key='last_seq'), 0), COALESCE((SELECT MAX(seq) FROM outbox), 0))" 2>/dev/null || echo 0; }
 # Each boot's own records: the edge must have assigned seqs past the last this probe saw in
 # an earlier boot (kept on the data partition), and the hub must have acknowledged them.
 seen_before="$(cat /data/update-probe-last-seq 2>/dev/null || echo 0)"
 for _ in $(seq 1 90); do
-  last="$(meta last_seq)"
+  last="$(last_seq)"
   [ "$last" -gt "$seen_before" ] && break
   sleep 1
 done
@@ -53,7 +56,7 @@ for _ in $(seq 1 90); do
   sleep 1
 done
 first="$(meta first_seq)"
-last_now="$(meta last_seq)"
+last_now="$(last_seq)"
 acked="$(meta acked_seq)"
 lost="$(sqlite3 -readonly "$hubdb" "SELECT COALESCE((SELECT lost_at_edge FROM camera_ack WHERE camera_id='$cam'), 0)" 2>/dev/null || echo 0)"
 stored="$(sqlite3 -readonly "$hubdb" "SELECT COUNT(DISTINCT seq) FROM (SELECT seq FROM segment_observation WHERE camera_id='$cam' UNION ALL SELECT seq FROM movable_event WHERE camera_id='$cam' UNION ALL SELECT seq FROM sky_observation WHERE camera_id='$cam' UNION ALL SELECT seq FROM rejected_record WHERE camera_id='$cam') WHERE seq >= $first AND seq <= $hub_acked" 2>/dev/null || echo -1)"
@@ -65,6 +68,7 @@ booted="$(sed -n 's/.*rauc\.slot=\([A-Za-z0-9]*\).*/\1/p' /proc/cmdline)"
 echo "update probe: slot $booted, $(cat /etc/livemap-release), health $health_state; outbox first $first last $last_now acked $acked; hub acked $hub_acked, stored $stored, lost $lost"
 printf '%s\n' "$health_log" | sed 's/^/update probe: /'
 
+grubenv_before="$(grub-editenv /boot/firmware/grubenv list 2>/dev/null | tr '\n' ' ')"
 action="" action_rc=0 action_s=0 action_out=""
 case "$step" in
   install|cut)
@@ -95,11 +99,11 @@ case "$step" in
     ;;
 esac
 grubenv="$(grub-editenv /boot/firmware/grubenv list 2>/dev/null | tr '\n' ' ')"
-printf 'UPDATE-PROBE {"step":%s,"slot":"%s","release":%s,"uptime_s":%s,"health_state":"%s","health_done_s":%s,"edge_ready_s":%s,"health_log":%s,"outbox_first_seq":%s,"outbox_last_seq":%s,"outbox_acked_seq":%s,"hub_acked_seq":%s,"hub_stored_seqs":%s,"hub_lost_at_edge":%s,"camera_config":"%s","machine_id":"%s","action":%s,"action_rc":%s,"action_s":%s,"action_out":%s,"grubenv":%s,"rauc":%s}\n' \
+printf 'UPDATE-PROBE {"step":%s,"slot":"%s","release":%s,"uptime_s":%s,"health_state":"%s","health_done_s":%s,"edge_ready_s":%s,"health_log":%s,"outbox_first_seq":%s,"outbox_last_seq":%s,"outbox_acked_seq":%s,"hub_acked_seq":%s,"hub_stored_seqs":%s,"hub_lost_at_edge":%s,"camera_config":"%s","machine_id":"%s","action":%s,"action_rc":%s,"action_s":%s,"action_out":%s,"grubenv_before":%s,"grubenv":%s,"rauc":%s}\n' \
   "$(json_str "$step ${arg:-}")" "$booted" "$(json_str "$(cat /etc/livemap-release)")" "$(uptime_s)" "$health_state" \
   "$(awk -v u="$health_at_us" 'BEGIN{printf "%.2f", u/1e6}')" "$(awk -v u="$ready_us" 'BEGIN{printf "%.2f", u/1e6}')" \
   "$(json_str "$health_log")" "$first" "$last_now" "$acked" "$hub_acked" "$stored" "$lost" "$identity" "$machine_id" \
-  "$(json_str "$action")" "$action_rc" "$action_s" "$(json_str "$action_out")" "$(json_str "$grubenv")" "$rauc_json"
+  "$(json_str "$action")" "$action_rc" "$action_s" "$(json_str "$action_out")" "$(json_str "$grubenv_before")" "$(json_str "$grubenv")" "$rauc_json"
 echo "$last_now" >/data/update-probe-last-seq
 sync
 sleep 1  # the console writer drains
