@@ -137,6 +137,16 @@ bool add_ext(X509* cert, X509* issuer, int nid, const char* value) {
   return added;
 }
 
+// A certificate and its private key as PEM files (the key 0600).
+Status write_cert_and_key(const fs::path& cert_path, const fs::path& key_path, X509* cert, EVP_PKEY* key) {
+  auto cert_pem = pem([&](BIO* b) { return PEM_write_bio_X509(b, cert); });
+  auto key_pem = pem([&](BIO* b) { return PEM_write_bio_PrivateKey(b, key, nullptr, nullptr, 0, nullptr, nullptr); });
+  if (!cert_pem) return std::move(cert_pem).error();
+  if (!key_pem) return std::move(key_pem).error();
+  if (auto st = write_text(cert_path, *cert_pem); !st) return st;
+  return write_text(key_path, *key_pem, 0600);
+}
+
 // A certificate for `key` with `subject`, signed by the issuer (itself when null).
 Result<CertPtr> make_cert(EVP_PKEY* key, const std::vector<std::pair<std::string, std::string>>& subject, uint64_t serial,
                           UtcTime not_before, UtcTime not_after, X509* issuer, EVP_PKEY* issuer_key, bool ca,
@@ -158,11 +168,10 @@ Result<CertPtr> make_cert(EVP_PKEY* key, const std::vector<std::pair<std::string
   const bool exts = ca ? add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:TRUE") &&
                              add_ext(cert.get(), signer, NID_key_usage, "critical,keyCertSign,cRLSign,digitalSignature") &&
                              add_ext(cert.get(), signer, NID_subject_key_identifier, "hash")
-                   : extended_usage ? add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:FALSE") &&
-                                          add_ext(cert.get(), signer, NID_key_usage, "critical,digitalSignature") &&
-                                          add_ext(cert.get(), signer, NID_ext_key_usage, extended_usage)
-                                    : add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:FALSE") &&
-                                          add_ext(cert.get(), signer, NID_key_usage, "critical,digitalSignature,keyAgreement");
+                       : add_ext(cert.get(), signer, NID_basic_constraints, "critical,CA:FALSE") &&
+                             add_ext(cert.get(), signer, NID_key_usage,
+                                     extended_usage ? "critical,digitalSignature" : "critical,digitalSignature,keyAgreement") &&
+                             (!extended_usage || add_ext(cert.get(), signer, NID_ext_key_usage, extended_usage));
   if (!exts) return ssl_error("certificate extensions");
   if (X509_sign(cert.get(), issuer_key ? issuer_key : key, EVP_sha256()) == 0) return ssl_error("signing the certificate");
   return cert;
@@ -367,15 +376,8 @@ Status write_update_keys(const fs::path& dir, const std::string& site, UtcTime n
   auto signer = make_cert(key.get(), {{"O", "livemap " + site}, {"CN", "livemap update signing"}}, random_serial(), from, until, ca->get(),
                           ca_key.get(), false, "critical,codeSigning");
   if (!signer) return std::move(signer).error();
-  for (const auto& [name, cert, k] : {std::tuple{"update_ca", ca->get(), ca_key.get()}, std::tuple{"update", signer->get(), key.get()}}) {
-    auto cert_pem = pem([&](BIO* b) { return PEM_write_bio_X509(b, cert); });
-    auto key_pem = pem([&](BIO* b) { return PEM_write_bio_PrivateKey(b, k, nullptr, nullptr, 0, nullptr, nullptr); });
-    if (!cert_pem) return std::move(cert_pem).error();
-    if (!key_pem) return std::move(key_pem).error();
-    if (auto st = write_text(dir / (std::string(name) + ".pem"), *cert_pem); !st) return st;
-    if (auto st = write_text(dir / (std::string(name) + ".key"), *key_pem, 0600); !st) return st;
-  }
-  return ok();
+  if (auto st = write_cert_and_key(dir / "update_ca.pem", dir / "update_ca.key", ca->get(), ca_key.get()); !st) return st;
+  return write_cert_and_key(dir / "update.pem", dir / "update.key", signer->get(), key.get());
 }
 
 Status init_ca(const CaInit& request) {
@@ -399,12 +401,9 @@ Status init_ca(const CaInit& request) {
     auto c = make_cert(k.get(), {{"O", "livemap " + request.site}, {"CN", std::string("livemap ") + name}}, random_serial(), from, until,
                        nullptr, nullptr, true);
     if (!c) return std::move(c).error();
-    auto cert_pem = pem([&](BIO* b) { return PEM_write_bio_X509(b, c->get()); });
-    auto key_pem = pem([&](BIO* b) { return PEM_write_bio_PrivateKey(b, k.get(), nullptr, nullptr, 0, nullptr, nullptr); });
-    if (!cert_pem) return std::move(cert_pem).error();
-    if (!key_pem) return std::move(key_pem).error();
-    if (auto st = write_text(tmp / (std::string(name) + ".pem"), *cert_pem); !st) return st;
-    if (auto st = write_text(tmp / (std::string(name) + ".key"), *key_pem, 0600); !st) return st;
+    if (auto st = write_cert_and_key(tmp / (std::string(name) + ".pem"), tmp / (std::string(name) + ".key"), c->get(), k.get()); !st) {
+      return st;
+    }
     *cert = std::move(*c);
     *key = std::move(k);
   }
@@ -456,17 +455,12 @@ Result<IssuedIdentity> issue_identity(const IdentityRequest& request) {
   const std::string perms = permissions_xml(subject, hub, request.camera_id, not_before, not_after, request.district, request.city);
   auto signed_perms = smime_sign(perms, ca->permissions_cert.get(), ca->permissions_key.get());
   if (!signed_perms) return std::move(signed_perms).error();
-  auto cert_pem = pem([&](BIO* b) { return PEM_write_bio_X509(b, cert->get()); });
-  auto key_pem = pem([&](BIO* b) { return PEM_write_bio_PrivateKey(b, key.get(), nullptr, nullptr, 0, nullptr, nullptr); });
-  if (!cert_pem) return std::move(cert_pem).error();
-  if (!key_pem) return std::move(key_pem).error();
-
   const fs::path tmp = request.out.string() + ".partial";
   std::error_code ec;
   fs::remove_all(tmp, ec);
   fs::create_directories(tmp, ec);
   if (ec) return make_error(ErrorCode::kUnavailable, "cannot create " + tmp.string() + ": " + ec.message());
-  for (const auto& st : {write_text(tmp / "cert.pem", *cert_pem), write_text(tmp / "key.pem", *key_pem, 0600),
+  for (const auto& st : {write_cert_and_key(tmp / "cert.pem", tmp / "key.pem", cert->get(), key.get()),
                          write_text(tmp / "permissions.xml", perms), write_text(tmp / "permissions.p7s", *signed_perms),
                          copy_into(request.ca / "identity_ca.pem", tmp / "identity_ca.pem"),
                          copy_into(request.ca / "permissions_ca.pem", tmp / "permissions_ca.pem"),
