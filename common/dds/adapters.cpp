@@ -152,6 +152,9 @@ Status to_wire(const ObjectState& in, livemap_wire_ObjectState& out) {
     const double bearing = std::fmod(std::fmod(e.bearing_deg, 180.0) + 180.0, 180.0);
     out.pos_sd_bearing_cdeg = static_cast<uint16_t>(p.fix<uint16_t>(bearing, 100, "position_sd.bearing") % 18000);
   }
+  if (!(in.fix_gap_s >= 0)) p.fail("fix_gap: negative or not a number");
+  // At least 1 ms (0 on the wire is "detected throughout"); a gap past 65.5 s reads as 65.5 s.
+  if (in.fix_gap_s > 0) out.fix_gap_ms = static_cast<uint16_t>(std::clamp(std::lround(in.fix_gap_s * 1000), 1L, 65535L));
   return p.status();
 }
 
@@ -179,6 +182,7 @@ Result<ObjectState> from_wire(const livemap_wire_ObjectState& in) {
     if (in.pos_sd_bearing_cdeg >= 18000) u.fail(fmt::format("position sd bearing {} cdeg is out of range", in.pos_sd_bearing_cdeg));
     out.position_sd = ErrorEllipse{in.pos_sd_major_cm / 100.0, in.pos_sd_minor_cm / 100.0, in.pos_sd_bearing_cdeg / 100.0};
   }
+  out.fix_gap_s = in.fix_gap_ms / 1000.0;
   return u.done(std::move(out));
 }
 

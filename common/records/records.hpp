@@ -56,6 +56,10 @@ struct ObjectState {
   double confidence = 0;   // 0..1
   std::string segment_id;
   std::optional<ErrorEllipse> position_sd;  // nullopt: not sent (an edge from before the field)
+  // The track went undetected for this long since its previous sample, and the edge's tracker
+  // kept its id across the gap (it found it again); 0: detected throughout, or an edge from
+  // before the field. The hub weighs such an identity afresh (fusion.reassociate_gap_s).
+  double fix_gap_s = 0;
 };
 
 struct SegmentObservation {

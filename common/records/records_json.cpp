@@ -24,6 +24,7 @@ nlohmann::json to_json(const ObjectState& r) {
   if (r.position_sd) {
     j["position_sd_m"] = {{"major", r.position_sd->sd_major_m}, {"minor", r.position_sd->sd_minor_m}, {"bearing_deg", r.position_sd->bearing_deg}};
   }
+  if (r.fix_gap_s > 0) j["fix_gap_s"] = r.fix_gap_s;
   return j;
 }
 

@@ -174,8 +174,10 @@ FrameOutput StreetPipeline::track_and_measure(const Frame& frame, double t_s, do
       if (t.status != TrackStatus::kConfirmed || !t.reportable()) continue;
       auto [it, fresh] = last_sent_.try_emplace(t.id, -1e300);
       if (!fresh && t_s - it->second < period - 1e-6) continue;
+      const double previous = it->second;
       it->second = t_s;
       ObjectState o = to_object_state(t, camera_.id, frame.t_capture, meter_.segment_at(t.position()));
+      if (!fresh && t.t_resumed > previous) o.fix_gap_s = t.resumed_gap_s;  // found again since its last sample
       o.track_id = wire_ids_.wire_id(t.id, t_s);  // the tracker's id stays on the unit
       out.objects.push_back(std::move(o));
     }

@@ -22,6 +22,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <vector>
 
@@ -53,6 +54,10 @@ struct Track {
   int hits = 0;
   int frames_since_match = 0;                   // detection frames missed since the last match
   int gap_frames = 0;                           // on the frame it was found again: the frames it missed
+  // The last time it was found again after missed frames (tracker's clock; -inf: never) and
+  // how long it had gone unmatched then: the edge kept its id across that gap.
+  double t_resumed = -std::numeric_limits<double>::infinity();
+  double resumed_gap_s = 0;
   double t_last_match = 0;                      // seconds on the tracker's clock
   double t_first = 0;
   UtcTime utc_first, utc_last_match;

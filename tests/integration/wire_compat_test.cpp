@@ -64,6 +64,7 @@ TEST_F(OldEdge, ItsObjectsReachThisHubWithoutUncertainty) {
     EXPECT_DOUBLE_EQ(o.position_in_site_m.y, 2.0);
     EXPECT_GE(o.position_in_site_m.x, 1.0);
     EXPECT_FALSE(o.position_sd) << "the old type has no uncertainty; it reads as unknown";
+    EXPECT_DOUBLE_EQ(o.fix_gap_s, 0.0) << "nor gaps: its tracks read as detected throughout";
   }
 }
 
@@ -92,7 +93,7 @@ TEST(WireCompat, ThisEdgesObjectsReachAnOldHub) {
   // Live objects are best effort: written until the old reader has taken some.
   ObjectState o{.camera_id = "new-cam", .track_id = 0xabcdef, .t_capture = SystemClock().utc_now(), .object_class = ObjectClass::kCar,
                 .position_in_site_m = {12.345, -6.789, 0}, .length_m = 4.2, .width_m = 1.8, .height_m = 1.5, .confidence = 0.9,
-                .position_sd = ErrorEllipse{1.5, 0.3, 45.0}};
+                .position_sd = ErrorEllipse{1.5, 0.3, 45.0}, .fix_gap_s = 0.6};
   ASSERT_TRUE(test::eventually([&] {
     o.t_capture = SystemClock().utc_now();
     EXPECT_TRUE((*edge)->publish(o));

@@ -341,6 +341,26 @@ TEST(Adapters, RoundTripEveryRecord) {
   EXPECT_NE(half.error().message.find("minor axis is 0"), std::string::npos) << half.error().message;
   os.position_sd = ErrorEllipse{0.2, 0.5, 0};
   EXPECT_FALSE(to_wire(os, wo)) << "a minor axis longer than the major";
+  os.position_sd.reset();
+
+  // A track its edge found again after a gap: in ms, at least 1 (0 is "detected throughout"),
+  // at most 65.535 s; an older edge's 0 reads as no gap.
+  EXPECT_DOUBLE_EQ(ob->fix_gap_s, 0.0);
+  os.fix_gap_s = 0.4567;
+  ASSERT_TRUE(to_wire(os, wo));
+  EXPECT_EQ(wo.fix_gap_ms, 457);
+  EXPECT_DOUBLE_EQ(from_wire(wo)->fix_gap_s, 0.457);
+  os.fix_gap_s = 0.0001;
+  ASSERT_TRUE(to_wire(os, wo));
+  EXPECT_EQ(wo.fix_gap_ms, 1);
+  os.fix_gap_s = 1e6;
+  ASSERT_TRUE(to_wire(os, wo));
+  EXPECT_EQ(wo.fix_gap_ms, 65535);
+  os.fix_gap_s = -1;
+  auto negative = to_wire(os, wo);
+  ASSERT_FALSE(negative);
+  EXPECT_NE(negative.error().message.find("fix_gap"), std::string::npos) << negative.error().message;
+  os.fix_gap_s = 0;
 
   EdgeHealth h{.camera_id = "c", .t_sent = UtcTime::from_ms(99), .state = EdgeState::kNoSource, .fps = 6.998,
                .temperature_c = -12.3, .tamper = true, .outbox_depth = 17, .last_seq = 1234};

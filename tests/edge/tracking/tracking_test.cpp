@@ -245,6 +245,7 @@ TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
   for (int f = 0; f <= 20; ++f) frame(tracker, f, true);
   ASSERT_EQ(tracker.tracks().size(), 1u);
   const uint64_t id = tracker.tracks()[0].id;
+  EXPECT_TRUE(std::isinf(tracker.tracks()[0].t_resumed)) << "detected in every frame so far";
   for (int f = 21; f < 36; ++f) frame(tracker, f, false);
   ASSERT_EQ(tracker.tracks().size(), 1u);
   EXPECT_GT((tracker.tracks()[0].position() - stop).norm(), 1.2) << "the prediction walked on";
@@ -254,6 +255,8 @@ TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
   EXPECT_EQ(t.id, id);
   EXPECT_TRUE(t.matched_this_frame);
   EXPECT_EQ(t.gap_frames, 15);
+  EXPECT_DOUBLE_EQ(t.t_resumed, 3.6) << "when it was found again ...";
+  EXPECT_NEAR(t.resumed_gap_s, 1.6, 1e-9) << "... after going unmatched since 2.0 s (ObjectState.fix_gap_s)";
   EXPECT_LT((t.position() - stop).norm(), 0.3);
   EXPECT_LT(t.filter_speed_mps(), 0.5) << "re-anchored on her observations, not on the coasted velocity";
   // Without recovery by her last position nor a wide gate, the same scene starts a new track.
