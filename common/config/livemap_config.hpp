@@ -356,6 +356,7 @@ struct HubFusionConfig {
   double bias_flag_m = 0.3;
   double check_horizon_s = 60;
   double coverage_margin_m = 5;       // samples further outside their camera's coverage are refused
+  double reassociate_gap_s = 0.25;    // a track its edge found again after this long undetected is associated afresh
   std::vector<CountView> count_views;
 };
 

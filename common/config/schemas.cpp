@@ -852,6 +852,8 @@ const Schema<HubFusionConfig>& hub_fusion_schema() {
                                                  .description = "Memory of the clock-offset and bias estimates (exponential forgetting)."});
     s.number(&HubFusionConfig::coverage_margin_m, {.key = "coverage_margin_m", .unit = "m", .min = 0, .max = 10'000, .def = 5,
                                                    .description = "A live object further than this outside its own camera's ground coverage (CameraInfo) is kept out of fusion and counted per camera: the camera cannot see there, so its calibration or its records are wrong."});
+    s.number(&HubFusionConfig::reassociate_gap_s, {.key = "reassociate_gap_s", .unit = "s", .min = 0, .max = 3600, .def = 0.25,
+                                                   .description = "A camera's track that its edge found again after going undetected for at least this long (ObjectState.fix_gap_ms) is associated afresh, as a new track: an edge tracker that bridges a gap in a group or where one walker leaves and another arrives has often taken another person. 0: never."});
     s.list(&HubFusionConfig::count_views, count_view_schema(),
            {.key = "count_views", .max_items = 100'000,
             .description = "Segments whose counts come from a chosen camera rather than the best view (the camera with the most objects measured in the window), for a view known to count better (less occlusion, a better angle)."});

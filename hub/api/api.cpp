@@ -766,6 +766,7 @@ void add_api_routes(http::Router& router, const ApiContext& ctx_in, std::shared_
       j["fusion"]["refused_backwards"] = in->second.backwards;
       j["fusion"]["refused_duplicate_track_ids"] = in->second.duplicate_track_ids;
       j["fusion"]["refused_outside_coverage"] = in->second.outside_coverage;
+      j["fusion"]["reassociated"] = in->second.reassociated;
     }
     // Of the objects other cameras see inside its coverage (over the check horizon), the
     // share it sees too; null until there is a second of such objects.

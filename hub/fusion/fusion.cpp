@@ -110,6 +110,15 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
     }
   }
   Local& l = locals_[it->second];
+  if (config_.reassociate_gap > Duration::zero() && l.object != 0 && s.fix_gap_s > 0 &&
+      from_seconds(s.fix_gap_s) >= config_.reassociate_gap - std::chrono::microseconds(500)) {
+    // Its edge found it again after a gap: whether it is still the person of its object is
+    // for the assignment to decide, with the velocity weighed as a new track's.
+    l.object = 0;
+    l.proposals = 0;
+    l.first = now;
+    ++in.reassociated;
+  }
   l.last = s;
   l.p = p;
   l.v = {s.velocity_in_site_mps.x, s.velocity_in_site_mps.y};
@@ -288,6 +297,20 @@ void Fusion::estimate(Object& o, UtcTime now) {
 }
 
 bool Fusion::live(const Local& l, UtcTime now) const { return now - l.heard <= config_.stale_after; }
+
+Duration Fusion::support(const Object& o, UtcTime now) const {
+  Duration s{};
+  for (std::size_t m : o.members) {
+    if (live(locals_[m], now)) s += now - locals_[m].bound;
+  }
+  return s;
+}
+
+bool Fusion::keeps_id(const Object& a, const Object& b, UtcTime now) const {
+  const Duration sa = support(a, now), sb = support(b, now);
+  if (sa != sb) return sa > sb;
+  return a.t_first <= b.t_first;
+}
 
 void Fusion::absorb(Object& keep, Object& drop, UtcTime now) {
   for (std::size_t m : drop.members) {
@@ -509,7 +532,7 @@ void Fusion::associate(UtcTime now) {
       auto t = target[r] == kAlone ? objects_.end() : objects_.find(target[r]);
       if (!shared && t != objects_.end()) {
         Object& to = t->second;
-        if (from.t_first <= to.t_first) {
+        if (keeps_id(from, to, now)) {
           absorb(from, to, now);
         } else {
           absorb(to, from, now);
@@ -575,9 +598,9 @@ void Fusion::merge(UtcTime now) {
     if (gone.count(a) || gone.count(b)) continue;
     Object& oa = objects_.at(a);
     Object& ob = objects_.at(b);
-    const bool a_older = oa.t_first <= ob.t_first;
-    gone.insert(a_older ? b : a);
-    absorb(a_older ? oa : ob, a_older ? ob : oa, now);
+    const bool a_keeps = keeps_id(oa, ob, now);
+    gone.insert(a_keeps ? b : a);
+    absorb(a_keeps ? oa : ob, a_keeps ? ob : oa, now);
   }
 }
 
@@ -751,13 +774,13 @@ void Fusion::update(UtcTime now) {
     check_solved_ = now;
   }
 
-  // The younger of two objects that agree (a merge pending) is not shown: most are one
-  // person that two cameras' tracks have not yet been joined on.
+  // Of two objects that agree (a merge pending), the one a merge would drop is not shown: most
+  // are one person that two cameras' tracks have not yet been joined on.
   std::set<uint64_t> pending;
   for (const auto& [pair, n] : agree_) {
     auto a = objects_.find(pair.first), b = objects_.find(pair.second);
     if (a == objects_.end() || b == objects_.end()) continue;
-    pending.insert(a->second.t_first <= b->second.t_first ? b->first : a->first);
+    pending.insert(keeps_id(a->second, b->second, now) ? b->first : a->first);
   }
   output_.clear();
   const double dt_s = last_update_.ms() > 0 ? std::clamp(std::chrono::duration<double>(now - last_update_).count(), 0.0, 10.0) : 0.0;

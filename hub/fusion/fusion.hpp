@@ -101,6 +101,11 @@ struct FusionConfig {
   double coverage_margin_m = 5.0;
   // An object at least this far inside a camera's coverage is one that camera should see.
   double coverage_inner_m = 1.0;
+  // A track its edge found again after going undetected this long (ObjectState::fix_gap_s)
+  // leaves its object and is associated afresh, as a new track: an edge tracker that bridges a
+  // gap in a group, or where one walker leaves and another arrives, has often taken another
+  // person. Zero: never.
+  Duration reassociate_gap = std::chrono::milliseconds(250);
 };
 
 struct FusedObject {
@@ -142,6 +147,7 @@ struct CameraInputStats {
   uint64_t backwards = 0;                // older than the track's previous sample: refused
   uint64_t duplicate_track_ids = 0;      // one track id at one time in two places: refused
   uint64_t outside_coverage = 0;         // beyond coverage_margin_m outside its own coverage: refused
+  uint64_t reassociated = 0;             // found again by its edge after reassociate_gap: associated afresh
 };
 
 struct FusionStats {
@@ -220,6 +226,11 @@ class Fusion {
   // Binds a track to an object (the object's track of the same camera, if any, is let go).
   void join(std::size_t track, Object& o, UtcTime now);
   uint64_t start_object(std::size_t track, UtcTime now);
+  // How long its live tracks have been bound to it, summed: the evidence behind its identity.
+  Duration support(const Object& o, UtcTime now) const;
+  // Of two objects being merged, whether a keeps its id: the one with more support (an object
+  // a track has just been handed over to carries little of the person's past), then the older.
+  bool keeps_id(const Object& a, const Object& b, UtcTime now) const;
   // Moves drop's tracks into keep and erases drop.
   void absorb(Object& keep, Object& drop, UtcTime now);
   void merge(UtcTime now);

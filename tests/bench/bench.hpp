@@ -205,6 +205,7 @@ struct FusionOptions {
   // "dds": every camera an edge process over loopback DDS to a real livemap-hub, in real
   // time; "in-process": the same pipeline in this process, as fast as it runs.
   std::string link = "dds";
+  double reassociate_gap_s = 0;     // the hub's fusion.reassociate_gap_s (0: never); main.cpp sets the hub's default
   bool json = false;
 };
 int run_fusion(const FusionOptions& o);

@@ -279,8 +279,10 @@ void camera_frame(Cam& c, const std::vector<sim::Walker>& walkers, double t_fram
     if (!t.reportable() || t.frames_since_match > 0) continue;
     auto ls = c.last_sent.find(t.id);
     if (ls != c.last_sent.end() && t_frame - ls->second < 0.2 - 1e-9) continue;  // 5 Hz per track
+    const bool resumed = ls != c.last_sent.end() && t.t_resumed > ls->second;
     c.last_sent[t.id] = t_frame;
     ObjectState o = edge::to_object_state(t, c.view->id(), utc + from_seconds(c.offset_s), "");
+    if (resumed) o.fix_gap_s = t.resumed_gap_s;  // as the edge's pipeline marks it
     o.position_in_site_m.x += c.bias.x();
     o.position_in_site_m.y += c.bias.y();
     c.latest[t.id] = {o, t_frame};
@@ -289,10 +291,12 @@ void camera_frame(Cam& c, const std::vector<sim::Walker>& walkers, double t_fram
 }
 
 // Runs a scene for `seconds`, starting `start_s` into the trajectories.
-RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed) {
+RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed, double reassociate_gap_s) {
   RunResult r;
   r.single.resize(scene.cams.size());
-  hub::fusion::Fusion fusion({}, seed);
+  hub::fusion::FusionConfig fusion_config;
+  fusion_config.reassociate_gap = from_seconds(reassociate_gap_s);
+  hub::fusion::Fusion fusion(fusion_config, seed);
   for (const auto& c : scene.cams) {
     std::vector<Eigen::Vector2d> ring;
     for (const Vec2& v : c.coverage.ring) ring.emplace_back(v.x, v.y);
@@ -493,7 +497,8 @@ const config::SiteConfig kWildtrackSite{.name = "wildtrack", .crs_epsg = 2056, .
 // The scene with each camera an edge process (`livemap-bench fusion-camera`) publishing over
 // loopback DDS through the edge's own link, a real livemap-hub fusing them, and the fused
 // objects read from /api/v1/objects as a city client would, in real time.
-Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path& data, double start_s, double seconds, uint64_t seed) {
+Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path& data, double start_s, double seconds, uint64_t seed,
+                                double reassociate_gap_s) {
   ensure_loopback_dds();
   RunResult r;
   r.single.resize(scene.cams.size());
@@ -509,7 +514,8 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
       const Eigen::Vector3d centre = c.view->camera().centre_in_site();
       cfg << "  - {id: " << c.view->id() << ", position: [" << centre.x() << ", " << centre.y() << "]}\n";
     }
-    cfg << "ingest: {max_objects_per_camera: 400}\ndds: {domain_id: " << domain << "}\nlog_level: warn\n";
+    cfg << "ingest: {max_objects_per_camera: 400}\ndds: {domain_id: " << domain << "}\nlog_level: warn\n"
+        << "fusion: {reassociate_gap_s: " << reassociate_gap_s << "}\n";
   }
   test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
@@ -697,8 +703,8 @@ int run_fusion(const FusionOptions& o) {
   }
   const bool dds = o.link == "dds";
   auto run = [&](Scene& scene, double seconds, uint64_t seed) -> Result<RunResult> {
-    if (dds) return run_scene_dds(scene, o.data, o.start_s, seconds, seed);
-    return run_scene(scene, o.start_s, seconds, seed);
+    if (dds) return run_scene_dds(scene, o.data, o.start_s, seconds, seed, o.reassociate_gap_s);
+    return run_scene(scene, o.start_s, seconds, seed, o.reassociate_gap_s);
   };
   auto clean_run = run(*clean, o.seconds, o.seed);
   if (!clean_run) {
@@ -776,6 +782,7 @@ int run_fusion(const FusionOptions& o) {
       {"bench", "fusion"},
       {"seconds", o.seconds},
       {"link", o.link},
+      {"reassociate_gap_s", o.reassociate_gap_s},
       {"cameras", clean->cams.size()},
       {"object_states", r.object_states},
       {"duplicate_fraction", r.overlap_objects > 0 ? static_cast<double>(r.duplicates) / static_cast<double>(r.overlap_objects) : 0.0},

@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/config/livemap_config.hpp"
 #include "tests/bench/bench.hpp"
 
 int main(int argc, char** argv) {
@@ -95,6 +96,7 @@ int main(int argc, char** argv) {
   mot->add_option("--last-frame", mo.last_frame, "Last frame scored");
   mot->add_flag("--json", mo.json, "One JSON line");
   livemap::bench::FusionOptions fu;
+  fu.reassociate_gap_s = livemap::config::HubFusionConfig{}.reassociate_gap_s;
   fu.data = std::filesystem::path(LIVEMAP_SOURCE_DIR) / "../shared/data";
   auto* fusion = app.add_subcommand("fusion", "Multi-camera fusion on Wildtrack's cameras and real walkers: MOTA/IDF1 at 1 m vs single cameras, checks");
   fusion->add_option("--data", fu.data, "The shared data directory")->check(CLI::ExistingDirectory);
@@ -105,6 +107,9 @@ int main(int argc, char** argv) {
   fusion->add_option("--seed", fu.seed, "Random seed of the detections");
   fusion->add_option("--link", fu.link, "dds: each camera an edge process over loopback DDS to a real hub, in real time; in-process: as fast as it runs")
       ->check(CLI::IsMember({"dds", "in-process"}));
+  fusion->add_option("--reassociate-gap", fu.reassociate_gap_s,
+                     "The hub's fusion.reassociate_gap_s: a track its edge found again after this long undetected is associated afresh (0: never)")
+      ->check(CLI::Range(0.0, 3600.0));
   fusion->add_flag("--json", fu.json, "One JSON line");
   livemap::bench::FusionCameraOptions fc;
   auto* fusion_camera = app.add_subcommand("fusion-camera", "One camera of the fusion scene as an edge process (started by fusion --link dds)");

@@ -402,6 +402,7 @@ TEST(Api, ACamerasGeometryIsServedWithItsCoverageAsAGeoJsonPolygon) {
   const json fusion = Api::body(api.get("/api/v1/cameras"))["cameras"][0]["fusion"];
   ASSERT_TRUE(fusion.is_object()) << fusion.dump();
   EXPECT_EQ(fusion["refused_outside_coverage"], 1);
+  EXPECT_EQ(fusion["reassociated"], 0) << "no track of it was found again after a gap";
   EXPECT_TRUE(fusion["coverage_recall"].is_null()) << "no second camera vouches for anything yet";
 }
 

@@ -1,6 +1,7 @@
 // The fusion stage on synthetic scenes: walkers on straight lines seen by cameras that add
 // their own noise, clock offset and bias.
 #include <random>
+#include <tuple>
 
 #include <gtest/gtest.h>
 
@@ -170,6 +171,88 @@ TEST(Fusion, ACameraWhoseTrackerSwapsTwoPeopleNeitherMovesNorSwapsTheFusedObject
   EXPECT_LT(worst_after_swap, 0.6);
   // ... and moved to their right objects within a second.
   EXPECT_EQ(all_three_after, checked);
+}
+
+// One walker leaves at t = 10 s where another arrives 5 m away 0.8 s later, walking back.
+// Cameras a and b give the newcomer a new track; camera c's tracker bridges the gap and keeps
+// its id on the newcomer. Returns the fused ids shown on the first walker and on the second,
+// and how many of c's samples fusion associated afresh.
+std::tuple<std::set<uint64_t>, std::set<uint64_t>, uint64_t> run_bridged_gap(bool edge_marks_gap) {
+  Fusion f({}, 7);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n01(0, 0.15);
+  std::set<uint64_t> first, second;
+  for (int k = 0; k <= 100; ++k) {
+    const double t = k * 0.2;
+    const UtcTime now = kT0 + from_seconds(t);
+    const bool one = t < 10, two = t >= 10.8;
+    const Eigen::Vector2d p = one ? Eigen::Vector2d(t, 0) : Eigen::Vector2d(10 - (t - 10.8), 5);
+    const Eigen::Vector2d v = one ? Eigen::Vector2d(1, 0) : Eigen::Vector2d(-1, 0);
+    if (one || two) {
+      for (const char* cam : {"a", "b", "c"}) {
+        const bool bridged = std::string(cam) == "c";
+        ObjectState s{.camera_id = cam, .track_id = one || bridged ? 1u : 2u, .t_capture = now, .object_class = ObjectClass::kPerson,
+                      .position_in_site_m = {p.x() + n01(rng), p.y() + n01(rng), 0}, .velocity_in_site_mps = {v.x(), v.y()},
+                      .confidence = 0.8, .position_sd = ErrorEllipse{0.15, 0.15, 0}};
+        if (bridged && edge_marks_gap && std::fabs(t - 10.8) < 1e-9) s.fix_gap_s = 1.0;  // last detected at 9.8 s
+        f.observe(s, now);
+      }
+    }
+    f.update(now);
+    for (const auto& o : f.objects()) {
+      if (t < 10) first.insert(o.id);
+      if (t >= 11.5) second.insert(o.id);
+    }
+  }
+  return {first, second, f.input_stats().at("c").reassociated};
+}
+
+TEST(Fusion, ATrackItsEdgeFoundAgainAfterAGapIsAssociatedAfresh) {
+  const auto [first, second, reassociated] = run_bridged_gap(true);
+  EXPECT_EQ(reassociated, 1u);
+  ASSERT_EQ(first.size(), 1u);
+  ASSERT_EQ(second.size(), 1u) << "the newcomer is one object";
+  EXPECT_NE(*first.begin(), *second.begin()) << "the newcomer does not inherit the first walker's identity";
+  // An edge from before ObjectState.fix_gap_ms: its bridged track keeps its object, and the
+  // other cameras' tracks of the newcomer join it there.
+  const auto [old_first, old_second, none] = run_bridged_gap(false);
+  EXPECT_EQ(none, 0u);
+  ASSERT_EQ(old_first.size(), 1u);
+  EXPECT_TRUE(old_second.count(*old_first.begin()));
+}
+
+TEST(Fusion, OfTwoObjectsMergedTheOneWithMoreEvidenceKeepsItsId) {
+  // One walker. Camera a sees it from t = 0 s but 3 m off at first, settling onto the walker
+  // by t = 6 s; b and c see it from t = 1 s. a's object is the older, b and c's has more
+  // camera-seconds behind it when the two meet: its id stays.
+  Fusion f({}, 7);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n01(0, 0.1);
+  std::optional<uint64_t> a_id, bc_id;
+  std::set<uint64_t> after;
+  for (int k = 0; k <= 75; ++k) {
+    const double t = k * 0.2;
+    const UtcTime now = kT0 + from_seconds(t);
+    for (const char* cam : {"a", "b", "c"}) {
+      const bool a = std::string(cam) == "a";
+      if (!a && t < 1) continue;
+      const double off = a ? 3.0 * std::clamp(1 - t / 6, 0.0, 1.0) : 0.0;
+      f.observe(ObjectState{.camera_id = cam, .track_id = 1, .t_capture = now, .object_class = ObjectClass::kPerson,
+                            .position_in_site_m = {t + n01(rng), off + n01(rng), 0}, .velocity_in_site_mps = {1, 0},
+                            .confidence = 0.8, .position_sd = ErrorEllipse{0.1, 0.1, 0}},
+                now);
+    }
+    f.update(now);
+    for (const auto& o : f.objects()) {
+      if (t > 0.8 && t < 1.5 && o.cameras == std::vector<std::string>{"a"}) a_id = o.id;
+      if (t > 1.5 && t < 2.5 && o.cameras == std::vector<std::string>{"b", "c"}) bc_id = o.id;
+      if (t > 10) after.insert(o.id);
+    }
+  }
+  ASSERT_TRUE(a_id && bc_id);
+  ASSERT_NE(*a_id, *bc_id) << "two objects while a is 2 m off";
+  EXPECT_EQ(after, std::set<uint64_t>{*bc_id});
+  EXPECT_GE(f.stats().merged, 1u);
 }
 
 TEST(Fusion, EstimatesAClockOffsetAndABias) {
