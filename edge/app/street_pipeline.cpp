@@ -177,7 +177,7 @@ FrameOutput StreetPipeline::track_and_measure(const Frame& frame, double t_s, do
       const double previous = it->second;
       it->second = t_s;
       ObjectState o = to_object_state(t, camera_.id, frame.t_capture, meter_.segment_at(t.position()));
-      if (!fresh && t.t_resumed > previous) o.fix_gap_s = t.resumed_gap_s;  // found again since its last sample
+      if (!fresh) o.fix_gap_s = t.gap_bridged_since(previous);
       o.track_id = wire_ids_.wire_id(t.id, t_s);  // the tracker's id stays on the unit
       out.objects.push_back(std::move(o));
     }

@@ -151,7 +151,7 @@ void Tracker::record_match(Track& t, const Measurement& m, double t_s, UtcTime u
   }
   if (t.hits >= 2) t.speed_window.push(t.filter_speed_mps());  // not the two-point start
   ++t.hits;
-  if (t.frames_since_match > 0 && t.hits > 0) {
+  if (t.frames_since_match > 0) {  // found again: every track starts on a match
     t.t_resumed = t_s;
     t.resumed_gap_s = t_s - t.t_last_match;
   }

@@ -58,6 +58,9 @@ struct Track {
   // how long it had gone unmatched then: the edge kept its id across that gap.
   double t_resumed = -std::numeric_limits<double>::infinity();
   double resumed_gap_s = 0;
+  // The gap its id was kept across since `t_s` (a sample sent then), 0 if none:
+  // ObjectState::fix_gap_s of the next sample.
+  double gap_bridged_since(double t_s) const { return t_resumed > t_s ? resumed_gap_s : 0; }
   double t_last_match = 0;                      // seconds on the tracker's clock
   double t_first = 0;
   UtcTime utc_first, utc_last_match;

@@ -110,6 +110,7 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
     }
   }
   Local& l = locals_[it->second];
+  // Half a millisecond of slack: the wire carries the gap in whole milliseconds.
   if (config_.reassociate_gap > Duration::zero() && l.object != 0 && s.fix_gap_s > 0 &&
       from_seconds(s.fix_gap_s) >= config_.reassociate_gap - std::chrono::microseconds(500)) {
     // Its edge found it again after a gap: whether it is still the person of its object is

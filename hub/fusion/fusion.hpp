@@ -190,7 +190,7 @@ class Fusion {
     Eigen::Matrix2d P;
     UtcTime t_raw;                       // capture time as the camera stamped it
     UtcTime heard;                       // hub time of the last sample
-    UtcTime first;                       // hub time of the first
+    UtcTime first;                       // hub time of the first sample, or of its re-association (its velocity's age)
     uint64_t object = 0;                 // bound fused object; 0: none
     UtcTime bound;                       // when it took its place in its object
     uint64_t proposed = 0;               // where the assignment would move it instead

@@ -279,10 +279,10 @@ void camera_frame(Cam& c, const std::vector<sim::Walker>& walkers, double t_fram
     if (!t.reportable() || t.frames_since_match > 0) continue;
     auto ls = c.last_sent.find(t.id);
     if (ls != c.last_sent.end() && t_frame - ls->second < 0.2 - 1e-9) continue;  // 5 Hz per track
-    const bool resumed = ls != c.last_sent.end() && t.t_resumed > ls->second;
+    const double fix_gap_s = ls != c.last_sent.end() ? t.gap_bridged_since(ls->second) : 0.0;
     c.last_sent[t.id] = t_frame;
     ObjectState o = edge::to_object_state(t, c.view->id(), utc + from_seconds(c.offset_s), "");
-    if (resumed) o.fix_gap_s = t.resumed_gap_s;  // as the edge's pipeline marks it
+    o.fix_gap_s = fix_gap_s;  // as the edge's pipeline marks it
     o.position_in_site_m.x += c.bias.x();
     o.position_in_site_m.y += c.bias.y();
     c.latest[t.id] = {o, t_frame};

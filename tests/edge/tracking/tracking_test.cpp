@@ -257,6 +257,8 @@ TEST_F(TrackerTest, AWalkerWhoStopsBehindAnOccluderIsFoundWhereSheVanished) {
   EXPECT_EQ(t.gap_frames, 15);
   EXPECT_DOUBLE_EQ(t.t_resumed, 3.6) << "when it was found again ...";
   EXPECT_NEAR(t.resumed_gap_s, 1.6, 1e-9) << "... after going unmatched since 2.0 s (ObjectState.fix_gap_s)";
+  EXPECT_NEAR(t.gap_bridged_since(3.0), 1.6, 1e-9) << "a sample sent before it was found again";
+  EXPECT_EQ(t.gap_bridged_since(3.6), 0.0) << "a sample sent since";
   EXPECT_LT((t.position() - stop).norm(), 0.3);
   EXPECT_LT(t.filter_speed_mps(), 0.5) << "re-anchored on her observations, not on the coasted velocity";
   // Without recovery by her last position nor a wide gate, the same scene starts a new track.
