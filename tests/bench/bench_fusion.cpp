@@ -189,24 +189,49 @@ struct RunResult {
 };
 
 // What is scored at one instant: the walkers in the square (with how many cameras see each)
-// and the places not scored.
+// and the people there who are not scored.
 struct Instant {
   std::vector<Truth> truth;
   // The trajectories start and end inside the square, where real walkers would have walked
-  // in and out: a walker in its first second, or gone for less than a second, is a region
-  // that is not scored (no miss, and no false positive for a track on it), as MOTChallenge
-  // treats its ignore regions.
-  std::vector<Eigen::Vector2d> ignore;
-  // Estimates just outside the square are neither scored nor false (the area's edge is fuzzy
-  // by the position error), nor are those on an ignored walker.
-  bool in_scope(const Eigen::Vector2d& p) const {
-    bool near_truth = false;
-    for (const auto& tr : truth) near_truth |= (tr.p - p).norm() <= kMatchM;
-    if (near_truth) return kSquare.contains(p, kMatchM);
-    for (const auto& q : ignore) {
-      if ((q - p).norm() <= kMatchM) return false;
+  // in and out: a walker in its first second, or gone for less than a second, is not scored
+  // (no miss); nor is a walker outside the square. They are still people a track may follow.
+  std::vector<Eigen::Vector2d> unscored;
+  // Which estimates are scored, as MOTChallenge treats its distractors and ignore regions:
+  // the estimates are first matched at kMatchM to every person there, scored or not, and
+  // those matched to an unscored person are dropped (neither a hit nor a false positive: they
+  // are right about someone). Of the rest, those just outside the square are not scored
+  // either (its edge is fuzzy by the position error), nor those on an unscored person that
+  // another estimate took.
+  std::vector<char> in_scope(const std::vector<Eigen::Vector2d>& est) const {
+    const auto n_truth = static_cast<Eigen::Index>(truth.size());
+    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(n_truth + static_cast<Eigen::Index>(unscored.size()), static_cast<Eigen::Index>(est.size()),
+                                                     std::numeric_limits<double>::infinity());
+    for (std::size_t j = 0; j < est.size(); ++j) {
+      const auto c = static_cast<Eigen::Index>(j);
+      for (std::size_t i = 0; i < truth.size(); ++i) {
+        if (const double d = (truth[i].p - est[j]).norm(); d <= kMatchM) cost(static_cast<Eigen::Index>(i), c) = d;
+      }
+      for (std::size_t i = 0; i < unscored.size(); ++i) {
+        if (const double d = (unscored[i] - est[j]).norm(); d <= kMatchM) cost(n_truth + static_cast<Eigen::Index>(i), c) = d;
+      }
     }
-    return kSquare.contains(p);
+    std::vector<char> keep(est.size(), 1);
+    for (const auto& [i, j] : track::solve_assignment(cost)) {
+      if (i >= n_truth) keep[static_cast<std::size_t>(j)] = 0;
+    }
+    for (std::size_t j = 0; j < est.size(); ++j) {
+      if (!keep[j]) continue;
+      const Eigen::Vector2d& p = est[j];
+      bool near_truth = false;
+      for (const auto& tr : truth) near_truth |= (tr.p - p).norm() <= kMatchM;
+      if (near_truth) {
+        keep[j] = kSquare.contains(p, kMatchM);
+        continue;
+      }
+      for (const auto& q : unscored) keep[j] &= (q - p).norm() > kMatchM;
+      keep[j] &= kSquare.contains(p);
+    }
+    return keep;
   }
 };
 
@@ -220,14 +245,14 @@ Instant scene_instant(const Scene& scene, double t) {
   }
   constexpr double kSettle = 1.0;
   for (const auto& w : scene.walkers) {
-    if (t >= w.t.front() && t - w.t.front() < kSettle) {
-      in.ignore.push_back(w.position(t));
-      continue;
-    }
-    if (t > w.t.back() && t - w.t.back() < kSettle) in.ignore.push_back(w.xy.back());
+    if (t > w.t.back() && t - w.t.back() < kSettle) in.unscored.push_back(w.xy.back());
     if (!w.active(t)) continue;
     const Eigen::Vector2d p = w.position(t);
-    if (kSquare.contains(p)) in.truth.push_back({p, w.id, views[w.id]});
+    if (t - w.t.front() < kSettle || !kSquare.contains(p)) {
+      in.unscored.push_back(p);
+    } else {
+      in.truth.push_back({p, w.id, views[w.id]});
+    }
   }
   return in;
 }
@@ -250,6 +275,18 @@ void count_duplicates(const std::vector<Truth>& truth, const std::vector<Eigen::
   }
 }
 
+// The estimates at one instant that are scored (Instant::in_scope).
+std::vector<std::pair<int64_t, Eigen::Vector2d>> scored(const Instant& in, const std::vector<std::pair<int64_t, Eigen::Vector2d>>& est) {
+  std::vector<Eigen::Vector2d> ps;
+  for (const auto& e : est) ps.push_back(e.second);
+  const std::vector<char> keep = in.in_scope(ps);
+  std::vector<std::pair<int64_t, Eigen::Vector2d>> out;
+  for (std::size_t j = 0; j < est.size(); ++j) {
+    if (keep[j]) out.push_back(est[j]);
+  }
+  return out;
+}
+
 // A camera's own tracks at scene time t, each predicted from its last ObjectState (sent at
 // most 0.7 s ago) as the fused objects are.
 std::vector<std::pair<int64_t, Eigen::Vector2d>> single_estimates(Cam& c, double t, const Instant& in) {
@@ -261,11 +298,11 @@ std::vector<std::pair<int64_t, Eigen::Vector2d>> single_estimates(Cam& c, double
       continue;
     }
     const double dt = t - sent;
-    const Eigen::Vector2d p(o.position_in_site_m.x + o.velocity_in_site_mps.x * dt, o.position_in_site_m.y + o.velocity_in_site_mps.y * dt);
-    if (in.in_scope(p)) est.emplace_back(static_cast<int64_t>(it->first >> 1), p);
+    est.emplace_back(static_cast<int64_t>(it->first >> 1),
+                     Eigen::Vector2d(o.position_in_site_m.x + o.velocity_in_site_mps.x * dt, o.position_in_site_m.y + o.velocity_in_site_mps.y * dt));
     ++it;
   }
-  return est;
+  return scored(in, est);
 }
 
 // One camera's frame at scene time t_frame (wall-clock stamp `utc`): detections through its
@@ -337,13 +374,11 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed,
     ++r.updates;
     ++frame;
     const Instant in = scene_instant(scene, t);
-    std::vector<std::pair<int64_t, Eigen::Vector2d>> fused;
+    std::vector<std::pair<int64_t, Eigen::Vector2d>> all;
+    for (const auto& o : fusion.objects()) all.emplace_back(static_cast<int64_t>(o.id >> 1), o.position);
+    const auto fused = scored(in, all);
     std::vector<Eigen::Vector2d> ps;
-    for (const auto& o : fusion.objects()) {
-      if (!in.in_scope(o.position)) continue;
-      fused.emplace_back(static_cast<int64_t>(o.id >> 1), o.position);
-      ps.push_back(o.position);
-    }
+    for (const auto& e : fused) ps.push_back(e.second);
     r.fused.add(frame, in.truth, fused);
     count_duplicates(in.truth, ps, r.duplicates, r.overlap_objects);
     for (std::size_t i = 0; i < scene.cams.size(); ++i) r.single[i].add(frame, in.truth, single_estimates(scene.cams[i], t, in));
@@ -569,11 +604,9 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
     if (frame <= last_frame) continue;
     last_frame = frame;
     const Instant in = scene_instant(scene, t);
-    std::vector<std::pair<int64_t, Eigen::Vector2d>> scored;
-    for (const auto& [id, p] : fused) {
-      if (in.in_scope(p)) scored.emplace_back(id, p), ps.push_back(p);
-    }
-    r.fused.add(frame, in.truth, scored);
+    const auto kept = scored(in, fused);
+    for (const auto& e : kept) ps.push_back(e.second);
+    r.fused.add(frame, in.truth, kept);
     count_duplicates(in.truth, ps, r.duplicates, r.overlap_objects);
   }
   for (std::size_t i = 0; i < cams.size(); ++i) {
