@@ -357,6 +357,7 @@ struct HubFusionConfig {
   double check_horizon_s = 60;
   double coverage_margin_m = 5;       // samples further outside their camera's coverage are refused
   double reassociate_gap_s = 0.25;    // a track its edge found again after this long undetected is associated afresh
+  double current_intervals = 1.5;     // a track later than this many of its camera's sample intervals is behind no estimate
   std::vector<CountView> count_views;
 };
 

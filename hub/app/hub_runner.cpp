@@ -165,6 +165,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   fusion.check_horizon = from_seconds(config.fusion.check_horizon_s);
   fusion.coverage_margin_m = config.fusion.coverage_margin_m;
   fusion.reassociate_gap = from_seconds(config.fusion.reassociate_gap_s);
+  fusion.current_intervals = config.fusion.current_intervals;
   fusion.max_id_age = from_seconds(config.privacy.max_track_id_age_s);
   // One second over the edge's limit: its rotation happens on the frame after the limit.
   h->live_ = std::make_unique<LiveMap>(from_seconds(config.ingest.object_ttl_s), config.ingest.max_objects_per_camera,

@@ -110,6 +110,25 @@ bool Fusion::observe(const ObjectState& s, UtcTime now) {
     }
   }
   Local& l = locals_[it->second];
+  if (config_.current_intervals > 0) {
+    Cadence& c = cadence_[s.camera_id];
+    if (l.t_raw != UtcTime{}) {
+      // Intervals up to a second are the edge's sampling; a longer one is a gap.
+      if (const double dt = seconds(s.t_capture - l.t_raw); dt > 0 && dt <= 1.0) {
+        c.intervals[c.n++ % c.intervals.size()] = dt;
+        if (c.n % 4 == 1 || c.n < c.intervals.size()) {
+          std::array<double, 31> v = c.intervals;
+          const std::size_t k = std::min(c.n, v.size());
+          std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k / 2), v.begin() + static_cast<std::ptrdiff_t>(k));
+          c.median = from_seconds(v[k / 2]);
+        }
+      }
+    }
+    l.current_for = c.median > Duration::zero() ? std::min(config_.stale_after, std::chrono::duration_cast<Duration>(c.median * config_.current_intervals))
+                                                : config_.stale_after;
+  } else {
+    l.current_for = config_.stale_after;
+  }
   // Half a millisecond of slack: the wire carries the gap in whole milliseconds.
   if (config_.reassociate_gap > Duration::zero() && l.object != 0 && s.fix_gap_s > 0 &&
       from_seconds(s.fix_gap_s) >= config_.reassociate_gap - std::chrono::microseconds(500)) {
@@ -262,7 +281,7 @@ void Fusion::estimate(Object& o, UtcTime now) {
   std::vector<std::size_t>& live = o.used;
   live.clear();
   for (std::size_t m : o.members) {
-    if (now - locals_[m].heard <= config_.stale_after) live.push_back(m);
+    if (current(locals_[m], now)) live.push_back(m);
   }
   // Robust to one wrong track: while the member that fits the rest worst lies beyond the
   // position gate from them, it is left out of the estimate (it stays bound until the
@@ -299,10 +318,12 @@ void Fusion::estimate(Object& o, UtcTime now) {
 
 bool Fusion::live(const Local& l, UtcTime now) const { return now - l.heard <= config_.stale_after; }
 
+bool Fusion::current(const Local& l, UtcTime now) const { return now - l.heard <= l.current_for; }
+
 Duration Fusion::support(const Object& o, UtcTime now) const {
   Duration s{};
   for (std::size_t m : o.members) {
-    if (live(locals_[m], now)) s += now - locals_[m].bound;
+    if (current(locals_[m], now)) s += now - locals_[m].bound;
   }
   return s;
 }
@@ -561,7 +582,7 @@ void Fusion::merge(UtcTime now) {
     if (now - o.t_seen > config_.stale_after) continue;
     grid[cell_of(o.p)].push_back(id);
     for (std::size_t m : o.members) {
-      if (now - locals_[m].heard <= config_.stale_after) cameras[id].insert(locals_[m].camera);
+      if (current(locals_[m], now)) cameras[id].insert(locals_[m].camera);
     }
   }
   std::map<std::pair<uint64_t, uint64_t>, int> agree;

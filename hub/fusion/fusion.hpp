@@ -106,6 +106,14 @@ struct FusionConfig {
   // gap in a group, or where one walker leaves and another arrives, has often taken another
   // person. Zero: never.
   Duration reassociate_gap = std::chrono::milliseconds(250);
+  // A track is behind its object's estimate, and keeps it shown, only while it is current:
+  // heard within this many of its camera's usual intervals between two samples of one track
+  // (the median of its last ones), never longer than stale_after. An edge sends a track only
+  // while its tracker detects it: one that is later than its next sample and a missed
+  // detection frame has most likely been lost there, and the place the hub would predict for
+  // it drifts off the person, whom the edge's next track then shows a second time. It still
+  // holds its camera's place in its object until stale_after. 0: stale_after alone.
+  double current_intervals = 1.5;
 };
 
 struct FusedObject {
@@ -171,7 +179,7 @@ class Fusion {
   // Association, fusion, expiry and the camera checks, at the hub's time `now`.
   void update(UtcTime now);
 
-  // The live fused objects (a track heard from within stale_after), estimated at the last update.
+  // The fused objects with a current track (current_intervals), estimated at the last update.
   const std::vector<FusedObject>& objects() const { return output_; }
   std::vector<CameraCheck> camera_checks() const;
   std::map<std::string, CameraInputStats> input_stats() const { return input_; }
@@ -190,6 +198,7 @@ class Fusion {
     Eigen::Matrix2d P;
     UtcTime t_raw;                       // capture time as the camera stamped it
     UtcTime heard;                       // hub time of the last sample
+    Duration current_for{};              // it is current this long after `heard` (current_intervals)
     UtcTime first;                       // hub time of the first sample, or of its re-association (its velocity's age)
     uint64_t object = 0;                 // bound fused object; 0: none
     UtcTime bound;                       // when it took its place in its object
@@ -217,7 +226,8 @@ class Fusion {
   void predict(const Local& l, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P) const;
   UtcTime corrected(const Local& l) const;
   double velocity_var(const Local& l) const;  // of each component of its velocity
-  bool live(const Local& l, UtcTime now) const;  // heard from within stale_after
+  bool live(const Local& l, UtcTime now) const;  // heard from within stale_after: it holds its camera's place
+  bool current(const Local& l, UtcTime now) const;  // heard from within current_for: it is behind its object's estimate
   // Covariance intersection of the given members at time t; false when there are none.
   bool combine(const std::vector<std::size_t>& members, UtcTime t, Eigen::Vector2d& p, Eigen::Matrix2d& P, Eigen::Vector2d& v, double& vv,
                std::optional<std::size_t> skip = std::nullopt) const;
@@ -246,6 +256,14 @@ class Fusion {
   std::map<std::pair<uint64_t, uint64_t>, int> agree_;  // object pairs agreeing, for merging
   std::vector<FusedObject> output_;
   std::map<std::string, CameraInputStats> input_;
+  // Per camera, the last intervals between two samples of one track (capture stamps, s) and
+  // their median.
+  struct Cadence {
+    std::array<double, 31> intervals{};
+    std::size_t n = 0;
+    Duration median{};
+  };
+  std::unordered_map<std::string, Cadence> cadence_;
   struct Coverage {
     std::vector<Eigen::Vector2d> ring;
     Eigen::Vector2d lo, hi;              // bounding box

@@ -328,11 +328,12 @@ void camera_frame(Cam& c, const std::vector<sim::Walker>& walkers, double t_fram
 }
 
 // Runs a scene for `seconds`, starting `start_s` into the trajectories.
-RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed, double reassociate_gap_s) {
+RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed, const FusionOptions& knobs) {
   RunResult r;
   r.single.resize(scene.cams.size());
   hub::fusion::FusionConfig fusion_config;
-  fusion_config.reassociate_gap = from_seconds(reassociate_gap_s);
+  fusion_config.reassociate_gap = from_seconds(knobs.reassociate_gap_s);
+  fusion_config.current_intervals = knobs.current_intervals;
   hub::fusion::Fusion fusion(fusion_config, seed);
   for (const auto& c : scene.cams) {
     std::vector<Eigen::Vector2d> ring;
@@ -533,7 +534,7 @@ const config::SiteConfig kWildtrackSite{.name = "wildtrack", .crs_epsg = 2056, .
 // loopback DDS through the edge's own link, a real livemap-hub fusing them, and the fused
 // objects read from /api/v1/objects as a city client would, in real time.
 Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path& data, double start_s, double seconds, uint64_t seed,
-                                double reassociate_gap_s) {
+                                const FusionOptions& knobs) {
   ensure_loopback_dds();
   RunResult r;
   r.single.resize(scene.cams.size());
@@ -550,7 +551,7 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
       cfg << "  - {id: " << c.view->id() << ", position: [" << centre.x() << ", " << centre.y() << "]}\n";
     }
     cfg << "ingest: {max_objects_per_camera: 400}\ndds: {domain_id: " << domain << "}\nlog_level: warn\n"
-        << "fusion: {reassociate_gap_s: " << reassociate_gap_s << "}\n";
+        << "fusion: {reassociate_gap_s: " << knobs.reassociate_gap_s << ", current_intervals: " << knobs.current_intervals << "}\n";
   }
   test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
@@ -736,8 +737,8 @@ int run_fusion(const FusionOptions& o) {
   }
   const bool dds = o.link == "dds";
   auto run = [&](Scene& scene, double seconds, uint64_t seed) -> Result<RunResult> {
-    if (dds) return run_scene_dds(scene, o.data, o.start_s, seconds, seed, o.reassociate_gap_s);
-    return run_scene(scene, o.start_s, seconds, seed, o.reassociate_gap_s);
+    if (dds) return run_scene_dds(scene, o.data, o.start_s, seconds, seed, o);
+    return run_scene(scene, o.start_s, seconds, seed, o);
   };
   auto clean_run = run(*clean, o.seconds, o.seed);
   if (!clean_run) {
@@ -816,6 +817,7 @@ int run_fusion(const FusionOptions& o) {
       {"seconds", o.seconds},
       {"link", o.link},
       {"reassociate_gap_s", o.reassociate_gap_s},
+      {"current_intervals", o.current_intervals},
       {"cameras", clean->cams.size()},
       {"object_states", r.object_states},
       {"duplicate_fraction", r.overlap_objects > 0 ? static_cast<double>(r.duplicates) / static_cast<double>(r.overlap_objects) : 0.0},

@@ -109,6 +109,64 @@ TEST(Fusion, AnObjectOnlyOneCameraSeesIsShownOnceItHasLasted) {
   }
 }
 
+// One camera's track, walking east at 1 m/s, sampled every `interval` s for 2 s: the objects
+// shown at its last sample, `after` s past it, and once it is heard again `resume` s past it.
+struct Pause {
+  std::vector<uint64_t> before, during, resumed;
+};
+Pause pause_after_last_sample(double current_intervals, double interval, double after, double resume = 0) {
+  FusionConfig config;
+  config.current_intervals = current_intervals;
+  Fusion f(config, 3);
+  auto sample = [&](double t) {
+    const UtcTime at = kT0 + from_seconds(t);
+    f.observe({.camera_id = "a", .track_id = 5, .t_capture = at, .object_class = ObjectClass::kPerson, .position_in_site_m = {t, 0, 0},
+               .velocity_in_site_mps = {1, 0}, .confidence = 0.8, .position_sd = ErrorEllipse{0.2, 0.2, 0}},
+              at);
+  };
+  auto ids = [&] {
+    std::vector<uint64_t> out;
+    for (const auto& o : f.objects()) out.push_back(o.id);
+    return out;
+  };
+  double last = 0;
+  for (int k = 0; k * interval <= 2.0 + 1e-9; ++k) {
+    last = k * interval;
+    sample(last);
+    f.update(kT0 + from_seconds(last));
+  }
+  Pause p;
+  p.before = ids();
+  f.update(kT0 + from_seconds(last + after));
+  p.during = ids();
+  if (resume > 0) {
+    sample(last + resume);
+    f.update(kT0 + from_seconds(last + resume));
+    p.resumed = ids();
+  }
+  return p;
+}
+
+TEST(Fusion, AnObjectWhoseTrackMissedItsNextSampleIsNoLongerShown) {
+  // Sampled at 5 Hz: one sample late it is shown; later than one sample and a missed frame
+  // (1.5 intervals, 0.3 s) its edge has most likely lost it.
+  const Pause late = pause_after_last_sample(1.5, 0.2, 0.25);
+  ASSERT_EQ(late.before.size(), 1u);
+  EXPECT_EQ(late.during, late.before);
+  const Pause lost = pause_after_last_sample(1.5, 0.2, 0.35, 0.4);
+  ASSERT_EQ(lost.before.size(), 1u);
+  EXPECT_TRUE(lost.during.empty());
+  // It still held its camera's place: heard again within stale_after (0.45 s), it is the same object.
+  EXPECT_EQ(lost.resumed, lost.before);
+  // Without the rule it was shown until stale_after.
+  EXPECT_EQ(pause_after_last_sample(0, 0.2, 0.35).during.size(), 1u);
+  EXPECT_TRUE(pause_after_last_sample(0, 0.2, 0.5).during.empty());
+  // The intervals are the camera's own: 5 Hz at 7 fps is every second frame (0.29 s), so such a
+  // track is current for 0.43 s after its last sample.
+  EXPECT_EQ(pause_after_last_sample(1.5, 2.0 / 7.0, 0.4).during.size(), 1u);
+  EXPECT_TRUE(pause_after_last_sample(1.5, 2.0 / 7.0, 0.44).during.empty());
+}
+
 TEST(Fusion, FusedIdsAreReplacedAfterTheirMaximumAge) {
   FusionConfig cfg;
   cfg.max_id_age = std::chrono::seconds(10);
