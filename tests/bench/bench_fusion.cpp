@@ -203,21 +203,12 @@ struct Instant {
   // either (its edge is fuzzy by the position error), nor those on an unscored person that
   // another estimate took.
   std::vector<char> in_scope(const std::vector<Eigen::Vector2d>& est) const {
-    const auto n_truth = static_cast<Eigen::Index>(truth.size());
-    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(n_truth + static_cast<Eigen::Index>(unscored.size()), static_cast<Eigen::Index>(est.size()),
-                                                     std::numeric_limits<double>::infinity());
-    for (std::size_t j = 0; j < est.size(); ++j) {
-      const auto c = static_cast<Eigen::Index>(j);
-      for (std::size_t i = 0; i < truth.size(); ++i) {
-        if (const double d = (truth[i].p - est[j]).norm(); d <= kMatchM) cost(static_cast<Eigen::Index>(i), c) = d;
-      }
-      for (std::size_t i = 0; i < unscored.size(); ++i) {
-        if (const double d = (unscored[i] - est[j]).norm(); d <= kMatchM) cost(n_truth + static_cast<Eigen::Index>(i), c) = d;
-      }
-    }
+    std::vector<Truth> everyone = truth;
+    for (const auto& q : unscored) everyone.push_back({q, -1, 0});
     std::vector<char> keep(est.size(), 1);
-    for (const auto& [i, j] : track::solve_assignment(cost)) {
-      if (i >= n_truth) keep[static_cast<std::size_t>(j)] = 0;
+    const FrameMatch m = match(everyone, est);
+    for (std::size_t i = truth.size(); i < everyone.size(); ++i) {
+      if (m.truth_to[i] >= 0) keep[static_cast<std::size_t>(m.truth_to[i])] = 0;
     }
     for (std::size_t j = 0; j < est.size(); ++j) {
       if (!keep[j]) continue;
