@@ -98,9 +98,14 @@ MotScore score_tracks(const std::vector<TrackPoint>& reference, const std::vecto
   s.mota = s.reference_boxes > 0 ? 1.0 - static_cast<double>(s.misses + s.false_positives + s.id_switches) / static_cast<double>(s.reference_boxes) : 0;
   s.motp = s.matches > 0 ? distance_sum / static_cast<double>(s.matches) : 0;
 
-  // IDF1: the identity mapping that maximises matched frames.
+  // IDF1: the identity mapping that maximises matched frames. Pairs that never match cost 0,
+  // not a forbidden value: solve_assignment pairs as many rows as it can before it minimises
+  // the cost, so with forbidden pairs it would map a reference id to a fragment that matched
+  // it for a few frames, to free the track that followed it all along for a reference id that
+  // has no other; an identity mapped to a zero-cost partner is one left unmapped, as in the
+  // (reference + track)-sized matrix of Ristani et al.
   std::vector<int64_t> rid(ref_ids.begin(), ref_ids.end()), tid(trk_ids.begin(), trk_ids.end());
-  Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(rid.size()), static_cast<Eigen::Index>(tid.size()), kInf);
+  Eigen::MatrixXd cost = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rid.size()), static_cast<Eigen::Index>(tid.size()));
   std::map<int64_t, Eigen::Index> rix, tix;
   for (std::size_t i = 0; i < rid.size(); ++i) rix[rid[i]] = static_cast<Eigen::Index>(i);
   for (std::size_t j = 0; j < tid.size(); ++j) tix[tid[j]] = static_cast<Eigen::Index>(j);

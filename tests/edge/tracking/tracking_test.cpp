@@ -336,6 +336,30 @@ TEST(MotMetrics, PerfectTracksScoreOneAndErrorsAreCounted) {
   EXPECT_NEAR(s.idf1, 2.0 * 13 / 39, 1e-12);
 }
 
+TEST(MotMetrics, IdentitiesAreMappedForTheMostMatchedFramesNotTheMostPairs) {
+  // Person 1 is followed by track 7 for 100 frames and by a fragment, track 8, for 3 more;
+  // person 2 shares 5 frames with track 7 (she walked past 1 as 7 began) and none with any
+  // other track. Mapping 1↔7 and leaving 2 unmapped gives IDTP 100; mapping as many identities
+  // as possible (1↔8, 2↔7) would give 8.
+  std::vector<MotBox> ref, trk;
+  for (int f = 1; f <= 5; ++f) {
+    ref.push_back({f, 2, {10.0, 10, 20, 40}});
+    trk.push_back({f, 7, {10.0, 10, 20, 40}});
+  }
+  for (int f = 6; f <= 105; ++f) {
+    ref.push_back({f, 1, {10.0 + f, 10, 20, 40}});
+    trk.push_back({f, 7, {10.0 + f, 10, 20, 40}});
+  }
+  for (int f = 106; f <= 108; ++f) {
+    ref.push_back({f, 1, {10.0 + f, 10, 20, 40}});
+    trk.push_back({f, 8, {10.0 + f, 10, 20, 40}});
+  }
+  const auto s = score_mot(ref, trk);
+  EXPECT_EQ(s.id_switches, 1);
+  EXPECT_NEAR(s.idr, 100.0 / 108, 1e-12);
+  EXPECT_NEAR(s.idf1, 2.0 * 100 / 216, 1e-12);
+}
+
 TEST(MotMetrics, ReadsMotFilesAndRefusesBrokenOnes) {
   test::TempDir dir;
   test::write_file(dir.path() / "a.txt", "1,1,10,20,30,40,1,-1,-1,-1\n2,1,11,20,30,40,0.5,-1,-1,-1\n");
