@@ -840,6 +840,8 @@ const Schema<HubFusionConfig>& hub_fusion_schema() {
                                               .description = "A fused object no camera has seen for this long dies; until then it coasts on its velocity, so the next camera's track takes it over (a hand-over keeps its id)."});
     s.number(&HubFusionConfig::confirm_single_s, {.key = "confirm_single_s", .unit = "s", .min = 0, .max = 10, .def = 0.5,
                                                   .description = "An object only one camera sees is shown once it has lasted this long (most younger ones are a track not yet associated, or a false track)."});
+    s.number(&HubFusionConfig::confirm_overlap_s, {.key = "confirm_overlap_s", .unit = "s", .min = 0, .max = 10, .def = 0.7,
+                                                   .description = "An object only one camera sees, where it lies at least 1 m inside another camera's coverage (CameraInfo), is shown once it has lasted this long, and not before confirm_single_s: where another camera should see the person too, it is most often a track not yet joined to the object the others see."});
     s.number(&HubFusionConfig::covariance_scale, {.key = "covariance_scale", .min = 1, .max = 100, .def = 3.0,
                                                   .description = "Cameras' position covariances are multiplied by this before gating and fusing: trackers' own covariances are optimistic (livemap-bench fusion measured a normalised error of 1.9-6.7 against 2)."});
     s.flag(&HubFusionConfig::correct_clock_offsets, {.key = "correct_clock_offsets", .def = true,

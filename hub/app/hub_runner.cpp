@@ -158,6 +158,7 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   fusion::FusionConfig fusion;
   fusion.object_ttl = from_seconds(config.fusion.object_ttl_s);
   fusion.confirm_single = from_seconds(config.fusion.confirm_single_s);
+  fusion.confirm_overlap = from_seconds(config.fusion.confirm_overlap_s);
   fusion.covariance_scale = config.fusion.covariance_scale;
   fusion.correct_clock_offsets = config.fusion.correct_clock_offsets;
   fusion.offset_flag_ms = config.fusion.offset_flag_ms;

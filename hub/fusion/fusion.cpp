@@ -204,6 +204,17 @@ void Fusion::expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>
   std::sort(out.begin(), out.end());
 }
 
+bool Fusion::confirmed_single(const Object& o, const std::string& camera, UtcTime now) {
+  const Duration age = now - o.t_first;
+  if (age < config_.confirm_single) return false;
+  if (age >= config_.confirm_overlap) return true;
+  expected_cameras(o.p, expected_scratch_);
+  for (const std::string& c : expected_scratch_) {
+    if (c != camera) return false;
+  }
+  return true;
+}
+
 void Fusion::forget(const std::string& camera, uint64_t track) {
   auto it = index_.find({camera, track});
   if (it == index_.end()) return;
@@ -827,7 +838,7 @@ void Fusion::update(UtcTime now) {
     }
     bool several = false;
     for (std::size_t m : live) several |= locals_[m].camera != locals_[live.front()].camera;
-    if ((!several && now - o.t_first < config_.confirm_single) || pending.count(o.id)) {
+    if ((!several && !confirmed_single(o, locals_[live.front()].camera, now)) || pending.count(o.id)) {
       ++it;
       continue;
     }

@@ -88,6 +88,11 @@ struct FusionConfig {
   // An object only one camera sees is shown once it has lasted this long: most such young
   // objects are a camera's track that has not been associated yet, or a false track.
   Duration confirm_single = std::chrono::milliseconds(500);
+  // ... and, where it lies inside another camera's coverage (coverage_inner_m), once it has
+  // lasted this long: where another camera should see the person too, an object only one
+  // camera sees is most often a track not yet joined to the object the others see (young, or
+  // placed off the person), and waits a little longer to be joined (livemap-bench fusion).
+  Duration confirm_overlap = std::chrono::milliseconds(700);
   bool correct_clock_offsets = true;
   // A fused id is replaced after this long (privacy.max_track_id_age_s: the hub links tracks
   // across cameras and across the edges' own id rotation, so it rotates its ids too); 0: never.
@@ -283,6 +288,9 @@ class Fusion {
   void index_coverage();
   // The cameras whose coverage holds p at least `inside` m within, sorted by id.
   void expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>& out) const;
+  // Whether an object only `camera` sees at p has waited long enough to be shown.
+  bool confirmed_single(const Object& o, const std::string& camera, UtcTime now);
+  std::vector<std::string> expected_scratch_;
   FusionStats stats_;
   uint64_t id_key_ = 0, id_counter_ = 0;
   UtcTime last_update_;

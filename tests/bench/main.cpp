@@ -98,6 +98,7 @@ int main(int argc, char** argv) {
   livemap::bench::FusionOptions fu;
   fu.reassociate_gap_s = livemap::config::HubFusionConfig{}.reassociate_gap_s;
   fu.current_intervals = livemap::config::HubFusionConfig{}.current_intervals;
+  fu.confirm_overlap_s = livemap::config::HubFusionConfig{}.confirm_overlap_s;
   fu.data = std::filesystem::path(LIVEMAP_SOURCE_DIR) / "../shared/data";
   auto* fusion = app.add_subcommand("fusion", "Multi-camera fusion on Wildtrack's cameras and real walkers: MOTA/IDF1 at 1 m vs single cameras, checks");
   fusion->add_option("--data", fu.data, "The shared data directory")->check(CLI::ExistingDirectory);
@@ -114,6 +115,9 @@ int main(int argc, char** argv) {
   fusion->add_option("--current-intervals", fu.current_intervals,
                      "The hub's fusion.current_intervals: a track later than this many of its camera's sample intervals is behind no estimate (0: 0.45 s for all)")
       ->check(CLI::Range(0.0, 100.0));
+  fusion->add_option("--confirm-overlap", fu.confirm_overlap_s,
+                     "The hub's fusion.confirm_overlap_s: an object only one camera sees inside another's coverage is shown once it has lasted this long (s)")
+      ->check(CLI::Range(0.0, 10.0));
   fusion->add_flag("--json", fu.json, "One JSON line");
   livemap::bench::FusionCameraOptions fc;
   auto* fusion_camera = app.add_subcommand("fusion-camera", "One camera of the fusion scene as an edge process (started by fusion --link dds)");

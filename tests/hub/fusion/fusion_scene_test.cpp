@@ -48,12 +48,12 @@ TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
   ASSERT_EQ(run.rc, 0) << run.out;
   const auto j = nlohmann::json::parse(run.out.substr(run.out.find('{')));
   // Five minutes: identity figures over a minute or two swing by ±0.05 with one or two long
-  // identities. Measured on these seconds: MOTA 0.928, IDF1 0.842, duplicates 0.70 %.
+  // identities. Measured on these seconds: MOTA 0.927, IDF1 0.899, duplicates 0.55 %.
   EXPECT_GE(j["fused_mota"].get<double>(), 0.90) << j.dump();
-  EXPECT_GE(j["fused_idf1"].get<double>(), 0.80) << j.dump();
+  EXPECT_GE(j["fused_idf1"].get<double>(), 0.86) << j.dump();
   EXPECT_GT(j["fused_mota"].get<double>(), j["best_single_mota"].get<double>() + 0.05);
   EXPECT_GT(j["fused_idf1"].get<double>(), j["best_single_idf1"].get<double>()) << "fusion keeps identities better than any one camera";
-  EXPECT_LE(j["duplicate_fraction"].get<double>(), 0.012);
+  EXPECT_LE(j["duplicate_fraction"].get<double>(), 0.008);
   EXPECT_LE(j["rmse_ratio_vs_best_single"].get<double>(), 0.8);
   EXPECT_LE(j["clock_offset_error_ms"].get<double>(), 30.0);
   EXPECT_GE(j["clock_offset_error_ms"].get<double>(), 0.0) << "the offset camera was estimated";

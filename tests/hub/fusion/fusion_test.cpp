@@ -109,6 +109,42 @@ TEST(Fusion, AnObjectOnlyOneCameraSeesIsShownOnceItHasLasted) {
   }
 }
 
+TEST(Fusion, AnObjectOnlyOneCameraSeesWhereAnotherShouldSeeItWaitsLonger) {
+  // Camera a covers x in [0, 20], camera b x in [10, 30]. Walker 1 stays at x = 5, where only
+  // a can see her; walker 2 at x = 15, inside b's coverage too, but b does not report her. A
+  // third walker at x = 25 is seen by both a (from its edge's margin) and b.
+  Fusion f({}, 7);
+  f.set_coverage("a", {{0, 0}, {20, 0}, {20, 10}, {0, 10}});
+  f.set_coverage("b", {{10, 0}, {30, 0}, {30, 10}, {10, 10}});
+  auto shown = [&](double x) {
+    for (const auto& o : f.objects()) {
+      if (std::abs(o.position.x() - x) < 1) return true;
+    }
+    return false;
+  };
+  for (int k = 0; k <= 8; ++k) {
+    const UtcTime now = kT0 + std::chrono::milliseconds(100 * k);
+    auto sample = [&](const char* camera, uint64_t track, double x) {
+      f.observe(ObjectState{.camera_id = camera, .track_id = track, .t_capture = now, .object_class = ObjectClass::kPerson,
+                            .position_in_site_m = {x, 5, 0}, .confidence = 0.8, .position_sd = ErrorEllipse{0.2, 0.2, 0}},
+                now);
+    };
+    sample("a", 1, 5);
+    sample("a", 2, 15);
+    sample("a", 3, 19.5);
+    sample("b", 3, 19.5);
+    f.update(now);
+    EXPECT_EQ(shown(5), k >= 5) << "only a can see x = 5: shown after 0.5 s; " << 100 * k << " ms";
+    EXPECT_EQ(shown(15), k >= 7) << "b should see x = 15 too: shown after 0.7 s; " << 100 * k << " ms";
+    EXPECT_TRUE(shown(19.5)) << "two cameras: shown at once; " << 100 * k << " ms";
+  }
+  for (const auto& o : f.objects()) {
+    if (std::abs(o.position.x() - 15) < 1) {
+      EXPECT_EQ(o.cameras_expected, (std::vector<std::string>{"a", "b"}));
+    }
+  }
+}
+
 // One camera's track, walking east at 1 m/s, sampled every `interval` s for 2 s: the objects
 // shown at its last sample, `after` s past it, and once it is heard again `resume` s past it.
 struct Pause {
