@@ -351,6 +351,8 @@ struct HubFusionConfig {
   double object_ttl_s = 3.0;          // an object no camera saw for this long dies (coasts until then)
   double confirm_single_s = 0.5;      // an object only one camera sees is shown once it has lasted this
   double confirm_overlap_s = 0.7;     // ... or this, where it lies inside another camera's coverage
+  double confirm_beside_s = 0.4;      // an object several cameras see, within beside_m of an older one, is shown once it has lasted this
+  double beside_m = 2.0;
   double covariance_scale = 3.0;      // cameras' position covariances are multiplied by this
   bool correct_clock_offsets = true;
   double offset_flag_ms = 100;

@@ -842,6 +842,10 @@ const Schema<HubFusionConfig>& hub_fusion_schema() {
                                                   .description = "An object only one camera sees is shown once it has lasted this long (most younger ones are a track not yet associated, or a false track)."});
     s.number(&HubFusionConfig::confirm_overlap_s, {.key = "confirm_overlap_s", .unit = "s", .min = 0, .max = 10, .def = 0.7,
                                                    .description = "An object only one camera sees, where it lies at least 1 m inside another camera's coverage (CameraInfo), is shown once it has lasted this long, and not before confirm_single_s: where another camera should see the person too, it is most often a track not yet joined to the object the others see."});
+    s.number(&HubFusionConfig::confirm_beside_s, {.key = "confirm_beside_s", .unit = "s", .min = 0, .max = 10, .def = 0.4,
+                                                  .description = "An object several cameras see is shown at once, except while it is younger than this and lies within beside_m of an older object: two cameras' new tracks that agree beside an object the others see are most often a second object for that person (their trackers lost her in a group), joined to the older one within a few updates. 0: never."});
+    s.number(&HubFusionConfig::beside_m, {.key = "beside_m", .unit = "m", .min = 0, .max = 6, .def = 2.0,
+                                          .description = "How near an older object a young object of several cameras waits confirm_beside_s."});
     s.number(&HubFusionConfig::covariance_scale, {.key = "covariance_scale", .min = 1, .max = 100, .def = 3.0,
                                                   .description = "Cameras' position covariances are multiplied by this before gating and fusing: trackers' own covariances are optimistic (livemap-bench fusion measured a normalised error of 1.9-6.7 against 2)."});
     s.flag(&HubFusionConfig::correct_clock_offsets, {.key = "correct_clock_offsets", .def = true,

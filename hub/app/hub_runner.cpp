@@ -159,6 +159,8 @@ Result<std::unique_ptr<HubRunner>> HubRunner::create(const config::HubConfig& co
   fusion.object_ttl = from_seconds(config.fusion.object_ttl_s);
   fusion.confirm_single = from_seconds(config.fusion.confirm_single_s);
   fusion.confirm_overlap = from_seconds(config.fusion.confirm_overlap_s);
+  fusion.confirm_beside = from_seconds(config.fusion.confirm_beside_s);
+  fusion.beside_m = config.fusion.beside_m;
   fusion.covariance_scale = config.fusion.covariance_scale;
   fusion.correct_clock_offsets = config.fusion.correct_clock_offsets;
   fusion.offset_flag_ms = config.fusion.offset_flag_ms;

@@ -215,6 +215,23 @@ bool Fusion::confirmed_single(const Object& o, const std::string& camera, UtcTim
   return true;
 }
 
+bool Fusion::confirmed_beside(const Object& o, const std::map<std::pair<int64_t, int64_t>, std::vector<uint64_t>>& grid, UtcTime now) const {
+  if (now - o.t_first >= config_.confirm_beside || config_.beside_m <= 0) return true;
+  const auto [cx, cy] = cell_of(o.p);
+  const int64_t reach = static_cast<int64_t>(std::ceil(config_.beside_m / kCell));
+  for (int64_t dx = -reach; dx <= reach; ++dx) {
+    for (int64_t dy = -reach; dy <= reach; ++dy) {
+      auto g = grid.find({cx + dx, cy + dy});
+      if (g == grid.end() || g->second.size() > kMaxPerCell) continue;
+      for (uint64_t id : g->second) {
+        const Object& other = objects_.at(id);
+        if (other.id != o.id && other.t_first < o.t_first && (other.p - o.p).norm() <= config_.beside_m) return false;
+      }
+    }
+  }
+  return true;
+}
+
 void Fusion::forget(const std::string& camera, uint64_t track) {
   auto it = index_.find({camera, track});
   if (it == index_.end()) return;
@@ -815,6 +832,12 @@ void Fusion::update(UtcTime now) {
     if (a == objects_.end() || b == objects_.end()) continue;
     pending.insert(keeps_id(a->second, b->second, now) ? b->first : a->first);
   }
+  // Every object's estimate at this update, and where those with a current track are.
+  std::map<std::pair<int64_t, int64_t>, std::vector<uint64_t>> shown_grid;
+  for (auto& [id, o] : objects_) {
+    estimate(o, now);
+    if (!o.used.empty()) shown_grid[cell_of(o.p)].push_back(id);
+  }
   output_.clear();
   const double dt_s = last_update_.ms() > 0 ? std::clamp(std::chrono::duration<double>(now - last_update_).count(), 0.0, 10.0) : 0.0;
   const double keep = std::exp(-dt_s / std::max(1.0, std::chrono::duration<double>(config_.check_horizon).count()));
@@ -824,7 +847,6 @@ void Fusion::update(UtcTime now) {
   }
   for (auto it = objects_.begin(); it != objects_.end();) {
     Object& o = it->second;
-    estimate(o, now);
     const std::vector<std::size_t>& live = o.used;  // its live tracks that agree
     if (live.empty()) {
       if (now - o.t_seen > config_.object_ttl) {
@@ -838,7 +860,8 @@ void Fusion::update(UtcTime now) {
     }
     bool several = false;
     for (std::size_t m : live) several |= locals_[m].camera != locals_[live.front()].camera;
-    if ((!several && !confirmed_single(o, locals_[live.front()].camera, now)) || pending.count(o.id)) {
+    if ((!several && !confirmed_single(o, locals_[live.front()].camera, now)) || (several && !confirmed_beside(o, shown_grid, now)) ||
+        pending.count(o.id)) {
       ++it;
       continue;
     }

@@ -93,6 +93,13 @@ struct FusionConfig {
   // camera sees is most often a track not yet joined to the object the others see (young, or
   // placed off the person), and waits a little longer to be joined (livemap-bench fusion).
   Duration confirm_overlap = std::chrono::milliseconds(700);
+  // An object several cameras see is shown at once, but while it is younger than this and lies
+  // within beside_m of an older object it waits: two cameras' new tracks that agree with each
+  // other beside an object the others see are most often a second object for that person
+  // (each camera's tracker lost her in a group and started again), which the assignment or
+  // a merge joins to the older one within a few updates (livemap-bench fusion). 0: never.
+  Duration confirm_beside = std::chrono::milliseconds(400);
+  double beside_m = 2.0;
   bool correct_clock_offsets = true;
   // A fused id is replaced after this long (privacy.max_track_id_age_s: the hub links tracks
   // across cameras and across the edges' own id rotation, so it rotates its ids too); 0: never.
@@ -290,6 +297,9 @@ class Fusion {
   void expected_cameras(const Eigen::Vector2d& p, std::vector<std::string>& out) const;
   // Whether an object only `camera` sees at p has waited long enough to be shown.
   bool confirmed_single(const Object& o, const std::string& camera, UtcTime now);
+  // Whether an object several cameras see has waited long enough to be shown, given where the
+  // objects with a current track are (by cell).
+  bool confirmed_beside(const Object& o, const std::map<std::pair<int64_t, int64_t>, std::vector<uint64_t>>& grid, UtcTime now) const;
   std::vector<std::string> expected_scratch_;
   FusionStats stats_;
   uint64_t id_key_ = 0, id_counter_ = 0;

@@ -208,6 +208,7 @@ struct FusionOptions {
   double reassociate_gap_s = 0;     // the hub's fusion.reassociate_gap_s (0: never); main.cpp sets the hub's default
   double current_intervals = 0;     // the hub's fusion.current_intervals (0: stale_after alone); main.cpp sets the hub's default
   double confirm_overlap_s = 0;     // the hub's fusion.confirm_overlap_s; main.cpp sets the hub's default
+  double confirm_beside_s = 0;      // the hub's fusion.confirm_beside_s; main.cpp sets the hub's default
   bool json = false;
 };
 int run_fusion(const FusionOptions& o);

@@ -326,6 +326,7 @@ RunResult run_scene(Scene& scene, double start_s, double seconds, uint64_t seed,
   fusion_config.reassociate_gap = from_seconds(knobs.reassociate_gap_s);
   fusion_config.current_intervals = knobs.current_intervals;
   fusion_config.confirm_overlap = from_seconds(knobs.confirm_overlap_s);
+  fusion_config.confirm_beside = from_seconds(knobs.confirm_beside_s);
   hub::fusion::Fusion fusion(fusion_config, seed);
   for (const auto& c : scene.cams) {
     std::vector<Eigen::Vector2d> ring;
@@ -544,7 +545,7 @@ Result<RunResult> run_scene_dds(const Scene& scene, const std::filesystem::path&
     }
     cfg << "ingest: {max_objects_per_camera: 400}\ndds: {domain_id: " << domain << "}\nlog_level: warn\n"
         << "fusion: {reassociate_gap_s: " << knobs.reassociate_gap_s << ", current_intervals: " << knobs.current_intervals
-        << ", confirm_overlap_s: " << knobs.confirm_overlap_s << "}\n";
+        << ", confirm_overlap_s: " << knobs.confirm_overlap_s << ", confirm_beside_s: " << knobs.confirm_beside_s << "}\n";
   }
   test::Process hub(self_dir() / "livemap-hub", {"--config", (dir / "hub.yaml").string()}, dir / "hub.log");
   if (!test::eventually([&] { return test::http_get(port, "/healthz").status == 200; }, std::chrono::seconds(20))) {
@@ -812,6 +813,7 @@ int run_fusion(const FusionOptions& o) {
       {"reassociate_gap_s", o.reassociate_gap_s},
       {"current_intervals", o.current_intervals},
       {"confirm_overlap_s", o.confirm_overlap_s},
+      {"confirm_beside_s", o.confirm_beside_s},
       {"cameras", clean->cams.size()},
       {"object_states", r.object_states},
       {"duplicate_fraction", r.overlap_objects > 0 ? static_cast<double>(r.duplicates) / static_cast<double>(r.overlap_objects) : 0.0},

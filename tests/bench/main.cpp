@@ -99,6 +99,7 @@ int main(int argc, char** argv) {
   fu.reassociate_gap_s = livemap::config::HubFusionConfig{}.reassociate_gap_s;
   fu.current_intervals = livemap::config::HubFusionConfig{}.current_intervals;
   fu.confirm_overlap_s = livemap::config::HubFusionConfig{}.confirm_overlap_s;
+  fu.confirm_beside_s = livemap::config::HubFusionConfig{}.confirm_beside_s;
   fu.data = std::filesystem::path(LIVEMAP_SOURCE_DIR) / "../shared/data";
   auto* fusion = app.add_subcommand("fusion", "Multi-camera fusion on Wildtrack's cameras and real walkers: MOTA/IDF1 at 1 m vs single cameras, checks");
   fusion->add_option("--data", fu.data, "The shared data directory")->check(CLI::ExistingDirectory);
@@ -117,6 +118,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 100.0));
   fusion->add_option("--confirm-overlap", fu.confirm_overlap_s,
                      "The hub's fusion.confirm_overlap_s: an object only one camera sees inside another's coverage is shown once it has lasted this long (s)")
+      ->check(CLI::Range(0.0, 10.0));
+  fusion->add_option("--confirm-beside", fu.confirm_beside_s,
+                     "The hub's fusion.confirm_beside_s: a young object several cameras see beside an older one is shown once it has lasted this long (s; 0: at once)")
       ->check(CLI::Range(0.0, 10.0));
   fusion->add_flag("--json", fu.json, "One JSON line");
   livemap::bench::FusionCameraOptions fc;

@@ -48,7 +48,7 @@ TEST(FusionScene, FusedTracksBeatTheBestSingleCameraAndTheChecksFindTheFaults) {
   ASSERT_EQ(run.rc, 0) << run.out;
   const auto j = nlohmann::json::parse(run.out.substr(run.out.find('{')));
   // Five minutes: identity figures over a minute or two swing by ±0.05 with one or two long
-  // identities. Measured on these seconds: MOTA 0.927, IDF1 0.899, duplicates 0.55 %.
+  // identities. Measured on these seconds: MOTA 0.926, IDF1 0.899, duplicates 0.45 %.
   EXPECT_GE(j["fused_mota"].get<double>(), 0.90) << j.dump();
   EXPECT_GE(j["fused_idf1"].get<double>(), 0.86) << j.dump();
   EXPECT_GT(j["fused_mota"].get<double>(), j["best_single_mota"].get<double>() + 0.05);

@@ -145,6 +145,40 @@ TEST(Fusion, AnObjectOnlyOneCameraSeesWhereAnotherShouldSeeItWaitsLonger) {
   }
 }
 
+TEST(Fusion, ANewObjectOfTwoCamerasBesideAnOlderOneWaitsBeforeItIsShown) {
+  // Cameras a and b follow walker 1 at (0, 0) from the start. From 1 s, cameras c and d follow
+  // walker 2 at (1.5, 0), 1.5 m beside her (too far, at 0.1 m per camera, to be taken for
+  // her), and cameras e and f walker 3 at (20, 0), far from anyone.
+  Fusion f({}, 7);
+  auto shown = [&](double x) {
+    for (const auto& o : f.objects()) {
+      if (std::abs(o.position.x() - x) < 0.5) return true;
+    }
+    return false;
+  };
+  for (int k = 0; k <= 20; ++k) {
+    const UtcTime now = kT0 + std::chrono::milliseconds(100 * k);
+    auto sample = [&](const char* camera, double x) {
+      f.observe(ObjectState{.camera_id = camera, .track_id = 1, .t_capture = now, .object_class = ObjectClass::kPerson,
+                            .position_in_site_m = {x, 0, 0}, .confidence = 0.8, .position_sd = ErrorEllipse{0.1, 0.1, 0}},
+                now);
+    };
+    sample("a", 0);
+    sample("b", 0);
+    if (k >= 10) {
+      sample("c", 1.5);
+      sample("d", 1.5);
+      sample("e", 20);
+      sample("f", 20);
+    }
+    f.update(now);
+    EXPECT_TRUE(shown(0)) << 100 * k << " ms";
+    EXPECT_EQ(shown(1.5), k >= 14) << "beside an older object: shown after 0.4 s; " << 100 * k << " ms";
+    EXPECT_EQ(shown(20), k >= 10) << "two cameras far from anyone: shown at once; " << 100 * k << " ms";
+  }
+  EXPECT_EQ(f.objects().size(), 3u);
+}
+
 // One camera's track, walking east at 1 m/s, sampled every `interval` s for 2 s: the objects
 // shown at its last sample, `after` s past it, and once it is heard again `resume` s past it.
 struct Pause {
