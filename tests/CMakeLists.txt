@@ -175,6 +175,9 @@ set_tests_properties(bench/surfaces_smoke PROPERTIES LABELS "unit;bench" TIMEOUT
 livemap_test(NAME hub/fusion/fusion_scene_test SOURCES hub/fusion/fusion_scene_test.cpp
   DEPS livemap_edge_sim nlohmann_json::nlohmann_json LABELS integration bench dds TIMEOUT 300)
 add_dependencies(test_hub_fusion_fusion_scene_test livemap-bench)
+# Its DDS half runs seven camera processes and a hub in real time and checks that the cameras
+# keep up with their frames: beside another heavy test on two cores they fell 2 s behind.
+set_tests_properties(hub/fusion/fusion_scene_test PROPERTIES RUN_SERIAL TRUE)
 add_test(NAME bench/fusion_load_smoke COMMAND livemap-bench fusion-load --cameras 4 --objects 10 --seconds 4 --warmup 3 --json)
 set_tests_properties(bench/fusion_load_smoke PROPERTIES LABELS "unit;bench;dds" TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"ok\":true.*\"p99_latency_ms\"")
