@@ -7,13 +7,31 @@ import { chromium } from 'playwright-core';
 import assert from 'node:assert/strict';
 
 const [url, work] = process.argv.slice(2);
+// Chromium as it runs on a machine without a GPU (`chromium --headless --no-sandbox`): WebGL
+// through SwiftShader, and the page composited in software. Forcing GPU compositing as well
+// (--ignore-gpu-blocklist) would put the compositor on SwiftShader too, which costs every
+// frame about 28 ms more at 1400 × 900 on two cores, so it is not done.
 const browser = await chromium.launch({
   executablePath: '/usr/bin/chromium',
-  args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--disable-quic',
-         '--no-first-run', '--disable-background-networking'],
+  args: ['--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking'],
 });
 const out = {};
 try {
+  // How this Chromium draws: the feature list of chrome://gpu (WebGL and Compositing lines).
+  const gpuPage = await browser.newPage();
+  await gpuPage.goto('chrome://gpu');
+  await gpuPage.waitForTimeout(1000);
+  const features = await gpuPage.evaluate(() => {
+    const view = document.querySelector('info-view');
+    const text = (view && view.shadowRoot ? view.shadowRoot : document.body).textContent;
+    return text.slice(text.indexOf('Graphics Feature Status'));
+  });
+  await gpuPage.close();
+  out.chromium = {};
+  for (const k of ['WebGL', 'Compositing']) {
+    const m = features.match(new RegExp(`\\b${k}:\\s*([^*\\n]+)`));
+    out.chromium[k.toLowerCase()] = m ? m[1].trim() : null;
+  }
   // The panel is 320 px: the 3D canvas is 1400 × 900.
   const page = await browser.newPage({ viewport: { width: 1720, height: 900 } });
   const errors = [];
@@ -98,25 +116,23 @@ try {
   assert.ok(pix.terrainShare > 0.95, `terrain covers ${pix.terrainShare} of the middle of the lower half`);
   assert.ok(pix.found >= 1, `no live object found at its projected position (${pix.onScreen} on screen, ${pix.open} in the open; missed: ${JSON.stringify(pix.samples)})`);
 
-  // 1000 synthesized agents: every 2 s the inferred densities are scaled up, by at most 1.6, until
-  // 1000 agents run; then the targets are held (a traffic update would move them) while the
-  // frames are timed, and the count is sampled. Agents are spawned towards their targets over
-  // tens of seconds, so by then the targets ask for more and the count goes on rising while
-  // timed (to 1500–2000): the frame times are those of at least 1000 agents, an upper bound.
-  // (Cutting the targets back undershoots: where they pass what a street holds they are
-  // capped, so the count does not follow them in proportion.)
+  // 1000 synthesized agents: every 2 s the inferred densities are scaled up, by at most 1.6,
+  // until 1000 agents run. Agents are spawned towards their targets over tens of seconds, and
+  // streets hold fewer than their targets ask once those pass what they can hold, so the targets
+  // run ahead of the count; as soon as 1000 run (checked every 0.25 s) the load is held where
+  // it is (debug.holdLoad: each segment keeps the agents it has), and the count is sampled
+  // while the frames are timed.
   await page.evaluate(() => {
     const d = window.livemap3d.debug;
-    window.holdAgents = { samples: [], held: false, log: [] };
+    window.holdAgents = { samples: [], held: false, log: [], ticks: 0 };
     window.holdAgents.timer = setInterval(() => {
       const h = window.holdAgents, n = window.livemap3d.state().agents;
-      h.samples.push(n);
-      if (h.held) return;
-      const asked = d.synthTargetCount();
-      h.log = [...h.log.slice(-30), [n, asked, Math.round(d.densityScale * 100) / 100]];
-      if (n >= 1000) { h.held = true; d.holdTargets = true; return; }
+      if (h.held) { if (++h.ticks % 8 === 0) h.samples.push(n); return; }
+      if (n >= 1000) { h.held = true; h.heldAt = d.holdLoad(); return; }
+      if (++h.ticks % 8) return;
+      h.log = [...h.log.slice(-30), [n, d.synthTargetCount(), Math.round(d.densityScale * 100) / 100]];
       d.densityScale *= Math.min(1.6, Math.max(1.05, 1000 / Math.max(1, n)));
-    }, 2000);
+    }, 250);
   });
   try {
     await page.waitForFunction(() => window.holdAgents.held, null, { timeout: 150000, polling: 500 });
@@ -126,13 +142,31 @@ try {
   await page.evaluate(() => { window.holdAgents.samples = []; window.livemap3d.show(); });  // restarts the frame-time record
   await page.waitForTimeout(6000);
   const t = await page.evaluate(() => window.livemap3d.state());
-  const held = await page.evaluate(() => { clearInterval(window.holdAgents.timer); return { samples: window.holdAgents.samples, scale: window.livemap3d.debug.densityScale }; });
+  const held = await page.evaluate(() => { clearInterval(window.holdAgents.timer); const h = window.holdAgents; return { samples: h.samples, held_at: h.heldAt, scale: window.livemap3d.debug.densityScale }; });
   await page.screenshot({ path: `${work}/view3d-1000-agents.png`, clip: { x: 0, y: 0, width: 1400, height: 900 } });
   const meanAgents = held.samples.reduce((a, b) => a + b, 0) / Math.max(1, held.samples.length);
-  out.load = { density_scale: Math.round(held.scale * 100) / 100, agents: t.agents, agents_mean: Math.round(meanAgents),
+  out.load = { density_scale: Math.round(held.scale * 100) / 100, held_at: held.held_at, samples: held.samples, agents: t.agents, agents_mean: Math.round(meanAgents),
                agents_min: Math.min(...held.samples), agents_max: Math.max(...held.samples), frames: t.frames, frame_ms: t.frameMs,
                fps_mean: t.frameMs.mean ? Math.round(10000 / t.frameMs.mean) / 10 : null };
-  assert.ok(meanAgents >= 950, `${Math.round(meanAgents)} agents on average while timed, fewer than 1000`);
+  assert.ok(meanAgents >= 950 && meanAgents <= 1200, `${Math.round(meanAgents)} agents on average while timed, not about 1000`);
+  out.load.still = t.still;
+  assert.ok(t.still.copied >= t.frames / 2, `the still layers were copied on ${t.still.copied} of ${t.frames} frames of a still camera`);
+
+  // The still layers copied from their render target give the same picture as drawing them:
+  // one frame each way, live objects and synthesized agents off (they move between the two).
+  const copyCheck = await page.evaluate(() => {
+    const d = window.livemap3d.debug, fixed = { objects: false, synth: false };
+    d.cacheStill = false;
+    const drawn = d.capture(fixed).rgba;
+    d.cacheStill = true;
+    const copied = d.capture(fixed).rgba;
+    let differ = 0;
+    for (let i = 0; i < drawn.length; i += 4) if (drawn[i] !== copied[i] || drawn[i + 1] !== copied[i + 1] || drawn[i + 2] !== copied[i + 2]) ++differ;
+    return { differ, cached: window.livemap3d.state().still.cached };
+  });
+  out.still_copy = copyCheck;
+  assert.equal(copyCheck.cached, true, 'the second frame copied the still layers');
+  assert.equal(copyCheck.differ, 0, `${copyCheck.differ} pixels differ between the still layers drawn and copied`);
 
   // Cloud shadows (#cloud_shadows=1): the same view of the terrain alone, drawn by a second
   // page with shadows on, is darker where the clouds' shadows fall and nowhere lighter.
@@ -154,6 +188,7 @@ try {
   const shaded = await shadowPage.evaluate(luminance, terrainOnly);
   const shadowState = await shadowPage.evaluate(() => window.livemap3d.state().clouds);
   await shadowPage.screenshot({ path: `${work}/view3d-cloud-shadows.png`, clip: { x: 0, y: 0, width: 1400, height: 900 } });
+  await shadowPage.close();  // its frames would share the renderer with the timing below
   let darker = 0, lighter = 0;
   plain.forEach((v, k) => { if (shaded[k] < 0.93 * v) ++darker; else if (shaded[k] > 1.02 * v + 1) ++lighter; });
   out.cloud_shadows = { shadows: shadowState.shadows, cover: shadowState.cover, darker_share: Math.round(1000 * darker / plain.length) / 1000,
@@ -161,6 +196,15 @@ try {
   assert.equal(shadowState.shadows, true);
   assert.ok(darker / plain.length > 0.01, `cloud shadows darken ${darker} of ${plain.length} sampled pixels under ${shadowState.cover} cover`);
   assert.ok(lighter / plain.length < 0.001, `cloud shadows lighten ${lighter} sampled pixels`);
+
+  // Frame times while the camera moves (every layer drawn each frame): it turns about the
+  // view's centre at 6° a second for 5 s, with the same held load.
+  const copiedBefore = await page.evaluate(() => { window.livemap3d.debug.orbitDegPerS = 6; window.livemap3d.show(); return window.livemap3d.state().still.copied; });  // restarts the frame-time record
+  await page.waitForTimeout(5000);
+  const m = await page.evaluate(() => { window.livemap3d.debug.orbitDegPerS = 0; return window.livemap3d.state(); });
+  out.load_moving = { agents: m.agents, frames: m.frames, frame_ms: m.frameMs, fps_mean: m.frameMs.mean ? Math.round(10000 / m.frameMs.mean) / 10 : null,
+                      still_copied: m.still.copied - copiedBefore };
+  assert.ok(out.load_moving.still_copied <= 2, `the still layers were copied on ${out.load_moving.still_copied} frames of a moving camera`);
   assert.deepEqual(errors, [], 'page errors');
   console.log(JSON.stringify(out));
 } finally {

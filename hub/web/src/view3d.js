@@ -42,6 +42,8 @@ for (const name of ['terrain', 'segments', 'cameras', 'coverage', 'objects', 'sy
   scene3.add(groups[name]);
 }
 const counts = { terrainTiles: 0, terrainVertices: 0, segments: 0, frusta: 0, coverage: 0 };
+// Raised whenever a still layer (below) changes what it holds.
+let stillVersion = 0;
 
 // ------------------------------------------------------------------ ground
 
@@ -65,6 +67,7 @@ async function buildGround(meta) {
     m.position.set((x0 + x1) / 2, (y0 + y1) / 2, meta.ground_z || 0);
     groups.terrain.add(m);
     counts.terrainTiles = 1;
+    ++stillVersion;
     counts.terrainVertices = 4;
     ground = { heightAt: () => meta.ground_z || 0, zMin: 0, zMax: 0, extent: meta.extent_site, plane: true };
     return;
@@ -112,7 +115,19 @@ async function buildGround(meta) {
   }
   const g = new THREE.BufferGeometry();
   g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-  const tris = Uint32Array.from(tin.triangles);
+  // Triangles in Morton (Z) order of their centroids, so that those drawn one after another lie
+  // side by side: a software renderer rasterises a draw in batches of triangles, and batches
+  // that touch few rows and tiles of the frame cost it about a fifth less over the terrain.
+  const morton = (x, y) => { let k = 0; for (let b = 0; b < 12; ++b) k += (((x >> b) & 1) + 2 * ((y >> b) & 1)) * 4 ** b; return k; };
+  const nt = tin.triangles.length / 3, key = new Float64Array(nt);
+  for (let t = 0; t < nt; ++t) {
+    let x = 0, y = 0;
+    for (let q = 0; q < 3; ++q) { const a = tin.triangles[3 * t + q]; x += tin.coords[2 * a]; y += tin.coords[2 * a + 1]; }
+    key[t] = morton(Math.floor(x / 3), Math.floor(y / 3));
+  }
+  const order = Array.from({ length: nt }, (_, t) => t).sort((a, b) => key[a] - key[b]);
+  const tris = new Uint32Array(3 * nt);
+  order.forEach((t, k) => { tris[3 * k] = tin.triangles[3 * t]; tris[3 * k + 1] = tin.triangles[3 * t + 1]; tris[3 * k + 2] = tin.triangles[3 * t + 2]; });
   g.setIndex(new THREE.BufferAttribute(tris, 1));
   g.computeVertexNormals();
   // Colour by height, with the lighting baked in (sky light plus the sun, Lambert): an unlit
@@ -129,6 +144,7 @@ async function buildGround(meta) {
   const terrainMesh = new THREE.Mesh(g, withCloudShadows(new THREE.MeshBasicMaterial({ vertexColors: true })));
   terrainMesh.name = `terrain-${level}`;
   groups.terrain.add(terrainMesh);
+  ++stillVersion;
   counts.terrainVertices = nv;
   counts.terrainTriangles = tris.length / 3;
   counts.terrainError = maxError;
@@ -176,6 +192,7 @@ function clearGroup(group) {
     child.material?.dispose();
   }
   group.clear();
+  ++stillVersion;
 }
 
 const speedColour = kmh => (kmh === undefined || kmh === null ? 0x999999 : kmh >= 50 ? 0x1a9850 : kmh >= 30 ? 0xe0c045 : kmh >= 15 ? 0xfc8d59 : 0xd73027);
@@ -422,6 +439,28 @@ const debug = {
   densityScale: 1,
   // true: the synthesized traffic keeps its targets (for timing frames at a steady load).
   holdTargets: false,
+  // false: the still layers are drawn every frame, not copied from their render target while
+  // the camera is still (the picture is the same; tests compare the two).
+  cacheStill: true,
+  // Degrees a second the camera turns about the view's centre, each frame (0: it stays): a
+  // moving camera for timing frames.
+  orbitDegPerS: 0,
+  // Holds the synthesized load where it is: each segment's target becomes the agents it holds
+  // now (at its target speed), and the targets are kept, so the count stays put while frames
+  // are timed instead of going on towards targets it has not reached yet. Returns the count.
+  holdLoad() {
+    if (!synth) return 0;
+    const targets = new Map();
+    for (const [id, st] of synth.stats()) {
+      // Half an agent over the count: agents that leave the map at a junction are spawned
+      // again only when there is room at an entry, so a target of exactly the count is met
+      // a little short of it.
+      if (st.count > 0 && st.target) targets.set(id, { density_per_km: (st.count + 0.5) / (st.length_m / 1000), speed_mps: st.target.speed_mps });
+    }
+    synth.setTargets(targets);
+    debug.holdTargets = true;
+    return synth.agents.length;
+  },
   // Shows or hides a layer: terrain, segments, cameras, coverage, objects, synth, clouds.
   layer(name, visible) { groups[name].userData.on = visible; },
   // Mean time of n renders, each waited for (a one-pixel read), in ms.
@@ -640,13 +679,75 @@ function updateClouds() {
   cloudState.drift = v;
 }
 
-// ------------------------------------------------------------------ frame loop
+// ------------------------------------------------------------------ still layers
+
+// While the camera is still, the layers that do not move from frame to frame (terrain, road
+// segments, camera frusta and coverage) are drawn once into a render target, colour and depth,
+// and each frame begins by copying both back with one full-screen pass; what moves (live
+// objects, synthesized agents, clouds) is then drawn over them, depth-tested as before. A
+// software renderer (SwiftShader, two cores) copies 1400 × 900 in about 10 ms where it draws
+// those layers in about 20. While the camera moves, and for STILL_MS after, every layer is
+// drawn each frame as usual; a still layer that changes (a traffic update recolours the
+// segments) is drawn into the target again on the next frame. With cloud shadows on, the
+// terrain moves with the clouds and is drawn every frame.
+const STILL_LAYERS = ['terrain', 'segments', 'cameras', 'coverage'];
+const STILL_MS = 300;
+const still = { target: null, drawnKey: '', cameraKey: '', movedAt: -Infinity, frames: 0, copies: 0 };
+const stillCopy = new THREE.Mesh(new THREE.PlaneGeometry(2, 2), new THREE.ShaderMaterial({
+  uniforms: { tColour: { value: null }, tDepth: { value: null }, uSize: { value: new THREE.Vector2(1, 1) } },
+  vertexShader: 'void main() { gl_Position = vec4(position.xy, 0.0, 1.0); }',
+  fragmentShader: `uniform sampler2D tColour; uniform sampler2D tDepth; uniform vec2 uSize;
+    void main() { vec2 uv = gl_FragCoord.xy / uSize;
+      gl_FragColor = texture2D(tColour, uv); gl_FragDepthEXT = texture2D(tDepth, uv).r; }`,
+  depthTest: true, depthFunc: THREE.AlwaysDepth, depthWrite: true,
+}));
+stillCopy.frustumCulled = false;
+stillCopy.renderOrder = -1000;   // first of the opaque draws
+stillCopy.visible = false;
+scene3.add(stillCopy);
+
+function stillTarget(w, h) {
+  if (still.target && still.target.width === w && still.target.height === h) return still.target;
+  still.target?.dispose();
+  still.target = new THREE.WebGLRenderTarget(w, h, { minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter, generateMipmaps: false,
+                                                     depthBuffer: true, depthTexture: new THREE.DepthTexture(w, h) });
+  still.drawnKey = '';
+  return still.target;
+}
 
 // Layers a caller switched off (debug.layer) stay off.
 function render() {
   for (const g of Object.keys(groups)) groups[g].visible = groups[g].userData.on !== false;
+  stillCopy.visible = false;
+  camera.updateMatrixWorld();
+  const cameraKey = camera.matrixWorld.elements.join(',') + camera.projectionMatrix.elements.join(',');
+  const now = performance.now();
+  if (cameraKey !== still.cameraKey) { still.cameraKey = cameraKey; still.movedAt = now; }
+  if (!debug.cacheStill || cloudShadows || now - still.movedAt < STILL_MS) { renderer.render(scene3, camera); return; }
+  const size = renderer.getDrawingBufferSize(new THREE.Vector2());
+  const target = stillTarget(size.x, size.y);
+  const key = [cameraKey, stillVersion, size.x, size.y, ...STILL_LAYERS.map(n => groups[n].visible)].join('|');
+  const moving = Object.keys(groups).filter(n => !STILL_LAYERS.includes(n) && groups[n].visible);
+  if (key !== still.drawnKey) {
+    for (const n of moving) groups[n].visible = false;
+    renderer.setRenderTarget(target);
+    renderer.render(scene3, camera);
+    renderer.setRenderTarget(null);
+    for (const n of moving) groups[n].visible = true;
+    still.drawnKey = key;
+    ++still.frames;
+  }
+  for (const n of STILL_LAYERS) groups[n].visible = false;
+  const u = stillCopy.material.uniforms;
+  u.tColour.value = target.texture;
+  u.tDepth.value = target.depthTexture;
+  u.uSize.value.set(size.x, size.y);
+  stillCopy.visible = true;
   renderer.render(scene3, camera);
+  ++still.copies;
 }
+
+// ------------------------------------------------------------------ frame loop
 
 const frameTimes = [];
 let last = 0, rafId = 0;
@@ -657,6 +758,11 @@ function frame(now) {
   if (last) { frameTimes.push(now - last); if (frameTimes.length > 600) frameTimes.shift(); }
   last = now;
   cloudUniforms.uTime.value = now / 1000;
+  if (debug.orbitDegPerS && dt > 0) {
+    const offset = camera.position.clone().sub(controls.target).applyAxisAngle(THREE.Object3D.DEFAULT_UP, THREE.MathUtils.degToRad(debug.orbitDegPerS * dt));
+    camera.position.copy(controls.target).add(offset);
+    controls.update();
+  }
   drawObjects(now);
   drawSynth(dt, now);
   render();
@@ -721,6 +827,7 @@ window.livemap3d = {
       objects: tracks.size, objectScreen: { ...screen },
       agents: synth ? synth.agents.length : 0,
       clouds: { visible: cloudPlane.visible, cover: cloudState.cover, drift_mps: cloudState.drift, shadows: cloudShadows },
+      still: { cached: stillCopy.visible, drawn: still.frames, copied: still.copies },
       frames: frameTimes.length,
       synthMs: percentile(synthMs, 0.5),
       frameMs: { p50: percentile(frameTimes, 0.5), p90: percentile(frameTimes, 0.9), p99: percentile(frameTimes, 0.99),
