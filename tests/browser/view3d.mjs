@@ -197,13 +197,15 @@ try {
   assert.ok(darker / plain.length > 0.01, `cloud shadows darken ${darker} of ${plain.length} sampled pixels under ${shadowState.cover} cover`);
   assert.ok(lighter / plain.length < 0.001, `cloud shadows lighten ${lighter} sampled pixels`);
 
-  // Frame times while the camera moves (every layer drawn each frame): it turns about the
-  // view's centre at 6° a second for 5 s, with the same held load.
+  // Frame times while the camera moves (every layer drawn each frame, the terrain from its mesh
+  // of half the budget): it turns about the view's centre at 6° a second for 5 s, with the same
+  // held load.
   const copiedBefore = await page.evaluate(() => { window.livemap3d.debug.orbitDegPerS = 6; window.livemap3d.show(); return window.livemap3d.state().still.copied; });  // restarts the frame-time record
   await page.waitForTimeout(5000);
   const m = await page.evaluate(() => { window.livemap3d.debug.orbitDegPerS = 0; return window.livemap3d.state(); });
   out.load_moving = { agents: m.agents, frames: m.frames, frame_ms: m.frameMs, fps_mean: m.frameMs.mean ? Math.round(10000 / m.frameMs.mean) / 10 : null,
-                      still_copied: m.still.copied - copiedBefore };
+                      still_copied: m.still.copied - copiedBefore, terrain: m.terrain.moving };
+  assert.ok(m.terrain.moving && m.terrain.moving.drawn, 'the moving camera drew the terrain of half the budget');
   assert.ok(out.load_moving.still_copied <= 2, `the still layers were copied on ${out.load_moving.still_copied} frames of a moving camera`);
   assert.deepEqual(errors, [], 'page errors');
   console.log(JSON.stringify(out));

@@ -44,6 +44,8 @@ for (const name of ['terrain', 'segments', 'cameras', 'coverage', 'objects', 'sy
 const counts = { terrainTiles: 0, terrainVertices: 0, segments: 0, frusta: 0, coverage: 0 };
 // Raised whenever a still layer (below) changes what it holds.
 let stillVersion = 0;
+// The terrain's two meshes: the whole budget, and half of it drawn while the camera moves.
+let terrainLod = null;
 
 // ------------------------------------------------------------------ ground
 
@@ -103,47 +105,66 @@ async function buildGround(meta) {
   await Promise.all(fetches);
   const filled = Float32Array.from(grid, v => (Number.isNaN(v) ? zMin : v));
   const tin = new Delatin(filled, side, side);
-  while (tin.triangles.length / 3 < budget && tin.getMaxError() > 0.1) tin.refine();
+  // While the camera moves the view draws a mesh of half the budget, as 3D map viewers
+  // lower their detail in motion (it is a prefix of the same refinement: the first points the
+  // greedy insertion chose), and the full mesh once the camera is still.
+  const movingBudget = Math.round(budget / 2);
+  let moving = null;
+  while (tin.triangles.length / 3 < budget && tin.getMaxError() > 0.1) {
+    tin.refine();
+    if (!moving && tin.triangles.length / 3 >= movingBudget) moving = { coords: Array.from(tin.coords), triangles: Array.from(tin.triangles), error: tin.getMaxError() };
+  }
   const maxError = tin.getMaxError();
-  const nv = tin.coords.length / 2;
-  const pos = new Float32Array(nv * 3), col3 = new Float32Array(nv * 3);
-  for (let k = 0; k < nv; ++k) {
-    const i = tin.coords[2 * k], j = tin.coords[2 * k + 1];
-    pos[3 * k] = ex0 + i * d;
-    pos[3 * k + 1] = ey1 - j * d;
-    pos[3 * k + 2] = filled[j * side + i];
-  }
-  const g = new THREE.BufferGeometry();
-  g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-  // Triangles in Morton (Z) order of their centroids, so that those drawn one after another lie
-  // side by side: a software renderer rasterises a draw in batches of triangles, and batches
-  // that touch few rows and tiles of the frame cost it about a fifth less over the terrain.
-  const morton = (x, y) => { let k = 0; for (let b = 0; b < 12; ++b) k += (((x >> b) & 1) + 2 * ((y >> b) & 1)) * 4 ** b; return k; };
-  const nt = tin.triangles.length / 3, key = new Float64Array(nt);
-  for (let t = 0; t < nt; ++t) {
-    let x = 0, y = 0;
-    for (let q = 0; q < 3; ++q) { const a = tin.triangles[3 * t + q]; x += tin.coords[2 * a]; y += tin.coords[2 * a + 1]; }
-    key[t] = morton(Math.floor(x / 3), Math.floor(y / 3));
-  }
-  const order = Array.from({ length: nt }, (_, t) => t).sort((a, b) => key[a] - key[b]);
-  const tris = new Uint32Array(3 * nt);
-  order.forEach((t, k) => { tris[3 * k] = tin.triangles[3 * t]; tris[3 * k + 1] = tin.triangles[3 * t + 1]; tris[3 * k + 2] = tin.triangles[3 * t + 2]; });
-  g.setIndex(new THREE.BufferAttribute(tris, 1));
-  g.computeVertexNormals();
-  // Colour by height, with the lighting baked in (sky light plus the sun, Lambert): an unlit
-  // material costs a software renderer least per pixel.
-  const nrm = g.getAttribute('normal');
-  const colour = new THREE.Color();
-  for (let k = 0; k < nv; ++k) {
-    tint((pos[3 * k + 2] - zMin) / Math.max(1, zMax - zMin), colour);
-    const lambert = Math.max(0, nrm.getX(k) * sunDir.x + nrm.getY(k) * sunDir.y + nrm.getZ(k) * sunDir.z);
-    const shade = 0.55 + 0.25 * nrm.getZ(k) + 0.45 * lambert;
-    col3[3 * k] = Math.min(1, colour.r * shade); col3[3 * k + 1] = Math.min(1, colour.g * shade); col3[3 * k + 2] = Math.min(1, colour.b * shade);
-  }
-  g.setAttribute('color', new THREE.BufferAttribute(col3, 3));
-  const terrainMesh = new THREE.Mesh(g, withCloudShadows(new THREE.MeshBasicMaterial({ vertexColors: true })));
+  const mesh = (coords, triangles) => {
+    const nv = coords.length / 2;
+    const pos = new Float32Array(nv * 3), col3 = new Float32Array(nv * 3);
+    for (let k = 0; k < nv; ++k) {
+      const i = coords[2 * k], j = coords[2 * k + 1];
+      pos[3 * k] = ex0 + i * d;
+      pos[3 * k + 1] = ey1 - j * d;
+      pos[3 * k + 2] = filled[j * side + i];
+    }
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+    // Triangles in Morton (Z) order of their centroids, so that those drawn one after another lie
+    // side by side: a software renderer rasterises a draw in batches of triangles, and batches
+    // that touch few rows and tiles of the frame cost it about a fifth less over the terrain.
+    const morton = (x, y) => { let k = 0; for (let b = 0; b < 12; ++b) k += (((x >> b) & 1) + 2 * ((y >> b) & 1)) * 4 ** b; return k; };
+    const nt = triangles.length / 3, key = new Float64Array(nt);
+    for (let t = 0; t < nt; ++t) {
+      let x = 0, y = 0;
+      for (let q = 0; q < 3; ++q) { const a = triangles[3 * t + q]; x += coords[2 * a]; y += coords[2 * a + 1]; }
+      key[t] = morton(Math.floor(x / 3), Math.floor(y / 3));
+    }
+    const order = Array.from({ length: nt }, (_, t) => t).sort((a, b) => key[a] - key[b]);
+    const tris = new Uint32Array(3 * nt);
+    order.forEach((t, k) => { tris[3 * k] = triangles[3 * t]; tris[3 * k + 1] = triangles[3 * t + 1]; tris[3 * k + 2] = triangles[3 * t + 2]; });
+    g.setIndex(new THREE.BufferAttribute(tris, 1));
+    g.computeVertexNormals();
+    // Colour by height, with the lighting baked in (sky light plus the sun, Lambert): an unlit
+    // material costs a software renderer least per pixel.
+    const nrm = g.getAttribute('normal');
+    const colour = new THREE.Color();
+    for (let k = 0; k < nv; ++k) {
+      tint((pos[3 * k + 2] - zMin) / Math.max(1, zMax - zMin), colour);
+      const lambert = Math.max(0, nrm.getX(k) * sunDir.x + nrm.getY(k) * sunDir.y + nrm.getZ(k) * sunDir.z);
+      const shade = 0.55 + 0.25 * nrm.getZ(k) + 0.45 * lambert;
+      col3[3 * k] = Math.min(1, colour.r * shade); col3[3 * k + 1] = Math.min(1, colour.g * shade); col3[3 * k + 2] = Math.min(1, colour.b * shade);
+    }
+    g.setAttribute('color', new THREE.BufferAttribute(col3, 3));
+    return new THREE.Mesh(g, withCloudShadows(new THREE.MeshBasicMaterial({ vertexColors: true })));
+  };
+  const terrainMesh = mesh(tin.coords, tin.triangles);
   terrainMesh.name = `terrain-${level}`;
   groups.terrain.add(terrainMesh);
+  const nv = tin.coords.length / 2, tris = tin.triangles;
+  if (moving) {
+    const coarse = mesh(moving.coords, moving.triangles);
+    coarse.name = `terrain-${level}-moving`;
+    coarse.visible = false;
+    groups.terrain.add(coarse);
+    terrainLod = { still: terrainMesh, moving: coarse, triangles: moving.triangles.length / 3, error: moving.error };
+  }
   ++stillVersion;
   counts.terrainVertices = nv;
   counts.terrainTriangles = tris.length / 3;
@@ -445,6 +466,8 @@ const debug = {
   // Degrees a second the camera turns about the view's centre, each frame (0: it stays): a
   // moving camera for timing frames.
   orbitDegPerS: 0,
+  // false: the terrain keeps its whole mesh while the camera moves.
+  lodMoving: true,
   // Holds the synthesized load where it is: each segment's target becomes the agents it holds
   // now (at its target speed), and the targets are kept, so the count stays put while frames
   // are timed instead of going on towards targets it has not reached yet. Returns the count.
@@ -723,17 +746,19 @@ function render() {
   const cameraKey = camera.matrixWorld.elements.join(',') + camera.projectionMatrix.elements.join(',');
   const now = performance.now();
   if (cameraKey !== still.cameraKey) { still.cameraKey = cameraKey; still.movedAt = now; }
-  if (!debug.cacheStill || cloudShadows || now - still.movedAt < STILL_MS) { renderer.render(scene3, camera); return; }
+  const moving = now - still.movedAt < STILL_MS;
+  if (terrainLod) { terrainLod.moving.visible = moving && debug.lodMoving; terrainLod.still.visible = !terrainLod.moving.visible; }
+  if (!debug.cacheStill || cloudShadows || moving) { renderer.render(scene3, camera); return; }
   const size = renderer.getDrawingBufferSize(new THREE.Vector2());
   const target = stillTarget(size.x, size.y);
   const key = [cameraKey, stillVersion, size.x, size.y, ...STILL_LAYERS.map(n => groups[n].visible)].join('|');
-  const moving = Object.keys(groups).filter(n => !STILL_LAYERS.includes(n) && groups[n].visible);
+  const movingLayers = Object.keys(groups).filter(n => !STILL_LAYERS.includes(n) && groups[n].visible);
   if (key !== still.drawnKey) {
-    for (const n of moving) groups[n].visible = false;
+    for (const n of movingLayers) groups[n].visible = false;
     renderer.setRenderTarget(target);
     renderer.render(scene3, camera);
     renderer.setRenderTarget(null);
-    for (const n of moving) groups[n].visible = true;
+    for (const n of movingLayers) groups[n].visible = true;
     still.drawnKey = key;
     ++still.frames;
   }
@@ -822,7 +847,8 @@ window.livemap3d = {
       canvas: [container.clientWidth, container.clientHeight], drawing_buffer: [renderer.domElement.width, renderer.domElement.height],
       pixel_ratio: renderer.getPixelRatio(),
       terrain: { tiles: counts.terrainTiles, vertices: counts.terrainVertices, triangles: counts.terrainTriangles ?? 2, max_error_m: counts.terrainError ?? 0,
-                 level: counts.terrainLevel ?? null, plane: ground ? ground.plane : null },
+                 level: counts.terrainLevel ?? null, plane: ground ? ground.plane : null,
+                 moving: terrainLod ? { triangles: terrainLod.triangles, max_error_m: terrainLod.error, drawn: terrainLod.moving.visible } : null },
       segments: counts.segments, frusta: counts.frusta, coverage: counts.coverage,
       objects: tracks.size, objectScreen: { ...screen },
       agents: synth ? synth.agents.length : 0,
