@@ -173,10 +173,12 @@ WindowInputs window_inputs(const RoadModelParams& params, const WindowPrior& pri
   return w;
 }
 
-Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method) {
+Result<RoadUpdate> RoadEstimator::update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method,
+                                         const MeasurementSums* level) {
   const int n = topo_.size();
   const double dt_h = last_ ? std::max(0.0, std::chrono::duration<double>(t - *last_).count() / 3600.0) : 0.0;
-  const WindowInputs in = window_inputs(params_, window_prior(params_, measurement_sums(measurements, n)), t, dt_h, n, measurements);
+  const MeasurementSums sums = level ? *level : measurement_sums(measurements, n);
+  const WindowInputs in = window_inputs(params_, window_prior(params_, sums), t, dt_h, n, measurements);
   const std::vector<double>& fm = in.flow_mean;
   const std::vector<double>& fv = in.flow_var;
   const std::vector<double>& sm = in.speed_mean;

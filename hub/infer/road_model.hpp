@@ -126,7 +126,11 @@ class RoadEstimator {
  public:
   RoadEstimator(RoadTopology topo, RoadModelParams params);
   // The window starting at `t`: advances the random walks from the previous window.
-  Result<RoadUpdate> update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method = SolveMethod::kExact);
+  // `level`: the sums the window's empirical prior is drawn from (window_prior), when they are
+  // to cover more than `measurements` (the hub's every live camera window, where
+  // `measurements` holds only those entering the filter now); without it, `measurements`'.
+  Result<RoadUpdate> update(UtcTime t, const std::vector<SegmentMeasurement>& measurements, SolveMethod method = SolveMethod::kExact,
+                            const MeasurementSums* level = nullptr);
   const RoadTopology& topology() const { return topo_; }
   const RoadModelParams& params() const { return params_; }
 

@@ -110,6 +110,12 @@ Status TrafficService::update(UtcTime now) {
   }
   const auto max_age = from_seconds(config_.max_observation_age_s);
   std::vector<infer::SegmentMeasurement> meas;
+  // Every live window, whether it enters the filter now or already did: the level the
+  // window's empirical prior is drawn from. Camera windows (60 s) are longer than the update
+  // period (10–30 s) in many sites, so most updates bring fewer than three new windows, and
+  // the prior of every segment no camera sees fell back to the generic one (300 ± 900 veh/h)
+  // on those updates.
+  std::vector<infer::SegmentMeasurement> live;
   std::map<int, SegmentState> seen;  // the observed segments' own numbers
   for (SegmentState& s : live_.segments()) {
     const int idx = topo_.find(s.segment_id);
@@ -118,9 +124,10 @@ Status TrafficService::update(UtcTime now) {
     // nothing new (the filter carries it), counting it again would shrink its uncertainty.
     const UtcTime window_end = s.window_start + s.window;
     auto used = used_window_end_.find(idx);
+    infer::SegmentMeasurement m{idx, s.flow_vph, std::max(s.flow_sd_vph, 1.0), std::nullopt, std::max(s.speed_sd_mps, 0.1)};
+    if (s.samples > 0) m.speed_mps = s.speed_mps;
+    live.push_back(m);
     if (used == used_window_end_.end() || used->second < window_end || s.t_updated > used_updated_[idx]) {
-      infer::SegmentMeasurement m{idx, s.flow_vph, std::max(s.flow_sd_vph, 1.0), std::nullopt, std::max(s.speed_sd_mps, 0.1)};
-      if (s.samples > 0) m.speed_mps = s.speed_mps;
       meas.push_back(m);
       used_window_end_[idx] = window_end;
       used_updated_[idx] = s.t_updated;
@@ -129,7 +136,7 @@ Status TrafficService::update(UtcTime now) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   std::string solver;
-  auto u = solve(now, meas, solver);
+  auto u = solve(now, meas, live, solver);
   if (!u) return std::move(u).error().with_context("traffic update");
   auto snap = std::make_shared<TrafficSnapshot>();
   snap->update_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -178,18 +185,20 @@ Status TrafficService::update(UtcTime now) {
   return store_.put(stored);
 }
 
-Result<infer::RoadUpdate> TrafficService::solve(UtcTime now, const std::vector<infer::SegmentMeasurement>& meas, std::string& solver) {
+Result<infer::RoadUpdate> TrafficService::solve(UtcTime now, const std::vector<infer::SegmentMeasurement>& meas,
+                                                const std::vector<infer::SegmentMeasurement>& live, std::string& solver) {
   if (!district_estimator_) {
     const auto method = config_.solver == config::TrafficSolver::kBeliefPropagation ? infer::SolveMethod::kBeliefPropagation
                                                                                     : infer::SolveMethod::kExact;
-    auto u = estimator_->update(now, meas, method);
+    const infer::MeasurementSums level = infer::measurement_sums(live, topo_.size());
+    auto u = estimator_->update(now, meas, method, &level);
     if (u) solver = method == infer::SolveMethod::kExact ? "exact" : (u->used_bp ? "bp" : "bp→exact");
     return u;
   }
   // A district's window with its city (hub/infer/district.hpp): the city-wide prior, the
   // separator share, the separator's belief; alone when the city does not answer in time.
   infer::DistrictEstimator& d = *district_estimator_;
-  const infer::MeasurementSums sums = d.sums(meas);
+  const infer::MeasurementSums sums = d.sums(live);
   auto prior = exchange_->prior(now, sums);
   auto schur = d.eliminate(now, meas, prior ? *prior : infer::window_prior(d.params(), sums));
   if (!schur) return std::move(schur).error();

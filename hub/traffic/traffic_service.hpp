@@ -100,7 +100,9 @@ class TrafficService final : public TrafficSource {
   infer::RoadTopology topo_;
   std::vector<int> by_id_;  // segment indices in id order
   mutable std::mutex mu_;
-  Result<infer::RoadUpdate> solve(UtcTime now, const std::vector<infer::SegmentMeasurement>& meas, std::string& solver);
+  // meas: the windows entering the filter now; live: every live window (the prior's level).
+  Result<infer::RoadUpdate> solve(UtcTime now, const std::vector<infer::SegmentMeasurement>& meas,
+                                  const std::vector<infer::SegmentMeasurement>& live, std::string& solver);
   std::unique_ptr<infer::RoadEstimator> estimator_;  // used by update() only
   std::string district_;                            // federated: this district (else empty)
   WindowExchange* exchange_ = nullptr;

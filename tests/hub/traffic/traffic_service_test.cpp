@@ -151,5 +151,46 @@ TEST(TrafficService, TwoHoursOfWindowsKeepTheInferenceOnTheCamerasFlow) {
   }
 }
 
+// The three-block street and a side street (x) that neither it nor any camera touches: only
+// the window's prior speaks for x.
+const char* kGraphWithSideStreet = R"({"type": "FeatureCollection", "features": [
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9425, 51.4388], [-0.9413, 51.4388]]}, "properties": {"id": "s1", "from": "a", "to": "b"}},
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9413, 51.4388], [-0.9401, 51.4388]]}, "properties": {"id": "s2", "from": "b", "to": "c"}},
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9401, 51.4388], [-0.9389, 51.4388]]}, "properties": {"id": "s3", "from": "c", "to": "d"}},
+  {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[-0.9425, 51.4400], [-0.9413, 51.4400]]}, "properties": {"id": "x", "from": "e", "to": "f"}}]})";
+
+// Updates every 20 s over camera windows of a minute: two updates in three bring no new
+// window. The window's prior (the level of the cameras' flows) comes from every live window,
+// so on those updates too a segment no camera sees is drawn towards the cameras' level, and
+// after ten minutes it lies nearer it (60 veh/h) than the generic prior (300 veh/h) the hub
+// started from. (When the prior came from the new windows alone, those updates fell back to
+// the generic prior, and x stayed nearer 300.)
+TEST_F(TrafficServiceTest, UpdatesBetweenWindowsKeepTheCamerasLevelAsThePrior) {
+  auto g = RoadGraph::parse_geojson(kGraphWithSideStreet, "test");
+  ASSERT_TRUE(g) << g.error().message;
+  TrafficService traffic({}, *g, *store, live, clock);
+  UtcTime t = clock.utc_now();
+  ASSERT_TRUE(traffic.update(t));  // before any window: the generic prior
+  uint64_t seq = 0;
+  for (int k = 1; k <= 30; ++k) {
+    t = t + std::chrono::seconds(20);
+    if (k % 3 == 1) {
+      for (const char* id : {"s1", "s2", "s3"}) {
+        auto o = test::segment_observation(std::string("cam-") + id, ++seq, id, t - std::chrono::seconds(60),
+                                           {.flow_vph = 60, .speed_mps = 10.0, .speed_sd_mps = 2.0, .count = 1});
+        o.window = std::chrono::seconds(60);
+        ASSERT_TRUE(live.on_segment(o, t));
+      }
+    }
+    ASSERT_TRUE(traffic.update(t));
+  }
+  const auto snap = traffic.latest();
+  ASSERT_TRUE(snap);
+  const infer::SegmentEstimate* x = snap->find("x");
+  ASSERT_NE(x, nullptr);
+  EXPECT_FALSE(x->observed);
+  EXPECT_LT(std::abs(x->flow_vph - 60), std::abs(x->flow_vph - 300)) << "x: " << x->flow_vph << " veh/h";
+}
+
 }  // namespace
 }  // namespace livemap::hub
