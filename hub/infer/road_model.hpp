@@ -99,8 +99,9 @@ MeasurementSums measurement_sums(const std::vector<SegmentMeasurement>& measurem
                                  const std::vector<bool>* counted = nullptr);
 
 // The prior of a segment with no profile in one window: before any history its best guess is
-// a segment like the ones the cameras see now (the mean and spread of the window's
-// measurements, from three on), else the configured generic prior.
+// a segment like the ones the cameras see now (the mean and spread of the cameras' live
+// windows, from three on: the traffic service passes them all, not only those entering the
+// filter on this update), else the configured generic prior.
 struct WindowPrior {
   double flow_vph = 0, flow_sd_vph = 0, speed_mps = 0, speed_sd_mps = 0;
 };
